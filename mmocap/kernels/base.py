@@ -1,0 +1,249 @@
+"""The contract every fitness strategy implements, and the steps they all share.
+
+A strategy is built once per sequence (:class:`FitnessEvaluator`), gets the frame's undistorted
+foreground masks once per frame (:meth:`FitnessEvaluator.set_masks`) and then evaluates whole
+CMA-ES populations (:meth:`FitnessEvaluator.evaluate`). Every strategy starts from the same
+:func:`projection_parameters` so that they all rasterise bit-identical silhouettes; the
+rasterisation rule is written out in ``docs/architecture.md`` and in :mod:`mmocap.kernels.reference`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numba
+import numpy as np
+
+from mmocap.errors import MmocapError
+from mmocap.skeleton import N_JOINTS, PARENTS, _forward_kinematics, validate_poses
+
+# A vertex is rasterised only if it lies in front of the camera (w > MIN_DEPTH, in metres since
+# K's last row is (0, 0, 1)) and its centre projects within MARGIN pixels of the image, which
+# also keeps the float-to-int conversion far from overflow.
+MIN_DEPTH = np.float32(1e-3)
+MARGIN = np.float32(64.0)
+
+
+@dataclass(frozen=True)
+class Scene:
+    """Body and camera arrays in the layout the kernels read.
+
+    Attributes
+    ----------
+    vx, vy, vz, nx, ny, nz, ndotv : (N,) float32
+        Vertices relative to their joint's pivot, normals, and ``n · v`` (see ``BodyModel``).
+    joint_start : (17,) int64
+        Vertices of joint j are ``joint_start[j]:joint_start[j + 1]``.
+    offsets : (16, 3) float64
+    frames : (16, 3, 3) float64
+    patch_side : (16,) float64
+        Eq. 4's ``l_r`` per joint, metres.
+    projection : (C, 3, 4) float64
+        ``K @ [R | t]`` per camera (pinhole: masks are undistorted beforehand).
+    centers : (C, 3) float64
+        Camera centres, world frame.
+    focal : (C,) float64
+        ``(fx + fy) / 2`` per camera.
+    height, width : int
+        Image size shared by all cameras.
+    """
+
+    vx: np.ndarray
+    vy: np.ndarray
+    vz: np.ndarray
+    nx: np.ndarray
+    ny: np.ndarray
+    nz: np.ndarray
+    ndotv: np.ndarray
+    joint_start: np.ndarray
+    offsets: np.ndarray
+    frames: np.ndarray
+    patch_side: np.ndarray
+    projection: np.ndarray
+    centers: np.ndarray
+    focal: np.ndarray
+    height: int
+    width: int
+
+    @property
+    def n_cameras(self) -> int:
+        return self.projection.shape[0]
+
+    @property
+    def n_vertices(self) -> int:
+        return self.vx.shape[0]
+
+    @classmethod
+    def from_body(cls, body, cameras) -> "Scene":
+        """Pack a ``BodyModel`` and a list of ``Camera`` (all of one image size) into a Scene."""
+        if len(cameras) == 0:
+            raise MmocapError("at least one camera is needed", source="cameras")
+        sizes = {(cam.height, cam.width) for cam in cameras}
+        if len(sizes) != 1:
+            raise MmocapError(f"all cameras must share one image size, got {sorted(sizes)}", source="cameras")
+        (height, width), = sizes
+
+        def f32(a):
+            return np.ascontiguousarray(a, dtype=np.float32)
+
+        return cls(
+            vx=f32(body.vx), vy=f32(body.vy), vz=f32(body.vz),
+            nx=f32(body.nx), ny=f32(body.ny), nz=f32(body.nz), ndotv=f32(body.ndotv),
+            joint_start=np.ascontiguousarray(body.joint_start, dtype=np.int64),
+            offsets=np.ascontiguousarray(body.offsets, dtype=np.float64),
+            frames=np.ascontiguousarray(body.frames, dtype=np.float64),
+            patch_side=np.ascontiguousarray(body.patch_side, dtype=np.float64),
+            projection=np.stack([cam.K @ np.hstack([cam.R, np.asarray(cam.t).reshape(3, 1)]) for cam in cameras]),
+            centers=np.stack([np.asarray(cam.center, dtype=np.float64) for cam in cameras]),
+            focal=np.array([(cam.K[0, 0] + cam.K[1, 1]) / 2 for cam in cameras]),
+            height=int(height), width=int(width),
+        )  # fmt: skip
+
+
+@dataclass(frozen=True)
+class ProjectionParameters:
+    """Per (pose, camera, joint) inputs of the rasteriser.
+
+    Attributes
+    ----------
+    chi : (P, C, 16, 12) float32
+        Row-major 3x4 matrices ``K [R|t] G_j`` (the paper's chi_jc, Eq. 3).
+    cam_local : (P, C, 16, 3) float32
+        The camera centre in joint j's local frame, for back-face culling.
+    patch : (P, C, 16) int32
+        Patch side in pixels (Eq. 4).
+    """
+
+    chi: np.ndarray
+    cam_local: np.ndarray
+    patch: np.ndarray
+
+
+@numba.njit(cache=True)
+def _projection_parameters(transforms, projection, centers, focal, patch_side, chi, cam_local, patch):
+    n_poses, n_joints = transforms.shape[0], transforms.shape[1]
+    n_cameras = projection.shape[0]
+    for p in range(n_poses):
+        for j in range(n_joints):
+            g = transforms[p, j]
+            for c in range(n_cameras):
+                for r in range(3):
+                    for k in range(4):
+                        chi[p, c, j, 4 * r + k] = (
+                            projection[c, r, 0] * g[0, k] + projection[c, r, 1] * g[1, k]
+                            + projection[c, r, 2] * g[2, k] + projection[c, r, 3] * g[3, k]
+                        )
+                d0 = centers[c, 0] - g[0, 3]
+                d1 = centers[c, 1] - g[1, 3]
+                d2 = centers[c, 2] - g[2, 3]
+                for k in range(3):
+                    # R_j^T (c - t_j): the camera centre seen from the joint's local frame.
+                    cam_local[p, c, j, k] = g[0, k] * d0 + g[1, k] * d1 + g[2, k] * d2
+                distance = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
+                side = np.floor(focal[c] * patch_side[j] / max(distance, 1e-6) + 0.5)
+                patch[p, c, j] = max(1, min(side, 64))
+
+
+def projection_parameters(poses, scene: Scene) -> ProjectionParameters:
+    """Forward kinematics and the per-joint projection inputs for a population.
+
+    Parameters
+    ----------
+    poses : (P, 51) float64
+    scene : Scene
+
+    Returns
+    -------
+    ProjectionParameters
+        Computed in float64 and rounded once to float32, so that every strategy reads the
+        very same numbers.
+    """
+    poses = validate_poses(poses)
+    n_poses, n_cameras = poses.shape[0], scene.n_cameras
+    transforms = np.empty((n_poses, N_JOINTS, 4, 4))
+    _forward_kinematics(poses, scene.offsets, scene.frames, PARENTS, transforms)
+    chi = np.empty((n_poses, n_cameras, N_JOINTS, 12))
+    cam_local = np.empty((n_poses, n_cameras, N_JOINTS, 3))
+    patch = np.empty((n_poses, n_cameras, N_JOINTS), dtype=np.int32)
+    _projection_parameters(transforms, scene.projection, scene.centers, scene.focal, scene.patch_side, chi, cam_local, patch)
+    return ProjectionParameters(chi.astype(np.float32), cam_local.astype(np.float32), patch)
+
+
+def fitness_from_counts(model: np.ndarray, overlap: np.ndarray, foreground: np.ndarray) -> np.ndarray:
+    """Eqs. 6-7 from the three integers per (pose, camera).
+
+    Parameters
+    ----------
+    model, overlap : (P, C) int64
+        ``|M|`` and ``|M ∩ F|``.
+    foreground : (C,) int64
+        ``|F|``.
+
+    Returns
+    -------
+    (P,) float64
+        Mean over cameras of ``(|M| - |M∩F|) / 2|M| + (|F| - |M∩F|) / 2|F|``; an empty
+        denominator makes its term 0.5, its worst value, so the fitness stays in [0, 1].
+    """
+    model = np.asarray(model, dtype=np.float64)
+    overlap = np.asarray(overlap, dtype=np.float64)
+    foreground = np.asarray(foreground, dtype=np.float64)[None, :]
+    with np.errstate(invalid="ignore", divide="ignore"):
+        model_term = np.where(model > 0, (model - overlap) / (2 * model), 0.5)
+        mask_term = np.where(foreground > 0, (foreground - overlap) / (2 * foreground), 0.5)
+    return (model_term + mask_term).mean(axis=1)
+
+
+def validate_masks(masks, scene: Scene) -> np.ndarray:
+    """Return ``masks`` as a C-contiguous ``(C, H, W) uint8`` 0/1 array, or raise naming it."""
+    array = np.asarray(masks)
+    expected = (scene.n_cameras, scene.height, scene.width)
+    if array.shape != expected:
+        raise MmocapError(f"must have shape (cameras, height, width) = {expected}, got {array.shape}", source="masks")
+    if array.dtype != np.bool_ and not np.issubdtype(array.dtype, np.integer):
+        raise MmocapError(f"must be bool or integer, got dtype {array.dtype}", source="masks")
+    return np.ascontiguousarray(array != 0, dtype=np.uint8)
+
+
+class FitnessEvaluator:
+    """Base class of the fitness strategies.
+
+    Subclasses implement ``_load_masks(masks (C, H, W) uint8)`` and
+    ``_counts(params: ProjectionParameters) -> (model, overlap)``, both (P, C) int64.
+
+    Parameters
+    ----------
+    body : BodyModel
+    cameras : list of Camera
+        All of one image size; masks given to :meth:`set_masks` must be undistorted to their
+        pinhole model.
+    """
+
+    name = "base"
+
+    def __init__(self, body, cameras):
+        self.scene = Scene.from_body(body, cameras)
+        self.foreground: np.ndarray | None = None
+
+    def set_masks(self, masks) -> None:
+        """Set the frame's foreground masks, ``(C, H, W)`` bool or uint8 (non-zero = foreground)."""
+        masks = validate_masks(masks, self.scene)
+        self.foreground = masks.reshape(masks.shape[0], -1).sum(axis=1, dtype=np.int64)
+        self._load_masks(masks)
+
+    def counts(self, poses) -> tuple[np.ndarray, np.ndarray]:
+        """``|M|`` and ``|M ∩ F|`` per (pose, camera), both ``(P, C) int64``."""
+        if self.foreground is None:
+            raise MmocapError("set_masks() must be called before evaluating poses", source=self.name)
+        return self._counts(projection_parameters(poses, self.scene))
+
+    def evaluate(self, poses) -> np.ndarray:
+        """Fitness of each pose, ``(P, 51) float64 -> (P,) float64`` (0 = perfect match)."""
+        model, overlap = self.counts(poses)
+        return fitness_from_counts(model, overlap, self.foreground)
+
+    def _load_masks(self, masks: np.ndarray) -> None:
+        raise NotImplementedError
+
+    def _counts(self, params: ProjectionParameters) -> tuple[np.ndarray, np.ndarray]:
+        raise NotImplementedError
