@@ -1,0 +1,78 @@
+import numpy as np
+import pytest
+
+from mmocap import skeleton
+from mmocap.errors import MmocapError
+from mmocap.optimize import FrameOptimizer
+
+
+def _problem(seed=0):
+    limits = skeleton.load_joint_limits()
+    rng = np.random.default_rng(seed)
+    target = skeleton.rest_pose([0.5, 0.2, 1.0])
+    target[skeleton.DEFAULT_DOF_MASK] += rng.normal(scale=0.05, size=39)
+    target = limits.clip(target)
+    sigma = np.where(np.arange(51) < 3, 0.05, 0.1)
+    return limits, target, sigma
+
+
+def _calls(target):
+    calls = []
+
+    def fitness(poses):
+        calls.append(poses.copy())
+        return ((poses - target) ** 2).sum(axis=1)
+
+    return fitness, calls
+
+
+def test_spends_exactly_the_budget_and_improves():
+    limits, target, sigma = _problem()
+    fitness, calls = _calls(target)
+    optimizer = FrameOptimizer(fitness, limits.lower, limits.upper, skeleton.DEFAULT_DOF_MASK, sigma, 500, 14)
+    start = target.copy()
+    start[skeleton.DEFAULT_DOF_MASK] += 0.05
+    result = optimizer.optimize(start, seed=1)
+    assert result.evaluations == 500 == sum(len(c) for c in calls)
+    assert result.fitness < 0.5 * fitness(start[None])[0]
+
+
+def test_masked_parameters_never_move_and_bounds_hold():
+    limits, target, sigma = _problem()
+    fitness, calls = _calls(target + 10.0)  # the optimum lies outside the limits
+    optimizer = FrameOptimizer(fitness, limits.lower, limits.upper, skeleton.DEFAULT_DOF_MASK, sigma, 300, 15)
+    start = target.copy()
+    result = optimizer.optimize(start, seed=2)
+    every = np.concatenate(calls)
+    np.testing.assert_array_equal(every[:, ~skeleton.DEFAULT_DOF_MASK], np.broadcast_to(start[~skeleton.DEFAULT_DOF_MASK], (len(every), 12)))
+    assert np.all(every >= limits.lower) and np.all(every <= limits.upper)
+    assert np.all(result.pose >= limits.lower) and np.all(result.pose <= limits.upper)
+
+
+def test_seeded_runs_ignore_numpy_global_state():
+    limits, target, sigma = _problem()
+    fitness, _ = _calls(target)
+    optimizer = FrameOptimizer(fitness, limits.lower, limits.upper, skeleton.DEFAULT_DOF_MASK, sigma, 300, 15)
+    np.random.seed(1)
+    first = optimizer.optimize(target, seed=7).pose
+    state = np.random.get_state()[1].copy()
+    np.random.seed(2)
+    second = optimizer.optimize(target, seed=7).pose
+    np.testing.assert_array_equal(first, second)
+    np.random.seed(1)
+    optimizer.optimize(target, seed=7)
+    np.testing.assert_array_equal(np.random.get_state()[1], state)  # pycma drew nothing globally
+
+
+def test_writes_no_files(tmp_path, monkeypatch):
+    monkeypatch.chdir(tmp_path)
+    limits, target, sigma = _problem()
+    fitness, _ = _calls(target)
+    FrameOptimizer(fitness, limits.lower, limits.upper, skeleton.DEFAULT_DOF_MASK, sigma, 100, 10).optimize(target, seed=0)
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_budget_below_population_is_rejected():
+    limits, target, sigma = _problem()
+    with pytest.raises(MmocapError, match="tracker.evaluations"):
+        FrameOptimizer(lambda p: p[:, 0], limits.lower, limits.upper, skeleton.DEFAULT_DOF_MASK, sigma, 5, 15)
