@@ -1,0 +1,32 @@
+# The built-in default run of `mmocap track`: the synthetic S1 Walking sequence (generated into
+# data/sequences/ on first use), all 7 cameras, the paper's 27,393-vertex body and 1500
+# evaluations per frame. Every key can be overridden: mmocap track --set tracker.evaluations=500
+sequence:
+  source: synthetic        # synthetic | humaneva
+  name: S1_Walking         # S1|S2|S3 _ Walking|Gestures (synthetic source)
+  root: data/sequences     # synthetic cache folder, or the HumanEva-I root
+  subject: null            # HumanEva-I only: S1, S2, S3
+  action: null             # HumanEva-I only: Walking, Gestures, ...
+  trial: 1
+  short: false             # true: the ~30-frame variant
+  cameras: null            # null = all; e.g. [C1, C2, C3]
+  first_frame: null        # video frame numbers, inclusive; null = the whole sequence
+  last_frame: null
+body:
+  vertices: 27393          # or 27k / 20k / 13k
+  measurements: null       # null = the sequence's subject.yaml; e.g. {height: 1.75, thigh: 0.44}
+  seed: 0
+background:
+  detection_rate: 0.999
+  per_camera: {}           # e.g. {BW1: {chromaticity: 9.0}}
+  background_frames: 40
+tracker:
+  strategy: threads-simd   # numpy | naive | simd | threads | threads-simd | cuda | multi-cuda
+  evaluations: 1500
+  population: null         # null = pycma's default, 14 at 39 DOF
+  sigma_translation: 0.02  # metres
+  sigma_rotation: 0.06     # radians
+  seed: 0
+  init: ground-truth       # ground-truth | rest
+output:
+  folder: results/track/{sequence}

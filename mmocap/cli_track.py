@@ -1,0 +1,54 @@
+"""``mmocap track``: one sequence from a YAML config, with per-frame poses and errors."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+
+def track(
+    config: Annotated[
+        Optional[Path], typer.Argument(help="Track config YAML; the built-in default (configs/default.yaml) when omitted.")
+    ] = None,
+    set_: Annotated[
+        list[str],
+        typer.Option("--set", help="Override any config key, e.g. --set tracker.evaluations=500 --set body.vertices=13k."),
+    ] = [],
+    strategy: Annotated[Optional[str], typer.Option(help="Shortcut for --set tracker.strategy=NAME.")] = None,
+    evaluations: Annotated[Optional[int], typer.Option(help="Shortcut for --set tracker.evaluations=N.")] = None,
+    out: Annotated[Optional[Path], typer.Option(help="Shortcut for --set output.folder=PATH.")] = None,
+    overwrite: Annotated[bool, typer.Option(help="Start again even if the folder holds a finished or different run.")] = False,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar and no summary (for batch use).")] = False,
+) -> None:
+    """Track one sequence and write poses.csv, errors.csv and run.json into the run folder.
+
+    Built-in synthetic sequences are generated on first use (cached under data/sequences/).
+    Rerunning the same command resumes after the last complete frame.
+    """
+    from mmocap.config import load_track_config
+
+    overrides = list(set_)
+    if strategy is not None:
+        overrides.append(f"tracker.strategy={strategy}")
+    if evaluations is not None:
+        overrides.append(f"tracker.evaluations={evaluations}")
+    if out is not None:
+        overrides.append(f"output.folder={out}")
+    resolved = load_track_config(config, overrides)
+
+    from mmocap.track import run_track
+
+    summary = run_track(resolved, overwrite=overwrite, progress=not quiet)
+    if quiet:
+        return
+    typer.echo(
+        f"\n{summary.frames} frames tracked ({summary.resumed_from} resumed) with {resolved.tracker.strategy}, "
+        f"{resolved.tracker.evaluations} evaluations per frame, {resolved.body.vertices} vertices\n"
+        f"mean error {summary.mean_error_mm:.1f} mm (median {summary.median_error_mm:.1f} mm)\n"
+        f"per frame {summary.frame_ms_per_frame:.1f} ms = fitness {summary.fitness_ms_per_frame:.1f} "
+        f"+ optimizer {summary.optimizer_ms_per_frame:.1f} + other {summary.other_ms_per_frame:.1f} "
+        f"({summary.fps:.2f} fps)\n"
+        f"outputs: {summary.folder / 'poses.csv'}, {summary.folder / 'errors.csv'}, {summary.folder / 'run.json'}"
+    )

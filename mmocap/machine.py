@@ -1,0 +1,44 @@
+"""A description of the machine and library versions, recorded with every run and benchmark."""
+
+from __future__ import annotations
+
+import os
+import platform
+from functools import lru_cache
+from importlib import metadata
+
+
+def _cpu_model() -> str:
+    try:
+        with open("/proc/cpuinfo", encoding="utf-8") as cpuinfo:
+            for line in cpuinfo:
+                if line.startswith("model name"):
+                    return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _version(package: str) -> str | None:
+    try:
+        return metadata.version(package)
+    except metadata.PackageNotFoundError:
+        return None
+
+
+@lru_cache(maxsize=1)
+def machine_info() -> dict:
+    """CPU model, core count, OS, Python and the versions of the numeric libraries."""
+    return {
+        "cpu": _cpu_model(),
+        "cores": os.cpu_count(),
+        "platform": platform.platform(),
+        "python": platform.python_version(),
+        "versions": {name: _version(name) for name in ("mmocap", "numpy", "numba", "cma", "opencv-python-headless")},
+    }
+
+
+def describe_machine() -> str:
+    """One line for tables: ``<cpu>, <n> cores, numba <v>``."""
+    info = machine_info()
+    return f"{info['cpu']}, {info['cores']} cores, Python {info['python']}, numba {info['versions']['numba']}"
