@@ -1,0 +1,412 @@
+"""The numba CPU strategies: ``naive``, ``simd``, ``threads`` and ``threads-simd`` (paper section 4).
+
+All four reproduce the ``numpy`` reference's ``|M|`` and ``|M ∩ F|`` exactly: the projection
+follows the float32 rasterisation rule of ``docs/architecture.md`` term by term, and numba emits
+no fused multiply-adds without ``fastmath`` (which is therefore never used here).
+
+- ``naive`` (the paper's Code 1/2): per (pose, camera) clear a byte image, project every vertex
+  with scalar code, write its patch byte by byte, then count over the whole image.
+- ``simd``: per joint block, a branch-free pass over the structure-of-arrays float32 vertices that
+  LLVM vectorises (``error_model="numpy"`` removes the division checks that would stop it) turns
+  each vertex into one bit-packed run, a word index and a packed (bit, length) code; a second
+  pass ORs the runs into bit-packed rows (uint64 words). A patch is ``p`` rows of the same run,
+  so each vertex writes its run once, into the top row of its patch, in a run image shared by the
+  joints of that patch side; the counting pass ORs ``p`` consecutive rows of it (a vertical
+  dilation) and counts ``|M|`` and ``|M ∩ F|`` by popcount against the bit-packed foreground,
+  over the bounding box the runs touched only, then clears just that box. Nothing ever clears or
+  scans the whole image.
+- ``threads`` / ``threads-simd``: the same with ``prange`` over chunks of the (pose, camera)
+  tasks, each chunk owning a scratch buffer allocated once per evaluator.
+
+Rejected vertices (back-facing, behind the camera, outside the margin) are not skipped by a
+branch in ``simd``: they get an empty run at an in-bounds word near their projection, so the
+write pass has no unpredictable branch.
+"""
+
+from __future__ import annotations
+
+import numba
+import numpy as np
+from numba import prange, types
+from numba.extending import intrinsic
+
+from mmocap.kernels.base import MARGIN, MIN_DEPTH, FitnessEvaluator, ProjectionParameters
+
+# Run images keep PAD rows above row 0: a patch of side p <= 64 whose top row is up to 63 rows
+# above the image still reaches it. The patch side is capped at 64 by projection_parameters.
+PAD = 64
+# Distinct patch sides in one (pose, camera): at most one per joint.
+SLOTS = 16
+# Words past the last run image: a rejected vertex clamped to the last row and past the last
+# column ORs its empty run into word ``stride`` of that row.
+SLACK = 16
+
+_HALF = np.float32(0.5)
+_BIG = 1 << 30
+_FAR = np.float32(_BIG)
+# _RUN[n]: the n low bits set, n = 0..64 (a table: shifting a uint64 by 64 is undefined).
+_RUN = np.array([(1 << n) - 1 for n in range(65)], dtype=np.uint64)
+
+
+@intrinsic
+def _popcount(typingctx, x):
+    """``llvm.ctpop.i64``: one POPCNT instruction on x86-64."""
+
+    def codegen(context, builder, signature, args):
+        return builder.ctpop(args[0])
+
+    return types.uint64(types.uint64), codegen
+
+
+# --------------------------------------------------------------------------------------------
+# naive: scalar loops, byte image, whole-image clear and count.
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _naive_task(p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, mask, image,
+                limits):  # fmt: skip
+    """|M| and |M xor F| of one (pose, camera) with a byte image ``image (H, W) uint8``."""
+    height, width = image.shape
+    u_max, v_max = limits[0], limits[1]
+    image[:, :] = 0
+    for j in range(joint_start.shape[0] - 1):
+        m = chi[p, c, j]
+        cl = cam[p, c, j]
+        side = patch[p, c, j]
+        first = (side - 1) // 2
+        for k in range(joint_start[j], joint_start[j + 1]):
+            if not ((nx[k] * cl[0] + ny[k] * cl[1]) + nz[k] * cl[2]) > ndotv[k]:
+                continue
+            w = ((m[8] * vx[k] + m[9] * vy[k]) + m[10] * vz[k]) + m[11]
+            if not w > MIN_DEPTH:
+                continue
+            u = (((m[0] * vx[k] + m[1] * vy[k]) + m[2] * vz[k]) + m[3]) / w
+            v = (((m[4] * vx[k] + m[5] * vy[k]) + m[6] * vz[k]) + m[7]) / w
+            if not (u > -MARGIN and u < u_max and v > -MARGIN and v < v_max):
+                continue
+            c0 = int(np.floor(u + _HALF)) - first
+            r0 = int(np.floor(v + _HALF)) - first
+            for r in range(max(r0, 0), min(r0 + side, height)):
+                for col in range(max(c0, 0), min(c0 + side, width)):
+                    image[r, col] = 1
+    model = 0
+    xor = 0
+    for r in range(height):
+        for col in range(width):
+            model += image[r, col]
+            xor += image[r, col] ^ mask[r, col]
+    return model, xor
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _naive_counts(chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, masks, foreground,
+                  limits, image, model, overlap):  # fmt: skip
+    for p in range(chi.shape[0]):
+        for c in range(chi.shape[1]):
+            m, x = _naive_task(p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start,
+                               masks[c], image, limits)  # fmt: skip
+            model[p, c] = m
+            # |M xor F| = |M| + |F| - 2 |M ∩ F|.
+            overlap[p, c] = (m + foreground[c] - x) // 2
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _threads_counts(chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, masks, foreground,
+                    limits, images, model, overlap):  # fmt: skip
+    n_poses, n_cameras = chi.shape[0], chi.shape[1]
+    n_tasks = n_poses * n_cameras
+    n_chunks = min(images.shape[0], n_tasks)
+    for chunk in prange(n_chunks):
+        for task in range(chunk, n_tasks, n_chunks):
+            p, c = task // n_cameras, task % n_cameras
+            m, x = _naive_task(p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start,
+                               masks[c], images[chunk], limits)  # fmt: skip
+            model[p, c] = m
+            overlap[p, c] = (m + foreground[c] - x) // 2
+
+
+# --------------------------------------------------------------------------------------------
+# simd: vectorised projection into runs, bit-packed run images, popcount over the box.
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _project_runs(m, cl, side, vx, vy, vz, nx, ny, nz, ndotv, height, width, stride, base, limits,
+                  word, code, box):  # fmt: skip
+    """Turn the vertices of one joint block into bit runs (the vectorised pass).
+
+    Every step is float32 arithmetic on small integers (exact below 2**24) or a select, so that
+    LLVM vectorises the loop at full float32 width; numba would widen int32 arithmetic to int64.
+
+    Parameters
+    ----------
+    m : (12,) float32
+        The block's chi matrix.  ``cl`` (3,) float32: the camera centre in the joint's frame.
+    side : int
+        Patch side in pixels.
+    vx, vy, vz, nx, ny, nz, ndotv : (n,) float32
+        The block's vertices.
+    base : int
+        Offset of this block's run image in the flat run buffer; the run of a patch whose top
+        row is ``r`` goes to row ``base + (r + PAD) * stride``.
+    limits : (2,) float32
+        ``W + MARGIN`` and ``H + MARGIN``.
+    word : (>= n,) int32, out
+        Word each vertex ORs its run into. Rejected vertices get an in-bounds word near their
+        projection and an empty run, so the write pass needs no branch for them.
+    code : (>= n,) int32, out
+        ``bit + 64 * len1 + 8192 * len2``: the run starts at ``bit`` of ``word`` and covers
+        ``len1`` bits there and ``len2`` bits of the next word (0 unless it straddles).
+    box : (4,) int32, in/out
+        Padded rows and words touched so far: min row, max row, min word, max word.
+    """
+    u_max, v_max = limits[0], limits[1]
+    m0, m1, m2, m3, m4, m5, m6, m7 = m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]
+    m8, m9, m10, m11 = m[8], m[9], m[10], m[11]
+    c0, c1, c2 = cl[0], cl[1], cl[2]
+    f_side = np.float32(side)
+    f_first = np.float32((side - 1) // 2)
+    f_width, f_height = np.float32(width), np.float32(height)
+    f_stride = np.float32(stride)
+    f_base = np.float32(base)
+    f_pad = np.float32(PAD)
+    zero, one, word_bits = np.float32(0.0), np.float32(1.0), np.float32(64.0)
+    inv_word = np.float32(1.0 / 64.0)
+    row_min, row_max, word_min, word_max = box[0], box[1], box[2], box[3]
+    for i in range(vx.shape[0]):
+        a, b, d = vx[i], vy[i], vz[i]
+        facing = ((nx[i] * c0 + ny[i] * c1) + nz[i] * c2) > ndotv[i]
+        x = ((m0 * a + m1 * b) + m2 * d) + m3
+        y = ((m4 * a + m5 * b) + m6 * d) + m7
+        w = ((m8 * a + m9 * b) + m10 * d) + m11
+        u = x / w
+        v = y / w
+        ok = facing & (w > MIN_DEPTH) & (u > -MARGIN) & (u < u_max) & (v > -MARGIN) & (v < v_max)
+        # Clamp (NaN included) into the margin so that rejected vertices still give in-bounds words.
+        u = u if u > -MARGIN else -MARGIN
+        u = u if u < u_max else u_max
+        v = v if v > -MARGIN else -MARGIN
+        v = v if v < v_max else v_max
+        col0 = np.floor(u + _HALF) - f_first
+        row0 = np.floor(v + _HALF) - f_first
+        lo = col0 if col0 > zero else zero
+        hi = col0 + f_side
+        hi = hi if hi < f_width else f_width
+        ok = ok & (lo < hi) & (row0 + f_side > zero) & (row0 < f_height)
+        row = row0 if row0 > -f_pad else -f_pad
+        row = (row if row < f_height - one else f_height - one) + f_pad
+        lo_word = np.floor(lo * inv_word)
+        split = (lo_word + one) * word_bits
+        split = split if split < hi else hi
+        len1 = split - lo if ok else zero
+        len2 = hi - split if ok else zero
+        word[i] = np.int32(f_base + row * f_stride + lo_word)
+        code[i] = np.int32((lo - lo_word * word_bits) + word_bits * len1 + np.float32(8192.0) * len2)
+        # Select before converting: this is the reduction form LLVM still vectorises.
+        hi_word = np.floor((hi - one) * inv_word)
+        row_min = min(row_min, np.int32(row if ok else _FAR))
+        row_max = max(row_max, np.int32(row if ok else -one))
+        word_min = min(word_min, np.int32(lo_word if ok else _FAR))
+        word_max = max(word_max, np.int32(hi_word if ok else -one))
+    box[0], box[1], box[2], box[3] = row_min, row_max, word_min, word_max
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _write_runs(word, code, n, runs):
+    """OR ``n`` runs into the flat bit buffer ``runs`` (the scatter pass, scalar)."""
+    for i in range(n):
+        j = word[i]
+        f = code[i]
+        bit = np.uint64(f & 63)
+        runs[j] |= _RUN[(f >> 6) & 127] << bit
+        len2 = f >> 13
+        if len2 > 0:  # rare for small patches: a run straddling two words
+            runs[j + 1] |= _RUN[len2]
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _simd_task(p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, fg, limits, height,
+               width, runs, word, code, slot_side, slot_box):  # fmt: skip
+    """|M| and |M ∩ F| of one (pose, camera).
+
+    ``fg (H, stride) uint64`` is the bit-packed foreground. ``runs`` (flat uint64) holds SLOTS run
+    images of ``(H + PAD) * stride`` words then ``SLACK`` words (rejected vertices may OR an empty
+    run just past the last image); it is all-zero on entry and left all-zero on exit. ``word``/``code`` are per-block scratch;
+    ``slot_side (SLOTS,)`` and ``slot_box (SLOTS, 4)`` int64 scratch.
+    """
+    stride = fg.shape[1]
+    image_words = (height + PAD) * stride
+    n_slots = 0
+    for j in range(joint_start.shape[0] - 1):
+        start, stop = joint_start[j], joint_start[j + 1]
+        if start == stop:
+            continue
+        side = patch[p, c, j]
+        s = 0
+        while s < n_slots and slot_side[s] != side:
+            s += 1
+        if s == n_slots:
+            slot_side[s] = side
+            slot_box[s, 0], slot_box[s, 1], slot_box[s, 2], slot_box[s, 3] = _BIG, -1, _BIG, -1
+            n_slots += 1
+        _project_runs(chi[p, c, j], cam[p, c, j], side, vx[start:stop], vy[start:stop], vz[start:stop],
+                      nx[start:stop], ny[start:stop], nz[start:stop], ndotv[start:stop], height, width,
+                      stride, s * image_words, limits, word, code, slot_box[s])  # fmt: skip
+        _write_runs(word, code, stop - start, runs)
+    # The union of the slots' patch boxes, in image rows and words.
+    top, bottom, left, right = _BIG, -1, _BIG, -1
+    for s in range(n_slots):
+        if slot_box[s, 1] >= 0:
+            top = min(top, slot_box[s, 0] - PAD)
+            bottom = max(bottom, slot_box[s, 1] - PAD + slot_side[s] - 1)
+            left = min(left, slot_box[s, 2])
+            right = max(right, slot_box[s, 3])
+    top = max(top, 0)
+    bottom = min(bottom, height - 1)
+    model = 0
+    overlap = 0
+    for r in range(top, bottom + 1):
+        for wd in range(left, right + 1):
+            acc = np.uint64(0)
+            for s in range(n_slots):
+                # Row r is covered by the runs of the rows r - side + 1 .. r (a vertical dilation).
+                at = s * image_words + (r + PAD) * stride + wd
+                for k in range(slot_side[s]):
+                    acc |= runs[at - k * stride]
+            model += _popcount(acc)
+            overlap += _popcount(acc & fg[r, wd])
+    for s in range(n_slots):
+        if slot_box[s, 1] >= 0:
+            for row in range(slot_box[s, 0], slot_box[s, 1] + 1):
+                at = s * image_words + row * stride
+                for wd in range(slot_box[s, 2], slot_box[s, 3] + 1):
+                    runs[at + wd] = 0
+    return model, overlap
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _simd_counts(chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, fg, limits, height,
+                 width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
+    for p in range(chi.shape[0]):
+        for c in range(chi.shape[1]):
+            model[p, c], overlap[p, c] = _simd_task(
+                p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, fg[c], limits,
+                height, width, runs[0], word[0], code[0], slot_side[0], slot_box[0])  # fmt: skip
+
+
+@numba.njit(cache=True, error_model="numpy", parallel=True)
+def _threads_simd_counts(chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, fg, limits,
+                         height, width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
+    n_poses, n_cameras = chi.shape[0], chi.shape[1]
+    n_tasks = n_poses * n_cameras
+    n_chunks = min(runs.shape[0], n_tasks)
+    for chunk in prange(n_chunks):
+        for task in range(chunk, n_tasks, n_chunks):
+            p, c = task // n_cameras, task % n_cameras
+            model[p, c], overlap[p, c] = _simd_task(
+                p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, fg[c], limits,
+                height, width, runs[chunk], word[chunk], code[chunk], slot_side[chunk],
+                slot_box[chunk])  # fmt: skip
+
+
+# --------------------------------------------------------------------------------------------
+# Evaluators.
+
+
+def pack_masks(masks: np.ndarray) -> np.ndarray:
+    """Bit-pack ``(C, H, W) uint8`` 0/1 masks into ``(C, H, ceil(W / 64)) uint64`` rows.
+
+    Column ``x`` is bit ``x % 64`` of word ``x // 64`` (little-endian bit order); padding bits
+    past ``W`` are 0.
+    """
+    n_cameras, height, width = masks.shape
+    stride = -(-width // 64)
+    padded = np.zeros((n_cameras, height, stride * 64), dtype=np.uint8)
+    padded[:, :, :width] = masks
+    packed = np.packbits(padded, axis=2, bitorder="little")
+    return np.ascontiguousarray(packed).view("<u8").astype(np.uint64)
+
+
+class _CpuEvaluator(FitnessEvaluator):
+    """Shared set-up of the numba strategies: scene arrays, limits and per-thread scratch."""
+
+    threaded = False
+
+    def __init__(self, body, cameras):
+        super().__init__(body, cameras)
+        scene = self.scene
+        self._limits = np.array([np.float32(scene.width) + MARGIN, np.float32(scene.height) + MARGIN], dtype=np.float32)
+        # One scratch buffer per possible thread (NUMBA_NUM_THREADS bounds get_num_threads()),
+        # allocated once and reused by every call.
+        self._n_scratch = numba.config.NUMBA_NUM_THREADS if self.threaded else 1
+
+    def _vertex_args(self):
+        s = self.scene
+        return s.vx, s.vy, s.vz, s.nx, s.ny, s.nz, s.ndotv, s.joint_start
+
+    def _n_chunks(self) -> int:
+        return min(numba.get_num_threads(), self._n_scratch) if self.threaded else 1
+
+
+class NaiveEvaluator(_CpuEvaluator):
+    """``naive``: one thread, scalar loops, byte image cleared and counted whole (paper Code 1/2)."""
+
+    name = "naive"
+
+    def __init__(self, body, cameras):
+        super().__init__(body, cameras)
+        self._images = np.zeros((self._n_scratch, self.scene.height, self.scene.width), dtype=np.uint8)
+
+    def _load_masks(self, masks: np.ndarray) -> None:
+        self._masks = masks
+
+    def _counts(self, params: ProjectionParameters):
+        model, overlap = (np.empty(params.patch.shape[:2], dtype=np.int64) for _ in range(2))
+        args = (params.chi, params.cam_local, params.patch, *self._vertex_args(), self._masks, self.foreground, self._limits)
+        if self.threaded:
+            _threads_counts(*args, self._images[: self._n_chunks()], model, overlap)
+        else:
+            _naive_counts(*args, self._images[0], model, overlap)
+        return model, overlap
+
+
+class ThreadsEvaluator(NaiveEvaluator):
+    """``threads``: ``naive`` with ``prange`` over chunks of the (pose, camera) tasks."""
+
+    name = "threads"
+    threaded = True
+
+
+class SimdEvaluator(_CpuEvaluator):
+    """``simd``: one thread, vectorised projection, bit-packed runs, popcount over the box only."""
+
+    name = "simd"
+
+    def __init__(self, body, cameras):
+        super().__init__(body, cameras)
+        scene, n = self.scene, self._n_scratch
+        stride = -(-scene.width // 64)
+        self._runs = np.zeros((n, SLOTS * (scene.height + PAD) * stride + SLACK), dtype=np.uint64)
+        block = max(int(np.diff(scene.joint_start).max()), 1)
+        self._word = np.zeros((n, block), dtype=np.int32)
+        self._code = np.zeros((n, block), dtype=np.int32)
+        self._slot_side = np.zeros((n, SLOTS), dtype=np.int64)
+        self._slot_box = np.zeros((n, SLOTS, 4), dtype=np.int32)
+
+    def _load_masks(self, masks: np.ndarray) -> None:
+        self._fg = pack_masks(masks)
+
+    def _counts(self, params: ProjectionParameters):
+        model, overlap = (np.empty(params.patch.shape[:2], dtype=np.int64) for _ in range(2))
+        k = self._n_chunks()
+        kernel = _threads_simd_counts if self.threaded else _simd_counts
+        kernel(params.chi, params.cam_local, params.patch, *self._vertex_args(), self._fg, self._limits,
+               self.scene.height, self.scene.width, self._runs[:k], self._word[:k], self._code[:k],
+               self._slot_side[:k], self._slot_box[:k], model, overlap)  # fmt: skip
+        return model, overlap
+
+
+class ThreadsSimdEvaluator(SimdEvaluator):
+    """``threads-simd``: ``simd`` with ``prange`` over chunks of the (pose, camera) tasks."""
+
+    name = "threads-simd"
+    threaded = True
