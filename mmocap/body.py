@@ -13,7 +13,8 @@ Joint rest frames ``F_j`` (``frames``; see :mod:`mmocap.skeleton` for how they e
 - shoulder: local X along the upper arm (shoulder -> elbow); elbow: X along the forearm
   (elbow -> wrist); wrist: X along the hand (wrist -> middle knuckle). For all three, local Z is
   the elbow hinge axis ``normalise(upper_arm x forearm)`` (made orthogonal to X at the wrist) and
-  ``Y = Z x X``. The left hinge axis points forward-up-outward, the right one is its mirror image.
+  ``Y = Z x X``. The left hinge axis points inward, down and a little forward, the right one
+  outward, up and a little back (the mirror image, negated), so one sign flexes both elbows.
 
 Sign conventions (tested in ``tests/test_body.py``), the same on both sides:
 
@@ -34,13 +35,14 @@ import math
 import pickle
 import zipfile
 from collections.abc import Mapping
-from dataclasses import dataclass, fields
+from dataclasses import dataclass, fields, replace
 from functools import lru_cache
 from pathlib import Path
 
 import numba
 import numpy as np
 import yaml
+from scipy.sparse import coo_array
 from scipy.spatial import cKDTree
 
 from mmocap.errors import MmocapError
@@ -56,14 +58,12 @@ MARKER_NAMES = (
     "lhip", "lknee", "lankle", "rhip", "rknee", "rankle",
 )  # fmt: skip
 
-# marker -> (joint it rides on, the rest point it sits at: a joint's pivot or an asset landmark)
+# marker -> (joint it rides on, the rest point it sits at: a joint's pivot or an asset landmark);
+# the 12 limb markers, lshoulder..rankle, sit on the pivots of LShoulder..RAnkle.
 _MARKER_LAYOUT = {
     "pelvis": ("Root", "Root"), "thorax": ("UpperSpine", "Neck"), "head": ("Neck", "head_centre"),
-    "lshoulder": ("LShoulder", "LShoulder"), "lelbow": ("LElbow", "LElbow"), "lwrist": ("LWrist", "LWrist"),
-    "rshoulder": ("RShoulder", "RShoulder"), "relbow": ("RElbow", "RElbow"), "rwrist": ("RWrist", "RWrist"),
-    "lhip": ("LHip", "LHip"), "lknee": ("LKnee", "LKnee"), "lankle": ("LAnkle", "LAnkle"),
-    "rhip": ("RHip", "RHip"), "rknee": ("RKnee", "RKnee"), "rankle": ("RAnkle", "RAnkle"),
-}  # fmt: skip
+    **{name: (joint, joint) for name, joint in zip(MARKER_NAMES[3:], JOINTS[4:], strict=True)},
+}
 
 # Segment lengths: measurement -> (joint whose segment stretches, the joint at its far end) per side.
 _LENGTHS = {
@@ -105,7 +105,7 @@ class Subject:
                 continue
             low, high = (0.5, 2.5) if field.name == "height" else (0.03, 1.5)
             if isinstance(value, bool) or not isinstance(value, int | float) or not low <= value <= high:
-                raise MmocapError(f"subject {field.name} must be a length in metres within {low}..{high}, got {value!r}")
+                raise MmocapError(f"must be a length in metres within {low}..{high}, got {value!r}", source=field.name)
             object.__setattr__(self, field.name, float(value))
 
     @classmethod
@@ -116,7 +116,8 @@ class Subject:
         known = [field.name for field in fields(cls)]
         unknown = sorted(str(key) for key in data if key not in known)
         if unknown:
-            raise MmocapError(f"unknown subject measurement(s) {', '.join(unknown)}; known: {', '.join(known)}", source=source)
+            message = f"unknown subject measurement(s) {', '.join(unknown)}; known: {', '.join(known)}"
+            raise MmocapError(message, source=source)
         try:
             return cls(**data)
         except MmocapError as error:
@@ -339,14 +340,14 @@ def _asset_key(path) -> str:
 
 @dataclass(frozen=True)
 class _Asset:
-    """The body asset's arrays: the rest skin, its skinning and the rest skeleton (float64)."""
+    """The body asset's arrays (float64), or a subject's rescaled copy: skin, skinning, skeleton."""
 
     vertices: np.ndarray  # (V, 3)
     faces: np.ndarray  # (T, 3) int64
     weight_joint: np.ndarray  # (V, 4) int64
     weight_value: np.ndarray  # (V, 4)
     pivots: np.ndarray  # (16, 3)
-    landmarks: dict[str, np.ndarray]  # name -> (3,)
+    landmarks: dict[str, np.ndarray]  # the points of _LANDMARK_JOINT, (3,) each
 
 
 @lru_cache(maxsize=4)
@@ -363,7 +364,11 @@ def _read_asset(path: str) -> _Asset:
             # Renormalised in float64: float32 rows miss 1 by ~1e-7, which would shift the rest pose.
             weight_value=_normalised_rows(arrays["weight_value"].astype(np.float64)),
             pivots=arrays["joint_pivots"].astype(np.float64),
-            landmarks=dict(zip(arrays["landmark_names"].tolist(), arrays["landmark_points"].astype(np.float64))),
+            landmarks={
+                name: point
+                for name, point in zip(arrays["landmark_names"].tolist(), arrays["landmark_points"].astype(np.float64))
+                if name in _LANDMARK_JOINT
+            },
         )
         joint_names = tuple(arrays["joint_names"].tolist())
     except (OSError, ValueError, EOFError, KeyError, zipfile.BadZipFile, pickle.UnpicklingError) as error:
@@ -381,7 +386,9 @@ def _asset_problem(asset: _Asset, joint_names: tuple) -> str | None:
         return f"joint names {joint_names} differ from the skeleton's"
     if asset.vertices.ndim != 2 or asset.vertices.shape[1] != 3 or n < 4:
         return f"vertices have shape {asset.vertices.shape}"
-    if asset.faces.ndim != 2 or asset.faces.shape[1] != 3 or asset.faces.min() < 0 or asset.faces.max() >= n:
+    if asset.faces.ndim != 2 or asset.faces.shape[1] != 3 or len(asset.faces) == 0:
+        return f"faces have shape {asset.faces.shape}"
+    if asset.faces.min() < 0 or asset.faces.max() >= n:
         return "faces are not (T, 3) indices of the vertices"
     if asset.weight_joint.shape != (n, 4) or asset.weight_value.shape != (n, 4):
         return "skinning weights are not (V, 4)"
@@ -391,52 +398,42 @@ def _asset_problem(asset: _Asset, joint_names: tuple) -> str | None:
         return "skinning weights do not sum to 1"
     if asset.pivots.shape != (N_JOINTS, 3):
         return f"joint pivots have shape {asset.pivots.shape}"
-    missing = {"head_centre", "lknuckle", "rknuckle"} - set(asset.landmarks)
-    if missing:
-        return f"landmarks {sorted(missing)} are missing"
+    missing = set(_LANDMARK_JOINT) - set(asset.landmarks)
+    if missing or any(point.shape != (3,) for point in asset.landmarks.values()):
+        return f"landmarks {sorted(_LANDMARK_JOINT)} are missing or not 3-vectors"
     if not all(np.all(np.isfinite(a)) for a in (asset.vertices, asset.weight_value, asset.pivots)):
         return "non-finite values"
     return None
 
 
-@dataclass(frozen=True)
-class _Fitted:
-    """The rest skin and skeleton after a subject's scaling, feet on z = 0."""
-
-    vertices: np.ndarray  # (V, 3)
-    pivots: np.ndarray  # (16, 3)
-    landmarks: dict[str, np.ndarray]
-
-
-def _fit_subject(asset: _Asset, subject: Subject) -> _Fitted:
-    """Scale the asset to ``subject``'s measurements, feet back on z = 0.
+def _fit_subject(asset: _Asset, subject: Subject) -> _Asset:
+    """The asset scaled to ``subject``'s measurements, feet back on z = 0.
 
     With the length measurements fixed in metres the height is affine in the overall scale
     (as long as the same vertices stay highest and lowest), so secant steps match it exactly.
     """
     if subject == Subject():
-        return _Fitted(asset.vertices, asset.pivots, {name: asset.landmarks[name] for name in _LANDMARK_JOINT})
+        return asset
     if subject.height is None:
         return _scaled(asset, subject, 1.0)
     target = subject.height
-    scale = target / _height(asset.vertices)
-    fitted = _scaled(asset, subject, scale)
-    previous_scale, previous_height = scale, _height(fitted.vertices)
-    scale *= target / previous_height
+    previous_scale = target / _height(asset.vertices)
+    previous_height = _height(_scaled(asset, subject, previous_scale).vertices)
+    scale = previous_scale * target / previous_height
     for _ in range(8):
-        if abs(previous_height - target) < 1e-9:
-            return fitted
         if not 0 < scale < 10:
             break
         fitted = _scaled(asset, subject, scale)
         height = _height(fitted.vertices)
-        previous_scale, previous_height, scale = (
-            scale, height, scale + (target - height) * (scale - previous_scale) / (height - previous_height)
-        )  # fmt: skip
+        if abs(height - target) < 1e-9:
+            return fitted
+        slope = (height - previous_height) / (scale - previous_scale)
+        previous_scale, previous_height = scale, height
+        scale += (target - height) / slope
     raise MmocapError(f"the limb measurements do not fit a height of {target} m", source="subject")
 
 
-def _scaled(asset: _Asset, subject: Subject, scale: float) -> _Fitted:
+def _scaled(asset: _Asset, subject: Subject, scale: float) -> _Asset:
     """The asset with each joint's segment mapped by ``S_j(p) = pivot'_j + A_j (p - pivot_j)``.
 
     A child's new pivot is its parent's map of its old pivot; each skin vertex takes the
@@ -453,14 +450,15 @@ def _scaled(asset: _Asset, subject: Subject, scale: float) -> _Fitted:
         return pivots[joints] + np.einsum("nab,nb->na", maps[joints], points - asset.pivots[joints])
 
     vertices = sum(
-        asset.weight_value[:, [k]] * carry(asset.vertices, asset.weight_joint[:, k]) for k in range(asset.weight_joint.shape[1])
+        weight[:, None] * carry(asset.vertices, joints)
+        for weight, joints in zip(asset.weight_value.T, asset.weight_joint.T, strict=True)
     )
-    landmarks = {
-        name: carry(point[None], np.array([JOINTS.index(_LANDMARK_JOINT[name])]))[0]
-        for name, point in asset.landmarks.items() if name in _LANDMARK_JOINT
-    }  # fmt: skip
     floor = np.array([0.0, 0.0, vertices[:, 2].min()])
-    return _Fitted(vertices - floor, pivots - floor, {name: point - floor for name, point in landmarks.items()})
+    landmarks = {
+        name: carry(point[None], np.array([JOINTS.index(_LANDMARK_JOINT[name])]))[0] - floor
+        for name, point in asset.landmarks.items()
+    }
+    return replace(asset, vertices=vertices - floor, pivots=pivots - floor, landmarks=landmarks)
 
 
 def _segment_maps(pivots: np.ndarray, subject: Subject, scale: float) -> np.ndarray:
@@ -507,7 +505,7 @@ def _joint_frames(pivots: np.ndarray, landmarks: dict[str, np.ndarray]) -> np.nd
     return frames
 
 
-def _articulation(fitted: _Fitted) -> dict:
+def _articulation(fitted: _Asset) -> dict:
     """The ``_Articulated`` fields of a fitted body."""
     offsets = fitted.pivots - fitted.pivots[PARENTS]
     offsets[0] = fitted.pivots[0]
@@ -557,12 +555,12 @@ def _build_body(n: int, subject: Subject, seed: int, path: str) -> BodyModel:
             nx=normals[:, 0].copy(), ny=normals[:, 1].copy(), nz=normals[:, 2].copy(),
             ndotv=ndotv,
             joint_start=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
-            patch_side=_patch_side(asset, fitted, triangle, joint, counts),
+            patch_side=_patch_side(asset, fitted, triangle, joint),
         )
     )  # fmt: skip
 
 
-def _patch_side(asset: _Asset, fitted: _Fitted, triangle: np.ndarray, joint: np.ndarray, counts: np.ndarray) -> np.ndarray:
+def _patch_side(asset: _Asset, fitted: _Asset, triangle: np.ndarray, joint: np.ndarray) -> np.ndarray:
     """Eq. 4's ``l_r = sqrt(l_t^2 / 2)`` per joint, ``l_t`` the mean triangle side at the sampled density.
 
     The samples are spread evenly, so each stands for 1/N of the rest skin's area, times its
@@ -571,9 +569,9 @@ def _patch_side(asset: _Asset, fitted: _Fitted, triangle: np.ndarray, joint: np.
     ``l_t = sqrt(2 a / (sqrt(3) n))``.
     """
     rest_area = _triangle_areas(asset.vertices, asset.faces)
-    sample_area = rest_area.sum() / len(triangle) * _triangle_areas(fitted.vertices, asset.faces)[triangle] / rest_area[triangle]
-    part_area = np.bincount(joint, weights=sample_area, minlength=N_JOINTS)
-    mean_side = np.sqrt(2.0 * part_area / (math.sqrt(3.0) * counts))
+    area_change = _triangle_areas(fitted.vertices, asset.faces)[triangle] / rest_area[triangle]
+    part_area = rest_area.sum() / len(triangle) * np.bincount(joint, weights=area_change, minlength=N_JOINTS)
+    mean_side = np.sqrt(2.0 * part_area / (math.sqrt(3.0) * np.bincount(joint, minlength=N_JOINTS)))
     return mean_side / math.sqrt(2.0)
 
 
@@ -625,8 +623,10 @@ def _poisson_disk_subset(points: np.ndarray, normals: np.ndarray, area: float, n
     pairs = pairs[np.einsum("nd,nd->n", normals[pairs[:, 0]], normals[pairs[:, 1]]) > 0.0]
     distance = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
     weight = (1.0 - np.maximum(distance, 2.0 * r_min) / (2.0 * r_max)) ** 8
-    first, second = np.ascontiguousarray(pairs[:, 0]), np.ascontiguousarray(pairs[:, 1])
-    return _eliminate(len(points), first, second, weight, n)
+    m = len(points)
+    rows, columns = np.concatenate([pairs[:, 0], pairs[:, 1]]), np.concatenate([pairs[:, 1], pairs[:, 0]])
+    neighbours = coo_array((np.concatenate([weight, weight]), (rows, columns)), shape=(m, m)).tocsr()
+    return _eliminate(neighbours.indptr, neighbours.indices, neighbours.data, n)
 
 
 @numba.njit(cache=True)
@@ -649,26 +649,14 @@ def _sift_down(heap, position, weight, i, size):
 
 
 @numba.njit(cache=True)
-def _eliminate(m, first, second, pair_weight, n_keep):
-    """Remove the heaviest of ``m`` samples until ``n_keep`` remain; returns the kept mask (m,) bool.
+def _eliminate(start, neighbour, neighbour_weight, n_keep):
+    """Remove the heaviest sample until ``n_keep`` remain; returns the kept mask (m,) bool.
 
-    ``first[k], second[k]`` are neighbours with weight ``pair_weight[k]``; a sample's weight is
-    the sum over its living neighbours. Weights only decrease, so an indexed max-heap with
-    sift-down updates suffices.
+    The neighbours of sample i, in CSR form, are ``neighbour[start[i]:start[i + 1]]`` with
+    their pair weights; a sample's weight is the sum over its living neighbours. Weights only
+    decrease, so an indexed max-heap with sift-down updates suffices.
     """
-    start = np.zeros(m + 1, np.int64)
-    for k in range(first.size):
-        start[first[k] + 1] += 1
-        start[second[k] + 1] += 1
-    start = np.cumsum(start)
-    fill = start[:-1].copy()
-    neighbour = np.empty(start[-1], np.int64)
-    neighbour_weight = np.empty(start[-1])
-    for k in range(first.size):
-        for a, b in ((first[k], second[k]), (second[k], first[k])):
-            neighbour[fill[a]] = b
-            neighbour_weight[fill[a]] = pair_weight[k]
-            fill[a] += 1
+    m = start.size - 1
     weight = np.zeros(m)
     for i in range(m):
         for k in range(start[i], start[i + 1]):
