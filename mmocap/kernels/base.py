@@ -23,6 +23,14 @@ from mmocap.skeleton import N_JOINTS, PARENTS, _forward_kinematics, validate_pos
 MIN_DEPTH = np.float32(1e-3)
 MARGIN = np.float32(64.0)
 
+# Eq. 4's l_r = l_t / sqrt(2) gives each patch the area of one triangle, but each vertex of a
+# mesh owns two triangles' worth of surface, so patches of side f l_r / d leave holes: a frontal
+# view of the 27,393-vertex body at 4.5 m is only 70 % filled (42 % at 13,695). A side of
+# l_t = sqrt(2) l_r, rounded up, fills 99.7 % / 98.8 % at 27,393 / 20,544 vertices (2 px) and
+# all of it at 13,695 (3 px), the sizes DESIGN.md reports for the paper's setting.
+PATCH_FILL = float(np.sqrt(2.0))
+MAX_PATCH = 64
+
 
 @dataclass(frozen=True)
 class Scene:
@@ -111,7 +119,7 @@ class ProjectionParameters:
     cam_local : (P, C, 16, 3) float32
         The camera centre in joint j's local frame, for back-face culling.
     patch : (P, C, 16) int32
-        Patch side in pixels (Eq. 4).
+        Patch side in pixels: Eq. 4 with the triangle side for the patch side (see PATCH_FILL).
     """
 
     chi: np.ndarray
@@ -121,6 +129,7 @@ class ProjectionParameters:
 
 @numba.njit(cache=True)
 def _projection_parameters(transforms, projection, centers, focal, patch_side, chi, cam_local, patch):
+    """Fill chi, cam_local and patch for every (pose, camera, joint); see :func:`projection_parameters`."""
     n_poses, n_joints = transforms.shape[0], transforms.shape[1]
     n_cameras = projection.shape[0]
     for p in range(n_poses):
@@ -140,8 +149,8 @@ def _projection_parameters(transforms, projection, centers, focal, patch_side, c
                     # R_j^T (c - t_j): the camera centre seen from the joint's local frame.
                     cam_local[p, c, j, k] = g[0, k] * d0 + g[1, k] * d1 + g[2, k] * d2
                 distance = np.sqrt(d0 * d0 + d1 * d1 + d2 * d2)
-                side = np.floor(focal[c] * patch_side[j] / max(distance, 1e-6) + 0.5)
-                patch[p, c, j] = max(1, min(side, 64))
+                side = np.ceil(focal[c] * PATCH_FILL * patch_side[j] / max(distance, 1e-6))
+                patch[p, c, j] = max(1, min(side, MAX_PATCH))
 
 
 def projection_parameters(poses, scene: Scene) -> ProjectionParameters:
