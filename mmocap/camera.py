@@ -87,7 +87,15 @@ def look_at_rotation(center: np.ndarray, target: np.ndarray) -> np.ndarray:
     return np.stack([right, down, forward])
 
 
-def _pinhole_to_distorted_grid(K: np.ndarray, dist: np.ndarray, width: int, height: int) -> tuple[np.ndarray, np.ndarray]:
+def remap_mask(mask: np.ndarray, map_x: np.ndarray, map_y: np.ndarray) -> np.ndarray:
+    """Resample a ``(H, W)`` bool/uint8 mask through ``cv2.remap`` maps (nearest, 0 outside); same dtype back."""
+    out = cv2.remap(mask.view(np.uint8), map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
+    return out.view(bool) if mask.dtype == np.bool_ else out
+
+
+def _pinhole_to_distorted_grid(
+    K: np.ndarray, dist: np.ndarray, width: int, height: int
+) -> tuple[np.ndarray, np.ndarray]:
     """For every pixel of the ideal pinhole image, where it lies in the distorted image (with skew).
 
     Returns ``(map_x, map_y)``, ``(H, W) float32``.
@@ -251,9 +259,7 @@ class Camera:
                 f"expected a ({self.height}, {self.width}) bool/uint8 mask, got {mask.shape} {mask.dtype}",
                 source="mask",
             )
-        map_x, map_y = self._maps
-        out = cv2.remap(mask.view(np.uint8), map_x, map_y, cv2.INTER_NEAREST, borderMode=cv2.BORDER_CONSTANT, borderValue=0)
-        return out.astype(bool) if mask.dtype == np.bool_ else out
+        return remap_mask(mask, *self._maps)
 
 
 def _is_color_name(name: str) -> bool:
@@ -322,7 +328,8 @@ def read_humaneva_cal(path: str | Path, name: str | None = None, width: int = 64
 def write_humaneva_cal(camera: Camera, path: str | Path) -> None:
     """Write ``camera`` as a HumanEva ``.cal`` file (atomically, full float64 precision, T in mm)."""
     K = camera.K
-    values = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1] / K[0, 0], *camera.dist, *camera.R.ravel(), *(camera.t * 1000.0)]
+    values = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1] / K[0, 0], *camera.dist, *camera.R.ravel()]
+    values += list(camera.t * 1000.0)
     atomic.write_text(path, "".join(f"{float(v)!r}\n" for v in values))
 
 
@@ -339,7 +346,8 @@ def _node_array(fs_node, field: str, path: Path, sizes: Sequence[int]) -> np.nda
             raise MmocapError(f"field '{field}' is not a matrix or a list of numbers", source=path)
         arr = np.asarray(mat, dtype=np.float64).ravel()
     if arr.size not in sizes:
-        raise MmocapError(f"field '{field}' must have {' or '.join(map(str, sizes))} numbers, got {arr.size}", source=path)
+        counts = " or ".join(map(str, sizes))
+        raise MmocapError(f"field '{field}' must have {counts} numbers, got {arr.size}", source=path)
     return arr
 
 

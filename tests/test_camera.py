@@ -79,7 +79,8 @@ def test_center_and_projection_matrix(rig):
         np.testing.assert_allclose(cam.R @ cam.center + cam.t, 0.0, atol=1e-12)
         points = random_points(cam)
         homogeneous = np.hstack([points, np.ones((len(points), 1))]) @ cam.projection_matrix.T
-        np.testing.assert_allclose(cam.project(points, distort=False), homogeneous[:, :2] / homogeneous[:, 2:], atol=1e-9)
+        pinhole = homogeneous[:, :2] / homogeneous[:, 2:]
+        np.testing.assert_allclose(cam.project(points, distort=False), pinhole, atol=1e-9)
         np.testing.assert_allclose(cam.to_camera(points)[:, 2], homogeneous[:, 2], atol=1e-9)
         assert cam.focal == pytest.approx((cam.K[0, 0] + cam.K[1, 1]) / 2)
 
@@ -135,7 +136,7 @@ def test_undistort_maps_send_pinhole_pixels_to_distorted_ones(rig):
     for camera in (cam, dataclasses.replace(cam, K=K)):
         points = random_points(camera, seed=4)
         ideal = camera.project(points, distort=False)
-        inside = (ideal[:, 0] > 1) & (ideal[:, 0] < camera.width - 2) & (ideal[:, 1] > 1) & (ideal[:, 1] < camera.height - 2)
+        inside = np.all((ideal > 1) & (ideal < [camera.width - 2, camera.height - 2]), axis=1)
         map_x, map_y = camera.undistort_maps()
         at = ideal[inside, ::-1].T  # (row, col) for map_coordinates
         sample = np.stack([map_coordinates(m.astype(np.float64), at, order=1) for m in (map_x, map_y)], axis=1)
@@ -212,7 +213,7 @@ def test_cal_reads_toolkit_precision(tmp_path, rig):
         (lambda lines: lines + ["1.0"], "expected 22 numbers"),
         (lambda lines: lines[:3] + ["abc"] + lines[4:], "cy (number 4) is not a number"),
         (lambda lines: lines[:10] + ["0"] * 9 + lines[19:], "singular/non-rotation R"),
-        (lambda lines: lines[:10] + ["1", "0", "0", "0", "1", "0", "0", "0", "-1"] + lines[19:], "singular/non-rotation R"),
+        (lambda lines: lines[:10] + "1 0 0 0 1 0 0 0 -1".split() + lines[19:], "singular/non-rotation R"),
         (lambda lines: ["-5"] + lines[1:], "focal lengths"),
     ],
 )
