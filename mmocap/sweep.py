@@ -1,0 +1,494 @@
+"""Grids of tracking runs (sequence × vertices × evaluations × strategy × seed) and their runs.csv.
+
+A sweep file is YAML with three keys::
+
+    base_config: default.yaml          # optional: a track config, relative to this file
+    base: {sequence: {short: true}}    # optional: track-config sections merged over base_config
+    grid:                              # dotted track-config keys -> lists of values
+      sequence.name: [S1_Walking, S2_Walking]
+      tracker.evaluations: [500, 1500]
+    output: results/sweeps/example     # the sweep folder (relative to the working directory)
+
+Every grid point is validated before anything runs and becomes one run folder
+``<output>/runs/<name>`` whose name spells out the point (``S1_Walking__ev500__v27393__s0__threads-simd``).
+``<output>/runs.csv`` holds one row per grid point in grid order and is rewritten (atomically)
+after every finished run; ``<output>/sweep.json`` records the spec and :data:`SWEEP_FORMAT`.
+Rerunning a sweep skips runs whose ``run.json`` is complete for the same config digest and
+resumes the others (:func:`mmocap.track.run_track` resumes by itself), so an interrupted sweep,
+run again, ends with the same runs.csv as an uninterrupted one (timing columns aside).
+
+Runs execute in-process, on a local process pool or on Dask; every path in a run's config is
+absolute so that workers on other machines sharing the filesystem find the same folders.
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import itertools
+import json
+import math
+import os
+import re
+from collections.abc import Callable, Iterable
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+from pydantic import BaseModel, ConfigDict, ValidationError
+
+from mmocap import atomic
+from mmocap.config import TrackConfig, config_to_dict, parse_track_config, read_yaml
+from mmocap.errors import MmocapError
+
+SWEEP_FORMAT = 1
+RUNS_COLUMNS = (
+    "sequence", "vertices", "evaluations", "strategy", "seed", "frames", "mean_error_mm",
+    "eval_ms_per_frame", "frame_ms_per_frame", "fps", "status", "run_folder", "message",
+)  # fmt: skip
+"""runs.csv columns: DESIGN's, then the run folder (relative to the sweep folder) and, for a failed
+run, its error's one line."""
+TIMING_COLUMNS = ("eval_ms_per_frame", "frame_ms_per_frame", "fps")
+"""The runs.csv columns that differ between two executions of the same sweep."""
+
+# Short spellings of the usual grid axes in run-folder names; other keys are spelled key-value.
+_NAME_PARTS = (
+    ("tracker.evaluations", "ev{}"),
+    ("body.vertices", "v{}"),
+    ("tracker.seed", "s{}"),
+    ("tracker.strategy", "{}"),
+)
+
+
+class _SweepFile(BaseModel):
+    model_config = ConfigDict(extra="forbid", frozen=True)
+
+    base_config: Path | None = None
+    base: dict[str, Any] = {}
+    grid: dict[str, list[Any]]
+    output: Path
+
+
+@dataclass(frozen=True)
+class SweepRun:
+    """One grid point: its position in grid order, folder name, grid values and resolved config."""
+
+    index: int
+    name: str
+    values: dict[str, Any]
+    config: TrackConfig
+
+
+@dataclass(frozen=True)
+class Sweep:
+    """A validated sweep: where it came from, its folder, its base config and its runs in grid order."""
+
+    source: Path
+    folder: Path
+    base: TrackConfig
+    grid: dict[str, list[Any]]
+    runs: tuple[SweepRun, ...]
+
+    def record(self) -> dict[str, Any]:
+        """What ``sweep.json`` holds: the format, the spec and the resolved base config."""
+        base = config_to_dict(self.base)
+        base.pop("output")
+        return {"format": SWEEP_FORMAT, "source": str(self.source), "base": base, "grid": self.grid, "runs": len(self.runs)}
+
+
+@dataclass(frozen=True)
+class SweepResult:
+    """The rows of runs.csv after a sweep, and how many runs were skipped, completed and failed."""
+
+    folder: Path
+    rows: list[dict[str, Any]]
+    skipped: int
+    failed: int
+
+    @property
+    def runs_csv(self) -> Path:
+        return self.folder / "runs.csv"
+
+
+# -- the spec ---------------------------------------------------------------------------------------
+
+
+def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
+    """``over`` merged into ``base`` section by section (a new dict)."""
+    result = dict(base)
+    for key, value in over.items():
+        if isinstance(value, dict) and isinstance(result.get(key), dict):
+            result[key] = _merge(result[key], value)
+        else:
+            result[key] = value
+    return result
+
+
+def _set_dotted(data: dict[str, Any], key: str, value: Any) -> dict[str, Any]:
+    """A copy of ``data`` with ``a.b.c`` set to ``value``."""
+    head, _, rest = key.partition(".")
+    result = dict(data)
+    if rest:
+        child = result.get(head)
+        result[head] = _set_dotted(child if isinstance(child, dict) else {}, rest, value)
+    else:
+        result[head] = value
+    return result
+
+
+def _check_grid_key(key: str, source: Path) -> None:
+    """MmocapError unless ``key`` is ``section.field`` (or deeper) of a track config, other than the output."""
+    parts = key.split(".")
+    section = TrackConfig.model_fields.get(parts[0])
+    if len(parts) < 2 or section is None or parts[1] not in section.annotation.model_fields:
+        raise MmocapError(f"grid: {key}: no such config key (keys are section.key, e.g. tracker.evaluations)", source=source)
+    if parts[0] == "output":
+        raise MmocapError(f"grid: {key}: the sweep sets each run's output folder; set the sweep's output instead", source=source)
+
+
+def _value_text(value: Any) -> str:
+    text = json.dumps(value) if isinstance(value, (list, dict)) else str(value)
+    return re.sub(r"[^A-Za-z0-9._-]+", "-", text).strip("-") or "x"
+
+
+def run_name(config: TrackConfig, values: dict[str, Any]) -> str:
+    """The run folder name of a grid point: the sequence label, evaluations, vertices, seed and
+    strategy (always, so that a folder name says what ran), then any other grid key as key-value."""
+    parts = [config.sequence.label] + [
+        pattern.format(_value_text(_get_dotted(config, key))) for key, pattern in _NAME_PARTS
+    ]
+    named = {"sequence.name", "sequence.short", *(key for key, _ in _NAME_PARTS)}
+    parts += [f"{key.rsplit('.', 1)[-1]}-{_value_text(value)}" for key, value in values.items() if key not in named]
+    return "__".join(parts)
+
+
+def _get_dotted(config: TrackConfig, key: str) -> Any:
+    value: Any = config
+    for part in key.split("."):
+        value = getattr(value, part)
+    return value
+
+
+def _absolute(config: TrackConfig, folder: Path) -> TrackConfig:
+    """The config with its run folder set and its sequence root made absolute (workers elsewhere)."""
+    sequence = config.sequence.model_copy(update={"root": config.sequence.root.resolve()})
+    output = config.output.model_copy(update={"folder": folder.resolve()})
+    return config.model_copy(update={"sequence": sequence, "output": output})
+
+
+def load_sweep(path: str | Path, output: str | Path | None = None) -> Sweep:
+    """Read and validate a sweep file, expanding its grid into runs.
+
+    Parameters
+    ----------
+    path : path
+        The sweep YAML (``base_config``, ``base``, ``grid``, ``output``).
+    output : path, optional
+        Replaces the file's ``output`` (the sweep folder).
+
+    Returns
+    -------
+    Sweep
+        Every grid point validated as a :class:`TrackConfig`, in grid order (the last grid key
+        varies fastest).
+
+    Raises
+    ------
+    MmocapError
+        Naming the sweep file and the key at fault: an unknown grid key, an empty grid or list,
+        a grid point that is not a valid track config, two points with the same folder name.
+    """
+    path = Path(path)
+    data = read_yaml(path)
+    if output is not None:
+        data["output"] = str(output)
+    try:
+        spec = _SweepFile.model_validate(data)
+    except ValidationError as error:
+        first = error.errors()[0]
+        location = ".".join(str(part) for part in first["loc"])
+        message = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
+        raise MmocapError(f"{location}: {message}", source=path) from None
+    base_data: dict[str, Any] = {}
+    if spec.base_config is not None:
+        base_path = spec.base_config if spec.base_config.is_absolute() else path.parent / spec.base_config
+        base_data = read_yaml(base_path)
+    base_data = _merge(base_data, spec.base)
+    base = parse_track_config(base_data, f"{path} (base)")
+    if not spec.grid:
+        raise MmocapError("grid: is empty; give at least one key with a list of values", source=path)
+    for key, values in spec.grid.items():
+        _check_grid_key(key, path)
+        if not values:
+            raise MmocapError(f"grid: {key}: the list of values is empty", source=path)
+    folder = spec.output.resolve()
+    runs: list[SweepRun] = []
+    names: dict[str, int] = {}
+    for index, point in enumerate(itertools.product(*spec.grid.values())):
+        values = dict(zip(spec.grid, point))
+        point_data = base_data
+        for key, value in values.items():
+            point_data = _set_dotted(point_data, key, value)
+        described = ", ".join(f"{key}={value}" for key, value in values.items())
+        config = parse_track_config(point_data, f"{path}: grid point {index + 1} ({described})")
+        name = run_name(config, values)
+        if name in names:
+            raise MmocapError(f"grid points {names[name] + 1} and {index + 1} get the same run folder {name!r}", source=path)
+        names[name] = index
+        runs.append(SweepRun(index, name, values, _absolute(config, folder / "runs" / name)))
+    return Sweep(path, folder, base, dict(spec.grid), tuple(runs))
+
+
+# -- one run ----------------------------------------------------------------------------------------
+
+
+def _row(config: TrackConfig, status: str, summary: dict[str, Any] | None = None, message: str = "") -> dict[str, Any]:
+    """The runs.csv row of one run (its run_folder is filled in by the sweep)."""
+    summary = summary or {}
+    return {
+        "sequence": config.sequence.label,
+        "vertices": config.body.vertices,
+        "evaluations": config.tracker.evaluations,
+        "strategy": config.tracker.strategy,
+        "seed": config.tracker.seed,
+        "frames": summary.get("frames"),
+        "mean_error_mm": summary.get("mean_error_mm"),
+        "eval_ms_per_frame": summary.get("fitness_ms_per_frame"),
+        "frame_ms_per_frame": summary.get("frame_ms_per_frame"),
+        "fps": summary.get("fps"),
+        "status": status,
+        "run_folder": "",
+        "message": message,
+    }
+
+
+def finished_row(config: TrackConfig) -> dict[str, Any] | None:
+    """The row of a run whose folder already holds a complete run of this config, else None."""
+    from mmocap.track import config_digest
+
+    try:
+        record = json.loads((config.run_folder / "run.json").read_text(encoding="utf-8"))
+    except (OSError, json.JSONDecodeError):
+        return None
+    if record.get("status") != "complete" or record.get("config_digest") != config_digest(config) or not record.get("summary"):
+        return None
+    return _row(config, "complete", record["summary"])
+
+
+def _one_line(error: BaseException) -> str:
+    text = str(error).strip().splitlines()
+    return text[0] if isinstance(error, MmocapError) and text else f"{type(error).__name__}: {text[0] if text else ''}"
+
+
+def run_one(config_dict: dict[str, Any], threads: int | None = None) -> dict[str, Any]:
+    """Run one grid point (in this process, a pool worker or a Dask worker) and return its row.
+
+    Parameters
+    ----------
+    config_dict : dict
+        The run's resolved track config, as :func:`mmocap.config.config_to_dict` writes it
+        (plain data, so that it pickles cheaply and across versions of pydantic).
+    threads : int, optional
+        numba threads for this run, so that parallel workers do not oversubscribe the cores.
+
+    Returns
+    -------
+    dict
+        The runs.csv row; an exception becomes status ``failed`` with its one line (the sweep
+        goes on), but KeyboardInterrupt stops the sweep.
+    """
+    config = TrackConfig.model_validate(config_dict)
+    try:
+        if threads is not None:
+            import numba
+
+            numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
+        from mmocap.track import run_track
+
+        summary = run_track(config, progress=False)
+    except Exception as error:  # noqa: BLE001 - every failure of one run is recorded, not raised
+        return _row(config, "failed", message=_one_line(error))
+    return _row(config, "complete", {**summary.__dict__, "fps": summary.fps})
+
+
+def prepare_sequences(configs: Iterable[TrackConfig], progress: bool = True) -> None:
+    """Generate the built-in synthetic sequences the runs need, once, before workers start
+    (parallel workers would otherwise all generate the same missing sequence at once)."""
+    from mmocap.datasets import synthetic
+
+    seen = set()
+    for config in configs:
+        spec = config.sequence
+        key = (spec.name, str(spec.root), spec.short)
+        if spec.source == "synthetic" and key not in seen:
+            seen.add(key)
+            synthetic.ensure_sequence(spec.name, spec.root, short=spec.short, progress=progress)
+
+
+# -- the sweep folder -------------------------------------------------------------------------------
+
+
+def _open_folder(sweep: Sweep) -> None:
+    """Create the sweep folder, or check that an existing one holds this sweep in this format."""
+    record_path = sweep.folder / "sweep.json"
+    if record_path.exists():
+        try:
+            previous = json.loads(record_path.read_text(encoding="utf-8"))
+        except (OSError, json.JSONDecodeError):
+            raise MmocapError("unreadable sweep.json; choose another sweep output folder", source=record_path) from None
+        if previous.get("format") != SWEEP_FORMAT:
+            raise MmocapError(
+                f"written by sweep format {previous.get('format')!r}, this mmocap reads format {SWEEP_FORMAT}; "
+                "choose another sweep output folder (nothing was changed)",
+                source=record_path,
+            )
+        if previous.get("base") != sweep.record()["base"]:
+            raise MmocapError(
+                "holds a sweep of a different base config; choose another sweep output folder (the grid may change, "
+                "the base may not)",
+                source=record_path,
+            )
+    try:
+        atomic.write_text(record_path, json.dumps(sweep.record(), indent=2) + "\n")
+    except OSError as error:
+        raise MmocapError(f"cannot write the sweep folder: {error.strerror}", source=f"output ({sweep.folder})") from None
+
+
+def _csv_field(value: Any) -> str:
+    if value is None or (isinstance(value, float) and math.isnan(value)):
+        return ""
+    return repr(value) if isinstance(value, float) else str(value)
+
+
+def write_runs_csv(path: Path, rows: list[dict[str, Any]]) -> None:
+    """Write runs.csv atomically (floats in full precision, missing values empty)."""
+    buffer = io.StringIO()
+    writer = csv.writer(buffer, lineterminator="\n")
+    writer.writerow(RUNS_COLUMNS)
+    writer.writerows([_csv_field(row[column]) for column in RUNS_COLUMNS] for row in rows)
+    atomic.write_text(path, buffer.getvalue())
+
+
+def _executor(workers: int, scheduler: str | None, dask: bool):
+    """A context manager yielding ``submit(fn, *args) -> future`` and ``as_completed(futures)``."""
+    import contextlib
+
+    @contextlib.contextmanager
+    def process_pool():
+        import multiprocessing
+        from concurrent.futures import ProcessPoolExecutor, as_completed
+
+        # spawn: fresh interpreters, no numba thread pool or open files inherited from this one
+        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
+            yield pool.submit, as_completed
+
+    @contextlib.contextmanager
+    def dask_client():
+        from distributed import Client, LocalCluster, as_completed
+
+        with contextlib.ExitStack() as stack:
+            if scheduler is not None:
+                try:
+                    client = stack.enter_context(Client(scheduler, timeout="20s"))
+                except (OSError, TimeoutError) as error:
+                    raise MmocapError(f"cannot connect to the Dask scheduler: {error}", source=f"--scheduler {scheduler}") from None
+            else:
+                cluster = stack.enter_context(
+                    LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+                )
+                client = stack.enter_context(Client(cluster))
+            yield (lambda fn, *args: client.submit(fn, *args, pure=False)), as_completed
+
+    if scheduler is not None or dask:
+        return dask_client()
+    return process_pool()
+
+
+def run_sweep(
+    sweep: Sweep,
+    *,
+    workers: int = 1,
+    scheduler: str | None = None,
+    dask: bool = False,
+    progress: bool = True,
+    runner: Callable[[dict[str, Any], int | None], dict[str, Any]] = run_one,
+    prepare: Callable[[Iterable[TrackConfig], bool], None] | None = prepare_sequences,
+) -> SweepResult:
+    """Run every unfinished grid point of a sweep and write its runs.csv.
+
+    Parameters
+    ----------
+    sweep : Sweep
+        From :func:`load_sweep`.
+    workers : int
+        Parallel runs: 1 runs them one after the other in this process; more use a local process
+        pool (or a Dask LocalCluster with ``dask``), each worker with cores // workers numba threads.
+    scheduler : str, optional
+        ``tcp://HOST:PORT`` of a running Dask scheduler; its workers must see the sweep folder
+        and the sequences at the same (absolute) paths.
+    dask : bool
+        Start a local Dask cluster of ``workers`` single-threaded worker processes.
+    progress : bool
+        A progress bar of runs done, failed and remaining (the runs' own bars are always off).
+    runner, prepare
+        What runs one grid point, and what prepares the data before any runs (None: nothing);
+        the defaults are :func:`run_one` and :func:`prepare_sequences`.
+
+    Returns
+    -------
+    SweepResult
+        Failed runs are in the rows with status ``failed``; the caller decides the exit status.
+    """
+    if workers < 1:
+        raise MmocapError(f"must be at least 1, got {workers}", source="--workers")
+    if scheduler is not None and dask:
+        raise MmocapError("give either --scheduler (a running cluster) or --dask (a local one), not both", source="--dask")
+    _open_folder(sweep)
+    rows: list[dict[str, Any]] = []
+    todo: list[SweepRun] = []
+    for run in sweep.runs:
+        row = finished_row(run.config)
+        if row is None:
+            row = _row(run.config, "pending")
+            todo.append(run)
+        rows.append(dict(row, run_folder=f"runs/{run.name}"))
+    skipped = len(sweep.runs) - len(todo)
+    write_runs_csv(sweep.folder / "runs.csv", rows)
+    if todo and prepare is not None:
+        prepare([run.config for run in todo], progress)
+
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(rows), initial=skipped, unit="run", desc="sweep", dynamic_ncols=True)
+    failed = 0
+
+    def finish(run: SweepRun, row: dict[str, Any]) -> None:
+        nonlocal failed
+        rows[run.index] = dict(row, run_folder=f"runs/{run.name}")
+        failed += row["status"] == "failed"
+        write_runs_csv(sweep.folder / "runs.csv", rows)
+        if bar is not None:
+            bar.update(1)
+            bar.set_postfix(failed=failed, remaining=sum(r["status"] == "pending" for r in rows))
+
+    try:
+        if workers == 1 and scheduler is None and not dask:
+            for run in todo:
+                finish(run, runner(run.config.model_dump(mode="json"), None))
+        else:
+            threads = None if scheduler is not None else max(1, (os.cpu_count() or 1) // workers)
+            with _executor(workers, scheduler, dask) as (submit, as_completed):
+                futures = {submit(runner, run.config.model_dump(mode="json"), threads): run for run in todo}
+                for future in as_completed(list(futures)):
+                    run = futures[future]
+                    try:
+                        row = future.result()
+                    except Exception as error:  # noqa: BLE001 - a lost worker fails its run, not the sweep
+                        row = _row(run.config, "failed", message=_one_line(error))
+                    finish(run, row)
+    finally:
+        if bar is not None:
+            bar.close()
+    return SweepResult(sweep.folder, rows, skipped, failed)
