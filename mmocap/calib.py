@@ -1,0 +1,448 @@
+"""Calibration converters: anipose/Pose2Sim TOML, EasyMocap YAML, HumanEva ``.cal`` and OpenCV YAML.
+
+Every reader returns a list of :class:`mmocap.camera.Camera` (``Xc = R @ X + t``, ``t`` in metres,
+OpenCV's ``k1 k2 p1 p2 k3``) and every writer takes one; :func:`convert` chains the two.
+
+Formats
+-------
+``anipose``
+    A ``calibration.toml`` as written by anipose/aniposelib (sections ``cam_0``, ``cam_1``, ... and a
+    ``metadata`` section) or Pose2Sim (sections named after the cameras, 4 distortion
+    coefficients, sizes written as floats). Per camera: ``name``, ``size = [width, height]``,
+    ``matrix`` (3x3), ``distortions`` (4 or 5: ``k1 k2 p1 p2 [k3]``), ``rotation`` (Rodrigues
+    vector, world -> camera), ``translation`` (3), optionally ``fisheye`` (must be false: the
+    fisheye model is not supported).
+    **Units of ``translation``:** Pose2Sim writes metres; anipose writes the units of its
+    calibration board's ``board_square_side_length``, which its docs give in millimetres. Hence
+    ``units="auto"``: metres, unless a camera sits more than :data:`AUTO_MM_DISTANCE` units from the
+    world origin (no capture volume is 100 m across, no real rig is 0.1 m across), then millimetres.
+``easymocap``
+    A folder with ``intri.yml`` (``names``, ``K_<name>``, ``dist_<name>`` (or ``D_<name>``), optional
+    ``H_<name>``, ``W_<name>``) and ``extri.yml`` (``names``, ``Rot_<name>`` 3x3 and/or ``R_<name>``
+    Rodrigues 3x1, ``T_<name>`` 3x1), OpenCV FileStorage YAML. EasyMocap requires ``T`` in metres;
+    ``units="auto"`` applies the same check as above. ``Rot_`` wins over ``R_`` when both are given
+    (it is exact; ``R_`` went through a Rodrigues conversion). Without ``H_``/``W_`` the image size
+    must be passed (``size``).
+``humaneva``
+    A folder of ``<camera>.cal`` files (or one file); see :mod:`mmocap.camera`. ``T`` is in mm
+    there; the files hold no image size (default 640 x 480, or ``size``).
+``opencv``
+    The project's own OpenCV YAML (:func:`mmocap.camera.read_opencv_yaml`), ``t`` in metres.
+"""
+
+from __future__ import annotations
+
+import math
+import tomllib
+from collections.abc import Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from mmocap import atomic
+from mmocap.camera import Camera, read_humaneva_cal, read_opencv_yaml, write_humaneva_cal, write_opencv_yaml
+from mmocap.errors import MmocapError
+
+FORMATS: tuple[str, ...] = ("anipose", "easymocap", "humaneva", "opencv")
+UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
+#: ``units="auto"`` reads translations as millimetres when a camera centre is further than this
+#: from the world origin (in the file's units).
+AUTO_MM_DISTANCE = 100.0
+#: Largest entry-wise distance of a file's rotation matrix from a rotation that is snapped to it.
+SNAP_TOLERANCE = 1e-3
+_ANIPOSE_FIELDS = ("name", "size", "matrix", "distortions", "rotation", "translation")
+
+
+def infer_format(path: str | Path) -> str:
+    """The calibration format a path names, from its file name (or, for a folder, its contents).
+
+    ``*.toml`` -> anipose; ``intri.yml``/``extri.yml``, or a folder holding them -> easymocap;
+    ``*.cal``, or a folder holding ``.cal`` files -> humaneva; other ``*.yml``/``*.yaml`` -> opencv.
+
+    Raises
+    ------
+    MmocapError
+        When nothing tells the format apart (e.g. a new, empty output folder).
+    """
+    path = Path(path)
+    suffix = path.suffix.lower()
+    if suffix == ".toml":
+        return "anipose"
+    if path.name.lower() in ("intri.yml", "extri.yml", "intri.yaml", "extri.yaml"):
+        return "easymocap"
+    if suffix == ".cal":
+        return "humaneva"
+    if suffix in (".yml", ".yaml"):
+        return "opencv"
+    if path.is_dir():
+        if (path / "intri.yml").exists() or (path / "extri.yml").exists():
+            return "easymocap"
+        if any(path.glob("*.cal")):
+            return "humaneva"
+    raise MmocapError(
+        f"cannot tell the calibration format from the name; give it ({', '.join(FORMATS)})", source=path
+    )
+
+
+def check_format(fmt: str) -> str:
+    """``fmt`` if it is one of :data:`FORMATS`, else MmocapError listing them."""
+    if fmt not in FORMATS:
+        raise MmocapError(f"unknown calibration format {fmt!r}; choose one of {', '.join(FORMATS)}", source="format")
+    return fmt
+
+
+def read_cameras(path: str | Path, fmt: str | None = None, *, units: str = "auto",
+                 size: tuple[int, int] | None = None) -> list[Camera]:  # fmt: skip
+    """Read a calibration in any supported format.
+
+    Parameters
+    ----------
+    path : str or Path
+    fmt : str, optional
+        One of :data:`FORMATS`; inferred from ``path`` when omitted (:func:`infer_format`).
+    units : {"auto", "m", "cm", "mm"}
+        Units of the translations in anipose and EasyMocap files (see the module docstring);
+        HumanEva files are always mm and OpenCV YAML always metres.
+    size : (width, height), optional
+        Image size for files that do not store one (HumanEva; EasyMocap without ``H_``/``W_``).
+
+    Returns
+    -------
+    list of Camera
+        In file order, translations in metres.
+    """
+    fmt = infer_format(path) if fmt is None else check_format(fmt)
+    if fmt == "anipose":
+        return read_anipose_toml(path, units=units)
+    if fmt == "easymocap":
+        return read_easymocap(path, units=units, size=size)
+    if fmt == "humaneva":
+        return read_humaneva_folder(path, size=size)
+    return read_opencv_yaml(path)
+
+
+def write_cameras(cameras: Sequence[Camera], path: str | Path, fmt: str | None = None, *, units: str = "m") -> list[Path]:
+    """Write ``cameras`` in any supported format; every file atomically.
+
+    Parameters
+    ----------
+    cameras : sequence of Camera
+    path : str or Path
+        A file for anipose and opencv; a folder (or its ``intri.yml``/``extri.yml``) for easymocap;
+        a folder for humaneva.
+    fmt : str, optional
+        Inferred from ``path`` when omitted.
+    units : {"m", "cm", "mm"}
+        Units of the translations written to anipose and EasyMocap files.
+
+    Returns
+    -------
+    list of Path
+        The files written.
+    """
+    if len(cameras) == 0:
+        raise MmocapError("no cameras to write", source=path)
+    fmt = infer_format(path) if fmt is None else check_format(fmt)
+    path = Path(path)
+    if fmt == "anipose":
+        write_anipose_toml(cameras, path, units=units)
+        return [path]
+    if fmt == "easymocap":
+        return write_easymocap(cameras, path, units=units)
+    if fmt == "humaneva":
+        return write_humaneva_folder(cameras, path)
+    write_opencv_yaml(cameras, path)
+    return [path]
+
+
+def convert(source: str | Path, target: str | Path, from_fmt: str | None = None, to_fmt: str | None = None, *,
+            units: str = "auto", out_units: str = "m", size: tuple[int, int] | None = None) -> tuple[list[Camera], list[Path]]:  # fmt: skip
+    """Read ``source`` and write its cameras to ``target``; returns (cameras, files written)."""
+    cameras = read_cameras(source, from_fmt, units=units, size=size)
+    return cameras, write_cameras(cameras, target, to_fmt, units=out_units)
+
+
+# -- anipose / Pose2Sim TOML ----------------------------------------------------------------------
+
+
+def read_anipose_toml(path: str | Path, units: str = "auto") -> list[Camera]:
+    """Read an anipose or Pose2Sim ``calibration.toml`` (format: module docstring)."""
+    path = Path(path)
+    try:
+        data = tomllib.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MmocapError("no such calibration file", source=path) from None
+    except (OSError, UnicodeDecodeError) as error:
+        raise MmocapError(f"cannot read calibration: {error}", source=path) from None
+    except tomllib.TOMLDecodeError as error:
+        raise MmocapError(f"not valid TOML: {error}", source=path) from None
+    sections = [(key, value) for key, value in data.items() if key != "metadata" and isinstance(value, dict)]
+    if not sections:
+        raise MmocapError("no camera sections (tables such as [cam_0] with name, size, matrix, ...)", source=path)
+    raw = []
+    for key, section in sections:
+        for field in _ANIPOSE_FIELDS:
+            if field not in section:
+                raise MmocapError(f"missing field '{key}.{field}'", source=path)
+        if section.get("fisheye", False):
+            raise MmocapError(f"'{key}.fisheye' is true; only the pinhole + OpenCV distortion model is supported", source=path)
+        name = section["name"]
+        if not isinstance(name, str) or not name:
+            raise MmocapError(f"field '{key}.name' must be a non-empty string", source=path)
+        width, height = _numbers(section["size"], f"{key}.size", path, (2,))
+        matrix = _numbers(section["matrix"], f"{key}.matrix", path, (9,)).reshape(3, 3)
+        dist = _numbers(section["distortions"], f"{key}.distortions", path, (4, 5))
+        rvec = _numbers(section["rotation"], f"{key}.rotation", path, (3,))
+        tvec = _numbers(section["translation"], f"{key}.translation", path, (3,))
+        raw.append((key, name, matrix, dist, cv2.Rodrigues(rvec)[0], tvec, _pixels(width, f"{key}.size", path),
+                    _pixels(height, f"{key}.size", path)))  # fmt: skip
+    scale = _translation_scale(units, [(rot, t) for _, _, _, _, rot, t, _, _ in raw])
+    return [
+        _camera(name, matrix, dist, rot, scale * t, width, height, f"{key} ({name})", path)
+        for key, name, matrix, dist, rot, t, width, height in raw
+    ]
+
+
+def write_anipose_toml(cameras: Sequence[Camera], path: str | Path, units: str = "m") -> None:
+    """Write ``cameras`` as an anipose ``calibration.toml`` (``[cam_0]``... plus ``[metadata]``), atomically.
+
+    Floats are written in full precision (``repr``), so a round trip is exact up to the Rodrigues
+    conversion of the rotation. Pose2Sim reads the same layout.
+    """
+    import tomli_w
+
+    scale = _unit_scale(units, for_writing=True)
+    data = {}
+    for i, cam in enumerate(cameras):
+        data[f"cam_{i}"] = {
+            "name": cam.name,
+            "size": [cam.width, cam.height],
+            "matrix": cam.K.tolist(),
+            "distortions": cam.dist.tolist(),
+            "rotation": cam.rvec.tolist(),
+            "translation": (cam.t / scale).tolist(),
+            "fisheye": False,
+        }
+    data["metadata"] = {"adjusted": False, "error": 0.0, "units": units, "written_by": "mmocap calib convert"}
+    atomic.write_text(path, tomli_w.dumps(data))
+
+
+# -- EasyMocap intri.yml / extri.yml --------------------------------------------------------------
+
+
+def _easymocap_paths(path: Path) -> tuple[Path, Path]:
+    folder = path.parent if path.name.lower() in ("intri.yml", "extri.yml", "intri.yaml", "extri.yaml") else path
+    return folder / "intri.yml", folder / "extri.yml"
+
+
+def read_easymocap(path: str | Path, units: str = "auto", size: tuple[int, int] | None = None) -> list[Camera]:
+    """Read EasyMocap ``intri.yml`` + ``extri.yml`` from a folder (or the path of either file).
+
+    Cameras come in the order of ``intri.yml``'s ``names``; each must also be in ``extri.yml``.
+    """
+    intri_path, extri_path = _easymocap_paths(Path(path))
+    intri, extri = _open_storage(intri_path), None
+    try:
+        extri = _open_storage(extri_path)
+        names = _names(intri, intri_path)
+        extri_names = set(_names(extri, extri_path))
+        raw = []
+        for name in names:
+            if name not in extri_names:
+                raise MmocapError(f"missing camera '{name}' (listed in {intri_path.name} 'names')", source=extri_path)
+            K = _matrix(intri, f"K_{name}", intri_path, (9,)).reshape(3, 3)
+            dist_key = f"dist_{name}" if not intri.getNode(f"dist_{name}").empty() else f"D_{name}"
+            dist = _matrix(intri, dist_key, intri_path, (4, 5), shown=f"dist_{name}")
+            if not extri.getNode(f"Rot_{name}").empty():
+                R = _matrix(extri, f"Rot_{name}", extri_path, (9,)).reshape(3, 3)
+            elif not extri.getNode(f"R_{name}").empty():
+                R = cv2.Rodrigues(_matrix(extri, f"R_{name}", extri_path, (3,)))[0]
+            else:
+                raise MmocapError(f"missing field 'Rot_{name}' (or 'R_{name}')", source=extri_path)
+            t = _matrix(extri, f"T_{name}", extri_path, (3,))
+            width, height = _easymocap_size(intri, name, intri_path, size)
+            raw.append((name, K, dist, R, t, width, height))
+    finally:
+        intri.release()
+        if extri is not None:
+            extri.release()
+    scale = _translation_scale(units, [(R, t) for _, _, _, R, t, _, _ in raw])
+    return [_camera(name, K, dist, R, scale * t, w, h, name, extri_path) for name, K, dist, R, t, w, h in raw]
+
+
+def write_easymocap(cameras: Sequence[Camera], path: str | Path, units: str = "m") -> list[Path]:
+    """Write ``intri.yml`` and ``extri.yml`` (EasyMocap layout, full precision) into a folder.
+
+    Both files are written to temporary names and renamed only when both are complete.
+    """
+    scale = _unit_scale(units, for_writing=True)
+    intri_path, extri_path = _easymocap_paths(Path(path))
+    names = [cam.name for cam in cameras]
+    with atomic.atomic_path(intri_path) as intri_tmp, atomic.atomic_path(extri_path) as extri_tmp:
+        intri = cv2.FileStorage(str(intri_tmp), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
+        extri = cv2.FileStorage(str(extri_tmp), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
+        try:
+            for storage in (intri, extri):
+                storage.startWriteStruct("names", cv2.FileNode_SEQ)
+                for name in names:
+                    storage.write("", name)
+                storage.endWriteStruct()
+            for cam in cameras:
+                intri.write(f"K_{cam.name}", np.array(cam.K))
+                intri.write(f"dist_{cam.name}", np.array(cam.dist).reshape(1, 5))
+                intri.write(f"H_{cam.name}", cam.height)
+                intri.write(f"W_{cam.name}", cam.width)
+                extri.write(f"R_{cam.name}", cam.rvec.reshape(3, 1))
+                extri.write(f"Rot_{cam.name}", np.array(cam.R))
+                extri.write(f"T_{cam.name}", (cam.t / scale).reshape(3, 1))
+        finally:
+            intri.release()
+            extri.release()
+    return [intri_path, extri_path]
+
+
+def _open_storage(path: Path):
+    if not path.is_file():
+        raise MmocapError("no such calibration file", source=path)
+    try:
+        storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
+    except (cv2.error, SystemError) as error:
+        detail = str(error.__cause__ if isinstance(error, SystemError) and error.__cause__ else error).strip()
+        raise MmocapError(f"not a readable OpenCV YAML file ({detail.splitlines()[-1] if detail else 'parse error'})", source=path) from None
+    if not storage.isOpened():
+        raise MmocapError("not a readable OpenCV YAML file", source=path)
+    return storage
+
+
+def _names(storage, path: Path) -> list[str]:
+    node = storage.getNode("names")
+    if node.empty() or node.isNone() or not node.isSeq() or node.size() == 0:
+        raise MmocapError("missing field 'names' (a non-empty list of camera names)", source=path)
+    names = []
+    for i in range(node.size()):
+        item = node.at(i)
+        # EasyMocap writes names quoted; an unquoted 1 or 01 reads as a number.
+        names.append(item.string() if item.isString() else str(int(item.real())))
+    return names
+
+
+def _matrix(storage, key: str, path: Path, sizes: tuple[int, ...], shown: str | None = None) -> np.ndarray:
+    node = storage.getNode(key)
+    shown = key if shown is None else shown
+    if node.empty() or node.isNone():
+        raise MmocapError(f"missing field '{shown}'", source=path)
+    if node.isSeq():
+        values = np.array([node.at(i).real() for i in range(node.size())], dtype=np.float64)
+    else:
+        mat = node.mat()
+        if mat is None:
+            raise MmocapError(f"field '{key}' is not a matrix", source=path)
+        values = np.asarray(mat, dtype=np.float64).ravel()
+    if values.size not in sizes:
+        raise MmocapError(f"field '{key}' must have {' or '.join(map(str, sizes))} numbers, got {values.size}", source=path)
+    return values
+
+
+def _easymocap_size(storage, name: str, path: Path, size) -> tuple[int, int]:
+    h_node, w_node = storage.getNode(f"H_{name}"), storage.getNode(f"W_{name}")
+    if not h_node.empty() and not w_node.empty():
+        return _pixels(w_node.real(), f"W_{name}", path), _pixels(h_node.real(), f"H_{name}", path)
+    if size is None:
+        raise MmocapError(f"missing field 'H_{name}'/'W_{name}' (image size); give the size (--size WIDTHxHEIGHT)", source=path)
+    return size
+
+
+# -- HumanEva .cal folders ------------------------------------------------------------------------
+
+
+def read_humaneva_folder(path: str | Path, size: tuple[int, int] | None = None) -> list[Camera]:
+    """Read every ``*.cal`` in a folder (sorted by name), or one ``.cal`` file."""
+    path = Path(path)
+    width, height = (640, 480) if size is None else size
+    if path.is_file():
+        return [read_humaneva_cal(path, width=width, height=height)]
+    if not path.is_dir():
+        raise MmocapError("no such calibration file or folder", source=path)
+    files = sorted(path.glob("*.cal"))
+    if not files:
+        raise MmocapError("no .cal files in the folder", source=path)
+    return [read_humaneva_cal(file, width=width, height=height) for file in files]
+
+
+def write_humaneva_folder(cameras: Sequence[Camera], folder: str | Path) -> list[Path]:
+    """Write one ``<name>.cal`` per camera into ``folder`` (T in mm; the image size is not stored)."""
+    folder = Path(folder)
+    if folder.suffix.lower() == ".cal":
+        if len(cameras) != 1:
+            raise MmocapError(f"a .cal file holds one camera, got {len(cameras)}; give a folder", source=folder)
+        write_humaneva_cal(cameras[0], folder)
+        return [folder]
+    paths = [folder / f"{cam.name}.cal" for cam in cameras]
+    for cam, file in zip(cameras, paths):
+        write_humaneva_cal(cam, file)
+    return paths
+
+
+# -- shared checks --------------------------------------------------------------------------------
+
+
+def parse_size(text: str | None) -> tuple[int, int] | None:
+    """``"640x480"`` -> ``(640, 480)``; None stays None."""
+    if text is None:
+        return None
+    parts = text.lower().split("x")
+    if len(parts) != 2 or not all(part.strip().isdigit() and int(part) > 0 for part in parts):
+        raise MmocapError(f"expected WIDTHxHEIGHT in pixels, e.g. 640x480, got {text!r}", source="--size")
+    return int(parts[0]), int(parts[1])
+
+
+def _unit_scale(units: str, for_writing: bool = False) -> float:
+    allowed = tuple(UNITS) if for_writing else ("auto", *UNITS)
+    if units not in allowed:
+        raise MmocapError(f"unknown units {units!r}; choose one of {', '.join(allowed)}", source="units")
+    return UNITS.get(units, 1.0)
+
+
+def _translation_scale(units: str, extrinsics: list[tuple[np.ndarray, np.ndarray]]) -> float:
+    """Metres per file unit; ``auto`` picks mm when a camera centre is implausibly far for metres."""
+    scale = _unit_scale(units)
+    if units != "auto":
+        return scale
+    farthest = max(float(np.linalg.norm(R.T @ t)) for R, t in extrinsics)
+    return UNITS["mm"] if farthest > AUTO_MM_DISTANCE else UNITS["m"]
+
+
+def _numbers(value, field: str, path: Path, sizes: tuple[int, ...]) -> np.ndarray:
+    try:
+        array = np.array(value, dtype=np.float64).ravel()
+    except (TypeError, ValueError):
+        raise MmocapError(f"field '{field}' must be numbers", source=path) from None
+    if array.size not in sizes:
+        raise MmocapError(f"field '{field}' must have {' or '.join(map(str, sizes))} numbers, got {array.size}", source=path)
+    if not np.all(np.isfinite(array)):
+        raise MmocapError(f"field '{field}' has non-finite numbers", source=path)
+    return array
+
+
+def _pixels(value, field: str, path: Path) -> int:
+    if not math.isfinite(value) or value <= 0 or value != math.floor(value):
+        raise MmocapError(f"field '{field}' must hold positive whole pixel counts, got {value!r}", source=path)
+    return int(value)
+
+
+def _camera(name, K, dist, R, t, width, height, where: str, path: Path) -> Camera:
+    """A Camera from file values, with its errors naming the file and camera.
+
+    A rotation matrix printed with few decimals (EasyMocap writes 6) is orthonormal only to about
+    1e-6: it is snapped to the nearest rotation when within :data:`SNAP_TOLERANCE` of one.
+    """
+    dist = np.concatenate([dist, np.zeros(5 - dist.size)])
+    u, _, vt = np.linalg.svd(R)
+    snapped = u @ vt
+    if np.linalg.det(snapped) > 0 and np.abs(snapped - R).max() <= SNAP_TOLERANCE:
+        R = snapped
+    try:
+        return Camera(name, K, dist, R, t, width, height, not name.upper().startswith("BW"))
+    except MmocapError as error:
+        raise MmocapError(f"camera {where}: {error}", source=path) from None
