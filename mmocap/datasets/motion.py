@@ -293,15 +293,33 @@ def place_on_floor(mesh: SkinnedMesh, poses: np.ndarray, per_frame: bool = True)
     poses[:, 2] = mesh.rest_pivots[0, 2]
     dominant = mesh.weight_joint[np.arange(mesh.weight_joint.shape[0]), np.argmax(mesh.weight_value, axis=1)]
     feet = np.flatnonzero(np.isin(dominant, [_J["LAnkle"], _J["RAnkle"], _J["LKnee"], _J["RKnee"]]))
-    transforms = forward_kinematics(poses, mesh.offsets, mesh.frames)
-    skin = transforms[:, :, :3, :].copy()
-    skin[..., 3] -= np.einsum("pjab,jb->pja", transforms[:, :, :3, :3], mesh.rest_pivots)
-    weights, joints = mesh.weight_value[feet], mesh.weight_joint[feet]
-    blended = np.einsum("vk,pvkab->pvab", weights, skin[:, joints])
-    z = np.einsum("pvb,vb->pv", blended[:, :, 2, :3], mesh.rest_vertices[feet]) + blended[:, :, 2, 3]
+    z = skin_points(mesh, poses, feet)[:, :, 2]
     lowest = z.min(axis=1)
     poses[:, 2] -= lowest if per_frame else np.percentile(lowest, 5.0)
     return poses
+
+
+def skin_points(mesh: SkinnedMesh, poses: np.ndarray, vertices: np.ndarray) -> np.ndarray:
+    """World positions of a few skin vertices for many poses (the linear blend skinning of
+    :meth:`SkinnedMesh.pose`, restricted to ``vertices``).
+
+    Parameters
+    ----------
+    mesh : SkinnedMesh
+    poses : (M, 51) float64
+    vertices : (n,) int
+        Vertex indices.
+
+    Returns
+    -------
+    (M, n, 3) float64
+    """
+    transforms = forward_kinematics(poses, mesh.offsets, mesh.frames)
+    skin = transforms[:, :, :3, :].copy()
+    skin[..., 3] -= np.einsum("pjab,jb->pja", transforms[:, :, :3, :3], mesh.rest_pivots)
+    weights, joints = mesh.weight_value[vertices], mesh.weight_joint[vertices]
+    blended = np.einsum("vk,pvkab->pvab", weights, skin[:, joints])
+    return np.einsum("pvab,vb->pva", blended[..., :3], mesh.rest_vertices[vertices]) + blended[..., 3]
 
 
 def check_limits(poses: np.ndarray, source: str = "motion") -> None:

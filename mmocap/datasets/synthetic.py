@@ -1,0 +1,440 @@
+"""HumanEva-I-like synthetic sequences with exact ground truth (layout and formats: docs/data.md).
+
+A subject (one of :data:`SUBJECTS`: S1, S2, S3, with different measurements and clothes) walks a
+circle or gestures in a furnished, procedurally textured room seen by the seven cameras of
+:func:`mmocap.camera.humaneva_like_rig`. Each image is made by real triangle rasterisation of the
+full-resolution skinned mesh (:mod:`mmocap.datasets.render`): vertices projected *with* lens
+distortion, z-buffered, Lambert-shaded clothing colours, a soft floor shadow, a slow lighting
+drift, a little optical blur, a Bayer mosaic on the colour cameras, signal-dependent sensor noise,
+grey cameras as single-channel images. Videos are FFV1 AVIs (lossless and bit-exact with OpenCV's
+FFmpeg backend), so the same seed gives the same bytes.
+
+Sequences of one subject folder share its calibration and background videos, so they share the
+seed too: ``synthetic.yaml`` in the subject folder records it, and generating with another seed
+into that folder is refused unless ``force`` wipes the folder first.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import shutil
+import tempfile
+import time
+from collections.abc import Callable, Sequence
+from pathlib import Path
+
+import cv2
+import numpy as np
+import scipy.io
+import yaml
+
+from mmocap import atomic
+from mmocap.body import MARKER_NAMES, SkinnedMesh, Subject, load_skinned_mesh
+from mmocap.camera import Camera, humaneva_like_rig, write_humaneva_cal
+from mmocap.datasets import motion, render
+from mmocap.errors import MmocapError
+from mmocap.skeleton import JOINTS
+
+VIDEO_RATE = 60.0
+#: The mocap sample (1-based) taken at video frame 1, and mocap samples per video frame (.ofs).
+MOCAP_START, MOCAP_SCALE = 11, 2.0
+BACKGROUND_FRAMES = 40
+FULL_FRAMES, SHORT_FRAMES = 300, 30
+FOURCC = "FFV1"
+FORMAT_VERSION = 1
+ACTIONS = ("Walking", "Gestures")
+BUILTIN_SEQUENCES = tuple(f"{s}_{a}" for s in ("S1", "S2", "S3") for a in ACTIONS)
+
+#: Measurements (metres, see :class:`mmocap.body.Subject`) and clothes (BGR albedos 0..255) per subject.
+SUBJECTS = {
+    "S1": {"measurements": {"height": 1.78, "thigh": 0.44, "shank": 0.43, "upper_arm": 0.30, "forearm": 0.26},
+           "shirt": (95, 150, 120), "trousers": (85, 58, 42), "shoes": (45, 45, 50), "skin": (120, 150, 200),
+           "hair": (30, 40, 55), "sleeves": False, "pattern": "plain"},
+    "S2": {"measurements": {"height": 1.68, "thigh": 0.41, "shank": 0.40, "shoulder_width": 0.33},
+           "shirt": (55, 60, 175), "trousers": (38, 36, 36), "shoes": (215, 215, 215), "skin": (95, 125, 175),
+           "hair": (20, 25, 30), "sleeves": True, "pattern": "stripes"},
+    "S3": {"measurements": {"height": 1.84, "thigh": 0.46, "shank": 0.45, "hip_width": 0.21, "upper_arm": 0.31},
+           "shirt": (70, 105, 60), "trousers": (105, 135, 150), "shoes": (40, 50, 70), "skin": (105, 145, 195),
+           "hair": (40, 60, 90), "sleeves": False, "pattern": "checks"},
+}  # fmt: skip
+
+# Skin markers stored beside the joints: name -> (joint whose pivot anchors it, offset of the
+# anchor (m), outward direction); the marker is the skin vertex near the anchor furthest outward.
+_SKIN_MARKERS = {
+    "STRN": ("UpperSpine", (0, 0, 0.12), (0, -1, 0)), "C7": ("Neck", (0, 0, 0), (0, 1, 0)),
+    "LASI": ("LHip", (0, 0, 0.08), (0, -1, 0)), "RASI": ("RHip", (0, 0, 0.08), (0, -1, 0)),
+    "LKNE": ("LKnee", (0, 0, 0), (1, 0, 0)), "RKNE": ("RKnee", (0, 0, 0), (-1, 0, 0)),
+    "LHEE": ("LAnkle", (0, 0, 0), (0, 1, 0)), "RHEE": ("RAnkle", (0, 0, 0), (0, 1, 0)),
+}  # fmt: skip
+
+_LIGHT = np.array([0.3, 0.2, 1.0]) / np.linalg.norm([0.3, 0.2, 1.0])  # towards the light
+_AMBIENT = 0.45
+_SHADOW_STRENGTH = 0.4
+
+
+def sequence_files(subject_dir: Path, action: str, trial: int, camera: str) -> dict[str, Path]:
+    """Paths of one camera's files in the HumanEva-I layout under ``subject_dir``."""
+    stem = f"{action}_{trial}_({camera})"
+    return {
+        "video": subject_dir / "Image_Data" / f"{stem}.avi",
+        "background": subject_dir / "Background" / f"Background_1_({camera}).avi",
+        "calibration": subject_dir / "Calibration_Data" / f"{camera}.cal",
+        "sync": subject_dir / "Sync_Data" / f"{stem}.ofs",
+        "silhouettes": subject_dir / "Silhouettes" / f"{stem}.npz",
+    }
+
+
+def complete_marker(subject_dir: Path, action: str, trial: int) -> Path:
+    """The file written last by :func:`generate_sequence`: its presence means the sequence is whole."""
+    return subject_dir / f"{action}_{trial}.complete.json"
+
+
+def write_true_masks(path: Path, frames: np.ndarray, masks: np.ndarray) -> None:
+    """Store true silhouettes ``masks`` (F, H, W) bool of video ``frames`` (F,) as packed bits."""
+    with atomic.atomic_path(path) as tmp:
+        np.savez_compressed(tmp, frames=np.asarray(frames, np.int64), width=np.int64(masks.shape[2]),
+                            masks=np.packbits(masks, axis=2))  # fmt: skip
+
+
+def read_true_masks(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
+    """Read a ``Silhouettes/*.npz`` file: video frame numbers ``(F,) int64`` and masks ``(F, H, W) bool``."""
+    try:
+        with np.load(path) as data:
+            frames, width, packed = data["frames"], int(data["width"]), data["masks"]
+    except (OSError, KeyError, ValueError) as error:
+        raise MmocapError(f"cannot read true silhouettes: {error}", source=path) from None
+    return frames, np.unpackbits(packed, axis=2, count=width).astype(bool)
+
+
+def _rig(subject: str, seed: int, cameras: Sequence[str] | None, image_scale: float) -> list[Camera]:
+    """The subject's seven cameras (a per-subject jitter of the HumanEva-like rig), optionally a subset, rescaled."""
+    rig = humaneva_like_rig(seed=1000 * seed + int(subject[1:]))
+    if cameras is not None:
+        names = [cam.name for cam in rig]
+        unknown = [name for name in cameras if name not in names]
+        if unknown or not cameras:
+            raise MmocapError(f"unknown camera(s) {unknown or '(none given)'}; cameras are {', '.join(names)}", source="cameras")
+        rig = [cam for cam in rig if cam.name in cameras]
+    if image_scale != 1.0:
+        if not 0.1 <= image_scale <= 1.0:
+            raise MmocapError(f"must be within 0.1..1, got {image_scale}", source="image_scale")
+        scaled = []
+        for cam in rig:
+            width, height = int(round(cam.width * image_scale)), int(round(cam.height * image_scale))
+            scale = np.diag([width / cam.width, height / cam.height, 1.0])
+            scaled.append(dataclasses.replace(cam, K=scale @ cam.K, width=width, height=height))
+        rig = scaled
+    return rig
+
+
+def _scene(seed: int) -> dict:
+    """Room size, furniture boxes, palette and texture seed of a subject's capture room."""
+    rng = np.random.default_rng(seed + 77)
+    half = 6.6
+    palette = np.array([
+        [96, 100, 104], [78, 86, 100], [112, 108, 100],       # floor carpet tiles
+        [178, 184, 188], [70, 48, 40], [48, 48, 52],         # wall paint, curtain, skirting
+        [210, 212, 214],                                     # ceiling
+        [60, 95, 135], [125, 128, 132], [45, 45, 48], [80, 120, 150],  # furniture
+    ], dtype=np.float64) * rng.uniform(0.95, 1.05, size=(11, 1))  # fmt: skip
+    boxes = []
+    for angle in rng.uniform(0.0, 2.0 * np.pi, size=6):
+        # Furniture stands outside the ring of cameras (>= 5.9 m out): never between a camera and the subject.
+        centre = np.array([np.cos(angle), np.sin(angle)]) * rng.uniform(5.9, 6.2)
+        size = rng.uniform([0.4, 0.4, 0.5], [0.8, 0.8, 2.0])
+        lo = np.clip(centre - size[:2] / 2, -half, half)
+        hi = np.clip(centre + size[:2] / 2, -half, half)
+        boxes.append([lo[0], lo[1], 0.0, hi[0], hi[1], size[2], rng.integers(7, 11)])
+    return {"room": np.array([half, half, 3.0]), "boxes": np.array(boxes), "palette": palette, "seed": int(rng.integers(1 << 20))}
+
+
+def _clothing(mesh: SkinnedMesh, style: dict, seed: int) -> np.ndarray:
+    """Per-vertex albedo ``(V, 3) float32`` (BGR 0..255): shirt, trousers, shoes, skin, hair by body region."""
+    rest = mesh.rest_vertices
+    dominant = mesh.weight_joint[np.arange(rest.shape[0]), np.argmax(mesh.weight_value, axis=1)]
+    j = {name: i for i, name in enumerate(JOINTS)}
+    pivots = mesh.rest_pivots
+    colors = np.empty((rest.shape[0], 3))
+    colors[:] = style["shirt"]
+    legs = np.isin(dominant, [j[n] for n in ("LHip", "RHip", "LKnee", "RKnee", "LAnkle", "RAnkle")])
+    waist = pivots[j["Root"], 2] + 0.04
+    trousers = legs | ((dominant == j["Root"]) & (rest[:, 2] < waist))
+    colors[trousers] = style["trousers"]
+    colors[legs & (rest[:, 2] < pivots[j["LAnkle"], 2] + 0.03)] = style["shoes"]
+    skin = np.isin(dominant, [j["Neck"], j["LWrist"], j["RWrist"]])
+    if not style["sleeves"]:
+        skin |= np.isin(dominant, [j["LElbow"], j["RElbow"]])
+    colors[skin] = style["skin"]
+    top = rest[:, 2].max()
+    head_centre = pivots[j["Neck"], 2] + 0.6 * (top - pivots[j["Neck"], 2])
+    hair = (dominant == j["Neck"]) & ((rest[:, 2] > top - 0.07) | ((rest[:, 1] > pivots[j["Neck"], 1] + 0.02) & (rest[:, 2] > head_centre)))
+    colors[hair] = style["hair"]
+    shirt = np.all(colors == style["shirt"], axis=1)
+    if style["pattern"] == "stripes":
+        colors[shirt & (np.floor(rest[:, 2] / 0.05) % 2 == 0)] *= 0.55
+    elif style["pattern"] == "checks":
+        colors[shirt & ((np.floor(rest[:, 0] / 0.06) + np.floor(rest[:, 2] / 0.06)) % 2 == 0)] *= 0.7
+    rng = np.random.default_rng(seed + 5)
+    colors *= rng.uniform(0.94, 1.06, size=(rest.shape[0], 1))  # fabric and skin texture
+    return np.clip(colors, 0, 255).astype(np.float32)
+
+
+def _skin_marker_vertices(mesh: SkinnedMesh) -> np.ndarray:
+    """Vertex indices of the :data:`_SKIN_MARKERS`, in their order."""
+    rest = mesh.rest_vertices
+    out = []
+    for joint, offset, direction in _SKIN_MARKERS.values():
+        anchor = mesh.rest_pivots[JOINTS.index(joint)] + offset
+        near = np.flatnonzero(np.linalg.norm(rest - anchor, axis=1) < 0.12)
+        out.append(near[np.argmax((rest[near] - anchor) @ np.asarray(direction, float))])
+    return np.array(out)
+
+
+def _lighting(t: np.ndarray, seed: int) -> np.ndarray:
+    """Per-channel gains ``(N, 3)`` of a slow lighting drift (+-5 % over ~9 s, slight tint) at times ``t`` (s)."""
+    rng = np.random.default_rng(seed + 9)
+    phase = rng.uniform(0.0, 2.0 * np.pi, size=2)
+    gain = 1.0 + 0.05 * np.sin(2.0 * np.pi * t / 9.0 + phase[0])
+    tint = 0.015 * np.sin(2.0 * np.pi * t / 13.0 + phase[1])
+    return np.stack([gain * (1.0 - tint), gain, gain * (1.0 + tint)], axis=1)
+
+
+class _CameraRenderer:
+    """One camera's static room image and the per-frame compositing, optics and sensor model."""
+
+    def __init__(self, camera: Camera, scene: dict):
+        self.camera = camera
+        shape = (camera.height, camera.width)
+        self.room = np.empty(shape + (3,), np.float32)
+        self.depth = np.empty(shape)
+        kind = np.empty(shape, np.uint8)
+        render.raycast_room(camera.center, render.undistorted_rays(camera), camera.R[2], scene["room"],
+                            scene["boxes"], scene["palette"], _LIGHT, _AMBIENT, scene["seed"],
+                            self.room, self.depth, kind)  # fmt: skip
+        self.floor = kind == render.FLOOR
+        self.scale = camera.width / 640.0
+
+    def frame(self, vertices, shadow_points, faces, colors, gain, rng) -> tuple[np.ndarray, np.ndarray]:
+        """Render one image (uint8, (H, W, 3) BGR or (H, W) grey) and the true silhouette (H, W) bool."""
+        cam = self.camera
+        image = self.room.copy()
+        shape = self.depth.shape
+        if shadow_points is not None:
+            cover = np.zeros(shape, np.int32)
+            render.rasterize(cam.project(shadow_points), cam.to_camera(shadow_points)[:, 2], faces,
+                             np.zeros((shadow_points.shape[0], 1), np.float32), 1, np.zeros(shape + (1,), np.float32),
+                             np.full(shape, np.inf), cover)  # fmt: skip
+            soft = cv2.GaussianBlur(cover.astype(np.float32), (0, 0), 4.0 * self.scale)
+            image[self.floor] *= (1.0 - _SHADOW_STRENGTH * soft[self.floor])[:, None]
+        labels = np.zeros(shape, np.int32)
+        if vertices is not None:
+            render.rasterize(cam.project(vertices), cam.to_camera(vertices)[:, 2], faces, colors, 1, image,
+                             self.depth.copy(), labels)  # fmt: skip
+        image *= gain.astype(np.float32)
+        image = cv2.GaussianBlur(image, (0, 0), 0.6 * max(self.scale, 0.5))
+        return self._sensor(image, rng), labels == 1
+
+    def background(self, gain, rng) -> np.ndarray:
+        """One frame of the empty room (uint8)."""
+        return self.frame(None, None, None, None, gain, rng)[0]
+
+    def _sensor(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+        """Bayer mosaic (colour) or grey conversion, signal-dependent noise, quantisation."""
+        if self.camera.is_color:
+            raw = np.empty(image.shape[:2], np.float32)
+            raw[0::2, 0::2] = image[0::2, 0::2, 2]  # RGGB
+            raw[0::2, 1::2] = image[0::2, 1::2, 1]
+            raw[1::2, 0::2] = image[1::2, 0::2, 1]
+            raw[1::2, 1::2] = image[1::2, 1::2, 0]
+        else:
+            raw = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        sigma = np.sqrt(2.0 + 0.025 * np.clip(raw, 0.0, None))
+        raw = raw + sigma * rng.standard_normal(raw.shape, dtype=np.float32)
+        raw = np.clip(np.rint(raw), 0, 255).astype(np.uint8)
+        return cv2.cvtColor(raw, cv2.COLOR_BayerBG2BGR) if self.camera.is_color else raw
+
+
+def _open_writer(path: Path, camera: Camera) -> cv2.VideoWriter:
+    path.parent.mkdir(parents=True, exist_ok=True)
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*FOURCC), VIDEO_RATE, (camera.width, camera.height), camera.is_color)
+    if not writer.isOpened():
+        raise MmocapError(f"OpenCV cannot write {FOURCC} video here", source=path)
+    return writer
+
+
+def _write_mocap(path: Path, joints_mm: np.ndarray, skin_mm: np.ndarray, poses: np.ndarray) -> None:
+    """The ground truth as a HumanEva/readc3d-style ``.mat`` (structure: docs/data.md)."""
+    labels = list(MARKER_NAMES) + list(_SKIN_MARKERS)
+    parameter = np.zeros((1, 2), dtype=[("name", object), ("data", object)])
+    parameter[0, 0] = (np.array(["LABELS"], dtype=object), np.array([labels], dtype=object))
+    parameter[0, 1] = (np.array(["RATE"], dtype=object), np.array([[motion.MOCAP_RATE]]))
+    group = np.zeros((1, 1), dtype=[("name", object), ("Parameter", object)])
+    group[0, 0] = (np.array(["POINT"], dtype=object), parameter)
+    scipy.io.savemat(path, {
+        "Markers": np.concatenate([joints_mm, skin_mm], axis=1), "ParameterGroup": group,
+        "VideoFrameRate": motion.MOCAP_RATE, "Poses": poses,
+    }, do_compression=True)  # fmt: skip
+
+
+def _subject_setup(subject_dir: Path, subject: str, seed: int, force: bool) -> None:
+    """Refuse to mix seeds in one subject folder (shared calibration and backgrounds) unless ``force``."""
+    info = subject_dir / "synthetic.yaml"
+    if info.exists():
+        try:
+            recorded = yaml.safe_load(info.read_text(encoding="utf-8")) or {}
+        except (OSError, yaml.YAMLError):
+            recorded = {}
+        if recorded.get("seed") == seed and recorded.get("format_version") == FORMAT_VERSION:
+            return
+        if not force:
+            raise MmocapError(f"was generated with seed {recorded.get('seed')!r} (format {recorded.get('format_version')!r}); "
+                              f"use another root or force to regenerate the whole subject", source=subject_dir)  # fmt: skip
+    if subject_dir.exists() and force:
+        shutil.rmtree(subject_dir)
+
+
+def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walking", trial: int = 1,
+                      n_frames: int = FULL_FRAMES, seed: int = 0, motion_bvh: str | Path | None = None, *,
+                      cameras: Sequence[str] | None = None, image_scale: float = 1.0, force: bool = False,
+                      progress: Callable[[int], None] | None = None) -> Path:  # fmt: skip
+    """Render one synthetic sequence into ``root/<subject>/`` (HumanEva-I layout, docs/data.md).
+
+    Parameters
+    ----------
+    root : path
+        Dataset root; the sequence goes to ``root/<subject>/``.
+    subject : {"S1", "S2", "S3"}
+        Body measurements and clothes (:data:`SUBJECTS`).
+    action : {"Walking", "Gestures"}
+        The built-in motion; with ``motion_bvh`` it only names the files.
+    trial : int
+        Trial number in the file names.
+    n_frames : int
+        Video frames to render (60 Hz), frames 1-5 included (readers drop those).
+    seed : int
+        Seeds everything: scene, rig jitter, motion variations, noise. Same seed, same bytes.
+    motion_bvh : path, optional
+        A BVH file to play instead of the built-in motion (:func:`mmocap.datasets.motion.bvh_motion`).
+    cameras : sequence of str, optional
+        A subset of ``C1 C2 C3 BW1 BW2 BW3 BW4`` (default all seven).
+    image_scale : float
+        Image size relative to 640 x 480 (tests use small images); intrinsics scale with it.
+    force : bool
+        Wipe a subject folder generated with another seed.
+    progress : callable, optional
+        Called with 1 after each rendered video frame.
+
+    Returns
+    -------
+    Path
+        ``root``, to pass to :func:`mmocap.datasets.humaneva.open_sequence`.
+    """
+    root = Path(root)
+    if subject not in SUBJECTS:
+        raise MmocapError(f"unknown subject {subject!r}; subjects are {', '.join(SUBJECTS)}", source="subject")
+    if motion_bvh is None and action not in ACTIONS:
+        raise MmocapError(f"unknown action {action!r}; actions are {', '.join(ACTIONS)} (or give a BVH file)", source="action")
+    if isinstance(n_frames, bool) or not isinstance(n_frames, int | np.integer) or n_frames < 10:
+        raise MmocapError(f"must be an integer >= 10, got {n_frames!r}", source="n_frames")
+    style = SUBJECTS[subject]
+    subject_dir = root / subject
+    _subject_setup(subject_dir, subject, seed, force)
+    complete_marker(subject_dir, action, trial).unlink(missing_ok=True)
+
+    mesh = load_skinned_mesh(Subject.from_mapping(style["measurements"]))
+    n_mocap = MOCAP_START + int(MOCAP_SCALE * (n_frames - 1)) + 8
+    duration = (n_mocap - 1) / motion.MOCAP_RATE
+    motion_seed = seed * 7919 + int(subject[1:]) * 101 + ACTIONS.index(action) * 13 + trial if action in ACTIONS else seed
+    if motion_bvh is not None:
+        poses = motion.bvh_motion(motion_bvh, mesh, duration, motion.MOCAP_RATE)
+    else:
+        make = motion.walking if action == "Walking" else motion.gestures
+        poses = motion.place_on_floor(mesh, make(mesh, duration, motion.MOCAP_RATE, seed=motion_seed))
+        motion.check_limits(poses, source=f"{subject} {action} motion")
+    poses = poses[:n_mocap]
+
+    rig = _rig(subject, seed, cameras, image_scale)
+    scene = _scene(1000 * seed + int(subject[1:]))
+    faces = np.ascontiguousarray(mesh.faces, dtype=np.int32)
+    albedo = _clothing(mesh, style, seed)
+    rng = np.random.default_rng([seed, int(subject[1:]), trial, ACTIONS.index(action) if action in ACTIONS else 9])
+    root.mkdir(parents=True, exist_ok=True)
+    started = time.perf_counter()
+    with tempfile.TemporaryDirectory(prefix=f".{subject}_{action}_{trial}.", dir=root) as tmp:
+        out_dir = Path(tmp) / subject
+        renderers = [_CameraRenderer(cam, scene) for cam in rig]
+        files = {cam.name: sequence_files(out_dir, action, trial, cam.name) for cam in rig}
+        bg_gains = _lighting(-30.0 + np.arange(BACKGROUND_FRAMES) / VIDEO_RATE, seed)
+        bg_rng = np.random.default_rng([seed, int(subject[1:]), 4242])
+        for cam, renderer in zip(rig, renderers):
+            write_humaneva_cal(cam, files[cam.name]["calibration"])
+            writer = _open_writer(files[cam.name]["background"], cam)
+            for gain in bg_gains:
+                writer.write(renderer.background(gain, bg_rng))
+            writer.release()
+            atomic.write_text(files[cam.name]["sync"], f"1\n{MOCAP_START}\n{MOCAP_SCALE:.1f}\n")
+        writers = [_open_writer(files[cam.name]["video"], cam) for cam in rig]
+        masks = [np.zeros((n_frames, cam.height, cam.width), bool) for cam in rig]
+        gains = _lighting(np.arange(n_frames) / VIDEO_RATE, seed)
+        for k in range(n_frames):
+            pose = poses[MOCAP_START - 1 + int(MOCAP_SCALE * k)]
+            vertices = mesh.pose(pose)
+            normals = render.vertex_normals(vertices, faces)
+            shade = _AMBIENT + (1.0 - _AMBIENT) * np.clip(normals @ _LIGHT, 0.0, None)
+            colors = (albedo * shade[:, None]).astype(np.float32)
+            shadow = vertices - (vertices[:, 2:3] / _LIGHT[2]) * _LIGHT
+            for c, renderer in enumerate(renderers):
+                image, masks[c][k] = renderer.frame(vertices, shadow, faces, colors, gains[k], rng)
+                writers[c].write(image)
+            if progress is not None:
+                progress(1)
+        for writer in writers:
+            writer.release()
+        for cam, mask in zip(rig, masks):
+            write_true_masks(files[cam.name]["silhouettes"], np.arange(1, n_frames + 1), mask)
+        joints_mm = 1000.0 * mesh.markers(poses)
+        skin_mm = 1000.0 * motion.skin_points(mesh, poses, _skin_marker_vertices(mesh))
+        (out_dir / "Mocap_Data").mkdir(parents=True, exist_ok=True)
+        _write_mocap(out_dir / "Mocap_Data" / f"{action}_{trial}.mat", joints_mm, skin_mm, poses)
+        atomic.write_text(out_dir / "subject.yaml", yaml.safe_dump(dict(style["measurements"]), sort_keys=True))
+        atomic.write_text(out_dir / "synthetic.yaml", yaml.safe_dump({"seed": seed, "format_version": FORMAT_VERSION}))
+        for path in sorted(p for p in out_dir.rglob("*") if p.is_file()):
+            target = subject_dir / path.relative_to(out_dir)
+            target.parent.mkdir(parents=True, exist_ok=True)
+            os.replace(path, target)
+    seconds = time.perf_counter() - started
+    summary = {"subject": subject, "action": action, "trial": trial, "frames": n_frames, "seed": seed,
+               "cameras": [cam.name for cam in rig], "image_size": [rig[0].width, rig[0].height],
+               "bvh": None if motion_bvh is None else str(motion_bvh), "seconds": round(seconds, 1),
+               "format_version": FORMAT_VERSION}  # fmt: skip
+    atomic.write_text(complete_marker(subject_dir, action, trial), json.dumps(summary, indent=1) + "\n")
+    return root
+
+
+def ensure_sequence(name: str, root: str | Path, short: bool = False) -> Path:
+    """Generate built-in sequence ``name`` (e.g. ``"S1_Walking"``) under ``root`` unless it is complete.
+
+    Full sequences go to ``root`` (:data:`FULL_FRAMES` frames), short ones (:data:`SHORT_FRAMES`
+    frames, for tests) to ``root/short``; seed 0, all seven cameras, 640 x 480, trial 1. A sequence
+    is complete when its marker file (written last) exists and records the same frame count.
+
+    Returns
+    -------
+    Path
+        The dataset root to pass to ``open_sequence(root, subject, action, 1)``.
+    """
+    if name not in BUILTIN_SEQUENCES:
+        raise MmocapError(f"unknown built-in sequence {name!r}; built-ins are {', '.join(BUILTIN_SEQUENCES)}", source="name")
+    subject, action = name.split("_")
+    root = Path(root) / "short" if short else Path(root)
+    frames = SHORT_FRAMES if short else FULL_FRAMES
+    marker = complete_marker(root / subject, action, 1)
+    if marker.exists():
+        try:
+            if json.loads(marker.read_text(encoding="utf-8")).get("frames") == frames:
+                return root
+        except (OSError, ValueError):
+            pass
+    return generate_sequence(root, subject, action, 1, frames, seed=0)
