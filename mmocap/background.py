@@ -29,14 +29,16 @@ the silhouette; ``inf`` restores the paper's rule.
 Where ``alpha`` is meaningless the statistic is the normalised colour difference
 ``D = ||(I - g E) / s||`` instead (normalised by its RMS ``c``, threshold ``diff`` = its
 r-quantile), with ``g`` the frame's global gain (median ``alpha`` over a grid of bright pixels, so
-that a global change of exposure or lighting is not foreground):
+that a global change of exposure or lighting is not foreground; it assumes the foreground covers
+less than half of the image):
 
 - very dark background pixels (mean of ``E`` below ``dark_level``): every chromaticity line passes
   near black there, so ``alpha`` is ill-conditioned and anything bright would read as a highlight;
 - grey cameras (one channel): chromaticity is undefined; ``|I - g E| / s`` is used everywhere
   (so a cast shadow, being darker, is foreground in grey cameras).
 
-The fitted arrays are float32 and the per-frame work is one numba pass (~1-2 ms at 640 x 480).
+The fitted arrays are float32 and the per-frame work is one numba pass over the pixels plus the
+gain's median (a few ms per 640 x 480 frame on one core).
 """
 
 from __future__ import annotations

@@ -251,6 +251,12 @@ class Camera:
         map_y.setflags(write=False)
         return map_x, map_y
 
+    def __getstate__(self) -> dict:
+        # Pickles (e.g. to worker processes) leave the cached maps behind: 2.4 MB per camera.
+        state = self.__dict__.copy()
+        state.pop("_maps", None)
+        return state
+
     def undistort_mask(self, mask: np.ndarray) -> np.ndarray:
         """Undistort a ``(H, W)`` bool or uint8 mask (nearest neighbour); same dtype back, 0 outside."""
         mask = np.asarray(mask)

@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import dataclasses
+import pickle
 
 import cv2
 import numpy as np
@@ -164,6 +165,15 @@ def test_undistorted_disc_lands_where_the_pinhole_puts_it(rig):
     found = np.argwhere(back)[:, ::-1].mean(axis=0)
     np.testing.assert_allclose(found, centre, atol=0.5)
     assert cam.undistort_mask(raw.astype(np.uint8)).dtype == np.uint8
+
+
+def test_pickle_leaves_the_cached_maps_behind(rig):
+    cam = dataclasses.replace(rig[0])
+    cam.undistort_maps()
+    copy = pickle.loads(pickle.dumps(cam))
+    assert len(pickle.dumps(cam)) < 10_000
+    assert_same_camera(copy, cam, atol=0)
+    np.testing.assert_array_equal(copy.undistort_maps()[0], cam.undistort_maps()[0])
 
 
 def test_undistort_mask_checks_its_input(rig):
