@@ -1,0 +1,76 @@
+"""``mmocap sweep`` (a grid of tracking runs into one runs.csv) and ``mmocap report`` (its analysis)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+
+def sweep(
+    config: Annotated[
+        Path,
+        typer.Argument(
+            help="Sweep YAML: base (track-config sections) and/or base_config (a track config file, relative to the "
+            "sweep file), grid (dotted config keys -> lists of values) and output (the sweep folder). "
+            "See configs/sweep_quick.yaml and configs/sweep_paper.yaml."
+        ),
+    ],
+    workers: Annotated[
+        int,
+        typer.Option(
+            min=1,
+            help="Runs in parallel. 1 runs them one by one in this process; N > 1 uses a local process pool "
+            "(or, with --dask, a local Dask cluster) with cores // N numba threads per run.",
+        ),
+    ] = 1,
+    scheduler: Annotated[
+        Optional[str],
+        typer.Option(
+            help="Address of a running Dask scheduler (tcp://HOST:PORT); one task per run. Its workers must see the "
+            "sweep folder and the sequences at the same absolute paths (a shared filesystem)."
+        ),
+    ] = None,
+    dask: Annotated[bool, typer.Option("--dask", help="Run on a local Dask cluster of --workers single-threaded processes.")] = False,
+    out: Annotated[Optional[Path], typer.Option(help="Sweep folder, instead of the file's output.")] = None,
+    quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar and no summary.")] = False,
+) -> None:
+    """Run every grid point of a sweep as one tracking run and collect them in runs.csv.
+
+    Each grid point gets a run folder OUTPUT/runs/NAME (NAME spells out the point); OUTPUT/runs.csv
+    has one row per point in grid order. Rerunning the same command skips finished runs and
+    resumes unfinished ones. Failed runs are recorded (status failed, with the error) and the sweep
+    goes on; the exit status is 1 if any failed. Then: mmocap report OUTPUT.
+    """
+    from mmocap.sweep import load_sweep, run_sweep
+
+    spec = load_sweep(config, output=out)
+    result = run_sweep(spec, workers=workers, scheduler=scheduler, dask=dask, progress=not quiet)
+    failed = [row for row in result.rows if row["status"] == "failed"]
+    if not quiet:
+        typer.echo(
+            f"{len(result.rows)} runs ({result.skipped} already finished, {len(failed)} failed): {result.runs_csv}\n"
+            f"next: mmocap report {result.folder}"
+        )
+    for row in failed:
+        typer.secho(f"failed: {row['run_folder']}: {row['message']}", err=True, fg=typer.colors.RED)
+    if failed:
+        raise typer.Exit(1)
+
+
+def report(
+    runs: Annotated[Path, typer.Argument(help="A sweep folder, or a runs.csv (also one assembled by hand with its columns).")],
+    out: Annotated[Optional[Path], typer.Option(help="Report folder; default: report/ beside the runs.csv.")] = None,
+) -> None:
+    """Write report.md, CSV tables and PNG figures for a sweep, as the paper's section 6.
+
+    Table 3 (mean error per sequence and configuration, seeds averaged, with Friedman average
+    ranks and test), time per frame and FPS per configuration (Table 1), FPS against evaluations
+    (Fig. 3), Pareto fronts of time against error on raw means and on ranks (Fig. 4) with a
+    recommended trade-off, and per-frame error plots when the run folders are there.
+    """
+    from mmocap.report import write_report
+
+    path = write_report(runs, out)
+    typer.echo(f"report: {path}")
