@@ -527,6 +527,31 @@ class MaskExtractor:
                                   source="undistort")
         self.maps = undistort
 
+    @classmethod
+    def fit(cls, frames: np.ndarray, camera: Camera | None = None, detection_rate: float = 0.999, *,
+            kernel_size: int = 3, min_area: int = 50, fill_holes: bool = False, **thresholds: float) -> MaskExtractor:
+        """Fit a :class:`HorprasertModel` on ``frames`` and wrap it.
+
+        Parameters
+        ----------
+        frames : (N, H, W, 3) or (N, H, W) uint8
+            The camera's raw background frames.
+        camera : Camera, optional
+            Undistort the masks into this camera's pinhole image.
+        detection_rate : float
+            See :meth:`HorprasertModel.fit`.
+        kernel_size, min_area, fill_holes
+            Clean-up settings, see :func:`clean_mask`.
+        **thresholds : float
+            Threshold overrides (``cd=4.0``...), see :meth:`HorprasertModel.fit`.
+        """
+        model = HorprasertModel.fit(frames, detection_rate, thresholds=thresholds)
+        return cls(model, kernel_size=kernel_size, min_area=min_area, fill_holes=fill_holes, undistort=camera)
+
+    def __call__(self, frame: np.ndarray) -> np.ndarray:
+        """Same as :meth:`extract`."""
+        return self.extract(frame)
+
     def extract(self, frame: np.ndarray) -> np.ndarray:
         """The cleaned (and undistorted, if maps were given) ``(H, W) bool`` silhouette of ``frame``."""
         mask = clean_mask(self.model.classify(frame), self.kernel_size, self.min_area, self.fill_holes)

@@ -276,3 +276,19 @@ def test_mask_extractor_undistorts(scene, model):
     np.testing.assert_array_equal(by_camera, expected)
     np.testing.assert_array_equal(by_maps, expected)
     assert by_camera.dtype == np.bool_ and not np.array_equal(by_camera, bg.clean_mask(model.classify(frame), 3, 10))
+
+
+def test_mask_extractor_fit_shortcut(scene):
+    camera = dataclasses.replace(
+        humaneva_like_rig()[0], K=np.array([[80.0, 0, 39.5], [0, 80.0, 29.5], [0, 0, 1]]), width=W, height=H
+    )
+    frames = background_frames(scene)
+    extractor = bg.MaskExtractor.fit(frames, camera=camera, detection_rate=0.995, min_area=10, cd=4.0)
+    assert extractor.model.thresholds["cd"] == 4.0 and extractor.model.detection_rate == 0.995
+    image = scene.copy()
+    image[SQUARE] = [40, 170, 60]
+    frame = shoot(image, np.random.default_rng(14))
+    np.testing.assert_array_equal(extractor(frame), extractor.extract(frame))
+    assert iou(extractor(frame), camera.undistort_mask(square_mask())) >= 0.95
+    with pytest.raises(MmocapError, match="unknown threshold"):
+        bg.MaskExtractor.fit(frames, chromaticity=9.0)
