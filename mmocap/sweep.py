@@ -476,16 +476,20 @@ def run_sweep(
     try:
         if workers == 1 and scheduler is None and not dask:
             for run in todo:
-                finish(run, runner(run.config.model_dump(mode="json"), None))
+                try:
+                    row = runner(config_to_dict(run.config), None)
+                except Exception as error:  # noqa: BLE001 - one run's failure is recorded, the sweep goes on
+                    row = _row(run.config, "failed", message=_one_line(error))
+                finish(run, row)
         else:
             threads = None if scheduler is not None else max(1, (os.cpu_count() or 1) // workers)
             with _executor(workers, scheduler, dask) as (submit, as_completed):
-                futures = {submit(runner, run.config.model_dump(mode="json"), threads): run for run in todo}
+                futures = {submit(runner, config_to_dict(run.config), threads): run for run in todo}
                 for future in as_completed(list(futures)):
                     run = futures[future]
                     try:
                         row = future.result()
-                    except Exception as error:  # noqa: BLE001 - a lost worker fails its run, not the sweep
+                    except Exception as error:  # noqa: BLE001 - a failed task or lost worker fails its run only
                         row = _row(run.config, "failed", message=_one_line(error))
                     finish(run, row)
     finally:

@@ -1,0 +1,175 @@
+"""Sweeps: grid expansion and validation, runs.csv bookkeeping, resume after a kill, Dask."""
+
+import json
+from pathlib import Path
+
+import pandas as pd
+import pytest
+import yaml
+
+from mmocap import sweep as sweep_module
+from mmocap.errors import MmocapError
+from mmocap.sweep import TIMING_COLUMNS, load_sweep, run_sweep
+
+
+def write_sweep(tmp_path: Path, grid: dict, base: dict | None = None, name: str = "sweep.yaml", **extra) -> Path:
+    path = tmp_path / name
+    spec = {"base": base or {}, "grid": grid, "output": str(tmp_path / "out"), **extra}
+    path.write_text(yaml.safe_dump(spec, sort_keys=False))
+    return path
+
+
+# -- the spec --------------------------------------------------------------------------------------
+
+
+def test_grid_expands_in_order_into_named_absolute_run_folders(tmp_path):
+    path = write_sweep(
+        tmp_path,
+        {"sequence.name": ["S1_Walking", "S2_Walking"], "tracker.evaluations": [500, 1500], "body.vertices": ["13k"]},
+        base={"sequence": {"root": "rel/sequences"}, "tracker": {"seed": 3}},
+    )
+    spec = load_sweep(path)
+    names = [run.name for run in spec.runs]
+    assert names == [
+        "S1_Walking__ev500__v13695__s3__threads-simd",
+        "S1_Walking__ev1500__v13695__s3__threads-simd",
+        "S2_Walking__ev500__v13695__s3__threads-simd",
+        "S2_Walking__ev1500__v13695__s3__threads-simd",
+    ]
+    run = spec.runs[3]
+    assert run.index == 3 and run.values == {"sequence.name": "S2_Walking", "tracker.evaluations": 1500, "body.vertices": "13k"}
+    assert run.config.tracker.evaluations == 1500 and run.config.body.vertices == 13695 and run.config.tracker.seed == 3
+    assert run.config.run_folder == tmp_path / "out" / "runs" / names[3]
+    assert run.config.sequence.root.is_absolute() and run.config.sequence.root.name == "sequences"
+
+
+def test_base_config_file_is_relative_to_the_sweep_file_and_base_merges_over_it(tmp_path):
+    (tmp_path / "configs").mkdir()
+    (tmp_path / "configs" / "track.yaml").write_text("tracker: {evaluations: 700, population: 20}\nsequence: {short: true}\n")
+    path = write_sweep(tmp_path / "configs", {"tracker.seed": [0, 1]}, base={"tracker": {"population": 30}}, base_config="track.yaml")
+    run = load_sweep(path).runs[1]
+    assert (run.config.tracker.evaluations, run.config.tracker.population, run.config.tracker.seed) == (700, 30, 1)
+    assert run.name == "S1_Walking_short__ev700__v27393__s1__threads-simd"
+    other = load_sweep(path, output=tmp_path / "elsewhere")
+    assert other.folder == tmp_path / "elsewhere"
+
+
+def test_other_grid_keys_are_spelled_out_in_run_names(tmp_path):
+    path = write_sweep(tmp_path, {"tracker.sigma_rotation": [0.05, 0.1], "sequence.cameras": [["C1", "C2"]]})
+    assert load_sweep(path).runs[1].name == "S1_Walking__ev1500__v27393__s0__threads-simd__sigma_rotation-0.1__cameras-C1-C2"
+
+
+@pytest.mark.parametrize(
+    ("grid", "extra", "message"),
+    [
+        ({"tracker.evaluation": [500]}, {}, r"sweep.yaml: grid: tracker.evaluation: no such config key"),
+        ({"trackr.evaluations": [500]}, {}, r"sweep.yaml: grid: trackr.evaluations: no such config key"),
+        ({"tracker": [500]}, {}, r"grid: tracker: no such config key"),
+        ({"output.folder": ["x"]}, {}, r"grid: output.folder: the sweep sets each run's output folder"),
+        ({}, {}, r"sweep.yaml: grid: is empty"),
+        ({"tracker.seed": []}, {}, r"sweep.yaml: grid: tracker.seed: the list of values is empty"),
+        ({"tracker.seed": 3}, {}, r"sweep.yaml: grid.tracker.seed: Input should be a valid list"),
+        ({"tracker.evaluations": [100, -5]}, {}, r"grid point 2 \(tracker.evaluations=-5\): tracker.evaluations"),
+        ({"tracker.strategy": ["threads", "quantum"]}, {}, r"grid point 2 .*unknown strategy 'quantum'"),
+        ({"tracker.seed": [1, 1]}, {}, r"grid points 1 and 2 get the same run folder"),
+        ({"tracker.seed": [1]}, {"workers": 2}, r"sweep.yaml: workers: unknown key"),
+    ],
+)
+def test_bad_sweep_files_fail_up_front_with_one_line(tmp_path, grid, extra, message):
+    path = write_sweep(tmp_path, grid, **extra)
+    with pytest.raises(MmocapError, match=message) as error:
+        load_sweep(path)
+    assert "\n" not in str(error.value)
+    assert not (tmp_path / "out").exists()
+
+
+def test_bad_base_names_the_file(tmp_path):
+    path = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": {"evaluations": 0}})
+    with pytest.raises(MmocapError, match=r"sweep.yaml \(base\): tracker.evaluations"):
+        load_sweep(path)
+
+
+# -- bookkeeping, with a fake runner ---------------------------------------------------------------
+
+
+def fake_runner(config_dict, threads):
+    """Writes a complete run.json as run_track does, fails for seed 13; picklable for the pool."""
+    from mmocap.config import TrackConfig
+    from mmocap.track import config_digest
+
+    config = TrackConfig.model_validate(config_dict)
+    if config.tracker.seed == 13:
+        raise RuntimeError("seed 13 is unlucky\nsecond line")
+    summary = {"frames": 4, "mean_error_mm": config.tracker.evaluations / 10.0, "fitness_ms_per_frame": 1.0,
+               "frame_ms_per_frame": 2.0, "fps": 500.0}  # fmt: skip
+    folder = config.run_folder
+    folder.mkdir(parents=True, exist_ok=True)
+    record = {"status": "complete", "config_digest": config_digest(config), "summary": summary}
+    (folder / "run.json").write_text(json.dumps(record))
+    return sweep_module._row(config, "complete", summary)
+
+
+def test_failed_runs_are_recorded_and_retried_and_finished_ones_skipped(tmp_path):
+    path = write_sweep(tmp_path, {"tracker.seed": [0, 13, 1], "tracker.evaluations": [100, 200]})
+    calls = []
+
+    def runner(config_dict, threads):
+        calls.append((config_dict["tracker"]["seed"], config_dict["tracker"]["evaluations"]))
+        return fake_runner(config_dict, threads)
+
+    result = run_sweep(load_sweep(path), progress=False, runner=runner, prepare=None)
+    assert (result.skipped, result.failed) == (0, 2) and len(calls) == 6
+    table = pd.read_csv(tmp_path / "out" / "runs.csv", keep_default_na=False)
+    assert table["seed"].tolist() == [0, 0, 13, 13, 1, 1]
+    assert table["status"].tolist() == ["complete", "complete", "failed", "failed", "complete", "complete"]
+    assert table["message"][2] == "RuntimeError: seed 13 is unlucky" and table["mean_error_mm"][2] == ""
+    assert table["run_folder"][1] == "runs/S1_Walking__ev200__v27393__s0__threads-simd"
+    assert json.loads((tmp_path / "out" / "sweep.json").read_text())["format"] == sweep_module.SWEEP_FORMAT
+    calls.clear()
+    again = run_sweep(load_sweep(path), progress=False, runner=runner, prepare=None)
+    assert calls == [(13, 100), (13, 200)] and (again.skipped, again.failed) == (4, 2)
+    assert pd.read_csv(tmp_path / "out" / "runs.csv", keep_default_na=False).equals(table)
+
+
+def test_a_raising_runner_in_a_process_pool_fails_only_its_run(tmp_path):
+    path = write_sweep(tmp_path, {"tracker.seed": [13, 0, 1]})
+    result = run_sweep(load_sweep(path), workers=2, progress=False, runner=fake_runner, prepare=None)
+    assert [row["status"] for row in result.rows] == ["failed", "complete", "complete"]
+    assert result.rows[0]["message"] == "RuntimeError: seed 13 is unlucky"
+
+
+def test_incompatible_or_different_sweep_folders_are_refused_untouched(tmp_path):
+    path = write_sweep(tmp_path, {"tracker.seed": [0]})
+    run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
+    record = tmp_path / "out" / "sweep.json"
+    before = {p: p.read_bytes() for p in (tmp_path / "out").rglob("*") if p.is_file()}
+    changed = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": {"evaluations": 99}}, name="changed.yaml")
+    with pytest.raises(MmocapError, match="sweep.json: holds a sweep of a different base config"):
+        run_sweep(load_sweep(changed), progress=False, runner=fake_runner, prepare=None)
+    record.write_text(json.dumps(dict(json.loads(record.read_text()), format=99)))
+    before[record] = record.read_bytes()
+    with pytest.raises(MmocapError, match="sweep.json: written by sweep format 99"):
+        run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
+    assert {p: p.read_bytes() for p in (tmp_path / "out").rglob("*") if p.is_file()} == before
+
+
+def test_scheduler_and_dask_are_exclusive(tmp_path):
+    spec = load_sweep(write_sweep(tmp_path, {"tracker.seed": [0]}))
+    with pytest.raises(MmocapError, match="--dask: give either --scheduler"):
+        run_sweep(spec, scheduler="tcp://localhost:1", dask=True, progress=False, runner=fake_runner, prepare=None)
+    with pytest.raises(MmocapError, match="--workers: must be at least 1"):
+        run_sweep(spec, workers=0, progress=False, runner=fake_runner, prepare=None)
+
+
+def test_help_imports_neither_numba_nor_cma_nor_dask():
+    import subprocess
+    import sys
+
+    code = (
+        "import sys, typer; from mmocap.cli_sweep import sweep, report; app = typer.Typer(); "
+        "app.command('sweep')(sweep); app.command('report')(report)\n"
+        "try:\n    app(['sweep', '--help'])\nexcept SystemExit:\n    pass\n"
+        "print(sorted(m for m in ('numba', 'cma', 'dask', 'distributed', 'matplotlib') if m in sys.modules))"
+    )
+    out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
+    assert "--scheduler" in out and out.strip().endswith("[]")
