@@ -18,7 +18,7 @@ body:
   seed: 0
 background:
   detection_rate: 0.999
-  per_camera: {}           # e.g. {BW1: {chromaticity: 9.0}}
+  per_camera: {}           # threshold overrides, e.g. {BW1: {diff: 9.0}, C1: {cd: 12.0}}
   background_frames: 40
 tracker:
   strategy: threads-simd   # numpy | naive | simd | threads | threads-simd | cuda | multi-cuda
