@@ -1,0 +1,431 @@
+"""Export a run's tracked motion: TRC (OpenSim markers), BVH (skeleton animation), C3D and CSV.
+
+Axes and units
+--------------
+Coordinates are the project's world frame (HumanEva's: metres, **Z up**, floor at z = 0; the
+rest-pose subject faces -Y with its left side at +X), written in the chosen units. ``y_up=True``
+rotates them into OpenSim's and BVH's usual Y-up frame with :data:`Y_UP`:
+``(x, y, z) -> (-y, z, -x)``, a proper rotation that makes +Y up and turns the rest-pose subject to
+face +X with its right side at +Z (OpenSim's model frame).
+
+Marker formats (TRC, C3D, CSV) hold the 15 HumanEva joints of ``BodyModel.markers`` (pelvis,
+thorax, head, shoulders, elbows, wrists, hips, knees, ankles). BVH holds the 16-joint skeleton with
+the subject's rest offsets; each joint's rotation ``R_j = F_j Rz Ry Rx F_j^T`` (a rotation in the
+world-aligned rest frame, see :mod:`mmocap.skeleton`) is written exactly as BVH ``Zrotation
+Yrotation Xrotation`` channels: Euler angles (degrees) with ``R_j = Rz(z) Ry(y) Rx(x)``, so BVH's
+own forward kinematics (``G_j = G_parent Trans(offset_j) R_j``) rebuilds our joint pivots.
+
+Times are ``(frame - 1) / rate``: HumanEva video frame 1 is t = 0; the rate defaults to the
+60 Hz of HumanEva-I's video.
+"""
+
+from __future__ import annotations
+
+import csv
+import json
+import warnings
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mmocap import atomic
+from mmocap.errors import MmocapError
+
+FORMATS: tuple[str, ...] = ("trc", "bvh", "c3d", "csv")
+#: File units per metre.
+UNITS = {"m": 1.0, "cm": 100.0, "mm": 1000.0}
+DEFAULT_UNITS = {"trc": "mm", "bvh": "cm", "c3d": "mm", "csv": "mm"}
+DEFAULT_RATE = 60.0
+#: World (Z up) -> Y-up: ``(x, y, z) -> (-y, z, -x)``, rows are the new axes in world coordinates.
+Y_UP = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
+# The BVH leaves, whose End Site is the farthest vertex of their block (head top, fingertips, toes).
+_BVH_LEAVES = ("Neck", "LWrist", "RWrist", "LAnkle", "RAnkle")
+
+
+@dataclass(frozen=True)
+class RunPoses:
+    """The rows of a run's ``poses.csv``.
+
+    Attributes
+    ----------
+    folder : Path
+    frames : (F,) int64
+        Video frame numbers (HumanEva numbering), increasing.
+    fitness : (F,) float64
+    evaluations : (F,) int64
+    poses : (F, 51) float64
+    """
+
+    folder: Path
+    frames: np.ndarray
+    fitness: np.ndarray
+    evaluations: np.ndarray
+    poses: np.ndarray
+
+
+@dataclass(frozen=True)
+class RunErrors:
+    """The rows of a run's ``errors.csv`` (NaN where a frame has no ground truth).
+
+    Attributes
+    ----------
+    frames : (F,) int64
+    error_mm : (F,) float64
+        Eq. 8's mean over the joints.
+    joint_names : tuple of str
+        The per-joint columns without their ``_mm`` suffix.
+    per_joint_mm : (F, J) float64
+    """
+
+    frames: np.ndarray
+    error_mm: np.ndarray
+    joint_names: tuple[str, ...]
+    per_joint_mm: np.ndarray
+
+
+def _csv_rows(path: Path, what: str) -> tuple[list[str], list[list[str]]]:
+    """Header and complete rows of a CSV written row by row (a killed run may leave a partial last line)."""
+    if not path.is_file():
+        raise MmocapError(f"no {path.name}: not a run folder, or its run has not started ({what})", source=path)
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise MmocapError(f"cannot read: {error}", source=path) from None
+    lines = text.split("\n")
+    header = next(csv.reader([lines[0]])) if lines[0] else []
+    rows = []
+    for line in lines[1:-1]:  # what follows the last newline is not a complete row
+        fields = line.split(",")
+        if len(fields) != len(header):
+            break
+        rows.append(fields)
+    return header, rows
+
+
+def _floats(rows: list[list[str]], column: int, path: Path, name: str) -> np.ndarray:
+    try:
+        return np.array([float(row[column]) if row[column] != "" else np.nan for row in rows])
+    except ValueError:
+        raise MmocapError(f"column {name!r} holds a value that is not a number", source=path) from None
+
+
+def read_poses(folder: str | Path) -> RunPoses:
+    """Read ``poses.csv`` of a run folder.
+
+    Raises
+    ------
+    MmocapError
+        The file is missing, has another header, holds no complete row, or a bad number.
+    """
+    from mmocap.track import POSE_COLUMNS
+
+    folder = Path(folder)
+    path = folder / "poses.csv"
+    header, rows = _csv_rows(path, "poses are written frame by frame")
+    if tuple(header) != POSE_COLUMNS:
+        raise MmocapError("unexpected header; expected frame, fitness, evaluations, eval_ms, frame_ms, Tx ... RAnkle_Rz", source=path)
+    if not rows:
+        raise MmocapError("no tracked frames (only a header)", source=path)
+    columns = [_floats(rows, i, path, name) for i, name in enumerate(POSE_COLUMNS)]
+    poses = np.stack(columns[5:], axis=1)
+    if not np.all(np.isfinite(poses)):
+        raise MmocapError("a pose parameter is missing or not finite", source=path)
+    frames = columns[0].astype(np.int64)
+    if np.any(np.diff(frames) <= 0):
+        raise MmocapError("frame numbers are not increasing", source=path)
+    return RunPoses(folder, frames, columns[1], columns[2].astype(np.int64), poses)
+
+
+def read_errors(folder: str | Path) -> RunErrors | None:
+    """Read ``errors.csv`` of a run folder; None if the run has none."""
+    path = Path(folder) / "errors.csv"
+    if not path.is_file():
+        return None
+    header, rows = _csv_rows(path, "")
+    if header[:2] != ["frame", "error_mm"]:
+        raise MmocapError("unexpected header; expected frame, error_mm, <joint>_mm ...", source=path)
+    columns = [_floats(rows, i, path, name) for i, name in enumerate(header)]
+    per_joint = np.stack(columns[2:], axis=1) if len(header) > 2 else np.empty((len(rows), 0))
+    names = tuple(name.removesuffix("_mm") for name in header[2:])
+    return RunErrors(np.asarray(columns[0], dtype=np.int64), columns[1], names, per_joint)
+
+
+def read_run_config(folder: str | Path):
+    """The resolved :class:`mmocap.config.TrackConfig` saved in a run folder's ``run.json``."""
+    from mmocap.config import parse_track_config
+
+    path = Path(folder) / "run.json"
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"))
+    except FileNotFoundError:
+        raise MmocapError("no run.json: not a run folder", source=path) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
+        raise MmocapError(f"unreadable run.json ({error})", source=path) from None
+    if not isinstance(record, dict) or not isinstance(record.get("config"), dict):
+        raise MmocapError("missing field 'config' (the resolved track config)", source=path)
+    return parse_track_config(record["config"], source=f"{path} (config)")
+
+
+def open_run(folder: str | Path, progress: bool = False):
+    """Reopen a run's sequence and rebuild its body exactly as ``mmocap track`` did.
+
+    Returns
+    -------
+    config : TrackConfig
+    sequence : the dataset sequence (``mmocap.datasets.humaneva``)
+    body : BodyModel
+        Same vertex count, subject measurements and sampling seed as the run.
+    """
+    from mmocap.body import load_body
+    from mmocap.track import open_configured_sequence
+
+    config = read_run_config(folder)
+    sequence = open_configured_sequence(config, progress=progress)
+    body = load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
+    return config, sequence, body
+
+
+# -- conversions ----------------------------------------------------------------------------------
+
+
+def unit_scale(units: str) -> float:
+    """File units per metre for ``units`` in :data:`UNITS`; MmocapError listing them otherwise."""
+    if units not in UNITS:
+        raise MmocapError(f"unknown units {units!r}; choose one of {', '.join(UNITS)}", source="units")
+    return UNITS[units]
+
+
+def to_file_frame(points: np.ndarray, units: str, y_up: bool) -> np.ndarray:
+    """World points ``(..., 3)`` metres -> file coordinates (units, optionally Y-up)."""
+    points = np.asarray(points, dtype=np.float64)
+    if y_up:
+        points = points @ Y_UP.T
+    return points * unit_scale(units)
+
+
+def local_rotations(body, poses: np.ndarray) -> np.ndarray:
+    """Each joint's rotation relative to its parent, ``(F, 51) -> (F, 16, 3, 3)``.
+
+    Taken from our forward kinematics (``R_j = G_parent^T G_j``; the Root's is its world rotation),
+    so it is ``F_j Rz Ry Rx F_j^T`` by construction.
+    """
+    from mmocap.skeleton import PARENTS, forward_kinematics
+
+    rotations = forward_kinematics(poses, body.offsets, body.frames)[..., :3, :3]
+    local = rotations.copy()
+    for j, parent in enumerate(PARENTS):
+        if parent >= 0:
+            local[:, j] = np.swapaxes(rotations[:, parent], -1, -2) @ rotations[:, j]
+    return local
+
+
+def euler_zyx(rotations: np.ndarray) -> np.ndarray:
+    """Angles ``(z, y, x)`` in radians with ``R = Rz(z) @ Ry(y) @ Rx(x)``, ``(..., 3, 3) -> (..., 3)``.
+
+    y is in [-pi/2, pi/2]; at gimbal lock (``|y| = pi/2``) x is set to 0 and z carries the rest.
+    """
+    r = np.asarray(rotations, dtype=np.float64)
+    cos_y = np.hypot(r[..., 0, 0], r[..., 1, 0])
+    y = np.arctan2(-r[..., 2, 0], cos_y)
+    regular = cos_y > 1e-9
+    x = np.where(regular, np.arctan2(r[..., 2, 1], r[..., 2, 2]), 0.0)
+    z = np.where(regular, np.arctan2(r[..., 1, 0], r[..., 0, 0]), np.arctan2(-r[..., 0, 1], r[..., 1, 1]))
+    return np.stack([z, y, x], axis=-1)
+
+
+def times(frames: np.ndarray, rate: float) -> np.ndarray:
+    """Seconds of HumanEva video frames (frame 1 at t = 0), ``(F,) float64``."""
+    if not rate > 0:
+        raise MmocapError(f"must be a positive frame rate in Hz, got {rate!r}", source="rate")
+    return (np.asarray(frames, dtype=np.float64) - 1.0) / rate
+
+
+# -- writers --------------------------------------------------------------------------------------
+
+
+def write_trc(path: str | Path, names, frames: np.ndarray, points: np.ndarray, rate: float = DEFAULT_RATE,
+              units: str = "mm", y_up: bool = False) -> None:  # fmt: skip
+    """Write an OpenSim TRC marker file (tab-separated, ``PathFileType 4 (X/Y/Z)``), atomically.
+
+    Parameters
+    ----------
+    path : str or Path
+    names : sequence of str
+        Marker names, M of them.
+    frames : (F,) int
+        Video frame numbers, written in ``Frame#``; ``Time`` is ``(frame - 1) / rate``.
+    points : (F, M, 3) float64
+        World positions, metres.
+    rate : float
+        ``DataRate`` = ``CameraRate`` = ``OrigDataRate``, Hz.
+    units : {"mm", "cm", "m"}
+    y_up : bool
+        Rotate into the Y-up frame (:data:`Y_UP`).
+    """
+    path = Path(path)
+    names = list(names)
+    coords = to_file_frame(points, units, y_up)
+    seconds = times(frames, rate)
+    n_frames, n_markers = coords.shape[:2]
+    lines = [
+        f"PathFileType\t4\t(X/Y/Z)\t{path.name}",
+        "DataRate\tCameraRate\tNumFrames\tNumMarkers\tUnits\tOrigDataRate\tOrigDataStartFrame\tOrigNumFrames",
+        f"{rate:.2f}\t{rate:.2f}\t{n_frames}\t{n_markers}\t{units}\t{rate:.2f}\t{int(frames[0])}\t{n_frames}",
+        "Frame#\tTime\t" + "\t".join(f"{name}\t\t" for name in names),
+        "\t\t" + "\t".join(f"X{i + 1}\tY{i + 1}\tZ{i + 1}" for i in range(n_markers)),
+        "",  # OpenSim's own writer leaves a blank line before the data
+    ]
+    for frame, t, row in zip(frames, seconds, coords.reshape(n_frames, -1)):
+        lines.append(f"{int(frame)}\t{t:.6f}\t" + "\t".join(f"{v:.6f}" for v in row))
+    atomic.write_text(path, "\n".join(lines) + "\n")
+
+
+def write_csv(path: str | Path, names, frames: np.ndarray, points: np.ndarray, rate: float = DEFAULT_RATE,
+              units: str = "mm", y_up: bool = False) -> None:  # fmt: skip
+    """Write markers as a wide CSV: ``frame, time_s, <name>_x_<units>, <name>_y_<units>, <name>_z_<units>, ...``."""
+    coords = to_file_frame(points, units, y_up)
+    seconds = times(frames, rate)
+    header = ["frame", "time_s"] + [f"{name}_{axis}_{units}" for name in names for axis in "xyz"]
+    lines = [",".join(header)]
+    for frame, t, row in zip(frames, seconds, coords.reshape(len(frames), -1)):
+        lines.append(f"{int(frame)},{t:.6f}," + ",".join(f"{v:.6f}" for v in row))
+    atomic.write_text(path, "\n".join(lines) + "\n")
+
+
+def write_c3d(path: str | Path, names, frames: np.ndarray, points: np.ndarray, rate: float = DEFAULT_RATE,
+              units: str = "mm", y_up: bool = False) -> None:  # fmt: skip
+    """Write markers to a C3D file (float points, ``POINT:UNITS``, start frame = first video frame), atomically.
+
+    Frames missing between the first and the last (none in a normal run) get invalid points
+    (residual -1). ``POINT:X_SCREEN``/``Y_SCREEN`` say which axes point right and up on screen.
+    """
+    import c3d
+
+    coords = to_file_frame(points, units, y_up)
+    frames = np.asarray(frames, dtype=np.int64)
+    writer = c3d.Writer(point_rate=float(rate), analog_rate=0.0, point_scale=-1.0, point_units=units.ljust(4))
+    writer.set_point_labels(list(names))
+    writer.set_start_frame(int(frames[0]))
+    writer.set_screen_axis("+X", "+Y" if y_up else "+Z")
+    by_frame = dict(zip(frames.tolist(), coords))
+    n_markers = coords.shape[1]
+    for frame in range(int(frames[0]), int(frames[-1]) + 1):
+        block = np.zeros((n_markers, 5))
+        if frame in by_frame:
+            block[:, :3] = by_frame[frame]
+        else:
+            block[:, 3] = -1.0
+        writer.add_frames([(block, np.zeros((0, 0)))])
+    with atomic.atomic_path(path) as tmp, open(tmp, "wb") as handle, warnings.catch_warnings():
+        warnings.filterwarnings("ignore", "No analog data found")  # markers only, by design
+        writer.write(handle)
+
+
+def bvh_end_sites(body) -> dict[str, np.ndarray]:
+    """End Site offsets (metres, world-aligned rest frame) of the BVH leaves: their block's farthest vertex."""
+    from mmocap.skeleton import JOINTS
+
+    local = np.stack([body.vx, body.vy, body.vz], axis=1).astype(np.float64)
+    sites = {}
+    for name in _BVH_LEAVES:
+        j = JOINTS.index(name)
+        block = local[body.joint_start[j] : body.joint_start[j + 1]]
+        sites[name] = block[np.argmax(np.linalg.norm(block, axis=1))] if len(block) else np.zeros(3)
+    return sites
+
+
+def write_bvh(path: str | Path, body, frames: np.ndarray, poses: np.ndarray, rate: float = DEFAULT_RATE,
+              units: str = "cm", y_up: bool = False) -> None:  # fmt: skip
+    """Write the tracked skeleton as a BVH animation, atomically.
+
+    The hierarchy is the 16-joint skeleton (:data:`mmocap.skeleton.JOINTS`, children in that
+    order) with the body's rest offsets in ``units``; the Root has ``Xposition Yposition
+    Zposition Zrotation Yrotation Xrotation``, every other joint ``Zrotation Yrotation
+    Xrotation`` (degrees, ``R = Rz Ry Rx``, the exact local rotation, see the module docstring);
+    the leaves end in End Sites at the head top, fingertips and toes. All-zero rotations and a
+    Root position at the rest pivot give the rest (A-)pose.
+    """
+    from mmocap.skeleton import JOINTS, PARENTS
+
+    scale = unit_scale(units)
+    axes = Y_UP if y_up else np.eye(3)
+    local = local_rotations(body, poses)
+    angles = np.degrees(euler_zyx(axes @ local @ axes.T))  # (F, 16, 3) z, y, x
+    angles = np.unwrap(angles, period=360.0, axis=0)  # continuous curves for animation tools
+    root = (poses[:, :3] @ axes.T) * scale
+    offsets = (body.offsets @ axes.T) * scale
+    sites = {name: axes @ site * scale for name, site in bvh_end_sites(body).items()}
+
+    # Lengths to 1e-9 m whatever the units (errors add up along a chain), angles to 1e-6 degrees.
+    decimals = 9 - round(np.log10(scale))
+
+    def vec(v, places=decimals) -> str:
+        return " ".join(f"{float(c):.{places}f}" for c in v)
+
+    lines = ["HIERARCHY"]
+
+    def emit(j: int, depth: int) -> None:
+        pad = "  " * depth
+        if PARENTS[j] < 0:
+            lines.extend([f"{pad}ROOT {JOINTS[j]}", f"{pad}{{", f"{pad}  OFFSET 0.000000 0.000000 0.000000",
+                          f"{pad}  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation"])  # fmt: skip
+        else:
+            lines.extend([f"{pad}JOINT {JOINTS[j]}", f"{pad}{{", f"{pad}  OFFSET {vec(offsets[j])}",
+                          f"{pad}  CHANNELS 3 Zrotation Yrotation Xrotation"])  # fmt: skip
+        children = [c for c in range(len(JOINTS)) if PARENTS[c] == j]
+        for child in children:
+            emit(child, depth + 1)
+        if not children:
+            lines.extend([f"{pad}  End Site", f"{pad}  {{", f"{pad}    OFFSET {vec(sites[JOINTS[j]])}", f"{pad}  }}"])
+        lines.append(f"{pad}}}")
+
+    emit(0, 0)
+    lines += ["MOTION", f"Frames: {len(frames)}", f"Frame Time: {1.0 / rate:.8f}"]
+    # Depth-first order of the hierarchy above is JOINTS order (parents precede children there).
+    for position, frame_angles in zip(root, angles):
+        lines.append(vec(position) + " " + " ".join(vec(a, 6) for a in frame_angles))
+    atomic.write_text(path, "\n".join(lines) + "\n")
+
+
+def export_run(folder: str | Path, fmt: str, output: str | Path | None = None, *, units: str | None = None,
+               y_up: bool = False, rate: float = DEFAULT_RATE, body=None) -> Path:  # fmt: skip
+    """Export a run folder's poses in ``fmt`` (one of :data:`FORMATS`).
+
+    Parameters
+    ----------
+    folder : str or Path
+        The run folder (``poses.csv``, ``run.json``).
+    fmt : {"trc", "bvh", "c3d", "csv"}
+    output : path, optional
+        Default ``<folder>/motion.<fmt>``.
+    units : {"mm", "cm", "m"}, optional
+        Default :data:`DEFAULT_UNITS` of the format.
+    y_up : bool
+        Rotate into the Y-up frame (:data:`Y_UP`).
+    rate : float
+        Frame rate, Hz.
+    body : BodyModel, optional
+        The run's body; rebuilt from ``run.json`` (reopening its sequence) when omitted.
+
+    Returns
+    -------
+    Path
+        The file written (whole, or not at all).
+    """
+    if fmt not in FORMATS:
+        raise MmocapError(f"unknown export format {fmt!r}; choose one of {', '.join(FORMATS)}", source="--format")
+    units = DEFAULT_UNITS[fmt] if units is None else units
+    unit_scale(units)
+    times(np.ones(1), rate)
+    folder = Path(folder)
+    run = read_poses(folder)
+    if body is None:
+        body = open_run(folder)[2]
+    output = folder / f"motion.{fmt}" if output is None else Path(output)
+    if fmt == "bvh":
+        write_bvh(output, body, run.frames, run.poses, rate, units, y_up)
+    else:
+        writer = {"trc": write_trc, "c3d": write_c3d, "csv": write_csv}[fmt]
+        writer(output, body.marker_names, run.frames, body.markers(run.poses), rate, units, y_up)
+    return output
