@@ -25,6 +25,36 @@ def test_friedman_ranks_and_statistic_by_hand():
     assert pvalue == pytest.approx(math.exp(-2.375 / 0.9375 / 2))
 
 
+# The paper's Table 3 (errors in m; columns 27393, 20544, 13695 vertices x 500, 1500, 3000, 5000
+# evaluations) and Table 1's "CPU threads SSE" frame times (ms) of the same configurations.
+PAPER_TABLE3 = """
+0.0323 0.0317 0.0318 0.0310 0.0377 0.0390 0.0371 0.0381 0.0387 0.0386 0.0392 0.0394
+0.0830 0.0486 0.0447 0.0428 0.0742 0.0541 0.0428 0.0467 0.0642 0.0550 0.0437 0.0442
+0.0784 0.0571 0.0498 0.0500 0.0833 0.0750 0.0669 0.0673 0.0828 0.0714 0.0730 0.0599
+0.0696 0.0508 0.0376 0.0372 0.0716 0.0437 0.0383 0.0354 0.0640 0.0479 0.0504 0.0378
+0.0468 0.0379 0.0373 0.0372 0.0609 0.0393 0.0412 0.0393 0.0613 0.0400 0.0400 0.0397
+0.1118 0.0730 0.0682 0.0665 0.1179 0.0799 0.0690 0.0675 0.1125 0.0981 0.0811 0.0787
+"""
+PAPER_RANKS = [9.50, 4.83, 2.83, 1.50, 10.67, 7.33, 4.83, 4.50, 10.50, 8.00, 7.50, 6.00]
+PAPER_TIMES = [332, 941, 1869, 3119, 283, 858, 1690, 2799, 226, 672, 1341, 2203]
+
+
+def test_paper_table3_ranks_and_recommended_configuration():
+    columns = [f"ev{e} v{v}" for v in (27393, 20544, 13695) for e in (500, 1500, 3000, 5000)]
+    errors = pd.DataFrame([[float(x) for x in line.split()] for line in PAPER_TABLE3.split("\n") if line], columns=columns)
+    ranks, statistic, pvalue = friedman_ranks(errors)
+    # The printed table is rounded to 0.1 mm, which makes three ties the paper's full-precision
+    # errors did not have (s1 walking, s3 gestures twice); each shifts two ranks by 1/12.
+    assert ranks.to_numpy() == pytest.approx(PAPER_RANKS, abs=0.09)
+    untied = [0, 1, 2, 4, 8, 11]
+    assert ranks.to_numpy()[untied] == pytest.approx(np.array(PAPER_RANKS)[untied], abs=0.005)
+    assert statistic > 40 and pvalue < 1e-4
+    time_ranks, _, _ = friedman_ranks(pd.DataFrame([PAPER_TIMES] * 6, columns=columns))
+    points = np.c_[time_ranks, ranks]
+    # the paper's recommendation from Fig. 4: 1500 evaluations, 27393 vertices
+    assert columns[recommend(points, pareto_front(points))] == "ev1500 v27393"
+
+
 def test_friedman_needs_three_treatments_and_two_blocks():
     ranks, statistic, pvalue = friedman_ranks(pd.DataFrame({"a": [1.0, 2.0], "b": [2.0, 1.0]}))
     assert ranks.tolist() == [1.5, 1.5] and math.isnan(statistic) and math.isnan(pvalue)
