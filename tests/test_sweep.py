@@ -153,6 +153,13 @@ def test_incompatible_or_different_sweep_folders_are_refused_untouched(tmp_path)
     assert {p: p.read_bytes() for p in (tmp_path / "out").rglob("*") if p.is_file()} == before
 
 
+def test_a_local_dask_cluster_runs_each_point_as_a_task(tmp_path):
+    path = write_sweep(tmp_path, {"tracker.seed": [0, 13]})
+    result = run_sweep(load_sweep(path), dask=True, workers=1, progress=False, runner=fake_runner, prepare=None)
+    assert [row["status"] for row in result.rows] == ["complete", "failed"]
+    assert result.rows[1]["message"] == "RuntimeError: seed 13 is unlucky"
+
+
 def test_scheduler_and_dask_are_exclusive(tmp_path):
     spec = load_sweep(write_sweep(tmp_path, {"tracker.seed": [0]}))
     with pytest.raises(MmocapError, match="--dask: give either --scheduler"):
@@ -173,3 +180,67 @@ def test_help_imports_neither_numba_nor_cma_nor_dask():
     )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert "--scheduler" in out and out.strip().endswith("[]")
+
+
+# -- the real thing: run_track on a short synthetic sequence ---------------------------------------
+
+SEQUENCES = Path(__file__).resolve().parent.parent / "data" / "sequences"  # the shared cache of `mmocap track`
+TINY_BASE = {
+    "sequence": {"root": str(SEQUENCES), "short": True, "cameras": ["C1", "C2"], "first_frame": 6, "last_frame": 9},
+    "body": {"vertices": 2000},
+    "background": {"background_frames": 10},
+}
+TINY_GRID = {"sequence.name": ["S1_Walking"], "tracker.evaluations": [50, 100, 150]}
+
+
+def _without_timing(path: Path) -> pd.DataFrame:
+    return pd.read_csv(path, keep_default_na=False).drop(columns=list(TIMING_COLUMNS))
+
+
+@pytest.mark.slow
+def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, monkeypatch):
+    from distributed import LocalCluster
+
+    from mmocap import track
+    from mmocap.report import write_report
+
+    (tmp_path / "a").mkdir()
+    resumed = load_sweep(write_sweep(tmp_path / "a", TINY_GRID, TINY_BASE))
+    real_run_track = track.run_track
+
+    def interrupted(config, **options):
+        # Ctrl-C in the middle of the second run, after two of its four frames
+        def on_frame(done, error, seconds):
+            if done == 2:
+                raise KeyboardInterrupt
+
+        return real_run_track(config, on_frame=on_frame if config.tracker.evaluations == 100 else None, **options)
+
+    monkeypatch.setattr(track, "run_track", interrupted)
+    with pytest.raises(KeyboardInterrupt):
+        run_sweep(resumed, progress=False)
+    monkeypatch.undo()
+    runs_csv = resumed.folder / "runs.csv"
+    assert pd.read_csv(runs_csv)["status"].tolist() == ["complete", "pending", "pending"]
+    second = resumed.runs[1].config.run_folder
+    assert json.loads((second / "run.json").read_text())["status"] == "running"
+    assert len(pd.read_csv(second / "poses.csv")) == 2
+    result = run_sweep(resumed, progress=False)
+    assert (result.skipped, result.failed) == (1, 0)
+
+    (tmp_path / "b").mkdir()
+    uninterrupted = load_sweep(write_sweep(tmp_path / "b", TINY_GRID, TINY_BASE))
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+        on_dask = run_sweep(uninterrupted, scheduler=cluster.scheduler_address, progress=False)
+    assert on_dask.failed == 0
+    expected = _without_timing(uninterrupted.folder / "runs.csv")
+    assert expected["status"].tolist() == ["complete"] * 3 and (expected["frames"] == 4).all()
+    pd.testing.assert_frame_equal(_without_timing(runs_csv), expected)
+    # the resumed run's poses are the uninterrupted run's, timing columns aside
+    poses = [pd.read_csv(s.runs[1].config.run_folder / "poses.csv").drop(columns=["eval_ms", "frame_ms"]) for s in (resumed, uninterrupted)]
+    pd.testing.assert_frame_equal(*poses)
+
+    text = write_report(uninterrupted.folder).read_text()
+    assert "| **rank** |" in text and "Friedman test on the errors: not computed" in text  # one sequence
+    assert "the front is ev" in text and "Recommended: **ev" in text
+    assert "errors_S1_Walking_short.png" in text
