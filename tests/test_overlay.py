@@ -1,0 +1,108 @@
+"""Overlays: the silhouette is the tracker's, distorted onto the raw image; videos and PNGs are whole."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import cv2
+import numpy as np
+import pytest
+from test_export import FIRST_FRAME, fake_sequence, write_run_folder
+
+from mmocap import overlay
+from mmocap.errors import MmocapError
+from mmocap.kernels.base import Scene, projection_parameters
+from mmocap.kernels.reference import render_silhouette
+
+
+@pytest.fixture
+def run(tmp_path):
+    folder = tmp_path / "run"
+    body, frames, poses = write_run_folder(folder)
+    return folder, body, frames, poses, fake_sequence(body, poses)
+
+
+def _iou(a, b) -> float:
+    return np.count_nonzero(a & b) / np.count_nonzero(a | b)
+
+
+def test_silhouette_is_the_trackers_without_distortion(run):
+    _, body, _, poses, sequence = run
+    cameras = [dataclasses.replace(cam, dist=np.zeros(5)) for cam in sequence.cameras]
+    scene = Scene.from_body(body, cameras)
+    for pose in poses[[0, 5]]:
+        params = projection_parameters(pose[None], scene)
+        ours = overlay.silhouettes(body, cameras, pose)
+        for c in range(len(cameras)):
+            reference = render_silhouette(params, scene, 0, c)
+            assert np.count_nonzero(reference) > 500
+            # Positions in float64 here, float32 in the kernels: a few boundary pixels may differ.
+            assert np.count_nonzero(ours[c] ^ reference) <= 0.005 * np.count_nonzero(reference)
+
+
+def test_silhouette_lies_on_the_distorted_image(run):
+    _, body, _, poses, sequence = run
+    camera = sequence.cameras[0]
+    assert camera.dist[0] < -0.1
+    pose = poses[3].copy()
+    pose[1] += 1.0  # off the optical axis, where barrel distortion moves the image most
+    (distorted,) = overlay.silhouettes(body, [camera], pose)
+    (pinhole,) = overlay.silhouettes(body, [dataclasses.replace(camera, dist=np.zeros(5))], pose)
+    assert _iou(distorted, pinhole) < 0.9  # the lens visibly moves it
+    # Undistorting the raw-image silhouette (nearest neighbour, so a little loss) gives the pinhole one.
+    assert _iou(camera.undistort_mask(distorted), pinhole) > 0.92
+
+
+def _colour_pixels(image, colour, tol=40) -> int:
+    return int(np.count_nonzero(np.all(np.abs(image.astype(int) - colour) <= tol, axis=-1)))
+
+
+def test_pngs_of_chosen_frames(run, tmp_path):
+    folder, body, frames, poses, sequence = run
+    out = tmp_path / "pngs"
+    with_truth, without_truth = int(frames[1]), int(frames[2])  # fake_sequence drops the truth of frame index 2
+    written = overlay.render_run(folder, out, frames=[without_truth, with_truth], sequence=sequence, body=body)
+    names = [f"frame_{f:06d}_{cam.name}.png" for f in (with_truth, without_truth) for cam in sequence.cameras]
+    assert [path.name for path in written] == names
+    assert not list(out.glob("*.mp4")) and not [p for p in out.iterdir() if p.name.startswith(".")]
+    for f in (with_truth, without_truth):
+        image = cv2.imread(str(out / f"frame_{f:06d}_C1.png"))
+        assert image.shape == (240, 320, 3)
+        assert _colour_pixels(image, overlay._OUTLINE) > 100
+        assert _colour_pixels(image, overlay._LEFT) > 20 and _colour_pixels(image, overlay._RIGHT) > 20
+        truth_pixels = _colour_pixels(image, overlay._TRUTH)
+        assert (truth_pixels > 20) if f == with_truth else (truth_pixels == 0)
+        assert _colour_pixels(image[:30, :150], (255, 255, 255), tol=10) > 20  # the caption
+
+
+def test_videos_per_camera_and_mosaic(run, tmp_path):
+    folder, body, frames, _, sequence = run
+    written = overlay.render_run(folder, tmp_path / "v", cameras=["C1", "C2"], container="avi", sequence=sequence, body=body)
+    assert [path.name for path in written] == ["C1.avi", "C2.avi"]
+    for path in written:
+        capture = cv2.VideoCapture(str(path))
+        assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == len(frames)
+        ok, image = capture.read()
+        assert ok and image.shape == (240, 320, 3)
+        capture.release()
+    written = overlay.render_run(folder, tmp_path / "m", mosaic=True, video=True, frames=[FIRST_FRAME], sequence=sequence, body=body)
+    assert [path.name for path in written] == ["mosaic.mp4", f"frame_{FIRST_FRAME:06d}_mosaic.png"]
+    mosaic = cv2.imread(str(written[1]))
+    assert mosaic.shape == (240, 320, 3)  # 4 cameras at half size in 2 x 2
+    capture = cv2.VideoCapture(str(written[0]))
+    assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == len(frames)
+    capture.release()
+
+
+def test_bad_requests(run, tmp_path):
+    folder, body, frames, _, sequence = run
+    with pytest.raises(MmocapError, match=r"--frames: frame\(s\) 99 not tracked; the run has frames 6\.\.13"):
+        overlay.render_run(folder, frames=[99], sequence=sequence, body=body)
+    with pytest.raises(MmocapError, match="unknown camera"):
+        overlay.render_run(folder, cameras=["C9"], sequence=sequence, body=body)
+    with pytest.raises(MmocapError, match="unknown video format 'gif'"):
+        overlay.render_run(folder, container="gif", sequence=sequence, body=body)
+    short = dataclasses.replace(sequence, frames=sequence.frames[:3])
+    with pytest.raises(MmocapError, match=r"no images for frame\(s\) 12"):
+        overlay.render_run(folder, tmp_path / "x", frames=[12], sequence=short, body=body)
+    assert not (tmp_path / "x").exists() or not list((tmp_path / "x").iterdir())
