@@ -6,21 +6,22 @@ no fused multiply-adds without ``fastmath`` (which is therefore never used here)
 
 - ``naive`` (the paper's Code 1/2): per (pose, camera) clear a byte image, project every vertex
   with scalar code, write its patch byte by byte, then count over the whole image.
-- ``simd``: per joint block, a branch-free pass over the structure-of-arrays float32 vertices that
-  LLVM vectorises (``error_model="numpy"`` removes the division checks that would stop it) turns
-  each vertex into one bit-packed run, a word index and a packed (bit, length) code; a second
-  pass ORs the runs into bit-packed rows (uint64 words). A patch is ``p`` rows of the same run,
-  so each vertex writes its run once, into the top row of its patch, in a run image shared by the
-  joints of that patch side; the counting pass ORs ``p`` consecutive rows of it (a vertical
-  dilation) and counts ``|M|`` and ``|M ∩ F|`` by popcount against the bit-packed foreground,
-  over the bounding box the runs touched only, then clears just that box. Nothing ever clears or
-  scans the whole image.
+- ``simd``: the vertices of each joint are split into clusters of similar normals (see
+  :func:`cluster_layout`); a cluster whose normal cone faces away from the camera is skipped
+  whole (conservative "cone culling": it would have been rejected vertex by vertex). For the
+  others, a branch-free pass over the structure-of-arrays float32 vertices, which LLVM vectorises
+  (``error_model="numpy"`` removes the division checks that would stop it), turns each vertex
+  into one bit run: a word index and a packed (bit, length) code. A scalar pass ORs the runs into
+  bit-packed rows (uint64 words). A patch is ``p`` rows of the same run, so each vertex writes its
+  run once, into the top row of its patch, in a run image shared by the joints of that patch side;
+  the counting pass ORs ``p`` consecutive rows of it (a vertical dilation) and counts ``|M|`` and
+  ``|M ∩ F|`` by popcount against the bit-packed foreground, over the bounding box of the runs
+  only, then clears just that box. Nothing ever clears or scans the whole image.
 - ``threads`` / ``threads-simd``: the same with ``prange`` over chunks of the (pose, camera)
   tasks, each chunk owning a scratch buffer allocated once per evaluator.
 
-Rejected vertices (back-facing, behind the camera, outside the margin) are not skipped by a
-branch in ``simd``: they get an empty run at an in-bounds word near their projection, so the
-write pass has no unpredictable branch.
+Counts do not depend on the order in which vertices are drawn (``|M|`` counts a union of
+patches), so ``simd`` may reorder and cull vertices and still match the reference exactly.
 """
 
 from __future__ import annotations
@@ -30,16 +31,19 @@ import numpy as np
 from numba import prange, types
 from numba.extending import intrinsic
 
-from mmocap.kernels.base import MARGIN, MIN_DEPTH, FitnessEvaluator, ProjectionParameters
+from mmocap.kernels.base import MARGIN, MIN_DEPTH, FitnessEvaluator, ProjectionParameters, Scene
 
 # Run images keep PAD rows above row 0: a patch of side p <= 64 whose top row is up to 63 rows
 # above the image still reaches it. The patch side is capped at 64 by projection_parameters.
 PAD = 64
 # Distinct patch sides in one (pose, camera): at most one per joint.
 SLOTS = 16
-# Words past the last run image: a rejected vertex clamped to the last row and past the last
-# column ORs its empty run into word ``stride`` of that row.
-SLACK = 16
+# Clusters are padded to a multiple of LANES vertices (float32 lanes of a 256-bit vector), so
+# that the vectorised loop never falls into its scalar remainder.
+LANES = 8
+# About this many vertices per cluster: fewer, larger clusters have wider normal cones and cull
+# less; more, smaller ones cost a cone test and a loop start each, and more padding.
+CLUSTER_SIZE = 96
 
 _HALF = np.float32(0.5)
 _BIG = 1 << 30
@@ -63,10 +67,10 @@ def _popcount(typingctx, x):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _naive_task(p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, mask, image,
-                limits):  # fmt: skip
+def _naive_task(p, c, chi, cam, patch, soa, joint_start, mask, image, limits):
     """|M| and |M xor F| of one (pose, camera) with a byte image ``image (H, W) uint8``."""
     height, width = image.shape
+    vx, vy, vz, nx, ny, nz, ndotv = soa[0], soa[1], soa[2], soa[3], soa[4], soa[5], soa[6]
     u_max, v_max = limits[0], limits[1]
     image[:, :] = 0
     for j in range(joint_start.shape[0] - 1):
@@ -99,63 +103,59 @@ def _naive_task(p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_star
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _naive_counts(chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, masks, foreground,
-                  limits, image, model, overlap):  # fmt: skip
+def _naive_counts(chi, cam, patch, soa, joint_start, masks, foreground, limits, image, model, overlap):
     for p in range(chi.shape[0]):
         for c in range(chi.shape[1]):
-            m, x = _naive_task(p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start,
-                               masks[c], image, limits)  # fmt: skip
+            m, x = _naive_task(p, c, chi, cam, patch, soa, joint_start, masks[c], image, limits)
             model[p, c] = m
             # |M xor F| = |M| + |F| - 2 |M ∩ F|.
             overlap[p, c] = (m + foreground[c] - x) // 2
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _threads_counts(chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, masks, foreground,
-                    limits, images, model, overlap):  # fmt: skip
-    n_poses, n_cameras = chi.shape[0], chi.shape[1]
-    n_tasks = n_poses * n_cameras
+def _threads_counts(chi, cam, patch, soa, joint_start, masks, foreground, limits, images, model, overlap):
+    n_cameras = chi.shape[1]
+    n_tasks = chi.shape[0] * n_cameras
     n_chunks = min(images.shape[0], n_tasks)
     for chunk in prange(n_chunks):
         for task in range(chunk, n_tasks, n_chunks):
             p, c = task // n_cameras, task % n_cameras
-            m, x = _naive_task(p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start,
-                               masks[c], images[chunk], limits)  # fmt: skip
+            m, x = _naive_task(p, c, chi, cam, patch, soa, joint_start, masks[c], images[chunk], limits)
             model[p, c] = m
             overlap[p, c] = (m + foreground[c] - x) // 2
 
 
 # --------------------------------------------------------------------------------------------
-# simd: vectorised projection into runs, bit-packed run images, popcount over the box.
+# simd: cone culling, vectorised projection into runs, bit-packed run images, popcount over the box.
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _project_runs(m, cl, side, vx, vy, vz, nx, ny, nz, ndotv, height, width, stride, base, limits,
                   word, code, box):  # fmt: skip
-    """Turn the vertices of one joint block into bit runs (the vectorised pass).
+    """Turn a range of vertices of one joint into bit runs (the vectorised pass).
 
     Every step is float32 arithmetic on small integers (exact below 2**24) or a select, so that
-    LLVM vectorises the loop at full float32 width; numba would widen int32 arithmetic to int64.
+    LLVM vectorises the loop at full float32 width (numba would widen int32 arithmetic to int64).
 
     Parameters
     ----------
     m : (12,) float32
-        The block's chi matrix.  ``cl`` (3,) float32: the camera centre in the joint's frame.
+        The joint's chi matrix.  ``cl`` (3,) float32: the camera centre in the joint's frame.
     side : int
         Patch side in pixels.
     vx, vy, vz, nx, ny, nz, ndotv : (n,) float32
-        The block's vertices.
+        The vertices.
     base : int
-        Offset of this block's run image in the flat run buffer; the run of a patch whose top
-        row is ``r`` goes to row ``base + (r + PAD) * stride``.
+        Offset of the patch side's run image in the flat run buffer; the run of a patch whose
+        top row is ``r`` goes to word ``base + (r + PAD) * stride + column // 64``.
     limits : (2,) float32
         ``W + MARGIN`` and ``H + MARGIN``.
     word : (>= n,) int32, out
-        Word each vertex ORs its run into. Rejected vertices get an in-bounds word near their
-        projection and an empty run, so the write pass needs no branch for them.
+        Word each vertex ORs its run into, always within the run image.
     code : (>= n,) int32, out
         ``bit + 64 * len1 + 8192 * len2``: the run starts at ``bit`` of ``word`` and covers
-        ``len1`` bits there and ``len2`` bits of the next word (0 unless it straddles).
+        ``len1`` bits there and ``len2`` bits of the next word (0 unless it straddles);
+        0 for rejected vertices.
     box : (4,) int32, in/out
         Padded rows and words touched so far: min row, max row, min word, max word.
     """
@@ -167,7 +167,7 @@ def _project_runs(m, cl, side, vx, vy, vz, nx, ny, nz, ndotv, height, width, str
     f_first = np.float32((side - 1) // 2)
     f_width, f_height = np.float32(width), np.float32(height)
     f_stride = np.float32(stride)
-    f_base = np.float32(base)
+    f_base = np.float32(base) + np.float32(PAD) * f_stride
     f_pad = np.float32(PAD)
     zero, one, word_bits = np.float32(0.0), np.float32(1.0), np.float32(64.0)
     inv_word = np.float32(1.0 / 64.0)
@@ -181,30 +181,28 @@ def _project_runs(m, cl, side, vx, vy, vz, nx, ny, nz, ndotv, height, width, str
         u = x / w
         v = y / w
         ok = facing & (w > MIN_DEPTH) & (u > -MARGIN) & (u < u_max) & (v > -MARGIN) & (v < v_max)
-        # Clamp (NaN included) into the margin so that rejected vertices still give in-bounds words.
-        u = u if u > -MARGIN else -MARGIN
-        u = u if u < u_max else u_max
-        v = v if v > -MARGIN else -MARGIN
-        v = v if v < v_max else v_max
+        # Rejected lanes may carry inf/NaN: the selects below (false for NaN) clamp the word of
+        # every lane into its run image, so that the write pass ORs their empty runs somewhere
+        # harmless without a branch; valid lanes are left unchanged by the clamps.
         col0 = np.floor(u + _HALF) - f_first
         row0 = np.floor(v + _HALF) - f_first
         lo = col0 if col0 > zero else zero
         hi = col0 + f_side
         hi = hi if hi < f_width else f_width
         ok = ok & (lo < hi) & (row0 + f_side > zero) & (row0 < f_height)
+        lo = lo if lo < f_width else f_width - one
         row = row0 if row0 > -f_pad else -f_pad
-        row = (row if row < f_height - one else f_height - one) + f_pad
+        row = row if row < f_height else f_height - one
         lo_word = np.floor(lo * inv_word)
         split = (lo_word + one) * word_bits
         split = split if split < hi else hi
-        len1 = split - lo if ok else zero
-        len2 = hi - split if ok else zero
-        word[i] = np.int32(f_base + row * f_stride + lo_word)
-        code[i] = np.int32((lo - lo_word * word_bits) + word_bits * len1 + np.float32(8192.0) * len2)
+        packed = (lo - lo_word * word_bits) + word_bits * (split - lo) + np.float32(8192.0) * (hi - split)
+        word[i] = np.int32((f_base + row * f_stride) + lo_word)
+        code[i] = np.int32(packed if ok else zero)
         # Select before converting: this is the reduction form LLVM still vectorises.
         hi_word = np.floor((hi - one) * inv_word)
-        row_min = min(row_min, np.int32(row if ok else _FAR))
-        row_max = max(row_max, np.int32(row if ok else -one))
+        row_min = min(row_min, np.int32(row0 if ok else _FAR))
+        row_max = max(row_max, np.int32(row0 if ok else -_FAR))
         word_min = min(word_min, np.int32(lo_word if ok else _FAR))
         word_max = max(word_max, np.int32(hi_word if ok else -one))
     box[0], box[1], box[2], box[3] = row_min, row_max, word_min, word_max
@@ -214,50 +212,77 @@ def _project_runs(m, cl, side, vx, vy, vz, nx, ny, nz, ndotv, height, width, str
 def _write_runs(word, code, n, runs):
     """OR ``n`` runs into the flat bit buffer ``runs`` (the scatter pass, scalar)."""
     for i in range(n):
-        j = word[i]
+        # Rejected vertices OR an empty run (code 0): a branch skipping them mispredicts too often.
         f = code[i]
-        bit = np.uint64(f & 63)
-        runs[j] |= _RUN[(f >> 6) & 127] << bit
+        j = word[i]
+        runs[j] |= _RUN[(f >> 6) & 127] << np.uint64(f & 63)
         len2 = f >> 13
         if len2 > 0:  # rare for small patches: a run straddling two words
             runs[j + 1] |= _RUN[len2]
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _simd_task(p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, fg, limits, height,
+def _facing_away(cone, cl):
+    """True if no vertex of a cluster can face a camera at ``cl`` (3,) float32 (joint frame).
+
+    ``cone`` (9,) float64: centre ``o`` (3), unit axis ``a`` (3), ``cos θ``, ``sin θ`` of the
+    normals' half-angle, and ``ρ'``. For a unit normal within θ of ``a``,
+    ``max n·d = |d| cos(φ - θ) = (a·d) cos θ + |a × d| sin θ`` with ``d = c - o``; a vertex at
+    ``v`` within ``ρ`` of ``o`` faces the camera only if ``n·(c - v) > 0``, and
+    ``n·(c - v) <= n·d + |n| ρ``. ``ρ'`` folds in the normals' float32 lengths and a margin
+    that covers the float32 rounding of the per-vertex test.
+    """
+    d0, d1, d2 = cl[0] - cone[0], cl[1] - cone[1], cl[2] - cone[2]
+    along = cone[3] * d0 + cone[4] * d1 + cone[5] * d2
+    dd = d0 * d0 + d1 * d1 + d2 * d2
+    across = np.sqrt(max(dd - along * along, 0.0))
+    reach = along * cone[6] + across * cone[7]
+    return reach + cone[8] + 1e-6 * np.sqrt(dd) < 0.0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, fg, limits, height,
                width, runs, word, code, slot_side, slot_box):  # fmt: skip
     """|M| and |M ∩ F| of one (pose, camera).
 
     ``fg (H, stride) uint64`` is the bit-packed foreground. ``runs`` (flat uint64) holds SLOTS run
-    images of ``(H + PAD) * stride`` words then ``SLACK`` words (rejected vertices may OR an empty
-    run just past the last image); it is all-zero on entry and left all-zero on exit. ``word``/``code`` are per-block scratch;
-    ``slot_side (SLOTS,)`` and ``slot_box (SLOTS, 4)`` int64 scratch.
+    images of ``(H + PAD) * stride`` words; it is all-zero on entry and left all-zero on exit.
+    ``word``/``code`` (int32) are per-range scratch, ``slot_side (SLOTS,) int64`` and
+    ``slot_box (SLOTS, 4) int32`` per-task scratch.
     """
     stride = fg.shape[1]
     image_words = (height + PAD) * stride
     n_slots = 0
-    for j in range(joint_start.shape[0] - 1):
-        start, stop = joint_start[j], joint_start[j + 1]
-        if start == stop:
-            continue
+    for j in range(joint_cluster.shape[0] - 1):
         side = patch[p, c, j]
         s = 0
         while s < n_slots and slot_side[s] != side:
             s += 1
         if s == n_slots:
             slot_side[s] = side
-            slot_box[s, 0], slot_box[s, 1], slot_box[s, 2], slot_box[s, 3] = _BIG, -1, _BIG, -1
+            slot_box[s, 0], slot_box[s, 1], slot_box[s, 2], slot_box[s, 3] = _BIG, -_BIG, _BIG, -1
             n_slots += 1
-        _project_runs(chi[p, c, j], cam[p, c, j], side, vx[start:stop], vy[start:stop], vz[start:stop],
-                      nx[start:stop], ny[start:stop], nz[start:stop], ndotv[start:stop], height, width,
-                      stride, s * image_words, limits, word, code, slot_box[s])  # fmt: skip
-        _write_runs(word, code, stop - start, runs)
+        cl = cam[p, c, j]
+        # Project maximal runs of consecutive clusters that are not culled, in one loop each.
+        k, last = joint_cluster[j], joint_cluster[j + 1]
+        while k < last:
+            first = k
+            while k < last and not _facing_away(cones[k], cl):
+                k += 1
+            start, stop = cluster_start[first], cluster_start[k]
+            k += 1  # past the culled cluster that ended the range
+            if start == stop:
+                continue
+            _project_runs(chi[p, c, j], cl, side, soa[0, start:stop], soa[1, start:stop], soa[2, start:stop],
+                          soa[3, start:stop], soa[4, start:stop], soa[5, start:stop], soa[6, start:stop],
+                          height, width, stride, s * image_words, limits, word, code, slot_box[s])  # fmt: skip
+            _write_runs(word, code, stop - start, runs)
     # The union of the slots' patch boxes, in image rows and words.
     top, bottom, left, right = _BIG, -1, _BIG, -1
     for s in range(n_slots):
-        if slot_box[s, 1] >= 0:
-            top = min(top, slot_box[s, 0] - PAD)
-            bottom = max(bottom, slot_box[s, 1] - PAD + slot_side[s] - 1)
+        if slot_box[s, 3] >= 0:
+            top = min(top, slot_box[s, 0])
+            bottom = max(bottom, slot_box[s, 1] + slot_side[s] - 1)
             left = min(left, slot_box[s, 2])
             right = max(right, slot_box[s, 3])
     top = max(top, 0)
@@ -268,15 +293,15 @@ def _simd_task(p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start
         for wd in range(left, right + 1):
             acc = np.uint64(0)
             for s in range(n_slots):
-                # Row r is covered by the runs of the rows r - side + 1 .. r (a vertical dilation).
+                # Row r is covered by the runs of rows r - side + 1 .. r (a vertical dilation).
                 at = s * image_words + (r + PAD) * stride + wd
                 for k in range(slot_side[s]):
                     acc |= runs[at - k * stride]
             model += _popcount(acc)
             overlap += _popcount(acc & fg[r, wd])
     for s in range(n_slots):
-        if slot_box[s, 1] >= 0:
-            for row in range(slot_box[s, 0], slot_box[s, 1] + 1):
+        if slot_box[s, 3] >= 0:
+            for row in range(slot_box[s, 0] + PAD, slot_box[s, 1] + PAD + 1):
                 at = s * image_words + row * stride
                 for wd in range(slot_box[s, 2], slot_box[s, 3] + 1):
                     runs[at + wd] = 0
@@ -284,32 +309,99 @@ def _simd_task(p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _simd_counts(chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, fg, limits, height,
-                 width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
+def _simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, fg, limits, height, width,
+                 runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
     for p in range(chi.shape[0]):
         for c in range(chi.shape[1]):
             model[p, c], overlap[p, c] = _simd_task(
-                p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, fg[c], limits,
+                p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, fg[c], limits,
                 height, width, runs[0], word[0], code[0], slot_side[0], slot_box[0])  # fmt: skip
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _threads_simd_counts(chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, fg, limits,
-                         height, width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
-    n_poses, n_cameras = chi.shape[0], chi.shape[1]
-    n_tasks = n_poses * n_cameras
+def _threads_simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, fg, limits, height,
+                         width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
+    n_cameras = chi.shape[1]
+    n_tasks = chi.shape[0] * n_cameras
     n_chunks = min(runs.shape[0], n_tasks)
     for chunk in prange(n_chunks):
         for task in range(chunk, n_tasks, n_chunks):
             p, c = task // n_cameras, task % n_cameras
             model[p, c], overlap[p, c] = _simd_task(
-                p, c, chi, cam, patch, vx, vy, vz, nx, ny, nz, ndotv, joint_start, fg[c], limits,
+                p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, fg[c], limits,
                 height, width, runs[chunk], word[chunk], code[chunk], slot_side[chunk],
                 slot_box[chunk])  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
-# Evaluators.
+# Layout and evaluators.
+
+
+def _fibonacci_sphere(n: int) -> np.ndarray:
+    """``n`` roughly evenly spread unit vectors, ``(n, 3) float64``."""
+    i = np.arange(n) + 0.5
+    z = 1.0 - 2.0 * i / n
+    phi = np.pi * (3.0 - np.sqrt(5.0)) * i
+    r = np.sqrt(1.0 - z * z)
+    return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
+
+
+def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE):
+    """Reorder each joint's vertices into clusters of similar normals, for cone culling.
+
+    Each joint's unit normals go to the nearest of ``ceil(n_j / cluster_size)`` directions
+    spread over the sphere; each cluster is padded to a multiple of LANES with vertices that
+    never face the camera (zero normal, ``ndotv = +inf``).
+
+    Returns
+    -------
+    soa : (7, M) float32
+        Rows vx, vy, vz, nx, ny, nz, ndotv, clusters contiguous, joints in order.
+    joint_cluster : (17,) int64
+        Clusters of joint j are ``joint_cluster[j]:joint_cluster[j + 1]``.
+    cluster_start : (K + 1,) int64
+        Vertices of cluster k are ``cluster_start[k]:cluster_start[k + 1]`` of ``soa``.
+    cones : (K, 9) float64
+        Per cluster the bound read by ``_facing_away``: centre, axis, cos θ, sin θ, ρ'.
+    """
+    rows = [scene.vx, scene.vy, scene.vz, scene.nx, scene.ny, scene.nz, scene.ndotv]
+    columns, cones, sizes, joint_cluster = [], [], [], [0]
+    for j in range(scene.joint_start.shape[0] - 1):
+        start, stop = scene.joint_start[j], scene.joint_start[j + 1]
+        if stop > start:
+            normals = np.stack([scene.nx[start:stop], scene.ny[start:stop], scene.nz[start:stop]], axis=1).astype(np.float64)
+            points = np.stack([scene.vx[start:stop], scene.vy[start:stop], scene.vz[start:stop]], axis=1).astype(np.float64)
+            length = np.linalg.norm(normals, axis=1)
+            unit = normals / np.maximum(length, 1e-30)[:, None]
+            directions = _fibonacci_sphere(-(-(stop - start) // cluster_size))
+            label = np.argmax(unit @ directions.T, axis=1)
+            for b in np.unique(label):
+                members = np.flatnonzero(label == b)
+                axis = unit[members].sum(axis=0)
+                axis /= max(np.linalg.norm(axis), 1e-30)
+                cos_t = float(np.clip((unit[members] @ axis).min(), -1.0, 1.0))
+                center = (points[members].min(axis=0) + points[members].max(axis=0)) / 2
+                rho = np.linalg.norm(points[members] - center, axis=1).max()
+                if cos_t <= 1e-6 or length[members].min() < 0.5:
+                    # A cone of 90 degrees or more (or degenerate normals) never culls.
+                    cone = [*center, 0.0, 0.0, 0.0, 0.0, 0.0, np.inf]
+                else:
+                    # Unit-length bound scaled for the float32 normals: n·d <= min|n| * (unit bound)
+                    # when that is negative, and |n| ρ <= max|n| ρ; 1 mm covers float32 rounding.
+                    shrink = length[members].min()
+                    cone = [*center, *axis, cos_t * shrink, np.sqrt(1 - cos_t**2) * shrink,
+                            rho * length[members].max() + 1e-3]  # fmt: skip
+                padded = -(-len(members) // LANES) * LANES
+                block = np.zeros((7, padded), dtype=np.float32)
+                block[6] = np.inf
+                block[:, : len(members)] = np.stack([row[start:stop][members] for row in rows])
+                columns.append(block)
+                cones.append(cone)
+                sizes.append(padded)
+        joint_cluster.append(len(cones))
+    soa = np.ascontiguousarray(np.concatenate(columns, axis=1))
+    return (soa, np.array(joint_cluster, dtype=np.int64), np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+            np.array(cones, dtype=np.float64).reshape(-1, 9))  # fmt: skip
 
 
 def pack_masks(masks: np.ndarray) -> np.ndarray:
@@ -327,7 +419,7 @@ def pack_masks(masks: np.ndarray) -> np.ndarray:
 
 
 class _CpuEvaluator(FitnessEvaluator):
-    """Shared set-up of the numba strategies: scene arrays, limits and per-thread scratch."""
+    """Shared set-up of the numba strategies: limits and the number of scratch buffers."""
 
     threaded = False
 
@@ -338,10 +430,6 @@ class _CpuEvaluator(FitnessEvaluator):
         # One scratch buffer per possible thread (NUMBA_NUM_THREADS bounds get_num_threads()),
         # allocated once and reused by every call.
         self._n_scratch = numba.config.NUMBA_NUM_THREADS if self.threaded else 1
-
-    def _vertex_args(self):
-        s = self.scene
-        return s.vx, s.vy, s.vz, s.nx, s.ny, s.nz, s.ndotv, s.joint_start
 
     def _n_chunks(self) -> int:
         return min(numba.get_num_threads(), self._n_scratch) if self.threaded else 1
@@ -354,14 +442,17 @@ class NaiveEvaluator(_CpuEvaluator):
 
     def __init__(self, body, cameras):
         super().__init__(body, cameras)
-        self._images = np.zeros((self._n_scratch, self.scene.height, self.scene.width), dtype=np.uint8)
+        s = self.scene
+        self._soa = np.stack([s.vx, s.vy, s.vz, s.nx, s.ny, s.nz, s.ndotv])
+        self._images = np.zeros((self._n_scratch, s.height, s.width), dtype=np.uint8)
 
     def _load_masks(self, masks: np.ndarray) -> None:
         self._masks = masks
 
     def _counts(self, params: ProjectionParameters):
         model, overlap = (np.empty(params.patch.shape[:2], dtype=np.int64) for _ in range(2))
-        args = (params.chi, params.cam_local, params.patch, *self._vertex_args(), self._masks, self.foreground, self._limits)
+        args = (params.chi, params.cam_local, params.patch, self._soa, self.scene.joint_start, self._masks,
+                self.foreground, self._limits)  # fmt: skip
         if self.threaded:
             _threads_counts(*args, self._images[: self._n_chunks()], model, overlap)
         else:
@@ -377,18 +468,20 @@ class ThreadsEvaluator(NaiveEvaluator):
 
 
 class SimdEvaluator(_CpuEvaluator):
-    """``simd``: one thread, vectorised projection, bit-packed runs, popcount over the box only."""
+    """``simd``: one thread, cone culling, vectorised projection, bit-packed runs, popcount over the box."""
 
     name = "simd"
 
     def __init__(self, body, cameras):
         super().__init__(body, cameras)
         scene, n = self.scene, self._n_scratch
+        self._layout = cluster_layout(scene)
         stride = -(-scene.width // 64)
-        self._runs = np.zeros((n, SLOTS * (scene.height + PAD) * stride + SLACK), dtype=np.uint64)
-        block = max(int(np.diff(scene.joint_start).max()), 1)
-        self._word = np.zeros((n, block), dtype=np.int32)
-        self._code = np.zeros((n, block), dtype=np.int32)
+        self._runs = np.zeros((n, SLOTS * (scene.height + PAD) * stride), dtype=np.uint64)
+        soa, joint_cluster, cluster_start, _ = self._layout
+        longest = max(int(np.diff(cluster_start[joint_cluster]).max()), 1)  # the most vertices of one joint
+        self._word = np.zeros((n, longest), dtype=np.int32)
+        self._code = np.zeros((n, longest), dtype=np.int32)
         self._slot_side = np.zeros((n, SLOTS), dtype=np.int64)
         self._slot_box = np.zeros((n, SLOTS, 4), dtype=np.int32)
 
@@ -399,7 +492,7 @@ class SimdEvaluator(_CpuEvaluator):
         model, overlap = (np.empty(params.patch.shape[:2], dtype=np.int64) for _ in range(2))
         k = self._n_chunks()
         kernel = _threads_simd_counts if self.threaded else _simd_counts
-        kernel(params.chi, params.cam_local, params.patch, *self._vertex_args(), self._fg, self._limits,
+        kernel(params.chi, params.cam_local, params.patch, *self._layout, self._fg, self._limits,
                self.scene.height, self.scene.width, self._runs[:k], self._word[:k], self._code[:k],
                self._slot_side[:k], self._slot_box[:k], model, overlap)  # fmt: skip
         return model, overlap

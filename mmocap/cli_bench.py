@@ -1,0 +1,66 @@
+"""``mmocap bench``: time the fitness strategies (the lead registers :func:`bench` on the app).
+
+numpy, numba and the kernels are imported inside the command, so ``mmocap --help`` loads neither.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from mmocap.errors import MmocapError
+
+
+def bench(
+    strategy: Annotated[
+        list[str],
+        typer.Option("--strategy", "-s", help="Strategy to time (repeatable); default: every CPU strategy and "
+                     "opencv-triangles, plus the GPU ones when a GPU is present."),
+    ] = [],
+    vertices: Annotated[
+        list[str], typer.Option(help="Body size (repeatable): a count or a preset (27k, 20k, 13k); default: all three presets.")
+    ] = [],
+    width: Annotated[int, typer.Option(help="Image width, pixels.")] = 640,
+    height: Annotated[int, typer.Option(help="Image height, pixels.")] = 480,
+    cameras: Annotated[int, typer.Option(help="Cameras of the HumanEva-like rig (1-7).")] = 7,
+    population: Annotated[int, typer.Option(help="Poses per evaluate() call.")] = 15,
+    repeats: Annotated[int, typer.Option(help="Timed calls per strategy and size (slow strategies stop earlier).")] = 20,
+    json: Annotated[Optional[Path], typer.Option("--json", help="Also write the results as JSON to PATH.")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of the pose, mask noise and population.")] = 0,
+) -> None:
+    """Time the fitness strategies: us per (pose, camera) evaluation and speedups, like the paper's Tables 1-2."""
+    import json as json_module
+
+    from mmocap import atomic
+    from mmocap.bench import PRESETS, run_bench, to_json, to_table
+    from mmocap.body import resolve_vertex_count
+    from mmocap.kernels import BENCH_STRATEGIES, GPU_STRATEGIES, check_strategy
+
+    for name, value, low in (("width", width, 8), ("height", height, 8), ("cameras", cameras, 1),
+                             ("population", population, 1), ("repeats", repeats, 1)):  # fmt: skip
+        if value < low:
+            raise MmocapError(f"must be at least {low}, got {value}", source=f"--{name}")
+    if strategy:
+        names = [check_strategy(name, BENCH_STRATEGIES) for name in dict.fromkeys(strategy)]
+    else:
+        names = [name for name in BENCH_STRATEGIES if name not in GPU_STRATEGIES]
+        if _gpu_present():
+            names += list(GPU_STRATEGIES)
+    sizes = [resolve_vertex_count(int(v) if v.strip().isdigit() else v.strip()) for v in vertices] or list(PRESETS)
+    result = run_bench(names, sizes, width=width, height=height, n_cameras=cameras, population=population,
+                       repeats=repeats, seed=seed, progress=lambda line: typer.echo(line, err=True))  # fmt: skip
+    typer.echo(to_table(result))
+    if json is not None:
+        atomic.write_text(json, json_module.dumps(to_json(result), indent=2) + "\n")
+
+
+def _gpu_present() -> bool:
+    """True if numba sees a CUDA GPU (importing numba.cuda only here)."""
+    try:
+        from numba import cuda
+
+        return bool(cuda.is_available())
+    except Exception:  # a broken CUDA install means no GPU strategies, not a failed bench
+        return False
