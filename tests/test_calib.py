@@ -270,3 +270,19 @@ def test_failed_write_leaves_nothing(tmp_path):
     with pytest.raises(MmocapError):
         calib.write_cameras(cameras, target / "calibration.toml", units="furlong")
     assert not target.exists() or not any(target.iterdir())
+
+
+def test_convert_command(tmp_path):
+    from test_export import _cli_app
+    from typer.testing import CliRunner
+
+    source = tmp_path / "calibration.toml"
+    source.write_text(ANIPOSE_TOML)
+    result = CliRunner().invoke(_cli_app(), ["calib", "convert", str(source), str(tmp_path / "em"), "--to", "easymocap"])
+    assert result.exit_code == 0, result.output
+    assert "2 camera(s) (A, B)" in result.output
+    assert (tmp_path / "em" / "intri.yml").exists() and (tmp_path / "em" / "extri.yml").exists()
+    points = _points_in_view(calib.read_cameras(source))
+    _same_projections(calib.read_cameras(source), calib.read_cameras(tmp_path / "em"), points)
+    result = CliRunner().invoke(_cli_app(), ["calib", "convert", str(source), str(tmp_path / "out")])
+    assert isinstance(result.exception, MmocapError) and "cannot tell the calibration format" in str(result.exception)

@@ -288,3 +288,36 @@ def test_partial_last_row_is_ignored(tmp_path):
     np.testing.assert_array_equal(read.poses, poses)
     errors = export.read_errors(tmp_path / "run")
     assert errors.joint_names == body.marker_names and np.isnan(errors.error_mm[2])
+
+
+def _cli_app():
+    import typer
+
+    from mmocap.cli_results import calib_app, export, render
+
+    app = typer.Typer()
+    app.command("export")(export)
+    app.command("render")(render)
+    app.add_typer(calib_app, name="calib")
+    return app
+
+
+def test_export_command(run):
+    from typer.testing import CliRunner
+
+    folder, body, _, poses = run
+    runner = CliRunner()
+    result = runner.invoke(_cli_app(), ["export", str(folder), "--format", "bvh", "--units", "m", "--y-up"])
+    assert result.exit_code == 0, result.output
+    assert result.output.strip() == str(folder / "motion.bvh")
+    result = runner.invoke(_cli_app(), ["export", str(folder), "--format", "obj"])
+    assert isinstance(result.exception, MmocapError) and "unknown export format 'obj'" in str(result.exception)
+    assert not (folder / "motion.obj").exists()
+
+
+def test_results_commands_import_nothing_heavy():
+    import subprocess
+    import sys
+
+    code = "import sys, mmocap.cli_results; print(sorted(m for m in ('numba', 'cma', 'cv2', 'matplotlib') if m in sys.modules))"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"

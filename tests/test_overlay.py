@@ -106,3 +106,16 @@ def test_bad_requests(run, tmp_path):
     with pytest.raises(MmocapError, match=r"no images for frame\(s\) 12"):
         overlay.render_run(folder, tmp_path / "x", frames=[12], sequence=short, body=body)
     assert not (tmp_path / "x").exists() or not list((tmp_path / "x").iterdir())
+
+
+def test_render_command(run, tmp_path, monkeypatch):
+    from test_export import _cli_app
+    from typer.testing import CliRunner
+
+    folder, _, _, _, sequence = run
+    monkeypatch.setattr("mmocap.track.open_configured_sequence", lambda config, progress=True: sequence)
+    result = CliRunner().invoke(_cli_app(), ["render", str(folder), "--frames", "7,9", "--mosaic", "-q"])
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in (folder / "render").iterdir()) == ["frame_000007_mosaic.png", "frame_000009_mosaic.png"]
+    result = CliRunner().invoke(_cli_app(), ["render", str(folder), "--frames", "7,x"])
+    assert isinstance(result.exception, MmocapError) and "comma-separated frame numbers" in str(result.exception)
