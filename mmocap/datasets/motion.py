@@ -14,11 +14,15 @@ down, spine ``Rx > 0`` leans forward, elbow ``Rz > 0`` flexes (the rest pose has
 
 from __future__ import annotations
 
+import dataclasses
+from dataclasses import dataclass
+from pathlib import Path
+
 import numpy as np
 
 from mmocap.body import SkinnedMesh
 from mmocap.errors import MmocapError
-from mmocap.skeleton import JOINTS, N_PARAMS, PARAM_NAMES, forward_kinematics, load_joint_limits
+from mmocap.skeleton import JOINTS, N_PARAMS, PARAM_NAMES, PARENTS, forward_kinematics, load_joint_limits
 
 #: Mocap sampling rate of the synthetic sequences (HumanEva's Vicon runs at 120 Hz).
 MOCAP_RATE = 120.0
@@ -336,3 +340,183 @@ def check_limits(poses: np.ndarray, source: str = "motion") -> None:
             f"[{np.degrees(limits.lower[param]):.1f}, {np.degrees(limits.upper[param]):.1f}]",
             source=source,
         )
+
+
+@dataclass(frozen=True)
+class Bvh:
+    """A parsed BVH file.
+
+    Attributes
+    ----------
+    names : tuple of str
+        Joint names (end sites excluded), parents before children.
+    parents : (J,) int64
+        Parent index, -1 for the root.
+    offsets : (J, 3) float64
+        Rest offset of each joint from its parent, BVH units.
+    channels : tuple of tuple of str
+        Channel names per joint (``Xposition``, ``Zrotation``...), in file order.
+    motion : (T, sum of channels) float64
+        One row per frame; rotations in degrees.
+    frame_time : float
+        Seconds per frame.
+    """
+
+    names: tuple[str, ...]
+    parents: np.ndarray
+    offsets: np.ndarray
+    channels: tuple[tuple[str, ...], ...]
+    motion: np.ndarray
+    frame_time: float
+
+
+def read_bvh(path: str | Path) -> Bvh:
+    """Parse a BVH file (HIERARCHY with ROOT/JOINT/End Site blocks, then MOTION)."""
+    path = Path(path)
+    try:
+        text = path.read_text(encoding="utf-8", errors="replace")
+    except OSError as error:
+        raise MmocapError(f"cannot read BVH: {error.__class__.__name__}", source=path) from None
+    head, sep, tail = text.partition("MOTION")
+    if not sep or "HIERARCHY" not in head:
+        raise MmocapError("not a BVH file (needs HIERARCHY and MOTION sections)", source=path)
+    tokens = head.split()
+    names, parents, offsets, channels, stack = [], [], [], [], []
+    i, end_site = tokens.index("HIERARCHY") + 1, False
+    try:
+        while i < len(tokens):
+            token = tokens[i]
+            if token in ("ROOT", "JOINT"):
+                names.append(tokens[i + 1])
+                parents.append(stack[-1] if stack else -1)
+                i += 2
+            elif token == "End":
+                end_site, i = True, i + 2
+            elif token == "{":
+                stack.append(-2 if end_site else len(names) - 1)
+                end_site, i = False, i + 1
+            elif token == "}":
+                stack.pop()
+                i += 1
+            elif token == "OFFSET":
+                if stack[-1] != -2:
+                    offsets.append([float(t) for t in tokens[i + 1 : i + 4]])
+                i += 4
+            elif token == "CHANNELS":
+                count = int(tokens[i + 1])
+                channels.append(tuple(tokens[i + 2 : i + 2 + count]))
+                i += 2 + count
+            else:
+                raise ValueError(f"unexpected token {token!r}")
+        lines = [line.split() for line in tail.strip().splitlines() if line.strip()]
+        n_frames = int(lines[0][-1])
+        frame_time = float(lines[1][-1])
+        motion = np.array([[float(v) for v in line] for line in lines[2 : 2 + n_frames]])
+    except (ValueError, IndexError) as error:
+        raise MmocapError(f"malformed BVH: {error}", source=path) from None
+    if len(offsets) != len(names) or len(channels) != len(names) or not names:
+        raise MmocapError("malformed BVH: every joint needs one OFFSET and one CHANNELS line", source=path)
+    n_channels = sum(len(c) for c in channels)
+    if motion.shape != (n_frames, n_channels) or n_frames < 2 or not frame_time > 0:
+        raise MmocapError(f"MOTION must have {n_frames} frames of {n_channels} numbers and a positive Frame Time", source=path)
+    return Bvh(tuple(names), np.array(parents), np.array(offsets, float), tuple(channels), motion, frame_time)
+
+
+def bvh_world(bvh: Bvh) -> tuple[np.ndarray, np.ndarray]:
+    """World rotations ``(T, J, 3, 3)`` and positions ``(T, J, 3)`` of every BVH joint (BVH frame and units).
+
+    A joint's rotation channels compose in file order (``Zrotation Xrotation Yrotation`` gives
+    ``Rz @ Rx @ Ry``), the usual BVH convention.
+    """
+    n_frames, n_joints = bvh.motion.shape[0], len(bvh.names)
+    rotations = np.empty((n_frames, n_joints, 3, 3))
+    positions = np.empty((n_frames, n_joints, 3))
+    column = 0
+    unit = {"X": [1.0, 0, 0], "Y": [0, 1.0, 0], "Z": [0, 0, 1.0]}
+    for j in range(n_joints):
+        local = np.broadcast_to(np.eye(3), (n_frames, 3, 3)).copy()
+        translation = np.broadcast_to(bvh.offsets[j], (n_frames, 3)).copy()
+        for name in bvh.channels[j]:
+            values = bvh.motion[:, column]
+            column += 1
+            if name.endswith("rotation"):
+                local = local @ axis_rotation(unit[name[0].upper()], np.radians(values))
+            elif name.endswith("position"):
+                translation[:, "XYZ".index(name[0].upper())] = values
+        parent = bvh.parents[j]
+        if parent < 0:
+            rotations[:, j], positions[:, j] = local, translation
+        else:
+            rotations[:, j] = rotations[:, parent] @ local
+            positions[:, j] = positions[:, parent] + np.einsum("tab,tb->ta", rotations[:, parent], translation)
+    return rotations, positions
+
+
+# Our joint -> the BVH joint whose world rotation drives the same bone, and the BVH joint at that
+# bone's far end (None: no rest-pose correction). Names as in the CMU and MakeHuman CMU-MB rigs.
+BVH_JOINT_MAP = {
+    "Root": ("Hips", None), "BottomSpine": ("LowerBack", None), "UpperSpine": ("Spine1", None), "Neck": ("Head", None),
+    "LShoulder": ("LeftArm", "LeftForeArm"), "LElbow": ("LeftForeArm", "LeftHand"), "LWrist": ("LeftHand", None),
+    "RShoulder": ("RightArm", "RightForeArm"), "RElbow": ("RightForeArm", "RightHand"), "RWrist": ("RightHand", None),
+    "LHip": ("LeftUpLeg", "LeftLeg"), "LKnee": ("LeftLeg", "LeftFoot"), "LAnkle": ("LeftFoot", None),
+    "RHip": ("RightUpLeg", "RightLeg"), "RKnee": ("RightLeg", "RightFoot"), "RAnkle": ("RightFoot", None),
+}  # fmt: skip
+_OUR_CHILD = {"LShoulder": "LElbow", "LElbow": "LWrist", "RShoulder": "RElbow", "RElbow": "RWrist",
+              "LHip": "LKnee", "LKnee": "LAnkle", "RHip": "RKnee", "RKnee": "RAnkle"}  # fmt: skip
+# BVH (Y up, subject facing +Z) -> project frame (Z up, facing -Y): (x, y, z) -> (x, -z, y).
+_BVH_TO_WORLD = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
+
+
+def bvh_motion(path: str | Path, mesh: SkinnedMesh, duration: float, rate: float = MOCAP_RATE) -> np.ndarray:
+    """Retarget a BVH file onto the 16-joint body: ``(M, 51)`` poses at ``rate`` for ``duration`` s.
+
+    Joints are matched by name (:data:`BVH_JOINT_MAP`; a ``prefix:`` such as Mixamo's is ignored).
+    Each of our joints takes the *world* rotation of its BVH joint relative to the BVH rest pose
+    (so intermediate BVH joints such as LHipJoint, Spine or Neck1 fold into the next matched one),
+    corrected for the different rest poses (the BVH's T-pose vs the mesh's A-pose) by the smallest
+    rotation between the two rest bone directions; unmatched joints follow their parent. The root
+    path is scaled by the ratio of hip heights, its mean horizontal position moved to the volume
+    centre, and the whole motion lowered onto the floor; angles are clipped to the joint limits.
+    """
+    bvh = read_bvh(path)
+    available = bvh.frame_time * (bvh.motion.shape[0] - 1)
+    if available + 1e-9 < duration:
+        raise MmocapError(f"has {available:.2f} s of motion, the sequence needs {duration:.2f} s (ask for fewer frames)", source=path)
+    names = [name.split(":")[-1] for name in bvh.names]
+    missing = [b for b in ("Hips", "LeftUpLeg", "RightUpLeg") if b not in names]
+    if missing:
+        raise MmocapError(f"has no joint(s) {', '.join(missing)}; BVH joints are matched by CMU names", source=path)
+    rot_bvh, pos_bvh = bvh_world(bvh)
+    rest_bvh = bvh_world(dataclasses.replace(bvh, motion=np.zeros((1, bvh.motion.shape[1]))))[1][0]
+    conj = _BVH_TO_WORLD
+    world_rot = np.einsum("ab,tjbc,dc->tjad", conj, rot_bvh, conj)
+    n_frames = bvh.motion.shape[0]
+    ours = np.broadcast_to(np.eye(3), (n_frames, len(JOINTS), 3, 3)).copy()
+    parents = [int(p) for p in PARENTS]
+    poses = np.zeros((n_frames, N_PARAMS))
+    for j, joint in enumerate(JOINTS):
+        source, far = BVH_JOINT_MAP[joint]
+        if source not in names:
+            ours[:, j] = ours[:, parents[j]] if parents[j] >= 0 else np.eye(3)
+            continue
+        world = world_rot[:, names.index(source)]
+        if far is not None and far in names and joint in _OUR_CHILD:
+            bvh_bone = conj @ (rest_bvh[names.index(far)] - rest_bvh[names.index(source)])
+            world = world @ _minimal_rotation(_bone(mesh, joint, _OUR_CHILD[joint]), bvh_bone / np.linalg.norm(bvh_bone))
+        ours[:, j] = world
+        parent_world = ours[:, parents[j]] if parents[j] >= 0 else np.eye(3)
+        relative = np.einsum("tba,tbc->tac", np.broadcast_to(parent_world, world.shape), world)
+        poses[:, 3 + 3 * j : 6 + 3 * j] = local_angles(relative, mesh.frames[j])
+    hips = names.index("Hips")
+    foot = min(rest_bvh[:, 1])
+    scale = mesh.rest_pivots[0, 2] / max(rest_bvh[hips, 1] - foot, 1e-9)
+    root = (pos_bvh[:, hips] @ conj.T) * scale
+    root[:, :2] -= root[:, :2].mean(axis=0)
+    poses[:, :3] = root
+    poses[:, 3:] = np.unwrap(poses[:, 3:], axis=0)
+    t_bvh = np.arange(n_frames) * bvh.frame_time
+    t = np.arange(int(round(duration * rate)) + 1) / rate
+    resampled = np.stack([np.interp(t, t_bvh, poses[:, k]) for k in range(N_PARAMS)], axis=1)
+    limits = load_joint_limits()
+    resampled[:, 3:] = np.clip(resampled[:, 3:], limits.lower[3:], limits.upper[3:])
+    return place_on_floor(mesh, resampled, per_frame=False)

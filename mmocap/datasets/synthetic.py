@@ -6,8 +6,9 @@ circle or gestures in a furnished, procedurally textured room seen by the seven 
 full-resolution skinned mesh (:mod:`mmocap.datasets.render`): vertices projected *with* lens
 distortion, z-buffered, Lambert-shaded clothing colours, a soft floor shadow, a slow lighting
 drift, a little optical blur, a Bayer mosaic on the colour cameras, signal-dependent sensor noise,
-grey cameras as single-channel images. Videos are FFV1 AVIs (lossless and bit-exact with OpenCV's
-FFmpeg backend), so the same seed gives the same bytes.
+grey cameras as single-channel images. Videos are PNG-in-AVI (fourcc ``MPNG``: lossless and bit-exact
+with OpenCV's FFmpeg backend, and, unlike FFV1, quick to seek and decode), so the same seed gives
+the same bytes.
 
 Sequences of one subject folder share its calibration and background videos, so they share the
 seed too: ``synthetic.yaml`` in the subject folder records it, and generating with another seed
@@ -22,7 +23,9 @@ import os
 import shutil
 import tempfile
 import time
+from collections import deque
 from collections.abc import Callable, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from pathlib import Path
 
 import cv2
@@ -42,7 +45,7 @@ VIDEO_RATE = 60.0
 MOCAP_START, MOCAP_SCALE = 11, 2.0
 BACKGROUND_FRAMES = 40
 FULL_FRAMES, SHORT_FRAMES = 300, 30
-FOURCC = "FFV1"
+FOURCC = "MPNG"
 FORMAT_VERSION = 1
 ACTIONS = ("Walking", "Gestures")
 BUILTIN_SEQUENCES = tuple(f"{s}_{a}" for s in ("S1", "S2", "S3") for a in ACTIONS)
@@ -256,12 +259,32 @@ class _CameraRenderer:
         return cv2.cvtColor(raw, cv2.COLOR_BayerBG2BGR) if self.camera.is_color else raw
 
 
-def _open_writer(path: Path, camera: Camera) -> cv2.VideoWriter:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*FOURCC), VIDEO_RATE, (camera.width, camera.height), camera.is_color)
-    if not writer.isOpened():
-        raise MmocapError(f"OpenCV cannot write {FOURCC} video here", source=path)
-    return writer
+class _VideoWriter:
+    """A lossless AVI written by a worker thread of its own, so that PNG encoding (most of the
+    generation time; OpenCV releases the GIL while encoding) overlaps the rendering."""
+
+    def __init__(self, path: Path, camera: Camera):
+        path.parent.mkdir(parents=True, exist_ok=True)
+        self.path = path
+        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*FOURCC), VIDEO_RATE,
+                                      (camera.width, camera.height), camera.is_color)  # fmt: skip
+        if not self.writer.isOpened():
+            raise MmocapError(f"OpenCV cannot write {FOURCC} video here", source=path)
+        self.pool = ThreadPoolExecutor(max_workers=1)
+        self.pending: deque = deque()
+
+    def write(self, image: np.ndarray) -> None:
+        while len(self.pending) >= 4:  # bound the images held in memory
+            self.pending.popleft().result()
+        self.pending.append(self.pool.submit(self.writer.write, image))
+
+    def close(self) -> None:
+        try:
+            while self.pending:
+                self.pending.popleft().result()
+        finally:
+            self.pool.shutdown()
+            self.writer.release()
 
 
 def _write_mocap(path: Path, joints_mm: np.ndarray, skin_mm: np.ndarray, poses: np.ndarray) -> None:
@@ -370,12 +393,12 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
         bg_rng = np.random.default_rng([seed, int(subject[1:]), 4242])
         for cam, renderer in zip(rig, renderers):
             write_humaneva_cal(cam, files[cam.name]["calibration"])
-            writer = _open_writer(files[cam.name]["background"], cam)
+            writer = _VideoWriter(files[cam.name]["background"], cam)
             for gain in bg_gains:
                 writer.write(renderer.background(gain, bg_rng))
-            writer.release()
+            writer.close()
             atomic.write_text(files[cam.name]["sync"], f"1\n{MOCAP_START}\n{MOCAP_SCALE:.1f}\n")
-        writers = [_open_writer(files[cam.name]["video"], cam) for cam in rig]
+        writers = [_VideoWriter(files[cam.name]["video"], cam) for cam in rig]
         masks = [np.zeros((n_frames, cam.height, cam.width), bool) for cam in rig]
         gains = _lighting(np.arange(n_frames) / VIDEO_RATE, seed)
         for k in range(n_frames):
@@ -391,7 +414,7 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
             if progress is not None:
                 progress(1)
         for writer in writers:
-            writer.release()
+            writer.close()
         for cam, mask in zip(rig, masks):
             write_true_masks(files[cam.name]["silhouettes"], np.arange(1, n_frames + 1), mask)
         joints_mm = 1000.0 * mesh.markers(poses)
