@@ -45,7 +45,7 @@ import math
 import numpy as np
 from numba import config, cuda, float32, int32
 
-from mmocap.kernels.base import MARGIN, MIN_DEPTH
+from mmocap.kernels.base import MARGIN, MAX_PATCH, MIN_DEPTH, PATCH_FILL
 from mmocap.skeleton import N_JOINTS
 
 if config.ENABLE_CUDASIM:
@@ -101,8 +101,8 @@ def _joint_item(transforms, cams, patch_side, p, c, j, q, chi, patch):
         chi[j, q] = np.float32(value + _mul_f64(transforms[p, j, 2, k], d2))
         return
     distance = math.sqrt((_mul_f64(d0, d0) + _mul_f64(d1, d1)) + _mul_f64(d2, d2))
-    side = math.floor(_mul_f64(cams[c, 15], patch_side[j]) / _larger(distance, 1e-6) + 0.5)
-    patch[j] = np.int32(_larger(1, _smaller(side, 64)))
+    side = math.ceil(_mul_f64(_mul_f64(cams[c, 15], PATCH_FILL), patch_side[j]) / _larger(distance, 1e-6))
+    patch[j] = np.int32(_larger(1, _smaller(side, MAX_PATCH)))
 
 
 @cuda.jit(device=True)
