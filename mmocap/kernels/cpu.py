@@ -31,11 +31,12 @@ import numpy as np
 from numba import prange, types
 from numba.extending import intrinsic
 
-from mmocap.kernels.base import MARGIN, MIN_DEPTH, FitnessEvaluator, ProjectionParameters, Scene
+from mmocap.kernels.base import MARGIN, MAX_PATCH, MIN_DEPTH, FitnessEvaluator, ProjectionParameters, Scene
 
-# Run images keep PAD rows above row 0: a patch of side p <= 64 whose top row is up to 63 rows
-# above the image still reaches it. The patch side is capped at 64 by projection_parameters.
-PAD = 64
+# Run images keep PAD rows above row 0: a patch of side p <= MAX_PATCH whose top row is up to
+# p - 1 rows above the image still reaches it. Runs are at most 64 bits long, hence the assert.
+PAD = MAX_PATCH
+assert MAX_PATCH <= 64
 # Distinct patch sides in one (pose, camera): at most one per joint.
 SLOTS = 16
 # Clusters are padded to a multiple of LANES vertices (float32 lanes of a 256-bit vector), so

@@ -1,0 +1,177 @@
+"""The numba CPU strategies against the NumPy reference: exact counts on tiny seeded scenes."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numba
+import numpy as np
+import pytest
+
+from mmocap.body import load_body
+from mmocap.errors import MmocapError
+from mmocap.kernels import make_evaluator
+from mmocap.kernels.base import Scene, projection_parameters
+from mmocap.kernels.cpu import LANES, _facing_away, cluster_layout, pack_masks
+from mmocap.kernels.reference import render_silhouette
+from scenes import population, small_rig, tiny_scene
+
+CPU = ("naive", "simd", "threads", "threads-simd")
+
+
+def _zoom(cameras, factor: float):
+    """The cameras with focal lengths scaled by ``factor`` about the principal point."""
+    return [dataclasses.replace(cam, K=np.diag([factor, factor, 1.0]) @ cam.K
+                                + np.array([[0, 0, (1 - factor) * cam.K[0, 2]], [0, 0, (1 - factor) * cam.K[1, 2]], [0, 0, 0]]))
+            for cam in cameras]  # fmt: skip
+
+
+def _counts(name, body, cameras, masks, poses):
+    evaluator = make_evaluator(name, body, cameras)
+    evaluator.set_masks(masks)
+    return evaluator.counts(poses)
+
+
+def _assert_matches_reference(body, cameras, masks, poses):
+    model, overlap = _counts("numpy", body, cameras, masks, poses)
+    for name in CPU:
+        got_model, got_overlap = _counts(name, body, cameras, masks, poses)
+        assert got_model.dtype == np.int64 and got_overlap.dtype == np.int64
+        np.testing.assert_array_equal(got_model, model, err_msg=f"{name}: |M|")
+        np.testing.assert_array_equal(got_overlap, overlap, err_msg=f"{name}: |M and F|")
+    return model
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_counts_equal_reference(seed):
+    body, cameras, masks, poses = tiny_scene(seed=seed, n_poses=6)
+    model = _assert_matches_reference(body, cameras, masks, poses)
+    assert model.min() > 0
+
+
+def test_counts_equal_reference_for_patch_sizes_1_to_4_and_poses_leaving_the_image():
+    # Zooming in grows the patches and pushes the body across the image borders; 150 px is not a
+    # multiple of 64, so runs meet the last, partial word of a row.
+    body, cameras, masks, poses = tiny_scene(width=150, height=60, n_poses=4, seed=3)
+    sides = set()
+    for factor in (0.5, 1.0, 1.5, 2.0, 5.0):
+        zoomed = _zoom(cameras, factor)
+        sides |= set(np.unique(projection_parameters(poses, Scene.from_body(body, zoomed)).patch).tolist())
+        _assert_matches_reference(body, zoomed, masks, poses)
+    assert {1, 2, 3, 4} <= sides
+
+
+def test_counts_equal_reference_with_the_body_behind_or_around_a_camera():
+    body, cameras, masks, poses = tiny_scene(n_poses=3, seed=4)
+    cam = cameras[0]
+    behind = poses.copy()
+    behind[:, :3] = cam.center + 1.5 * (cam.center - poses[0, :3]) / np.linalg.norm(cam.center - poses[0, :3])
+    around = poses.copy()
+    around[:, :3] = cam.center  # the camera inside the body: vertices on both sides of its plane
+    _assert_matches_reference(body, cameras, masks, np.vstack([behind, around]))
+
+
+@pytest.mark.parametrize("fill", [0, 1])
+def test_counts_equal_reference_for_empty_and_full_masks(fill):
+    body, cameras, masks, poses = tiny_scene(n_poses=3, seed=5)
+    _assert_matches_reference(body, cameras, np.full_like(masks, fill), poses)
+
+
+@pytest.mark.parametrize("name", CPU)
+def test_fitness_in_unit_interval_and_zero_on_own_silhouette(name):
+    body, cameras, masks, poses = tiny_scene(n_poses=5, seed=6)
+    evaluator = make_evaluator(name, body, cameras)
+    evaluator.set_masks(masks)
+    fitness = evaluator.evaluate(poses)
+    assert fitness.shape == (5,) and np.all((fitness >= 0) & (fitness <= 1))
+    scene = Scene.from_body(body, cameras)
+    params = projection_parameters(poses[:1], scene)
+    evaluator.set_masks(np.stack([render_silhouette(params, scene, 0, c) for c in range(len(cameras))]))
+    assert evaluator.evaluate(poses[:1])[0] == 0.0
+    # An empty mask makes its term 0.5, the worst value.
+    evaluator.set_masks(np.zeros_like(masks))
+    assert np.all(evaluator.evaluate(poses) >= 0.5)
+
+
+@pytest.mark.parametrize("name", CPU)
+def test_results_do_not_depend_on_call_order_or_scratch_reuse(name):
+    body, cameras, masks, first = tiny_scene(n_poses=5, seed=7)
+    second = population(body, 7, seed=8, spread=0.4)
+    evaluator = make_evaluator(name, body, cameras)
+    evaluator.set_masks(masks)
+    a1, b1, a2 = evaluator.evaluate(first), evaluator.evaluate(second), evaluator.evaluate(first)
+    fresh = make_evaluator(name, body, cameras)
+    fresh.set_masks(masks)
+    np.testing.assert_array_equal(a1, a2)
+    np.testing.assert_array_equal(b1, fresh.evaluate(second))
+    # New masks replace the old ones completely.
+    evaluator.set_masks(1 - masks)
+    fresh.set_masks(1 - masks)
+    np.testing.assert_array_equal(evaluator.evaluate(first), fresh.evaluate(first))
+
+
+@pytest.mark.parametrize("name", ["threads", "threads-simd"])
+def test_threaded_results_do_not_depend_on_the_thread_count(name):
+    body, cameras, masks, poses = tiny_scene(n_poses=7, seed=9)
+    evaluator = make_evaluator(name, body, cameras)
+    evaluator.set_masks(masks)
+    before = numba.get_num_threads()
+    try:
+        results = []
+        for threads in sorted({1, before}):
+            numba.set_num_threads(threads)
+            results.append(evaluator.evaluate(poses))
+    finally:
+        numba.set_num_threads(before)
+    for result in results[1:]:
+        np.testing.assert_array_equal(result, results[0])
+
+
+@pytest.mark.parametrize("name", CPU)
+def test_bad_masks_and_missing_masks_raise(name):
+    body, cameras, masks, poses = tiny_scene(n_poses=2)
+    evaluator = make_evaluator(name, body, cameras)
+    with pytest.raises(MmocapError, match="set_masks"):
+        evaluator.evaluate(poses)
+    with pytest.raises(MmocapError, match="shape"):
+        evaluator.set_masks(masks[:, :-1])
+    with pytest.raises(MmocapError, match="shape"):
+        evaluator.set_masks(masks[:-1])
+    with pytest.raises(MmocapError, match="dtype"):
+        evaluator.set_masks(masks.astype(np.float32))
+    evaluator.set_masks(masks.astype(bool))
+    with pytest.raises(MmocapError):
+        evaluator.evaluate(poses[:, :50])
+
+
+def test_pack_masks_round_trip():
+    rng = np.random.default_rng(0)
+    masks = (rng.random((2, 5, 130)) < 0.5).astype(np.uint8)
+    packed = pack_masks(masks)
+    assert packed.shape == (2, 5, 3) and packed.dtype == np.uint64
+    bits = np.unpackbits(packed.view(np.uint8), axis=2, bitorder="little")
+    np.testing.assert_array_equal(bits[:, :, :130], masks)
+    assert not bits[:, :, 130:].any()
+
+
+def test_cluster_layout_keeps_every_vertex_and_culls_only_back_facing_ones():
+    scene = Scene.from_body(load_body(3000), small_rig())
+    soa, joint_cluster, cluster_start, cones = cluster_layout(scene, cluster_size=40)
+    assert np.all(np.diff(cluster_start) % LANES == 0)
+    real = np.isfinite(soa[6])
+    original = np.stack([scene.vx, scene.vy, scene.vz, scene.nx, scene.ny, scene.nz, scene.ndotv])
+    assert real.sum() == original.shape[1]
+    np.testing.assert_array_equal(np.unique(soa[:, real], axis=1), np.unique(original, axis=1))
+    rng = np.random.default_rng(1)
+    culled = 0
+    for _ in range(200):
+        # Cameras near and far, in the joints' local frames.
+        cam = (rng.normal(size=3) * rng.choice([0.3, 1.0, 5.0, 50.0])).astype(np.float32)
+        for j in range(16):
+            for k in range(joint_cluster[j], joint_cluster[j + 1]):
+                if _facing_away(cones[k], cam):
+                    culled += 1
+                    block = soa[:, cluster_start[k]:cluster_start[k + 1]]
+                    facing = ((block[3] * cam[0] + block[4] * cam[1]) + block[5] * cam[2]) > block[6]
+                    assert not facing.any()
+    assert culled > 0
