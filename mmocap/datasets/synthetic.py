@@ -436,12 +436,30 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     return root
 
 
-def ensure_sequence(name: str, root: str | Path, short: bool = False) -> Path:
+def ensure_sequence(name: str, root: str | Path, short: bool = False, *, frames: int | None = None, seed: int = 0,
+                    bvh: str | Path | None = None, force: bool = False, progress: bool = False) -> Path:  # fmt: skip
     """Generate built-in sequence ``name`` (e.g. ``"S1_Walking"``) under ``root`` unless it is complete.
 
     Full sequences go to ``root`` (:data:`FULL_FRAMES` frames), short ones (:data:`SHORT_FRAMES`
-    frames, for tests) to ``root/short``; seed 0, all seven cameras, 640 x 480, trial 1. A sequence
-    is complete when its marker file (written last) exists and records the same frame count.
+    frames, for tests) to ``root/short``; trial 1, all seven cameras, 640 x 480. A sequence is
+    complete when its marker file (written last) exists and records the same frame count, seed
+    and BVH file; anything else (missing, interrupted, other settings, ``force``) is regenerated.
+
+    Parameters
+    ----------
+    name : str
+        One of :data:`BUILTIN_SEQUENCES`.
+    root : path
+    short : bool
+    frames : int, optional
+        Frame count instead of the default for ``short``.
+    seed : int
+    bvh : path, optional
+        Play this BVH file instead of the built-in motion.
+    force : bool
+        Regenerate even if complete (wiping a subject folder made with another seed).
+    progress : bool
+        Show a tqdm progress bar while rendering.
 
     Returns
     -------
@@ -452,12 +470,24 @@ def ensure_sequence(name: str, root: str | Path, short: bool = False) -> Path:
         raise MmocapError(f"unknown built-in sequence {name!r}; built-ins are {', '.join(BUILTIN_SEQUENCES)}", source="name")
     subject, action = name.split("_")
     root = Path(root) / "short" if short else Path(root)
-    frames = SHORT_FRAMES if short else FULL_FRAMES
+    n_frames = (SHORT_FRAMES if short else FULL_FRAMES) if frames is None else frames
+    wanted = {"frames": n_frames, "seed": seed, "bvh": None if bvh is None else str(bvh)}
     marker = complete_marker(root / subject, action, 1)
-    if marker.exists():
+    if marker.exists() and not force:
         try:
-            if json.loads(marker.read_text(encoding="utf-8")).get("frames") == frames:
+            recorded = json.loads(marker.read_text(encoding="utf-8"))
+            if all(recorded.get(key) == value for key, value in wanted.items()):
                 return root
         except (OSError, ValueError):
             pass
-    return generate_sequence(root, subject, action, 1, frames, seed=0)
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=n_frames, unit="frame", desc=f"synth {name}", dynamic_ncols=True)
+    try:
+        return generate_sequence(root, subject, action, 1, n_frames, seed=seed, motion_bvh=bvh, force=force,
+                                 progress=None if bar is None else bar.update)  # fmt: skip
+    finally:
+        if bar is not None:
+            bar.close()

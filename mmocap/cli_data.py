@@ -1,0 +1,151 @@
+"""``mmocap synth``, ``mmocap data list`` and ``mmocap masks``: making and inspecting sequences.
+
+Thin Typer command functions over :mod:`mmocap.datasets` and :mod:`mmocap.background`, registered
+by ``mmocap.cli``. Heavy modules (numba, cv2) are imported inside the commands so that
+``mmocap --help`` stays light. Bad input raises :class:`mmocap.errors.MmocapError`, which
+``mmocap.cli.main`` prints as one line (exit status 2).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import re
+from pathlib import Path
+from typing import Annotated, Optional
+
+import typer
+
+from mmocap.errors import MmocapError
+
+BUILTINS = ("S1_Walking", "S1_Gestures", "S2_Walking", "S2_Gestures", "S3_Walking", "S3_Gestures")
+
+
+def synth(
+    name: Annotated[Optional[list[str]], typer.Argument(help="Built-in sequences to make (default: all six).")] = None,
+    root: Annotated[Path, typer.Option(help="Dataset root; short sequences go to ROOT/short.")] = Path("data/sequences"),
+    short: Annotated[bool, typer.Option(help="Short sequences (30 frames), as the tests use.")] = False,
+    frames: Annotated[Optional[int], typer.Option(help="Video frames per sequence (default 300, or 30 with --short).")] = None,
+    seed: Annotated[int, typer.Option(help="Seed of scene, motion variations and noise (same seed, same bytes).")] = 0,
+    bvh: Annotated[Optional[Path], typer.Option(help="Play this BVH file instead of the built-in motion.")] = None,
+    force: Annotated[bool, typer.Option(help="Regenerate complete sequences too (wipes a subject folder made with another seed).")] = False,
+) -> None:
+    """Render synthetic HumanEva-I-like sequences with ground truth (skips the complete ones)."""
+    names = list(name) if name else list(BUILTINS)
+    unknown = [n for n in names if n not in BUILTINS]
+    if unknown:
+        raise MmocapError(f"unknown sequence(s) {', '.join(unknown)}; built-ins are {', '.join(BUILTINS)}", source="NAME")
+    if bvh is not None and not bvh.is_file():
+        raise MmocapError("BVH file not found", source=bvh)
+    from mmocap.datasets import synthetic
+
+    for sequence in names:
+        out = synthetic.ensure_sequence(sequence, root, short, frames=frames, seed=seed, bvh=bvh, force=force, progress=True)
+        typer.echo(f"{sequence}: {out / sequence.split('_')[0]}")
+
+
+def _video_frames(path: Path) -> int:
+    import cv2
+
+    capture = cv2.VideoCapture(str(path))
+    try:
+        return int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) if capture.isOpened() else -1
+    finally:
+        capture.release()
+
+
+def data_list(root: Annotated[Path, typer.Argument(help="Folder holding subject folders (S1, S2, ...).")] = Path("data/sequences")) -> None:
+    """List the subjects, actions/trials, cameras and frame counts found under ROOT (HumanEva-I layout)."""
+    if not root.is_dir():
+        raise MmocapError("not a folder", source=root)
+    pattern = re.compile(r"^(?P<trial>.+)_\((?P<camera>[^)]+)\)\.avi$")
+    found = False
+    for subject_dir in sorted(p for p in root.iterdir() if (p / "Image_Data").is_dir()):
+        trials: dict[str, dict[str, int]] = {}
+        for video in sorted((subject_dir / "Image_Data").glob("*.avi")):
+            match = pattern.match(video.name)
+            if match:
+                trials.setdefault(match["trial"], {})[match["camera"]] = _video_frames(video)
+        trials = {t: dict(sorted(c.items(), key=lambda item: (item[0].startswith("BW"), item[0]))) for t, c in trials.items()}
+        for trial, cameras in trials.items():
+            found = True
+            mocap = [s for s in (".mat", ".c3d") if (subject_dir / "Mocap_Data" / f"{trial}{s}").is_file()]
+            counts = sorted(set(cameras.values()))
+            frames = str(counts[0]) if len(counts) == 1 else "/".join(map(str, counts)) + " (differ)"
+            marker = subject_dir / f"{trial}.complete.json"
+            state = "synthetic" if marker.is_file() else ("ground truth " + mocap[0] if mocap else "no ground truth")
+            typer.echo(f"{subject_dir.name:4s} {trial:16s} {len(cameras)} cameras ({' '.join(cameras)})  {frames} frames  {state}")
+    if not found:
+        typer.echo(f"no sequences under {root} (expected <subject>/Image_Data/<Action>_<Trial>_(<Camera>).avi)")
+
+
+def _frame_numbers(text: str | None, usable) -> list[int]:
+    """``"6,10,20"`` or ``"6-100"`` (inclusive) -> frame numbers, checked against the usable ones."""
+    if text is None:
+        return [int(f) for f in usable]
+    numbers: list[int] = []
+    try:
+        for part in (p.strip() for p in text.split(",") if p.strip()):
+            lo, _, hi = part.partition("-")
+            numbers.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
+    except ValueError:
+        raise MmocapError(f"expected frame numbers such as 6,10,20 or 6-100, got {text!r}", source="--frames") from None
+    outside = [n for n in numbers if n < usable[0] or n > usable[-1]]
+    if not numbers or outside:
+        raise MmocapError(f"frames must lie within the usable frames {usable[0]}..{usable[-1]}", source="--frames")
+    return sorted(set(numbers))
+
+
+def masks(
+    root: Annotated[Path, typer.Argument(help="Dataset root holding the subject folder.")],
+    subject: Annotated[str, typer.Argument(help="Subject, e.g. S1.")],
+    action: Annotated[str, typer.Argument(help="Action, e.g. Walking.")],
+    trial: Annotated[int, typer.Argument(help="Trial number.")] = 1,
+    out: Annotated[Path, typer.Option(help="Output folder.")] = Path("masks"),
+    frames: Annotated[Optional[str], typer.Option(help="Frames, e.g. 6,50,100 or 6-100 (default: every usable frame).")] = None,
+    png: Annotated[bool, typer.Option("--png/--video", help="One PNG per camera and frame, or one mask video per camera.")] = True,
+    cameras: Annotated[Optional[str], typer.Option(help="Cameras, e.g. C1,C2 (default: all the sequence has).")] = None,
+    undistort: Annotated[bool, typer.Option(help="Undistort the masks into the pinhole image the tracker uses.")] = True,
+    detection_rate: Annotated[float, typer.Option(help="Horprasert detection rate that sets the thresholds.")] = 0.999,
+) -> None:
+    """Write the Horprasert foreground masks of a sequence (white = foreground) for a look."""
+    import cv2
+    import numpy as np
+
+    from mmocap import atomic
+    from mmocap.background import MaskExtractor
+    from mmocap.datasets.humaneva import open_sequence
+
+    names = None if cameras is None else [c.strip() for c in cameras.split(",") if c.strip()]
+    sequence = open_sequence(root, subject, action, trial, cameras=names)
+    wanted = _frame_numbers(frames, sequence.frames)
+    extractors = [MaskExtractor.fit(sequence.background_images(cam.name), cam if undistort else None, detection_rate)
+                  for cam in sequence.cameras]  # fmt: skip
+    out.mkdir(parents=True, exist_ok=True)
+    from tqdm import tqdm
+
+    with contextlib.ExitStack() as stack:  # videos: released, then renamed into place (or removed on error)
+        writers = []
+        if not png:
+            for cam in sequence.cameras:
+                target = out / f"{action}_{trial}_({cam.name})_mask.avi"
+                tmp = stack.enter_context(atomic.atomic_path(target))
+                writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"MPNG"), 60.0, (cam.width, cam.height), False)
+                stack.callback(writer.release)
+                if not writer.isOpened():
+                    raise MmocapError("OpenCV cannot write the mask video", source=target)
+                writers.append(writer)
+        bar = stack.enter_context(tqdm(total=len(wanted), unit="frame", desc=f"masks {sequence.name}", dynamic_ncols=True))
+        for number, images in sequence.iter_images(wanted[0], wanted[-1]):
+            if number not in wanted:
+                continue
+            for c, (cam, image) in enumerate(zip(sequence.cameras, images)):
+                mask = extractors[c](image).astype(np.uint8) * 255
+                if png:
+                    target = out / f"{action}_{trial}_({cam.name})_{number:05d}.png"
+                    with atomic.atomic_path(target) as tmp:
+                        if not cv2.imwrite(str(tmp), mask):
+                            raise MmocapError("cannot write the PNG", source=target)
+                else:
+                    writers[c].write(mask)
+            bar.update(1)
+    typer.echo(f"wrote {len(wanted)} frame(s) x {len(sequence.cameras)} camera(s) of masks to {out}")
