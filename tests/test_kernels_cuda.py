@@ -8,7 +8,8 @@ numba first, so the device cases of this module run in one of two ways:
 - on a GPU machine, ``MMOCAP_REAL_GPU=1 pytest tests/test_kernels_cuda.py`` runs them in-process on
   the real device, plus a full-size scene (``scripts/gpu_check.sh`` does this).
 
-The rest (no-GPU error, chunking, mask packing, PTX without fused multiply-adds) runs in-process.
+The host cases (no-GPU error, chunking, mask packing, PTX without fused multiply-adds) run in the
+ordinary process.
 """
 
 from __future__ import annotations
@@ -23,10 +24,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 from numba import cuda, float32, int32
+from scenes import tiny_scene
 
 from mmocap.errors import MmocapError
-from mmocap.kernels.base import MAX_PATCH, Scene, projection_parameters
 from mmocap.kernels import cuda_kernels, make_evaluator
+from mmocap.kernels.base import MAX_PATCH, Scene, projection_parameters
 from mmocap.kernels.cuda import (
     CudaEvaluator,
     MultiCudaEvaluator,
@@ -37,7 +39,6 @@ from mmocap.kernels.cuda import (
     split_population,
 )
 from mmocap.skeleton import PARENTS, _forward_kinematics
-from scenes import tiny_scene
 
 SIMULATED = os.environ.get("NUMBA_ENABLE_CUDASIM") == "1"
 REAL_GPU = os.environ.get("MMOCAP_REAL_GPU") == "1"
@@ -51,7 +52,6 @@ if SIMULATED:
     sys.setswitchinterval(0.001)
 
 device = pytest.mark.skipif(not ON_DEVICE, reason="device case: runs in the simulator subprocess or with MMOCAP_REAL_GPU=1")
-host = pytest.mark.skipif(ON_DEVICE, reason="host case: runs in the ordinary pytest process")
 
 
 def _reference_counts(body, cameras, masks, poses):
@@ -70,13 +70,11 @@ def _assert_matches_reference(evaluator, body, cameras, masks, poses):
 
 
 # --------------------------------------------------------------------------------------------
-# Host cases.
+# Host cases (the simulator subprocess repeats the two pure ones; they are cheap).
 
 
-@host
+@pytest.mark.skipif(ON_DEVICE, reason="this is the run the subprocess makes, or a real GPU runs the cases in-process")
 def test_device_cases_in_the_simulator():
-    if REAL_GPU:
-        pytest.skip("MMOCAP_REAL_GPU=1 runs the device cases in-process")
     env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1")
     env.pop("MMOCAP_REAL_GPU", None)
     command = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", str(Path(__file__))]
@@ -85,7 +83,7 @@ def test_device_cases_in_the_simulator():
     assert " passed" in result.stdout and "failed" not in result.stdout
 
 
-@host
+@pytest.mark.skipif(SIMULATED, reason="the simulator stands in for a GPU")
 def test_without_a_gpu_the_strategies_fail_with_one_line():
     available, _ = cuda_available()
     if available:
@@ -102,7 +100,7 @@ def test_without_a_gpu_the_strategies_fail_with_one_line():
         assert caught.value.__cause__ is None and caught.value.__context__ is None
 
 
-@host
+@pytest.mark.skipif(SIMULATED, reason="the simulator compiles nothing")
 def test_kernel_compiles_to_ptx_without_fused_multiply_adds(monkeypatch):
     """The exactness argument of cuda_kernels, checked on the code NVVM emits for an H100."""
     from numba import cuda, typeof
@@ -132,7 +130,6 @@ def test_kernel_compiles_to_ptx_without_fused_multiply_adds(monkeypatch):
     assert "div.rn.f32" in instructions and "sqrt.rn.f64" in instructions
 
 
-@host
 def test_split_population_gives_contiguous_balanced_chunks():
     assert split_population(10, 3) == [(0, 4), (4, 7), (7, 10)]
     assert split_population(2, 3) == [(0, 1), (1, 2), (2, 2)]
@@ -140,7 +137,6 @@ def test_split_population_gives_contiguous_balanced_chunks():
     assert split_population(15, 1) == [(0, 15)]
 
 
-@host
 def test_mask_bits_pack_columns_into_little_endian_words():
     rng = np.random.default_rng(0)
     masks = (rng.random((2, 5, 70)) < 0.4).astype(np.uint8)

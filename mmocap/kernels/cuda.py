@@ -48,6 +48,7 @@ from mmocap.skeleton import N_JOINTS, PARENTS, _forward_kinematics, validate_pos
 
 CPU_STRATEGIES = ("numpy", "naive", "simd", "threads", "threads-simd")
 """What remains without a GPU (named in the error message)."""
+MAX_GRID_Z = 65535  # CUDA's limit on gridDim.z, the pose axis of the launch
 
 
 def cuda_available() -> tuple[bool, str]:
@@ -149,7 +150,10 @@ class _DeviceWorker:
         """Grow the per-pose buffers to ``n_poses`` (scratch starts cleared; the kernel keeps it so)."""
         if n_poses <= self._capacity:
             return
+        if n_poses > MAX_GRID_Z:
+            raise MmocapError(f"at most {MAX_GRID_Z} poses per device and call, got {n_poses}", source="poses")
         n_cameras, height = self._scene.n_cameras, self._scene.height
+        silhouettes = np.zeros((n_poses, n_cameras, height, self._words), dtype=np.uint32)
         boxes = np.empty((n_poses, n_cameras, 4), dtype=np.int32)
         boxes[..., 0::2], boxes[..., 1::2] = BOX_EMPTY
         with self._gpu:
@@ -157,7 +161,7 @@ class _DeviceWorker:
             self._host_counts = cuda.pinned_array((n_poses, n_cameras, 2), dtype=np.int32)
             self._transforms = cuda.device_array(self._host_transforms.shape, dtype=np.float64, stream=self._stream)
             self._counts = cuda.device_array(self._host_counts.shape, dtype=np.int32, stream=self._stream)
-            self._silhouettes = cuda.to_device(np.zeros((n_poses, n_cameras, height, self._words), dtype=np.uint32), stream=self._stream)
+            self._silhouettes = cuda.to_device(silhouettes, stream=self._stream)
             self._boxes = cuda.to_device(boxes, stream=self._stream)
             self._tickets = cuda.to_device(np.zeros((n_poses, n_cameras), dtype=np.int32), stream=self._stream)
             self._stream.synchronize()
