@@ -13,6 +13,9 @@ import sys
 import typer
 
 from mmocap.cli_bench import bench
+from mmocap.cli_data import data_list, masks, synth
+from mmocap.cli_results import calib_app, export, render
+from mmocap.cli_sweep import report, sweep
 from mmocap.cli_track import track
 
 app = typer.Typer(
@@ -26,8 +29,19 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
+data_app = typer.Typer(help="Inspect HumanEva-I-layout datasets.", no_args_is_help=True)
+data_app.command("list")(data_list)
+
 app.command("track")(track)
+app.command("sweep")(sweep)
+app.command("report")(report)
 app.command("bench")(bench)
+app.command("synth")(synth)
+app.command("masks")(masks)
+app.command("render")(render)
+app.command("export")(export)
+app.add_typer(data_app, name="data")
+app.add_typer(calib_app, name="calib")
 
 
 def main() -> None:
