@@ -41,7 +41,13 @@ import cv2
 import numpy as np
 
 from mmocap import atomic
-from mmocap.camera import Camera, read_humaneva_cal, read_opencv_yaml, write_humaneva_cal, write_opencv_yaml
+from mmocap.camera import (
+    Camera,
+    read_humaneva_cal,
+    read_opencv_yaml,
+    write_humaneva_cal,
+    write_opencv_yaml,
+)
 from mmocap.errors import MmocapError
 
 FORMATS: tuple[str, ...] = ("anipose", "easymocap", "humaneva", "opencv")
@@ -80,9 +86,7 @@ def infer_format(path: str | Path) -> str:
             return "easymocap"
         if any(path.glob("*.cal")):
             return "humaneva"
-    raise MmocapError(
-        f"cannot tell the calibration format from the name; give it ({', '.join(FORMATS)})", source=path
-    )
+    raise MmocapError(f"cannot tell the calibration format from the name; give it ({', '.join(FORMATS)})", source=path)
 
 
 def check_format(fmt: str) -> str:
@@ -309,7 +313,9 @@ def _open_storage(path: Path):
         storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as error:
         detail = str(error.__cause__ if isinstance(error, SystemError) and error.__cause__ else error).strip()
-        raise MmocapError(f"not a readable OpenCV YAML file ({detail.splitlines()[-1] if detail else 'parse error'})", source=path) from None
+        raise MmocapError(
+            f"not a readable OpenCV YAML file ({detail.splitlines()[-1] if detail else 'parse error'})", source=path
+        ) from None
     if not storage.isOpened():
         raise MmocapError("not a readable OpenCV YAML file", source=path)
     return storage

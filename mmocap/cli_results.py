@@ -8,7 +8,7 @@ heavy modules are imported inside the commands so that ``mmocap --help`` stays l
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -35,16 +35,19 @@ def _name_list(text: str | None) -> list[str] | None:
 def render(
     run: Annotated[Path, typer.Argument(help="Run folder written by mmocap track (poses.csv, errors.csv, run.json).")],
     frames: Annotated[
-        Optional[str], typer.Option(help="Write PNGs of these video frames, e.g. 10,20,30 (no video unless --video).")
+        str | None, typer.Option(help="Write PNGs of these video frames, e.g. 10,20,30 (no video unless --video).")
     ] = None,
     video: Annotated[
-        Optional[bool], typer.Option("--video/--no-video", help="Write the video of every tracked frame (default: only when no --frames are given).")
+        bool | None,
+        typer.Option(
+            "--video/--no-video", help="Write the video of every tracked frame (default: only when no --frames are given)."
+        ),
     ] = None,
     mosaic: Annotated[bool, typer.Option(help="One image of all cameras per frame instead of one per camera.")] = False,
-    cameras: Annotated[Optional[str], typer.Option(help="Cameras to draw, e.g. C1,C2; all of the run's by default.")] = None,
-    out: Annotated[Optional[Path], typer.Option(help="Output folder (default: RUN/render).")] = None,
+    cameras: Annotated[str | None, typer.Option(help="Cameras to draw, e.g. C1,C2; all of the run's by default.")] = None,
+    out: Annotated[Path | None, typer.Option(help="Output folder (default: RUN/render).")] = None,
     format_: Annotated[str, typer.Option("--format", help="Video container: mp4 (mp4v codec) or avi (MJPG).")] = "mp4",
-    scale: Annotated[Optional[float], typer.Option(help="Resize factor per camera image (default: 1, or 0.5 in a mosaic).")] = None,
+    scale: Annotated[float | None, typer.Option(help="Resize factor per camera image (default: 1, or 0.5 in a mosaic).")] = None,
     fps: Annotated[float, typer.Option(help="Video frame rate (HumanEva-I: 60).")] = 60.0,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar and no list of files.")] = False,
 ) -> None:
@@ -66,13 +69,16 @@ def render(
 
 def export(
     run: Annotated[Path, typer.Argument(help="Run folder written by mmocap track (poses.csv, run.json).")],
-    format_: Annotated[str, typer.Option("--format", "-f", help="trc (OpenSim markers), bvh (skeleton animation), c3d or csv.")] = "trc",
-    out: Annotated[Optional[Path], typer.Option(help="Output file (default: RUN/motion.FORMAT).")] = None,
-    units: Annotated[
-        Optional[str], typer.Option(help="mm, cm or m (default: mm for trc, c3d and csv; cm for bvh).")
-    ] = None,
+    format_: Annotated[
+        str, typer.Option("--format", "-f", help="trc (OpenSim markers), bvh (skeleton animation), c3d or csv.")
+    ] = "trc",
+    out: Annotated[Path | None, typer.Option(help="Output file (default: RUN/motion.FORMAT).")] = None,
+    units: Annotated[str | None, typer.Option(help="mm, cm or m (default: mm for trc, c3d and csv; cm for bvh).")] = None,
     y_up: Annotated[
-        bool, typer.Option("--y-up/--z-up", help="Rotate into a Y-up frame (OpenSim, Blender's BVH default): (x, y, z) -> (-y, z, -x).")
+        bool,
+        typer.Option(
+            "--y-up/--z-up", help="Rotate into a Y-up frame (OpenSim, Blender's BVH default): (x, y, z) -> (-y, z, -x)."
+        ),
     ] = False,
     rate: Annotated[float, typer.Option(help="Frame rate in Hz written to the file (HumanEva-I video: 60).")] = 60.0,
 ) -> None:
@@ -95,12 +101,14 @@ calib_app = typer.Typer(
 
 @calib_app.command("convert")
 def convert(
-    source: Annotated[Path, typer.Argument(help="Calibration to read: calibration.toml, an EasyMocap folder, a .cal folder, a .yml.")],
+    source: Annotated[
+        Path, typer.Argument(help="Calibration to read: calibration.toml, an EasyMocap folder, a .cal folder, a .yml.")
+    ],
     target: Annotated[Path, typer.Argument(help="Where to write it (a file, or a folder for easymocap and humaneva).")],
     from_: Annotated[
-        Optional[str], typer.Option("--from", help="anipose, easymocap, humaneva or opencv (default: from SOURCE's name).")
+        str | None, typer.Option("--from", help="anipose, easymocap, humaneva or opencv (default: from SOURCE's name).")
     ] = None,
-    to: Annotated[Optional[str], typer.Option(help="anipose, easymocap, humaneva or opencv (default: from TARGET's name).")] = None,
+    to: Annotated[str | None, typer.Option(help="anipose, easymocap, humaneva or opencv (default: from TARGET's name).")] = None,
     units: Annotated[
         str,
         typer.Option(
@@ -110,7 +118,10 @@ def convert(
     ] = "auto",
     out_units: Annotated[str, typer.Option(help="Translation units written to an anipose/EasyMocap TARGET: m, cm or mm.")] = "m",
     size: Annotated[
-        Optional[str], typer.Option(help="Image size WIDTHxHEIGHT for files that lack one (HumanEva .cal: 640x480 if not given; EasyMocap without H_/W_).")
+        str | None,
+        typer.Option(
+            help="Image size WIDTHxHEIGHT for files that lack one (HumanEva .cal: 640x480 if not given; EasyMocap without H_/W_)."
+        ),
     ] = None,
 ) -> None:
     """Convert a camera calibration between formats (world -> camera R, t; OpenCV distortion)."""

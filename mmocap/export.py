@@ -124,7 +124,9 @@ def read_poses(folder: str | Path) -> RunPoses:
     path = folder / "poses.csv"
     header, rows = _csv_rows(path, "poses are written frame by frame")
     if tuple(header) != POSE_COLUMNS:
-        raise MmocapError("unexpected header; expected frame, fitness, evaluations, eval_ms, frame_ms, Tx ... RAnkle_Rz", source=path)
+        raise MmocapError(
+            "unexpected header; expected frame, fitness, evaluations, eval_ms, frame_ms, Tx ... RAnkle_Rz", source=path
+        )
     if not rows:
         raise MmocapError("no tracked frames (only a header)", source=path)
     columns = [_floats(rows, i, path, name) for i, name in enumerate(POSE_COLUMNS)]

@@ -96,7 +96,7 @@ def _bgr(image: np.ndarray) -> np.ndarray:
 def _pixel(point) -> tuple[int, int] | None:
     if not np.all(np.isfinite(point)) or np.any(np.abs(point) > 1e5):
         return None
-    return int(round(point[0])), int(round(point[1]))
+    return round(point[0]), round(point[1])
 
 
 def draw_body(image: np.ndarray, body, camera, pose: np.ndarray, mask: np.ndarray, truth: np.ndarray | None = None) -> np.ndarray:
@@ -123,7 +123,9 @@ def draw_body(image: np.ndarray, body, camera, pose: np.ndarray, mask: np.ndarra
 
     out = _bgr(image)
     if out.shape[:2] != (camera.height, camera.width):
-        raise MmocapError(f"image is {out.shape[1]}x{out.shape[0]}, camera {camera.width}x{camera.height}", source=f"camera {camera.name}")
+        raise MmocapError(
+            f"image is {out.shape[1]}x{out.shape[0]}, camera {camera.width}x{camera.height}", source=f"camera {camera.name}"
+        )
     thick = max(1, round(camera.width / 400))
     transforms = forward_kinematics(pose[None], body.offsets, body.frames)[0]
     contours, _ = cv2.findContours(mask.astype(np.uint8), cv2.RETR_EXTERNAL, cv2.CHAIN_APPROX_NONE)
@@ -205,7 +207,9 @@ def _select_cameras(sequence_cameras, names):
     available = [cam.name for cam in sequence_cameras]
     unknown = [name for name in names if name not in available]
     if unknown:
-        raise MmocapError(f"unknown camera(s) {', '.join(unknown)}; the run's cameras are {', '.join(available)}", source="--cameras")
+        raise MmocapError(
+            f"unknown camera(s) {', '.join(unknown)}; the run's cameras are {', '.join(available)}", source="--cameras"
+        )
     return [available.index(name) for name in names]
 
 
@@ -213,7 +217,9 @@ def _video_writer(path: Path, container: str, fps: float, size: tuple[int, int])
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*CONTAINERS[container]), fps, size)
     if not writer.isOpened():
         other = "avi" if container == "mp4" else "mp4"
-        raise MmocapError(f"OpenCV cannot write {container} ({CONTAINERS[container]}) video here; try --format {other}", source=path)
+        raise MmocapError(
+            f"OpenCV cannot write {container} ({CONTAINERS[container]}) video here; try --format {other}", source=path
+        )
     return writer
 
 
@@ -271,7 +277,8 @@ def render_run(folder: str | Path, out: str | Path | None = None, *, frames: lis
     missing = [f for f in png_frames if f not in pose_of]
     if missing:
         raise MmocapError(
-            f"frame(s) {', '.join(map(str, missing))} not tracked; the run has frames {run.frames[0]}..{run.frames[-1]}", source="--frames"
+            f"frame(s) {', '.join(map(str, missing))} not tracked; the run has frames {run.frames[0]}..{run.frames[-1]}",
+            source="--frames",
         )
     video = not png_frames if video is None else video
     if not video and not png_frames:
@@ -330,7 +337,9 @@ def render_run(folder: str | Path, out: str | Path | None = None, *, frames: lis
                 bar.update(1)
         not_seen = [f for f in png_frames if f not in done]
         if not_seen or not done:
-            raise MmocapError(f"the sequence gave no images for frame(s) {', '.join(map(str, not_seen or [first]))}", source=folder)
+            raise MmocapError(
+                f"the sequence gave no images for frame(s) {', '.join(map(str, not_seen or [first]))}", source=folder
+            )
     if video:
         written = [out / f"{label}.{container}" for label in labels] + written
     return written

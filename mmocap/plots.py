@@ -67,7 +67,9 @@ def fitness_figure(frames: np.ndarray, fitness: np.ndarray, path: Path, title: s
     """Plot the best fitness (Eqs. 6-7, 0 = perfect overlap) reached per frame, ``(F,)`` each."""
     figure, axes = _figure()
     axes.plot(frames, fitness, color="tab:green", linewidth=1.5, label="best fitness of the frame")
-    axes.axhline(float(np.mean(fitness)), color="tab:red", linewidth=1.0, linestyle="--", label=f"run mean {np.mean(fitness):.4f}")
+    axes.axhline(
+        float(np.mean(fitness)), color="tab:red", linewidth=1.0, linestyle="--", label=f"run mean {np.mean(fitness):.4f}"
+    )
     axes.set_xlabel("video frame")
     axes.set_ylabel("fitness (Eq. 7)")
     axes.set_ylim(bottom=0.0)

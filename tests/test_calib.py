@@ -140,7 +140,12 @@ def test_anipose_toml_matches_cv2_and_survives_every_format(tmp_path):
     assert [cam.name for cam in cameras] == ["A", "B"]
     points = _points_in_view(cameras)
     fixture = [
-        ([[780.5, 0, 321.2], [0, 782.0, 240.7], [0, 0, 1]], [-0.21, 0.03, 0.0007, -0.0004, 0.001], [1.60, -0.30, 0.25], [0.12, 0.7, 4.8]),
+        (
+            [[780.5, 0, 321.2], [0, 782.0, 240.7], [0, 0, 1]],
+            [-0.21, 0.03, 0.0007, -0.0004, 0.001],
+            [1.60, -0.30, 0.25],
+            [0.12, 0.7, 4.8],
+        ),
         ([[770.0, 0, 318.0], [0, 771.0, 236.0], [0, 0, 1]], [-0.25, 0.05, 0, 0, 0], [1.2, 1.1, -0.9], [-0.3, 0.65, 5.1]),
     ]
     for cam, (K, dist, rvec, tvec) in zip(cameras, fixture):
@@ -189,7 +194,10 @@ def test_easymocap_matches_cv2_and_round_trips(tmp_path, with_rot):
     cameras = calib.read_cameras(folder)
     assert [cam.name for cam in cameras] == ["01", "02"]
     points = _points_in_view(cameras)
-    intrinsics = [([[780, 0, 320], [0, 781, 240], [0, 0, 1]], [-0.2, 0.04, 0.001, -0.0005]), ([[760, 0, 330], [0, 761, 250], [0, 0, 1]], [-0.1])]
+    intrinsics = [
+        ([[780, 0, 320], [0, 781, 240], [0, 0, 1]], [-0.2, 0.04, 0.001, -0.0005]),
+        ([[760, 0, 330], [0, 761, 250], [0, 0, 1]], [-0.1]),
+    ]
     for cam, (K, dist), rvec, tvec in zip(cameras, intrinsics, EXTRI_RVECS, EXTRI_TVECS):
         # Rot_ printed with 6 decimals and snapped to a rotation: within ~1e-3 px of the exact camera.
         tol = 5e-3 if with_rot else 1e-6

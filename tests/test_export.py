@@ -63,7 +63,9 @@ def write_run_folder(folder, body=None, poses=None, errors=True, with_config=Tru
                 lines.append(",".join([str(f), repr(float(per_joint.mean()))] + [repr(float(v)) for v in per_joint]))
         (folder / "errors.csv").write_text("\n".join(lines) + "\n")
     if with_config:
-        config = TrackConfig.model_validate({"body": {"vertices": N_VERTICES}, "sequence": {"short": True}, "output": {"folder": str(folder)}})
+        config = TrackConfig.model_validate(
+            {"body": {"vertices": N_VERTICES}, "sequence": {"short": True}, "output": {"folder": str(folder)}}
+        )
         (folder / "run.json").write_text(json.dumps({"format": 1, "status": "complete", "config": config_to_dict(config)}))
     return body, frames, poses
 
@@ -82,10 +84,15 @@ class FakeSequence:
     def iter_images(self, start=None, stop=None):
         for frame in self.frames:
             if (start is None or frame >= start) and (stop is None or frame <= stop):
-                yield int(frame), [
-                    np.full((cam.height, cam.width, 3), 90, np.uint8) if cam.is_color else np.full((cam.height, cam.width), 120, np.uint8)
-                    for cam in self.cameras
-                ]
+                yield (
+                    int(frame),
+                    [
+                        np.full((cam.height, cam.width, 3), 90, np.uint8)
+                        if cam.is_color
+                        else np.full((cam.height, cam.width), 120, np.uint8)
+                        for cam in self.cameras
+                    ],
+                )
 
 
 def fake_sequence(body, poses, width=320, height=240, n_cameras=4) -> FakeSequence:
@@ -168,7 +175,11 @@ def _bvh_forward_kinematics(parsed, scale):
             channels = parsed.joint_channels(name)
             values = dict(zip(channels, parsed.frame_joint_channels(f, name, channels)))
             assert [c for c in channels if c.endswith("rotation")] == ["Zrotation", "Yrotation", "Xrotation"]
-            local = _rot("z", np.radians(values["Zrotation"])) @ _rot("y", np.radians(values["Yrotation"])) @ _rot("x", np.radians(values["Xrotation"]))
+            local = (
+                _rot("z", np.radians(values["Zrotation"]))
+                @ _rot("y", np.radians(values["Yrotation"]))
+                @ _rot("x", np.radians(values["Xrotation"]))
+            )
             offset = np.array(parsed.joint_offset(name)) / scale
             parent = parsed.joint_parent(name)
             if parent is None:
@@ -186,7 +197,7 @@ def _bvh_forward_kinematics(parsed, scale):
 def test_bvh_round_trip_rebuilds_pivots_and_rotations(run, units, y_up):
     import bvh
 
-    folder, body, frames, poses = run
+    folder, body, _, poses = run
     path = export.export_run(folder, "bvh", folder / f"motion_{units}.bvh", units=units, y_up=y_up)
     parsed = bvh.Bvh(path.read_text())
     assert parsed.get_joints_names() == list(JOINTS)
@@ -198,7 +209,7 @@ def test_bvh_round_trip_rebuilds_pivots_and_rotations(run, units, y_up):
     assert len(parsed.search("End", "Site")) == 5
 
     scale = export.UNITS[units]
-    names, positions, rotations = _bvh_forward_kinematics(parsed, scale)
+    _, positions, rotations = _bvh_forward_kinematics(parsed, scale)
     axes = export.Y_UP if y_up else np.eye(3)
     pivots = forward_kinematics(poses, body.offsets, body.frames)[:, :, :3, 3] @ axes.T
     np.testing.assert_allclose(positions, pivots, rtol=0, atol=1e-6)
@@ -305,7 +316,7 @@ def _cli_app():
 def test_export_command(run):
     from typer.testing import CliRunner
 
-    folder, body, _, poses = run
+    folder = run[0]
     runner = CliRunner()
     result = runner.invoke(_cli_app(), ["export", str(folder), "--format", "bvh", "--units", "m", "--y-up"])
     assert result.exit_code == 0, result.output

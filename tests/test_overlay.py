@@ -58,7 +58,7 @@ def _colour_pixels(image, colour, tol=40) -> int:
 
 
 def test_pngs_of_chosen_frames(run, tmp_path):
-    folder, body, frames, poses, sequence = run
+    folder, body, frames, _, sequence = run
     out = tmp_path / "pngs"
     with_truth, without_truth = int(frames[1]), int(frames[2])  # fake_sequence drops the truth of frame index 2
     written = overlay.render_run(folder, out, frames=[without_truth, with_truth], sequence=sequence, body=body)
@@ -85,7 +85,9 @@ def test_videos_per_camera_and_mosaic(run, tmp_path):
         ok, image = capture.read()
         assert ok and image.shape == (240, 320, 3)
         capture.release()
-    written = overlay.render_run(folder, tmp_path / "m", mosaic=True, video=True, frames=[FIRST_FRAME], sequence=sequence, body=body)
+    written = overlay.render_run(
+        folder, tmp_path / "m", mosaic=True, video=True, frames=[FIRST_FRAME], sequence=sequence, body=body
+    )
     assert [path.name for path in written] == ["mosaic.mp4", f"frame_{FIRST_FRAME:06d}_mosaic.png"]
     mosaic = cv2.imread(str(written[1]))
     assert mosaic.shape == (240, 320, 3)  # 4 cameras at half size in 2 x 2
@@ -95,7 +97,7 @@ def test_videos_per_camera_and_mosaic(run, tmp_path):
 
 
 def test_bad_requests(run, tmp_path):
-    folder, body, frames, _, sequence = run
+    folder, body, _, _, sequence = run
     with pytest.raises(MmocapError, match=r"--frames: frame\(s\) 99 not tracked; the run has frames 6\.\.13"):
         overlay.render_run(folder, frames=[99], sequence=sequence, body=body)
     with pytest.raises(MmocapError, match="unknown camera"):
