@@ -43,8 +43,10 @@ from mmocap.skeleton import PARENTS, _forward_kinematics
 SIMULATED = os.environ.get("NUMBA_ENABLE_CUDASIM") == "1"
 REAL_GPU = os.environ.get("MMOCAP_REAL_GPU") == "1"
 ON_DEVICE = SIMULATED or REAL_GPU
-# Small blocks in the simulator (every thread is a Python thread); the paper's 256 on a GPU.
-THREADS = 64 if SIMULATED else 256
+# Small blocks in the simulator (every thread is a Python thread), still several per
+# (pose, camera) so that the last-block ticket is exercised; the defaults on a GPU.
+OPTIONS = {"threads_per_block": 64, "vertices_per_thread": 2} if SIMULATED else {}
+THREADS = OPTIONS.get("threads_per_block", 256)
 
 if SIMULATED:
     # The simulator's block manager busy-polls its threads; a shorter GIL switch interval than
@@ -203,17 +205,18 @@ def test_prologue_reproduces_projection_parameters_bit_for_bit():
 
 @device
 @pytest.mark.parametrize(
-    "make_scene",
+    "make_scene, vertices_per_thread",
     [
-        lambda: tiny_scene(500, 40, 30, n_cameras=2, n_poses=3, seed=0),
-        lambda: tiny_scene(500, 80, 60, n_cameras=1, n_poses=2, seed=1),
-        _clipping_scene,
+        (lambda: tiny_scene(500, 40, 30, n_cameras=2, n_poses=3, seed=0), None),
+        (lambda: tiny_scene(500, 80, 60, n_cameras=1, n_poses=2, seed=1), 3),  # uneven spans
+        (_clipping_scene, None),
     ],
-    ids=["two-cameras", "wide-image", "big-patches-clipped-behind"],
+    ids=["two-cameras", "wide-image", "big-patches-camera-inside"],
 )
-def test_counts_equal_the_reference(make_scene):
+def test_counts_equal_the_reference(make_scene, vertices_per_thread):
     body, cameras, masks, poses = make_scene()
-    evaluator = make_evaluator("cuda", body, cameras, threads_per_block=THREADS)
+    options = dict(OPTIONS) if vertices_per_thread is None else dict(OPTIONS, vertices_per_thread=vertices_per_thread)
+    evaluator = make_evaluator("cuda", body, cameras, **options)
     evaluator.set_masks(masks)
     _assert_matches_reference(evaluator, body, cameras, masks, poses)
 
@@ -221,7 +224,7 @@ def test_counts_equal_the_reference(make_scene):
 @device
 def test_masks_reload_between_frames_and_buffers_clear_between_generations():
     body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=2, n_poses=2, seed=3)
-    evaluator = make_evaluator("cuda", body, cameras, threads_per_block=THREADS)
+    evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
     evaluator.set_masks(masks)
     _assert_matches_reference(evaluator, body, cameras, masks, poses)
     next_frame = np.roll(masks, 3, axis=2) ^ (np.random.default_rng(4).random(masks.shape) < 0.1)
@@ -236,7 +239,7 @@ def test_masks_reload_between_frames_and_buffers_clear_between_generations():
 @device
 def test_population_can_grow_and_shrink():
     body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=4, seed=5)
-    evaluator = make_evaluator("cuda", body, cameras, threads_per_block=THREADS)
+    evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
     evaluator.set_masks(masks)
     for n in (1, 4, 2):
         _assert_matches_reference(evaluator, body, cameras, masks, poses[:n])
@@ -245,13 +248,13 @@ def test_population_can_grow_and_shrink():
 @device
 def test_multi_cuda_splits_the_population_and_equals_cuda():
     body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=3, seed=6)
-    single = make_evaluator("cuda", body, cameras, threads_per_block=THREADS)
+    single = make_evaluator("cuda", body, cameras, **OPTIONS)
     single.set_masks(masks)
     expected = _assert_matches_reference(single, body, cameras, masks, poses)
     # One real device named several times exercises the split and the gather order; with three
     # "devices" and two poses one chunk is empty.
     for devices, n in (([0, 0], 3), ([0, 0, 0], 2)):
-        multi = make_evaluator("multi-cuda", body, cameras, threads_per_block=THREADS, devices=devices)
+        multi = make_evaluator("multi-cuda", body, cameras, **OPTIONS, devices=devices)
         multi.set_masks(masks)
         model, overlap = multi.counts(poses[:n])
         np.testing.assert_array_equal(model, expected[0][:n])
@@ -267,6 +270,8 @@ def test_options_and_call_order_are_checked():
     assert isinstance(make_evaluator("multi-cuda", body, cameras), MultiCudaEvaluator)
     with pytest.raises(MmocapError, match="threads_per_block"):
         CudaEvaluator(body, cameras, threads_per_block=48)
+    with pytest.raises(MmocapError, match="vertices_per_thread"):
+        CudaEvaluator(body, cameras, vertices_per_thread=0)
     with pytest.raises(MmocapError, match="devices"):
         CudaEvaluator(body, cameras, devices=[len(cuda.gpus)])
     with pytest.raises(MmocapError, match="set_masks"):

@@ -119,14 +119,14 @@ class _DeviceWorker:
     device_id : int
         Index into ``numba.cuda.gpus``.
     scene : Scene
-    threads_per_block : int
+    threads_per_block, vertices_per_thread : int
     """
 
-    def __init__(self, device_id: int, scene: Scene, threads_per_block: int):
+    def __init__(self, device_id: int, scene: Scene, threads_per_block: int, vertices_per_thread: int):
         self._gpu = cuda.gpus[device_id]
         self._scene = scene
         self._threads = threads_per_block
-        self._blocks_per_view = -(-scene.n_vertices // threads_per_block)
+        self._blocks_per_view = -(-scene.n_vertices // (threads_per_block * vertices_per_thread))
         self._words = -(-scene.width // 32)
         self._capacity = 0
         joint = np.repeat(np.arange(N_JOINTS, dtype=np.int32), np.diff(scene.joint_start))
@@ -199,6 +199,11 @@ class CudaEvaluator(FitnessEvaluator):
     cameras : list of Camera
     threads_per_block : int, optional
         A multiple of 32, at most 1024 (256 as in the paper; small ones suit the simulator).
+    vertices_per_thread : int, optional
+        Vertices each thread projects (at most; the last block of a view may have fewer). More
+        amortise each block's prologue, fence and ticket; fewer give more blocks to fill the GPU
+        with. 4 gives 27 blocks per (pose, camera) at 27,393 vertices, ~2,800 blocks (~7 waves on
+        an H100) at population 15.
     devices : sequence of int, optional
         Indices into ``numba.cuda.gpus``; the population is split across them in this order.
         The default is device 0 for ``cuda`` and every visible device for ``multi-cuda``. A device
@@ -212,7 +217,7 @@ class CudaEvaluator(FitnessEvaluator):
 
     name = "cuda"
 
-    def __init__(self, body, cameras, threads_per_block: int = 256, devices=None):
+    def __init__(self, body, cameras, threads_per_block: int = 256, vertices_per_thread: int = 4, devices=None):
         available, reason = cuda_available()
         if not available:
             raise MmocapError(
@@ -221,12 +226,14 @@ class CudaEvaluator(FitnessEvaluator):
             )
         if threads_per_block % 32 or not 32 <= threads_per_block <= 1024:
             raise MmocapError(f"must be a multiple of 32 within 32..1024, got {threads_per_block}", source="threads_per_block")
+        if vertices_per_thread < 1:
+            raise MmocapError(f"must be at least 1, got {vertices_per_thread}", source="vertices_per_thread")
         super().__init__(body, cameras)
         devices = self._default_devices() if devices is None else [int(d) for d in devices]
         if not devices or any(not 0 <= d < len(cuda.gpus) for d in devices):
             raise MmocapError(f"must be a non-empty list of indices below {len(cuda.gpus)}, got {devices}", source="devices")
         self.devices = tuple(devices)
-        self._workers = [_DeviceWorker(d, self.scene, threads_per_block) for d in devices]
+        self._workers = [_DeviceWorker(d, self.scene, threads_per_block, vertices_per_thread) for d in devices]
 
     def _default_devices(self) -> list[int]:
         return [0]

@@ -1,17 +1,18 @@
 """Device code of the ``cuda`` strategies: one fused numba.cuda kernel per generation.
 
 :func:`silhouette_counts` does the paper's Code 4 stages 2-4 (chi matrices, vertex projection,
-fitness reduction) in a single launch over a grid ``(ceil(N / TB), C, P)`` of ``TB``-thread blocks:
+fitness reduction) in a single launch over a grid ``(B, C, P)`` of ``TB``-thread blocks, where the
+B blocks of a (pose, camera) share its N vertices (``B = ceil(N / (TB * vertices_per_thread))``):
 
 1. **Chi prologue.** Every block rebuilds the 16 chi matrices, camera-local centres and patch sides
    of its (pose, camera) from the host's forward-kinematics transforms, in float64, into shared
-   memory: 256 short items (4 products, 3 sums each) spread over the block's threads. The redundancy
-   (``ceil(N / TB)`` blocks repeat it) costs far less than a separate launch at CMA-ES population
-   sizes.
-2. **Vertex projection.** A thread per vertex (coalesced structure-of-arrays reads), back-face
-   culling, the patch ORed into a bit-packed ``(H, ceil(W / 32)) uint32`` silhouette with one
-   ``atomic.or_`` per touched (row, word); the block also reduces the bounding box of the words it
-   touched.
+   memory: 256 short items (4 products, 3 sums each) spread over the block's threads. The
+   redundancy (B blocks repeat it) costs far less than a separate launch at CMA-ES population
+   sizes; several vertices per thread amortise it, and the block's fixed latencies below.
+2. **Vertex projection.** A thread per vertex and pass (coalesced structure-of-arrays reads),
+   back-face culling, the patch ORed into a bit-packed ``(H, ceil(W / 32)) uint32`` silhouette
+   with one ``atomic.or_`` per touched (row, word); the block also reduces the bounding box of the
+   words it touched.
 3. **Counting in the last block.** Each block fences its writes and takes a ticket of its
    (pose, camera); the block that draws the last ticket reads the silhouette's bounding box with
    ``atomic.exch(word, 0)`` -- read and clear in one pass, so no memset precedes the next
@@ -175,8 +176,8 @@ def _count_and_clear(masks, silhouettes, boxes, p, c, view_box, totals):
 def silhouette_counts(transforms, cams, patch_side, body, joint, width, masks, silhouettes, boxes, tickets, counts):
     """Counts of every (pose, camera) of a population, in one launch.
 
-    Grid ``(ceil(N / TB), C, P)``, blocks of ``TB`` threads (``blockIdx.y`` = camera,
-    ``blockIdx.z`` = pose).
+    Grid ``(B, C, P)``, blocks of ``TB`` threads: ``blockIdx.y`` = camera, ``blockIdx.z`` = pose,
+    and the B blocks of a (pose, camera) split its vertices into spans of whole blocks.
 
     Parameters
     ----------
@@ -218,8 +219,13 @@ def silhouette_counts(transforms, cams, patch_side, body, joint, width, masks, s
         block_box[0], block_box[1] = BOX_EMPTY
         block_box[2], block_box[3] = BOX_EMPTY
     cuda.syncthreads()
-    i = cuda.blockIdx.x * cuda.blockDim.x + tid
-    if i < body.shape[1]:
+    # Each block takes a contiguous span of vertices, a multiple of its size, so that every pass
+    # of the loop reads consecutive vertices with consecutive threads (coalesced).
+    n_vertices = body.shape[1]
+    per_block = -(-n_vertices // cuda.gridDim.x)
+    span = -(-per_block // cuda.blockDim.x) * cuda.blockDim.x
+    stop = _smaller(cuda.blockIdx.x * span + span, n_vertices)
+    for i in range(cuda.blockIdx.x * span + tid, stop, cuda.blockDim.x):
         _project_vertex(body, joint, i, chi, patch, masks.shape[1], width, silhouettes, p, c, block_box)
     # Every thread fences its own ORs before the block's ticket announces them.
     cuda.threadfence()
