@@ -3,8 +3,9 @@
 Each camera image gets
 
 - the outline of the body's silhouette as the tracker rasterises it (every front-facing vertex
-  stamps a square patch of Eq. 4's side), but projected **with** the lens distortion, so that it
-  lies on the raw image rather than on the undistorted masks the tracker compares against;
+  stamps a square patch whose side the kernels derive from Eq. 4), but projected **with** the lens
+  distortion, so that it lies on the raw image rather than on the undistorted masks the tracker
+  compares against;
 - the skeleton: lines between the joint pivots (the subject's left in blue, right in red, the
   spine in yellow) and the 15 markers as white rings;
 - the ground-truth joints as magenta dots where the frame has them;
