@@ -67,7 +67,8 @@ HALF = np.float32(0.5)
 ITEMS = 16
 # Columns of one camera row in CAMERA_LAYOUT: K[R|t] row-major (12), centre (3), focal length (1).
 CAMERA_COLUMNS = 16
-BOX_EMPTY = (np.int32(2**30), np.int32(-1))  # (min, max) start values of a bounding-box axis
+FAR, NONE = 2**30, -1  # (min, max) start values of a bounding-box axis
+BOX_EMPTY = (np.int32(FAR), np.int32(NONE))
 
 
 # Builtin max/min do not compile for the CUDA target in numba 0.66-0.68 (numba issue #10753).
@@ -107,20 +108,23 @@ def _joint_item(transforms, cams, patch_side, p, c, j, q, chi, patch):
 
 
 @cuda.jit(device=True)
-def _project_vertex(body, joint, i, chi, patch, height, width, silhouettes, p, c, box):
-    """Rasterise vertex ``i`` (the rule of ``docs/architecture.md``) into silhouette (p, c)."""
+def _project_vertex(body, joint, i, chi, patch, height, width, silhouettes, p, c):
+    """Rasterise vertex ``i`` (the rule of ``docs/architecture.md``) into silhouette (p, c).
+
+    Returns the (row min, row max, word min, word max) it touched, or ``BOX_EMPTY`` twice.
+    """
     j = joint[i]
     vx, vy, vz = body[0, i], body[1, i], body[2, i]
     facing = (_mul(body[3, i], chi[j, 12]) + _mul(body[4, i], chi[j, 13])) + _mul(body[5, i], chi[j, 14])
     if not facing > body[6, i]:
-        return
+        return FAR, NONE, FAR, NONE
     w = ((_mul(chi[j, 8], vx) + _mul(chi[j, 9], vy)) + _mul(chi[j, 10], vz)) + chi[j, 11]
     if not w > MIN_DEPTH:
-        return
+        return FAR, NONE, FAR, NONE
     u = (((_mul(chi[j, 0], vx) + _mul(chi[j, 1], vy)) + _mul(chi[j, 2], vz)) + chi[j, 3]) / w
     v = (((_mul(chi[j, 4], vx) + _mul(chi[j, 5], vy)) + _mul(chi[j, 6], vz)) + chi[j, 7]) / w
     if not (u > -MARGIN and u < np.float32(width) + MARGIN and v > -MARGIN and v < np.float32(height) + MARGIN):
-        return
+        return FAR, NONE, FAR, NONE
     side = patch[j]
     first = (side - 1) // 2
     # math.floor returns a float on the CUDA target (an int on the CPU): convert explicitly.
@@ -129,7 +133,7 @@ def _project_vertex(body, joint, i, chi, patch, height, width, silhouettes, p, c
     col_lo, col_hi = _larger(c0, 0), _smaller(c0 + side, width)
     row_lo, row_hi = _larger(r0, 0), _smaller(r0 + side, height)
     if col_lo >= col_hi or row_lo >= row_hi:
-        return
+        return FAR, NONE, FAR, NONE
     word_lo, word_hi = col_lo >> 5, (col_hi - 1) >> 5
     for row in range(row_lo, row_hi):
         for word in range(word_lo, word_hi + 1):
@@ -138,10 +142,25 @@ def _project_vertex(body, joint, i, chi, patch, height, width, silhouettes, p, c
             # int64 arithmetic: hi - lo can be 32, which a uint32 shift could not hold.
             bits = ((1 << (hi - lo)) - 1) << lo
             cuda.atomic.or_(silhouettes, (p, c, row, word), np.uint32(bits))
-    cuda.atomic.min(box, 0, np.int32(row_lo))
-    cuda.atomic.max(box, 1, np.int32(row_hi - 1))
-    cuda.atomic.min(box, 2, np.int32(word_lo))
-    cuda.atomic.max(box, 3, np.int32(word_hi))
+    return row_lo, row_hi - 1, word_lo, word_hi
+
+
+@cuda.jit(device=True)
+def _lower(box, k, value):
+    """``box[k] = min(box[k], value)`` atomically, skipping the atomic when it cannot lower it.
+
+    All threads of a block update the same four shared words, and same-address atomics
+    serialise; a plain read first is safe because the value only ever decreases.
+    """
+    if value < box[k]:
+        cuda.atomic.min(box, k, np.int32(value))
+
+
+@cuda.jit(device=True)
+def _raise(box, k, value):
+    """``box[k] = max(box[k], value)`` atomically; see :func:`_lower`."""
+    if value > box[k]:
+        cuda.atomic.max(box, k, np.int32(value))
 
 
 @cuda.jit(device=True)
@@ -168,8 +187,9 @@ def _count_and_clear(masks, silhouettes, boxes, p, c, view_box, totals):
             m = cuda.atomic.exch(silhouettes, (p, c, row, word), np.uint32(0))
             model += cuda.popc(m)
             overlap += cuda.popc(m & masks[c, row, word])
-    cuda.atomic.add(totals, 0, np.int32(model))
-    cuda.atomic.add(totals, 1, np.int32(overlap))
+    if model > 0:  # most threads of a small box have nothing to add to the shared totals
+        cuda.atomic.add(totals, 0, np.int32(model))
+        cuda.atomic.add(totals, 1, np.int32(overlap))
 
 
 @cuda.jit(cache=True)
@@ -225,8 +245,17 @@ def silhouette_counts(transforms, cams, patch_side, body, joint, width, masks, s
     per_block = -(-n_vertices // cuda.gridDim.x)
     span = -(-per_block // cuda.blockDim.x) * cuda.blockDim.x
     stop = _smaller(cuda.blockIdx.x * span + span, n_vertices)
+    row_min, row_max, word_min, word_max = FAR, NONE, FAR, NONE
     for i in range(cuda.blockIdx.x * span + tid, stop, cuda.blockDim.x):
-        _project_vertex(body, joint, i, chi, patch, masks.shape[1], width, silhouettes, p, c, block_box)
+        r0, r1, w0, w1 = _project_vertex(body, joint, i, chi, patch, masks.shape[1], width, silhouettes, p, c)
+        row_min, row_max = _smaller(row_min, r0), _larger(row_max, r1)
+        word_min, word_max = _smaller(word_min, w0), _larger(word_max, w1)
+    # One box update per thread, not per vertex.
+    if row_max >= 0:
+        _lower(block_box, 0, row_min)
+        _raise(block_box, 1, row_max)
+        _lower(block_box, 2, word_min)
+        _raise(block_box, 3, word_max)
     # Every thread fences its own ORs before the block's ticket announces them.
     cuda.threadfence()
     cuda.syncthreads()
