@@ -313,6 +313,9 @@ def run_track(
                 on_frame(len(pose_rows), error, frame_seconds)
     if bar is not None:
         bar.close()
+    from mmocap.plots import track_figures
+
+    track_figures(folder)
     summary = _summarise(folder, pose_rows, error_rows, timings, resumed_from=done)
     _write_run_json(files, config, "complete", _summary_dict(summary), {"sequence": sequence.name})
     return summary
