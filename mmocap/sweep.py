@@ -438,6 +438,11 @@ def run_sweep(
     -------
     SweepResult
         Failed runs are in the rows with status ``failed``; the caller decides the exit status.
+
+    Notes
+    -----
+    Pool workers are spawned interpreters, which re-import the calling script: a script that
+    calls this with ``workers > 1`` needs the ``if __name__ == "__main__":`` guard.
     """
     if workers < 1:
         raise MmocapError(f"must be at least 1, got {workers}", source="--workers")
@@ -470,8 +475,8 @@ def run_sweep(
         failed += row["status"] == "failed"
         write_runs_csv(sweep.folder / "runs.csv", rows)
         if bar is not None:
+            bar.set_postfix(failed=failed, remaining=sum(r["status"] == "pending" for r in rows), refresh=False)
             bar.update(1)
-            bar.set_postfix(failed=failed, remaining=sum(r["status"] == "pending" for r in rows))
 
     try:
         if workers == 1 and scheduler is None and not dask:
