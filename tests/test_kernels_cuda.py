@@ -32,10 +32,10 @@ from mmocap.kernels.base import MAX_PATCH, Scene, projection_parameters
 from mmocap.kernels.cuda import (
     CudaEvaluator,
     MultiCudaEvaluator,
-    _camera_layout,
     cuda_available,
     device_names,
     pack_mask_bits,
+    scene_constants,
     split_population,
 )
 from mmocap.skeleton import PARENTS, _forward_kinematics
@@ -118,9 +118,8 @@ def test_kernel_compiles_to_ptx_without_fused_multiply_adds(monkeypatch):
     monkeypatch.setattr(dispatcher, "get_current_device", lambda: types.SimpleNamespace(compute_capability=(9, 0)))
     f64, f32, i32, u32 = np.float64, np.float32, np.int32, np.uint32
     args = (
-        np.zeros((2, 16, 4, 4), f64), np.zeros((2, 16), f64), np.zeros(16, f64), np.zeros((7, 10), f32),
-        np.zeros(10, i32), 40, np.zeros((2, 30, 2), u32), np.zeros((2, 2, 30, 2), u32),
-        np.zeros((2, 2, 4), i32), np.zeros((2, 2), i32), np.zeros((2, 2, 2), i32),
+        np.zeros((2, 16, 4, 4), f64), np.zeros((3, 16), f64), np.zeros((8, 10), f32), 40,
+        np.zeros((2, 30, 2), u32), np.zeros((2, 2, 30, 2), u32), np.zeros((2, 2, 8), i32),
     )  # fmt: skip
     signature = nb_types.void(*[typeof(a) for a in args])
     ptx, _ = cuda.compile_ptx(cuda_kernels.silhouette_counts.py_func, signature, cc=(9, 0))
@@ -156,13 +155,13 @@ def test_mask_bits_pack_columns_into_little_endian_words():
 
 # At module level: the simulator swaps in its fake ``cuda`` module through kernels' globals.
 @cuda.jit
-def _prologue_kernel(transforms, cams, patch_side, chi_out, patch_out):
+def _prologue_kernel(transforms, constants, chi_out, patch_out):
     """Grid (C, P): the fused kernel's chi/cam_local/patch prologue, written out."""
     c, p = cuda.blockIdx.x, cuda.blockIdx.y
     chi = cuda.shared.array((16, 16), float32)
     patch = cuda.shared.array(16, int32)
     for item in range(cuda.threadIdx.x, 256, cuda.blockDim.x):
-        cuda_kernels._joint_item(transforms, cams, patch_side, p, c, item // 16, item % 16, chi, patch)
+        cuda_kernels._joint_item(transforms, constants, p, c, item // 16, item % 16, chi, patch)
     cuda.syncthreads()
     for item in range(cuda.threadIdx.x, 256, cuda.blockDim.x):
         chi_out[p, c, item // 16, item % 16] = chi[item // 16, item % 16]
@@ -193,7 +192,7 @@ def test_prologue_reproduces_projection_parameters_bit_for_bit():
     _forward_kinematics(poses, scene.offsets, scene.frames, PARENTS, transforms)
     chi = cuda.device_array((len(poses), len(cameras), 16, 16), dtype=np.float32)
     patch = cuda.device_array((len(poses), len(cameras), 16), dtype=np.int32)
-    args = [cuda.to_device(a) for a in (transforms, _camera_layout(scene), scene.patch_side.copy())]
+    args = [cuda.to_device(a) for a in (transforms, scene_constants(scene))]
     _prologue_kernel[(len(cameras), len(poses)), THREADS](*args, chi, patch)
     expected = projection_parameters(poses, scene)
     chi = chi.copy_to_host()

@@ -43,7 +43,19 @@ from numba import config, cuda
 
 from mmocap.errors import MmocapError
 from mmocap.kernels.base import FitnessEvaluator, Scene
-from mmocap.kernels.cuda_kernels import BOX_EMPTY, CAMERA_COLUMNS, silhouette_counts
+from mmocap.kernels.cuda_kernels import (
+    BODY_ROWS,
+    BOX_EMPTY,
+    CONSTANT_COLUMNS,
+    MODEL,
+    OVERLAP,
+    ROW_MAX,
+    ROW_MIN,
+    VIEW_FIELDS,
+    WORD_MAX,
+    WORD_MIN,
+    silhouette_counts,
+)
 from mmocap.skeleton import N_JOINTS, PARENTS, _forward_kinematics, validate_poses
 
 CPU_STRATEGIES = ("numpy", "naive", "simd", "threads", "threads-simd")
@@ -90,8 +102,12 @@ def device_names() -> list[str]:
 def split_population(n_poses: int, n_devices: int) -> list[tuple[int, int]]:
     """Contiguous ``(start, stop)`` chunks of a population, one per device, sizes differing by <= 1."""
     base, extra = divmod(n_poses, n_devices)
-    bounds = np.cumsum([0] + [base + (k < extra) for k in range(n_devices)])
-    return [(int(bounds[k]), int(bounds[k + 1])) for k in range(n_devices)]
+    chunks, start = [], 0
+    for k in range(n_devices):  # plain Python: this runs every generation, NumPy would cost more
+        stop = start + base + (k < extra)
+        chunks.append((start, stop))
+        start = stop
+    return chunks
 
 
 def pack_mask_bits(masks: np.ndarray) -> np.ndarray:
@@ -104,11 +120,20 @@ def pack_mask_bits(masks: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(packed.view("<u4"), dtype=np.uint32)
 
 
-def _camera_layout(scene: Scene) -> np.ndarray:
-    """``(C, 16) float64`` rows: ``K [R|t]`` row-major, camera centre, ``(fx + fy) / 2``."""
-    layout = np.hstack([scene.projection.reshape(-1, 12), scene.centers, scene.focal[:, None]])
-    assert layout.shape[1] == CAMERA_COLUMNS
-    return np.ascontiguousarray(layout)
+def scene_constants(scene: Scene) -> np.ndarray:
+    """``(C + 1, 16) float64``: per camera ``K [R|t]`` row-major, centre, ``(fx + fy) / 2``; then the patch sides."""
+    cameras = np.hstack([scene.projection.reshape(-1, 12), scene.centers, scene.focal[:, None]])
+    constants = np.vstack([cameras, scene.patch_side[None, :]])
+    assert constants.shape[1] == CONSTANT_COLUMNS == N_JOINTS
+    return np.ascontiguousarray(constants)
+
+
+def scene_body(scene: Scene) -> np.ndarray:
+    """``(8, N) float32`` rows ``vx, vy, vz, nx, ny, nz, ndotv`` and the joint of each vertex."""
+    joint = np.repeat(np.arange(N_JOINTS, dtype=np.float32), np.diff(scene.joint_start))
+    body = np.stack([scene.vx, scene.vy, scene.vz, scene.nx, scene.ny, scene.nz, scene.ndotv, joint])
+    assert body.shape[0] == BODY_ROWS
+    return body
 
 
 class _DeviceWorker:
@@ -129,14 +154,10 @@ class _DeviceWorker:
         self._blocks_per_view = -(-scene.n_vertices // (threads_per_block * vertices_per_thread))
         self._words = -(-scene.width // 32)
         self._capacity = 0
-        joint = np.repeat(np.arange(N_JOINTS, dtype=np.int32), np.diff(scene.joint_start))
-        body = np.stack([scene.vx, scene.vy, scene.vz, scene.nx, scene.ny, scene.nz, scene.ndotv])
         with self._gpu:
             self._stream = cuda.stream()
-            self._body = cuda.to_device(body, stream=self._stream)
-            self._joint = cuda.to_device(joint, stream=self._stream)
-            self._cams = cuda.to_device(_camera_layout(scene), stream=self._stream)
-            self._patch_side = cuda.to_device(scene.patch_side, stream=self._stream)
+            self._body = cuda.to_device(scene_body(scene), stream=self._stream)
+            self._constants = cuda.to_device(scene_constants(scene), stream=self._stream)
             self._masks = cuda.device_array((scene.n_cameras, scene.height, self._words), dtype=np.uint32, stream=self._stream)
             self._stream.synchronize()
 
@@ -154,16 +175,14 @@ class _DeviceWorker:
             raise MmocapError(f"at most {MAX_GRID_Z} poses per device and call, got {n_poses}", source="poses")
         n_cameras, height = self._scene.n_cameras, self._scene.height
         silhouettes = np.zeros((n_poses, n_cameras, height, self._words), dtype=np.uint32)
-        boxes = np.empty((n_poses, n_cameras, 4), dtype=np.int32)
-        boxes[..., 0::2], boxes[..., 1::2] = BOX_EMPTY
+        views = np.zeros((n_poses, n_cameras, VIEW_FIELDS), dtype=np.int32)
+        views[..., [ROW_MIN, WORD_MIN]], views[..., [ROW_MAX, WORD_MAX]] = BOX_EMPTY
         with self._gpu:
             self._host_transforms = cuda.pinned_array((n_poses, N_JOINTS, 4, 4), dtype=np.float64)
-            self._host_counts = cuda.pinned_array((n_poses, n_cameras, 2), dtype=np.int32)
+            self._host_views = cuda.pinned_array(views.shape, dtype=np.int32)
             self._transforms = cuda.device_array(self._host_transforms.shape, dtype=np.float64, stream=self._stream)
-            self._counts = cuda.device_array(self._host_counts.shape, dtype=np.int32, stream=self._stream)
             self._silhouettes = cuda.to_device(silhouettes, stream=self._stream)
-            self._boxes = cuda.to_device(boxes, stream=self._stream)
-            self._tickets = cuda.to_device(np.zeros((n_poses, n_cameras), dtype=np.int32), stream=self._stream)
+            self._views = cuda.to_device(views, stream=self._stream)
             self._stream.synchronize()
         self._capacity = n_poses
 
@@ -178,16 +197,15 @@ class _DeviceWorker:
             self._transforms[:n].copy_to_device(transforms, stream=self._stream)
             grid = (self._blocks_per_view, scene.n_cameras, n)
             silhouette_counts[grid, self._threads, self._stream](
-                self._transforms, self._cams, self._patch_side, self._body, self._joint, scene.width,
-                self._masks, self._silhouettes, self._boxes, self._tickets, self._counts,
-            )  # fmt: skip
-            self._counts[:n].copy_to_host(self._host_counts[:n], stream=self._stream)
+                self._transforms, self._constants, self._body, scene.width, self._masks, self._silhouettes, self._views
+            )
+            self._views[:n].copy_to_host(self._host_views[:n], stream=self._stream)
 
-    def collect(self, n: int) -> np.ndarray:
-        """Wait for the chunk submitted last; its ``(n, C, 2) int32`` counts (a view, valid until the next submit)."""
+    def collect(self, n: int) -> tuple[np.ndarray, np.ndarray]:
+        """Wait for the chunk submitted last; its ``|M|`` and ``|M ∩ F|``, ``(n, C) int32`` views valid until the next submit."""
         with self._gpu:
             self._stream.synchronize()
-        return self._host_counts[:n]
+        return self._host_views[:n, :, MODEL], self._host_views[:n, :, OVERLAP]
 
 
 class CudaEvaluator(FitnessEvaluator):
@@ -255,9 +273,7 @@ class CudaEvaluator(FitnessEvaluator):
         model = np.empty((len(poses), self.scene.n_cameras), dtype=np.int64)
         overlap = np.empty_like(model)
         for worker, lo, hi in chunks:
-            counts = worker.collect(hi - lo)
-            model[lo:hi] = counts[:, :, 0]
-            overlap[lo:hi] = counts[:, :, 1]
+            model[lo:hi], overlap[lo:hi] = worker.collect(hi - lo)
         return model, overlap
 
 

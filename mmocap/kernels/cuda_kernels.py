@@ -65,8 +65,14 @@ else:
 HALF = np.float32(0.5)
 # Items per joint in the prologue: 12 chi entries, 3 camera-local centre coordinates, 1 patch side.
 ITEMS = 16
-# Columns of one camera row in CAMERA_LAYOUT: K[R|t] row-major (12), centre (3), focal length (1).
-CAMERA_COLUMNS = 16
+# Columns of the constants array: a camera row is K[R|t] row-major (12), centre (3), focal length
+# (1); the last row holds the 16 joints' patch sides.
+CONSTANT_COLUMNS = 16
+# Rows of the body array: vx, vy, vz, nx, ny, nz, ndotv, joint (a small integer, exact in float32).
+BODY_ROWS = 8
+# Fields of a (pose, camera) record in the views array (int32; 8 keeps records 32-byte aligned).
+ROW_MIN, ROW_MAX, WORD_MIN, WORD_MAX, TICKET, MODEL, OVERLAP = range(7)
+VIEW_FIELDS = 8
 FAR, NONE = 2**30, -1  # (min, max) start values of a bounding-box axis
 BOX_EMPTY = (np.int32(FAR), np.int32(NONE))
 
@@ -83,37 +89,38 @@ def _smaller(a, b):
 
 
 @cuda.jit(device=True)
-def _joint_item(transforms, cams, patch_side, p, c, j, q, chi, patch):
+def _joint_item(transforms, constants, p, c, j, q, chi, patch):
     """Prologue item ``q`` of joint ``j``: one entry of ``base._projection_parameters``'s output."""
     if q < 12:
         r = q // 4
         k = q % 4
         # Same order as the reference: ((P0 g0 + P1 g1) + P2 g2) + P3 g3.
-        value = _mul_f64(cams[c, 4 * r], transforms[p, j, 0, k]) + _mul_f64(cams[c, 4 * r + 1], transforms[p, j, 1, k])
-        value = value + _mul_f64(cams[c, 4 * r + 2], transforms[p, j, 2, k])
-        value = value + _mul_f64(cams[c, 4 * r + 3], transforms[p, j, 3, k])
+        value = _mul_f64(constants[c, 4 * r], transforms[p, j, 0, k]) + _mul_f64(constants[c, 4 * r + 1], transforms[p, j, 1, k])
+        value = value + _mul_f64(constants[c, 4 * r + 2], transforms[p, j, 2, k])
+        value = value + _mul_f64(constants[c, 4 * r + 3], transforms[p, j, 3, k])
         chi[j, q] = np.float32(value)
         return
-    d0 = cams[c, 12] - transforms[p, j, 0, 3]
-    d1 = cams[c, 13] - transforms[p, j, 1, 3]
-    d2 = cams[c, 14] - transforms[p, j, 2, 3]
+    d0 = constants[c, 12] - transforms[p, j, 0, 3]
+    d1 = constants[c, 13] - transforms[p, j, 1, 3]
+    d2 = constants[c, 14] - transforms[p, j, 2, 3]
     if q < 15:
         k = q - 12
         value = _mul_f64(transforms[p, j, 0, k], d0) + _mul_f64(transforms[p, j, 1, k], d1)
         chi[j, q] = np.float32(value + _mul_f64(transforms[p, j, 2, k], d2))
         return
     distance = math.sqrt((_mul_f64(d0, d0) + _mul_f64(d1, d1)) + _mul_f64(d2, d2))
-    side = math.ceil(_mul_f64(_mul_f64(cams[c, 15], PATCH_FILL), patch_side[j]) / _larger(distance, 1e-6))
+    patch_side = constants[constants.shape[0] - 1, j]
+    side = math.ceil(_mul_f64(_mul_f64(constants[c, 15], PATCH_FILL), patch_side) / _larger(distance, 1e-6))
     patch[j] = np.int32(_larger(1, _smaller(side, MAX_PATCH)))
 
 
 @cuda.jit(device=True)
-def _project_vertex(body, joint, i, chi, patch, height, width, silhouettes, p, c):
+def _project_vertex(body, i, chi, patch, height, width, silhouettes, p, c):
     """Rasterise vertex ``i`` (the rule of ``docs/architecture.md``) into silhouette (p, c).
 
     Returns the (row min, row max, word min, word max) it touched, or ``BOX_EMPTY`` twice.
     """
-    j = joint[i]
+    j = np.int32(body[7, i])
     vx, vy, vz = body[0, i], body[1, i], body[2, i]
     facing = (_mul(body[3, i], chi[j, 12]) + _mul(body[4, i], chi[j, 13])) + _mul(body[5, i], chi[j, 14])
     if not facing > body[6, i]:
@@ -164,15 +171,15 @@ def _raise(box, k, value):
 
 
 @cuda.jit(device=True)
-def _count_and_clear(masks, silhouettes, boxes, p, c, view_box, totals):
+def _count_and_clear(masks, silhouettes, views, p, c, view_box, totals):
     """Last block of (p, c): ``|M|`` and ``|M ∩ F|`` over the bounding box, clearing as it reads."""
     tid = cuda.threadIdx.x
     if tid == 0:
         # Read and reset in one atomic each, so the next launch starts from an empty box.
-        view_box[0] = cuda.atomic.exch(boxes, (p, c, 0), BOX_EMPTY[0])
-        view_box[1] = cuda.atomic.exch(boxes, (p, c, 1), BOX_EMPTY[1])
-        view_box[2] = cuda.atomic.exch(boxes, (p, c, 2), BOX_EMPTY[0])
-        view_box[3] = cuda.atomic.exch(boxes, (p, c, 3), BOX_EMPTY[1])
+        view_box[0] = cuda.atomic.exch(views, (p, c, ROW_MIN), BOX_EMPTY[0])
+        view_box[1] = cuda.atomic.exch(views, (p, c, ROW_MAX), BOX_EMPTY[1])
+        view_box[2] = cuda.atomic.exch(views, (p, c, WORD_MIN), BOX_EMPTY[0])
+        view_box[3] = cuda.atomic.exch(views, (p, c, WORD_MAX), BOX_EMPTY[1])
         totals[0] = 0
         totals[1] = 0
     cuda.syncthreads()
@@ -193,7 +200,7 @@ def _count_and_clear(masks, silhouettes, boxes, p, c, view_box, totals):
 
 
 @cuda.jit(cache=True)
-def silhouette_counts(transforms, cams, patch_side, body, joint, width, masks, silhouettes, boxes, tickets, counts):
+def silhouette_counts(transforms, constants, body, width, masks, silhouettes, views):
     """Counts of every (pose, camera) of a population, in one launch.
 
     Grid ``(B, C, P)``, blocks of ``TB`` threads: ``blockIdx.y`` = camera, ``blockIdx.z`` = pose,
@@ -203,26 +210,22 @@ def silhouette_counts(transforms, cams, patch_side, body, joint, width, masks, s
     ----------
     transforms : (>=P, 16, 4, 4) float64
         Joint world transforms ``G_j`` from ``skeleton._forward_kinematics``.
-    cams : (C, 16) float64
-        Per camera: ``K [R|t]`` row-major, centre (3), ``(fx + fy) / 2``.
-    patch_side : (16,) float64
-        Eq. 4's ``l_r`` per joint, metres.
-    body : (7, N) float32
-        Rows ``vx, vy, vz, nx, ny, nz, ndotv``.
-    joint : (N,) int32
-        Joint of each vertex.
+    constants : (C + 1, 16) float64
+        Row c < C, camera c: ``K [R|t]`` row-major, centre (3), ``(fx + fy) / 2``. Row C: Eq. 4's
+        ``l_r`` of each joint, metres.
+    body : (8, N) float32
+        Rows ``vx, vy, vz, nx, ny, nz, ndotv`` and the joint of each vertex.
     width : int
         Image width W in pixels (the height is ``masks.shape[1]``).
     masks : (C, H, ceil(W / 32)) uint32
         Foreground bits: bit b of word w is column ``32 * w + b``.
     silhouettes : (>=P, C, H, ceil(W / 32)) uint32
         All zero on entry, all zero again on exit.
-    boxes : (>=P, C, 4) int32
-        Bounding boxes (row min, row max, word min, word max); empty on entry and on exit.
-    tickets : (>=P, C) int32
-        Zero on entry and on exit.
-    counts : (>=P, C, 2) int32
-        Output: ``|M|`` and ``|M ∩ F|``.
+    views : (>=P, C, 8) int32
+        One record per (pose, camera): its silhouette's bounding box (``ROW_MIN``, ``ROW_MAX``,
+        ``WORD_MIN``, ``WORD_MAX``, empty on entry and on exit), the blocks' ``TICKET`` counter
+        (0 on entry and on exit) and the outputs ``MODEL`` = ``|M|`` and ``OVERLAP`` = ``|M ∩ F|``.
+        Packed into one array because numba's launch cost grows with the number of arguments.
     """
     c = cuda.blockIdx.y
     p = cuda.blockIdx.z
@@ -234,7 +237,7 @@ def silhouette_counts(transforms, cams, patch_side, body, joint, width, masks, s
     totals = cuda.shared.array(2, int32)
     last = cuda.shared.array(1, int32)
     for item in range(tid, N_JOINTS * ITEMS, cuda.blockDim.x):
-        _joint_item(transforms, cams, patch_side, p, c, item // ITEMS, item % ITEMS, chi, patch)
+        _joint_item(transforms, constants, p, c, item // ITEMS, item % ITEMS, chi, patch)
     if tid == 0:
         block_box[0], block_box[1] = BOX_EMPTY
         block_box[2], block_box[3] = BOX_EMPTY
@@ -247,7 +250,7 @@ def silhouette_counts(transforms, cams, patch_side, body, joint, width, masks, s
     stop = _smaller(cuda.blockIdx.x * span + span, n_vertices)
     row_min, row_max, word_min, word_max = FAR, NONE, FAR, NONE
     for i in range(cuda.blockIdx.x * span + tid, stop, cuda.blockDim.x):
-        r0, r1, w0, w1 = _project_vertex(body, joint, i, chi, patch, masks.shape[1], width, silhouettes, p, c)
+        r0, r1, w0, w1 = _project_vertex(body, i, chi, patch, masks.shape[1], width, silhouettes, p, c)
         row_min, row_max = _smaller(row_min, r0), _larger(row_max, r1)
         word_min, word_max = _smaller(word_min, w0), _larger(word_max, w1)
     # One box update per thread, not per vertex.
@@ -261,20 +264,20 @@ def silhouette_counts(transforms, cams, patch_side, body, joint, width, masks, s
     cuda.syncthreads()
     if tid == 0:
         if block_box[1] >= 0:
-            cuda.atomic.min(boxes, (p, c, 0), block_box[0])
-            cuda.atomic.max(boxes, (p, c, 1), block_box[1])
-            cuda.atomic.min(boxes, (p, c, 2), block_box[2])
-            cuda.atomic.max(boxes, (p, c, 3), block_box[3])
+            cuda.atomic.min(views, (p, c, ROW_MIN), block_box[0])
+            cuda.atomic.max(views, (p, c, ROW_MAX), block_box[1])
+            cuda.atomic.min(views, (p, c, WORD_MIN), block_box[2])
+            cuda.atomic.max(views, (p, c, WORD_MAX), block_box[3])
         cuda.threadfence()
-        last[0] = cuda.atomic.add(tickets, (p, c), 1) == cuda.gridDim.x - 1
+        last[0] = cuda.atomic.add(views, (p, c, TICKET), 1) == cuda.gridDim.x - 1
         cuda.threadfence()
     cuda.syncthreads()
     if last[0] == 0:
         return
     if tid == 0:
-        tickets[p, c] = 0
-    _count_and_clear(masks, silhouettes, boxes, p, c, view_box, totals)
+        views[p, c, TICKET] = 0
+    _count_and_clear(masks, silhouettes, views, p, c, view_box, totals)
     cuda.syncthreads()
     if tid == 0:
-        counts[p, c, 0] = totals[0]
-        counts[p, c, 1] = totals[1]
+        views[p, c, MODEL] = totals[0]
+        views[p, c, OVERLAP] = totals[1]
