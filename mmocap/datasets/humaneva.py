@@ -12,8 +12,9 @@ Synchronisation, validity and the 15 joints follow the HumanEva toolkit (Sigal, 
   frame is invalid (``valid`` False, ``joints`` NaN) when a required marker is all-zero in either
   sample or the position runs past the mocap data.
 - real mocap (``.mat`` converted by the toolkit from the ``.c3d``, or the ``.c3d`` itself) carries
-  Vicon Plug-in-Gait virtual markers (``PELO, PELA, PELL, PELP``, ...: origin and three axis points
-  per segment); the joints are computed from them as ``cur_frame.m`` does, with the shoulder offsets
+  Vicon Plug-in-Gait virtual markers (``PELO``, ``LFEO``, ...: each segment's origin followed by three
+  axis points, which the toolkit takes by position as the z, x and y axes, and joint centres such
+  as ``LFEP``); the joints are computed from them as ``cur_frame.m`` does, with the shoulder offsets
   of the subject's ``.mp`` file and the torso radius from the ``Static`` trial when present. Synthetic
   mocap stores the 15 joints directly, labelled with their names.
 """
@@ -220,7 +221,10 @@ def _y_rotation(theta: float) -> np.ndarray:
 
 
 def _segment_xform(mf, mc, alpha, coord, origin, rot_offset=None) -> np.ndarray | None:
-    """``MarkerCoord2Xform``: (4, 4) segment transform from its O, A (z), L (x), P (y) virtual markers.
+    """``MarkerCoord2Xform``: (4, 4) segment transform from its virtual markers.
+
+    ``coord`` is the index of the segment's origin label; the next three labels are its z, x and y
+    axis points (Plug-in-Gait's P, A, L order), ``origin`` the marker the transform is placed at.
 
     The axes are slerped between the two samples, the origin interpolated linearly. None when the
     axes are not orthogonal (the toolkit stops with "Bad marker data"; here the frame is invalid).
@@ -229,7 +233,7 @@ def _segment_xform(mf, mc, alpha, coord, origin, rot_offset=None) -> np.ndarray 
 
     rotations = []
     for m in (mf, mc):
-        o, x, y, z = m[coord], m[coord + 2], m[coord + 3], m[coord + 1]
+        o, z, x, y = m[coord], m[coord + 1], m[coord + 2], m[coord + 3]
         if any(not np.any(p) for p in (o, x, y, z)):
             rotations.append(np.eye(3))
             continue
@@ -250,7 +254,7 @@ def _segment_xform(mf, mc, alpha, coord, origin, rot_offset=None) -> np.ndarray 
 
 def _length(m_floor, m_ceil, a, b) -> float:
     """``LimbLength`` over the two samples: mean distance of markers a and b where both are present."""
-    d = [np.linalg.norm(m[a] - m[b]) for m in (mf, mc) if np.any(m[a]) and np.any(m[b])]
+    d = [np.linalg.norm(m[a] - m[b]) for m in (m_floor, m_ceil) if np.any(m[a]) and np.any(m[b])]
     return float(np.mean(d)) if d else 0.0
 
 

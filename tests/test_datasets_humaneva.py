@@ -1,0 +1,286 @@
+"""The HumanEva-I reader on small hand-made files in the real formats (.cal, .ofs, .mat, .c3d, .avi)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import c3d
+import cv2
+import numpy as np
+import pytest
+import scipy.io
+
+from mmocap.body import MARKER_NAMES
+from mmocap.camera import humaneva_like_rig, write_humaneva_cal
+from mmocap.datasets import humaneva
+from mmocap.errors import MmocapError
+
+W, H = 32, 24
+
+
+def write_avi(path: Path, n_frames: int, color: bool, size=(W, H), seed: int = 0) -> list[np.ndarray]:
+    """A tiny lossless AVI of random frames; returns the frames."""
+    path.parent.mkdir(parents=True, exist_ok=True)
+    rng = np.random.default_rng(seed)
+    frames = [rng.integers(0, 256, (size[1], size[0], 3) if color else (size[1], size[0]), dtype=np.uint8)
+              for _ in range(n_frames)]  # fmt: skip
+    writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MPNG"), 60.0, size, color)
+    for frame in frames:
+        writer.write(frame)
+    writer.release()
+    return frames
+
+
+def write_mat(path: Path, markers: np.ndarray, labels: list[str], rate: float = 120.0) -> None:
+    """Markers in the toolkit's .mat structure (readc3d's ParameterGroup with POINT:LABELS)."""
+    parameter = np.zeros((1, 1), dtype=[("name", object), ("data", object)])
+    parameter[0, 0] = (np.array(["LABELS"], dtype=object), np.array([labels], dtype=object))
+    group = np.zeros((1, 2), dtype=[("name", object), ("Parameter", object)])
+    other = np.zeros((1, 1), dtype=[("name", object), ("data", object)])
+    other[0, 0] = (np.array(["USED"], dtype=object), np.array([[len(labels)]]))
+    group[0, 0] = (np.array(["TRIAL"], dtype=object), other)
+    group[0, 1] = (np.array(["POINT"], dtype=object), parameter)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    scipy.io.savemat(path, {"Markers": markers, "ParameterGroup": group, "VideoFrameRate": rate})
+
+
+def joint_track(n_samples: int) -> np.ndarray:
+    """(M, 15, 3) mm: distinct non-zero joints moving linearly with the sample index."""
+    base = np.arange(1, 46, dtype=float).reshape(15, 3) * 10.0
+    return base[None] + np.arange(n_samples)[:, None, None] * np.array([1.0, 2.0, 0.5])
+
+
+def make_sequence(root: Path, cameras=("C1", "BW1"), n_frames: int = 12, ofs=(1, 3, 2.0), n_mocap: int = 40,
+                  background_frames: int = 12, markers: np.ndarray | None = None) -> Path:  # fmt: skip
+    """A tiny S1 Walking_1 in the HumanEva-I layout with directly stored joints."""
+    subject = root / "S1"
+    rig = {cam.name: cam for cam in humaneva_like_rig(width=W, height_px=H)}
+    for name in cameras:
+        color = not name.startswith("BW")
+        write_avi(subject / "Image_Data" / f"Walking_1_({name}).avi", n_frames, color)
+        write_avi(subject / "Background" / f"Background_1_({name}).avi", background_frames, color, seed=1)
+        write_humaneva_cal(rig[name], subject / "Calibration_Data" / f"{name}.cal")
+        (subject / "Sync_Data").mkdir(parents=True, exist_ok=True)
+        (subject / "Sync_Data" / f"Walking_1_({name}).ofs").write_text("\n".join(map(str, ofs)) + "\n")
+    write_mat(subject / "Mocap_Data" / "Walking_1.mat", joint_track(n_mocap) if markers is None else markers, list(MARKER_NAMES))
+    return root
+
+
+def test_reads_a_sequence_with_directly_stored_joints(tmp_path):
+    make_sequence(tmp_path)
+    seq = humaneva.open_sequence(tmp_path, "S1", "Walking", 1)
+    assert seq.name == "S1_Walking_1"
+    assert [c.name for c in seq.cameras] == ["C1", "BW1"] and seq.cameras[1].is_color is False
+    np.testing.assert_array_equal(seq.frames, np.arange(6, 13))
+    assert seq.joints.shape == (7, 15, 3) and seq.valid.all()
+    # .ofs (1, 3, 2.0): frame k <-> mocap sample 3 + 2 (k - 1) (1-based).
+    np.testing.assert_allclose(seq.joints[0], joint_track(40)[3 + 2 * 5 - 1] / 1000.0)
+    images = dict(seq.iter_images(7, 8))
+    assert list(images) == [7, 8]
+    assert images[7][0].shape == (H, W, 3) and images[7][1].shape == (H, W)
+    frames = write_avi(tmp_path / "check.avi", 12, True)
+    np.testing.assert_array_equal(images[8][0], frames[7])  # lossless, frame 8 = 8th video frame
+    assert seq.background_images("BW1").shape == (12, H, W)
+    assert seq.subject is None and seq.poses is None and seq.true_masks("C1") is None
+
+
+def test_fractional_mocap_positions_interpolate_linearly(tmp_path):
+    make_sequence(tmp_path, ofs=(1, 2, 1.5))
+    seq = humaneva.open_sequence(tmp_path, "S1", "Walking", 1, cameras=["C1"])
+    position = 2 + 1.5 * (seq.frames - 1)  # 1-based, fractional
+    expected = joint_track(40)[0][None] + (position - 1)[:, None, None] * np.array([1.0, 2.0, 0.5])
+    np.testing.assert_allclose(seq.joints * 1000.0, expected)
+
+
+def test_missing_markers_make_frames_invalid_and_nan(tmp_path):
+    markers = joint_track(40)
+    markers[13, 4] = 0.0  # sample 14 (1-based): frame 6 (3 + 2*5 = 13) uses 13 only; 6.5 would touch 14
+    make_sequence(tmp_path, ofs=(1, 3, 1.5), markers=markers)
+    seq = humaneva.open_sequence(tmp_path, "S1", "Walking", 1)
+    position = 3 + 1.5 * (seq.frames - 1)
+    touched = (np.floor(position) == 14) | (np.ceil(position) == 14)
+    np.testing.assert_array_equal(~seq.valid, touched)
+    assert np.isnan(seq.joints[~seq.valid]).all() and np.isfinite(seq.joints[seq.valid]).all()
+
+
+def test_frames_past_the_end_of_the_mocap_are_invalid(tmp_path):
+    make_sequence(tmp_path, n_mocap=20)  # frame k needs sample 3 + 2 (k - 1) <= 20: k <= 9
+    seq = humaneva.open_sequence(tmp_path, "S1", "Walking", 1)
+    np.testing.assert_array_equal(seq.valid, seq.frames <= 9)
+
+
+def test_synchronise_follows_the_toolkit():
+    start, mocap_start, scale = humaneva.synchronise([(1, 3, 2.0)])
+    assert start.tolist() == [1] and mocap_start == 3 and scale == 2
+    # The second camera shows mocap sample 3 at its image 3: synchronised frame 1 is its image 3.
+    start, mocap_start, scale = humaneva.synchronise([(1, 3, 2.0), (3, 3, 2.0)])
+    assert start.tolist() == [1, 3] and mocap_start == 3 and scale == 2
+    # The first camera starting later instead shifts the common mocap start back.
+    start, mocap_start, scale = humaneva.synchronise([(3, 3, 2.0), (1, 3, 2.0)])
+    assert start.tolist() == [3, 1] and mocap_start == 3 and scale == 2
+    # A mocap start before sample 1 moves the images instead.
+    start, mocap_start, _ = humaneva.synchronise([(5, 1, 2.0)])
+    assert start.tolist() == [5] and mocap_start == 1
+
+
+def _standing_virtual_markers() -> tuple[list[str], np.ndarray, dict[str, np.ndarray]]:
+    """Plug-in-Gait virtual markers of a standing body with every segment's axes = world axes (mm).
+
+    Each segment ``XXX`` has ``XXXO`` (origin), then ``XXXP`` (z axis point: proximal), ``XXXA`` (x),
+    ``XXXL`` (y), in that label order (the toolkit takes the three labels after the origin as the z,
+    x and y axis points). The femur's proximal point is the hip centre (the toolkit's ``LFEP``).
+    Returns labels, (N, 3) positions and the expected 15 joints.
+    """
+    origins = {
+        "PEL": (0, 0, 1000), "TRX": (0, 0, 1500), "HED": (0, 0, 1650),
+        "LFE": (100, 0, 550), "LTI": (100, 0, 100), "RFE": (-100, 0, 550), "RTI": (-100, 0, 100),
+        "LCL": (200, 0, 1450), "LHU": (200, 0, 1150), "LRA": (200, 0, 900),
+        "RCL": (-200, 0, 1450), "RHU": (-200, 0, 1150), "RRA": (-200, 0, 900),
+    }  # fmt: skip
+    labels, points = [], []
+    for segment, o in origins.items():
+        o = np.array(o, float)
+        up = (0, 0, 400) if segment in ("LFE", "RFE") else (0, 0, 80)
+        for suffix, axis in (("O", (0, 0, 0)), ("P", up), ("A", (80, 0, 0)), ("L", (0, 80, 0))):
+            labels.append(segment + suffix)
+            points.append(o + axis)
+    extra = {"LSHO": (170, 0, 1480), "RSHO": (-170, 0, 1480)}
+    for name, p in extra.items():
+        labels.append(name)
+        points.append(np.array(p, float))
+    for name in humaneva._REQUIRED:  # the other real markers, anywhere non-zero
+        if humaneva._label_index(labels, name) is None:
+            labels.append(name.split("|")[0])
+            points.append(np.array([1.0, 2.0, 3.0]))
+    o = {k: np.array(v, float) for k, v in origins.items()}
+    expected = {
+        "pelvis": o["PEL"] + [-50, 0, 0], "head": o["TRX"] + [0, 0, humaneva.HEAD_LENGTH_MM],
+        "lshoulder": o["LCL"], "lelbow": o["LHU"], "lwrist": o["LRA"],
+        "rshoulder": o["RCL"], "relbow": o["RHU"], "rwrist": o["RRA"],
+        "lhip": o["LFE"] + [0, 0, 400], "lknee": o["LFE"], "lankle": o["LTI"],
+        "rhip": o["RFE"] + [0, 0, 400], "rknee": o["RFE"], "rankle": o["RTI"],
+    }  # fmt: skip
+    return labels, np.array(points), expected
+
+
+def _virtual_sequence(tmp_path: Path, fmt: str) -> humaneva.Sequence:
+    labels, points, _ = _standing_virtual_markers()
+    n = 40
+    markers = np.repeat(points[None], n, axis=0) + np.arange(n)[:, None, None] * np.array([2.0, 0.0, 0.0])
+    make_sequence(tmp_path, cameras=("C1",))
+    mocap = tmp_path / "S1" / "Mocap_Data"
+    (mocap / "Walking_1.mat").unlink()
+    if fmt == "mat":
+        write_mat(mocap / "Walking_1.mat", markers, labels)
+    else:
+        writer = c3d.Writer(point_rate=120.0)
+        writer.set_point_labels(labels)
+        writer.add_frames([(np.hstack([m, np.zeros((len(labels), 2))]).astype(np.float32), np.zeros((0, 0))) for m in markers])
+        with open(mocap / "Walking_1.c3d", "wb") as handle:
+            writer.write(handle)
+    (mocap / "S1.mp").write_text("$Bodymass = 70\n$LShoulderOffset = 0\n$RShoulderOffset = 0\n$Height = 1780\n")
+    return humaneva.open_sequence(tmp_path, "S1", "Walking", 1)
+
+
+@pytest.mark.parametrize("fmt", ["mat", "c3d"])
+def test_joints_from_virtual_markers_follow_the_toolkit(tmp_path, fmt):
+    _, _, expected = _standing_virtual_markers()
+    seq = _virtual_sequence(tmp_path, fmt)
+    assert seq.valid.all()
+    sample = 3 + 2 * (seq.frames[0] - 1)  # 1-based mocap sample of the first usable frame
+    shift = np.array([2.0 * (sample - 1), 0, 0])
+    got = dict(zip(MARKER_NAMES, seq.joints[0] * 1000.0))
+    for name in MARKER_NAMES:
+        if name != "thorax":
+            np.testing.assert_allclose(got[name], expected[name] + shift, atol=0.05, err_msg=name)
+    # Thorax: mean of the torso's top (tilted by the torso radius) and the head's base (TRXO).
+    assert got["thorax"][2] == pytest.approx(1000 + 0.5 * (500 * np.cos(np.arctan2(163.0, 500.0)) + 500), abs=0.1)
+
+
+def test_read_mp_and_ofs(tmp_path):
+    (tmp_path / "S1.mp").write_text("$Bodymass = 70.5\n$LShoulderOffset = 45\n$RKneeWidth = 105.0\n")
+    assert humaneva.read_mp(tmp_path / "S1.mp") == {"Bodymass": 70.5, "LShoulderOffset": 45.0, "RKneeWidth": 105.0}
+    (tmp_path / "a.ofs").write_text("5\n  1.0\n2.0000\n")
+    assert humaneva.read_ofs(tmp_path / "a.ofs") == (5.0, 1.0, 2.0)
+
+
+# -- bad input: one MmocapError naming the file -------------------------------------------------
+
+
+def _expect_error(root: Path, fragment: str, **kwargs):
+    with pytest.raises(MmocapError) as info:
+        humaneva.open_sequence(root, "S1", "Walking", 1, **kwargs)
+    message = str(info.value)
+    assert fragment in message and "\n" not in message, message
+    return message
+
+
+def test_missing_camera_video(tmp_path):
+    make_sequence(tmp_path)
+    _expect_error(tmp_path, "Walking_1_(C2).avi", cameras=["C1", "C2"])
+
+
+def test_videos_of_different_lengths(tmp_path):
+    make_sequence(tmp_path)
+    write_avi(tmp_path / "S1" / "Image_Data" / "Walking_1_(BW1).avi", 14, False)
+    assert "different lengths" in _expect_error(tmp_path, "Walking_1_(BW1).avi")
+
+
+def test_videos_of_different_sizes(tmp_path):
+    make_sequence(tmp_path)
+    write_avi(tmp_path / "S1" / "Image_Data" / "Walking_1_(BW1).avi", 12, False, size=(40, 30))
+    assert "different sizes" in _expect_error(tmp_path, "Walking_1_(BW1).avi")
+
+
+def test_ofs_with_the_wrong_count_of_numbers(tmp_path):
+    make_sequence(tmp_path)
+    (tmp_path / "S1" / "Sync_Data" / "Walking_1_(BW1).ofs").write_text("1 3\n")
+    assert "expected 3 numbers" in _expect_error(tmp_path, "Walking_1_(BW1).ofs")
+
+
+def test_cal_with_the_wrong_count_of_numbers(tmp_path):
+    make_sequence(tmp_path)
+    cal = tmp_path / "S1" / "Calibration_Data" / "C1.cal"
+    cal.write_text("\n".join(cal.read_text().split()[:21]) + "\n")
+    _expect_error(tmp_path, "C1.cal")
+
+
+def test_unreadable_avi(tmp_path):
+    make_sequence(tmp_path)
+    (tmp_path / "S1" / "Image_Data" / "Walking_1_(C1).avi").write_bytes(b"not a video" * 50)
+    _expect_error(tmp_path, "Walking_1_(C1).avi")
+
+
+def test_truncated_avi(tmp_path):
+    make_sequence(tmp_path)
+    path = tmp_path / "S1" / "Image_Data" / "Walking_1_(C1).avi"
+    data = path.read_bytes()
+    path.write_bytes(data[: len(data) * 2 // 3])
+    assert "truncated" in _expect_error(tmp_path, "Walking_1_(C1).avi")
+
+
+def test_background_video_too_short(tmp_path):
+    make_sequence(tmp_path, background_frames=5)
+    assert "background" in _expect_error(tmp_path, "Background_1_(C1).avi")
+
+
+def test_nan_in_the_mocap(tmp_path):
+    markers = joint_track(40)
+    markers[7, 2, 1] = np.nan
+    make_sequence(tmp_path, markers=markers)
+    assert "mocap frame 8" in _expect_error(tmp_path, "Walking_1.mat")
+
+
+def test_missing_ground_truth_and_bad_mat(tmp_path):
+    make_sequence(tmp_path)
+    mat = tmp_path / "S1" / "Mocap_Data" / "Walking_1.mat"
+    mat.unlink()
+    _expect_error(tmp_path, "Mocap_Data")
+    scipy.io.savemat(mat, {"Markers": joint_track(40)})
+    assert "ParameterGroup" in _expect_error(tmp_path, "Walking_1.mat")
+
+
+def test_virtual_markers_without_the_subject_file(tmp_path):
+    _virtual_sequence(tmp_path, "mat")
+    (tmp_path / "S1" / "Mocap_Data" / "S1.mp").unlink()
+    _expect_error(tmp_path, "S1.mp")
