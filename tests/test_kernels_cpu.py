@@ -156,7 +156,7 @@ def test_pack_masks_round_trip():
 
 def test_cluster_layout_keeps_every_vertex_and_culls_only_back_facing_ones():
     scene = Scene.from_body(load_body(3000), small_rig())
-    soa, joint_cluster, cluster_start, cones = cluster_layout(scene, cluster_size=40)
+    soa, joint_cluster, cluster_start, cones = cluster_layout(scene, cluster_size=40)[:4]
     assert np.all(np.diff(cluster_start) % LANES == 0)
     real = np.isfinite(soa[6])
     original = np.stack([scene.vx, scene.vy, scene.vz, scene.nx, scene.ny, scene.nz, scene.ndotv])

@@ -26,12 +26,16 @@ patches), so ``simd`` may reorder and cull vertices and still match the referenc
 
 from __future__ import annotations
 
+from typing import NamedTuple
+
 import numba
 import numpy as np
 from numba import prange, types
 from numba.extending import intrinsic
 
+from mmocap.errors import MmocapError
 from mmocap.kernels.base import MARGIN, MAX_PATCH, MIN_DEPTH, FitnessEvaluator, ProjectionParameters, Scene
+from mmocap.skeleton import N_JOINTS
 
 # Run images keep PAD rows above row 0: a patch of side p <= MAX_PATCH whose top row is up to
 # p - 1 rows above the image still reaches it. Runs are at most 64 bits long, hence the assert.
@@ -44,7 +48,7 @@ SLOTS = 16
 LANES = 8
 # About this many vertices per cluster: fewer, larger clusters have wider normal cones and cull
 # less; more, smaller ones cost a cone test and a loop start each, and more padding.
-CLUSTER_SIZE = 96
+CLUSTER_SIZE = 64
 
 _HALF = np.float32(0.5)
 _BIG = 1 << 30
@@ -131,12 +135,14 @@ def _threads_counts(chi, cam, patch, soa, joint_start, masks, foreground, limits
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _project_runs(m, cl, side, vx, vy, vz, nx, ny, nz, ndotv, height, width, stride, base, limits,
-                  word, code, box):  # fmt: skip
-    """Turn a range of vertices of one joint into bit runs (the vectorised pass).
+def _draw_runs(m, cl, side, soa, start, stop, height, width, stride, base, limits, spare, word, code, runs):
+    """Draw the vertices ``start:stop`` of one joint as bit runs into the run buffer ``runs``.
 
-    Every step is float32 arithmetic on small integers (exact below 2**24) or a select, so that
-    LLVM vectorises the loop at full float32 width (numba would widen int32 arithmetic to int64).
+    Two passes. The first is branch-free float32 arithmetic on small integers (exact below
+    2**24) and selects over the block's structure-of-arrays, so that LLVM vectorises it at full
+    float32 width (numba would widen int32 arithmetic to int64); it writes each vertex's word
+    and run code. The second, scalar, ORs the runs in. Slicing happens here rather than in the
+    caller: views made in the caller and passed in cost an atomic reference count each.
 
     Parameters
     ----------
@@ -144,22 +150,24 @@ def _project_runs(m, cl, side, vx, vy, vz, nx, ny, nz, ndotv, height, width, str
         The joint's chi matrix.  ``cl`` (3,) float32: the camera centre in the joint's frame.
     side : int
         Patch side in pixels.
-    vx, vy, vz, nx, ny, nz, ndotv : (n,) float32
-        The vertices.
+    soa : (7, M) float32
+        :attr:`Layout.soa`.
     base : int
-        Offset of the patch side's run image in the flat run buffer; the run of a patch whose
-        top row is ``r`` goes to word ``base + (r + PAD) * stride + column // 64``.
+        Offset of the patch side's run image in ``runs``; the run of a patch whose top row is
+        ``r`` goes to word ``base + (r + PAD) * stride + column // 64``.
     limits : (2,) float32
         ``W + MARGIN`` and ``H + MARGIN``.
-    word : (>= n,) int32, out
-        Word each vertex ORs its run into, always within the run image.
-    code : (>= n,) int32, out
-        ``bit + 64 * len1 + 8192 * len2``: the run starts at ``bit`` of ``word`` and covers
-        ``len1`` bits there and ``len2`` bits of the next word (0 unless it straddles);
-        0 for rejected vertices.
-    box : (4,) int32, in/out
-        Padded rows and words touched so far: min row, max row, min word, max word.
+    spare : (>= n,) float32
+        ``i % LANES``: the words (in the never-drawn top padding row) that rejected vertex ``i``
+        ORs its empty run into, so the write pass needs no branch and rejected vertices in a
+        row do not queue on one word.
+    word, code : (>= n,) int32, scratch
+        Per vertex: the word its run starts in, and ``bit + 64 * length`` (the run starts at
+        bit ``bit`` and spills into the next word past bit 63; 0 for rejected vertices).
+    runs : (W,) uint64
     """
+    vx, vy, vz = soa[0, start:stop], soa[1, start:stop], soa[2, start:stop]
+    nx, ny, nz, ndotv = soa[3, start:stop], soa[4, start:stop], soa[5, start:stop], soa[6, start:stop]
     u_max, v_max = limits[0], limits[1]
     m0, m1, m2, m3, m4, m5, m6, m7 = m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]
     m8, m9, m10, m11 = m[8], m[9], m[10], m[11]
@@ -169,11 +177,9 @@ def _project_runs(m, cl, side, vx, vy, vz, nx, ny, nz, ndotv, height, width, str
     f_width, f_height = np.float32(width), np.float32(height)
     f_stride = np.float32(stride)
     f_base = np.float32(base) + np.float32(PAD) * f_stride
-    f_pad = np.float32(PAD)
-    zero, one, word_bits = np.float32(0.0), np.float32(1.0), np.float32(64.0)
-    inv_word = np.float32(1.0 / 64.0)
-    row_min, row_max, word_min, word_max = box[0], box[1], box[2], box[3]
-    for i in range(vx.shape[0]):
+    zero, word_bits, inv_word = np.float32(0.0), np.float32(64.0), np.float32(1.0 / 64.0)
+    n = vx.shape[0]
+    for i in range(n):
         a, b, d = vx[i], vy[i], vz[i]
         facing = ((nx[i] * c0 + ny[i] * c1) + nz[i] * c2) > ndotv[i]
         x = ((m0 * a + m1 * b) + m2 * d) + m3
@@ -182,44 +188,61 @@ def _project_runs(m, cl, side, vx, vy, vz, nx, ny, nz, ndotv, height, width, str
         u = x / w
         v = y / w
         ok = facing & (w > MIN_DEPTH) & (u > -MARGIN) & (u < u_max) & (v > -MARGIN) & (v < v_max)
-        # Rejected lanes may carry inf/NaN: the selects below (false for NaN) clamp the word of
-        # every lane into its run image, so that the write pass ORs their empty runs somewhere
-        # harmless without a branch; valid lanes are left unchanged by the clamps.
+        # Rejected lanes may carry inf/NaN: every value is selected before it is converted.
         col0 = np.floor(u + _HALF) - f_first
         row0 = np.floor(v + _HALF) - f_first
         lo = col0 if col0 > zero else zero
         hi = col0 + f_side
         hi = hi if hi < f_width else f_width
         ok = ok & (lo < hi) & (row0 + f_side > zero) & (row0 < f_height)
-        lo = lo if lo < f_width else f_width - one
-        row = row0 if row0 > -f_pad else -f_pad
-        row = row if row < f_height else f_height - one
         lo_word = np.floor(lo * inv_word)
-        split = (lo_word + one) * word_bits
-        split = split if split < hi else hi
-        packed = (lo - lo_word * word_bits) + word_bits * (split - lo) + np.float32(8192.0) * (hi - split)
-        word[i] = np.int32((f_base + row * f_stride) + lo_word)
+        packed = (lo - lo_word * word_bits) + word_bits * (hi - lo)
+        word[i] = np.int32((f_base + row0 * f_stride) + lo_word if ok else spare[i])
         code[i] = np.int32(packed if ok else zero)
-        # Select before converting: this is the reduction form LLVM still vectorises.
-        hi_word = np.floor((hi - one) * inv_word)
-        row_min = min(row_min, np.int32(row0 if ok else _FAR))
-        row_max = max(row_max, np.int32(row0 if ok else -_FAR))
-        word_min = min(word_min, np.int32(lo_word if ok else _FAR))
-        word_max = max(word_max, np.int32(hi_word if ok else -one))
-    box[0], box[1], box[2], box[3] = row_min, row_max, word_min, word_max
+    for i in range(n):
+        f = code[i]
+        j = word[i]
+        bit = f & 63
+        length = f >> 6
+        runs[j] |= _RUN[length] << np.uint64(bit)
+        spill = bit + length - 64
+        if spill > 0:  # rare for small patches: a run straddling two words
+            runs[j + 1] |= _RUN[spill]
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _write_runs(word, code, n, runs):
-    """OR ``n`` runs into the flat bit buffer ``runs`` (the scatter pass, scalar)."""
-    for i in range(n):
-        # Rejected vertices OR an empty run (code 0): a branch skipping them mispredicts too often.
-        f = code[i]
-        j = word[i]
-        runs[j] |= _RUN[(f >> 6) & 127] << np.uint64(f & 63)
-        len2 = f >> 13
-        if len2 > 0:  # rare for small patches: a run straddling two words
-            runs[j + 1] |= _RUN[len2]
+def _joint_box(m, corners, side, height, width, stride, box):
+    """Grow ``box`` to hold every run one joint can write; False if none can reach the image.
+
+    ``corners`` (8, 3) float64 is the joint's vertex bounding box in its local frame. In front of
+    the camera the projection of a box lies within the hull of its corners' projections; 2
+    pixels of slack cover the float32 rounding of the per-vertex projection. With a corner behind
+    the camera (or at it) the box is the whole image. ``box`` (4,) int32: the range of patch top
+    rows and of words, as in ``_simd_task``.
+    """
+    u_lo, u_hi, v_lo, v_hi = np.inf, -np.inf, np.inf, -np.inf
+    for k in range(8):
+        a, b, d = corners[k, 0], corners[k, 1], corners[k, 2]
+        w = np.float64(m[8]) * a + np.float64(m[9]) * b + np.float64(m[10]) * d + np.float64(m[11])
+        if not w > 1e-6:
+            u_lo, u_hi, v_lo, v_hi = -np.inf, np.inf, -np.inf, np.inf
+            break
+        u = (np.float64(m[0]) * a + np.float64(m[1]) * b + np.float64(m[2]) * d + np.float64(m[3])) / w
+        v = (np.float64(m[4]) * a + np.float64(m[5]) * b + np.float64(m[6]) * d + np.float64(m[7])) / w
+        u_lo, u_hi, v_lo, v_hi = min(u_lo, u), max(u_hi, u), min(v_lo, v), max(v_hi, v)
+    first = (side - 1) // 2
+    # Patch top rows and left columns, clipped to where a patch still touches the image.
+    top = max(v_lo - first - 2.0, 1.0 - side)
+    bottom = min(v_hi - first + 2.0, height - 1.0)
+    left = max(u_lo - first - 2.0, 0.0)
+    right = min(u_hi - first + side + 2.0, width - 1.0)
+    if top > bottom or left > right:
+        return False
+    box[0] = min(box[0], np.int32(np.floor(top)))
+    box[1] = max(box[1], np.int32(np.ceil(bottom)))
+    box[2] = min(box[2], np.int32(left) // 64)
+    box[3] = max(box[3], np.int32(right) // 64)
+    return True
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -242,19 +265,22 @@ def _facing_away(cone, cl):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, fg, limits, height,
-               width, runs, word, code, slot_side, slot_box):  # fmt: skip
+def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
+               limits, height, width, runs, word, code, slot_side, slot_box):  # fmt: skip
     """|M| and |M ∩ F| of one (pose, camera).
 
-    ``fg (H, stride) uint64`` is the bit-packed foreground. ``runs`` (flat uint64) holds SLOTS run
-    images of ``(H + PAD) * stride`` words; it is all-zero on entry and left all-zero on exit.
-    ``word``/``code`` (int32) are per-range scratch, ``slot_side (SLOTS,) int64`` and
-    ``slot_box (SLOTS, 4) int32`` per-task scratch.
+    ``soa`` .. ``spare`` are :func:`cluster_layout`'s arrays; ``fg (H, stride) uint64`` is the
+    bit-packed foreground. ``runs`` (flat uint64) holds SLOTS run images of ``(H + PAD) * stride``
+    words; it is all-zero on entry and left all-zero on exit. ``word``/``code`` (int32) are
+    per-range scratch, ``slot_side (SLOTS,) int64`` and ``slot_box (SLOTS, 4) int32`` per-task
+    scratch: each slot's range of patch top rows and of words.
     """
     stride = fg.shape[1]
     image_words = (height + PAD) * stride
     n_slots = 0
     for j in range(joint_cluster.shape[0] - 1):
+        if joint_cluster[j] == joint_cluster[j + 1]:
+            continue
         side = patch[p, c, j]
         s = 0
         while s < n_slots and slot_side[s] != side:
@@ -263,6 +289,8 @@ def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
             slot_side[s] = side
             slot_box[s, 0], slot_box[s, 1], slot_box[s, 2], slot_box[s, 3] = _BIG, -_BIG, _BIG, -1
             n_slots += 1
+        if not _joint_box(chi[p, c, j], corners[j], side, height, width, stride, slot_box[s]):
+            continue
         cl = cam[p, c, j]
         # Project maximal runs of consecutive clusters that are not culled, in one loop each.
         k, last = joint_cluster[j], joint_cluster[j + 1]
@@ -274,10 +302,8 @@ def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
             k += 1  # past the culled cluster that ended the range
             if start == stop:
                 continue
-            _project_runs(chi[p, c, j], cl, side, soa[0, start:stop], soa[1, start:stop], soa[2, start:stop],
-                          soa[3, start:stop], soa[4, start:stop], soa[5, start:stop], soa[6, start:stop],
-                          height, width, stride, s * image_words, limits, word, code, slot_box[s])  # fmt: skip
-            _write_runs(word, code, stop - start, runs)
+            _draw_runs(chi[p, c, j], cl, side, soa, start, stop, height, width, stride, s * image_words,
+                       limits, spare, word, code, runs)  # fmt: skip
     # The union of the slots' patch boxes, in image rows and words.
     top, bottom, left, right = _BIG, -1, _BIG, -1
     for s in range(n_slots):
@@ -310,18 +336,18 @@ def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, fg, limits, height, width,
-                 runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
+def _simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg, limits,
+                 height, width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
     for p in range(chi.shape[0]):
         for c in range(chi.shape[1]):
             model[p, c], overlap[p, c] = _simd_task(
-                p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, fg[c], limits,
+                p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg[c], limits,
                 height, width, runs[0], word[0], code[0], slot_side[0], slot_box[0])  # fmt: skip
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _threads_simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, fg, limits, height,
-                         width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
+def _threads_simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
+                         limits, height, width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
     n_cameras = chi.shape[1]
     n_tasks = chi.shape[0] * n_cameras
     n_chunks = min(runs.shape[0], n_tasks)
@@ -329,7 +355,7 @@ def _threads_simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, con
         for task in range(chunk, n_tasks, n_chunks):
             p, c = task // n_cameras, task % n_cameras
             model[p, c], overlap[p, c] = _simd_task(
-                p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, fg[c], limits,
+                p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg[c], limits,
                 height, width, runs[chunk], word[chunk], code[chunk], slot_side[chunk],
                 slot_box[chunk])  # fmt: skip
 
@@ -347,27 +373,66 @@ def _fibonacci_sphere(n: int) -> np.ndarray:
     return np.stack([r * np.cos(phi), r * np.sin(phi), z], axis=1)
 
 
-def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE):
-    """Reorder each joint's vertices into clusters of similar normals, for cone culling.
+def _sweep_order(unit: np.ndarray, label: np.ndarray, directions: np.ndarray) -> np.ndarray:
+    """The used direction bins of one joint, in an order that keeps culled clusters together.
 
-    Each joint's unit normals go to the nearest of ``ceil(n_j / cluster_size)`` directions
-    spread over the sphere; each cluster is padded to a multiple of LANES with vertices that
-    never face the camera (zero normal, ``ndotv = +inf``).
+    A camera culls the clusters whose normals lie in a cap facing away from it. Most of a limb's
+    or the torso's normals are perpendicular to its long axis (the normals' least-spread
+    direction), and a cap meets that circle of normals in one arc: sorting the bins by azimuth
+    around the axis, in bands of elevation, keeps each camera's culled and kept clusters in a
+    few long runs, so ``_simd_task`` starts few vectorised loops.
+    """
+    axis = np.linalg.eigh(unit.T @ unit)[1][:, 0]
+    helper = np.eye(3)[np.argmin(np.abs(axis))]
+    e1 = np.cross(axis, helper)
+    e1 /= np.linalg.norm(e1)
+    e2 = np.cross(axis, e1)
+    used = np.unique(label)
+    d = directions[used]
+    band = np.floor((np.arcsin(np.clip(d @ axis, -1, 1)) + np.pi / 2) / (np.pi / 4))
+    return used[np.lexsort((np.arctan2(d @ e2, d @ e1), band))]
 
-    Returns
-    -------
+
+class Layout(NamedTuple):
+    """The ``simd`` kernels' view of a body: vertices reordered into clusters of similar normals.
+
+    Attributes
+    ----------
     soa : (7, M) float32
-        Rows vx, vy, vz, nx, ny, nz, ndotv, clusters contiguous, joints in order.
+        Rows vx, vy, vz, nx, ny, nz, ndotv; clusters contiguous, joints in order.
     joint_cluster : (17,) int64
         Clusters of joint j are ``joint_cluster[j]:joint_cluster[j + 1]``.
     cluster_start : (K + 1,) int64
-        Vertices of cluster k are ``cluster_start[k]:cluster_start[k + 1]`` of ``soa``.
+        Vertices of cluster k are ``cluster_start[k]:cluster_start[k + 1]`` of ``soa``; each
+        cluster is padded to a multiple of LANES with vertices that never face the camera
+        (zero normal, ``ndotv = +inf``).
     cones : (K, 9) float64
         Per cluster the bound read by ``_facing_away``: centre, axis, cos θ, sin θ, ρ'.
+    corners : (16, 8, 3) float64
+        Corners of each joint's vertex bounding box (local frame), for ``_joint_box``.
+    spare : (L,) float32
+        ``i % LANES`` for ``i < L``, the most vertices of one joint; see ``_draw_runs``.
+    """
+
+    soa: np.ndarray
+    joint_cluster: np.ndarray
+    cluster_start: np.ndarray
+    cones: np.ndarray
+    corners: np.ndarray
+    spare: np.ndarray
+
+
+def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE) -> Layout:
+    """Reorder each joint's vertices into clusters of similar normals, for cone culling.
+
+    Each joint's unit normals go to the nearest of ``ceil(n_j / cluster_size)`` directions
+    spread over the sphere (a Fibonacci lattice); a cluster's cone bounds its normals and a
+    sphere its positions.
     """
     rows = [scene.vx, scene.vy, scene.vz, scene.nx, scene.ny, scene.nz, scene.ndotv]
     columns, cones, sizes, joint_cluster = [], [], [], [0]
-    for j in range(scene.joint_start.shape[0] - 1):
+    corners = np.zeros((N_JOINTS, 8, 3))
+    for j in range(N_JOINTS):
         start, stop = scene.joint_start[j], scene.joint_start[j + 1]
         if stop > start:
             normals = np.stack([scene.nx[start:stop], scene.ny[start:stop], scene.nz[start:stop]], axis=1).astype(np.float64)
@@ -376,7 +441,9 @@ def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE):
             unit = normals / np.maximum(length, 1e-30)[:, None]
             directions = _fibonacci_sphere(-(-(stop - start) // cluster_size))
             label = np.argmax(unit @ directions.T, axis=1)
-            for b in np.unique(label):
+            low, high = points.min(axis=0), points.max(axis=0)
+            corners[j] = np.where(np.array([[(k >> axis) & 1 for axis in range(3)] for k in range(8)]), high, low)
+            for b in _sweep_order(unit, label, directions):
                 members = np.flatnonzero(label == b)
                 axis = unit[members].sum(axis=0)
                 axis /= max(np.linalg.norm(axis), 1e-30)
@@ -400,9 +467,12 @@ def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE):
                 cones.append(cone)
                 sizes.append(padded)
         joint_cluster.append(len(cones))
-    soa = np.ascontiguousarray(np.concatenate(columns, axis=1))
-    return (soa, np.array(joint_cluster, dtype=np.int64), np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
-            np.array(cones, dtype=np.float64).reshape(-1, 9))  # fmt: skip
+    joint_cluster = np.array(joint_cluster, dtype=np.int64)
+    cluster_start = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
+    longest = max(int(np.diff(cluster_start[joint_cluster]).max()), 1)
+    return Layout(soa=np.ascontiguousarray(np.concatenate(columns, axis=1)), joint_cluster=joint_cluster,
+                  cluster_start=cluster_start, cones=np.array(cones, dtype=np.float64).reshape(-1, 9),
+                  corners=corners, spare=(np.arange(longest) % LANES).astype(np.float32))  # fmt: skip
 
 
 def pack_masks(masks: np.ndarray) -> np.ndarray:
@@ -478,9 +548,11 @@ class SimdEvaluator(_CpuEvaluator):
         scene, n = self.scene, self._n_scratch
         self._layout = cluster_layout(scene)
         stride = -(-scene.width // 64)
-        self._runs = np.zeros((n, SLOTS * (scene.height + PAD) * stride), dtype=np.uint64)
-        soa, joint_cluster, cluster_start, _ = self._layout
-        longest = max(int(np.diff(cluster_start[joint_cluster]).max()), 1)  # the most vertices of one joint
+        words = SLOTS * (scene.height + PAD) * stride
+        if words >= 1 << 24:  # word indices are computed in float32
+            raise MmocapError(f"image {scene.width}x{scene.height} is too large for the simd strategies", source="cameras")
+        self._runs = np.zeros((n, words), dtype=np.uint64)
+        longest = self._layout.spare.shape[0]
         self._word = np.zeros((n, longest), dtype=np.int32)
         self._code = np.zeros((n, longest), dtype=np.int32)
         self._slot_side = np.zeros((n, SLOTS), dtype=np.int64)
