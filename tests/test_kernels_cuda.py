@@ -43,10 +43,10 @@ from mmocap.skeleton import PARENTS, _forward_kinematics
 SIMULATED = os.environ.get("NUMBA_ENABLE_CUDASIM") == "1"
 REAL_GPU = os.environ.get("MMOCAP_REAL_GPU") == "1"
 ON_DEVICE = SIMULATED or REAL_GPU
-# Small blocks in the simulator (every thread is a Python thread), still several per
-# (pose, camera) so that the last-block ticket is exercised; the defaults on a GPU.
-OPTIONS = {"threads_per_block": 64, "vertices_per_thread": 2} if SIMULATED else {}
-THREADS = OPTIONS.get("threads_per_block", 256)
+# Small blocks for the tiny scenes, so that a (pose, camera) has several and the last-block ticket
+# is exercised (the defaults would give one block); the full-size case uses the defaults.
+OPTIONS = {"threads_per_block": 64, "vertices_per_thread": 2}
+THREADS = OPTIONS["threads_per_block"]
 
 if SIMULATED:
     # The simulator's block manager busy-polls its threads; a shorter GIL switch interval than

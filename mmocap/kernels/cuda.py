@@ -3,15 +3,17 @@
 Data movement
 -------------
 - ``__init__``: per device, the body as structure-of-arrays float32 rows (``vx, vy, vz, nx, ny,
-  nz, ndotv``), the joint of each vertex, the cameras (``K [R|t]``, centre, focal length) and
-  Eq. 4's patch sides go to the device once.
+  nz, ndotv`` and each vertex's joint) and the constants (per camera ``K [R|t]``, centre, focal
+  length; Eq. 4's patch sides) go to the device once.
 - :meth:`~mmocap.kernels.base.FitnessEvaluator.set_masks`: the frame's masks, bit-packed into
-  ``(C, H, ceil(W / 32)) uint32`` (32x less to read than bytes when counting), once per frame.
+  ``(C, H, ceil(W / 32)) uint32`` (32x less to read than bytes when counting, and the same layout
+  as the silhouettes, so that ``popc(m & f)`` counts 32 pixels at once), once per frame.
 - per generation: the population's joint transforms go in (``P x 16 x 4 x 4`` float64, 2 KiB a
-  pose, through page-locked memory on the evaluator's stream), one kernel launch, and the counts
-  come back (``P x C x 2`` int32). Scratch buffers (the bit-packed silhouettes, their bounding
-  boxes and tickets, the transforms and counts) are allocated when the population first reaches
-  a size and reused after; the kernel leaves them cleared, so nothing is reset between launches.
+  pose, from page-locked memory on the evaluator's stream), one kernel launch, and one
+  ``P x C x 8`` int32 record per (pose, camera) comes back with ``|M|`` and ``|M ∩ F|``. Scratch
+  (bit-packed silhouettes, the records with their bounding boxes and tickets, the transforms) is
+  allocated when the population first reaches a size and reused after; the kernel leaves it
+  cleared, so nothing is reset between launches.
 
 The kernel (:mod:`mmocap.kernels.cuda_kernels`) fuses Code 4's chi, projection and fitness stages
 into one launch and reproduces the ``numpy`` reference's counts exactly; its docstring says how
@@ -22,18 +24,22 @@ on the device in the reference's float64 order).
 Each device has its own context, stream and copies of body and masks; chunks are launched on all
 devices before any is waited for, and the counts are gathered in population order.
 
-Expected speed (not measured: no GPU was available when this was written)
---------------------------------------------------------------------------
-At 27,393 vertices, 640x480, 7 cameras, one (pose, camera) is 27,393 threads of ~40 float32
-operations (~1.1 MFLOP) and ~14k visible vertices of 2x2 patches, i.e. ~35k 32-bit atomic ORs
-into a 38 KiB silhouette that stays in L2; the counting block then reads ~2k words of its
-bounding box. On an H100 (~60 TFLOP/s float32, L2 atomics at very roughly 10^11/s) that is
-~0.02 µs of arithmetic and ~0.3 µs of atomics per (pose, camera): 1500 evaluations x 7 cameras
-~ 4 ms of kernel time per frame, inside the goal of <= 1 µs per (pose, camera). At population 15
-a generation is only 105 (pose, camera) pairs (~3k blocks, about 3 waves), so the host side
-dominates: forward kinematics (~40 µs here for 15 poses), numba's launch and copy overhead
-(tens of µs); 100 generations x ~100 µs ~ 10 ms, close to the 15 ms frame goal. ``mmocap bench``
-measures it (``scripts/gpu_check.sh``).
+Expected speed (an estimate: no GPU was available when this was written)
+------------------------------------------------------------------------
+Setting: 27,393 vertices, 640x480, 7 cameras, 2 px patches, population 15 (100 generations make
+a 1500-evaluation frame). Per (pose, camera) the kernel issues ~27k vertex iterations of ~90
+instructions (~80k warp instructions, ~0.1 µs of an H100's issue rate), ~28k ``red.or`` atomics
+(half the vertices face the camera, 2 patch rows each; ~0.2 µs at ~10^11 L2 atomics/s) and
+counts ~2k words of the silhouette's bounding box: ~0.3 µs when the GPU is full, so a frame's
+10,500 (pose, camera) pairs are ~3 ms of throughput. A generation of 15 poses has only 105 pairs
+(2,835 blocks, ~7 waves at 3 resident blocks per SM with the kernel's 80 registers) and is bound by
+each block's latencies (prologue, fence, ticket, the last block's count): ~20-30 µs, i.e.
+~0.25 µs per (pose, camera), inside the <= 1 µs goal. The host side is the larger cost at this
+size: forward kinematics (~2.5 µs a pose here), numba's launch (tens of µs; it grows with the
+number of arguments, hence the packed ones), two copies and a synchronisation, the shared
+``fitness_from_counts``: ~100-180 µs a generation, 10-18 ms a frame against the 15 ms goal.
+``scripts/gpu_check.sh`` measures it; if the launch is the bottleneck, launching with the driver
+API and prebuilt arguments or numba-cuda's cheaper launch are the next steps.
 """
 
 from __future__ import annotations

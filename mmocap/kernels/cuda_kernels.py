@@ -31,12 +31,20 @@ and square root are the IEEE-rounded defaults (``div.rn``, ``sqrt.rn``).
 no float32-to-float64 promotion.
 
 Forward kinematics stays on the host (``skeleton._forward_kinematics``, ~2.5 µs per pose here):
-its sines and cosines come from the C library, and libdevice's differ from them in the last bit
-often enough to change a float32 rounding now and then. The rest of
-``base._projection_parameters`` (about two thirds of the host cost at 7 cameras) runs in the
-prologue, in the same float64 operation order, rounded once to float32 as the reference does.
-Under ``NUMBA_ENABLE_CUDASIM=1`` the products are plain NumPy float32/float64 products, which
-round the same way.
+its sines and cosines come from the C library, libdevice's differ from them in the last bit for
+some angles, and such a difference changes a float32-rounded chi entry once in ~10^8 entries:
+rare, but a frame has millions. The rest of ``base._projection_parameters`` (about 60 % of the
+host cost at 7 cameras) runs in the prologue (:func:`_joint_item` mirrors it line for line, so a
+change there must be made here too; ``test_prologue_reproduces_projection_parameters_bit_for_bit``
+fails until it is), in the same float64 operation order, rounded once to float32 as the reference
+does. Under ``NUMBA_ENABLE_CUDASIM=1`` the products are plain NumPy float32/float64 products,
+which round the same way, so the simulator checks the arithmetic and the PTX test the absence of
+contraction.
+
+Not tried for want of a GPU to measure on: a block per (pose, camera) keeping its whole
+bit-packed silhouette in shared memory (38 KiB at 640x480, within the 48 KiB numba can ask for)
+would trade the L2 atomics, fences and tickets for shared atomics and one block per view; it is
+the first alternative to time if the atomics dominate.
 """
 
 from __future__ import annotations
