@@ -16,10 +16,8 @@ log="$out/gpu_check.log"
 : >"$log"
 failed=()
 
-# numba looks for NVVM under CUDA_HOME (among other places); point it at a system toolkit if any.
-if [[ -z "${CUDA_HOME:-}" && -d /usr/local/cuda ]]; then
-    export CUDA_HOME=/usr/local/cuda
-fi
+# The real device, not the simulator. (numba finds NVVM in CUDA_HOME, pip's nvidia-cuda-nvcc or
+# /usr/local/cuda; the versions step prints whether it did.)
 unset NUMBA_ENABLE_CUDASIM
 
 step() {  # step NAME TIMEOUT_S COMMAND...: run it, log its output, remember a failure
