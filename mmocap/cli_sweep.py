@@ -36,12 +36,13 @@ def sweep(
     out: Annotated[Optional[Path], typer.Option(help="Sweep folder, instead of the file's output.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar and no summary.")] = False,
 ) -> None:
-    """Run every grid point of a sweep as one tracking run and collect them in runs.csv.
+    """Run every grid point of a sweep as one tracking run, into runs.csv.
 
-    Each grid point gets a run folder OUTPUT/runs/NAME (NAME spells out the point); OUTPUT/runs.csv
-    has one row per point in grid order. Rerunning the same command skips finished runs and
-    resumes unfinished ones. Failed runs are recorded (status failed, with the error) and the sweep
-    goes on; the exit status is 1 if any failed. Then: mmocap report OUTPUT.
+    Each grid point gets a run folder OUTPUT/runs/NAME, NAME spelling out
+    the point; OUTPUT/runs.csv has one row per point, in grid order.
+    Rerunning the same command skips finished runs and resumes the others.
+    A failed run is recorded (status failed, with its error) and the sweep
+    goes on; the exit status is then 1. Next: mmocap report OUTPUT.
     """
     from mmocap.sweep import load_sweep, run_sweep
 
@@ -63,12 +64,13 @@ def report(
     runs: Annotated[Path, typer.Argument(help="A sweep folder, or a runs.csv (also one assembled by hand with its columns).")],
     out: Annotated[Optional[Path], typer.Option(help="Report folder; default: report/ beside the runs.csv.")] = None,
 ) -> None:
-    """Write report.md, CSV tables and PNG figures for a sweep, as the paper's section 6.
+    """Write report.md, CSV tables and PNG figures for a sweep (paper, sec. 6).
 
-    Table 3 (mean error per sequence and configuration, seeds averaged, with Friedman average
-    ranks and test), time per frame and FPS per configuration (Table 1), FPS against evaluations
-    (Fig. 3), Pareto fronts of time against error on raw means and on ranks (Fig. 4) with a
-    recommended trade-off, and per-frame error plots when the run folders are there.
+    Table 3 (mean error per sequence and configuration, seeds averaged, with
+    Friedman ranks and test), time per frame and FPS (Table 1), FPS against
+    evaluations (Fig. 3), Pareto fronts of time against error on means and
+    on ranks (Fig. 4) with a recommended trade-off, and per-frame errors
+    when the run folders are there.
     """
     from mmocap.report import write_report
 
