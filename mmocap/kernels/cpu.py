@@ -199,15 +199,15 @@ def _draw_runs(m, cl, side, soa, start, stop, height, width, stride, base, limit
         packed = (lo - lo_word * word_bits) + word_bits * (hi - lo)
         word[i] = np.int32((f_base + row0 * f_stride) + lo_word if ok else spare[i])
         code[i] = np.int32(packed if ok else zero)
+    # Unsigned indices: numba adds no negative-index wraparound for them.
     for i in range(n):
-        f = code[i]
-        j = word[i]
-        bit = f & 63
-        length = f >> 6
-        runs[j] |= _RUN[length] << np.uint64(bit)
-        spill = bit + length - 64
-        if spill > 0:  # rare for small patches: a run straddling two words
-            runs[j + 1] |= _RUN[spill]
+        f = np.uint64(code[i])
+        j = np.uint64(word[i])
+        bit = f & np.uint64(63)
+        end = bit + (f >> np.uint64(6))
+        runs[j] |= _RUN[end - bit] << bit
+        if end > np.uint64(64):  # rare for small patches: a run straddling two words
+            runs[j + np.uint64(1)] |= _RUN[end - np.uint64(64)]
 
 
 @numba.njit(cache=True, error_model="numpy")
