@@ -480,7 +480,7 @@ def bvh_motion(path: str | Path, mesh: SkinnedMesh, duration: float, rate: float
     """
     bvh = read_bvh(path)
     available = bvh.frame_time * (bvh.motion.shape[0] - 1)
-    if available + 1e-9 < duration:
+    if available + 0.5 * bvh.frame_time < duration:  # the last half frame is held
         raise MmocapError(f"has {available:.2f} s of motion, the sequence needs {duration:.2f} s (ask for fewer frames)", source=path)
     names = [name.split(":")[-1] for name in bvh.names]
     missing = [b for b in ("Hips", "LeftUpLeg", "RightUpLeg") if b not in names]

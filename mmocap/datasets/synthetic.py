@@ -18,6 +18,7 @@ into that folder is refused unless ``force`` wipes the folder first.
 from __future__ import annotations
 
 import dataclasses
+import io
 import json
 import os
 import shutil
@@ -295,10 +296,15 @@ def _write_mocap(path: Path, joints_mm: np.ndarray, skin_mm: np.ndarray, poses: 
     parameter[0, 1] = (np.array(["RATE"], dtype=object), np.array([[motion.MOCAP_RATE]]))
     group = np.zeros((1, 1), dtype=[("name", object), ("Parameter", object)])
     group[0, 0] = (np.array(["POINT"], dtype=object), parameter)
-    scipy.io.savemat(path, {
+    buffer = io.BytesIO()
+    scipy.io.savemat(buffer, {
         "Markers": np.concatenate([joints_mm, skin_mm], axis=1), "ParameterGroup": group,
         "VideoFrameRate": motion.MOCAP_RATE, "Poses": poses,
     }, do_compression=True)  # fmt: skip
+    data = bytearray(buffer.getvalue())
+    # The 116-byte text header carries a creation time: a fixed text keeps the bytes reproducible.
+    data[:116] = b"MATLAB 5.0 MAT-file, written by mmocap (synthetic HumanEva-I ground truth)".ljust(116)
+    atomic.write_bytes(path, bytes(data))
 
 
 def _subject_setup(subject_dir: Path, subject: str, seed: int, force: bool) -> None:

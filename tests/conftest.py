@@ -1,0 +1,22 @@
+"""Shared pytest fixtures."""
+
+from __future__ import annotations
+
+import os
+from pathlib import Path
+
+import pytest
+
+
+@pytest.fixture(scope="session")
+def short_sequence_root(tmp_path_factory) -> Path:
+    """Dataset root holding the short built-in ``S1_Walking`` (30 frames, 7 cameras), made once per session.
+
+    Set ``MMOCAP_TEST_SEQUENCES`` to a folder to keep it between sessions (it is only regenerated
+    when incomplete).
+    """
+    from mmocap.datasets.synthetic import ensure_sequence
+
+    cache = os.environ.get("MMOCAP_TEST_SEQUENCES")
+    root = Path(cache) if cache else tmp_path_factory.mktemp("sequences")
+    return ensure_sequence("S1_Walking", root, short=True)
