@@ -133,6 +133,19 @@ def test_report_notes_what_it_cannot_compute(tmp_path):
     assert "no run_folder column" in text
 
 
+def test_several_strategies_are_separate_configurations_and_time_columns(tmp_path):
+    frame = _runs_frame(status_failed=False)
+    fast = frame.assign(strategy="cuda", frame_ms_per_frame=frame["frame_ms_per_frame"] / 10)
+    pd.concat([frame, fast]).to_csv(tmp_path / "runs.csv", index=False)
+    text = write_report(tmp_path).read_text()
+    assert "| sequence | ev500 v13695 threads-simd | ev500 v13695 cuda | ev1500 v13695 threads-simd |" in text
+    assert "| vertices | evaluations | threads-simd ms | threads-simd FPS | cuda ms | cuda FPS |" in text
+    assert "| 13695 | 500 | 100.5 (90.5) | 9.95 | 10.1 (90.5) | 99.50 |" in text
+    # equal errors, cuda 10x faster: only the cuda configurations are on the raw front
+    pareto = pd.read_csv(tmp_path / "report" / "pareto.csv", index_col=0)
+    assert pareto.index[pareto["front_raw"]].tolist() == [f"ev{e} v13695 cuda" for e in (500, 1500, 5000)]
+
+
 @pytest.mark.parametrize(
     ("edit", "message"),
     [
