@@ -53,8 +53,8 @@ CLUSTER_SIZE = 64
 _HALF = np.float32(0.5)
 _BIG = 1 << 30
 _FAR = np.float32(_BIG)
-# _RUN[n]: the n low bits set, n = 0..64 (a table: shifting a uint64 by 64 is undefined).
-_RUN = np.array([(1 << n) - 1 for n in range(65)], dtype=np.uint64)
+_LENGTH_UNIT = np.float32(65536.0)  # run codes: column + _LENGTH_UNIT * length
+_ALL = np.uint64(0xFFFFFFFFFFFFFFFF)
 
 
 @intrinsic
@@ -135,7 +135,7 @@ def _threads_counts(chi, cam, patch, soa, joint_start, masks, foreground, limits
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _draw_runs(m, cl, side, soa, start, stop, height, width, stride, base, limits, spare, word, code, runs):
+def _draw_runs(m, cl, side, soa, start, stop, height, width, stride, base, spare, word, code, runs):
     """Draw the vertices ``start:stop`` of one joint as bit runs into the run buffer ``runs``.
 
     Two passes. The first is branch-free float32 arithmetic on small integers (exact below
@@ -155,20 +155,17 @@ def _draw_runs(m, cl, side, soa, start, stop, height, width, stride, base, limit
     base : int
         Offset of the patch side's run image in ``runs``; the run of a patch whose top row is
         ``r`` goes to word ``base + (r + PAD) * stride + column // 64``.
-    limits : (2,) float32
-        ``W + MARGIN`` and ``H + MARGIN``.
     spare : (>= n,) float32
-        ``i % LANES``: the words (in the never-drawn top padding row) that rejected vertex ``i``
-        ORs its empty run into, so the write pass needs no branch and rejected vertices in a
-        row do not queue on one word.
+        Word that rejected vertex ``i`` ORs a one-bit run into: one of LANES spare words past
+        the run images, never read, so the write pass needs no branch and rejected vertices in
+        a row do not queue on one word.
     word, code : (>= n,) int32, scratch
-        Per vertex: the word its run starts in, and ``bit + 64 * length`` (the run starts at
-        bit ``bit`` and spills into the next word past bit 63; 0 for rejected vertices).
+        Per vertex: the word its run starts in, and ``column + 65536 * length`` (the run starts
+        at bit ``column % 64`` and spills into the next word past bit 63).
     runs : (W,) uint64
     """
     vx, vy, vz = soa[0, start:stop], soa[1, start:stop], soa[2, start:stop]
     nx, ny, nz, ndotv = soa[3, start:stop], soa[4, start:stop], soa[5, start:stop], soa[6, start:stop]
-    u_max, v_max = limits[0], limits[1]
     m0, m1, m2, m3, m4, m5, m6, m7 = m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]
     m8, m9, m10, m11 = m[8], m[9], m[10], m[11]
     c0, c1, c2 = cl[0], cl[1], cl[2]
@@ -177,7 +174,7 @@ def _draw_runs(m, cl, side, soa, start, stop, height, width, stride, base, limit
     f_width, f_height = np.float32(width), np.float32(height)
     f_stride = np.float32(stride)
     f_base = np.float32(base) + np.float32(PAD) * f_stride
-    zero, word_bits, inv_word = np.float32(0.0), np.float32(64.0), np.float32(1.0 / 64.0)
+    zero, inv_word = np.float32(0.0), np.float32(1.0 / 64.0)
     n = vx.shape[0]
     for i in range(n):
         a, b, d = vx[i], vy[i], vz[i]
@@ -187,27 +184,28 @@ def _draw_runs(m, cl, side, soa, start, stop, height, width, stride, base, limit
         w = ((m8 * a + m9 * b) + m10 * d) + m11
         u = x / w
         v = y / w
-        ok = facing & (w > MIN_DEPTH) & (u > -MARGIN) & (u < u_max) & (v > -MARGIN) & (v < v_max)
-        # Rejected lanes may carry inf/NaN: every value is selected before it is converted.
+        # The rule's margin test is implied by the clipping below (a patch of side <= MAX_PATCH
+        # around a centre beyond the margin misses the image), and w > MIN_DEPTH keeps u and v
+        # finite, so it is left out. Rejected lanes may carry inf/NaN: every value is selected
+        # before it is converted.
         col0 = np.floor(u + _HALF) - f_first
         row0 = np.floor(v + _HALF) - f_first
         lo = col0 if col0 > zero else zero
         hi = col0 + f_side
         hi = hi if hi < f_width else f_width
-        ok = ok & (lo < hi) & (row0 + f_side > zero) & (row0 < f_height)
-        lo_word = np.floor(lo * inv_word)
-        packed = (lo - lo_word * word_bits) + word_bits * (hi - lo)
-        word[i] = np.int32((f_base + row0 * f_stride) + lo_word if ok else spare[i])
-        code[i] = np.int32(packed if ok else zero)
+        ok = facing & (w > MIN_DEPTH) & (lo < hi) & (row0 > -f_side) & (row0 < f_height)
+        word[i] = np.int32((f_base + row0 * f_stride) + np.floor(lo * inv_word) if ok else spare[i])
+        code[i] = np.int32(lo + _LENGTH_UNIT * (hi - lo) if ok else _LENGTH_UNIT)
     # Unsigned indices: numba adds no negative-index wraparound for them.
     for i in range(n):
         f = np.uint64(code[i])
         j = np.uint64(word[i])
         bit = f & np.uint64(63)
-        end = bit + (f >> np.uint64(6))
-        runs[j] |= _RUN[end - bit] << bit
-        if end > np.uint64(64):  # rare for small patches: a run straddling two words
-            runs[j + np.uint64(1)] |= _RUN[end - np.uint64(64)]
+        length = f >> np.uint64(16)  # 1..64
+        # Shifts rather than a table of masks: the load ports are this loop's bottleneck.
+        runs[j] |= (_ALL >> (np.uint64(64) - length)) << bit
+        if bit + length > np.uint64(64):  # rare for small patches: a run straddling two words
+            runs[j + np.uint64(1)] |= _ALL >> (np.uint64(128) - bit - length)
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -266,12 +264,13 @@ def _facing_away(cone, cl):
 
 @numba.njit(cache=True, error_model="numpy")
 def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
-               limits, height, width, runs, word, code, slot_side, slot_box):  # fmt: skip
+               height, width, runs, word, code, slot_side, slot_box):  # fmt: skip
     """|M| and |M ∩ F| of one (pose, camera).
 
-    ``soa`` .. ``spare`` are :func:`cluster_layout`'s arrays; ``fg (H, stride) uint64`` is the
-    bit-packed foreground. ``runs`` (flat uint64) holds SLOTS run images of ``(H + PAD) * stride``
-    words; it is all-zero on entry and left all-zero on exit. ``word``/``code`` (int32) are
+    ``soa`` .. ``corners`` are :class:`Layout`'s arrays, ``spare`` as in ``_draw_runs``;
+    ``fg (H, stride) uint64`` is the bit-packed foreground. ``runs`` (flat uint64) holds SLOTS
+    run images of ``(H + PAD) * stride`` words, all-zero on entry and left all-zero on exit, then
+    LANES spare words. ``word``/``code`` (int32) are
     per-range scratch, ``slot_side (SLOTS,) int64`` and ``slot_box (SLOTS, 4) int32`` per-task
     scratch: each slot's range of patch top rows and of words.
     """
@@ -303,7 +302,7 @@ def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
             if start == stop:
                 continue
             _draw_runs(chi[p, c, j], cl, side, soa, start, stop, height, width, stride, s * image_words,
-                       limits, spare, word, code, runs)  # fmt: skip
+                       spare, word, code, runs)  # fmt: skip
     # The union of the slots' patch boxes, in image rows and words.
     top, bottom, left, right = _BIG, -1, _BIG, -1
     for s in range(n_slots):
@@ -336,18 +335,18 @@ def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg, limits,
+def _simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
                  height, width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
     for p in range(chi.shape[0]):
         for c in range(chi.shape[1]):
             model[p, c], overlap[p, c] = _simd_task(
-                p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg[c], limits,
+                p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg[c],
                 height, width, runs[0], word[0], code[0], slot_side[0], slot_box[0])  # fmt: skip
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _threads_simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
-                         limits, height, width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
+                         height, width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
     n_cameras = chi.shape[1]
     n_tasks = chi.shape[0] * n_cameras
     n_chunks = min(runs.shape[0], n_tasks)
@@ -355,7 +354,7 @@ def _threads_simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, con
         for task in range(chunk, n_tasks, n_chunks):
             p, c = task // n_cameras, task % n_cameras
             model[p, c], overlap[p, c] = _simd_task(
-                p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg[c], limits,
+                p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg[c],
                 height, width, runs[chunk], word[chunk], code[chunk], slot_side[chunk],
                 slot_box[chunk])  # fmt: skip
 
@@ -410,8 +409,6 @@ class Layout(NamedTuple):
         Per cluster the bound read by ``_facing_away``: centre, axis, cos θ, sin θ, ρ'.
     corners : (16, 8, 3) float64
         Corners of each joint's vertex bounding box (local frame), for ``_joint_box``.
-    spare : (L,) float32
-        ``i % LANES`` for ``i < L``, the most vertices of one joint; see ``_draw_runs``.
     """
 
     soa: np.ndarray
@@ -419,7 +416,6 @@ class Layout(NamedTuple):
     cluster_start: np.ndarray
     cones: np.ndarray
     corners: np.ndarray
-    spare: np.ndarray
 
 
 def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE) -> Layout:
@@ -467,12 +463,10 @@ def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE) -> Layout:
                 cones.append(cone)
                 sizes.append(padded)
         joint_cluster.append(len(cones))
-    joint_cluster = np.array(joint_cluster, dtype=np.int64)
-    cluster_start = np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64)
-    longest = max(int(np.diff(cluster_start[joint_cluster]).max()), 1)
-    return Layout(soa=np.ascontiguousarray(np.concatenate(columns, axis=1)), joint_cluster=joint_cluster,
-                  cluster_start=cluster_start, cones=np.array(cones, dtype=np.float64).reshape(-1, 9),
-                  corners=corners, spare=(np.arange(longest) % LANES).astype(np.float32))  # fmt: skip
+    return Layout(soa=np.ascontiguousarray(np.concatenate(columns, axis=1)),
+                  joint_cluster=np.array(joint_cluster, dtype=np.int64),
+                  cluster_start=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
+                  cones=np.array(cones, dtype=np.float64).reshape(-1, 9), corners=corners)  # fmt: skip
 
 
 def pack_masks(masks: np.ndarray) -> np.ndarray:
@@ -490,14 +484,12 @@ def pack_masks(masks: np.ndarray) -> np.ndarray:
 
 
 class _CpuEvaluator(FitnessEvaluator):
-    """Shared set-up of the numba strategies: limits and the number of scratch buffers."""
+    """Shared set-up of the numba strategies: the number of scratch buffers."""
 
     threaded = False
 
     def __init__(self, body, cameras):
         super().__init__(body, cameras)
-        scene = self.scene
-        self._limits = np.array([np.float32(scene.width) + MARGIN, np.float32(scene.height) + MARGIN], dtype=np.float32)
         # One scratch buffer per possible thread (NUMBA_NUM_THREADS bounds get_num_threads()),
         # allocated once and reused by every call.
         self._n_scratch = numba.config.NUMBA_NUM_THREADS if self.threaded else 1
@@ -515,6 +507,7 @@ class NaiveEvaluator(_CpuEvaluator):
         super().__init__(body, cameras)
         s = self.scene
         self._soa = np.stack([s.vx, s.vy, s.vz, s.nx, s.ny, s.nz, s.ndotv])
+        self._limits = np.array([np.float32(s.width) + MARGIN, np.float32(s.height) + MARGIN], dtype=np.float32)
         self._images = np.zeros((self._n_scratch, s.height, s.width), dtype=np.uint8)
 
     def _load_masks(self, masks: np.ndarray) -> None:
@@ -549,10 +542,12 @@ class SimdEvaluator(_CpuEvaluator):
         self._layout = cluster_layout(scene)
         stride = -(-scene.width // 64)
         words = SLOTS * (scene.height + PAD) * stride
-        if words >= 1 << 24:  # word indices are computed in float32
+        if words + LANES > 1 << 24:  # word indices are computed in float32
             raise MmocapError(f"image {scene.width}x{scene.height} is too large for the simd strategies", source="cameras")
-        self._runs = np.zeros((n, words), dtype=np.uint64)
-        longest = self._layout.spare.shape[0]
+        self._runs = np.zeros((n, words + LANES), dtype=np.uint64)
+        joint_cluster, cluster_start = self._layout.joint_cluster, self._layout.cluster_start
+        longest = max(int(np.diff(cluster_start[joint_cluster]).max()), 1)  # the most vertices of one joint
+        self._spare = (words + np.arange(longest) % LANES).astype(np.float32)
         self._word = np.zeros((n, longest), dtype=np.int32)
         self._code = np.zeros((n, longest), dtype=np.int32)
         self._slot_side = np.zeros((n, SLOTS), dtype=np.int64)
@@ -565,7 +560,7 @@ class SimdEvaluator(_CpuEvaluator):
         model, overlap = (np.empty(params.patch.shape[:2], dtype=np.int64) for _ in range(2))
         k = self._n_chunks()
         kernel = _threads_simd_counts if self.threaded else _simd_counts
-        kernel(params.chi, params.cam_local, params.patch, *self._layout, self._fg, self._limits,
+        kernel(params.chi, params.cam_local, params.patch, *self._layout, self._spare, self._fg,
                self.scene.height, self.scene.width, self._runs[:k], self._word[:k], self._code[:k],
                self._slot_side[:k], self._slot_box[:k], model, overlap)  # fmt: skip
         return model, overlap
