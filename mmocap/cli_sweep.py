@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -26,14 +26,16 @@ def sweep(
         ),
     ] = 1,
     scheduler: Annotated[
-        Optional[str],
+        str | None,
         typer.Option(
             help="Address of a running Dask scheduler (tcp://HOST:PORT); one task per run. Its workers must see the "
             "sweep folder and the sequences at the same absolute paths (a shared filesystem)."
         ),
     ] = None,
-    dask: Annotated[bool, typer.Option("--dask", help="Run on a local Dask cluster of --workers single-threaded processes.")] = False,
-    out: Annotated[Optional[Path], typer.Option(help="Sweep folder, instead of the file's output.")] = None,
+    dask: Annotated[
+        bool, typer.Option("--dask", help="Run on a local Dask cluster of --workers single-threaded processes.")
+    ] = False,
+    out: Annotated[Path | None, typer.Option(help="Sweep folder, instead of the file's output.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar and no summary.")] = False,
 ) -> None:
     """Run every grid point of a sweep as one tracking run, into runs.csv.
@@ -62,7 +64,7 @@ def sweep(
 
 def report(
     runs: Annotated[Path, typer.Argument(help="A sweep folder, or a runs.csv (also one assembled by hand with its columns).")],
-    out: Annotated[Optional[Path], typer.Option(help="Report folder; default: report/ beside the runs.csv.")] = None,
+    out: Annotated[Path | None, typer.Option(help="Report folder; default: report/ beside the runs.csv.")] = None,
 ) -> None:
     """Write report.md, CSV tables and PNG figures for a sweep (paper, sec. 6).
 

@@ -75,11 +75,7 @@ def pareto_front(points: np.ndarray) -> list[int]:
     sorted by the first objective, then the second, so that they link up as a front.
     """
     points = np.asarray(points, dtype=float)
-    front = [
-        i
-        for i, p in enumerate(points)
-        if not any(np.all(q <= p) and np.any(q < p) for j, q in enumerate(points) if j != i)
-    ]
+    front = [i for i, p in enumerate(points) if not any(np.all(q <= p) and np.any(q < p) for j, q in enumerate(points) if j != i)]
     return sorted(front, key=lambda i: tuple(points[i]))
 
 
@@ -236,7 +232,15 @@ def analyse(runs: Runs) -> Analysis:
         configs["front_ranks"] = [i in front_ranks for i in range(len(configs))]
     configs["front_raw"] = [i in front_raw for i in range(len(configs))]
     return Analysis(
-        errors, blocks, configs, tuple(error_test), tuple(time_test), front_raw, front_ranks, recommend(raw, front_raw), best_ranks
+        errors,
+        blocks,
+        configs,
+        tuple(error_test),
+        tuple(time_test),
+        front_raw,
+        front_ranks,
+        recommend(raw, front_raw),
+        best_ranks,
     )
 
 
@@ -260,7 +264,9 @@ def _front_figure(configs: pd.DataFrame, x: str, y: str, front: list[int], best:
     for _, row in configs.iterrows():
         axes.annotate(f"{row['evaluations']}", (row[x], row[y]), textcoords="offset points", xytext=(4, 4), fontsize=7)
     axes.plot(configs[x].iloc[front], configs[y].iloc[front], "k-", lw=1, label="Pareto front")
-    axes.scatter(configs[x].iloc[[best]], configs[y].iloc[[best]], s=220, facecolors="none", edgecolors="red", label="recommended")
+    axes.scatter(
+        configs[x].iloc[[best]], configs[y].iloc[[best]], s=220, facecolors="none", edgecolors="red", label="recommended"
+    )
     axes.set_xlabel(labels[0])
     axes.set_ylabel(labels[1])
     axes.set_title(title, fontsize=10)
@@ -276,7 +282,9 @@ def _fps_figure(configs: pd.DataFrame):
     styles = dict(zip(sorted(configs["vertices"].unique(), reverse=True), ("-", "--", ":", "-.")))
     for (strategy, vertices), group in configs.groupby(["strategy", "vertices"], sort=False):
         group = group.sort_values("evaluations")
-        axes.plot(group["evaluations"], group["fps"], styles.get(vertices, "-"), marker="o", label=f"{strategy}, {vertices} vertices")
+        axes.plot(
+            group["evaluations"], group["fps"], styles.get(vertices, "-"), marker="o", label=f"{strategy}, {vertices} vertices"
+        )
     axes.set_xlabel("evaluations per frame")
     axes.set_ylabel("FPS")
     axes.set_title("FPS against evaluations (Fig. 3)", fontsize=10)
@@ -348,30 +356,39 @@ def _describe(configs: pd.DataFrame, i: int) -> str:
     return f"**{configs.index[i]}** ({row['error_mm']:.1f} mm, {row['frame_ms']:.1f} ms/frame, {row['fps']:.2f} FPS)"
 
 
+def _fmt(value: float) -> str:
+    return "" if pd.isna(value) else f"{value:.1f}"
+
+
 def _report_text(runs: Runs, analysis: Analysis, figures: list[str], error_note: str) -> str:
     configs, errors, blocks = analysis.configs, analysis.errors, analysis.blocks
-    fmt = lambda value: "" if pd.isna(value) else f"{value:.1f}"  # noqa: E731
     excluded = f" {runs.excluded} run(s) not complete (failed or pending) are left out." if runs.excluded else ""
     blocks_text = [
         "# Sweep report",
-        f"From `{runs.source}`: {len(runs.table)} complete runs, {len(errors.index)} sequences, {len(configs)} configurations "
-        f"(configuration = evaluations, vertices{', strategy' if runs.several_strategies else ''}; seeds averaged).{excluded}",
+        (
+            f"From `{runs.source}`: {len(runs.table)} complete runs, {len(errors.index)} sequences, {len(configs)} "
+            f"configurations (configuration = evaluations, vertices{', strategy' if runs.several_strategies else ''}; "
+            f"seeds averaged).{excluded}"
+        ),
         "## Error per sequence and configuration (Table 3)",
         "Mean error over frames (Eq. 8) in millimetres, averaged over seeds; rank 1 = lowest error.",
     ]
-    table_rows = [[sequence] + [fmt(v) for v in errors.loc[sequence]] for sequence in errors.index]
-    table_rows.append(["**average**"] + [fmt(v) for v in configs["error_mm"]])
+    table_rows = [[sequence] + [_fmt(v) for v in errors.loc[sequence]] for sequence in errors.index]
+    table_rows.append(["**average**"] + [_fmt(v) for v in configs["error_mm"]])
     if blocks:
         table_rows.append(["**rank**"] + [f"{v:.2f}" for v in configs["error_rank"]])
     blocks_text.append(_markdown(["sequence"] + list(configs.index), table_rows))
     dropped = [s for s in errors.index if s not in blocks]
     if blocks and dropped:
-        blocks_text.append(f"Sequences not run with every configuration ({', '.join(dropped)}) are left out of the average and the ranks.")
+        blocks_text.append(
+            f"Sequences not run with every configuration ({', '.join(dropped)}) are left out of the average and the ranks."
+        )
     if not blocks:
         blocks_text.append("No sequence was run with every configuration, so there are no ranks and no Friedman test.")
     else:
         blocks_text.append(
-            _test_line("the errors", analysis.error_test, len(blocks), len(configs)) + "\n\n"
+            _test_line("the errors", analysis.error_test, len(blocks), len(configs))
+            + "\n\n"
             + _test_line("the times per frame", analysis.time_test, len(blocks), len(configs))
         )
     blocks_text += ["## Time per frame (Table 1)", "Mean over sequences and seeds: frame time (fitness time) in ms, and FPS."]
@@ -385,14 +402,16 @@ def _report_text(runs: Runs, analysis: Analysis, figures: list[str], error_note:
                 cells += ["", ""]
             else:
                 row = match.iloc[0]
-                cells += [f"{row['frame_ms']:.1f} ({fmt(row['eval_ms']) or 'n/a'})", f"{row['fps']:.2f}"]
+                cells += [f"{row['frame_ms']:.1f} ({_fmt(row['eval_ms']) or 'n/a'})", f"{row['fps']:.2f}"]
         time_rows.append([str(vertices), str(evaluations)] + cells)
     header = ["vertices", "evaluations"] + [f"{s} {what}" for s in strategies for what in ("ms", "FPS")]
     blocks_text += [
         _markdown(header, time_rows),
         "## Trade-off: Pareto fronts (Fig. 4)",
-        "A configuration is on the front when no other is at least as fast and as accurate and strictly better in one. "
-        f"Recommendation rule: {RECOMMENDATION_RULE}.",
+        (
+            "A configuration is on the front when no other is at least as fast and as accurate and strictly better in "
+            f"one. Recommendation rule: {RECOMMENDATION_RULE}."
+        ),
         "On mean time per frame and mean error, the front is "
         + ", ".join(configs.index[i] for i in analysis.front_raw)
         + f".\n\nRecommended: {_describe(configs, analysis.best_raw)}.",
@@ -451,7 +470,9 @@ def write_report(runs_csv_or_folder: str | Path, out: str | Path | None = None) 
     if analysis.blocks:
         table.loc["rank"] = configs["error_rank"]
     atomic.write_text(out / "table3_errors.csv", table.to_csv(index_label="sequence"))
-    atomic.write_text(out / "times.csv", configs[["vertices", "evaluations", "strategy", "frame_ms", "eval_ms", "fps", "runs"]].to_csv())
+    atomic.write_text(
+        out / "times.csv", configs[["vertices", "evaluations", "strategy", "frame_ms", "eval_ms", "fps", "runs"]].to_csv()
+    )
     pareto = configs.assign(recommended_raw=[i == analysis.best_raw for i in range(len(configs))])
     if analysis.best_ranks is not None:
         pareto["recommended_ranks"] = [i == analysis.best_ranks for i in range(len(configs))]

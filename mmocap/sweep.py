@@ -154,9 +154,7 @@ def _value_text(value: Any) -> str:
 def run_name(config: TrackConfig, values: dict[str, Any]) -> str:
     """The run folder name of a grid point: the sequence label, evaluations, vertices, seed and
     strategy (always, so that a folder name says what ran), then any other grid key as key-value."""
-    parts = [config.sequence.label] + [
-        pattern.format(_value_text(_get_dotted(config, key))) for key, pattern in _NAME_PARTS
-    ]
+    parts = [config.sequence.label] + [pattern.format(_value_text(_get_dotted(config, key))) for key, pattern in _NAME_PARTS]
     named = {"sequence.name", "sequence.short", *(key for key, _ in _NAME_PARTS)}
     parts += [f"{key.rsplit('.', 1)[-1]}-{_value_text(value)}" for key, value in values.items() if key not in named]
     return "__".join(parts)
@@ -391,7 +389,9 @@ def _executor(workers: int, scheduler: str | None, dask: bool):
                 try:
                     client = stack.enter_context(Client(scheduler, timeout="20s"))
                 except (OSError, TimeoutError) as error:
-                    raise MmocapError(f"cannot connect to the Dask scheduler: {error}", source=f"--scheduler {scheduler}") from None
+                    raise MmocapError(
+                        f"cannot connect to the Dask scheduler: {error}", source=f"--scheduler {scheduler}"
+                    ) from None
             else:
                 cluster = stack.enter_context(
                     LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)

@@ -7,7 +7,13 @@ import pandas as pd
 import pytest
 
 from mmocap.errors import MmocapError
-from mmocap.report import friedman_ranks, load_runs, pareto_front, recommend, write_report
+from mmocap.report import (
+    friedman_ranks,
+    load_runs,
+    pareto_front,
+    recommend,
+    write_report,
+)
 
 
 def test_friedman_ranks_and_statistic_by_hand():
@@ -90,13 +96,13 @@ def _runs_frame(status_failed: bool = True) -> pd.DataFrame:
         for evaluations, error in errors.items():
             for seed in (0, 1):
                 frame_ms = evaluations * 0.2 + seed
-                rows.append(
-                    dict(sequence=sequence, vertices=13695, evaluations=evaluations, strategy="threads-simd", seed=seed,
-                         frames=10, mean_error_mm=error + s + seed, eval_ms_per_frame=0.9 * frame_ms,
-                         frame_ms_per_frame=frame_ms, fps=1000 / frame_ms, status="complete", run_folder="")
-                )  # fmt: skip
+                rows.append({
+                    "sequence": sequence, "vertices": 13695, "evaluations": evaluations, "strategy": "threads-simd",
+                    "seed": seed, "frames": 10, "mean_error_mm": error + s + seed, "eval_ms_per_frame": 0.9 * frame_ms,
+                    "frame_ms_per_frame": frame_ms, "fps": 1000 / frame_ms, "status": "complete", "run_folder": "",
+                })  # fmt: skip
     if status_failed:
-        rows.append(dict(rows[0], seed=2, mean_error_mm="", frame_ms_per_frame="", status="failed"))
+        rows.append({**rows[0], "seed": 2, "mean_error_mm": "", "frame_ms_per_frame": "", "status": "failed"})
     return pd.DataFrame(rows)
 
 
@@ -113,7 +119,14 @@ def test_report_from_a_hand_made_runs_csv(tmp_path):
     assert "the front is ev500 v13695, ev1500 v13695, ev5000 v13695" in text
     assert "Recommended: **ev1500 v13695**" in text
     assert "per-frame errors are not plotted" in text
-    for name in ("table3_errors.csv", "times.csv", "pareto.csv", "fig3_fps.png", "fig4_pareto_ranks.png", "pareto_time_error.png"):
+    for name in (
+        "table3_errors.csv",
+        "times.csv",
+        "pareto.csv",
+        "fig3_fps.png",
+        "fig4_pareto_ranks.png",
+        "pareto_time_error.png",
+    ):
         assert (tmp_path / "report" / name).stat().st_size > 0
     table = pd.read_csv(tmp_path / "report" / "table3_errors.csv", index_col="sequence")
     assert table.loc["average", "ev500 v13695"] == pytest.approx(61.5)
@@ -151,7 +164,10 @@ def test_several_strategies_are_separate_configurations_and_time_columns(tmp_pat
     [
         (lambda f: f.drop(columns="mean_error_mm"), "missing column 'mean_error_mm'"),
         (lambda f: f.assign(mean_error_mm=["big"] + list(f["mean_error_mm"][1:])), "column 'mean_error_mm': line 2 has 'big'"),
-        (lambda f: f.assign(vertices=[13695.5] + list(f["vertices"][1:])), "column 'vertices': line 2 has '13695.5', not an integer"),
+        (
+            lambda f: f.assign(vertices=[13695.5] + list(f["vertices"][1:])),
+            "column 'vertices': line 2 has '13695.5', not an integer",
+        ),
         (lambda f: f.assign(status="failed"), "no complete run"),
     ],
 )

@@ -46,7 +46,9 @@ def test_grid_expands_in_order_into_named_absolute_run_folders(tmp_path):
 def test_base_config_file_is_relative_to_the_sweep_file_and_base_merges_over_it(tmp_path):
     (tmp_path / "configs").mkdir()
     (tmp_path / "configs" / "track.yaml").write_text("tracker: {evaluations: 700, population: 20}\nsequence: {short: true}\n")
-    path = write_sweep(tmp_path / "configs", {"tracker.seed": [0, 1]}, base={"tracker": {"population": 30}}, base_config="track.yaml")
+    path = write_sweep(
+        tmp_path / "configs", {"tracker.seed": [0, 1]}, base={"tracker": {"population": 30}}, base_config="track.yaml"
+    )
     run = load_sweep(path).runs[1]
     assert (run.config.tracker.evaluations, run.config.tracker.population, run.config.tracker.seed) == (700, 30, 1)
     assert run.name == "S1_Walking_short__ev700__v27393__s1__threads-simd"
@@ -237,7 +239,10 @@ def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, mo
     assert expected["status"].tolist() == ["complete"] * 3 and (expected["frames"] == 4).all()
     pd.testing.assert_frame_equal(_without_timing(runs_csv), expected)
     # the resumed run's poses are the uninterrupted run's, timing columns aside
-    poses = [pd.read_csv(s.runs[1].config.run_folder / "poses.csv").drop(columns=["eval_ms", "frame_ms"]) for s in (resumed, uninterrupted)]
+    poses = [
+        pd.read_csv(s.runs[1].config.run_folder / "poses.csv").drop(columns=["eval_ms", "frame_ms"])
+        for s in (resumed, uninterrupted)
+    ]
     pd.testing.assert_frame_equal(*poses)
 
     text = write_report(uninterrupted.folder).read_text()
