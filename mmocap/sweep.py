@@ -98,7 +98,7 @@ class Sweep:
 
 @dataclass(frozen=True)
 class SweepResult:
-    """The rows of runs.csv after a sweep, and how many runs were skipped, completed and failed."""
+    """The rows of runs.csv after a sweep, how many runs were already finished and how many failed."""
 
     folder: Path
     rows: list[dict[str, Any]]
@@ -212,14 +212,15 @@ def load_sweep(path: str | Path, output: str | Path | None = None) -> Sweep:
         base_path = spec.base_config if spec.base_config.is_absolute() else path.parent / spec.base_config
         base_data = read_yaml(base_path)
     base_data = _merge(base_data, spec.base)
-    base = parse_track_config(base_data, f"{path} (base)")
+    folder = spec.output.resolve()
+    # absolute like the runs' configs, so that sweep.json tells apart a resume from another directory
+    base = _absolute(parse_track_config(base_data, f"{path} (base)"), folder)
     if not spec.grid:
         raise MmocapError("grid: is empty; give at least one key with a list of values", source=path)
     for key, values in spec.grid.items():
         _check_grid_key(key, path)
         if not values:
             raise MmocapError(f"grid: {key}: the list of values is empty", source=path)
-    folder = spec.output.resolve()
     runs: list[SweepRun] = []
     names: dict[str, int] = {}
     for index, point in enumerate(itertools.product(*spec.grid.values())):
@@ -347,7 +348,7 @@ def _open_folder(sweep: Sweep) -> None:
                 source=record_path,
             )
     try:
-        atomic.write_text(record_path, json.dumps(sweep.record(), indent=2) + "\n")
+        atomic.write_text(record_path, json.dumps(sweep.record(), indent=2, default=str) + "\n")
     except OSError as error:
         raise MmocapError(f"cannot write the sweep folder: {error.strerror}", source=f"output ({sweep.folder})") from None
 
