@@ -11,7 +11,7 @@ from __future__ import annotations
 import contextlib
 import re
 from pathlib import Path
-from typing import Annotated, Optional
+from typing import Annotated
 
 import typer
 
@@ -21,12 +21,12 @@ BUILTINS = ("S1_Walking", "S1_Gestures", "S2_Walking", "S2_Gestures", "S3_Walkin
 
 
 def synth(
-    name: Annotated[Optional[list[str]], typer.Argument(help="Built-in sequences to make (default: all six).")] = None,
+    name: Annotated[list[str] | None, typer.Argument(help="Built-in sequences to make (default: all six).")] = None,
     root: Annotated[Path, typer.Option(help="Dataset root; short sequences go to ROOT/short.")] = Path("data/sequences"),
     short: Annotated[bool, typer.Option(help="Short sequences (30 frames), as the tests use.")] = False,
-    frames: Annotated[Optional[int], typer.Option(help="Video frames per sequence (default 300, or 30 with --short).")] = None,
+    frames: Annotated[int | None, typer.Option(help="Video frames per sequence (default 300, or 30 with --short).")] = None,
     seed: Annotated[int, typer.Option(help="Seed of scene, motion variations and noise (same seed, same bytes).")] = 0,
-    bvh: Annotated[Optional[Path], typer.Option(help="Play this BVH file instead of the built-in motion.")] = None,
+    bvh: Annotated[Path | None, typer.Option(help="Play this BVH file instead of the built-in motion.")] = None,
     force: Annotated[bool, typer.Option(help="Regenerate complete sequences too (wipes a subject folder made with another seed).")] = False,
 ) -> None:
     """Render synthetic HumanEva-I-like sequences with ground truth (skips the complete ones)."""
@@ -101,9 +101,9 @@ def masks(
     action: Annotated[str, typer.Argument(help="Action, e.g. Walking.")],
     trial: Annotated[int, typer.Argument(help="Trial number.")] = 1,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("masks"),
-    frames: Annotated[Optional[str], typer.Option(help="Frames, e.g. 6,50,100 or 6-100 (default: every usable frame).")] = None,
+    frames: Annotated[str | None, typer.Option(help="Frames, e.g. 6,50,100 or 6-100 (default: every usable frame).")] = None,
     png: Annotated[bool, typer.Option("--png/--video", help="One PNG per camera and frame, or one mask video per camera.")] = True,
-    cameras: Annotated[Optional[str], typer.Option(help="Cameras, e.g. C1,C2 (default: all the sequence has).")] = None,
+    cameras: Annotated[str | None, typer.Option(help="Cameras, e.g. C1,C2 (default: all the sequence has).")] = None,
     undistort: Annotated[bool, typer.Option(help="Undistort the masks into the pinhole image the tracker uses.")] = True,
     detection_rate: Annotated[float, typer.Option(help="Horprasert detection rate that sets the thresholds.")] = 0.999,
 ) -> None:

@@ -22,8 +22,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from mmocap.background import MaskExtractor  # noqa: E402
-from mmocap.datasets import humaneva, synthetic  # noqa: E402
+from mmocap.background import MaskExtractor
+from mmocap.datasets import humaneva, synthetic
 
 
 def sequence_iou(root: Path, name: str, step: int) -> dict[str, float]:

@@ -23,7 +23,9 @@ from __future__ import annotations
 
 import dataclasses
 import re
-from collections.abc import Iterator, Sequence as SequenceOf
+import struct
+from collections.abc import Iterator
+from collections.abc import Sequence as SequenceOf
 from dataclasses import dataclass, field
 from pathlib import Path
 
@@ -174,7 +176,7 @@ def read_c3d(path: Path) -> tuple[np.ndarray, list[str], float]:
             labels = [label.strip() for label in reader.point_labels]
             frames = [points[:, :3] * np.where(points[:, 3:4] < 0, 0.0, 1.0) for _, points, _ in reader.read_frames()]
             rate = float(reader.point_rate)
-    except Exception as error:  # the c3d package raises bare ValueError/AssertionError/struct.error
+    except (OSError, ValueError, AssertionError, KeyError, IndexError, EOFError, struct.error) as error:  # the c3d package's failures
         raise MmocapError(f"cannot read C3D: {error.__class__.__name__}: {error}", source=path) from None
     if not frames:
         raise MmocapError("the C3D file has no frames", source=path)
@@ -198,9 +200,7 @@ def interpolate_points(markers: np.ndarray, indices, positions: np.ndarray) -> t
 
 
 # Markers whose presence makes a real mocap frame valid (cur_frame.m's midx; "RFRM|RFRA": either name).
-_REQUIRED = ("RASI LASI LPSI RELB STRN LTHI LWRA LELB T10 RWRA RUPA RKNE RBAK LKNE CLAV RSHO LSHO C7 RTIB LTIB "
-             "LBHD RBHD RFHD LFHD LANK LHEE RANK LTOE RTOE RHEE LFIN RFRM|RFRA LFRM|LFRA RWRB RFIN LWRB RTHI "
-             "LUPA RPSI").split()  # fmt: skip
+_REQUIRED = ["RASI", "LASI", "LPSI", "RELB", "STRN", "LTHI", "LWRA", "LELB", "T10", "RWRA", "RUPA", "RKNE", "RBAK", "LKNE", "CLAV", "RSHO", "LSHO", "C7", "RTIB", "LTIB", "LBHD", "RBHD", "RFHD", "LFHD", "LANK", "LHEE", "RANK", "LTOE", "RTOE", "RHEE", "LFIN", "RFRM|RFRA", "LFRM|LFRA", "RWRB", "RFIN", "LWRB", "RTHI", "LUPA", "RPSI"]  # fmt: skip
 _VIRTUAL = ("PELO", "TRXO", "HEDO", "LFEP", "LFEO", "LTIO", "RFEP", "RFEO", "RTIO", "LCLO", "LHUO", "LRAO", "RCLO", "RHUO", "RRAO")
 HEAD_LENGTH_MM = 316.103  # cur_frame.m's fixed head length
 
@@ -307,7 +307,7 @@ def virtual_marker_joints(mocap: Mocap, positions: np.ndarray, mp: dict, static:
         torso = _length(*ends, i["TRXO"], i["PELO"])
         pelvis = xf["pelvis"] @ np.array([[1, 0, 0, -50.0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]) @ _y_rotation(
             np.arctan2(torso_radius, torso))  # fmt: skip
-        point = lambda xform, z: (xform @ np.array([0.0, 0.0, z, 1.0]))[:3]  # noqa: E731
+        point = lambda xform, z: (xform @ np.array([0.0, 0.0, z, 1.0]))[:3]
         out = {"pelvis": point(pelvis, 0.0), "head": point(xf["head"], HEAD_LENGTH_MM),
                "thorax": 0.5 * (point(pelvis, torso) + point(xf["head"], 0.0))}  # fmt: skip
         for s in "LR":
@@ -578,9 +578,11 @@ def open_sequence(root: str | Path, subject: str = "S1", action: str = "Walking"
         if not cal.is_file():
             raise MmocapError("calibration not found", source=cal)
         cams.append(read_humaneva_cal(cal, name=name, width=width, height=height))
-    sizes = {(w, h) for _, w, h in infos}
-    if len(sizes) > 1:
-        raise MmocapError(f"videos have different sizes {sorted(sizes)}", source=videos[[(w, h) for _, w, h in infos].index(sorted(sizes)[-1])])
+    sizes = [(w, h) for _, w, h in infos]
+    odd = next((i for i, size in enumerate(sizes) if size != sizes[0]), None)
+    if odd is not None:
+        raise MmocapError(f"video is {sizes[odd][0]}x{sizes[odd][1]}, {cameras[0]}'s is {sizes[0][0]}x{sizes[0][1]}: videos have different sizes",
+                          source=videos[odd])  # fmt: skip
     offsets = []
     for name in cameras:
         ofs = subject_dir / "Sync_Data" / f"{stem}_({name}).ofs"

@@ -22,7 +22,14 @@ import numpy as np
 
 from mmocap.body import SkinnedMesh
 from mmocap.errors import MmocapError
-from mmocap.skeleton import JOINTS, N_PARAMS, PARAM_NAMES, PARENTS, forward_kinematics, load_joint_limits
+from mmocap.skeleton import (
+    JOINTS,
+    N_PARAMS,
+    PARAM_NAMES,
+    PARENTS,
+    forward_kinematics,
+    load_joint_limits,
+)
 
 #: Mocap sampling rate of the synthetic sequences (HumanEva's Vicon runs at 120 Hz).
 MOCAP_RATE = 120.0
@@ -178,7 +185,7 @@ def walking(mesh: SkinnedMesh, duration: float, rate: float = MOCAP_RATE, seed: 
         Poses with ``Tz`` still to be set by :func:`place_on_floor`.
     """
     rng = np.random.default_rng(seed)
-    t = np.arange(int(round(duration * rate)) + 1) / rate
+    t = np.arange(round(duration * rate) + 1) / rate
     leg = mesh.rest_pivots[_J["LHip"], 2]
     cycle = 1.12 * rng.uniform(0.96, 1.04) * np.sqrt(leg / 0.865)  # seconds per stride
     stride = 1.55 * leg * rng.uniform(0.97, 1.03)
@@ -237,7 +244,7 @@ def gestures(mesh: SkinnedMesh, duration: float, rate: float = MOCAP_RATE, seed:
         Poses with ``Tz`` still to be set by :func:`place_on_floor`.
     """
     rng = np.random.default_rng(seed)
-    t = np.arange(int(round(duration * rate)) + 1) / rate
+    t = np.arange(round(duration * rate) + 1) / rate
     poses = np.zeros((t.size, N_PARAMS))
     heading = rng.uniform(0.0, 2.0 * np.pi)
     poses[:, 0] = 0.2 * np.cos(heading) + 0.03 * np.sin(2.0 * np.pi * t / 4.0)
@@ -515,7 +522,7 @@ def bvh_motion(path: str | Path, mesh: SkinnedMesh, duration: float, rate: float
     poses[:, :3] = root
     poses[:, 3:] = np.unwrap(poses[:, 3:], axis=0)
     t_bvh = np.arange(n_frames) * bvh.frame_time
-    t = np.arange(int(round(duration * rate)) + 1) / rate
+    t = np.arange(round(duration * rate) + 1) / rate
     resampled = np.stack([np.interp(t, t_bvh, poses[:, k]) for k in range(N_PARAMS)], axis=1)
     limits = load_joint_limits()
     resampled[:, 3:] = np.clip(resampled[:, 3:], limits.lower[3:], limits.upper[3:])

@@ -126,7 +126,7 @@ def _rig(subject: str, seed: int, cameras: Sequence[str] | None, image_scale: fl
             raise MmocapError(f"must be within 0.1..1, got {image_scale}", source="image_scale")
         scaled = []
         for cam in rig:
-            width, height = int(round(cam.width * image_scale)), int(round(cam.height * image_scale))
+            width, height = round(cam.width * image_scale), round(cam.height * image_scale)
             scale = np.diag([width / cam.width, height / cam.height, 1.0])
             scaled.append(dataclasses.replace(cam, K=scale @ cam.K, width=width, height=height))
         rig = scaled
