@@ -256,3 +256,32 @@ def test_short_builtin_sequence(short_sequence_root):
     assert [c.name for c in seq.cameras] == list(humaneva.CAMERAS)
     assert len(seq.frames) == synthetic.SHORT_FRAMES - 5 and seq.valid.all()
     assert (seq.cameras[0].width, seq.cameras[0].height) == (640, 480)
+
+
+def _cli():
+    import typer
+
+    from mmocap import cli_data
+
+    app = typer.Typer()
+    app.command("synth")(cli_data.synth)
+    app.command("list")(cli_data.data_list)
+    app.command("masks")(cli_data.masks)
+    return app
+
+
+def test_cli_lists_sequences_and_writes_masks(small_root, tmp_path):
+    from typer.testing import CliRunner
+
+    runner = CliRunner()
+    listed = runner.invoke(_cli(), ["list", str(small_root)])
+    assert listed.exit_code == 0, listed.output
+    assert "S2" in listed.output and "Walking_1" in listed.output and "3 cameras (C1 C3 BW2)  16 frames" in listed.output
+    out = tmp_path / "masks"
+    result = runner.invoke(_cli(), ["masks", str(small_root), "S2", "Walking", "1", "--out", str(out), "--frames", "6,8", "--cameras", "C1"])
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in out.iterdir()) == ["Walking_1_(C1)_00006.png", "Walking_1_(C1)_00008.png"]
+    bad = runner.invoke(_cli(), ["masks", str(small_root), "S2", "Walking", "1", "--frames", "2-4"])
+    assert isinstance(bad.exception, MmocapError) and "--frames" in str(bad.exception)
+    unknown = runner.invoke(_cli(), ["synth", "S4_Walking", "--root", str(tmp_path)])
+    assert isinstance(unknown.exception, MmocapError) and "S4_Walking" in str(unknown.exception)
