@@ -12,7 +12,7 @@ from mmocap.body import load_body
 from mmocap.errors import MmocapError
 from mmocap.kernels import make_evaluator
 from mmocap.kernels.base import Scene, projection_parameters
-from mmocap.kernels.cpu import LANES, _facing_away, cluster_layout, pack_masks
+from mmocap.kernels.cpu import LANES, _cull_clusters, cluster_layout, pack_masks
 from mmocap.kernels.reference import render_silhouette
 from scenes import population, small_rig, tiny_scene
 
@@ -167,9 +167,11 @@ def test_cluster_layout_keeps_every_vertex_and_culls_only_back_facing_ones():
     for _ in range(200):
         # Cameras near and far, in the joints' local frames.
         cam = (rng.normal(size=3) * rng.choice([0.3, 1.0, 5.0, 50.0])).astype(np.float32)
+        away = np.zeros(cones.shape[1], dtype=bool)
+        _cull_clusters(cones, 0, cones.shape[1], cam, away)
         for j in range(16):
             for k in range(joint_cluster[j], joint_cluster[j + 1]):
-                if _facing_away(cones[k], cam):
+                if away[k]:
                     culled += 1
                     block = soa[:, cluster_start[k]:cluster_start[k + 1]]
                     facing = ((block[3] * cam[0] + block[4] * cam[1]) + block[5] * cam[2]) > block[6]

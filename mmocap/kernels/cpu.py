@@ -244,34 +244,40 @@ def _joint_box(m, corners, side, height, width, stride, box):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _facing_away(cone, cl):
-    """True if no vertex of a cluster can face a camera at ``cl`` (3,) float32 (joint frame).
+def _cull_clusters(cones, k0, k1, cl, away):
+    """Flag the clusters ``k0:k1`` none of whose vertices can face a camera at ``cl`` (3,) float32.
 
-    ``cone`` (9,) float64: centre ``o`` (3), unit axis ``a`` (3), ``cos θ``, ``sin θ`` of the
-    normals' half-angle, and ``ρ'``. For a unit normal within θ of ``a``,
+    ``cones`` (9, K) float64, per cluster: centre ``o`` (3), unit axis ``a`` (3), ``cos θ``,
+    ``sin θ`` of the normals' half-angle, and ``ρ'``. For a unit normal within θ of ``a``,
     ``max n·d = |d| cos(φ - θ) = (a·d) cos θ + |a × d| sin θ`` with ``d = c - o``; a vertex at
     ``v`` within ``ρ`` of ``o`` faces the camera only if ``n·(c - v) > 0``, and
     ``n·(c - v) <= n·d + |n| ρ``. ``ρ'`` folds in the normals' float32 lengths and a margin
-    that covers the float32 rounding of the per-vertex test.
+    that covers the float32 rounding of the per-vertex test. ``away`` (>= k1 - k0,) bool, out.
+    A simple loop over structure-of-arrays rows: it vectorises like ``_draw_runs``.
     """
-    d0, d1, d2 = cl[0] - cone[0], cl[1] - cone[1], cl[2] - cone[2]
-    along = cone[3] * d0 + cone[4] * d1 + cone[5] * d2
-    dd = d0 * d0 + d1 * d1 + d2 * d2
-    across = np.sqrt(max(dd - along * along, 0.0))
-    reach = along * cone[6] + across * cone[7]
-    return reach + cone[8] + 1e-6 * np.sqrt(dd) < 0.0
+    ox, oy, oz = cones[0, k0:k1], cones[1, k0:k1], cones[2, k0:k1]
+    ax, ay, az = cones[3, k0:k1], cones[4, k0:k1], cones[5, k0:k1]
+    cos_t, sin_t, rho = cones[6, k0:k1], cones[7, k0:k1], cones[8, k0:k1]
+    c0, c1, c2 = np.float64(cl[0]), np.float64(cl[1]), np.float64(cl[2])
+    for i in range(ox.shape[0]):
+        d0, d1, d2 = c0 - ox[i], c1 - oy[i], c2 - oz[i]
+        along = ax[i] * d0 + ay[i] * d1 + az[i] * d2
+        dd = d0 * d0 + d1 * d1 + d2 * d2
+        rest = dd - along * along
+        across = np.sqrt(rest if rest > 0.0 else 0.0)
+        away[i] = along * cos_t[i] + across * sin_t[i] + rho[i] + 1e-6 * np.sqrt(dd) < 0.0
 
 
 @numba.njit(cache=True, error_model="numpy")
 def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
-               height, width, runs, word, code, slot_side, slot_box):  # fmt: skip
+               height, width, runs, word, code, away, slot_side, slot_box):  # fmt: skip
     """|M| and |M ∩ F| of one (pose, camera).
 
     ``soa`` .. ``corners`` are :class:`Layout`'s arrays, ``spare`` as in ``_draw_runs``;
     ``fg (H, stride) uint64`` is the bit-packed foreground. ``runs`` (flat uint64) holds SLOTS
     run images of ``(H + PAD) * stride`` words, all-zero on entry and left all-zero on exit, then
-    LANES spare words. ``word``/``code`` (int32) are
-    per-range scratch, ``slot_side (SLOTS,) int64`` and ``slot_box (SLOTS, 4) int32`` per-task
+    LANES spare words. ``word``/``code`` (int32) are per-range scratch, ``away`` (bool)
+    per-joint scratch, ``slot_side (SLOTS,) int64`` and ``slot_box (SLOTS, 4) int32`` per-task
     scratch: each slot's range of patch top rows and of words.
     """
     stride = fg.shape[1]
@@ -291,11 +297,12 @@ def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
         if not _joint_box(chi[p, c, j], corners[j], side, height, width, stride, slot_box[s]):
             continue
         cl = cam[p, c, j]
-        # Project maximal runs of consecutive clusters that are not culled, in one loop each.
         k, last = joint_cluster[j], joint_cluster[j + 1]
+        _cull_clusters(cones, k, last, cl, away)
+        # Project maximal runs of consecutive clusters that are not culled, in one loop each.
         while k < last:
             first = k
-            while k < last and not _facing_away(cones[k], cl):
+            while k < last and not away[k - joint_cluster[j]]:
                 k += 1
             start, stop = cluster_start[first], cluster_start[k]
             k += 1  # past the culled cluster that ended the range
@@ -336,17 +343,17 @@ def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
 
 @numba.njit(cache=True, error_model="numpy")
 def _simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
-                 height, width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
+                 height, width, runs, word, code, away, slot_side, slot_box, model, overlap):  # fmt: skip
     for p in range(chi.shape[0]):
         for c in range(chi.shape[1]):
             model[p, c], overlap[p, c] = _simd_task(
                 p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg[c],
-                height, width, runs[0], word[0], code[0], slot_side[0], slot_box[0])  # fmt: skip
+                height, width, runs[0], word[0], code[0], away[0], slot_side[0], slot_box[0])  # fmt: skip
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _threads_simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
-                         height, width, runs, word, code, slot_side, slot_box, model, overlap):  # fmt: skip
+                         height, width, runs, word, code, away, slot_side, slot_box, model, overlap):  # fmt: skip
     n_cameras = chi.shape[1]
     n_tasks = chi.shape[0] * n_cameras
     n_chunks = min(runs.shape[0], n_tasks)
@@ -355,7 +362,7 @@ def _threads_simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, con
             p, c = task // n_cameras, task % n_cameras
             model[p, c], overlap[p, c] = _simd_task(
                 p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg[c],
-                height, width, runs[chunk], word[chunk], code[chunk], slot_side[chunk],
+                height, width, runs[chunk], word[chunk], code[chunk], away[chunk], slot_side[chunk],
                 slot_box[chunk])  # fmt: skip
 
 
@@ -405,8 +412,8 @@ class Layout(NamedTuple):
         Vertices of cluster k are ``cluster_start[k]:cluster_start[k + 1]`` of ``soa``; each
         cluster is padded to a multiple of LANES with vertices that never face the camera
         (zero normal, ``ndotv = +inf``).
-    cones : (K, 9) float64
-        Per cluster the bound read by ``_facing_away``: centre, axis, cos θ, sin θ, ρ'.
+    cones : (9, K) float64
+        Per cluster the bound read by ``_cull_clusters``: centre, axis, cos θ, sin θ, ρ'.
     corners : (16, 8, 3) float64
         Corners of each joint's vertex bounding box (local frame), for ``_joint_box``.
     """
@@ -466,7 +473,7 @@ def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE) -> Layout:
     return Layout(soa=np.ascontiguousarray(np.concatenate(columns, axis=1)),
                   joint_cluster=np.array(joint_cluster, dtype=np.int64),
                   cluster_start=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
-                  cones=np.array(cones, dtype=np.float64).reshape(-1, 9), corners=corners)  # fmt: skip
+                  cones=np.ascontiguousarray(np.array(cones, dtype=np.float64).reshape(-1, 9).T), corners=corners)  # fmt: skip
 
 
 def pack_masks(masks: np.ndarray) -> np.ndarray:
@@ -550,6 +557,7 @@ class SimdEvaluator(_CpuEvaluator):
         self._spare = (words + np.arange(longest) % LANES).astype(np.float32)
         self._word = np.zeros((n, longest), dtype=np.int32)
         self._code = np.zeros((n, longest), dtype=np.int32)
+        self._away = np.zeros((n, max(int(np.diff(joint_cluster).max()), 1)), dtype=np.bool_)
         self._slot_side = np.zeros((n, SLOTS), dtype=np.int64)
         self._slot_box = np.zeros((n, SLOTS, 4), dtype=np.int32)
 
@@ -562,7 +570,7 @@ class SimdEvaluator(_CpuEvaluator):
         kernel = _threads_simd_counts if self.threaded else _simd_counts
         kernel(params.chi, params.cam_local, params.patch, *self._layout, self._spare, self._fg,
                self.scene.height, self.scene.width, self._runs[:k], self._word[:k], self._code[:k],
-               self._slot_side[:k], self._slot_box[:k], model, overlap)  # fmt: skip
+               self._away[:k], self._slot_side[:k], self._slot_box[:k], model, overlap)  # fmt: skip
         return model, overlap
 
 
