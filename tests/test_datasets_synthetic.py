@@ -285,3 +285,14 @@ def test_cli_lists_sequences_and_writes_masks(small_root, tmp_path):
     assert isinstance(bad.exception, MmocapError) and "--frames" in str(bad.exception)
     unknown = runner.invoke(_cli(), ["synth", "S4_Walking", "--root", str(tmp_path)])
     assert isinstance(unknown.exception, MmocapError) and "S4_Walking" in str(unknown.exception)
+
+
+def test_a_second_sequence_reuses_the_subject_backgrounds(tmp_path):
+    folder = _tiny(tmp_path, 5)
+    background = folder / "Background" / "Background_1_(C2).avi"
+    before = background.stat().st_mtime_ns, background.read_bytes()
+    synthetic.generate_sequence(tmp_path, "S1", "Walking", 1, n_frames=10, seed=5, cameras=["C2", "BW4"], image_scale=0.25)
+    assert (background.stat().st_mtime_ns, background.read_bytes()) == before
+    assert humaneva.open_sequence(tmp_path, "S1", "Walking", 1).background_images("C2").shape[0] == synthetic.BACKGROUND_FRAMES
+    with pytest.raises(MmocapError, match="image_scale"):
+        synthetic.generate_sequence(tmp_path, "S1", "Walking", 1, n_frames=10, seed=5, cameras=["C2"], image_scale=0.5)

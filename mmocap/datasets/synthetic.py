@@ -11,8 +11,9 @@ with OpenCV's FFmpeg backend, and, unlike FFV1, quick to seek and decode), so th
 the same bytes.
 
 Sequences of one subject folder share its calibration and background videos, so they share the
-seed too: ``synthetic.yaml`` in the subject folder records it, and generating with another seed
-into that folder is refused unless ``force`` wipes the folder first.
+seed and image scale too: ``synthetic.yaml`` in the subject folder records them, generating with
+other settings into that folder is refused unless ``force`` wipes the folder first, and a second
+sequence of the folder reuses its background videos instead of rendering them again.
 """
 
 from __future__ import annotations
@@ -49,6 +50,7 @@ FULL_FRAMES, SHORT_FRAMES = 300, 30
 FOURCC = "MPNG"
 FORMAT_VERSION = 1
 ACTIONS = ("Walking", "Gestures")
+RIG_CAMERAS = ("C1", "C2", "C3", "BW1", "BW2", "BW3", "BW4")
 BUILTIN_SEQUENCES = tuple(f"{s}_{a}" for s in ("S1", "S2", "S3") for a in ACTIONS)
 
 #: Measurements (metres, see :class:`mmocap.body.Subject`) and clothes (BGR albedos 0..255) per subject.
@@ -95,11 +97,10 @@ def complete_marker(subject_dir: Path, action: str, trial: int) -> Path:
     return subject_dir / f"{action}_{trial}.complete.json"
 
 
-def write_true_masks(path: Path, frames: np.ndarray, masks: np.ndarray) -> None:
-    """Store true silhouettes ``masks`` (F, H, W) bool of video ``frames`` (F,) as packed bits."""
+def write_true_masks(path: Path, frames: np.ndarray, packed: np.ndarray, width: int) -> None:
+    """Store true silhouettes of video ``frames`` (F,), given as ``np.packbits(masks (F, H, W), axis=2)``."""
     with atomic.atomic_path(path) as tmp:
-        np.savez_compressed(tmp, frames=np.asarray(frames, np.int64), width=np.int64(masks.shape[2]),
-                            masks=np.packbits(masks, axis=2))  # fmt: skip
+        np.savez_compressed(tmp, frames=np.asarray(frames, np.int64), width=np.int64(width), masks=packed)
 
 
 def read_true_masks(path: str | Path) -> tuple[np.ndarray, np.ndarray]:
@@ -307,21 +308,24 @@ def _write_mocap(path: Path, joints_mm: np.ndarray, skin_mm: np.ndarray, poses: 
     atomic.write_bytes(path, bytes(data))
 
 
-def _subject_setup(subject_dir: Path, subject: str, seed: int, force: bool) -> None:
-    """Refuse to mix seeds in one subject folder (shared calibration and backgrounds) unless ``force``."""
+def _subject_setup(subject_dir: Path, settings: dict, force: bool) -> bool:
+    """Refuse to mix settings in one subject folder (its calibration and backgrounds are shared) unless
+    ``force`` wipes it. True when the folder already holds this seed's scene."""
     info = subject_dir / "synthetic.yaml"
     if info.exists():
         try:
             recorded = yaml.safe_load(info.read_text(encoding="utf-8")) or {}
         except (OSError, yaml.YAMLError):
             recorded = {}
-        if recorded.get("seed") == seed and recorded.get("format_version") == FORMAT_VERSION:
-            return
+        if recorded == settings:
+            return True
         if not force:
-            raise MmocapError(f"was generated with seed {recorded.get('seed')!r} (format {recorded.get('format_version')!r}); "
-                              f"use another root or force to regenerate the whole subject", source=subject_dir)  # fmt: skip
+            shown = ", ".join(f"{key} {recorded.get(key)!r}" for key in settings)
+            raise MmocapError(f"was generated with {shown}; use another root or force to regenerate the whole subject",
+                              source=subject_dir)  # fmt: skip
     if subject_dir.exists() and force:
         shutil.rmtree(subject_dir)
+    return False
 
 
 def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walking", trial: int = 1,
@@ -351,7 +355,7 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     image_scale : float
         Image size relative to 640 x 480 (tests use small images); intrinsics scale with it.
     force : bool
-        Wipe a subject folder generated with another seed.
+        Wipe a subject folder generated with another seed or image scale.
     progress : callable, optional
         Called with 1 after each rendered video frame.
 
@@ -369,7 +373,8 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
         raise MmocapError(f"must be an integer >= 10, got {n_frames!r}", source="n_frames")
     style = SUBJECTS[subject]
     subject_dir = root / subject
-    _subject_setup(subject_dir, subject, seed, force)
+    settings = {"seed": seed, "image_scale": float(image_scale), "format_version": FORMAT_VERSION}
+    scene_exists = _subject_setup(subject_dir, settings, force)
     complete_marker(subject_dir, action, trial).unlink(missing_ok=True)
 
     mesh = load_skinned_mesh(Subject.from_mapping(style["measurements"]))
@@ -396,16 +401,19 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
         renderers = [_CameraRenderer(cam, scene) for cam in rig]
         files = {cam.name: sequence_files(out_dir, action, trial, cam.name) for cam in rig}
         bg_gains = _lighting(-30.0 + np.arange(BACKGROUND_FRAMES) / VIDEO_RATE, seed)
-        bg_rng = np.random.default_rng([seed, int(subject[1:]), 4242])
         for cam, renderer in zip(rig, renderers):
             write_humaneva_cal(cam, files[cam.name]["calibration"])
-            writer = _VideoWriter(files[cam.name]["background"], cam)
-            for gain in bg_gains:
-                writer.write(renderer.background(gain, bg_rng))
-            writer.close()
+            existing = subject_dir / files[cam.name]["background"].relative_to(out_dir)
+            if not (scene_exists and existing.is_file()):  # the same settings render the same bytes
+                # One noise stream per camera, so that a background does not depend on the other cameras.
+                bg_rng = np.random.default_rng([seed, int(subject[1:]), 4242, RIG_CAMERAS.index(cam.name)])
+                writer = _VideoWriter(files[cam.name]["background"], cam)
+                for gain in bg_gains:
+                    writer.write(renderer.background(gain, bg_rng))
+                writer.close()
             atomic.write_text(files[cam.name]["sync"], f"1\n{MOCAP_START}\n{MOCAP_SCALE:.1f}\n")
         writers = [_VideoWriter(files[cam.name]["video"], cam) for cam in rig]
-        masks = [np.zeros((n_frames, cam.height, cam.width), bool) for cam in rig]
+        masks = [np.zeros((n_frames, cam.height, (cam.width + 7) // 8), np.uint8) for cam in rig]  # packed bits
         gains = _lighting(np.arange(n_frames) / VIDEO_RATE, seed)
         for k in range(n_frames):
             pose = poses[MOCAP_START - 1 + int(MOCAP_SCALE * k)]
@@ -415,20 +423,21 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
             colors = (albedo * shade[:, None]).astype(np.float32)
             shadow = vertices - (vertices[:, 2:3] / _LIGHT[2]) * _LIGHT
             for c, renderer in enumerate(renderers):
-                image, masks[c][k] = renderer.frame(vertices, shadow, faces, colors, gains[k], rng)
+                image, mask = renderer.frame(vertices, shadow, faces, colors, gains[k], rng)
+                masks[c][k] = np.packbits(mask, axis=1)
                 writers[c].write(image)
             if progress is not None:
                 progress(1)
         for writer in writers:
             writer.close()
         for cam, mask in zip(rig, masks):
-            write_true_masks(files[cam.name]["silhouettes"], np.arange(1, n_frames + 1), mask)
+            write_true_masks(files[cam.name]["silhouettes"], np.arange(1, n_frames + 1), mask, cam.width)
         joints_mm = 1000.0 * mesh.markers(poses)
         skin_mm = 1000.0 * motion.skin_points(mesh, poses, _skin_marker_vertices(mesh))
         (out_dir / "Mocap_Data").mkdir(parents=True, exist_ok=True)
         _write_mocap(out_dir / "Mocap_Data" / f"{action}_{trial}.mat", joints_mm, skin_mm, poses)
         atomic.write_text(out_dir / "subject.yaml", yaml.safe_dump(dict(style["measurements"]), sort_keys=True))
-        atomic.write_text(out_dir / "synthetic.yaml", yaml.safe_dump({"seed": seed, "format_version": FORMAT_VERSION}))
+        atomic.write_text(out_dir / "synthetic.yaml", yaml.safe_dump(settings))
         for path in sorted(p for p in out_dir.rglob("*") if p.is_file()):
             target = subject_dir / path.relative_to(out_dir)
             target.parent.mkdir(parents=True, exist_ok=True)
