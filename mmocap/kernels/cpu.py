@@ -31,6 +31,7 @@ from typing import NamedTuple
 import numba
 import numpy as np
 from numba import prange, types
+from numba.core import cgutils
 from numba.extending import intrinsic
 
 from mmocap.errors import MmocapError
@@ -55,6 +56,31 @@ _BIG = 1 << 30
 _FAR = np.float32(_BIG)
 _LENGTH_UNIT = np.float32(65536.0)  # run codes: column + _LENGTH_UNIT * length
 _ALL = np.uint64(0xFFFFFFFFFFFFFFFF)
+
+
+@intrinsic
+def _row_pointer(typingctx, array, row, start):
+    """Address of ``array[row, start]`` of a 2-D array, as a typed pointer (no bounds checks)."""
+
+    def codegen(context, builder, signature, args):
+        array_type = signature.args[0]
+        view = context.make_array(array_type)(context, builder, args[0])
+        index = [context.cast(builder, value, kind, types.intp) for value, kind in zip(args[1:], signature.args[1:])]
+        return cgutils.get_item_pointer2(context, builder, view.data, cgutils.unpack_tuple(builder, view.shape),
+                                         cgutils.unpack_tuple(builder, view.strides), array_type.layout, index,
+                                         wraparound=False)  # fmt: skip
+
+    return types.CPointer(array.dtype)(array, row, start), codegen
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _row(array, row, start, stop):
+    """``array[row, start:stop]`` of a C-contiguous 2-D array as a view without a reference count.
+
+    A slice holds a reference to its parent: an atomic increment and decrement per slice, which
+    cost as much as a short vectorised loop. The view must not outlive ``array``.
+    """
+    return numba.carray(_row_pointer(array, row, start), stop - start)
 
 
 @intrinsic
@@ -141,8 +167,7 @@ def _draw_runs(m, cl, side, soa, start, stop, height, width, stride, base, spare
     Two passes. The first is branch-free float32 arithmetic on small integers (exact below
     2**24) and selects over the block's structure-of-arrays, so that LLVM vectorises it at full
     float32 width (numba would widen int32 arithmetic to int64); it writes each vertex's word
-    and run code. The second, scalar, ORs the runs in. Slicing happens here rather than in the
-    caller: views made in the caller and passed in cost an atomic reference count each.
+    and run code. The second, scalar, ORs the runs in.
 
     Parameters
     ----------
@@ -164,8 +189,9 @@ def _draw_runs(m, cl, side, soa, start, stop, height, width, stride, base, spare
         at bit ``column % 64`` and spills into the next word past bit 63).
     runs : (W,) uint64
     """
-    vx, vy, vz = soa[0, start:stop], soa[1, start:stop], soa[2, start:stop]
-    nx, ny, nz, ndotv = soa[3, start:stop], soa[4, start:stop], soa[5, start:stop], soa[6, start:stop]
+    vx, vy, vz = _row(soa, 0, start, stop), _row(soa, 1, start, stop), _row(soa, 2, start, stop)
+    nx, ny, nz = _row(soa, 3, start, stop), _row(soa, 4, start, stop), _row(soa, 5, start, stop)
+    ndotv = _row(soa, 6, start, stop)
     m0, m1, m2, m3, m4, m5, m6, m7 = m[0], m[1], m[2], m[3], m[4], m[5], m[6], m[7]
     m8, m9, m10, m11 = m[8], m[9], m[10], m[11]
     c0, c1, c2 = cl[0], cl[1], cl[2]
@@ -255,9 +281,9 @@ def _cull_clusters(cones, k0, k1, cl, away):
     that covers the float32 rounding of the per-vertex test. ``away`` (>= k1 - k0,) bool, out.
     A simple loop over structure-of-arrays rows: it vectorises like ``_draw_runs``.
     """
-    ox, oy, oz = cones[0, k0:k1], cones[1, k0:k1], cones[2, k0:k1]
-    ax, ay, az = cones[3, k0:k1], cones[4, k0:k1], cones[5, k0:k1]
-    cos_t, sin_t, rho = cones[6, k0:k1], cones[7, k0:k1], cones[8, k0:k1]
+    ox, oy, oz = _row(cones, 0, k0, k1), _row(cones, 1, k0, k1), _row(cones, 2, k0, k1)
+    ax, ay, az = _row(cones, 3, k0, k1), _row(cones, 4, k0, k1), _row(cones, 5, k0, k1)
+    cos_t, sin_t, rho = _row(cones, 6, k0, k1), _row(cones, 7, k0, k1), _row(cones, 8, k0, k1)
     c0, c1, c2 = np.float64(cl[0]), np.float64(cl[1]), np.float64(cl[2])
     for i in range(ox.shape[0]):
         d0, d1, d2 = c0 - ox[i], c1 - oy[i], c2 - oz[i]
@@ -539,14 +565,25 @@ class ThreadsEvaluator(NaiveEvaluator):
 
 
 class SimdEvaluator(_CpuEvaluator):
-    """``simd``: one thread, cone culling, vectorised projection, bit-packed runs, popcount over the box."""
+    """``simd``: one thread, cone culling, vectorised projection, bit-packed runs, popcount over the box.
+
+    Parameters
+    ----------
+    body, cameras
+        As for :class:`~mmocap.kernels.base.FitnessEvaluator`.
+    cluster_size : int
+        Target vertices per normal cluster (:func:`cluster_layout`); one larger than the
+        biggest joint turns cone culling off (``scripts/bench_kernels.py`` measures that).
+    """
 
     name = "simd"
 
-    def __init__(self, body, cameras):
+    def __init__(self, body, cameras, cluster_size: int = CLUSTER_SIZE):
         super().__init__(body, cameras)
+        if isinstance(cluster_size, bool) or not isinstance(cluster_size, int | np.integer) or cluster_size < 1:
+            raise MmocapError(f"must be a positive int, got {cluster_size!r}", source="cluster_size")
         scene, n = self.scene, self._n_scratch
-        self._layout = cluster_layout(scene)
+        self._layout = cluster_layout(scene, int(cluster_size))
         stride = -(-scene.width // 64)
         words = SLOTS * (scene.height + PAD) * stride
         if words + LANES > 1 << 24:  # word indices are computed in float32
