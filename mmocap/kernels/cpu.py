@@ -235,18 +235,18 @@ def _draw_runs(m, cl, side, soa, start, stop, height, width, stride, base, spare
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _joint_box(m, corners, side, height, width, stride, box):
-    """Grow ``box`` to hold every run one joint can write; False if none can reach the image.
+def _joint_box(m, corners, side, height, width, slots, at):
+    """Grow a slot's box to hold every run one joint can write; False if none can reach the image.
 
-    ``corners`` (8, 3) float64 is the joint's vertex bounding box in its local frame. In front of
-    the camera the projection of a box lies within the hull of its corners' projections; 2
-    pixels of slack cover the float32 rounding of the per-vertex projection. With a corner behind
-    the camera (or at it) the box is the whole image. ``box`` (4,) int32: the range of patch top
-    rows and of words, as in ``_simd_task``.
+    ``corners`` (24,) float64 are the 8 corners (x, y, z) of the joint's vertex bounding box in
+    its local frame. In front of the camera the projection of a box lies within the hull of its
+    corners' projections; 2 pixels of slack cover the float32 rounding of the per-vertex
+    projection. With a corner behind the camera (or at it) the box is the whole image. The box
+    is ``slots[at:at + 4]``: the range of patch top rows and of words, as in ``_simd_task``.
     """
     u_lo, u_hi, v_lo, v_hi = np.inf, -np.inf, np.inf, -np.inf
     for k in range(8):
-        a, b, d = corners[k, 0], corners[k, 1], corners[k, 2]
+        a, b, d = corners[3 * k], corners[3 * k + 1], corners[3 * k + 2]
         w = np.float64(m[8]) * a + np.float64(m[9]) * b + np.float64(m[10]) * d + np.float64(m[11])
         if not w > 1e-6:
             u_lo, u_hi, v_lo, v_hi = -np.inf, np.inf, -np.inf, np.inf
@@ -262,10 +262,10 @@ def _joint_box(m, corners, side, height, width, stride, box):
     right = min(u_hi - first + side + 2.0, width - 1.0)
     if top > bottom or left > right:
         return False
-    box[0] = min(box[0], np.int32(np.floor(top)))
-    box[1] = max(box[1], np.int32(np.ceil(bottom)))
-    box[2] = min(box[2], np.int32(left) // 64)
-    box[3] = max(box[3], np.int32(right) // 64)
+    slots[at] = min(slots[at], np.int64(np.floor(top)))
+    slots[at + 1] = max(slots[at + 1], np.int64(np.ceil(bottom)))
+    slots[at + 2] = min(slots[at + 2], np.int64(left) // 64)
+    slots[at + 3] = max(slots[at + 3], np.int64(right) // 64)
     return True
 
 
@@ -295,34 +295,49 @@ def _cull_clusters(cones, k0, k1, cl, away):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
-               height, width, runs, word, code, away, slot_side, slot_box):  # fmt: skip
-    """|M| and |M ∩ F| of one (pose, camera).
+def _simd_task(t, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
+               height, width, stride, runs, word, code, away, slots):  # fmt: skip
+    """|M| and |M ∩ F| of task ``t`` (a pose seen by camera ``c``).
 
-    ``soa`` .. ``corners`` are :class:`Layout`'s arrays, ``spare`` as in ``_draw_runs``;
-    ``fg (H, stride) uint64`` is the bit-packed foreground. ``runs`` (flat uint64) holds SLOTS
-    run images of ``(H + PAD) * stride`` words, all-zero on entry and left all-zero on exit, then
-    LANES spare words. ``word``/``code`` (int32) are per-range scratch, ``away`` (bool)
-    per-joint scratch, ``slot_side (SLOTS,) int64`` and ``slot_box (SLOTS, 4) int32`` per-task
-    scratch: each slot's range of patch top rows and of words.
+    Every array is indexed through scalars or :func:`_row` views: an ordinary view of an array
+    that the threads share costs two atomic operations on one cache line that all of them write.
+
+    Parameters
+    ----------
+    chi, cam : (T * 16, 12), (T * 16, 3) float32
+        The tasks' chi matrices and camera centres, row ``t * 16 + j`` for joint j.
+    patch : (T, 16) int32
+    soa, joint_cluster, cluster_start, cones, corners
+        :class:`Layout`'s arrays, ``corners`` flattened to (16, 24).
+    spare : float32
+        As in ``_draw_runs``.
+    fg : (C, H * stride) uint64
+        The bit-packed foregrounds.
+    runs : (SLOTS * (H + PAD) * stride + LANES,) uint64
+        SLOTS run images, all-zero on entry and left all-zero on exit, then LANES spare words.
+    word, code : int32, away : bool
+        Per-range and per-joint scratch.
+    slots : (SLOTS * 5,) int64
+        Per patch side in use: the side, then its box (min and max patch top row, min and max word).
     """
-    stride = fg.shape[1]
     image_words = (height + PAD) * stride
+    mask = _row(fg, c, 0, fg.shape[1])
     n_slots = 0
     for j in range(joint_cluster.shape[0] - 1):
         if joint_cluster[j] == joint_cluster[j + 1]:
             continue
-        side = patch[p, c, j]
+        side = patch[t, j]
         s = 0
-        while s < n_slots and slot_side[s] != side:
+        while s < n_slots and slots[5 * s] != side:
             s += 1
         if s == n_slots:
-            slot_side[s] = side
-            slot_box[s, 0], slot_box[s, 1], slot_box[s, 2], slot_box[s, 3] = _BIG, -_BIG, _BIG, -1
+            slots[5 * s] = side
+            slots[5 * s + 1], slots[5 * s + 2], slots[5 * s + 3], slots[5 * s + 4] = _BIG, -_BIG, _BIG, -1
             n_slots += 1
-        if not _joint_box(chi[p, c, j], corners[j], side, height, width, stride, slot_box[s]):
+        m = _row(chi, 16 * t + j, 0, 12)
+        if not _joint_box(m, _row(corners, j, 0, 24), side, height, width, slots, 5 * s + 1):
             continue
-        cl = cam[p, c, j]
+        cl = _row(cam, 16 * t + j, 0, 3)
         k, last = joint_cluster[j], joint_cluster[j + 1]
         _cull_clusters(cones, k, last, cl, away)
         # Project maximal runs of consecutive clusters that are not culled, in one loop each.
@@ -332,18 +347,17 @@ def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
                 k += 1
             start, stop = cluster_start[first], cluster_start[k]
             k += 1  # past the culled cluster that ended the range
-            if start == stop:
-                continue
-            _draw_runs(chi[p, c, j], cl, side, soa, start, stop, height, width, stride, s * image_words,
-                       spare, word, code, runs)  # fmt: skip
+            if start < stop:
+                _draw_runs(m, cl, side, soa, start, stop, height, width, stride, s * image_words, spare,
+                           word, code, runs)  # fmt: skip
     # The union of the slots' patch boxes, in image rows and words.
     top, bottom, left, right = _BIG, -1, _BIG, -1
     for s in range(n_slots):
-        if slot_box[s, 3] >= 0:
-            top = min(top, slot_box[s, 0])
-            bottom = max(bottom, slot_box[s, 1] + slot_side[s] - 1)
-            left = min(left, slot_box[s, 2])
-            right = max(right, slot_box[s, 3])
+        if slots[5 * s + 4] >= 0:
+            top = min(top, slots[5 * s + 1])
+            bottom = max(bottom, slots[5 * s + 2] + slots[5 * s] - 1)
+            left = min(left, slots[5 * s + 3])
+            right = max(right, slots[5 * s + 4])
     top = max(top, 0)
     bottom = min(bottom, height - 1)
     model = 0
@@ -354,42 +368,45 @@ def _simd_task(p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
             for s in range(n_slots):
                 # Row r is covered by the runs of rows r - side + 1 .. r (a vertical dilation).
                 at = s * image_words + (r + PAD) * stride + wd
-                for k in range(slot_side[s]):
+                for k in range(slots[5 * s]):
                     acc |= runs[at - k * stride]
             model += _popcount(acc)
-            overlap += _popcount(acc & fg[r, wd])
+            overlap += _popcount(acc & mask[r * stride + wd])
     for s in range(n_slots):
-        if slot_box[s, 3] >= 0:
-            for row in range(slot_box[s, 0] + PAD, slot_box[s, 1] + PAD + 1):
+        if slots[5 * s + 4] >= 0:
+            for row in range(slots[5 * s + 1] + PAD, slots[5 * s + 2] + PAD + 1):
                 at = s * image_words + row * stride
-                for wd in range(slot_box[s, 2], slot_box[s, 3] + 1):
+                for wd in range(slots[5 * s + 3], slots[5 * s + 4] + 1):
                     runs[at + wd] = 0
     return model, overlap
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
-                 height, width, runs, word, code, away, slot_side, slot_box, model, overlap):  # fmt: skip
-    for p in range(chi.shape[0]):
-        for c in range(chi.shape[1]):
-            model[p, c], overlap[p, c] = _simd_task(
-                p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg[c],
-                height, width, runs[0], word[0], code[0], away[0], slot_side[0], slot_box[0])  # fmt: skip
+def _simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg, n_cameras,
+                 height, width, stride, runs, word, code, away, slots, model, overlap):  # fmt: skip
+    """Counts of every task into ``model``/``overlap`` (T,) int64, in this thread (row 0 of the scratch)."""
+    for t in range(patch.shape[0]):
+        model[t], overlap[t] = _simd_task(
+            t, t % n_cameras, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
+            height, width, stride, _row(runs, 0, 0, runs.shape[1]), _row(word, 0, 0, word.shape[1]),
+            _row(code, 0, 0, code.shape[1]), _row(away, 0, 0, away.shape[1]), _row(slots, 0, 0, slots.shape[1]))  # fmt: skip
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _threads_simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
-                         height, width, runs, word, code, away, slot_side, slot_box, model, overlap):  # fmt: skip
-    n_cameras = chi.shape[1]
-    n_tasks = chi.shape[0] * n_cameras
+                         n_cameras, height, width, stride, runs, word, code, away, slots, model, overlap):  # fmt: skip
+    """``_simd_counts`` over ``runs.shape[0]`` chunks in parallel: chunk k takes tasks k, k + n, ...
+    (n chunks) with row k of each scratch array."""
+    n_tasks = patch.shape[0]
     n_chunks = min(runs.shape[0], n_tasks)
     for chunk in prange(n_chunks):
-        for task in range(chunk, n_tasks, n_chunks):
-            p, c = task // n_cameras, task % n_cameras
-            model[p, c], overlap[p, c] = _simd_task(
-                p, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg[c],
-                height, width, runs[chunk], word[chunk], code[chunk], away[chunk], slot_side[chunk],
-                slot_box[chunk])  # fmt: skip
+        own_runs, own_slots = _row(runs, chunk, 0, runs.shape[1]), _row(slots, chunk, 0, slots.shape[1])
+        own_word, own_code = _row(word, chunk, 0, word.shape[1]), _row(code, chunk, 0, code.shape[1])
+        own_away = _row(away, chunk, 0, away.shape[1])
+        for t in range(chunk, n_tasks, n_chunks):
+            model[t], overlap[t] = _simd_task(
+                t, t % n_cameras, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare,
+                fg, height, width, stride, own_runs, own_word, own_code, own_away, own_slots)  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -595,20 +612,23 @@ class SimdEvaluator(_CpuEvaluator):
         self._word = np.zeros((n, longest), dtype=np.int32)
         self._code = np.zeros((n, longest), dtype=np.int32)
         self._away = np.zeros((n, max(int(np.diff(joint_cluster).max()), 1)), dtype=np.bool_)
-        self._slot_side = np.zeros((n, SLOTS), dtype=np.int64)
-        self._slot_box = np.zeros((n, SLOTS, 4), dtype=np.int32)
+        self._slots = np.zeros((n, 5 * SLOTS), dtype=np.int64)
 
     def _load_masks(self, masks: np.ndarray) -> None:
-        self._fg = pack_masks(masks)
+        packed = pack_masks(masks)
+        self._fg = packed.reshape(packed.shape[0], -1)
 
     def _counts(self, params: ProjectionParameters):
-        model, overlap = (np.empty(params.patch.shape[:2], dtype=np.int64) for _ in range(2))
+        n_poses, n_cameras = params.patch.shape[:2]
+        model, overlap = (np.empty(n_poses * n_cameras, dtype=np.int64) for _ in range(2))
         k = self._n_chunks()
+        layout, scene = self._layout, self.scene
         kernel = _threads_simd_counts if self.threaded else _simd_counts
-        kernel(params.chi, params.cam_local, params.patch, *self._layout, self._spare, self._fg,
-               self.scene.height, self.scene.width, self._runs[:k], self._word[:k], self._code[:k],
-               self._away[:k], self._slot_side[:k], self._slot_box[:k], model, overlap)  # fmt: skip
-        return model, overlap
+        kernel(params.chi.reshape(-1, 12), params.cam_local.reshape(-1, 3), params.patch.reshape(-1, N_JOINTS),
+               layout.soa, layout.joint_cluster, layout.cluster_start, layout.cones, layout.corners.reshape(N_JOINTS, 24),
+               self._spare, self._fg, n_cameras, scene.height, scene.width, -(-scene.width // 64), self._runs[:k],
+               self._word[:k], self._code[:k], self._away[:k], self._slots[:k], model, overlap)  # fmt: skip
+        return model.reshape(n_poses, n_cameras), overlap.reshape(n_poses, n_cameras)
 
 
 class ThreadsSimdEvaluator(SimdEvaluator):
