@@ -53,7 +53,6 @@ CLUSTER_SIZE = 64
 
 _HALF = np.float32(0.5)
 _BIG = 1 << 30
-_FAR = np.float32(_BIG)
 _LENGTH_UNIT = np.float32(65536.0)  # run codes: column + _LENGTH_UNIT * length
 _ALL = np.uint64(0xFFFFFFFFFFFFFFFF)
 
@@ -308,7 +307,7 @@ def _simd_task(t, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
         The tasks' chi matrices and camera centres, row ``t * 16 + j`` for joint j.
     patch : (T, 16) int32
     soa, joint_cluster, cluster_start, cones, corners
-        :class:`Layout`'s arrays, ``corners`` flattened to (16, 24).
+        :class:`Layout`'s arrays.
     spare : float32
         As in ``_draw_runs``.
     fg : (C, H * stride) uint64
@@ -457,8 +456,8 @@ class Layout(NamedTuple):
         (zero normal, ``ndotv = +inf``).
     cones : (9, K) float64
         Per cluster the bound read by ``_cull_clusters``: centre, axis, cos θ, sin θ, ρ'.
-    corners : (16, 8, 3) float64
-        Corners of each joint's vertex bounding box (local frame), for ``_joint_box``.
+    corners : (16, 24) float64
+        The 8 corners (x, y, z) of each joint's vertex bounding box (local frame), for ``_joint_box``.
     """
 
     soa: np.ndarray
@@ -477,7 +476,7 @@ def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE) -> Layout:
     """
     rows = [scene.vx, scene.vy, scene.vz, scene.nx, scene.ny, scene.nz, scene.ndotv]
     columns, cones, sizes, joint_cluster = [], [], [], [0]
-    corners = np.zeros((N_JOINTS, 8, 3))
+    corners = np.zeros((N_JOINTS, 24))
     for j in range(N_JOINTS):
         start, stop = scene.joint_start[j], scene.joint_start[j + 1]
         if stop > start:
@@ -488,7 +487,7 @@ def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE) -> Layout:
             directions = _fibonacci_sphere(-(-(stop - start) // cluster_size))
             label = np.argmax(unit @ directions.T, axis=1)
             low, high = points.min(axis=0), points.max(axis=0)
-            corners[j] = np.where(np.array([[(k >> axis) & 1 for axis in range(3)] for k in range(8)]), high, low)
+            corners[j] = np.where(np.array([[(k >> axis) & 1 for axis in range(3)] for k in range(8)]), high, low).ravel()
             for b in _sweep_order(unit, label, directions):
                 members = np.flatnonzero(label == b)
                 axis = unit[members].sum(axis=0)
@@ -625,7 +624,7 @@ class SimdEvaluator(_CpuEvaluator):
         layout, scene = self._layout, self.scene
         kernel = _threads_simd_counts if self.threaded else _simd_counts
         kernel(params.chi.reshape(-1, 12), params.cam_local.reshape(-1, 3), params.patch.reshape(-1, N_JOINTS),
-               layout.soa, layout.joint_cluster, layout.cluster_start, layout.cones, layout.corners.reshape(N_JOINTS, 24),
+               layout.soa, layout.joint_cluster, layout.cluster_start, layout.cones, layout.corners,
                self._spare, self._fg, n_cameras, scene.height, scene.width, -(-scene.width // 64), self._runs[:k],
                self._word[:k], self._code[:k], self._away[:k], self._slots[:k], model, overlap)  # fmt: skip
         return model.reshape(n_poses, n_cameras), overlap.reshape(n_poses, n_cameras)
