@@ -83,6 +83,21 @@ def _row(array, row, start, stop):
 
 
 @intrinsic
+def _claim(typingctx, queue):
+    """Atomically take the next task number from ``queue`` (1,) int64: returns it and adds 1.
+
+    The threaded kernels hand out tasks this way rather than in fixed shares, so that a thread
+    that runs late (a busy core) leaves its tasks to the others instead of holding them up.
+    """
+
+    def codegen(context, builder, signature, args):
+        counter = context.make_array(signature.args[0])(context, builder, args[0]).data
+        return builder.atomic_rmw("add", counter, context.get_constant(types.int64, 1), "monotonic")
+
+    return types.int64(queue), codegen
+
+
+@intrinsic
 def _popcount(typingctx, x):
     """``llvm.ctpop.i64``: one POPCNT instruction on x86-64."""
 
@@ -143,12 +158,14 @@ def _naive_counts(chi, cam, patch, soa, joint_start, masks, foreground, limits, 
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _threads_counts(chi, cam, patch, soa, joint_start, masks, foreground, limits, images, model, overlap):
+def _threads_counts(chi, cam, patch, soa, joint_start, masks, foreground, limits, images, queue, model, overlap):
     n_cameras = chi.shape[1]
     n_tasks = chi.shape[0] * n_cameras
-    n_chunks = min(images.shape[0], n_tasks)
-    for chunk in prange(n_chunks):
-        for task in range(chunk, n_tasks, n_chunks):
+    for chunk in prange(min(images.shape[0], n_tasks)):
+        while True:
+            task = _claim(queue)
+            if task >= n_tasks:
+                break
             p, c = task // n_cameras, task % n_cameras
             m, x = _naive_task(p, c, chi, cam, patch, soa, joint_start, masks[c], images[chunk], limits)
             model[p, c] = m
@@ -393,16 +410,18 @@ def _simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corn
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
 def _threads_simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
-                         n_cameras, height, width, stride, runs, word, code, away, slots, model, overlap):  # fmt: skip
-    """``_simd_counts`` over ``runs.shape[0]`` chunks in parallel: chunk k takes tasks k, k + n, ...
-    (n chunks) with row k of each scratch array."""
+                         n_cameras, height, width, stride, runs, word, code, away, slots, queue, model, overlap):  # fmt: skip
+    """``_simd_counts`` on ``runs.shape[0]`` threads: each owns one row of every scratch array
+    and takes tasks from ``queue`` (see :func:`_claim`) until none are left."""
     n_tasks = patch.shape[0]
-    n_chunks = min(runs.shape[0], n_tasks)
-    for chunk in prange(n_chunks):
+    for chunk in prange(min(runs.shape[0], n_tasks)):
         own_runs, own_slots = _row(runs, chunk, 0, runs.shape[1]), _row(slots, chunk, 0, slots.shape[1])
         own_word, own_code = _row(word, chunk, 0, word.shape[1]), _row(code, chunk, 0, code.shape[1])
         own_away = _row(away, chunk, 0, away.shape[1])
-        for t in range(chunk, n_tasks, n_chunks):
+        while True:
+            t = _claim(queue)
+            if t >= n_tasks:
+                break
             model[t], overlap[t] = _simd_task(
                 t, t % n_cameras, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare,
                 fg, height, width, stride, own_runs, own_word, own_code, own_away, own_slots)  # fmt: skip
@@ -567,7 +586,7 @@ class NaiveEvaluator(_CpuEvaluator):
         args = (params.chi, params.cam_local, params.patch, self._soa, self.scene.joint_start, self._masks,
                 self.foreground, self._limits)  # fmt: skip
         if self.threaded:
-            _threads_counts(*args, self._images[: self._n_chunks()], model, overlap)
+            _threads_counts(*args, self._images[: self._n_chunks()], np.zeros(1, dtype=np.int64), model, overlap)
         else:
             _naive_counts(*args, self._images[0], model, overlap)
         return model, overlap
@@ -622,11 +641,14 @@ class SimdEvaluator(_CpuEvaluator):
         model, overlap = (np.empty(n_poses * n_cameras, dtype=np.int64) for _ in range(2))
         k = self._n_chunks()
         layout, scene = self._layout, self.scene
-        kernel = _threads_simd_counts if self.threaded else _simd_counts
-        kernel(params.chi.reshape(-1, 12), params.cam_local.reshape(-1, 3), params.patch.reshape(-1, N_JOINTS),
-               layout.soa, layout.joint_cluster, layout.cluster_start, layout.cones, layout.corners,
-               self._spare, self._fg, n_cameras, scene.height, scene.width, -(-scene.width // 64), self._runs[:k],
-               self._word[:k], self._code[:k], self._away[:k], self._slots[:k], model, overlap)  # fmt: skip
+        args = (params.chi.reshape(-1, 12), params.cam_local.reshape(-1, 3), params.patch.reshape(-1, N_JOINTS),
+                layout.soa, layout.joint_cluster, layout.cluster_start, layout.cones, layout.corners, self._spare,
+                self._fg, n_cameras, scene.height, scene.width, -(-scene.width // 64), self._runs[:k], self._word[:k],
+                self._code[:k], self._away[:k], self._slots[:k])  # fmt: skip
+        if self.threaded:
+            _threads_simd_counts(*args, np.zeros(1, dtype=np.int64), model, overlap)
+        else:
+            _simd_counts(*args, model, overlap)
         return model.reshape(n_poses, n_cameras), overlap.reshape(n_poses, n_cameras)
 
 
