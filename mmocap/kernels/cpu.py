@@ -6,19 +6,18 @@ no fused multiply-adds without ``fastmath`` (which is therefore never used here)
 
 - ``naive`` (the paper's Code 1/2): per (pose, camera) clear a byte image, project every vertex
   with scalar code, write its patch byte by byte, then count over the whole image.
-- ``simd``: the vertices of each joint are split into clusters of similar normals (see
-  :func:`cluster_layout`); a cluster whose normal cone faces away from the camera is skipped
-  whole (conservative "cone culling": it would have been rejected vertex by vertex). For the
-  others, a branch-free pass over the structure-of-arrays float32 vertices, which LLVM vectorises
-  (``error_model="numpy"`` removes the division checks that would stop it), turns each vertex
-  into one bit run: a word index and a packed (bit, length) code. A scalar pass ORs the runs into
-  bit-packed rows (uint64 words). A patch is ``p`` rows of the same run, so each vertex writes its
-  run once, into the top row of its patch, in a run image shared by the joints of that patch side;
-  the counting pass ORs ``p`` consecutive rows of it (a vertical dilation) and counts ``|M|`` and
-  ``|M ∩ F|`` by popcount against the bit-packed foreground, over the bounding box of the runs
-  only, then clears just that box. Nothing ever clears or scans the whole image.
-- ``threads`` / ``threads-simd``: the same with ``prange`` over chunks of the (pose, camera)
-  tasks, each chunk owning a scratch buffer allocated once per evaluator.
+- ``simd``: each joint's vertices are split into clusters of similar normals
+  (:func:`cluster_layout`); a cluster whose normal cone faces away from the camera is skipped
+  whole (conservative cone culling). For the others a branch-free pass over the float32
+  structure-of-arrays, which LLVM vectorises (``error_model="numpy"`` drops the division checks
+  that would stop it), turns each vertex into one bit run (word, bit, length); a scalar pass ORs
+  the runs into bit-packed rows of uint64 words. A patch is ``p`` rows of one run, so each vertex
+  writes its run once, in the top row of its patch, in a run image per patch side; counting ORs
+  ``p`` consecutive rows (a vertical dilation) and takes popcounts against the bit-packed
+  foreground over the runs' bounding box only, then clears that box. Nothing clears or scans
+  the whole image.
+- ``threads`` / ``threads-simd``: the same on ``prange`` threads, each with its own scratch
+  (allocated once per evaluator), taking (pose, camera) tasks from a shared atomic counter.
 
 Counts do not depend on the order in which vertices are drawn (``|M|`` counts a union of
 patches), so ``simd`` may reorder and cull vertices and still match the reference exactly.
@@ -178,32 +177,19 @@ def _threads_counts(chi, cam, patch, soa, joint_start, masks, foreground, limits
 
 @numba.njit(cache=True, error_model="numpy")
 def _draw_runs(m, cl, side, soa, start, stop, height, width, stride, base, spare, word, code, runs):
-    """Draw the vertices ``start:stop`` of one joint as bit runs into the run buffer ``runs``.
+    """Draw the vertices ``start:stop`` of ``soa`` (one joint's) as bit runs into ``runs`` (uint64).
 
     Two passes. The first is branch-free float32 arithmetic on small integers (exact below
-    2**24) and selects over the block's structure-of-arrays, so that LLVM vectorises it at full
-    float32 width (numba would widen int32 arithmetic to int64); it writes each vertex's word
-    and run code. The second, scalar, ORs the runs in.
+    2**24) and selects, so that LLVM vectorises it at full float32 width (numba would widen int32
+    arithmetic to int64); it writes each vertex's ``word`` and ``code`` (int32 scratch,
+    ``column + 65536 * length``: the run starts at bit ``column % 64`` and spills into the next
+    word past bit 63). The second, scalar, ORs the runs in.
 
-    Parameters
-    ----------
-    m : (12,) float32
-        The joint's chi matrix.  ``cl`` (3,) float32: the camera centre in the joint's frame.
-    side : int
-        Patch side in pixels.
-    soa : (7, M) float32
-        :attr:`Layout.soa`.
-    base : int
-        Offset of the patch side's run image in ``runs``; the run of a patch whose top row is
-        ``r`` goes to word ``base + (r + PAD) * stride + column // 64``.
-    spare : (>= n,) float32
-        Word that rejected vertex ``i`` ORs a one-bit run into: one of LANES spare words past
-        the run images, never read, so the write pass needs no branch and rejected vertices in
-        a row do not queue on one word.
-    word, code : (>= n,) int32, scratch
-        Per vertex: the word its run starts in, and ``column + 65536 * length`` (the run starts
-        at bit ``column % 64`` and spills into the next word past bit 63).
-    runs : (W,) uint64
+    ``m`` (12,) float32 is the joint's chi matrix, ``cl`` (3,) float32 the camera centre in its
+    frame, ``side`` the patch side. The run of a patch whose top row is ``r`` goes to word
+    ``base + (r + PAD) * stride + column // 64``. A rejected vertex ``i`` ORs a one-bit run into
+    word ``spare[i]`` (float32), one of LANES spare words past the run images that are never
+    read: the write pass needs no branch, and rejected vertices in a row do not queue on one word.
     """
     vx, vy, vz = _row(soa, 0, start, stop), _row(soa, 1, start, stop), _row(soa, 2, start, stop)
     nx, ny, nz = _row(soa, 3, start, stop), _row(soa, 4, start, stop), _row(soa, 5, start, stop)
@@ -315,26 +301,14 @@ def _simd_task(t, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
                height, width, stride, runs, word, code, away, slots):  # fmt: skip
     """|M| and |M ∩ F| of task ``t`` (a pose seen by camera ``c``).
 
-    Every array is indexed through scalars or :func:`_row` views: an ordinary view of an array
-    that the threads share costs two atomic operations on one cache line that all of them write.
-
-    Parameters
-    ----------
-    chi, cam : (T * 16, 12), (T * 16, 3) float32
-        The tasks' chi matrices and camera centres, row ``t * 16 + j`` for joint j.
-    patch : (T, 16) int32
-    soa, joint_cluster, cluster_start, cones, corners
-        :class:`Layout`'s arrays.
-    spare : float32
-        As in ``_draw_runs``.
-    fg : (C, H * stride) uint64
-        The bit-packed foregrounds.
-    runs : (SLOTS * (H + PAD) * stride + LANES,) uint64
-        SLOTS run images, all-zero on entry and left all-zero on exit, then LANES spare words.
-    word, code : int32, away : bool
-        Per-range and per-joint scratch.
-    slots : (SLOTS * 5,) int64
-        Per patch side in use: the side, then its box (min and max patch top row, min and max word).
+    Arrays are read through scalars or :func:`_row` views: an ordinary view of an array that the
+    threads share costs two atomic operations on a cache line that all of them write.
+    ``chi`` (T * 16, 12) and ``cam`` (T * 16, 3) float32 hold row ``16 t + j`` for joint j;
+    ``patch`` (T, 16) int32; ``soa`` .. ``corners`` are :class:`Layout`'s; ``fg`` (C, H * stride)
+    uint64 the bit-packed foregrounds. ``runs`` holds SLOTS run images of ``(H + PAD) * stride``
+    words (all-zero on entry and exit) then LANES spare words; ``word``, ``code``, ``away`` are
+    scratch; ``slots`` (SLOTS * 5,) int64 holds, per patch side in use, the side and its box
+    (min and max patch top row, min and max word).
     """
     image_words = (height + PAD) * stride
     mask = _row(fg, c, 0, fg.shape[1])
