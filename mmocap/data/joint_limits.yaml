@@ -3,7 +3,7 @@
 # not listed is not a degree of freedom and stays 0. Translations are the Root pivot in metres.
 # Sign conventions (tested in tests/test_skeleton.py and tests/test_body.py):
 #   knee Rx > 0 bends the knee (heel moves back), hip Rx < 0 swings the thigh forward,
-#   elbow Rz > 0 bends the elbow, Root Rz turns the whole body about the vertical axis
+#   elbow Rz > 0 bends the elbow (the rest pose is already bent ~47 deg: Rz = -47 straightens it), Root Rz turns the whole body about the vertical axis
 #   (kept wide so a subject walking a circle never meets the bound).
 translation:
   Tx: [-6.0, 6.0]
@@ -15,10 +15,10 @@ rotation:
   UpperSpine:  {Rx: [-30, 45],   Ry: [-30, 30],   Rz: [-40, 40]}
   Neck:        {Rx: [-50, 50],   Ry: [-45, 45],   Rz: [-70, 70]}
   LShoulder:   {Rx: [-90, 90],   Ry: [-130, 130], Rz: [-130, 130]}
-  LElbow:      {Rz: [-10, 150]}
+  LElbow:      {Rz: [-50, 105]}
   LWrist:      {Ry: [-60, 60],   Rz: [-80, 80]}
   RShoulder:   {Rx: [-90, 90],   Ry: [-130, 130], Rz: [-130, 130]}
-  RElbow:      {Rz: [-10, 150]}
+  RElbow:      {Rz: [-50, 105]}
   RWrist:      {Ry: [-60, 60],   Rz: [-80, 80]}
   LHip:        {Rx: [-120, 45],  Ry: [-50, 50],   Rz: [-50, 50]}
   LKnee:       {Rx: [-5, 150]}
