@@ -34,7 +34,9 @@ class BenchRow:
 
     ``us_per_eval`` is the median call time over ``repeats`` calls divided by
     ``population * n_cameras``; the speedups divide the ``naive`` / ``numpy`` medians of the same
-    body size by this one (``None`` when that strategy was not run).
+    body size by this one (``None`` when that strategy was not run). ``first_call_s`` is the
+    first ``evaluate`` call, which compiles or loads the numba kernels at the first body size;
+    ``setup_s`` building the evaluator and setting the masks.
     """
 
     strategy: str
@@ -135,16 +137,22 @@ def bench_scene(n_vertices: int, width: int, height: int, n_cameras: int, popula
     return body, cameras, masks, poses
 
 
-def _time_calls(evaluator, poses, repeats: int, budget_s: float) -> list[float]:
-    """Wall times of up to ``repeats`` warm ``evaluate`` calls, stopping once ``budget_s`` is spent."""
-    times: list[float] = []
-    spent = 0.0
-    while len(times) < repeats and (len(times) < 1 or spent < budget_s):
-        start = time.perf_counter()
-        evaluator.evaluate(poses)
-        times.append(time.perf_counter() - start)
-        spent += times[-1]
-    return times
+def _time_rounds(evaluators: dict, poses, repeats: int, budget_s: float) -> dict[str, list[float]]:
+    """Wall times of warm ``evaluate`` calls, taken in rounds: one call of each strategy per round.
+
+    Interleaving puts every strategy's calls in the same stretch of time, so load from other
+    processes on a shared machine hits them alike and the ratios stay meaningful. A strategy
+    stops after ``repeats`` calls, or once its calls have taken ``budget_s`` seconds.
+    """
+    times: dict[str, list[float]] = {name: [] for name in evaluators}
+    while True:
+        active = [name for name, spent in times.items() if len(spent) < repeats and (not spent or sum(spent) < budget_s)]
+        if not active:
+            return times
+        for name in active:
+            start = time.perf_counter()
+            evaluators[name].evaluate(poses)
+            times[name].append(time.perf_counter() - start)
 
 
 def run_bench(
@@ -170,8 +178,8 @@ def run_bench(
     width, height, n_cameras, population : int
         Image size, cameras (of the HumanEva-like rig) and poses per ``evaluate`` call.
     repeats : int
-        Timed calls per (strategy, body size); slow strategies stop earlier, after ``budget_s``
-        seconds of calls (at least one timed call besides the first).
+        Timed calls per (strategy, body size), taken in interleaved rounds; slow strategies stop
+        earlier, after ``budget_s`` seconds of calls (at least one timed call besides the first).
     seed : int
         Seed of the ground-truth pose, the mask noise and the population.
     progress : callable, optional
@@ -194,24 +202,23 @@ def run_bench(
     with threadpool_limits(limits=1, user_api="blas"):
         for n_vertices in vertices:
             body, cameras, masks, poses = bench_scene(int(n_vertices), width, height, n_cameras, population, seed)
-            medians: dict[str, float] = {}
-            measured = []
+            evaluators, first, setup = {}, {}, {}
             for name in strategies:
                 start = time.perf_counter()
-                evaluator = make_evaluator(name, body, cameras)
-                evaluator.set_masks(masks)
-                setup = time.perf_counter() - start
+                evaluators[name] = make_evaluator(name, body, cameras)
+                evaluators[name].set_masks(masks)
+                setup[name] = time.perf_counter() - start
                 start = time.perf_counter()
-                evaluator.evaluate(poses)
-                first = time.perf_counter() - start
-                times = _time_calls(evaluator, poses, repeats, budget_s)
-                medians[name] = float(np.median(times))
-                measured.append((name, times, first, setup))
-                if progress is not None:
-                    per_eval = medians[name] / (population * n_cameras) * 1e6
-                    progress(f"{name} @ {n_vertices} vertices: {per_eval:.1f} us/eval ({len(times)} calls)")
-            for name, times, first, setup in measured:
-                median = medians[name]
+                evaluators[name].evaluate(poses)  # compiles or loads the kernels on the first size
+                first[name] = time.perf_counter() - start
+            timings = _time_rounds(evaluators, poses, repeats, budget_s)
+            medians = {name: float(np.median(times)) for name, times in timings.items()}
+            if progress is not None:
+                for name, median in medians.items():
+                    per_eval = median / (population * n_cameras) * 1e6
+                    progress(f"{name} @ {n_vertices} vertices: {per_eval:.1f} us/eval ({len(timings[name])} calls)")
+            for name in strategies:
+                times, median = timings[name], medians[name]
                 rows.append(BenchRow(
                     strategy=name, vertices=int(n_vertices), repeats=len(times),
                     us_per_eval=median / (population * n_cameras) * 1e6,
@@ -219,7 +226,7 @@ def run_bench(
                     ms_per_call=median * 1e3,
                     speedup_vs_naive=medians["naive"] / median if "naive" in medians else None,
                     speedup_vs_numpy=medians["numpy"] / median if "numpy" in medians else None,
-                    first_call_s=first, setup_s=setup,
+                    first_call_s=first[name], setup_s=setup[name],
                 ))  # fmt: skip
     settings = {"vertices": [int(n) for n in vertices], "width": width, "height": height, "n_cameras": n_cameras,
                 "population": population, "repeats": repeats, "seed": seed, "budget_s": budget_s}  # fmt: skip
