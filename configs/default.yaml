@@ -20,6 +20,8 @@ background:
   detection_rate: 0.999
   per_camera: {}           # threshold overrides, e.g. {BW1: {diff: 9.0}, C1: {cd: 12.0}}
   background_frames: 40
+  erode: 1                 # pixels peeled off each mask (the blur halo around the person)
+  grey_shadows: true       # remove cast shadows from grey cameras' masks by their texture
 tracker:
   strategy: threads-simd   # numpy | naive | simd | threads | threads-simd | cuda | multi-cuda
   evaluations: 1500

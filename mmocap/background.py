@@ -200,7 +200,8 @@ def _as_frames(frames: np.ndarray, source: str) -> np.ndarray:
     return np.ascontiguousarray(frames)
 
 
-def clean_mask(mask: np.ndarray, kernel_size: int = 3, min_area: int = 0, fill_holes: bool = False) -> np.ndarray:
+def clean_mask(mask: np.ndarray, kernel_size: int = 3, min_area: int = 0, fill_holes: bool = False,
+               erode: int = 0) -> np.ndarray:
     """Morphological clean-up of a foreground mask.
 
     Parameters
@@ -214,6 +215,10 @@ def clean_mask(mask: np.ndarray, kernel_size: int = 3, min_area: int = 0, fill_h
         Connected components (8-connected) with fewer pixels are removed.
     fill_holes : bool
         Fill background regions that do not touch the image border.
+    erode : int
+        Pixels peeled off the silhouette's border last (3x3 cross per pixel): optical blur and
+        demosaicing leave a halo about one pixel wide around the person that the per-pixel test
+        counts as foreground.
 
     Returns
     -------
@@ -236,8 +241,55 @@ def clean_mask(mask: np.ndarray, kernel_size: int = 3, min_area: int = 0, fill_h
     if fill_holes:
         _, labels = cv2.connectedComponents(1 - out, connectivity=4)
         outside = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
-        out = out | ((labels > 0) & ~np.isin(labels, outside))
+        out = (out | ((labels > 0) & ~np.isin(labels, outside))).astype(np.uint8)
+    if erode > 0:
+        out = cv2.erode(out, cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3)), iterations=int(erode))
     return out.astype(bool)
+
+
+def textured_shadows(frame: np.ndarray, background: np.ndarray, candidates: np.ndarray, window: int = 7,
+                     min_ratio: float = 0.35, max_ratio: float = 0.92, min_correlation: float = 0.6,
+                     min_texture: float = 3.0) -> np.ndarray:
+    """Cast shadows among the foreground pixels of a grey camera, by their texture.
+
+    A grey pixel has no chromaticity to tell a shadow from a dark garment, but a cast shadow only
+    scales the light falling on the floor: it is darker by a ratio below 1, and it keeps the
+    background's local pattern. The normalised cross-correlation of a window of the frame with
+    the same window of the background mean measures that (Jacques, Jung & Musse 2005), where the
+    background has enough texture for the correlation to mean anything.
+
+    Parameters
+    ----------
+    frame : (H, W) uint8
+    background : (H, W) float32
+        The model's per-pixel mean.
+    candidates : (H, W) bool
+        Pixels classified as foreground.
+    window : int
+        Side of the correlation window.
+    min_ratio, max_ratio : float
+        Darkening ``frame / background`` a shadow may have.
+    min_correlation : float
+        Least correlation of the window with the background.
+    min_texture : float
+        Least standard deviation (grey levels) of the background window.
+
+    Returns
+    -------
+    (H, W) bool
+        The candidates that are shadows.
+    """
+    image = frame.astype(np.float32)
+    size = (window, window)
+    mean_i = cv2.boxFilter(image, -1, size)
+    mean_b = cv2.boxFilter(background, -1, size)
+    var_i = cv2.boxFilter(image * image, -1, size) - mean_i * mean_i
+    var_b = cv2.boxFilter(background * background, -1, size) - mean_b * mean_b
+    cov = cv2.boxFilter(image * background, -1, size) - mean_i * mean_b
+    correlation = cov / np.sqrt(np.maximum(var_i * var_b, 1e-6))
+    ratio = image / np.maximum(background, 1.0)
+    return (candidates & (ratio >= min_ratio) & (ratio <= max_ratio) & (correlation >= min_correlation)
+            & (var_b >= min_texture * min_texture))
 
 
 class HorprasertModel:
@@ -499,8 +551,11 @@ class MaskExtractor:
     ----------
     model : HorprasertModel
         Fitted on this camera's raw background frames.
-    kernel_size, min_area, fill_holes
+    kernel_size, min_area, fill_holes, erode
         Clean-up settings, see :func:`clean_mask`.
+    grey_shadows : bool
+        In grey cameras, drop foreground pixels that :func:`textured_shadows` calls cast shadows
+        (colour cameras tell shadows by their chromaticity already).
     undistort : Camera or (map_x, map_y), optional
         Undistortion applied last (nearest neighbour): a camera (its
         :meth:`~mmocap.camera.Camera.undistort_maps`) or ``(H, W) float32`` maps for ``cv2.remap``.
@@ -508,9 +563,13 @@ class MaskExtractor:
     """
 
     def __init__(self, model: HorprasertModel, *, kernel_size: int = 3, min_area: int = 50, fill_holes: bool = False,
+                 erode: int = 0, grey_shadows: bool = True,
                  undistort: Camera | tuple[np.ndarray, np.ndarray] | None = None):
         self.model = model
         self.kernel_size, self.min_area, self.fill_holes = int(kernel_size), int(min_area), bool(fill_holes)
+        self.erode = int(erode)
+        self.grey_shadows = bool(grey_shadows) and not model.is_color
+        self._background = np.ascontiguousarray(model.mean[..., 0]) if self.grey_shadows else None
         h, w = model.shape
         if isinstance(undistort, Camera):
             if (undistort.height, undistort.width) != (h, w):
@@ -529,7 +588,8 @@ class MaskExtractor:
 
     @classmethod
     def fit(cls, frames: np.ndarray, camera: Camera | None = None, detection_rate: float = 0.999, *,
-            kernel_size: int = 3, min_area: int = 50, fill_holes: bool = False, **thresholds: float) -> MaskExtractor:
+            kernel_size: int = 3, min_area: int = 50, fill_holes: bool = False, erode: int = 0, grey_shadows: bool = True,
+            **thresholds: float) -> MaskExtractor:
         """Fit a :class:`HorprasertModel` on ``frames`` and wrap it.
 
         Parameters
@@ -540,13 +600,14 @@ class MaskExtractor:
             Undistort the masks into this camera's pinhole image.
         detection_rate : float
             See :meth:`HorprasertModel.fit`.
-        kernel_size, min_area, fill_holes
-            Clean-up settings, see :func:`clean_mask`.
+        kernel_size, min_area, fill_holes, erode, grey_shadows
+            Clean-up settings, see :class:`MaskExtractor`.
         **thresholds : float
             Threshold overrides (``cd=4.0``...), see :meth:`HorprasertModel.fit`.
         """
         model = HorprasertModel.fit(frames, detection_rate, thresholds=thresholds)
-        return cls(model, kernel_size=kernel_size, min_area=min_area, fill_holes=fill_holes, undistort=camera)
+        return cls(model, kernel_size=kernel_size, min_area=min_area, fill_holes=fill_holes, erode=erode,
+                   grey_shadows=grey_shadows, undistort=camera)
 
     def __call__(self, frame: np.ndarray) -> np.ndarray:
         """Same as :meth:`extract`."""
@@ -554,7 +615,10 @@ class MaskExtractor:
 
     def extract(self, frame: np.ndarray) -> np.ndarray:
         """The cleaned (and undistorted, if maps were given) ``(H, W) bool`` silhouette of ``frame``."""
-        mask = clean_mask(self.model.classify(frame), self.kernel_size, self.min_area, self.fill_holes)
+        mask = self.model.classify(frame)
+        if self.grey_shadows:
+            mask &= ~textured_shadows(np.asarray(frame).reshape(self._background.shape), self._background, mask)
+        mask = clean_mask(mask, self.kernel_size, self.min_area, self.fill_holes, self.erode)
         if self.maps is None:
             return mask
         return remap_mask(mask, *self.maps)

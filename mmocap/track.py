@@ -101,7 +101,10 @@ def build_mask_extractors(sequence, config: TrackConfig):
         background = sequence.background_images(camera.name)[: config.background.background_frames]
         overrides = config.background.per_camera.get(camera.name, {})
         extractors.append(
-            MaskExtractor.fit(background, camera=camera, detection_rate=config.background.detection_rate, **overrides)
+            MaskExtractor.fit(
+                background, camera=camera, detection_rate=config.background.detection_rate,
+                erode=config.background.erode, grey_shadows=config.background.grey_shadows, **overrides,
+            )  # fmt: skip
         )
     return extractors
 

@@ -5,7 +5,7 @@ Usage::
     python scripts/mask_quality.py [--root data/sequences] [--short] [--step 1] [NAME ...]
 
 Generates (or reuses) the built-in sequences, fits one :class:`mmocap.background.MaskExtractor`
-per camera on its background video (default settings, no undistortion: the masks are compared in
+per camera on its background video (the tracker's default settings, no undistortion: the masks are compared in
 the raw image, where the true silhouettes are), and prints a Markdown table of the mean IoU over
 the usable frames (every ``--step``-th) of mask vs true silhouette, per camera and sequence.
 """
@@ -23,6 +23,7 @@ REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
 from mmocap.background import MaskExtractor
+from mmocap.config import BackgroundConfig
 from mmocap.datasets import humaneva, synthetic
 
 
@@ -30,7 +31,12 @@ def sequence_iou(root: Path, name: str, step: int) -> dict[str, float]:
     """Mean IoU per camera of one built-in sequence (trial 1) under ``root``."""
     subject, action = name.split("_")
     sequence = humaneva.open_sequence(root, subject, action, 1)
-    extractors = [MaskExtractor.fit(sequence.background_images(cam.name)) for cam in sequence.cameras]
+    settings = BackgroundConfig()  # the tracker's defaults
+    extractors = [
+        MaskExtractor.fit(sequence.background_images(cam.name)[: settings.background_frames], detection_rate=settings.detection_rate,
+                          erode=settings.erode, grey_shadows=settings.grey_shadows)
+        for cam in sequence.cameras
+    ]  # fmt: skip
     truth = [sequence.true_masks(cam.name) for cam in sequence.cameras]
     scores: list[list[float]] = [[] for _ in sequence.cameras]
     index = {int(f): i for i, f in enumerate(sequence.frames)}

@@ -292,3 +292,31 @@ def test_mask_extractor_fit_shortcut(scene):
     assert iou(extractor(frame), camera.undistort_mask(square_mask())) >= 0.95
     with pytest.raises(MmocapError, match="unknown threshold"):
         bg.MaskExtractor.fit(frames, chromaticity=9.0)
+
+
+def test_grey_cast_shadow_on_texture_is_removed_but_a_dark_object_stays():
+    from mmocap.background import textured_shadows
+
+    rng = np.random.default_rng(3)
+    floor = (110 + 40 * (rng.random((60, 80)) > 0.5)).astype(np.float32)  # a textured floor
+    floor = cv2.GaussianBlur(floor, (3, 3), 0)
+    frame = floor.copy()
+    frame[10:30, 10:40] *= 0.65  # a soft cast shadow keeps the pattern
+    frame[35:55, 45:70] = 40.0  # a dark, flat object hides it
+    frame = np.clip(frame + rng.normal(0, 2, frame.shape), 0, 255).astype(np.uint8)
+    candidates = np.zeros((60, 80), bool)
+    candidates[10:30, 10:40] = True
+    candidates[35:55, 45:70] = True
+    shadows = textured_shadows(frame, floor, candidates)
+    assert shadows[14:26, 14:36].mean() > 0.85  # away from the edge, where windows straddle it
+    assert shadows[35:55, 45:70].mean() < 0.05
+    assert not shadows[~candidates].any()
+
+
+def test_erode_peels_the_border():
+    from mmocap.background import clean_mask
+
+    mask = np.zeros((20, 20), bool)
+    mask[5:15, 5:15] = True
+    eroded = clean_mask(mask, kernel_size=1, erode=1)
+    assert eroded.sum() == 64 and eroded[6:14, 6:14].all()
