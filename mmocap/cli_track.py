@@ -47,8 +47,9 @@ def track(
         f"\n{summary.frames} frames tracked ({summary.resumed_from} resumed) with {resolved.tracker.strategy}, "
         f"{resolved.tracker.evaluations} evaluations per frame, {resolved.body.vertices} vertices\n"
         f"mean error {summary.mean_error_mm:.1f} mm (median {summary.median_error_mm:.1f} mm)\n"
-        f"per frame {summary.frame_ms_per_frame:.1f} ms = fitness {summary.fitness_ms_per_frame:.1f} "
-        f"+ optimizer {summary.optimizer_ms_per_frame:.1f} + other {summary.other_ms_per_frame:.1f} "
+        f"per frame {summary.frame_ms_per_frame:.1f} ms = video and masks {summary.masks_ms_per_frame:.1f} "
+        f"+ fitness {summary.fitness_ms_per_frame:.1f} + optimizer {summary.optimizer_ms_per_frame:.1f} "
+        f"+ bookkeeping {summary.other_ms_per_frame:.1f} "
         f"({summary.fps:.2f} fps)\n"
         f"outputs: {summary.folder / 'poses.csv'}, {summary.folder / 'errors.csv'}, {summary.folder / 'run.json'}"
     )

@@ -37,6 +37,7 @@ class TrackSummary:
     frames: int
     mean_error_mm: float
     median_error_mm: float
+    masks_ms_per_frame: float
     fitness_ms_per_frame: float
     optimizer_ms_per_frame: float
     other_ms_per_frame: float
@@ -278,26 +279,28 @@ def run_track(
 
         bar = tqdm(total=len(indices), initial=done, unit="frame", desc=sequence.name, dynamic_ncols=True)
     frame_index = {int(f): i for i, f in enumerate(sequence.frames)}
-    timings: list[tuple[float, float, float]] = []
+    timings: list[tuple[float, float, float, float]] = []
     with threadpool_limits(limits=1, user_api="blas"), open(files.poses, "a", encoding="utf-8") as poses_out, open(
         files.errors, "a", encoding="utf-8"
     ) as errors_out:
         images = sequence.iter_images(int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])) if len(todo) else ()
+        # A frame's time runs from the end of the previous frame, so it includes decoding its videos.
+        t0 = time.perf_counter()
         for frame_number, images in images:
-            t0 = time.perf_counter()
             index = frame_index[int(frame_number)]
             masks = np.stack([extractor(image) for extractor, image in zip(extractors, images)])
             evaluator.set_masks(masks)
+            masks_seconds = time.perf_counter() - t0
             result = optimizer.optimize(previous, seed=frame_seed(config.tracker.seed, int(frame_number)))
             previous = result.pose
-            frame_seconds = time.perf_counter() - t0
-            timings.append((result.fitness_seconds, result.optimizer_seconds, frame_seconds))
             if sequence.valid[index]:
                 error, per_joint = marker_errors_mm(body.markers(result.pose[None])[0], sequence.joints[index])
                 error_fields = [str(int(frame_number)), repr(error)] + [repr(float(d)) for d in per_joint]
             else:
                 error = float("nan")
                 error_fields = [str(int(frame_number))] + [""] * (len(files.error_columns) - 1)
+            frame_seconds = time.perf_counter() - t0
+            timings.append((masks_seconds, result.fitness_seconds, result.optimizer_seconds, frame_seconds))
             pose_fields = [
                 str(int(frame_number)), repr(result.fitness), str(result.evaluations),
                 repr(result.fitness_seconds * 1e3), repr(frame_seconds * 1e3),
@@ -314,6 +317,7 @@ def run_track(
                 bar.update(1)
             if on_frame is not None:
                 on_frame(len(pose_rows), error, frame_seconds)
+            t0 = time.perf_counter()
     if bar is not None:
         bar.close()
     from mmocap.plots import track_figures
@@ -325,23 +329,25 @@ def run_track(
 
 
 def _summarise(folder: Path, pose_rows, error_rows, timings, resumed_from: int) -> TrackSummary:
-    """Errors over every frame of the run; the time split over the frames run by this call
-    (the optimiser's share is not in poses.csv), or over the CSV's frames if it ran none."""
+    """Errors over every frame of the run; the time split (video decoding and masks, fitness,
+    optimiser, the rest: errors, CSV rows, progress) over the frames run by this call, since
+    poses.csv keeps only the fitness and frame times, or over the CSV's frames if it ran none."""
     errors = np.array([float(r[1]) for r in error_rows if r[1]])
     if timings:
-        fitness_s, optimizer_s, frame_s = np.array(timings).mean(axis=0)
+        masks_s, fitness_s, optimizer_s, frame_s = np.array(timings).mean(axis=0)
     else:
         fitness_s = np.mean([float(r[3]) for r in pose_rows]) / 1e3 if pose_rows else 0.0
         frame_s = np.mean([float(r[4]) for r in pose_rows]) / 1e3 if pose_rows else 0.0
-        optimizer_s = float("nan")
+        masks_s = optimizer_s = float("nan")
     return TrackSummary(
         folder=folder,
         frames=len(pose_rows),
         mean_error_mm=float(errors.mean()) if len(errors) else float("nan"),
         median_error_mm=float(np.median(errors)) if len(errors) else float("nan"),
+        masks_ms_per_frame=float(masks_s * 1e3),
         fitness_ms_per_frame=float(fitness_s * 1e3),
         optimizer_ms_per_frame=float(optimizer_s * 1e3),
-        other_ms_per_frame=float((frame_s - fitness_s - optimizer_s) * 1e3),
+        other_ms_per_frame=float((frame_s - masks_s - fitness_s - optimizer_s) * 1e3),
         frame_ms_per_frame=float(frame_s * 1e3),
         resumed_from=resumed_from,
     )
