@@ -20,7 +20,7 @@ background:
   detection_rate: 0.999
   per_camera: {}           # threshold overrides, e.g. {BW1: {diff: 9.0}, C1: {cd: 12.0}}
   background_frames: 40
-  erode: 1                 # pixels peeled off each mask (the blur halo around the person)
+  erode: 0                 # pixels peeled off each mask (the blur halo); 0 matches the model's own patch spill
   grey_shadows: true       # remove cast shadows from grey cameras' masks by their texture
 tracker:
   strategy: threads-simd   # numpy | naive | simd | threads | threads-simd | cuda | multi-cuda

@@ -79,7 +79,7 @@ class BackgroundConfig(_Strict):
     detection_rate: float = Field(0.999, gt=0.5, lt=1.0, description="target detection rate that sets the thresholds")
     per_camera: dict[str, dict[str, float]] = Field(default_factory=dict, description="threshold overrides per camera")
     background_frames: int = Field(40, ge=5, description="background frames used to fit the model")
-    erode: int = Field(1, ge=0, le=5, description="pixels peeled off each mask's border (the blur halo around the person)")
+    erode: int = Field(0, ge=0, le=5, description="pixels peeled off each mask's border (the blur halo around the person)")
     grey_shadows: bool = Field(True, description="remove cast shadows from grey cameras' masks by their texture")
 
 
