@@ -5,8 +5,9 @@ tracker's: the real body resampled to N vertices, seven HumanEva-like cameras at
 (undistorted, as the tracker's masks are), foreground masks made from the reference silhouette of
 a ground-truth pose plus background-subtraction-like noise, and a population of CMA-like
 perturbations around that pose. The unit is microseconds per (pose, camera) evaluation: the
-median call time over the repeats divided by ``P * C``. Ratios between strategies are taken
-within one run (shared machines are noisy; absolute CPU times mean little).
+median call time over the repeats divided by ``P * C``. The strategies are timed in interleaved
+rounds and ratios are taken within one run (shared machines are noisy; absolute CPU times mean
+little).
 
 BLAS thread pools are pinned to one thread while timing (threadpoolctl): a multithreaded
 OpenBLAS would otherwise compete with the numba threads for the same cores.
@@ -248,7 +249,8 @@ def _machine(gpu: bool) -> dict:
     if gpu:
         from numba import cuda
 
-        info["gpu"] = cuda.get_current_device().name.decode() if cuda.is_available() else None
+        name = cuda.get_current_device().name if cuda.is_available() else None
+        info["gpu"] = name.decode() if isinstance(name, bytes) else name
     return info
 
 
