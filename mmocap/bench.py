@@ -247,10 +247,9 @@ def _machine(gpu: bool) -> dict:
         info["threading_layer"] = None
     info["blas_threads"] = 1
     if gpu:
-        from numba import cuda
+        from mmocap.kernels.cuda import device_names
 
-        name = cuda.get_current_device().name if cuda.is_available() else None
-        info["gpu"] = name.decode() if isinstance(name, bytes) else name
+        info["gpu"] = ", ".join(device_names()) or None
     return info
 
 

@@ -57,10 +57,7 @@ def bench(
 
 
 def _gpu_present() -> bool:
-    """True if numba sees a CUDA GPU (importing numba.cuda only here)."""
-    try:
-        from numba import cuda
+    """True if the GPU strategies can run here (a device and NVVM; importing numba.cuda only here)."""
+    from mmocap.kernels.cuda import cuda_available
 
-        return bool(cuda.is_available())
-    except Exception:  # a broken CUDA install means no GPU strategies, not a failed bench
-        return False
+    return cuda_available()[0]
