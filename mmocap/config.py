@@ -179,12 +179,18 @@ def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any
     return result
 
 
-def parse_track_config(data: dict[str, Any], source: str | Path) -> TrackConfig:
-    """Validate a nested dict as a :class:`TrackConfig`; MmocapError names ``source`` and the key."""
+def parse_track_config(data: dict[str, Any], source: str | Path, overrides: list[str] = ()) -> TrackConfig:
+    """Validate a nested dict as a :class:`TrackConfig`; MmocapError names the key and its origin:
+    the ``--set`` override that gave it, else ``source``."""
     try:
         return TrackConfig.model_validate(data)
     except ValidationError as error:
-        raise MmocapError(_format_error(error), source=source) from None
+        message = _format_error(error)
+        for item in overrides:
+            key = item.partition("=")[0].strip()
+            if message.startswith(f"{key}:") or message.startswith(f"{key.split('.')[0]}: {key.split('.', 1)[-1]}:"):
+                raise MmocapError(message, source=f"--set {item}") from None
+        raise MmocapError(message, source=source) from None
 
 
 def load_track_config(path: str | Path | None = None, overrides: list[str] = ()) -> TrackConfig:
@@ -198,7 +204,7 @@ def load_track_config(path: str | Path | None = None, overrides: list[str] = ())
         path = Path(path)
         data = read_yaml(path)
     data = apply_overrides(data, list(overrides))
-    return parse_track_config(data, path)
+    return parse_track_config(data, path, list(overrides))
 
 
 def config_to_dict(config: BaseModel) -> dict[str, Any]:

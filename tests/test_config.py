@@ -55,3 +55,8 @@ def test_config_file_errors_name_the_file(tmp_path):
 def test_malformed_override_is_rejected():
     with pytest.raises(MmocapError, match="--set"):
         apply_overrides({}, ["tracker.evaluations"])
+
+
+def test_a_bad_override_is_blamed_on_the_override():
+    with pytest.raises(MmocapError, match=r"^--set tracker.evaluations=-5: tracker.evaluations"):
+        load_track_config(None, ["tracker.evaluations=-5"])
