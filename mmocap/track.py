@@ -255,9 +255,6 @@ def run_track(
     sequence = open_configured_sequence(config, progress=progress)
     indices = select_frames(sequence, config.sequence.first_frame, config.sequence.last_frame)
     body = load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
-    files, pose_rows, error_rows = _prepare_folder(folder, config, body.marker_names, overwrite)
-    _write_run_json(files, config, "running", None, {"sequence": sequence.name})
-
     evaluator = make_evaluator(config.tracker.strategy, body, pinhole(sequence.cameras))
     extractors = build_mask_extractors(sequence, config)
     limits = load_joint_limits()
@@ -266,6 +263,9 @@ def run_track(
     optimizer = FrameOptimizer(
         evaluator.evaluate, limits.lower, limits.upper, DEFAULT_DOF_MASK, sigma, config.tracker.evaluations, config.tracker.population
     )
+    # Only now, with every input checked, does the run folder get touched.
+    files, pose_rows, error_rows = _prepare_folder(folder, config, body.marker_names, overwrite)
+    _write_run_json(files, config, "running", None, {"sequence": sequence.name})
 
     done = len(pose_rows)
     if done:

@@ -89,6 +89,12 @@ def test_frame_range_outside_the_sequence_is_rejected(sequence_root, tmp_path):
     assert not (tmp_path / "r").exists()
 
 
+def test_a_budget_below_the_population_writes_nothing(sequence_root, tmp_path):
+    with pytest.raises(MmocapError, match="tracker.evaluations"):
+        run_track(_config(sequence_root, tmp_path / "r", "tracker.evaluations=5"), progress=False)
+    assert not (tmp_path / "r").exists()
+
+
 def test_a_folder_holding_another_config_is_not_touched(sequence_root, tmp_path):
     folder = tmp_path / "run"
     run_track(_config(sequence_root, folder, "sequence.last_frame=6"), progress=False)
