@@ -27,6 +27,7 @@ REQUIRED_COLUMNS = ("sequence", "vertices", "evaluations", "strategy", "seed", "
 """Columns a runs.csv must have; ``frames``, ``eval_ms_per_frame``, ``fps``, ``status`` and
 ``run_folder`` are used when present (a missing ``status`` means every row is a complete run)."""
 _INTEGER_COLUMNS = ("vertices", "evaluations", "seed")
+_KNOWN_COLUMNS = frozenset(REQUIRED_COLUMNS) | {"frames", "eval_ms_per_frame", "fps", "status", "run_folder", "message"}
 _NUMBER_COLUMNS = ("mean_error_mm", "frame_ms_per_frame")
 RECOMMENDATION_RULE = (
     "each axis is scaled to [0, 1] over all configurations (min-max), and the recommended configuration is "
@@ -171,8 +172,12 @@ def load_runs(path: str | Path) -> Runs:
     several = len(strategies) > 1
     used["strategy_order"] = used["strategy"].map({name: i for i, name in enumerate(strategies)})
     used = used.sort_values(["vertices", "evaluations", "strategy_order"], ascending=[False, True, True], kind="stable")
+    # Other columns (a sweep writes one per extra grid key, e.g. tracker.population) that vary
+    # between runs are part of the configuration too.
+    extra = [c for c in frame.columns if c not in _KNOWN_COLUMNS and used[c].str.strip().nunique() > 1]
     used["configuration"] = [
-        f"ev{e} v{v}" + (f" {s}" if several else "") for e, v, s in zip(used["evaluations"], used["vertices"], used["strategy"])
+        f"ev{e} v{v}" + (f" {s}" if several else "") + "".join(f" {c}={used.at[i, c].strip()}" for c in extra)
+        for i, e, v, s in zip(used.index, used["evaluations"], used["vertices"], used["strategy"])
     ]
     configurations = list(dict.fromkeys(used["configuration"]))
     return Runs(used.drop(columns="strategy_order").sort_index(), source, int((~complete).sum()), configurations, several)

@@ -50,6 +50,12 @@ RUNS_COLUMNS = (
 run, its error's one line."""
 TIMING_COLUMNS = ("eval_ms_per_frame", "frame_ms_per_frame", "fps")
 """The runs.csv columns that differ between two executions of the same sweep."""
+DESCRIBED_KEYS = frozenset({
+    "sequence.name", "sequence.short", "sequence.subject", "sequence.action", "sequence.trial",
+    "body.vertices", "tracker.evaluations", "tracker.strategy", "tracker.seed",
+})  # fmt: skip
+"""Grid keys that DESIGN's columns already tell apart; every other grid key gets a runs.csv column
+of its own (named by the dotted key, after DESIGN's columns), so that rows stay distinguishable."""
 
 # Short spellings of the usual grid axes in run-folder names; other keys are spelled key-value.
 _NAME_PARTS = (
@@ -359,12 +365,19 @@ def _csv_field(value: Any) -> str:
     return repr(value) if isinstance(value, float) else str(value)
 
 
-def write_runs_csv(path: Path, rows: list[dict[str, Any]]) -> None:
-    """Write runs.csv atomically (floats in full precision, missing values empty)."""
+def extra_columns(sweep: Sweep) -> tuple[str, ...]:
+    """The grid keys that get a runs.csv column of their own (see :data:`DESCRIBED_KEYS`)."""
+    return tuple(key for key in sweep.grid if key not in DESCRIBED_KEYS)
+
+
+def write_runs_csv(path: Path, rows: list[dict[str, Any]], extra: tuple[str, ...] = ()) -> None:
+    """Write runs.csv atomically (floats in full precision, missing values empty), with the
+    ``extra`` grid-key columns after DESIGN's."""
+    columns = RUNS_COLUMNS[:-2] + tuple(extra) + RUNS_COLUMNS[-2:]
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")
-    writer.writerow(RUNS_COLUMNS)
-    writer.writerows([_csv_field(row[column]) for column in RUNS_COLUMNS] for row in rows)
+    writer.writerow(columns)
+    writer.writerows([_csv_field(row[column]) for column in columns] for row in rows)
     atomic.write_text(path, buffer.getvalue())
 
 
@@ -452,14 +465,19 @@ def run_sweep(
     _open_folder(sweep)
     rows: list[dict[str, Any]] = []
     todo: list[SweepRun] = []
+    extra = extra_columns(sweep)
+
+    def located(run: SweepRun, row: dict[str, Any]) -> dict[str, Any]:
+        return dict(row, run_folder=f"runs/{run.name}", **{key: run.values[key] for key in extra})
+
     for run in sweep.runs:
         row = finished_row(run.config)
         if row is None:
             row = _row(run.config, "pending")
             todo.append(run)
-        rows.append(dict(row, run_folder=f"runs/{run.name}"))
+        rows.append(located(run, row))
     skipped = len(sweep.runs) - len(todo)
-    write_runs_csv(sweep.folder / "runs.csv", rows)
+    write_runs_csv(sweep.folder / "runs.csv", rows, extra)
     if todo and prepare is not None:
         prepare([run.config for run in todo], progress)
 
@@ -472,9 +490,9 @@ def run_sweep(
 
     def finish(run: SweepRun, row: dict[str, Any]) -> None:
         nonlocal failed
-        rows[run.index] = dict(row, run_folder=f"runs/{run.name}")
+        rows[run.index] = located(run, row)
         failed += row["status"] == "failed"
-        write_runs_csv(sweep.folder / "runs.csv", rows)
+        write_runs_csv(sweep.folder / "runs.csv", rows, extra)
         if bar is not None:
             bar.set_postfix(failed=failed, remaining=sum(r["status"] == "pending" for r in rows), refresh=False)
             bar.update(1)

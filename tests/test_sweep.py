@@ -133,6 +133,17 @@ def test_failed_runs_are_recorded_and_retried_and_finished_ones_skipped(tmp_path
     assert pd.read_csv(tmp_path / "out" / "runs.csv", keep_default_na=False).equals(table)
 
 
+def test_other_grid_keys_get_columns_and_separate_report_configurations(tmp_path):
+    from mmocap.report import load_runs
+
+    path = write_sweep(tmp_path, {"tracker.population": [14, 20], "tracker.evaluations": [100]})
+    run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
+    table = pd.read_csv(tmp_path / "out" / "runs.csv")
+    assert table["tracker.population"].tolist() == [14, 20]
+    assert list(table.columns[-3:]) == ["tracker.population", "run_folder", "message"]
+    assert load_runs(tmp_path / "out").configurations == ["ev100 v27393 tracker.population=14", "ev100 v27393 tracker.population=20"]
+
+
 def test_a_raising_runner_in_a_process_pool_fails_only_its_run(tmp_path):
     path = write_sweep(tmp_path, {"tracker.seed": [13, 0, 1]})
     result = run_sweep(load_sweep(path), workers=2, progress=False, runner=fake_runner, prepare=None)
