@@ -25,7 +25,7 @@ background:
 tracker:
   strategy: threads-simd   # numpy | naive | simd | threads | threads-simd | cuda | multi-cuda
   evaluations: 1500
-  population: null         # null = pycma's default, 14 at 39 DOF
+  population: 20           # null = pycma's default, 14 at 39 DOF (docs/tracking.md compares them)
   sigma_translation: 0.02  # metres
   sigma_rotation: 0.06     # radians
   seed: 0

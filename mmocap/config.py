@@ -88,7 +88,9 @@ class TrackerConfig(_Strict):
 
     strategy: str = Field("threads-simd", description="fitness strategy (mmocap bench lists them)")
     evaluations: int = Field(1500, gt=0, description="fitness evaluations per frame")
-    population: int | None = Field(None, ge=2, description="CMA-ES population; pycma's default 4 + 3 ln(39) = 14 when omitted")
+    population: int | None = Field(
+        20, ge=2, description="CMA-ES population; null for pycma's default 4 + 3 ln(39) = 14 (docs/tracking.md compares them)"
+    )
     sigma_translation: float = Field(0.02, gt=0, description="initial step size of Tx, Ty, Tz (metres)")
     sigma_rotation: float = Field(0.06, gt=0, description="initial step size of the rotations (radians)")
     seed: int = Field(0, description="seed of the search")
