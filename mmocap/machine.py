@@ -37,8 +37,3 @@ def machine_info() -> dict:
         "versions": {name: _version(name) for name in ("mmocap", "numpy", "numba", "cma", "opencv-python-headless")},
     }
 
-
-def describe_machine() -> str:
-    """One line for tables: ``<cpu>, <n> cores, numba <v>``."""
-    info = machine_info()
-    return f"{info['cpu']}, {info['cores']} cores, Python {info['python']}, numba {info['versions']['numba']}"
