@@ -2,7 +2,10 @@
 
 A strategy is built once per sequence (:class:`FitnessEvaluator`), gets the frame's undistorted
 foreground masks once per frame (:meth:`FitnessEvaluator.set_masks`) and then evaluates whole
-CMA-ES populations (:meth:`FitnessEvaluator.evaluate`). Every strategy starts from the same
+CMA-ES populations (:meth:`FitnessEvaluator.evaluate`). A search that moves only some joints
+fixes the rest once (:meth:`FitnessEvaluator.set_static`): strategies that support sub-tree
+rendering then rasterise only the moving joints over a base silhouette of the static ones, with
+the counts of a full render. Every strategy starts from the same
 :func:`projection_parameters` so that they all rasterise bit-identical silhouettes; the
 rasterisation rule is written out in ``docs/architecture.md`` and in :mod:`mmocap.kernels.reference`.
 """
@@ -15,7 +18,7 @@ import numba
 import numpy as np
 
 from mmocap.errors import MmocapError
-from mmocap.skeleton import N_JOINTS, PARENTS, _forward_kinematics, validate_poses
+from mmocap.skeleton import JOINTS, N_JOINTS, N_PARAMS, PARAM_NAMES, PARENTS, _forward_kinematics, joint_index, validate_poses
 
 # A vertex is rasterised only if it lies in front of the camera (w > MIN_DEPTH, in metres since
 # K's last row is (0, 0, 1)) and its centre projects within MARGIN pixels of the image, which
@@ -214,11 +217,78 @@ def validate_masks(masks, scene: Scene) -> np.ndarray:
     return np.ascontiguousarray(array != 0, dtype=np.uint8)
 
 
+def moving_closure(joints) -> np.ndarray:
+    """The joints that move when ``joints`` do: them and all their descendants, ``(16,) bool``.
+
+    ``joints`` are names of :data:`mmocap.skeleton.JOINTS` or indices into it.
+    """
+    moving = np.zeros(N_JOINTS, dtype=bool)
+    for joint in joints:
+        if isinstance(joint, str):
+            index = joint_index(joint)
+        elif isinstance(joint, int | np.integer) and not isinstance(joint, bool) and 0 <= joint < N_JOINTS:
+            index = int(joint)
+        else:
+            raise MmocapError(f"not a joint name or index: {joint!r}", source="moving_joints")
+        moving[index] = True
+    # PARENTS lists every parent before its children, so one pass in order closes the set.
+    for j in range(N_JOINTS):
+        if PARENTS[j] >= 0 and moving[PARENTS[j]]:
+            moving[j] = True
+    return moving
+
+
+def static_parameters(moving: np.ndarray) -> np.ndarray:
+    """The pose parameters that place some static joint, ``(51,) bool``, for a closed ``moving`` (16,) bool.
+
+    A static joint's transform depends on its own rotation and its ancestors' (all static, as the
+    moving set is closed under descendants), and on the root translation.
+    """
+    static = np.zeros(N_PARAMS, dtype=bool)
+    if not moving.all():
+        static[:3] = True
+        static[3:] = np.repeat(~moving, 3)
+    return static
+
+
+@dataclass(frozen=True)
+class StaticPart:
+    """The part of the body a search holds fixed (see :meth:`FitnessEvaluator.set_static`).
+
+    Attributes
+    ----------
+    pose : (51,) float64
+        The pose the static joints are rendered at.
+    moving : (16,) bool
+        Joints rasterised per candidate (closed under descendants).
+    parameters : (51,) bool
+        Parameters every candidate must share with ``pose``.
+    """
+
+    pose: np.ndarray
+    moving: np.ndarray
+    parameters: np.ndarray
+
+    @property
+    def moving_joints(self) -> np.ndarray:
+        """Indices of the moving joints, ``(K,) int64``."""
+        return np.flatnonzero(self.moving).astype(np.int64)
+
+    @property
+    def static_joints(self) -> np.ndarray:
+        """Indices of the static joints, ``(16 - K,) int64``."""
+        return np.flatnonzero(~self.moving).astype(np.int64)
+
+
 class FitnessEvaluator:
     """Base class of the fitness strategies.
 
     Subclasses implement ``_load_masks(masks (C, H, W) uint8)`` and
-    ``_counts(params: ProjectionParameters) -> (model, overlap)``, both (P, C) int64.
+    ``_counts(params: ProjectionParameters) -> (model, overlap)``, both (P, C) int64. Those
+    with sub-tree rendering (``subtree`` in the registry of :mod:`mmocap.kernels`) also implement
+    ``_load_static(params, static: StaticPart)``, which rasterises the static joints of the one
+    pose of ``params``, and ``_counts_moving(params, static)``, which rasterises only the moving
+    joints over that base. The defaults render every candidate in full: the same counts.
 
     Parameters
     ----------
@@ -233,23 +303,90 @@ class FitnessEvaluator:
     def __init__(self, body, cameras):
         self.scene = Scene.from_body(body, cameras)
         self.foreground: np.ndarray | None = None
+        self.static: StaticPart | None = None
 
     def set_masks(self, masks) -> None:
-        """Set the frame's foreground masks, ``(C, H, W)`` bool or uint8 (non-zero = foreground)."""
+        """Set the frame's foreground masks, ``(C, H, W)`` bool or uint8 (non-zero = foreground).
+
+        Clears the static part (its base silhouette was counted against the old masks).
+        """
         masks = validate_masks(masks, self.scene)
+        self.static = None
         self.foreground = masks.reshape(masks.shape[0], -1).sum(axis=1, dtype=np.int64)
         self._load_masks(masks)
+
+    def set_static(self, pose, moving_joints) -> None:
+        """Hold every joint but ``moving_joints`` (and their descendants) at ``pose`` until cleared.
+
+        Parameters
+        ----------
+        pose : (51,) float64
+            The pose of the static joints.
+        moving_joints : iterable of str or int
+            Joint names or indices; their descendants move with them.
+
+        Later calls of :meth:`counts` / :meth:`evaluate` take poses that agree with ``pose`` on
+        every parameter that places a static joint (MmocapError otherwise) and return the counts
+        of a full render of each pose. Setting the whole body as moving is the same as
+        :meth:`clear_static`.
+        """
+        if self.foreground is None:
+            raise MmocapError("set_masks() must be called before set_static()", source=self.name)
+        pose = validate_poses(pose, "pose")
+        if pose.shape[0] != 1:
+            raise MmocapError(f"must be one pose (51,), got shape {pose.shape}", source="pose")
+        moving = moving_closure(moving_joints)
+        if moving.all():
+            self.static = None
+            return
+        static = StaticPart(pose[0].copy(), moving, static_parameters(moving))
+        self.static = None  # the base is half-made until _load_static returns
+        self._load_static(projection_parameters(pose, self.scene), static)
+        self.static = static
+
+    def clear_static(self) -> None:
+        """Render every joint of every candidate again."""
+        self.static = None
 
     def counts(self, poses) -> tuple[np.ndarray, np.ndarray]:
         """``|M|`` and ``|M ∩ F|`` per (pose, camera), both ``(P, C) int64``."""
         if self.foreground is None:
             raise MmocapError("set_masks() must be called before evaluating poses", source=self.name)
-        return self._counts(projection_parameters(poses, self.scene))
+        poses = validate_poses(poses)
+        if self.static is None:
+            return self._counts(projection_parameters(poses, self.scene))
+        self._check_static(poses)
+        return self._counts_moving(projection_parameters(poses, self.scene), self.static)
 
     def evaluate(self, poses) -> np.ndarray:
         """Fitness of each pose, ``(P, 51) float64 -> (P,) float64`` (0 = perfect match)."""
+        poses = validate_poses(poses)
+        if self.static is not None:
+            # Also here for strategies that override counts() (they render in full).
+            self._check_static(poses)
         model, overlap = self.counts(poses)
         return fitness_from_counts(model, overlap, self.foreground)
+
+    def _check_static(self, poses: np.ndarray) -> None:
+        """MmocapError unless every pose places the static joints as the static pose does."""
+        static = self.static
+        differs = poses[:, static.parameters] != static.pose[static.parameters]
+        if differs.any():
+            p, k = np.argwhere(differs)[0]
+            name = np.asarray(PARAM_NAMES)[static.parameters][k]
+            moving = ", ".join(JOINTS[j] for j in static.moving_joints)
+            raise MmocapError(
+                f"pose {p} changes {name}, which moves a static joint (moving: {moving}); "
+                "call set_static() again or clear_static()",
+                source="poses",
+            )
+
+    def _load_static(self, params: ProjectionParameters, static: StaticPart) -> None:
+        """Prepare the base silhouette of the static joints; the default renders in full, so nothing."""
+
+    def _counts_moving(self, params: ProjectionParameters, static: StaticPart) -> tuple[np.ndarray, np.ndarray]:
+        """Counts with the static part set; the default renders every joint (the same counts)."""
+        return self._counts(params)
 
     def _load_masks(self, masks: np.ndarray) -> None:
         raise NotImplementedError

@@ -34,7 +34,7 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from mmocap.errors import MmocapError
-from mmocap.kernels.base import MARGIN, MAX_PATCH, MIN_DEPTH, FitnessEvaluator, ProjectionParameters, Scene
+from mmocap.kernels.base import MARGIN, MAX_PATCH, MIN_DEPTH, FitnessEvaluator, ProjectionParameters, Scene, StaticPart
 from mmocap.skeleton import N_JOINTS
 
 # Run images keep PAD rows above row 0: a patch of side p <= MAX_PATCH whose top row is up to
@@ -111,13 +111,13 @@ def _popcount(typingctx, x):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _naive_task(p, c, chi, cam, patch, soa, joint_start, mask, image, limits):
-    """|M| and |M xor F| of one (pose, camera) with a byte image ``image (H, W) uint8``."""
+def _naive_draw(p, c, chi, cam, patch, soa, joint_start, joints, image, limits):
+    """Set the patches of joints ``joints`` (K,) int64 of one (pose, camera) in ``image (H, W) uint8``."""
     height, width = image.shape
     vx, vy, vz, nx, ny, nz, ndotv = soa[0], soa[1], soa[2], soa[3], soa[4], soa[5], soa[6]
     u_max, v_max = limits[0], limits[1]
-    image[:, :] = 0
-    for j in range(joint_start.shape[0] - 1):
+    for jj in range(joints.shape[0]):
+        j = joints[jj]
         m = chi[p, c, j]
         cl = cam[p, c, j]
         side = patch[p, c, j]
@@ -137,6 +137,15 @@ def _naive_task(p, c, chi, cam, patch, soa, joint_start, mask, image, limits):
             for r in range(max(r0, 0), min(r0 + side, height)):
                 for col in range(max(c0, 0), min(c0 + side, width)):
                     image[r, col] = 1
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _naive_task(p, c, chi, cam, patch, soa, joint_start, joints, mask, base, image, limits):
+    """|M| and |M xor F| of one (pose, camera): ``image (H, W) uint8`` starts as ``base`` (the
+    static joints' silhouette, or zeros), gets the patches of ``joints``, and is counted whole."""
+    height, width = image.shape
+    image[:, :] = base
+    _naive_draw(p, c, chi, cam, patch, soa, joint_start, joints, image, limits)
     model = 0
     xor = 0
     for r in range(height):
@@ -147,17 +156,25 @@ def _naive_task(p, c, chi, cam, patch, soa, joint_start, mask, image, limits):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _naive_counts(chi, cam, patch, soa, joint_start, masks, foreground, limits, image, model, overlap):
+def _naive_base(chi, cam, patch, soa, joint_start, joints, limits, base):
+    """The silhouettes of joints ``joints`` of pose 0 in every camera, into ``base (C, H, W) uint8``."""
+    for c in range(base.shape[0]):
+        base[c] = 0
+        _naive_draw(0, c, chi, cam, patch, soa, joint_start, joints, base[c], limits)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _naive_counts(chi, cam, patch, soa, joint_start, joints, masks, base, foreground, limits, image, model, overlap):
     for p in range(chi.shape[0]):
         for c in range(chi.shape[1]):
-            m, x = _naive_task(p, c, chi, cam, patch, soa, joint_start, masks[c], image, limits)
+            m, x = _naive_task(p, c, chi, cam, patch, soa, joint_start, joints, masks[c], base[c], image, limits)
             model[p, c] = m
             # |M xor F| = |M| + |F| - 2 |M ∩ F|.
             overlap[p, c] = (m + foreground[c] - x) // 2
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _threads_counts(chi, cam, patch, soa, joint_start, masks, foreground, limits, images, queue, model, overlap):
+def _threads_counts(chi, cam, patch, soa, joint_start, joints, masks, base, foreground, limits, images, queue, model, overlap):
     n_cameras = chi.shape[1]
     n_tasks = chi.shape[0] * n_cameras
     for chunk in prange(min(images.shape[0], n_tasks)):
@@ -166,7 +183,7 @@ def _threads_counts(chi, cam, patch, soa, joint_start, masks, foreground, limits
             if task >= n_tasks:
                 break
             p, c = task // n_cameras, task % n_cameras
-            m, x = _naive_task(p, c, chi, cam, patch, soa, joint_start, masks[c], images[chunk], limits)
+            m, x = _naive_task(p, c, chi, cam, patch, soa, joint_start, joints, masks[c], base[c], images[chunk], limits)
             model[p, c] = m
             overlap[p, c] = (m + foreground[c] - x) // 2
 
@@ -297,23 +314,16 @@ def _cull_clusters(cones, k0, k1, cl, away):
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _simd_task(t, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
+def _simd_draw(t, joints, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare,
                height, width, stride, runs, word, code, away, slots):  # fmt: skip
-    """|M| and |M ∩ F| of task ``t`` (a pose seen by camera ``c``).
+    """Draw joints ``joints`` (K,) int64 of task ``t`` as runs; return the number of slots in use.
 
-    Arrays are read through scalars or :func:`_row` views: an ordinary view of an array that the
-    threads share costs two atomic operations on a cache line that all of them write.
-    ``chi`` (T * 16, 12) and ``cam`` (T * 16, 3) float32 hold row ``16 t + j`` for joint j;
-    ``patch`` (T, 16) int32; ``soa`` .. ``corners`` are :class:`Layout`'s; ``fg`` (C, H * stride)
-    uint64 the bit-packed foregrounds. ``runs`` holds SLOTS run images of ``(H + PAD) * stride``
-    words (all-zero on entry and exit) then LANES spare words; ``word``, ``code``, ``away`` are
-    scratch; ``slots`` (SLOTS * 5,) int64 holds, per patch side in use, the side and its box
-    (min and max patch top row, min and max word).
+    Arguments as for :func:`_simd_task`.
     """
     image_words = (height + PAD) * stride
-    mask = _row(fg, c, 0, fg.shape[1])
     n_slots = 0
-    for j in range(joint_cluster.shape[0] - 1):
+    for jj in range(joints.shape[0]):
+        j = joints[jj]
         if joint_cluster[j] == joint_cluster[j + 1]:
             continue
         side = patch[t, j]
@@ -340,7 +350,12 @@ def _simd_task(t, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
             if start < stop:
                 _draw_runs(m, cl, side, soa, start, stop, height, width, stride, s * image_words, spare,
                            word, code, runs)  # fmt: skip
-    # The union of the slots' patch boxes, in image rows and words.
+    return n_slots
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _runs_box(slots, n_slots, height):
+    """The union of the slots' patch boxes, in image rows and words: (top, bottom, left, right)."""
     top, bottom, left, right = _BIG, -1, _BIG, -1
     for s in range(n_slots):
         if slots[5 * s + 4] >= 0:
@@ -348,10 +363,47 @@ def _simd_task(t, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
             bottom = max(bottom, slots[5 * s + 2] + slots[5 * s] - 1)
             left = min(left, slots[5 * s + 3])
             right = max(right, slots[5 * s + 4])
-    top = max(top, 0)
-    bottom = min(bottom, height - 1)
+    return max(top, 0), min(bottom, height - 1), left, right
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _clear_runs(runs, slots, n_slots, image_words, stride):
+    """Zero the run words of every slot's box, leaving ``runs`` all-zero for the next task."""
+    for s in range(n_slots):
+        if slots[5 * s + 4] >= 0:
+            for row in range(slots[5 * s + 1] + PAD, slots[5 * s + 2] + PAD + 1):
+                at = s * image_words + row * stride
+                for wd in range(slots[5 * s + 3], slots[5 * s + 4] + 1):
+                    runs[at + wd] = 0
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _simd_task(t, c, joints, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
+               base, base_counts, has_base, height, width, stride, runs, word, code, away, slots):  # fmt: skip
+    """|M| and |M ∩ F| of task ``t`` (a pose seen by camera ``c``), drawing only ``joints``.
+
+    Arrays are read through scalars or :func:`_row` views: an ordinary view of an array that the
+    threads share costs two atomic operations on a cache line that all of them write.
+    ``joints`` (K,) int64 are the joints to draw; ``chi`` (T * 16, 12) and ``cam`` (T * 16, 3)
+    float32 hold row ``16 t + j`` for joint j; ``patch`` (T, 16) int32; ``soa`` .. ``corners``
+    are :class:`Layout`'s; ``fg`` (C, H * stride) uint64 the bit-packed foregrounds. With
+    ``has_base``, ``base`` (C, H * stride) uint64 is the bit-packed silhouette of the joints not
+    drawn and ``base_counts`` (C, 2) int64 its |M| and |M ∩ F|: the counts are the base's plus
+    those of the drawn pixels outside the base, which lie in the runs' box. ``runs`` holds SLOTS
+    run images of ``(H + PAD) * stride`` words (all-zero on entry and exit) then LANES spare
+    words; ``word``, ``code``, ``away`` are scratch; ``slots`` (SLOTS * 5,) int64 holds, per
+    patch side in use, the side and its box (min and max patch top row, min and max word).
+    """
+    image_words = (height + PAD) * stride
+    mask = _row(fg, c, 0, fg.shape[1])
+    n_slots = _simd_draw(t, joints, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare,
+                         height, width, stride, runs, word, code, away, slots)  # fmt: skip
+    top, bottom, left, right = _runs_box(slots, n_slots, height)
     model = 0
     overlap = 0
+    below = _row(base, c, 0, base.shape[1])
+    if has_base:
+        model, overlap = base_counts[c, 0], base_counts[c, 1]
     for r in range(top, bottom + 1):
         for wd in range(left, right + 1):
             acc = np.uint64(0)
@@ -360,31 +412,60 @@ def _simd_task(t, c, chi, cam, patch, soa, joint_cluster, cluster_start, cones, 
                 at = s * image_words + (r + PAD) * stride + wd
                 for k in range(slots[5 * s]):
                     acc |= runs[at - k * stride]
+            if has_base:
+                acc &= ~below[r * stride + wd]  # only pixels the base does not cover yet
             model += _popcount(acc)
             overlap += _popcount(acc & mask[r * stride + wd])
-    for s in range(n_slots):
-        if slots[5 * s + 4] >= 0:
-            for row in range(slots[5 * s + 1] + PAD, slots[5 * s + 2] + PAD + 1):
-                at = s * image_words + row * stride
-                for wd in range(slots[5 * s + 3], slots[5 * s + 4] + 1):
-                    runs[at + wd] = 0
+    _clear_runs(runs, slots, n_slots, image_words, stride)
     return model, overlap
 
 
 @numba.njit(cache=True, error_model="numpy")
-def _simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg, n_cameras,
-                 height, width, stride, runs, word, code, away, slots, model, overlap):  # fmt: skip
+def _simd_base(joints, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
+               height, width, stride, runs, word, code, away, slots, base, base_counts):  # fmt: skip
+    """Draw ``joints`` of the one pose of ``chi`` into ``base`` (C, H * stride) uint64 in every
+    camera, with its |M| and |M ∩ F| into ``base_counts`` (C, 2); scratch as for :func:`_simd_task`."""
+    image_words = (height + PAD) * stride
+    for c in range(base.shape[0]):
+        image = _row(base, c, 0, base.shape[1])
+        mask = _row(fg, c, 0, fg.shape[1])
+        image[:] = 0
+        n_slots = _simd_draw(c, joints, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare,
+                             height, width, stride, runs, word, code, away, slots)  # fmt: skip
+        top, bottom, left, right = _runs_box(slots, n_slots, height)
+        model = 0
+        overlap = 0
+        for r in range(top, bottom + 1):
+            for wd in range(left, right + 1):
+                acc = np.uint64(0)
+                for s in range(n_slots):
+                    at = s * image_words + (r + PAD) * stride + wd
+                    for k in range(slots[5 * s]):
+                        acc |= runs[at - k * stride]
+                image[r * stride + wd] = acc
+                model += _popcount(acc)
+                overlap += _popcount(acc & mask[r * stride + wd])
+        base_counts[c, 0], base_counts[c, 1] = model, overlap
+        _clear_runs(runs, slots, n_slots, image_words, stride)
+
+
+@numba.njit(cache=True, error_model="numpy")
+def _simd_counts(joints, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg, base,
+                 base_counts, has_base, n_cameras, height, width, stride, runs, word, code, away, slots, model,
+                 overlap):  # fmt: skip
     """Counts of every task into ``model``/``overlap`` (T,) int64, in this thread (row 0 of the scratch)."""
     for t in range(patch.shape[0]):
         model[t], overlap[t] = _simd_task(
-            t, t % n_cameras, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
-            height, width, stride, _row(runs, 0, 0, runs.shape[1]), _row(word, 0, 0, word.shape[1]),
-            _row(code, 0, 0, code.shape[1]), _row(away, 0, 0, away.shape[1]), _row(slots, 0, 0, slots.shape[1]))  # fmt: skip
+            t, t % n_cameras, joints, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
+            base, base_counts, has_base, height, width, stride, _row(runs, 0, 0, runs.shape[1]),
+            _row(word, 0, 0, word.shape[1]), _row(code, 0, 0, code.shape[1]), _row(away, 0, 0, away.shape[1]),
+            _row(slots, 0, 0, slots.shape[1]))  # fmt: skip
 
 
 @numba.njit(cache=True, error_model="numpy", parallel=True)
-def _threads_simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
-                         n_cameras, height, width, stride, runs, word, code, away, slots, queue, model, overlap):  # fmt: skip
+def _threads_simd_counts(joints, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare, fg,
+                         base, base_counts, has_base, n_cameras, height, width, stride, runs, word, code, away,
+                         slots, queue, model, overlap):  # fmt: skip
     """``_simd_counts`` on ``runs.shape[0]`` threads: each owns one row of every scratch array
     and takes tasks from ``queue`` (see :func:`_claim`) until none are left."""
     n_tasks = patch.shape[0]
@@ -397,8 +478,9 @@ def _threads_simd_counts(chi, cam, patch, soa, joint_cluster, cluster_start, con
             if t >= n_tasks:
                 break
             model[t], overlap[t] = _simd_task(
-                t, t % n_cameras, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners, spare,
-                fg, height, width, stride, own_runs, own_word, own_code, own_away, own_slots)  # fmt: skip
+                t, t % n_cameras, joints, chi, cam, patch, soa, joint_cluster, cluster_start, cones, corners,
+                spare, fg, base, base_counts, has_base, height, width, stride, own_runs, own_word, own_code,
+                own_away, own_slots)  # fmt: skip
 
 
 # --------------------------------------------------------------------------------------------
@@ -556,7 +638,11 @@ class _CpuEvaluator(FitnessEvaluator):
 
 
 class NaiveEvaluator(_CpuEvaluator):
-    """``naive``: one thread, scalar loops, byte image cleared and counted whole (paper Code 1/2)."""
+    """``naive``: one thread, scalar loops, byte image cleared and counted whole (paper Code 1/2).
+
+    Sub-tree rendering starts each image as a copy of the static joints' silhouette instead of
+    clearing it, then draws only the moving joints; the image is still counted whole.
+    """
 
     name = "naive"
 
@@ -566,14 +652,27 @@ class NaiveEvaluator(_CpuEvaluator):
         self._soa = np.stack([s.vx, s.vy, s.vz, s.nx, s.ny, s.nz, s.ndotv])
         self._limits = np.array([np.float32(s.width) + MARGIN, np.float32(s.height) + MARGIN], dtype=np.float32)
         self._images = np.zeros((self._n_scratch, s.height, s.width), dtype=np.uint8)
+        self._all_joints = np.arange(N_JOINTS, dtype=np.int64)
+        self._empty = np.zeros((s.n_cameras, s.height, s.width), dtype=np.uint8)
+        self._base = np.zeros_like(self._empty)
 
     def _load_masks(self, masks: np.ndarray) -> None:
         self._masks = masks
 
+    def _load_static(self, params: ProjectionParameters, static: StaticPart) -> None:
+        _naive_base(params.chi, params.cam_local, params.patch, self._soa, self.scene.joint_start, static.static_joints,
+                    self._limits, self._base)  # fmt: skip
+
     def _counts(self, params: ProjectionParameters):
+        return self._draw_counts(params, self._all_joints, self._empty)
+
+    def _counts_moving(self, params: ProjectionParameters, static: StaticPart):
+        return self._draw_counts(params, static.moving_joints, self._base)
+
+    def _draw_counts(self, params: ProjectionParameters, joints: np.ndarray, base: np.ndarray):
         model, overlap = (np.empty(params.patch.shape[:2], dtype=np.int64) for _ in range(2))
-        args = (params.chi, params.cam_local, params.patch, self._soa, self.scene.joint_start, self._masks,
-                self.foreground, self._limits)  # fmt: skip
+        args = (params.chi, params.cam_local, params.patch, self._soa, self.scene.joint_start, joints, self._masks,
+                base, self.foreground, self._limits)  # fmt: skip
         if self.threaded:
             _threads_counts(*args, self._images[: self._n_chunks()], np.zeros(1, dtype=np.int64), model, overlap)
         else:
@@ -590,6 +689,10 @@ class ThreadsEvaluator(NaiveEvaluator):
 
 class SimdEvaluator(_CpuEvaluator):
     """``simd``: one thread, cone culling, vectorised projection, bit-packed runs, popcount over the box.
+
+    Sub-tree rendering draws the static joints once into a bit-packed base image with its counts;
+    each candidate then draws only the moving joints' runs and counts, over their box, the pixels
+    the base does not cover yet.
 
     Parameters
     ----------
@@ -620,20 +723,40 @@ class SimdEvaluator(_CpuEvaluator):
         self._code = np.zeros((n, longest), dtype=np.int32)
         self._away = np.zeros((n, max(int(np.diff(joint_cluster).max()), 1)), dtype=np.bool_)
         self._slots = np.zeros((n, 5 * SLOTS), dtype=np.int64)
+        self._all_joints = np.arange(N_JOINTS, dtype=np.int64)
+        self._base = np.zeros((scene.n_cameras, scene.height * stride), dtype=np.uint64)
+        self._base_counts = np.zeros((scene.n_cameras, 2), dtype=np.int64)
 
     def _load_masks(self, masks: np.ndarray) -> None:
         packed = pack_masks(masks)
         self._fg = packed.reshape(packed.shape[0], -1)
 
+    def _layout_args(self):
+        layout = self._layout
+        return (layout.soa, layout.joint_cluster, layout.cluster_start, layout.cones, layout.corners, self._spare, self._fg)
+
+    def _load_static(self, params: ProjectionParameters, static: StaticPart) -> None:
+        scene = self.scene
+        _simd_base(static.static_joints, params.chi.reshape(-1, 12), params.cam_local.reshape(-1, 3),
+                   params.patch.reshape(-1, N_JOINTS), *self._layout_args(), scene.height, scene.width,
+                   -(-scene.width // 64), self._runs[0], self._word[0], self._code[0], self._away[0], self._slots[0],
+                   self._base, self._base_counts)  # fmt: skip
+
     def _counts(self, params: ProjectionParameters):
+        return self._draw_counts(params, self._all_joints, False)
+
+    def _counts_moving(self, params: ProjectionParameters, static: StaticPart):
+        return self._draw_counts(params, static.moving_joints, True)
+
+    def _draw_counts(self, params: ProjectionParameters, joints: np.ndarray, has_base: bool):
         n_poses, n_cameras = params.patch.shape[:2]
         model, overlap = (np.empty(n_poses * n_cameras, dtype=np.int64) for _ in range(2))
         k = self._n_chunks()
-        layout, scene = self._layout, self.scene
-        args = (params.chi.reshape(-1, 12), params.cam_local.reshape(-1, 3), params.patch.reshape(-1, N_JOINTS),
-                layout.soa, layout.joint_cluster, layout.cluster_start, layout.cones, layout.corners, self._spare,
-                self._fg, n_cameras, scene.height, scene.width, -(-scene.width // 64), self._runs[:k], self._word[:k],
-                self._code[:k], self._away[:k], self._slots[:k])  # fmt: skip
+        scene = self.scene
+        args = (joints, params.chi.reshape(-1, 12), params.cam_local.reshape(-1, 3), params.patch.reshape(-1, N_JOINTS),
+                *self._layout_args(), self._base, self._base_counts, has_base, n_cameras, scene.height, scene.width,
+                -(-scene.width // 64), self._runs[:k], self._word[:k], self._code[:k], self._away[:k],
+                self._slots[:k])  # fmt: skip
         if self.threaded:
             _threads_simd_counts(*args, np.zeros(1, dtype=np.int64), model, overlap)
         else:

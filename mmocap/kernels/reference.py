@@ -2,7 +2,8 @@
 
 For each (pose, camera) it renders the model silhouette into a full boolean image, one vectorised
 step per joint block, and XORs the whole image with the foreground mask, as the paper's naive
-version does. The float32 arithmetic follows the rasterisation rule of ``docs/architecture.md``
+version does; with a static part set it ORs the moving joints' render over the static joints'
+base image. The float32 arithmetic follows the rasterisation rule of ``docs/architecture.md``
 term by term, so that the numba and CUDA strategies can reproduce its counts exactly.
 """
 
@@ -10,7 +11,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from mmocap.kernels.base import MARGIN, MIN_DEPTH, FitnessEvaluator, ProjectionParameters, Scene
+from mmocap.kernels.base import MARGIN, MIN_DEPTH, FitnessEvaluator, ProjectionParameters, Scene, StaticPart
 
 _HALF = np.float32(0.5)
 
@@ -50,10 +51,13 @@ def project_block(m: np.ndarray, c: np.ndarray, scene: Scene, start: int, stop: 
     return rows, cols
 
 
-def render_silhouette(params: ProjectionParameters, scene: Scene, pose: int, camera: int) -> np.ndarray:
-    """The model silhouette of one (pose, camera) as an ``(H, W) bool`` image."""
+def render_silhouette(params: ProjectionParameters, scene: Scene, pose: int, camera: int, joints=None) -> np.ndarray:
+    """The model silhouette of one (pose, camera) as an ``(H, W) bool`` image.
+
+    ``joints`` (iterable of int) limits it to those joints' patches; all joints when omitted.
+    """
     image = np.zeros((scene.height, scene.width), dtype=bool)
-    for joint in range(scene.joint_start.shape[0] - 1):
+    for joint in range(scene.joint_start.shape[0] - 1) if joints is None else joints:
         start, stop = scene.joint_start[joint], scene.joint_start[joint + 1]
         if start == stop:
             continue
@@ -70,20 +74,33 @@ def render_silhouette(params: ProjectionParameters, scene: Scene, pose: int, cam
 
 
 class NumpyEvaluator(FitnessEvaluator):
-    """Plain NumPy: full-image render and full-image XOR per (pose, camera)."""
+    """Plain NumPy: full-image render and full-image XOR per (pose, camera); sub-tree rendering
+    ORs the moving joints over a base image of the static ones."""
 
     name = "numpy"
 
     def _load_masks(self, masks: np.ndarray) -> None:
         self._masks = masks.astype(bool)
 
+    def _load_static(self, params: ProjectionParameters, static: StaticPart) -> None:
+        self._base = [render_silhouette(params, self.scene, 0, c, static.static_joints) for c in range(self.scene.n_cameras)]
+
     def _counts(self, params: ProjectionParameters):
+        return self._render_counts(params, None)
+
+    def _counts_moving(self, params: ProjectionParameters, static: StaticPart):
+        return self._render_counts(params, static)
+
+    def _render_counts(self, params: ProjectionParameters, static: StaticPart | None):
         n_poses, n_cameras = params.patch.shape[:2]
         model = np.zeros((n_poses, n_cameras), dtype=np.int64)
         overlap = np.zeros((n_poses, n_cameras), dtype=np.int64)
         for p in range(n_poses):
             for c in range(n_cameras):
-                silhouette = render_silhouette(params, self.scene, p, c)
+                if static is None:
+                    silhouette = render_silhouette(params, self.scene, p, c)
+                else:
+                    silhouette = self._base[c] | render_silhouette(params, self.scene, p, c, static.moving_joints)
                 model[p, c] = np.count_nonzero(silhouette)
                 # |M xor F| = |M| + |F| - 2 |M ∩ F|.
                 xor = np.count_nonzero(silhouette ^ self._masks[c])
