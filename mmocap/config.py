@@ -83,14 +83,31 @@ class BackgroundConfig(_Strict):
     grey_shadows: bool = Field(True, description="remove cast shadows from grey cameras' masks by their texture")
 
 
+class StageConfig(_Strict):
+    """One stage of a hierarchical search (``tracker.hierarchy`` as a list)."""
+
+    joints: list[str] = Field(description="joints whose free parameters the stage searches; their descendants move with them")
+    share: float | None = Field(None, gt=0, le=1, description="share of each pass's budget; null for all stages: by free parameters")
+    sigma_scale: float = Field(1.0, gt=0, description="factor on the initial step sizes")
+    population: int | None = Field(None, ge=2, description="CMA-ES population; null: pycma's default for its dimension")
+
+
 class TrackerConfig(_Strict):
     """The optimiser and the fitness strategy."""
 
     strategy: str = Field("threads-simd", description="fitness strategy (mmocap bench lists them)")
     evaluations: int = Field(1500, gt=0, description="fitness evaluations per frame")
     population: int | None = Field(
-        20, ge=2, description="CMA-ES population; null for pycma's default 4 + 3 ln(39) = 14 (docs/tracking.md compares them)"
+        20, ge=2, description="CMA-ES population of the flat search and of the hierarchical search's full-body refinement; "
+        "null for pycma's default 4 + 3 ln(39) = 14 (docs/tracking.md compares them)"
     )
+    search: Literal["flat", "hierarchical"] = Field("flat", description="flat: one CMA-ES over all 39 parameters; "
+                                                     "hierarchical: the body part by part (docs/tracking.md)")
+    hierarchy: str | tuple[StageConfig, ...] = Field(
+        "6-step", description="hierarchical search: 6-step, 12-step, or a list of stages {joints, share, sigma_scale, population}"
+    )
+    passes: int = Field(1, ge=1, le=10, description="hierarchical search: times the hierarchy is run per frame")
+    refine: float = Field(0.0, ge=0, lt=1, description="hierarchical search: budget share of a last full-body stage")
     sigma_translation: float = Field(0.02, gt=0, description="initial step size of Tx, Ty, Tz (metres)")
     sigma_rotation: float = Field(0.06, gt=0, description="initial step size of the rotations (radians)")
     seed: int = Field(0, description="seed of the search")
@@ -106,6 +123,35 @@ class TrackerConfig(_Strict):
         if value not in STRATEGIES:
             raise ValueError(f"unknown strategy {value!r}; choose one of {', '.join(STRATEGIES)}")
         return value
+
+    @field_validator("hierarchy", mode="before")
+    @classmethod
+    def _hierarchy(cls, value):
+        # Stages are checked one by one so that an error names the stage, not pydantic's union.
+        if isinstance(value, str) or value is None:
+            return value
+        if not isinstance(value, list | tuple):
+            raise ValueError("must be 6-step, 12-step or a list of stages")
+        stages = []
+        for number, item in enumerate(value, start=1):
+            try:
+                stages.append(StageConfig.model_validate(item))
+            except ValidationError as error:
+                raise ValueError(f"stage {number}: {_format_error(error)}") from None
+        return tuple(stages)
+
+    @model_validator(mode="after")
+    def _plan(self):
+        if self.search == "hierarchical":
+            from mmocap.search import make_plan
+
+            try:
+                make_plan(self)
+            except MmocapError as error:
+                message = str(error).removeprefix(f"{error.source}: ")
+                key = (error.source or "").removeprefix("tracker.")
+                raise ValueError(f"{key}: {message}" if key else message) from None
+        return self
 
 
 class OutputConfig(_Strict):

@@ -249,7 +249,7 @@ def run_track(
 
     from mmocap.body import load_body
     from mmocap.kernels import make_evaluator
-    from mmocap.optimize import FrameOptimizer
+    from mmocap.search import make_search
 
     folder = config.run_folder
     sequence = open_configured_sequence(config, progress=progress)
@@ -258,11 +258,7 @@ def run_track(
     evaluator = make_evaluator(config.tracker.strategy, body, pinhole(sequence.cameras))
     extractors = build_mask_extractors(sequence, config)
     limits = load_joint_limits()
-    sigma = np.full(N_PARAMS, config.tracker.sigma_rotation)
-    sigma[:3] = config.tracker.sigma_translation
-    optimizer = FrameOptimizer(
-        evaluator.evaluate, limits.lower, limits.upper, DEFAULT_DOF_MASK, sigma, config.tracker.evaluations, config.tracker.population
-    )
+    optimizer = make_search(config.tracker, evaluator, limits.lower, limits.upper, DEFAULT_DOF_MASK)
     # Only now, with every input checked, does the run folder get touched.
     files, pose_rows, error_rows = _prepare_folder(folder, config, body.marker_names, overwrite)
     _write_run_json(files, config, "running", None, {"sequence": sequence.name})

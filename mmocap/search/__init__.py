@@ -1,0 +1,43 @@
+"""Per-frame pose searches: ``flat`` (one CMA-ES run over the 39 free parameters) and
+``hierarchical`` (the body part by part, :mod:`mmocap.search.hierarchy`), behind one interface:
+``search.optimize(start (51,), seed) -> FrameResult``, exactly ``tracker.evaluations`` fitness
+evaluations per frame, all randomness from the seed.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mmocap.search.base import FrameResult, StageOptimizer, StageOutcome, StageProblem
+from mmocap.search.flat import FrameOptimizer
+from mmocap.search.hierarchy import HierarchicalSearch, StageSpec, builtin_stages, plan_stages
+
+SEARCHES = ("flat", "hierarchical")
+
+__all__ = ["SEARCHES", "FrameOptimizer", "FrameResult", "HierarchicalSearch", "StageOptimizer", "StageOutcome",
+           "StageProblem", "StageSpec", "make_plan", "make_search", "stage_specs"]  # fmt: skip
+
+
+def stage_specs(hierarchy) -> tuple[StageSpec, ...]:
+    """``tracker.hierarchy`` (a built-in name or a sequence of stage configs) as StageSpecs."""
+    if isinstance(hierarchy, str):
+        return builtin_stages(hierarchy)
+    return tuple(StageSpec(tuple(s.joints), s.share, s.sigma_scale, s.population) for s in hierarchy)
+
+
+def make_search(tracker, evaluator, lower: np.ndarray, upper: np.ndarray, dof_mask: np.ndarray):
+    """The search ``tracker`` (a ``TrackerConfig``) asks for, over ``evaluator``'s fitness."""
+    sigma = np.full(len(lower), tracker.sigma_rotation)
+    sigma[:3] = tracker.sigma_translation
+    if tracker.search == "flat":
+        return FrameOptimizer(evaluator.evaluate, lower, upper, dof_mask, sigma, tracker.evaluations, tracker.population)
+    return HierarchicalSearch(evaluator, lower, upper, sigma, make_plan(tracker, dof_mask))
+
+
+def make_plan(tracker, dof_mask: np.ndarray | None = None) -> list:
+    """The planned stages of a hierarchical ``tracker`` config (MmocapError naming the key if bad)."""
+    from mmocap.skeleton import DEFAULT_DOF_MASK
+
+    mask = DEFAULT_DOF_MASK if dof_mask is None else dof_mask
+    return plan_stages(stage_specs(tracker.hierarchy), tracker.evaluations, mask, tracker.passes, tracker.refine,
+                       tracker.population)  # fmt: skip

@@ -1,0 +1,91 @@
+"""CMA-ES as a stage optimiser, with pycma's explicit ask/tell loop. The only module that imports ``cma``.
+
+It searches the stage's active parameters inside their bounds with per-coordinate initial step
+sizes, and spends exactly the stage's budget. Randomness comes from the generator it is given:
+pycma would otherwise seed and draw from NumPy's global state.
+"""
+
+from __future__ import annotations
+
+import time
+
+import cma
+import numpy as np
+
+from mmocap.search.base import BOUND_PENALTY, StageOutcome, StageProblem
+
+# pycma options that keep it silent and file-free: no outcmaes* logs, no signals file, no
+# display, and no seeding of the global NumPy state (a NaN seed skips it; see CMAOptions).
+_QUIET_OPTIONS = {
+    "verbose": -9,
+    "verb_log": 0,
+    "verb_disp": 0,
+    "verb_time": False,
+    "signals_filename": "",
+    "seed": np.nan,
+    # Eigendecompose C every 5 generations, not every one: Hansen's lazy update; at D = 39 this
+    # cuts pycma's ask/tell from ~0.64 to ~0.45 ms per generation on the 2-core machine.
+    "updatecovwait": 5,
+}
+
+
+class CmaEs:
+    """CMA-ES (pycma) on one stage: see :class:`mmocap.search.base.StageOptimizer`."""
+
+    def run(self, problem: StageProblem, rng: np.random.Generator) -> StageOutcome:
+        active = problem.active
+        start = problem.start
+        lower, upper = problem.lower[active], problem.upper[active]
+        sigma = problem.sigma[active]
+        x0 = start[active]
+        span = upper - lower
+        population = problem.population
+        options = dict(
+            _QUIET_OPTIONS,
+            popsize=population,
+            CMA_stds=sigma / sigma.max(),
+            randn=lambda *shape: rng.standard_normal(shape),
+        )
+        t0 = time.perf_counter()
+        es = cma.CMAEvolutionStrategy(x0, float(sigma.max()), options)
+        optimizer_seconds = time.perf_counter() - t0
+        fitness_seconds = 0.0
+        spent = 0
+        best_x, best_f = x0, np.inf
+        poses = np.tile(start, (population, 1))
+
+        def evaluate(candidates: list[np.ndarray]) -> np.ndarray:
+            """Fitness of the candidates' projections into the bounds, plus the bound penalty."""
+            nonlocal fitness_seconds, spent, best_x, best_f
+            raw = np.asarray(candidates)
+            inside = np.clip(raw, lower, upper)
+            batch = poses[: len(candidates)]
+            batch[:, active] = inside
+            t = time.perf_counter()
+            values = np.asarray(problem.fitness(batch), dtype=np.float64)
+            fitness_seconds += time.perf_counter() - t
+            spent += len(candidates)
+            i = int(np.argmin(values))
+            if values[i] < best_f:
+                best_f, best_x = float(values[i]), inside[i].copy()
+            return values + BOUND_PENALTY * (((raw - inside) / span) ** 2).sum(axis=1)
+
+        while spent + population <= problem.evaluations:
+            t = time.perf_counter()
+            candidates = es.ask()
+            optimizer_seconds += time.perf_counter() - t
+            values = evaluate(candidates)
+            t = time.perf_counter()
+            es.tell(candidates, values.tolist())
+            optimizer_seconds += time.perf_counter() - t
+        remainder = problem.evaluations - spent
+        if remainder:
+            # The budget is exact: the last partial generation is sampled and evaluated but
+            # not told, since CMA-ES updates need a full population.
+            t = time.perf_counter()
+            candidates = es.ask()[:remainder]
+            optimizer_seconds += time.perf_counter() - t
+            evaluate(candidates)
+        pose = start.copy()
+        pose[active] = best_x
+        return StageOutcome(pose, best_f, spent, fitness_seconds, optimizer_seconds)
