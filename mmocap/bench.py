@@ -25,6 +25,15 @@ import numpy as np
 from mmocap.errors import MmocapError
 
 PRESETS = (27393, 20544, 13695)
+# Named moving sets for ``--moving``: what one stage of the hierarchical search moves.
+BODY_PARTS = {
+    "left-arm": ("LShoulder", "LElbow", "LWrist"),
+    "right-arm": ("RShoulder", "RElbow", "RWrist"),
+    "left-leg": ("LHip", "LKnee", "LAnkle"),
+    "right-leg": ("RHip", "RKnee", "RAnkle"),
+    "head": ("Neck",),
+    "left-forearm": ("LElbow", "LWrist"),
+}
 # Wall-clock seconds of timed calls per (strategy, body size) beyond which repeats are cut.
 TIME_BUDGET_S = 3.0
 
@@ -37,7 +46,9 @@ class BenchRow:
     ``population * n_cameras``; the speedups divide the ``naive`` / ``numpy`` medians of the same
     body size by this one (``None`` when that strategy was not run). ``first_call_s`` is the
     first ``evaluate`` call, which compiles or loads the numba kernels at the first body size;
-    ``setup_s`` building the evaluator and setting the masks.
+    ``setup_s`` building the evaluator and setting the masks. ``moving`` names the moving set
+    (a body part or joints) when only it moves over a static rest of the body (``set_static``;
+    the population agrees with the static pose elsewhere), None for full-body populations.
     """
 
     strategy: str
@@ -50,6 +61,7 @@ class BenchRow:
     speedup_vs_numpy: float | None
     first_call_s: float
     setup_s: float
+    moving: str | None = None
 
 
 @dataclasses.dataclass(frozen=True)
@@ -60,12 +72,26 @@ class BenchResult:
     settings: dict
     machine: dict
 
-    def row(self, strategy: str, vertices: int) -> BenchRow:
-        """The row of ``strategy`` at ``vertices``; KeyError if it was not run."""
+    def row(self, strategy: str, vertices: int, moving: str | None = None) -> BenchRow:
+        """The row of ``strategy`` at ``vertices`` (with moving set ``moving``); KeyError if it was not run."""
         for row in self.rows:
-            if row.strategy == strategy and row.vertices == vertices:
+            if row.strategy == strategy and row.vertices == vertices and row.moving == moving:
                 return row
-        raise KeyError((strategy, vertices))
+        raise KeyError((strategy, vertices, moving))
+
+
+def moving_joints(moving: str) -> tuple[str, ...]:
+    """The joints of a ``--moving`` value: a name of :data:`BODY_PARTS` or comma-separated joint names."""
+    from mmocap.skeleton import JOINTS
+
+    if moving in BODY_PARTS:
+        return BODY_PARTS[moving]
+    names = tuple(name.strip() for name in moving.split(",") if name.strip())
+    unknown = [name for name in names if name not in JOINTS]
+    if not names or unknown:
+        raise MmocapError(f"unknown body part or joint {', '.join(unknown) or repr(moving)}; parts are "
+                          f"{', '.join(BODY_PARTS)}, joints {', '.join(JOINTS)}", source="--moving")  # fmt: skip
+    return names
 
 
 def bench_cameras(width: int = 640, height: int = 480, n_cameras: int = 7):
@@ -138,22 +164,33 @@ def bench_scene(n_vertices: int, width: int, height: int, n_cameras: int, popula
     return body, cameras, masks, poses
 
 
-def _time_rounds(evaluators: dict, poses, repeats: int, budget_s: float) -> dict[str, list[float]]:
-    """Wall times of warm ``evaluate`` calls, taken in rounds: one call of each strategy per round.
+def _held_population(poses: np.ndarray, joints) -> np.ndarray:
+    """``poses`` (P, 51) with every parameter that places a joint outside ``joints`` (and their
+    descendants) copied from pose 0, as a stage of the hierarchical search samples them."""
+    from mmocap.kernels.base import moving_closure, static_parameters
+
+    held = poses.copy()
+    fixed = static_parameters(moving_closure(joints))
+    held[:, fixed] = poses[0, fixed]
+    return held
+
+
+def _time_rounds(evaluators: dict, inputs: dict, repeats: int, budget_s: float) -> dict:
+    """Wall times of warm ``evaluate`` calls on ``inputs[key]``, taken in rounds: one call of each evaluator per round.
 
     Interleaving puts every strategy's calls in the same stretch of time, so load from other
     processes on a shared machine hits them alike and the ratios stay meaningful. A strategy
     stops after ``repeats`` calls, or once its calls have taken ``budget_s`` seconds.
     """
-    times: dict[str, list[float]] = {name: [] for name in evaluators}
+    times: dict = {key: [] for key in evaluators}
     while True:
-        active = [name for name, spent in times.items() if len(spent) < repeats and (not spent or sum(spent) < budget_s)]
+        active = [key for key, spent in times.items() if len(spent) < repeats and (not spent or sum(spent) < budget_s)]
         if not active:
             return times
-        for name in active:
+        for key in active:
             start = time.perf_counter()
-            evaluators[name].evaluate(poses)
-            times[name].append(time.perf_counter() - start)
+            evaluators[key].evaluate(inputs[key])
+            times[key].append(time.perf_counter() - start)
 
 
 def run_bench(
@@ -167,6 +204,7 @@ def run_bench(
     seed: int = 0,
     progress: Callable[[str], None] | None = None,
     budget_s: float = TIME_BUDGET_S,
+    moving: Sequence[str] = (),
 ) -> BenchResult:
     """Time ``strategies`` at each body size in ``vertices``.
 
@@ -185,6 +223,9 @@ def run_bench(
         Seed of the ground-truth pose, the mask noise and the population.
     progress : callable, optional
         Called with one line of text after each measurement.
+    moving : sequence of str
+        Moving sets (:func:`moving_joints`) also timed, each with the rest of the body static at
+        the ground-truth pose: a row per strategy, size and set besides the full-body row.
 
     Returns
     -------
@@ -199,38 +240,50 @@ def run_bench(
         raise MmocapError("name at least one strategy", source="strategy")
     if repeats < 1 or population < 1 or width < 1 or height < 1:
         raise MmocapError("repeats, population, width and height must be positive")
+    moving = list(dict.fromkeys(moving))
+    parts = {part: moving_joints(part) for part in moving}
+    if parts and "opencv-triangles" in strategies:
+        raise MmocapError("opencv-triangles has no static part to hold; leave it out with --moving", source="--moving")
     rows: list[BenchRow] = []
     with threadpool_limits(limits=1, user_api="blas"):
         for n_vertices in vertices:
             body, cameras, masks, poses = bench_scene(int(n_vertices), width, height, n_cameras, population, seed)
-            evaluators, first, setup = {}, {}, {}
-            for name in strategies:
+            # Keys (strategy, moving set or None); a moving set's population varies only the
+            # parameters that place its joints and their descendants.
+            evaluators, first, setup, inputs = {}, {}, {}, {}
+            for key in [(name, part) for part in (None, *parts) for name in strategies]:
+                name, part = key
+                inputs[key] = poses if part is None else _held_population(poses, parts[part])
                 start = time.perf_counter()
-                evaluators[name] = make_evaluator(name, body, cameras)
-                evaluators[name].set_masks(masks)
-                setup[name] = time.perf_counter() - start
+                evaluators[key] = make_evaluator(name, body, cameras)
+                evaluators[key].set_masks(masks)
+                if part is not None:
+                    evaluators[key].set_static(inputs[key][0], parts[part])
+                setup[key] = time.perf_counter() - start
                 start = time.perf_counter()
-                evaluators[name].evaluate(poses)  # compiles or loads the kernels on the first size
-                first[name] = time.perf_counter() - start
-            timings = _time_rounds(evaluators, poses, repeats, budget_s)
-            medians = {name: float(np.median(times)) for name, times in timings.items()}
+                evaluators[key].evaluate(inputs[key])  # compiles or loads the kernels on the first size
+                first[key] = time.perf_counter() - start
+            timings = _time_rounds(evaluators, inputs, repeats, budget_s)
+            medians = {key: float(np.median(times)) for key, times in timings.items()}
             if progress is not None:
-                for name, median in medians.items():
+                for (name, part), median in medians.items():
                     per_eval = median / (population * n_cameras) * 1e6
-                    progress(f"{name} @ {n_vertices} vertices: {per_eval:.1f} us/eval ({len(timings[name])} calls)")
-            for name in strategies:
-                times, median = timings[name], medians[name]
+                    label = name if part is None else f"{name} ({part} moving)"
+                    progress(f"{label} @ {n_vertices} vertices: {per_eval:.1f} us/eval ({len(timings[name, part])} calls)")
+            for key in evaluators:
+                (name, part), times, median = key, timings[key], medians[key]
                 rows.append(BenchRow(
                     strategy=name, vertices=int(n_vertices), repeats=len(times),
                     us_per_eval=median / (population * n_cameras) * 1e6,
                     us_per_eval_min=min(times) / (population * n_cameras) * 1e6,
                     ms_per_call=median * 1e3,
-                    speedup_vs_naive=medians["naive"] / median if "naive" in medians else None,
-                    speedup_vs_numpy=medians["numpy"] / median if "numpy" in medians else None,
-                    first_call_s=first[name], setup_s=setup[name],
+                    speedup_vs_naive=medians["naive", part] / median if ("naive", part) in medians else None,
+                    speedup_vs_numpy=medians["numpy", part] / median if ("numpy", part) in medians else None,
+                    first_call_s=first[key], setup_s=setup[key], moving=part,
                 ))  # fmt: skip
     settings = {"vertices": [int(n) for n in vertices], "width": width, "height": height, "n_cameras": n_cameras,
-                "population": population, "repeats": repeats, "seed": seed, "budget_s": budget_s}  # fmt: skip
+                "population": population, "repeats": repeats, "seed": seed, "budget_s": budget_s,
+                "moving": {part: list(joints) for part, joints in parts.items()}}  # fmt: skip
     return BenchResult(rows=rows, settings=settings, machine=_machine(any(s in GPU_STRATEGIES for s in strategies)))
 
 
@@ -274,7 +327,7 @@ def _ratio(value: float | None) -> str:
 def to_table(result: BenchResult) -> str:
     """A Markdown table like the paper's Tables 1-2: µs per evaluation and speedups, per body size."""
     m, s = result.machine, result.settings
-    strategies = list(dict.fromkeys(row.strategy for row in result.rows))
+    keys = list(dict.fromkeys((row.strategy, row.moving) for row in result.rows))
     sizes = list(dict.fromkeys(row.vertices for row in result.rows))
     lines = [
         f"Machine: {m.get('cpu')}, {m.get('cores')} cores, numba {m.get('versions', {}).get('numba')} "
@@ -286,16 +339,17 @@ def to_table(result: BenchResult) -> str:
         "| strategy | " + " | ".join(f"{n} vertices: us/eval | x naive | x numpy" for n in sizes) + " | first call (s) |",
         "| --- | " + " | ".join("---: | ---: | ---:" for _ in sizes) + " | ---: |",
     ]
-    for name in strategies:
+    for name, part in keys:
         cells = []
         first = None
         for n in sizes:
             try:
-                row = result.row(name, n)
+                row = result.row(name, n, part)
             except KeyError:
                 cells.append("- | - | -")
                 continue
             first = row.first_call_s if first is None else first
             cells.append(f"{row.us_per_eval:.1f} | {_ratio(row.speedup_vs_naive)} | {_ratio(row.speedup_vs_numpy)}")
-        lines.append(f"| {name} | " + " | ".join(cells) + f" | {first:.2f} |")
+        label = name if part is None else f"{name}, {part} moving"
+        lines.append(f"| {label} | " + " | ".join(cells) + f" | {first:.2f} |")
     return "\n".join(lines)

@@ -29,14 +29,19 @@ def bench(
     repeats: Annotated[int, typer.Option(help="Timed calls per strategy and size (slow strategies stop earlier).")] = 20,
     json: Annotated[Optional[Path], typer.Option("--json", help="Also write the results as JSON to PATH.")] = None,
     seed: Annotated[int, typer.Option(help="Seed of the pose, mask noise and population.")] = 0,
+    moving: Annotated[
+        list[str],
+        typer.Option(help="Also time a population that moves only this part over a static rest of the body (repeatable): "
+                     "left-arm, right-arm, left-leg, right-leg, head, left-forearm, or comma-separated joint names."),
+    ] = [],
 ) -> None:
     """Time the fitness strategies: us per (pose, camera) evaluation and speedups, like the paper's Tables 1-2."""
     import json as json_module
 
     from mmocap import atomic
-    from mmocap.bench import PRESETS, run_bench, to_json, to_table
+    from mmocap.bench import PRESETS, moving_joints, run_bench, to_json, to_table
     from mmocap.body import resolve_vertex_count
-    from mmocap.kernels import BENCH_STRATEGIES, GPU_STRATEGIES, check_strategy
+    from mmocap.kernels import BENCH_STRATEGIES, GPU_STRATEGIES, STRATEGIES, check_strategy
 
     for name, value, low in (("width", width, 8), ("height", height, 8), ("cameras", cameras, 1),
                              ("population", population, 1), ("repeats", repeats, 1)):  # fmt: skip
@@ -49,8 +54,11 @@ def bench(
         if _gpu_present():
             names += list(GPU_STRATEGIES)
     sizes = [resolve_vertex_count(int(v) if v.strip().isdigit() else v.strip()) for v in vertices] or list(PRESETS)
+    parts = [moving_joints(part) and part for part in moving]  # checked before any timing
+    if parts and not strategy:
+        names = [name for name in names if name in STRATEGIES]  # the peer has no static part to hold
     result = run_bench(names, sizes, width=width, height=height, n_cameras=cameras, population=population,
-                       repeats=repeats, seed=seed, progress=lambda line: typer.echo(line, err=True))  # fmt: skip
+                       repeats=repeats, seed=seed, progress=lambda line: typer.echo(line, err=True), moving=parts)  # fmt: skip
     typer.echo(to_table(result))
     if json is not None:
         atomic.write_text(json, json_module.dumps(to_json(result), indent=2) + "\n")

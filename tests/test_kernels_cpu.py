@@ -10,13 +10,13 @@ import pytest
 
 from mmocap.body import load_body
 from mmocap.errors import MmocapError
-from mmocap.kernels import make_evaluator
-from mmocap.kernels.base import Scene, projection_parameters
+from mmocap.kernels import CPU_STRATEGIES, REGISTRY, SUBTREE_STRATEGIES, evaluator_class, make_evaluator
+from mmocap.kernels.base import FitnessEvaluator, Scene, moving_closure, projection_parameters, static_parameters
 from mmocap.kernels.cpu import LANES, _cull_clusters, cluster_layout, pack_masks
 from mmocap.kernels.reference import render_silhouette
 from scenes import population, small_rig, tiny_scene
 
-CPU = ("naive", "simd", "threads", "threads-simd")
+CPU = tuple(name for name in CPU_STRATEGIES if name != "numpy")
 
 
 def _zoom(cameras, factor: float):
@@ -177,3 +177,108 @@ def test_cluster_layout_keeps_every_vertex_and_culls_only_back_facing_ones():
                     facing = ((block[3] * cam[0] + block[4] * cam[1]) + block[5] * cam[2]) > block[6]
                     assert not facing.any()
     assert culled > 0
+
+
+# -- sub-tree rendering: set_static(pose, moving joints), then only the moving joints are drawn.
+
+
+def _held(poses, moving):
+    """``poses`` with every parameter that places a static joint copied from pose 0."""
+    held = poses.copy()
+    parameters = static_parameters(moving_closure(moving))
+    held[:, parameters] = poses[0, parameters]
+    return held
+
+
+def _assert_subtree_matches_full_render(body, cameras, masks, poses, moving):
+    """Every sub-tree strategy, after set_static(poses[0], moving), counts like a full numpy render."""
+    model, overlap = _counts("numpy", body, cameras, masks, poses)
+    for name in SUBTREE_STRATEGIES:
+        evaluator = make_evaluator(name, body, cameras)
+        evaluator.set_masks(masks)
+        evaluator.set_static(poses[0], moving)
+        got_model, got_overlap = evaluator.counts(poses)
+        np.testing.assert_array_equal(got_model, model, err_msg=f"{name}, moving {moving}: |M|")
+        np.testing.assert_array_equal(got_overlap, overlap, err_msg=f"{name}, moving {moving}: |M and F|")
+    return model
+
+
+@pytest.mark.parametrize(
+    "moving",
+    [["LWrist"], ["RElbow"], ["LShoulder"], ["Neck", "LKnee"], ["LHip", "RHip"], ["UpperSpine"], ["BottomSpine"], ["Root"]],
+)
+def test_subtree_counts_equal_full_renders_from_one_joint_to_the_whole_body(moving):
+    body, cameras, masks, poses = tiny_scene(n_poses=5, seed=10)
+    poses = _held(population(body, 5, seed=11, spread=0.5), moving)
+    assert _assert_subtree_matches_full_render(body, cameras, masks, poses, moving).min() > 0
+
+
+def test_subtree_counts_when_the_moving_part_covers_the_static_part_or_leaves_the_image():
+    # Zoomed in, the body crosses the image borders (150 px: a partial last word per row) and
+    # big shoulder rotations swing the arm across the torso in some views and out of the image
+    # in others.
+    body, cameras, masks, poses = tiny_scene(width=150, height=60, n_poses=8, seed=12)
+    poses = _held(population(body, 8, seed=13, spread=1.2), ["RShoulder"])
+    for factor in (1.0, 2.5, 5.0):
+        zoomed = _zoom(cameras, factor)
+        _assert_subtree_matches_full_render(body, zoomed, masks, poses, ["RShoulder"])
+    scene = Scene.from_body(body, cameras)
+    params = projection_parameters(poses, scene)
+    arm = [7, 8, 9]
+    rest = [j for j in range(16) if j not in arm]
+    overlapping = 0
+    for p in range(len(poses)):
+        for c in range(len(cameras)):
+            a = render_silhouette(params, scene, p, c, arm)
+            overlapping += int((a & render_silhouette(params, scene, p, c, rest)).any())
+    assert overlapping > 0  # the arm does cover part of the static body somewhere
+
+
+def test_subtree_counts_with_one_pixel_patches_at_the_image_borders():
+    # Zoomed out, every patch is 1 px; shifted principal points put the body on each border.
+    body, cameras, masks, poses = tiny_scene(width=70, height=50, n_poses=4, seed=14)
+    poses = _held(population(body, 4, seed=15, spread=0.6), ["LElbow", "RKnee"])
+    zoomed = _zoom(cameras, 0.5)
+    assert set(np.unique(projection_parameters(poses, Scene.from_body(body, zoomed)).patch).tolist()) == {1}
+    for du, dv in ((-30, 0), (30, 0), (0, -22), (0, 22)):
+        shifted = [dataclasses.replace(cam, K=cam.K + np.array([[0, 0, du], [0, 0, dv], [0, 0, 0]])) for cam in zoomed]
+        _assert_subtree_matches_full_render(body, shifted, masks, poses, ["LElbow", "RKnee"])
+
+
+@pytest.mark.parametrize("name", SUBTREE_STRATEGIES)
+def test_subtree_rejects_poses_that_move_a_static_joint_and_is_cleared_by_new_masks(name):
+    body, cameras, masks, poses = tiny_scene(n_poses=3, seed=16)
+    evaluator = make_evaluator(name, body, cameras)
+    with pytest.raises(MmocapError, match="set_masks"):
+        evaluator.set_static(poses[0], ["LWrist"])
+    evaluator.set_masks(masks)
+    with pytest.raises(MmocapError, match="unknown joint"):
+        evaluator.set_static(poses[0], ["LeftWrist"])
+    evaluator.set_static(poses[0], ["LElbow"])
+    moved = _held(poses, ["LElbow"])
+    moved[1, 3 + 3 * 6] += 0.1  # LWrist_Rx: a descendant of the elbow, so it moves too: allowed
+    evaluator.evaluate(moved)
+    moved[2, 3 + 3 * 5 - 1] += 0.1  # LShoulder_Rz: places the static shoulder
+    with pytest.raises(MmocapError, match="LShoulder_Rz"):
+        evaluator.evaluate(moved)
+    with pytest.raises(MmocapError, match="LShoulder_Rz"):
+        evaluator.counts(moved)
+    # New masks clear the static part: the same poses now evaluate as full renders.
+    evaluator.set_masks(1 - masks)
+    reference = make_evaluator("numpy", body, cameras)
+    reference.set_masks(1 - masks)
+    np.testing.assert_array_equal(evaluator.evaluate(moved), reference.evaluate(moved))
+    evaluator.set_static(poses[0], ["Root"])  # the whole body moves: no constraint
+    assert evaluator.static is None
+    evaluator.set_static(poses[0], ["LElbow"])
+    evaluator.clear_static()
+    np.testing.assert_array_equal(evaluator.evaluate(moved), reference.evaluate(moved))
+
+
+def test_registry_subtree_flags_match_the_evaluators():
+    # A strategy the registry lists as sub-tree capable overrides the base class's full-render fallback.
+    for name, info in REGISTRY.items():
+        if info.device == "cpu":
+            overrides = evaluator_class(name)._counts_moving is not FitnessEvaluator._counts_moving
+            assert overrides == info.subtree, name
+    assert set(SUBTREE_STRATEGIES) == {"numpy", "naive", "simd", "threads", "threads-simd"}

@@ -30,7 +30,16 @@ _QUIET_OPTIONS = {
 
 
 class CmaEs:
-    """CMA-ES (pycma) on one stage: see :class:`mmocap.search.base.StageOptimizer`."""
+    """CMA-ES (pycma) on one stage: see :class:`mmocap.search.base.StageOptimizer`.
+
+    Parameters
+    ----------
+    options : dict, optional
+        Further pycma options, e.g. ``{"CMA_active": False}``.
+    """
+
+    def __init__(self, options: dict | None = None):
+        self.options = dict(options or {})
 
     def run(self, problem: StageProblem, rng: np.random.Generator) -> StageOutcome:
         active = problem.active
@@ -42,6 +51,7 @@ class CmaEs:
         population = problem.population
         options = dict(
             _QUIET_OPTIONS,
+            **self.options,
             popsize=population,
             CMA_stds=sigma / sigma.max(),
             randn=lambda *shape: rng.standard_normal(shape),

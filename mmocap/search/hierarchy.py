@@ -208,7 +208,9 @@ class HierarchicalSearch:
         if optimizer is None:
             from mmocap.search.cmaes import CmaEs  # imports pycma only when a search is built
 
-            optimizer = CmaEs()
+            # Active CMA's negative update can drive a variance below zero in the small, flat
+            # stages (a 3-D neck stage whose candidates tie): pycma raises. Plain CMA cannot.
+            optimizer = CmaEs({"CMA_active": False})
         self.optimizer = optimizer
 
     def optimize(self, start: np.ndarray, seed: int) -> FrameResult:
