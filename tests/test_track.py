@@ -54,9 +54,10 @@ def test_track_writes_poses_errors_and_run_json(sequence_root, tmp_path):
     assert (folder / "error_per_frame.png").exists()
 
 
-def test_interrupted_run_resumes_to_the_same_poses(sequence_root, tmp_path):
+@pytest.mark.parametrize("search", [[], ["tracker.search=hierarchical", "tracker.refine=0.1"]], ids=["flat", "hierarchical"])
+def test_interrupted_run_resumes_to_the_same_poses(sequence_root, tmp_path, search):
     reference = tmp_path / "whole"
-    run_track(_config(sequence_root, reference), progress=False)
+    run_track(_config(sequence_root, reference, *search), progress=False)
 
     def stop_after_two(done, error, seconds):
         if done == 2:
@@ -64,20 +65,29 @@ def test_interrupted_run_resumes_to_the_same_poses(sequence_root, tmp_path):
 
     resumed = tmp_path / "resumed"
     with pytest.raises(KeyboardInterrupt):
-        run_track(_config(sequence_root, resumed), progress=False, on_frame=stop_after_two)
+        run_track(_config(sequence_root, resumed, *search), progress=False, on_frame=stop_after_two)
     assert len(pd.read_csv(resumed / "poses.csv")) == 2
     # A half-written row (a kill in mid-write) is dropped on resume.
     with open(resumed / "poses.csv", "a") as partial:
         partial.write("8,0.5,14")
-    summary = run_track(_config(sequence_root, resumed), progress=False)
+    summary = run_track(_config(sequence_root, resumed, *search), progress=False)
     assert summary.resumed_from == 2
     pd.testing.assert_frame_equal(_poses(resumed), _poses(reference))
     pd.testing.assert_frame_equal(pd.read_csv(resumed / "errors.csv"), pd.read_csv(reference / "errors.csv"))
 
 
-@pytest.mark.parametrize("strategy", ["naive", "simd", "threads"])
-def test_strategies_track_identically(sequence_root, tmp_path, strategy):
-    last = ["sequence.last_frame=8"]
+HIERARCHICAL = ["tracker.search=hierarchical", "tracker.hierarchy=12-step", "tracker.evaluations=200"]
+
+
+@pytest.mark.parametrize(
+    "strategy,search",
+    [("naive", []), ("simd", []), ("threads", []), ("numpy", HIERARCHICAL), ("simd", HIERARCHICAL)],
+    ids=["naive", "simd", "threads", "numpy-hierarchical", "simd-hierarchical"],
+)
+def test_strategies_track_identically(sequence_root, tmp_path, strategy, search):
+    # With the hierarchical search, threads-simd and simd render sub-trees and numpy ORs them
+    # over its base image: the same counts, so the same poses.
+    last = ["sequence.last_frame=8", *search]
     run_track(_config(sequence_root, tmp_path / "ts", *last), progress=False)
     run_track(_config(sequence_root, tmp_path / strategy, f"tracker.strategy={strategy}", *last), progress=False)
     pd.testing.assert_frame_equal(_poses(tmp_path / strategy), _poses(tmp_path / "ts"))

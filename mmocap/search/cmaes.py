@@ -29,6 +29,24 @@ _QUIET_OPTIONS = {
 }
 
 
+def _evaluated_options(dimension: int, population: int, extra: tuple) -> dict:
+    """pycma's full option set for a dimension and population, with its string defaults
+    (``"4 + 3 * np.log(N)"``, ...) evaluated once: evaluating them is most of the cost of
+    building a CMAEvolutionStrategy (~2/3), which the hierarchical search does for every stage of
+    every frame. Values that pycma would not evaluate (numbers) are passed through unchanged, so
+    the search is the same as with the raw options.
+    """
+    key = (dimension, population, extra)
+    if key not in _OPTIONS_CACHE:
+        options = cma.CMAOptions(dict(_QUIET_OPTIONS, **dict(extra), popsize=population)).complement()
+        options.evalall({"N": dimension, "dim": dimension})
+        _OPTIONS_CACHE[key] = dict(options)
+    return _OPTIONS_CACHE[key]
+
+
+_OPTIONS_CACHE: dict[tuple, dict] = {}
+
+
 class CmaEs:
     """CMA-ES (pycma) on one stage: see :class:`mmocap.search.base.StageOptimizer`.
 
@@ -50,9 +68,7 @@ class CmaEs:
         span = upper - lower
         population = problem.population
         options = dict(
-            _QUIET_OPTIONS,
-            **self.options,
-            popsize=population,
+            _evaluated_options(len(x0), population, tuple(sorted(self.options.items()))),
             CMA_stds=sigma / sigma.max(),
             randn=lambda *shape: rng.standard_normal(shape),
         )
