@@ -23,9 +23,14 @@ background:
   erode: 0                 # pixels peeled off each mask (the blur halo); 0 matches the model's own patch spill
   grey_shadows: true       # remove cast shadows from grey cameras' masks by their texture
 tracker:
-  strategy: threads-simd   # numpy | naive | simd | threads | threads-simd | cuda | multi-cuda
+  strategy: threads-simd   # a tracker strategy of `mmocap bench --help`; threads-simd is the fastest CPU one
   evaluations: 1500
-  population: 20           # null = pycma's default, 14 at 39 DOF (docs/tracking.md compares them)
+  population: 20           # flat search (and the full-body refinement); null = pycma's default, 14 at 39 DOF
+  search: flat             # flat | hierarchical (the body part by part: docs/tracking.md)
+  hierarchy: 6-step        # hierarchical: 6-step | 12-step | a list of {joints: [...], share, sigma_scale, population}
+  stage_population: null   # hierarchical: population of stages that give none; null = pycma's default per stage
+  passes: 1                # hierarchical: times the hierarchy is run per frame
+  refine: 0.0              # hierarchical: budget share of a final full-body stage
   sigma_translation: 0.02  # metres
   sigma_rotation: 0.06     # radians
   seed: 0
