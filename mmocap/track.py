@@ -209,7 +209,7 @@ def marker_errors_mm(estimated: np.ndarray, truth: np.ndarray) -> tuple[float, n
 
 def initial_pose(config: TrackConfig, body, sequence, index: int) -> np.ndarray:
     """The first frame's start: fitted to its ground-truth joints, or the rest pose there."""
-    from mmocap.fitting import fit_pose_to_joints
+    from mmocap.first_pose import fit_pose_to_joints
 
     if config.tracker.init == "ground-truth":
         if not sequence.valid[index]:
