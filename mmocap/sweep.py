@@ -46,16 +46,16 @@ RUNS_COLUMNS = (
     "sequence", "vertices", "evaluations", "strategy", "seed", "frames", "mean_error_mm",
     "eval_ms_per_frame", "frame_ms_per_frame", "fps", "status", "run_folder", "message",
 )  # fmt: skip
-"""runs.csv columns: DESIGN's, then the run folder (relative to the sweep folder) and, for a failed
-run, its error's one line."""
+"""runs.csv columns: the standard ones (docs/architecture.md, "Run outputs"), then the run folder
+(relative to the sweep folder) and, for a failed run, its error's one line."""
 TIMING_COLUMNS = ("eval_ms_per_frame", "frame_ms_per_frame", "fps")
 """The runs.csv columns that differ between two executions of the same sweep."""
 DESCRIBED_KEYS = frozenset({
     "sequence.name", "sequence.short", "sequence.subject", "sequence.action", "sequence.trial",
     "body.vertices", "tracker.evaluations", "tracker.strategy", "tracker.seed",
 })  # fmt: skip
-"""Grid keys that DESIGN's columns already tell apart; every other grid key gets a runs.csv column
-of its own (named by the dotted key, after DESIGN's columns), so that rows stay distinguishable."""
+"""Grid keys that the standard columns already tell apart; every other grid key gets a runs.csv column
+of its own (named by the dotted key, after the standard columns), so that rows stay distinguishable."""
 
 # Short spellings of the usual grid axes in run-folder names; other keys are spelled key-value.
 _NAME_PARTS = (
@@ -372,7 +372,7 @@ def extra_columns(sweep: Sweep) -> tuple[str, ...]:
 
 def write_runs_csv(path: Path, rows: list[dict[str, Any]], extra: tuple[str, ...] = ()) -> None:
     """Write runs.csv atomically (floats in full precision, missing values empty), with the
-    ``extra`` grid-key columns after DESIGN's."""
+    ``extra`` grid-key columns after the standard ones."""
     columns = RUNS_COLUMNS[:-2] + tuple(extra) + RUNS_COLUMNS[-2:]
     buffer = io.StringIO()
     writer = csv.writer(buffer, lineterminator="\n")

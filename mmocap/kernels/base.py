@@ -27,7 +27,7 @@ MARGIN = np.float32(64.0)
 # mesh owns two triangles' worth of surface, so patches of side f l_r / d leave holes: a frontal
 # view of the 27,393-vertex body at 4.5 m is only 70 % filled (42 % at 13,695). A side of
 # l_t = sqrt(2) l_r, rounded up, fills 99.7 % / 98.8 % at 27,393 / 20,544 vertices (2 px) and
-# all of it at 13,695 (3 px), the sizes DESIGN.md reports for the paper's setting.
+# all of it at 13,695 (3 px), the sizes docs/architecture.md gives for the paper's setting.
 PATCH_FILL = float(np.sqrt(2.0))
 MAX_PATCH = 64
 
