@@ -28,12 +28,16 @@ def _version(package: str) -> str | None:
 
 @lru_cache(maxsize=1)
 def machine_info() -> dict:
-    """CPU model, core count, OS, Python and the versions of the numeric libraries."""
+    """CPU model, core count, OS, Python and the versions of the numeric libraries.
+
+    ``tbb`` is listed (None when absent) because numba's parallel strategies run on it when it is
+    installed and on OpenMP otherwise, which changes their timings.
+    """
     return {
         "cpu": _cpu_model(),
         "cores": os.cpu_count(),
         "platform": platform.platform(),
         "python": platform.python_version(),
-        "versions": {name: _version(name) for name in ("mmocap", "numpy", "numba", "cma", "opencv-python-headless")},
+        "versions": {name: _version(name) for name in ("mmocap", "numpy", "numba", "tbb", "cma", "opencv-python-headless")},
     }
 
