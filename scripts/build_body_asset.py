@@ -2,9 +2,10 @@
 
 Usage::
 
-    python scripts/build_body_asset.py [--makehuman DIR] [--out mmocap/data/body_hm08.npz]
+    python scripts/build_body_asset.py --makehuman DIR [--out mmocap/data/body_hm08.npz]
 
-The asset holds the skin only (the ``body`` group, vertices 0..13379; helper geometry and the
+``DIR`` holds MakeHuman's ``base.obj``, ``basemesh_vertex_groups.json``, ``rig.cmu_mb.json`` and
+``weights.cmu_mb.json`` (MakeHuman 1.x / MPFB2 data, CC0). trimesh reads the OBJ. The asset holds the skin only (the ``body`` group, vertices 0..13379; helper geometry and the
 joint cubes are dropped), in the project's world frame: metres, Z up, facing -Y, feet on z = 0.
 Quads are split along their shorter diagonal. The 31 CMU-MB bones are summed onto the paper's
 16 joints and each vertex keeps its 4 largest joint weights, renormalised. Bone heads and tails
@@ -26,9 +27,12 @@ from __future__ import annotations
 import argparse
 import json
 import sys
+import warnings
 from pathlib import Path
 
 import numpy as np
+import trimesh
+from trimesh.exchange.obj import load_obj
 
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
@@ -69,33 +73,33 @@ def to_world(points_mh: np.ndarray) -> np.ndarray:
     return 0.1 * np.stack([x, -z, y], axis=-1)
 
 
-def read_obj(path: Path) -> tuple[np.ndarray, dict[str, list[list[int]]]]:
-    """All vertices ``(19158, 3)`` in MakeHuman units, and each group's faces (0-based indices)."""
-    vertices, faces, group = [], {}, None
-    with open(path, encoding="utf-8") as lines:
-        for line in lines:
-            if line.startswith("v "):
-                vertices.append([float(t) for t in line.split()[1:4]])
-            elif line.startswith("g "):
-                group = line.split()[1]
-            elif line.startswith("f "):
-                faces.setdefault(group, []).append([int(t.split("/")[0]) - 1 for t in line.split()[1:]])
-    return np.array(vertices), faces
+def read_obj(path: Path) -> tuple[np.ndarray, np.ndarray]:
+    """All vertices ``(19158, 3)`` in MakeHuman units and file order, and the ``body`` group's quads ``(Q, 4)``.
+
+    trimesh triangulates the faces of the mesh it builds, so the quads come from its OBJ parser,
+    which keeps each group's faces as written (0-based indices into the file's vertex list).
+    """
+    with warnings.catch_warnings():
+        # trimesh turns the OBJ's texture coordinates into a texture visual and warns about the
+        # vertices without one; the asset does not use them.
+        warnings.simplefilter("ignore", RuntimeWarning)
+        vertices = trimesh.load(path, process=False, maintain_order=True, skip_materials=True).vertices
+        with open(path, encoding="utf-8") as file:
+            groups = load_obj(file, group_material=False, skip_materials=True, maintain_order=True, split_groups=True)
+    return np.asarray(vertices, dtype=np.float64), np.asarray(groups["geometry"]["body"]["faces"])
 
 
 def triangulate(quads: np.ndarray, vertices: np.ndarray) -> np.ndarray:
-    """Split quads ``(Q, 4)`` into triangles ``(2Q, 3)`` along the shorter diagonal, keeping the winding."""
+    """Split quads ``(Q, 4)`` into triangles ``(2Q, 3)`` along the shorter diagonal, keeping the winding.
+
+    By hand because trimesh (``trimesh.geometry.triangulate_quads``) always splits along the
+    first diagonal; HM08's quads are not planar, and the shorter diagonal follows the skin better.
+    """
     a, b, c, d = (quads[:, k] for k in range(4))
     split_ac = np.linalg.norm(vertices[a] - vertices[c], axis=1) <= np.linalg.norm(vertices[b] - vertices[d], axis=1)
     first = np.where(split_ac[:, None], np.stack([a, b, c], 1), np.stack([a, b, d], 1))
     second = np.where(split_ac[:, None], np.stack([a, c, d], 1), np.stack([b, c, d], 1))
     return np.concatenate([first, second]).astype(np.int32)
-
-
-def signed_volume(vertices: np.ndarray, faces: np.ndarray) -> float:
-    """Volume enclosed by a closed mesh; positive when the faces wind counter-clockwise from outside."""
-    a, b, c = (vertices[faces[:, k]] for k in range(3))
-    return float(np.einsum("ij,ij->", a, np.cross(b, c)) / 6.0)
 
 
 def vertex_ranges(groups: dict, name: str) -> np.ndarray:
@@ -133,17 +137,17 @@ def joint_weights(weights: dict[str, list], n_vertices: int) -> tuple[np.ndarray
 
 def build(makehuman: Path) -> dict[str, np.ndarray]:
     """The asset's arrays, from the MakeHuman files in ``makehuman``."""
-    all_vertices, obj_faces = read_obj(makehuman / "base.obj")
+    all_vertices, quads = read_obj(makehuman / "base.obj")
     world = to_world(all_vertices)
     groups = json.loads((makehuman / "basemesh_vertex_groups.json").read_text(encoding="utf-8"))
     rig = json.loads((makehuman / "rig.cmu_mb.json").read_text(encoding="utf-8"))
     weights = json.loads((makehuman / "weights.cmu_mb.json").read_text(encoding="utf-8"))["weights"]
 
-    quads = np.asarray(obj_faces["body"])
     quads = quads[np.all(quads < SKIN_VERTICES, axis=1)]
     skin = world[:SKIN_VERTICES]
     faces = triangulate(quads, skin)
-    if signed_volume(skin, faces) < 0:
+    # trimesh's volume is signed: negative when the faces wind clockwise seen from outside.
+    if trimesh.Trimesh(skin, faces, process=False).volume < 0:
         faces = faces[:, ::-1].copy()
 
     heads = {bone: bone_end(spec["head"], world, groups) for bone, spec in rig.items()}
@@ -181,8 +185,8 @@ def build(makehuman: Path) -> dict[str, np.ndarray]:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--makehuman", type=Path, default=REPO.parent / "shared" / "makehuman",
-                        help="folder with base.obj, rig.cmu_mb.json, weights.cmu_mb.json")  # fmt: skip
+    parser.add_argument("--makehuman", type=Path, required=True,
+                        help="folder with base.obj, basemesh_vertex_groups.json, rig.cmu_mb.json, weights.cmu_mb.json")  # fmt: skip
     parser.add_argument("--out", type=Path, default=REPO / "mmocap" / "data" / "body_hm08.npz")
     args = parser.parse_args(argv)
     arrays = build(args.makehuman)
