@@ -5,7 +5,9 @@ Usage::
     python scripts/build_body_asset.py --makehuman DIR [--out mmocap/data/body_hm08.npz]
 
 ``DIR`` holds MakeHuman's ``base.obj``, ``basemesh_vertex_groups.json``, ``rig.cmu_mb.json`` and
-``weights.cmu_mb.json`` (MakeHuman 1.x / MPFB2 data, CC0). trimesh reads the OBJ. The asset holds the skin only (the ``body`` group, vertices 0..13379; helper geometry and the
+``weights.cmu_mb.json`` (the HM08 data MPFB2 ships, CC0); trimesh reads the OBJ.
+
+The asset holds the skin only (the ``body`` group, vertices 0..13379; helper geometry and the
 joint cubes are dropped), in the project's world frame: metres, Z up, facing -Y, feet on z = 0.
 Quads are split along their shorter diagonal. The 31 CMU-MB bones are summed onto the paper's
 16 joints and each vertex keeps its 4 largest joint weights, renormalised. Bone heads and tails
