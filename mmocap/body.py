@@ -23,10 +23,11 @@ Sign conventions (tested in ``tests/test_body.py``), the same on both sides:
 - **knee Rx > 0 flexes the knee**: the heel moves backward (+Y) and up; Rx < 0 hyperextends;
 - hip Rx < 0 swings the thigh forward (-Y), Rx > 0 backward.
 
-The tracker's :class:`BodyModel` resamples the skin to an exact vertex count: area-weighted random
-candidates (4 per wanted vertex) thinned to N by weighted sample elimination (Yuksel 2015, a
-Poisson-disk method) and assigned to the joint with the largest interpolated skinning weight.
-A :class:`Subject` rescales the skeleton and the skin to measured lengths.
+The tracker's :class:`BodyModel` resamples the skin to an exact vertex count
+(:func:`mmocap.surface_sampling.even_samples`: area-weighted random candidates thinned to N by
+weighted sample elimination, a Poisson-disk method) and assigns each vertex to the joint with the
+largest interpolated skinning weight. A :class:`Subject` rescales the skeleton and the skin to
+measured lengths; :data:`Measurements` validates the same measurements in a config.
 """
 
 from __future__ import annotations
@@ -38,20 +39,24 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields, replace
 from functools import lru_cache
 from pathlib import Path
+from typing import Annotated
 
-import numba
 import numpy as np
 import yaml
-from scipy.sparse import coo_array
-from scipy.spatial import cKDTree
+from pydantic import ConfigDict, Field
+from typing_extensions import TypedDict
 
 from mmocap.errors import MmocapError
 from mmocap.skeleton import JOINTS, N_JOINTS, N_PARAMS, PARENTS, forward_kinematics, validate_poses
+from mmocap.surface_sampling import even_samples, triangle_areas, vertex_normals
 
 DEFAULT_ASSET = Path(__file__).resolve().parent / "data" / "body_hm08.npz"
-PRESETS = {"27k": 27393, "20k": 20544, "13k": 13695}
+VERTEX_PRESETS = {"27k": 27393, "20k": 20544, "13k": 13695}
+"""The paper's three body sizes by name; ``vertices`` anywhere accepts a name or a count."""
 MIN_VERTICES = 500
-MAX_VERTICES = 300_000  # the sampler holds 4 candidates per vertex and their neighbour lists
+MAX_VERTICES = 200_000
+"""Accepted vertex counts are ``MIN_VERTICES``..``MAX_VERTICES`` (the paper's largest body has
+27,393); the sampler holds 4 candidates per vertex and their neighbour lists in memory."""
 MARKER_NAMES = (
     "pelvis", "thorax", "head",
     "lshoulder", "lelbow", "lwrist", "rshoulder", "relbow", "rwrist",
@@ -77,7 +82,6 @@ _WIDTHS = {"shoulder_width": ("UpperSpine", "LShoulder", "RShoulder"), "hip_widt
 # Asset landmarks a subject's scaling carries, with the joint whose segment they belong to.
 _LANDMARK_JOINT = {"head_centre": "Neck", "lknuckle": "LWrist", "rknuckle": "RWrist"}
 _ARMS = (("LShoulder", "LElbow", "LWrist", "lknuckle"), ("RShoulder", "RElbow", "RWrist", "rknuckle"))
-_CANDIDATES_PER_VERTEX = 4
 
 
 @dataclass(frozen=True)
@@ -103,7 +107,7 @@ class Subject:
             value = getattr(self, field.name)
             if value is None:
                 continue
-            low, high = (0.5, 2.5) if field.name == "height" else (0.03, 1.5)
+            low, high = _measurement_range(field.name)
             if isinstance(value, bool) or not isinstance(value, int | float) or not low <= value <= high:
                 raise MmocapError(f"must be a length in metres within {low}..{high}, got {value!r}", source=field.name)
             object.__setattr__(self, field.name, float(value))
@@ -122,6 +126,22 @@ class Subject:
             return cls(**data)
         except MmocapError as error:
             raise MmocapError(str(error), source=source) from None
+
+
+def _measurement_range(name: str) -> tuple[float, float]:
+    """Accepted values of a :class:`Subject` measurement, metres."""
+    return (0.5, 2.5) if name == "height" else (0.03, 1.5)
+
+
+def _measurement_type(name: str):
+    low, high = _measurement_range(name)
+    return Annotated[float, Field(ge=low, le=high, strict=True)]  # strict: no bools, no strings
+
+
+Measurements = TypedDict("Measurements", {field.name: _measurement_type(field.name) for field in fields(Subject)}, total=False)
+Measurements.__pydantic_config__ = ConfigDict(extra="forbid")
+"""The :class:`Subject` measurements as a config gives them (``body.measurements``): a plain dict
+that pydantic validates key by key, so an error names the key (``body.measurements.thigh: ...``)."""
 
 
 def load_subject_yaml(path: str | Path) -> Subject:
@@ -266,11 +286,11 @@ class SkinnedMesh(_Articulated):
 
 
 def resolve_vertex_count(vertices) -> int:
-    """A vertex count from an int (``MIN_VERTICES``..``MAX_VERTICES``) or a :data:`PRESETS` name."""
+    """A vertex count from an int (``MIN_VERTICES``..``MAX_VERTICES``) or a :data:`VERTEX_PRESETS` name."""
     if isinstance(vertices, str):
-        if vertices not in PRESETS:
-            raise MmocapError(f"unknown vertex preset {vertices!r}; presets: {', '.join(PRESETS)}", source="vertices")
-        return PRESETS[vertices]
+        if vertices not in VERTEX_PRESETS:
+            raise MmocapError(f"unknown vertex preset {vertices!r}; presets: {', '.join(VERTEX_PRESETS)}", source="vertices")
+        return VERTEX_PRESETS[vertices]
     if isinstance(vertices, bool) or not isinstance(vertices, int | np.integer):
         raise MmocapError(f"must be an int or a preset name, got {vertices!r}", source="vertices")
     if not MIN_VERTICES <= vertices <= MAX_VERTICES:
@@ -303,7 +323,7 @@ def load_body(vertices=27393, subject: Subject | Mapping | None = None, seed: in
     Parameters
     ----------
     vertices : int or str
-        Vertex count (``MIN_VERTICES``..``MAX_VERTICES``) or a :data:`PRESETS` name ("27k", "20k", "13k").
+        Vertex count (``MIN_VERTICES``..``MAX_VERTICES``) or a :data:`VERTEX_PRESETS` name ("27k", "20k", "13k").
     subject : Subject or mapping, optional
         Measurements (see :class:`Subject`); ``None`` keeps the mesh as built.
     seed : int
@@ -544,7 +564,7 @@ def _build_body(n: int, subject: Subject, seed: int, path: str) -> BodyModel:
     fitted = _fit_subject(asset, subject)
     corners = asset.faces[triangle]
     local = np.einsum("nk,nkd->nd", barycentric, fitted.vertices[corners]) - fitted.pivots[joint]
-    normals = _unit(np.einsum("nk,nkd->nd", barycentric, _vertex_normals(fitted.vertices, asset.faces)[corners]))
+    normals = _unit(np.einsum("nk,nkd->nd", barycentric, vertex_normals(fitted.vertices, asset.faces)[corners]))
     local, normals = local.astype(np.float32), normals.astype(np.float32)
     ndotv = np.einsum("nd,nd->n", normals.astype(np.float64), local.astype(np.float64)).astype(np.float32)
     counts = np.bincount(joint, minlength=N_JOINTS)
@@ -568,8 +588,8 @@ def _patch_side(asset: _Asset, fitted: _Asset, triangle: np.ndarray, joint: np.n
     area a has about 2n triangles (Euler's formula), so near-equilateral ones have side
     ``l_t = sqrt(2 a / (sqrt(3) n))``.
     """
-    rest_area = _triangle_areas(asset.vertices, asset.faces)
-    area_change = _triangle_areas(fitted.vertices, asset.faces)[triangle] / rest_area[triangle]
+    rest_area = triangle_areas(asset.vertices, asset.faces)
+    area_change = triangle_areas(fitted.vertices, asset.faces)[triangle] / rest_area[triangle]
     part_area = rest_area.sum() / len(triangle) * np.bincount(joint, weights=area_change, minlength=N_JOINTS)
     mean_side = np.sqrt(2.0 * part_area / (math.sqrt(3.0) * np.bincount(joint, minlength=N_JOINTS)))
     return mean_side / math.sqrt(2.0)
@@ -585,18 +605,7 @@ def _surface_samples(n: int, seed: int, path: str) -> tuple[np.ndarray, np.ndarr
     """
     asset = _read_asset(path)
     vertices, faces = asset.vertices, asset.faces
-    area = _triangle_areas(vertices, faces)
-    rng = np.random.default_rng(seed)
-    m = _CANDIDATES_PER_VERTEX * n
-    triangle = np.searchsorted(np.cumsum(area), rng.random(m) * area.sum(), side="right").clip(max=len(faces) - 1)
-    root, other = np.sqrt(rng.random(m)), rng.random(m)  # uniform over a triangle
-    barycentric = np.stack([1.0 - root, root * (1.0 - other), root * other], axis=1)
-    corners = faces[triangle]
-    points = np.einsum("mk,mkd->md", barycentric, vertices[corners])
-    normals = _unit(np.einsum("mk,mkd->md", barycentric, _vertex_normals(vertices, faces)[corners]))
-    keep = _poisson_disk_subset(points, normals, float(area.sum()), n)
-    triangle, barycentric = triangle[keep], barycentric[keep]
-
+    triangle, barycentric = even_samples(vertices, faces, n, seed)
     dense = np.zeros((len(vertices), N_JOINTS))
     np.add.at(dense, (np.arange(len(vertices))[:, None], asset.weight_joint), asset.weight_value)
     joint = np.argmax(np.einsum("nk,nkj->nj", barycentric, dense[faces[triangle]]), axis=1)
@@ -605,96 +614,6 @@ def _surface_samples(n: int, seed: int, path: str) -> tuple[np.ndarray, np.ndarr
         raise MmocapError(f"{n} leave joint(s) {', '.join(empty)} without a vertex; ask for more", source="vertices")
     order = np.lexsort((triangle, joint))
     return _frozen(triangle[order]), _frozen(barycentric[order]), _frozen(joint[order])
-
-
-def _poisson_disk_subset(points: np.ndarray, normals: np.ndarray, area: float, n: int) -> np.ndarray:
-    """Mask keeping ``n`` of the candidate ``points`` as a Poisson-disk set (weighted sample elimination).
-
-    Yuksel, "Sample Elimination for Generating Poisson Disk Sample Sets", 2015: every candidate is
-    weighted by how crowded its neighbourhood is, and the most crowded one is removed until ``n``
-    remain. ``r_max`` is the disk radius of ``n`` samples packed hexagonally over ``area``;
-    alpha = 8, beta = 0.65, gamma = 1.5 are the paper's constants.
-    """
-    r_max = math.sqrt(area / (2.0 * math.sqrt(3.0) * n))
-    r_min = r_max * (1.0 - (n / len(points)) ** 1.5) * 0.65
-    pairs = cKDTree(points).query_pairs(2.0 * r_max, output_type="ndarray")
-    # Points on surfaces that face each other (fingers, thighs, arm against torso) are close in
-    # space but not on the skin: only pairs whose normals agree crowd each other.
-    pairs = pairs[np.einsum("nd,nd->n", normals[pairs[:, 0]], normals[pairs[:, 1]]) > 0.0]
-    distance = np.linalg.norm(points[pairs[:, 0]] - points[pairs[:, 1]], axis=1)
-    weight = (1.0 - np.maximum(distance, 2.0 * r_min) / (2.0 * r_max)) ** 8
-    m = len(points)
-    rows, columns = np.concatenate([pairs[:, 0], pairs[:, 1]]), np.concatenate([pairs[:, 1], pairs[:, 0]])
-    neighbours = coo_array((np.concatenate([weight, weight]), (rows, columns)), shape=(m, m)).tocsr()
-    return _eliminate(neighbours.indptr, neighbours.indices, neighbours.data, n)
-
-
-@numba.njit(cache=True)
-def _sift_down(heap, position, weight, i, size):
-    """Restore the max-heap order below slot ``i`` of ``heap`` (indices into ``weight``)."""
-    item = heap[i]
-    while True:
-        child = 2 * i + 1
-        if child >= size:
-            break
-        if child + 1 < size and weight[heap[child + 1]] > weight[heap[child]]:
-            child += 1
-        if weight[heap[child]] <= weight[item]:
-            break
-        heap[i] = heap[child]
-        position[heap[i]] = i
-        i = child
-    heap[i] = item
-    position[item] = i
-
-
-@numba.njit(cache=True)
-def _eliminate(start, neighbour, neighbour_weight, n_keep):
-    """Remove the heaviest sample until ``n_keep`` remain; returns the kept mask (m,) bool.
-
-    The neighbours of sample i, in CSR form, are ``neighbour[start[i]:start[i + 1]]`` with
-    their pair weights; a sample's weight is the sum over its living neighbours. Weights only
-    decrease, so an indexed max-heap with sift-down updates suffices.
-    """
-    m = start.size - 1
-    weight = np.zeros(m)
-    for i in range(m):
-        for k in range(start[i], start[i + 1]):
-            weight[i] += neighbour_weight[k]
-    heap = np.arange(m)
-    position = np.arange(m)
-    for i in range(m // 2 - 1, -1, -1):
-        _sift_down(heap, position, weight, i, m)
-    alive = np.ones(m, np.bool_)
-    size = m
-    while size > n_keep:
-        top = heap[0]
-        alive[top] = False
-        size -= 1
-        heap[0] = heap[size]
-        position[heap[0]] = 0
-        _sift_down(heap, position, weight, 0, size)
-        for k in range(start[top], start[top + 1]):
-            j = neighbour[k]
-            if alive[j]:
-                weight[j] -= neighbour_weight[k]
-                _sift_down(heap, position, weight, position[j], size)
-    return alive
-
-
-def _triangle_areas(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    a, b, c = (vertices[faces[:, k]] for k in range(3))
-    return 0.5 * np.linalg.norm(np.cross(b - a, c - a), axis=1)
-
-
-def _vertex_normals(vertices: np.ndarray, faces: np.ndarray) -> np.ndarray:
-    """Area-weighted outward vertex normals (V, 3) of a mesh wound counter-clockwise from outside."""
-    a, b, c = (vertices[faces[:, k]] for k in range(3))
-    face_normals = np.cross(b - a, c - a)  # length = twice the area: the area weighting
-    normals = np.zeros_like(vertices)
-    for k in range(3):
-        np.add.at(normals, faces[:, k], face_normals)
-    return _unit(normals)
 
 
 def _normalised_rows(weights: np.ndarray) -> np.ndarray:

@@ -13,10 +13,10 @@ from typing import Any, Literal
 import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from mmocap.body import MAX_VERTICES, MIN_VERTICES, VERTEX_PRESETS, Measurements
 from mmocap.errors import MmocapError
 
 BUILTIN_SEQUENCES = ("S1_Walking", "S1_Gestures", "S2_Walking", "S2_Gestures", "S3_Walking", "S3_Gestures")
-VERTEX_PRESETS = {"27k": 27393, "20k": 20544, "13k": 13695}
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
 
 
@@ -61,8 +61,8 @@ class SequenceConfig(_Strict):
 class BodyConfig(_Strict):
     """The body model the tracker fits."""
 
-    vertices: int = Field(27393, ge=500, le=200_000, description="vertex count (paper presets 27393, 20544, 13695)")
-    measurements: dict[str, float] | None = Field(
+    vertices: int = Field(27393, ge=MIN_VERTICES, le=MAX_VERTICES, description="vertex count (paper presets 27393, 20544, 13695)")
+    measurements: Measurements | None = Field(
         None, description="subject measurements in metres (height, thigh, ...); default: the sequence's, if it has them"
     )
     seed: int = Field(0, description="seed of the surface resampling")

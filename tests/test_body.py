@@ -4,10 +4,12 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+import trimesh
 from scipy.spatial import cKDTree
 
 from mmocap import body as body_module
-from mmocap.body import PRESETS, Subject, load_body, load_skinned_mesh, load_subject_yaml
+from mmocap.body import MAX_VERTICES, VERTEX_PRESETS, Subject, load_body, load_skinned_mesh, load_subject_yaml
+from mmocap.config import load_track_config
 from mmocap.errors import MmocapError
 from mmocap.skeleton import JOINTS, N_PARAMS, PARENTS, rest_pose
 
@@ -50,7 +52,7 @@ def mesh():
 @pytest.mark.parametrize("vertices", ["13k", 2000, 517])
 def test_exact_vertex_count(vertices):
     body = load_body(vertices)
-    expected = PRESETS.get(vertices, vertices)
+    expected = VERTEX_PRESETS.get(vertices, vertices)
     assert body.n_vertices == expected
     for name in ("vx", "vy", "vz", "nx", "ny", "nz", "ndotv"):
         array = getattr(body, name)
@@ -59,7 +61,7 @@ def test_exact_vertex_count(vertices):
 
 
 def test_presets_are_the_papers():
-    assert PRESETS == {"27k": 27393, "20k": 20544, "13k": 13695}
+    assert VERTEX_PRESETS == {"27k": 27393, "20k": 20544, "13k": 13695}
     assert load_body("27k").n_vertices == 27393
 
 
@@ -90,7 +92,7 @@ def test_vertices_lie_on_the_skin_near_their_joint(small, mesh):
 def test_vertices_are_spread_evenly(small, mesh):
     spacing, _ = cKDTree(rest_world(small)).query(rest_world(small), k=2)
     spacing = spacing[:, 1]
-    area = body_module._triangle_areas(mesh.rest_vertices, mesh.faces.astype(np.int64)).sum()
+    area = trimesh.Trimesh(mesh.rest_vertices, mesh.faces, process=False).area
     hexagonal = np.sqrt(2 * area / (np.sqrt(3) * SMALL))  # neighbour distance of a perfect packing
     assert np.percentile(spacing, 5) > 0.5 * hexagonal
     assert np.percentile(spacing, 95) < 1.2 * hexagonal
@@ -207,7 +209,7 @@ def test_same_seed_same_body_other_seed_other_samples():
 
 
 def test_patch_side_follows_eq_4(small):
-    area = body_module._triangle_areas(load_skinned_mesh().rest_vertices, load_skinned_mesh().faces.astype(np.int64)).sum()
+    area = trimesh.Trimesh(load_skinned_mesh().rest_vertices, load_skinned_mesh().faces, process=False).area
     mean_side = np.sqrt(2 * area / (np.sqrt(3) * SMALL))
     np.testing.assert_allclose(small.patch_side, np.sqrt(mean_side**2 / 2), rtol=1e-9)
     assert np.all(load_body("13k").patch_side < small.patch_side)
@@ -253,14 +255,40 @@ def test_subject_yaml_and_bad_subjects(tmp_path):
     assert str(path) in str(error.value)
     with pytest.raises(MmocapError, match="height"):
         Subject(height=178)
+    path.write_text("{height: 1.78, thigh: 4}\n")
+    with pytest.raises(MmocapError, match=r"subject.yaml: thigh: must be a length in metres within 0.03..1.5, got 4"):
+        load_subject_yaml(path)
     with pytest.raises(MmocapError, match="unknown"):
         load_body(SMALL, subject={"arm": 0.3})
 
 
-@pytest.mark.parametrize("vertices", [499, 2.5, True, "30k"])
+@pytest.mark.parametrize("vertices", [499, 2.5, True, "30k", 200_001])
 def test_bad_vertex_counts(vertices):
     with pytest.raises(MmocapError, match="vertices"):
         load_body(vertices)
+
+
+def test_a_config_takes_the_same_vertex_bound_and_presets_as_the_body():
+    assert load_track_config(None, [f"body.vertices={MAX_VERTICES}"]).body.vertices == 200_000
+    with pytest.raises(MmocapError, match="body.vertices"):
+        load_track_config(None, [f"body.vertices={MAX_VERTICES + 1}"])
+    assert load_track_config(None, ["body.vertices=20k"]).body.vertices == 20544
+
+
+@pytest.mark.parametrize(
+    ("value", "message"),
+    [("4.0", "body.measurements.thigh: Input should be less than or equal to 1.5"),
+     ("true", "body.measurements.thigh: Input should be a valid number"),
+     ("-0.4", "body.measurements.thigh: Input should be greater than or equal to 0.03")],
+)  # fmt: skip
+def test_bad_config_measurements_name_the_key(value, message):
+    with pytest.raises(MmocapError) as error:
+        load_track_config(None, [f"body.measurements.thigh={value}"])
+    assert str(error.value) == f"--set body.measurements.thigh={value}: {message}"
+    with pytest.raises(MmocapError, match="body.measurements.wingspan: unknown key"):
+        load_track_config(None, ["body.measurements.wingspan=1.8"])
+    config = load_track_config(None, ["body.measurements={height: 1.7, thigh: 0.4}"])
+    assert Subject.from_mapping(config.body.measurements) == Subject(height=1.7, thigh=0.4)
 
 
 def test_bad_pose_shapes(small, mesh):
