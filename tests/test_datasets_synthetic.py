@@ -251,6 +251,7 @@ def test_bvh_bones_are_retargeted_onto_the_body(tmp_path):
         motion.read_bvh(tmp_path / "bad.bvh")
 
 
+@pytest.mark.slow
 def test_short_builtin_sequence(short_sequence_root):
     seq = humaneva.open_sequence(short_sequence_root, "S1", "Walking", 1)
     assert [c.name for c in seq.cameras] == list(humaneva.CAMERAS)
@@ -270,6 +271,7 @@ def _cli():
     return app
 
 
+@pytest.mark.slow
 def test_cli_lists_sequences_and_writes_masks(small_root, tmp_path):
     from typer.testing import CliRunner
 

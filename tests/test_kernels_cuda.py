@@ -53,6 +53,7 @@ if SIMULATED:
     # the default 5 ms lets the simulated threads run about 1.5x faster.
     sys.setswitchinterval(0.001)
 
+pytestmark = pytest.mark.cuda
 device = pytest.mark.skipif(not ON_DEVICE, reason="device case: runs in the simulator subprocess or with MMOCAP_REAL_GPU=1")
 
 
@@ -75,6 +76,7 @@ def _assert_matches_reference(evaluator, body, cameras, masks, poses):
 # Host cases (the simulator subprocess repeats the two pure ones; they are cheap).
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(ON_DEVICE, reason="this is the run the subprocess makes, or a real GPU runs the cases in-process")
 def test_device_cases_in_the_simulator():
     env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1")

@@ -33,6 +33,7 @@ def _poses(folder):
     return pd.read_csv(folder / "poses.csv")[["frame", "fitness", *PARAM_NAMES]]
 
 
+@pytest.mark.slow
 def test_track_writes_poses_errors_and_run_json(sequence_root, tmp_path):
     summary = run_track(_config(sequence_root, tmp_path / "run"), progress=False)
     folder = tmp_path / "run"
@@ -54,6 +55,7 @@ def test_track_writes_poses_errors_and_run_json(sequence_root, tmp_path):
     assert (folder / "error_per_frame.png").exists()
 
 
+@pytest.mark.slow
 def test_interrupted_run_resumes_to_the_same_poses(sequence_root, tmp_path):
     reference = tmp_path / "whole"
     run_track(_config(sequence_root, reference), progress=False)
@@ -75,6 +77,7 @@ def test_interrupted_run_resumes_to_the_same_poses(sequence_root, tmp_path):
     pd.testing.assert_frame_equal(pd.read_csv(resumed / "errors.csv"), pd.read_csv(reference / "errors.csv"))
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("strategy", ["naive", "simd", "threads"])
 def test_strategies_track_identically(sequence_root, tmp_path, strategy):
     last = ["sequence.last_frame=8"]
@@ -95,6 +98,7 @@ def test_a_budget_below_the_population_writes_nothing(sequence_root, tmp_path):
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow
 def test_a_folder_holding_another_config_is_not_touched(sequence_root, tmp_path):
     folder = tmp_path / "run"
     run_track(_config(sequence_root, folder, "sequence.last_frame=6"), progress=False)
