@@ -32,6 +32,7 @@ JOINTS: tuple[str, ...] = (
     "LHip", "LKnee", "LAnkle",
     "RHip", "RKnee", "RAnkle",
 )  # fmt: skip
+"""The 16 joints, parents before children; a joint's index is its block in every per-joint array."""
 N_JOINTS = len(JOINTS)
 N_PARAMS = 3 + 3 * N_JOINTS
 
@@ -43,10 +44,12 @@ _PARENT_NAMES = {
     "RHip": "Root", "RKnee": "RHip", "RAnkle": "RKnee",
 }  # fmt: skip
 PARENTS = np.array([-1 if _PARENT_NAMES[j] is None else JOINTS.index(_PARENT_NAMES[j]) for j in JOINTS])
+"""(16,) int64: the parent of each joint of :data:`JOINTS`, -1 for the Root."""
 
 PARAM_NAMES: tuple[str, ...] = ("Tx", "Ty", "Tz") + tuple(
     f"{joint}_{axis}" for joint in JOINTS for axis in ("Rx", "Ry", "Rz")
 )
+"""The 51 pose parameter names, as the CSV columns spell them: ``Tx, Ty, Tz, Root_Rx, ..., RAnkle_Rz``."""
 
 # Knees and elbows are hinges, wrists and ankles have two rotations, every other joint three
 # (paper section 3): 3 + 10 * 3 + 4 * 1 + 4 * 2 = 39 free parameters.
@@ -58,6 +61,7 @@ DEFAULT_DOF_MASK = np.array(
     [True] * 3
     + [axis in _ACTIVE_AXES.get(joint, ("Rx", "Ry", "Rz")) for joint in JOINTS for axis in ("Rx", "Ry", "Rz")]
 )
+"""(51,) bool: the 39 parameters the tracker searches; the others stay 0."""
 
 
 def joint_index(name: str) -> int:
@@ -159,6 +163,11 @@ def _matmul3(a, b, out):
 
 @numba.njit(cache=True)
 def _forward_kinematics(poses, offsets, frames, parents, out):
+    """Fill ``out`` (P, 16, 4, 4) float64 with ``G_j`` of every pose (see :func:`forward_kinematics`).
+
+    ``poses`` (P, 51), ``offsets`` (16, 3) and ``frames`` (16, 3, 3) are C-contiguous float64;
+    ``parents`` (16,) int64 must list every parent before its children.
+    """
     n_poses = poses.shape[0]
     n_joints = offsets.shape[0]
     tmp = np.empty((3, 3))

@@ -187,8 +187,7 @@ def build(makehuman: Path) -> dict[str, np.ndarray]:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("--makehuman", type=Path, required=True,
-                        help="folder with base.obj, basemesh_vertex_groups.json, rig.cmu_mb.json, weights.cmu_mb.json")  # fmt: skip
+    parser.add_argument("--makehuman", type=Path, required=True, help="folder with base.obj and the group, rig, weight JSON")
     parser.add_argument("--out", type=Path, default=REPO / "mmocap" / "data" / "body_hm08.npz")
     args = parser.parse_args(argv)
     arrays = build(args.makehuman)
