@@ -48,7 +48,9 @@ from typing_extensions import TypedDict
 
 from mmocap.errors import MmocapError
 from mmocap.skeleton import JOINTS, N_JOINTS, N_PARAMS, PARENTS, forward_kinematics, validate_poses
-from mmocap.surface_sampling import even_samples, triangle_areas, vertex_normals
+
+# mmocap.surface_sampling (trimesh, scipy: about a second to import) is imported by the builders
+# that use it, since configs import this module for VERTEX_PRESETS, the vertex bounds and Measurements.
 
 DEFAULT_ASSET = Path(__file__).resolve().parent / "data" / "body_hm08.npz"
 VERTEX_PRESETS = {"27k": 27393, "20k": 20544, "13k": 13695}
@@ -559,6 +561,8 @@ def _build_skinned_mesh(subject: Subject, path: str) -> SkinnedMesh:
 
 @lru_cache(maxsize=16)
 def _build_body(n: int, subject: Subject, seed: int, path: str) -> BodyModel:
+    from mmocap.surface_sampling import vertex_normals
+
     asset = _read_asset(path)
     triangle, barycentric, joint = _surface_samples(n, seed, path)
     fitted = _fit_subject(asset, subject)
@@ -588,6 +592,8 @@ def _patch_side(asset: _Asset, fitted: _Asset, triangle: np.ndarray, joint: np.n
     area a has about 2n triangles (Euler's formula), so near-equilateral ones have side
     ``l_t = sqrt(2 a / (sqrt(3) n))``.
     """
+    from mmocap.surface_sampling import triangle_areas
+
     rest_area = triangle_areas(asset.vertices, asset.faces)
     area_change = triangle_areas(fitted.vertices, asset.faces)[triangle] / rest_area[triangle]
     part_area = rest_area.sum() / len(triangle) * np.bincount(joint, weights=area_change, minlength=N_JOINTS)
@@ -603,6 +609,8 @@ def _surface_samples(n: int, seed: int, path: str) -> tuple[np.ndarray, np.ndarr
     its joint (N,) int64 (largest interpolated skinning weight), sorted by joint and, within a
     joint, by triangle, which keeps neighbouring vertices close in memory.
     """
+    from mmocap.surface_sampling import even_samples
+
     asset = _read_asset(path)
     vertices, faces = asset.vertices, asset.faces
     triangle, barycentric = even_samples(vertices, faces, n, seed)
