@@ -1,35 +1,154 @@
-"""Whole-or-nothing file output: every file is written to a temporary sibling, then renamed."""
+"""Every file mmocap writes goes through here: whole or not at all, and failures as one line.
+
+A file is written to a hidden temporary sibling, ``.<stem>.<pid>.<random>.tmp<suffix>`` (the suffix
+kept, so writers that choose a format by it work), and renamed over its target only once complete.
+An ``OSError`` on the way (a full disk, a read-only folder, an I/O error, a parent path that is a
+regular file) becomes a :class:`mmocap.errors.MmocapError` naming the file and the reason, and the
+temporary is removed.
+
+A process killed mid-write cannot remove its temporary. The first write into a folder therefore
+removes the temporaries there whose process is gone (:func:`remove_stale`); readers never see
+them, since the names are hidden and end in ``.tmp<suffix>``.
+"""
 
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
+import re
 import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+
+from mmocap.errors import MmocapError
+
+#: ``.<stem>.<pid>.<random>.tmp<suffix>``; names without the pid come from older versions.
+_TEMPORARY = re.compile(r"^\..*?(?:\.(?P<pid>\d+))?\.[A-Za-z0-9_]{8}\.tmp(?:\.[^.]*)?$")
+# Folders whose stale temporaries this process has already removed.
+_swept: set[Path] = set()
+
+
+def describe(error: OSError) -> str:
+    """The reason of an ``OSError`` in words (``No space left on device``)."""
+    if error.strerror:
+        return error.strerror
+    return os.strerror(error.errno) if error.errno else str(error) or error.__class__.__name__
+
+
+@contextlib.contextmanager
+def os_errors(path: str | Path, doing: str = "write") -> Iterator[None]:
+    """Turn an ``OSError`` raised inside the block into ``MmocapError("cannot <doing>: <reason>", source=path)``."""
+    try:
+        yield
+    except OSError as error:
+        raise MmocapError(f"cannot {doing}: {describe(error)}", source=path) from None
+
+
+def make_folder(folder: str | Path, source: str | Path | None = None) -> Path:
+    """Create ``folder`` and its parents if needed.
+
+    Raises
+    ------
+    MmocapError
+        Naming ``source`` (default the folder): when a part of the path is a regular file, or the
+        folder cannot be made (read-only parent, full disk).
+    """
+    folder = Path(folder)
+    source = folder if source is None else source
+    if folder.is_dir():
+        return folder
+    blocker = next((part for part in (folder, *folder.parents) if part.exists() and not part.is_dir()), None)
+    if blocker is not None:
+        raise MmocapError(f"{blocker} is a file, not a folder", source=source)
+    with os_errors(source, f"make the folder {folder}"):
+        folder.mkdir(parents=True, exist_ok=True)
+    return folder
+
+
+def _pid_alive(pid: int) -> bool:
+    if pid == os.getpid():
+        return True
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:  # someone else's process
+        return True
+    except OSError:
+        return False
+    return True
+
+
+def is_temporary(name: str) -> bool:
+    """True for the name of a temporary file of :func:`atomic_path` (a live or a dead one)."""
+    return _TEMPORARY.match(name) is not None
+
+
+def remove_stale(folder: str | Path) -> list[Path]:
+    """Remove the temporaries in ``folder`` left by processes that no longer run; the paths removed.
+
+    Temporaries of running processes (another mmocap writing there now) are kept. Errors are
+    ignored: a temporary that cannot be removed is only clutter, never read.
+    """
+    folder = Path(folder)
+    removed = []
+    try:
+        entries = list(os.scandir(folder))
+    except OSError:
+        return removed
+    for entry in entries:
+        match = _TEMPORARY.match(entry.name)
+        if match is None or (match["pid"] and _pid_alive(int(match["pid"]))):
+            continue
+        with contextlib.suppress(OSError):
+            if entry.is_file(follow_symlinks=False):
+                os.unlink(entry.path)
+                removed.append(Path(entry.path))
+    return removed
 
 
 @contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``, on error it is removed.
 
-    Use it for writers that want a file name (``np.savez``, ``cv2.VideoWriter``, matplotlib).
-    The temporary name keeps the file's suffix so that writers choosing a format by suffix work.
+    Use it for writers that want a file name (``np.savez``, ``cv2.VideoWriter``, matplotlib). The
+    parent folders are made if needed. A writer that reports failure by a return value rather than an
+    exception (OpenCV's) must be checked by the caller inside the block.
+
+    Raises
+    ------
+    MmocapError
+        Naming ``path``: an ``OSError`` in the block or while renaming (full disk, read-only folder,
+        I/O error), a parent that is a regular file, a target that is a folder or a device, or a
+        block that left no file.
     """
     path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=f".tmp{path.suffix}", dir=path.parent)
-    os.close(fd)
-    tmp_path = Path(tmp)
+    if path.is_dir():
+        raise MmocapError("is a folder, not a file", source=path)
+    if path.exists() and not path.is_file():
+        raise MmocapError("is not a regular file (a device or a pipe); give a file path", source=path)
+    folder = make_folder(path.parent, source=path)
+    if folder.resolve() not in _swept:
+        remove_stale(folder)
+        _swept.add(folder.resolve())
+    with os_errors(path):
+        fd, name = tempfile.mkstemp(prefix=f".{path.stem}.{os.getpid()}.", suffix=f".tmp{path.suffix}", dir=folder)
+        os.close(fd)
+    tmp = Path(name)
     try:
-        yield tmp_path
+        yield tmp
+        if not tmp.is_file():
+            raise MmocapError("the writer made no file", source=path)
         # mkstemp makes the file private (0600); give it the mode a plain open() would have.
-        if tmp_path.exists():
-            os.chmod(tmp_path, (stat.S_IRUSR | stat.S_IWUSR | stat.S_IRGRP | stat.S_IWGRP | stat.S_IROTH | stat.S_IWOTH) & ~_umask())
-        os.replace(tmp_path, path)
-    except BaseException:
-        tmp_path.unlink(missing_ok=True)
+        os.chmod(tmp, (stat.S_IRUSR | stat.S_IWUSR | stat.S_IRGRP | stat.S_IWGRP | stat.S_IROTH | stat.S_IWOTH) & ~_umask())
+        os.replace(tmp, path)
+    except BaseException as error:
+        with contextlib.suppress(OSError):
+            tmp.unlink(missing_ok=True)
+        if isinstance(error, OSError):
+            raise MmocapError(f"cannot write: {describe(error)}", source=path) from None
         raise
 
 
@@ -39,13 +158,32 @@ def _umask() -> int:
     return mask
 
 
-def write_text(path: str | Path, text: str) -> None:
-    """Write ``text`` to ``path`` atomically (UTF-8)."""
-    with atomic_path(path) as tmp:
-        tmp.write_text(text, encoding="utf-8")
-
-
 def write_bytes(path: str | Path, data: bytes) -> None:
-    """Write ``data`` to ``path`` atomically."""
-    with atomic_path(path) as tmp:
-        tmp.write_bytes(data)
+    """Write ``data`` to ``path`` atomically (see :func:`atomic_path` for the errors)."""
+    with atomic_path(path) as tmp, open(tmp, "wb") as handle:
+        handle.write(data)
+
+
+def write_text(path: str | Path, text: str) -> None:
+    """Write ``text`` to ``path`` atomically, UTF-8 (see :func:`atomic_path` for the errors)."""
+    write_bytes(path, text.encode("utf-8"))
+
+
+def write_files(texts: dict[str | Path, str]) -> None:
+    """Write several text files (UTF-8) that belong together: all are renamed into place only when all are written."""
+    with contextlib.ExitStack() as stack:
+        for path, text in texts.items():
+            tmp = stack.enter_context(atomic_path(path))
+            with open(tmp, "wb") as handle:
+                handle.write(text.encode("utf-8"))
+
+
+def check_nonempty(tmp: Path, path: str | Path, what: str = "file") -> None:
+    """MmocapError naming ``path`` when the writer left ``tmp`` empty (OpenCV's writers fail silently)."""
+    try:
+        size = tmp.stat().st_size
+    except OSError as error:
+        raise MmocapError(f"cannot write the {what}: {describe(error)}", source=path) from None
+    if size == 0:
+        raise MmocapError(f"cannot write the {what}: {os.strerror(errno.EIO)} (nothing was written; is the disk full?)",
+                          source=path)  # fmt: skip

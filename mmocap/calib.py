@@ -24,30 +24,36 @@ Formats
     (it is exact; ``R_`` went through a Rodrigues conversion). Without ``H_``/``W_`` the image size
     must be passed (``size``).
 ``humaneva``
-    A folder of ``<camera>.cal`` files (or one file); see :mod:`mmocap.camera`. ``T`` is in mm
-    there; the files hold no image size (default 640 x 480, or ``size``).
+    A folder of ``<camera>.cal`` files (or one file), read in the HumanEva camera order (C1 C2 C3
+    BW1-BW4, then any others by name). The files come from the HumanEva toolkit (Sigal, Brown
+    University), whose ``ReadSpicaCalib.m``/``WriteSpicaCalib.m`` read/write, one number per line
+    (``%f``): ``fc`` (fx, fy), ``cc`` (cx, cy), ``alpha_c``, ``kc`` (5), ``Rc_ext`` row-major (9),
+    ``Tc_ext`` (3), with ``Xc = Rc_ext * X + Tc_ext``; ``project2d.m`` projects with Bouguet's Caltech
+    toolbox ``project_points2``. In that toolbox ``kc = [k1, k2, p1, p2, k3]`` (``kc(5)`` multiplies
+    r^6), i.e. OpenCV's order, and ``alpha_c`` is the skew *coefficient*: ``u = fc(1) * (xd + alpha_c
+    * yd) + cc(1)``, so ``K[0, 1] = alpha_c * fx``. Its pixel origin is the centre of the top-left
+    pixel, as OpenCV's. ``T`` is in mm (HumanEva's mocap units); the files hold no image size
+    (default 640 x 480, or ``size``).
 ``opencv``
-    The project's own OpenCV YAML (:func:`mmocap.camera.read_opencv_yaml`), ``t`` in metres.
+    The project's own OpenCV YAML (:func:`read_opencv_yaml`), ``t`` in metres.
+
+OpenCV YAML files are composed in memory and written by :mod:`mmocap.atomic`, because
+``cv2.FileStorage`` does not report a failed write (a full disk would leave an empty file).
 """
 
 from __future__ import annotations
 
 import math
+import re
 import tomllib
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 
 import cv2
 import numpy as np
 
 from mmocap import atomic
-from mmocap.camera import (
-    Camera,
-    read_humaneva_cal,
-    read_opencv_yaml,
-    write_humaneva_cal,
-    write_opencv_yaml,
-)
+from mmocap.camera import HUMANEVA_CAMERAS, Camera
 from mmocap.errors import MmocapError
 
 FORMATS: tuple[str, ...] = ("anipose", "easymocap", "humaneva", "opencv")
@@ -57,7 +63,14 @@ UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 AUTO_MM_DISTANCE = 100.0
 #: Largest entry-wise distance of a file's rotation matrix from a rotation that is snapped to it.
 SNAP_TOLERANCE = 1e-3
+#: The name the HumanEva reader used for it.
+CAL_ROTATION_TOLERANCE = SNAP_TOLERANCE
 _ANIPOSE_FIELDS = ("name", "size", "matrix", "distortions", "rotation", "translation")
+#: The numbers of a HumanEva ``.cal`` file, in order (T in millimetres).
+CAL_FIELDS = ("fx", "fy", "cx", "cy", "skew") + ("k1", "k2", "p1", "p2", "k3") + tuple(
+    f"R{i}{j}" for i in range(3) for j in range(3)
+) + ("Tx_mm", "Ty_mm", "Tz_mm")
+_YAML_WRITE = cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_MEMORY | cv2.FILE_STORAGE_FORMAT_YAML
 
 
 def infer_format(path: str | Path) -> str:
@@ -84,7 +97,7 @@ def infer_format(path: str | Path) -> str:
     if path.is_dir():
         if (path / "intri.yml").exists() or (path / "extri.yml").exists():
             return "easymocap"
-        if any(path.glob("*.cal")):
+        if _cal_files(path):
             return "humaneva"
     raise MmocapError(f"cannot tell the calibration format from the name; give it ({', '.join(FORMATS)})", source=path)
 
@@ -283,27 +296,37 @@ def write_easymocap(cameras: Sequence[Camera], path: str | Path, units: str = "m
     scale = _unit_scale(units, for_writing=True)
     intri_path, extri_path = _easymocap_paths(Path(path))
     names = [cam.name for cam in cameras]
-    with atomic.atomic_path(intri_path) as intri_tmp, atomic.atomic_path(extri_path) as extri_tmp:
-        intri = cv2.FileStorage(str(intri_tmp), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
-        extri = cv2.FileStorage(str(extri_tmp), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
-        try:
-            for storage in (intri, extri):
-                storage.startWriteStruct("names", cv2.FileNode_SEQ)
-                for name in names:
-                    storage.write("", name)
-                storage.endWriteStruct()
-            for cam in cameras:
-                intri.write(f"K_{cam.name}", np.array(cam.K))
-                intri.write(f"dist_{cam.name}", np.array(cam.dist).reshape(1, 5))
-                intri.write(f"H_{cam.name}", cam.height)
-                intri.write(f"W_{cam.name}", cam.width)
-                extri.write(f"R_{cam.name}", cam.rvec.reshape(3, 1))
-                extri.write(f"Rot_{cam.name}", np.array(cam.R))
-                extri.write(f"T_{cam.name}", (cam.t / scale).reshape(3, 1))
-        finally:
-            intri.release()
-            extri.release()
+
+    def name_list(storage) -> None:
+        storage.startWriteStruct("names", cv2.FileNode_SEQ)
+        for name in names:
+            storage.write("", name)
+        storage.endWriteStruct()
+
+    def intrinsics(storage) -> None:
+        name_list(storage)
+        for cam in cameras:
+            storage.write(f"K_{cam.name}", np.array(cam.K))
+            storage.write(f"dist_{cam.name}", np.array(cam.dist).reshape(1, 5))
+            storage.write(f"H_{cam.name}", cam.height)
+            storage.write(f"W_{cam.name}", cam.width)
+
+    def extrinsics(storage) -> None:
+        name_list(storage)
+        for cam in cameras:
+            storage.write(f"R_{cam.name}", cam.rvec.reshape(3, 1))
+            storage.write(f"Rot_{cam.name}", np.array(cam.R))
+            storage.write(f"T_{cam.name}", (cam.t / scale).reshape(3, 1))
+
+    atomic.write_files({intri_path: _yaml_text(intrinsics), extri_path: _yaml_text(extrinsics)})
     return [intri_path, extri_path]
+
+
+def _yaml_text(fill: Callable) -> str:
+    """The text of an OpenCV YAML file that ``fill(storage)`` writes (composed in memory)."""
+    storage = cv2.FileStorage("calibration.yml", _YAML_WRITE)
+    fill(storage)
+    return storage.releaseAndGetString()
 
 
 def _open_storage(path: Path):
@@ -312,10 +335,11 @@ def _open_storage(path: Path):
     try:
         storage = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ)
     except (cv2.error, SystemError) as error:
+        # The bindings wrap parse errors in a SystemError whose cause holds OpenCV's message.
         detail = str(error.__cause__ if isinstance(error, SystemError) and error.__cause__ else error).strip()
-        raise MmocapError(
-            f"not a readable OpenCV YAML file ({detail.splitlines()[-1] if detail else 'parse error'})", source=path
-        ) from None
+        where = re.search(r"\((\d+)\): (.*?)'?$", detail)
+        detail = f"line {where[1]}: {where[2]}" if where else (detail.splitlines()[-1] if detail else "parse error")
+        raise MmocapError(f"not a readable OpenCV YAML file ({detail})", source=path) from None
     if not storage.isOpened():
         raise MmocapError("not a readable OpenCV YAML file", source=path)
     return storage
@@ -333,21 +357,35 @@ def _names(storage, path: Path) -> list[str]:
     return names
 
 
-def _matrix(storage, key: str, path: Path, sizes: tuple[int, ...], shown: str | None = None) -> np.ndarray:
-    node = storage.getNode(key)
-    shown = key if shown is None else shown
+def _node_numbers(node, field: str, path: Path, sizes: tuple[int, ...]) -> np.ndarray:
+    """A numeric FileStorage node (a matrix or a list) flattened to float64, its size checked."""
     if node.empty() or node.isNone():
-        raise MmocapError(f"missing field '{shown}'", source=path)
+        raise MmocapError(f"missing field '{field}'", source=path)
     if node.isSeq():
         values = np.array([node.at(i).real() for i in range(node.size())], dtype=np.float64)
     else:
         mat = node.mat()
         if mat is None:
-            raise MmocapError(f"field '{key}' is not a matrix", source=path)
+            raise MmocapError(f"field '{field}' is not a matrix or a list of numbers", source=path)
         values = np.asarray(mat, dtype=np.float64).ravel()
     if values.size not in sizes:
-        raise MmocapError(f"field '{key}' must have {' or '.join(map(str, sizes))} numbers, got {values.size}", source=path)
+        raise MmocapError(f"field '{field}' must have {' or '.join(map(str, sizes))} numbers, got {values.size}", source=path)
     return values
+
+
+def _matrix(storage, key: str, path: Path, sizes: tuple[int, ...], shown: str | None = None) -> np.ndarray:
+    node = storage.getNode(key)
+    if node.empty() or node.isNone():
+        raise MmocapError(f"missing field '{key if shown is None else shown}'", source=path)
+    return _node_numbers(node, key, path, sizes)
+
+
+def _node_int(node, field: str, path: Path) -> int:
+    if node.empty() or node.isNone():
+        raise MmocapError(f"missing field '{field}'", source=path)
+    if not (node.isInt() or node.isReal()) or node.real() != math.floor(node.real()):
+        raise MmocapError(f"field '{field}' must be an integer", source=path)
+    return int(node.real())
 
 
 def _easymocap_size(storage, name: str, path: Path, size) -> tuple[int, int]:
@@ -359,21 +397,169 @@ def _easymocap_size(storage, name: str, path: Path, size) -> tuple[int, int]:
     return size
 
 
-# -- HumanEva .cal folders ------------------------------------------------------------------------
+# -- the project's OpenCV YAML --------------------------------------------------------------------
+
+
+def read_opencv_yaml(path: str | Path) -> list[Camera]:
+    """Read cameras from an OpenCV ``FileStorage`` YAML file.
+
+    The file holds a sequence ``cameras``; each item is a map with ``name`` (string), ``width``,
+    ``height`` (integers), ``K`` (3x3), ``dist`` (4 or 5 numbers: k1 k2 p1 p2 [k3]), ``R`` (3x3) or
+    ``rvec`` (3, Rodrigues), ``t`` (3, **metres**) and optionally ``is_color`` (0/1; default: not
+    named ``BW*``). Matrices may be ``!!opencv-matrix`` nodes or plain lists.
+
+    Returns
+    -------
+    list of Camera
+        In file order.
+    """
+    path = Path(path)
+    fs = _open_storage(path)
+    try:
+        seq = fs.getNode("cameras")
+        if seq.empty() or seq.isNone() or not seq.isSeq() or seq.size() == 0:
+            raise MmocapError("missing field 'cameras' (a non-empty sequence of camera maps)", source=path)
+        cameras = []
+        for i in range(seq.size()):
+            node = seq.at(i)
+            where = f"cameras[{i}]"
+            if not node.isMap():
+                raise MmocapError(f"{where} is not a map", source=path)
+            name_node = node.getNode("name")
+            if name_node.empty() or name_node.isNone() or not name_node.isString():
+                raise MmocapError(f"missing field '{where}.name'", source=path)
+            name = name_node.string()
+            where = f"cameras[{i}] ({name})"
+            K = _node_numbers(node.getNode("K"), f"{where}.K", path, (9,)).reshape(3, 3)
+            dist = _node_numbers(node.getNode("dist"), f"{where}.dist", path, (4, 5))
+            dist = np.concatenate([dist, np.zeros(5 - dist.size)])
+            if not node.getNode("R").empty():
+                R = _node_numbers(node.getNode("R"), f"{where}.R", path, (9,)).reshape(3, 3)
+            elif not node.getNode("rvec").empty():
+                R = cv2.Rodrigues(_node_numbers(node.getNode("rvec"), f"{where}.rvec", path, (3,)))[0]
+            else:
+                raise MmocapError(f"missing field '{where}.R' (or '{where}.rvec')", source=path)
+            t = _node_numbers(node.getNode("t"), f"{where}.t", path, (3,))
+            width = _node_int(node.getNode("width"), f"{where}.width", path)
+            height = _node_int(node.getNode("height"), f"{where}.height", path)
+            color_node = node.getNode("is_color")
+            is_color = _is_color_name(name) if color_node.empty() else bool(color_node.real())
+            try:
+                cameras.append(Camera(name, K, dist, R, t, width, height, is_color))
+            except MmocapError as exc:
+                raise MmocapError(str(exc), source=path) from None
+        return cameras
+    finally:
+        fs.release()
+
+
+def write_opencv_yaml(cameras: Sequence[Camera], path: str | Path) -> None:
+    """Write ``cameras`` to an OpenCV YAML file in the layout :func:`read_opencv_yaml` reads (atomic)."""
+    if len(cameras) == 0:
+        raise MmocapError("at least one camera is needed", source="cameras")
+
+    def fill(fs) -> None:
+        fs.startWriteStruct("cameras", cv2.FileNode_SEQ)
+        for cam in cameras:
+            fs.startWriteStruct("", cv2.FileNode_MAP)
+            fs.write("name", cam.name)
+            fs.write("width", cam.width)
+            fs.write("height", cam.height)
+            fs.write("is_color", int(cam.is_color))
+            fs.write("K", np.array(cam.K))
+            fs.write("dist", np.array(cam.dist).reshape(1, 5))
+            fs.write("R", np.array(cam.R))
+            fs.write("t", np.array(cam.t).reshape(3, 1))
+            fs.endWriteStruct()
+        fs.endWriteStruct()
+
+    atomic.write_text(path, _yaml_text(fill))
+
+
+# -- HumanEva .cal files --------------------------------------------------------------------------
+
+
+def read_humaneva_cal(path: str | Path, name: str | None = None, width: int = 640, height: int = 480) -> Camera:
+    """Read a HumanEva-I ``.cal`` calibration (format: module docstring).
+
+    Parameters
+    ----------
+    path : str or Path
+        The ``.cal`` file: 22 whitespace-separated numbers.
+    name : str, optional
+        Camera name; default the file stem (``C1.cal`` -> ``C1``). Names starting with ``BW`` give
+        a grey camera.
+    width, height : int
+        Image size (not stored in the file; HumanEva-I is 640 x 480).
+
+    Returns
+    -------
+    Camera
+        With ``t`` converted from millimetres to metres.
+    """
+    path = Path(path)
+    try:
+        tokens = path.read_text(encoding="utf-8").split()
+    except (OSError, UnicodeDecodeError) as exc:
+        raise MmocapError(f"cannot read calibration: {exc.__class__.__name__}: {exc}", source=path) from None
+    if len(tokens) != len(CAL_FIELDS):
+        raise MmocapError(
+            f"expected {len(CAL_FIELDS)} numbers (fx fy cx cy skew, k1 k2 p1 p2 k3, R row-major, T mm), "
+            f"found {len(tokens)}",
+            source=path,
+        )
+    values = np.empty(len(CAL_FIELDS))
+    for i, (field, token) in enumerate(zip(CAL_FIELDS, tokens)):
+        try:
+            values[i] = float(token)
+        except ValueError:
+            raise MmocapError(f"{field} (number {i + 1}) is not a number: {token!r}", source=path) from None
+    if not np.all(np.isfinite(values)):
+        raise MmocapError("calibration has non-finite numbers", source=path)
+    fx, fy, cx, cy, alpha = values[:5]
+    K = np.array([[fx, alpha * fx, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
+    R = _snap_rotation(values[10:19].reshape(3, 3))
+    if R is None:
+        raise MmocapError(f"singular/non-rotation R (det = {np.linalg.det(values[10:19].reshape(3, 3)):.6g})", source=path)
+    name = path.stem if name is None else name
+    try:
+        return Camera(name, K, values[5:10], R, values[19:22] / 1000.0, width, height, _is_color_name(name))
+    except MmocapError as exc:
+        raise MmocapError(str(exc), source=path) from None
+
+
+def write_humaneva_cal(camera: Camera, path: str | Path) -> None:
+    """Write ``camera`` as a HumanEva ``.cal`` file (atomically, full float64 precision, T in mm)."""
+    K = camera.K
+    values = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1] / K[0, 0], *camera.dist, *camera.R.ravel()]
+    values += list(camera.t * 1000.0)
+    atomic.write_text(path, "".join(f"{float(v)!r}\n" for v in values))
+
+
+def camera_order(name: str) -> tuple:
+    """Sort key: the HumanEva cameras in their order (C1 C2 C3 BW1-BW4), then the others by name, numbers as numbers."""
+    if name in HUMANEVA_CAMERAS:
+        return (0, HUMANEVA_CAMERAS.index(name))
+    return (1, [int(part) if part.isdigit() else part for part in re.split(r"(\d+)", name)])
 
 
 def read_humaneva_folder(path: str | Path, size: tuple[int, int] | None = None) -> list[Camera]:
-    """Read every ``*.cal`` in a folder (sorted by name), or one ``.cal`` file."""
+    """Read every ``*.cal`` in a folder (in :func:`camera_order`), or one ``.cal`` file."""
     path = Path(path)
     width, height = (640, 480) if size is None else size
     if path.is_file():
         return [read_humaneva_cal(path, width=width, height=height)]
     if not path.is_dir():
         raise MmocapError("no such calibration file or folder", source=path)
-    files = sorted(path.glob("*.cal"))
+    files = sorted(_cal_files(path), key=lambda file: camera_order(file.stem))
     if not files:
         raise MmocapError("no .cal files in the folder", source=path)
     return [read_humaneva_cal(file, width=width, height=height) for file in files]
+
+
+def _cal_files(folder: Path) -> list[Path]:
+    """The ``.cal`` files of a folder, without hidden ones (a killed writer's temporaries)."""
+    return [file for file in folder.glob("*.cal") if not file.name.startswith(".")]
 
 
 def write_humaneva_folder(cameras: Sequence[Camera], folder: str | Path) -> list[Path]:
@@ -437,18 +623,27 @@ def _pixels(value, field: str, path: Path) -> int:
     return int(value)
 
 
-def _camera(name, K, dist, R, t, width, height, where: str, path: Path) -> Camera:
-    """A Camera from file values, with its errors naming the file and camera.
+def _is_color_name(name: str) -> bool:
+    """HumanEva naming: BW* cameras are grey, the others colour."""
+    return not name.upper().startswith("BW")
 
-    A rotation matrix printed with few decimals (EasyMocap writes 6) is orthonormal only to about
-    1e-6: it is snapped to the nearest rotation when within :data:`SNAP_TOLERANCE` of one.
+
+def _snap_rotation(R: np.ndarray) -> np.ndarray | None:
+    """The rotation nearest to ``R`` (SVD) when within :data:`SNAP_TOLERANCE` of it, else None.
+
+    Files print rotations with few decimals (``.cal`` and EasyMocap files 6), orthonormal only to
+    about 1e-6, which a :class:`Camera` would refuse.
     """
-    dist = np.concatenate([dist, np.zeros(5 - dist.size)])
     u, _, vt = np.linalg.svd(R)
     snapped = u @ vt
-    if np.linalg.det(snapped) > 0 and np.abs(snapped - R).max() <= SNAP_TOLERANCE:
-        R = snapped
+    return snapped if np.linalg.det(snapped) > 0 and np.abs(snapped - R).max() <= SNAP_TOLERANCE else None
+
+
+def _camera(name, K, dist, R, t, width, height, where: str, path: Path) -> Camera:
+    """A Camera from file values, with its errors naming the file and camera (R snapped, :func:`_snap_rotation`)."""
+    dist = np.concatenate([dist, np.zeros(5 - dist.size)])
+    snapped = _snap_rotation(R)
     try:
-        return Camera(name, K, dist, R, t, width, height, not name.upper().startswith("BW"))
+        return Camera(name, K, dist, R if snapped is None else snapped, t, width, height, _is_color_name(name))
     except MmocapError as error:
         raise MmocapError(f"camera {where}: {error}", source=path) from None

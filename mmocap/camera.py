@@ -1,42 +1,42 @@
-"""Calibrated cameras: pinhole + OpenCV distortion, projection, mask undistortion, file formats.
+"""Calibrated cameras: pinhole + OpenCV distortion, projection, mask undistortion, the HumanEva-like rig.
 
 Conventions (docs/architecture.md): world metres, Z up; ``Xc = R @ X + t``;
 ``K = [[fx, skew, cx], [0, fy, cy], [0, 0, 1]]``; distortion ``(k1, k2, p1, p2, k3)`` in OpenCV's
 order; pixel ``(u, v)`` = (column, row) with the centre of pixel ``[r, c]`` at ``(c, r)``.
 
-HumanEva ``.cal`` files come from the HumanEva toolkit (Sigal, Brown University), whose
-``ReadSpicaCalib.m``/``WriteSpicaCalib.m`` read/write, one number per line (``%f``):
-``fc`` (fx, fy), ``cc`` (cx, cy), ``alpha_c``, ``kc`` (5), ``Rc_ext`` row-major (9), ``Tc_ext`` (3),
-with ``Xc = Rc_ext * X + Tc_ext``; ``project2d.m`` projects with Bouguet's Caltech toolbox
-``project_points2``. In that toolbox ``kc = [k1, k2, p1, p2, k3]`` (``kc(5)`` multiplies r^6), i.e.
-OpenCV's order, and ``alpha_c`` is the skew *coefficient*: ``u = fc(1) * (xd + alpha_c * yd) + cc(1)``,
-so ``K[0, 1] = alpha_c * fx``. Its pixel origin is the centre of the top-left pixel, as OpenCV's.
-HumanEva's mocap, hence ``Tc_ext``, is in millimetres.
+Calibration files (HumanEva ``.cal``, OpenCV YAML, anipose, EasyMocap) are read and written by
+:mod:`mmocap.calib`; ``read_humaneva_cal``, ``write_humaneva_cal``, ``read_opencv_yaml`` and
+``write_opencv_yaml`` stay importable from here.
 """
+
 
 from __future__ import annotations
 
 import dataclasses
 import functools
 import math
-import re
 from collections.abc import Sequence
-from pathlib import Path
 
 import cv2
 import numpy as np
 
-from mmocap import atomic
 from mmocap.errors import MmocapError
 
 #: Largest ``|R @ R.T - I|`` entry and ``|det R - 1|`` a camera accepts.
 ROTATION_TOLERANCE = 1e-6
-#: ``.cal`` files print R with 6 decimals (``%f``), orthonormal to ~1e-6 only: the reader snaps R
-#: to the nearest rotation when it is this close to one, and rejects it otherwise.
-CAL_ROTATION_TOLERANCE = 1e-3
-CAL_FIELDS = ("fx", "fy", "cx", "cy", "skew") + ("k1", "k2", "p1", "p2", "k3") + tuple(
-    f"R{i}{j}" for i in range(3) for j in range(3)
-) + ("Tx_mm", "Ty_mm", "Tz_mm")
+#: HumanEva-I's cameras in their order: three colour, four grey.
+HUMANEVA_CAMERAS = ("C1", "C2", "C3", "BW1", "BW2", "BW3", "BW4")
+# Names of the file-format code that lives in mmocap.calib now (imported lazily: calib imports this module).
+_MOVED_TO_CALIB = ("read_humaneva_cal", "write_humaneva_cal", "read_opencv_yaml", "write_opencv_yaml",
+                   "CAL_FIELDS", "CAL_ROTATION_TOLERANCE")  # fmt: skip
+
+
+def __getattr__(name: str):
+    if name in _MOVED_TO_CALIB:
+        from mmocap import calib
+
+        return getattr(calib, name)
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
 
 
 def distort_normalized(x: np.ndarray, y: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -268,191 +268,6 @@ class Camera:
         return remap_mask(mask, *self._maps)
 
 
-def _is_color_name(name: str) -> bool:
-    """HumanEva naming: BW* cameras are grey, the others colour."""
-    return not name.upper().startswith("BW")
-
-
-def _nearest_rotation(R: np.ndarray, source: str | Path) -> np.ndarray:
-    """Snap an almost-rotation to the closest rotation (SVD); reject a singular or far one."""
-    if not np.all(np.isfinite(R)):
-        raise MmocapError("R has non-finite entries", source=source)
-    u, _, vt = np.linalg.svd(R)
-    snapped = u @ vt
-    if np.linalg.det(snapped) < 0 or np.abs(snapped - R).max() > CAL_ROTATION_TOLERANCE:
-        raise MmocapError(f"singular/non-rotation R (det = {np.linalg.det(R):.6g})", source=source)
-    return snapped
-
-
-def read_humaneva_cal(path: str | Path, name: str | None = None, width: int = 640, height: int = 480) -> Camera:
-    """Read a HumanEva-I ``.cal`` calibration (format: module docstring).
-
-    Parameters
-    ----------
-    path : str or Path
-        The ``.cal`` file: 22 whitespace-separated numbers.
-    name : str, optional
-        Camera name; default the file stem (``C1.cal`` -> ``C1``). Names starting with ``BW`` give
-        a grey camera.
-    width, height : int
-        Image size (not stored in the file; HumanEva-I is 640 x 480).
-
-    Returns
-    -------
-    Camera
-        With ``t`` converted from millimetres to metres.
-    """
-    path = Path(path)
-    try:
-        tokens = path.read_text(encoding="utf-8").split()
-    except (OSError, UnicodeDecodeError) as exc:
-        raise MmocapError(f"cannot read calibration: {exc.__class__.__name__}: {exc}", source=path) from None
-    if len(tokens) != len(CAL_FIELDS):
-        raise MmocapError(
-            f"expected {len(CAL_FIELDS)} numbers (fx fy cx cy skew, k1 k2 p1 p2 k3, R row-major, T mm), "
-            f"found {len(tokens)}",
-            source=path,
-        )
-    values = np.empty(len(CAL_FIELDS))
-    for i, (field, token) in enumerate(zip(CAL_FIELDS, tokens)):
-        try:
-            values[i] = float(token)
-        except ValueError:
-            raise MmocapError(f"{field} (number {i + 1}) is not a number: {token!r}", source=path) from None
-    if not np.all(np.isfinite(values)):
-        raise MmocapError("calibration has non-finite numbers", source=path)
-    fx, fy, cx, cy, alpha = values[:5]
-    K = np.array([[fx, alpha * fx, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-    R = _nearest_rotation(values[10:19].reshape(3, 3), path)
-    name = path.stem if name is None else name
-    try:
-        return Camera(name, K, values[5:10], R, values[19:22] / 1000.0, width, height, _is_color_name(name))
-    except MmocapError as exc:
-        raise MmocapError(str(exc), source=path) from None
-
-
-def write_humaneva_cal(camera: Camera, path: str | Path) -> None:
-    """Write ``camera`` as a HumanEva ``.cal`` file (atomically, full float64 precision, T in mm)."""
-    K = camera.K
-    values = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1] / K[0, 0], *camera.dist, *camera.R.ravel()]
-    values += list(camera.t * 1000.0)
-    atomic.write_text(path, "".join(f"{float(v)!r}\n" for v in values))
-
-
-def _node_array(fs_node, field: str, path: Path, sizes: Sequence[int]) -> np.ndarray:
-    """A numeric node (matrix or sequence) flattened to float64, with its size checked."""
-    if fs_node.empty() or fs_node.isNone():
-        raise MmocapError(f"missing field '{field}'", source=path)
-    if fs_node.isSeq():
-        values = [fs_node.at(i).real() for i in range(fs_node.size())]
-        arr = np.array(values, dtype=np.float64)
-    else:
-        mat = fs_node.mat()
-        if mat is None:
-            raise MmocapError(f"field '{field}' is not a matrix or a list of numbers", source=path)
-        arr = np.asarray(mat, dtype=np.float64).ravel()
-    if arr.size not in sizes:
-        counts = " or ".join(map(str, sizes))
-        raise MmocapError(f"field '{field}' must have {counts} numbers, got {arr.size}", source=path)
-    return arr
-
-
-def _node_int(fs_node, field: str, path: Path) -> int:
-    if fs_node.empty() or fs_node.isNone():
-        raise MmocapError(f"missing field '{field}'", source=path)
-    if not (fs_node.isInt() or fs_node.isReal()) or fs_node.real() != math.floor(fs_node.real()):
-        raise MmocapError(f"field '{field}' must be an integer", source=path)
-    return int(fs_node.real())
-
-
-def read_opencv_yaml(path: str | Path) -> list[Camera]:
-    """Read cameras from an OpenCV ``FileStorage`` YAML file.
-
-    The file holds a sequence ``cameras``; each item is a map with ``name`` (string), ``width``,
-    ``height`` (integers), ``K`` (3x3), ``dist`` (4 or 5 numbers: k1 k2 p1 p2 [k3]), ``R`` (3x3) or
-    ``rvec`` (3, Rodrigues), ``t`` (3, **metres**) and optionally ``is_color`` (0/1; default: not
-    named ``BW*``). Matrices may be ``!!opencv-matrix`` nodes or plain lists.
-
-    Returns
-    -------
-    list of Camera
-        In file order.
-    """
-    path = Path(path)
-    if not path.is_file():
-        raise MmocapError("no such calibration file", source=path)
-    try:
-        fs = cv2.FileStorage(str(path), cv2.FILE_STORAGE_READ | cv2.FILE_STORAGE_FORMAT_YAML)
-    except (cv2.error, SystemError) as exc:
-        # The bindings wrap parse errors in a SystemError whose cause holds OpenCV's message.
-        detail = str(exc.__cause__ if isinstance(exc, SystemError) and exc.__cause__ else exc).strip()
-        where = re.search(r"\((\d+)\): (.*?)'?$", detail)
-        detail = f"line {where[1]}: {where[2]}" if where else detail.splitlines()[-1]
-        raise MmocapError(f"not a readable OpenCV YAML file ({detail})", source=path) from None
-    try:
-        if not fs.isOpened():
-            raise MmocapError("not a readable OpenCV YAML file", source=path)
-        seq = fs.getNode("cameras")
-        if seq.empty() or seq.isNone() or not seq.isSeq() or seq.size() == 0:
-            raise MmocapError("missing field 'cameras' (a non-empty sequence of camera maps)", source=path)
-        cameras = []
-        for i in range(seq.size()):
-            node = seq.at(i)
-            where = f"cameras[{i}]"
-            if not node.isMap():
-                raise MmocapError(f"{where} is not a map", source=path)
-            name_node = node.getNode("name")
-            if name_node.empty() or name_node.isNone() or not name_node.isString():
-                raise MmocapError(f"missing field '{where}.name'", source=path)
-            name = name_node.string()
-            where = f"cameras[{i}] ({name})"
-            K = _node_array(node.getNode("K"), f"{where}.K", path, (9,)).reshape(3, 3)
-            dist = _node_array(node.getNode("dist"), f"{where}.dist", path, (4, 5))
-            dist = np.concatenate([dist, np.zeros(5 - dist.size)])
-            if not node.getNode("R").empty():
-                R = _node_array(node.getNode("R"), f"{where}.R", path, (9,)).reshape(3, 3)
-            elif not node.getNode("rvec").empty():
-                R = cv2.Rodrigues(_node_array(node.getNode("rvec"), f"{where}.rvec", path, (3,)))[0]
-            else:
-                raise MmocapError(f"missing field '{where}.R' (or '{where}.rvec')", source=path)
-            t = _node_array(node.getNode("t"), f"{where}.t", path, (3,))
-            width = _node_int(node.getNode("width"), f"{where}.width", path)
-            height = _node_int(node.getNode("height"), f"{where}.height", path)
-            color_node = node.getNode("is_color")
-            is_color = _is_color_name(name) if color_node.empty() else bool(color_node.real())
-            try:
-                cameras.append(Camera(name, K, dist, R, t, width, height, is_color))
-            except MmocapError as exc:
-                raise MmocapError(str(exc), source=path) from None
-        return cameras
-    finally:
-        fs.release()
-
-
-def write_opencv_yaml(cameras: Sequence[Camera], path: str | Path) -> None:
-    """Write ``cameras`` to an OpenCV YAML file in the layout :func:`read_opencv_yaml` reads (atomic)."""
-    if len(cameras) == 0:
-        raise MmocapError("at least one camera is needed", source="cameras")
-    with atomic.atomic_path(path) as tmp:
-        fs = cv2.FileStorage(str(tmp), cv2.FILE_STORAGE_WRITE | cv2.FILE_STORAGE_FORMAT_YAML)
-        try:
-            fs.startWriteStruct("cameras", cv2.FileNode_SEQ)
-            for cam in cameras:
-                fs.startWriteStruct("", cv2.FileNode_MAP)
-                fs.write("name", cam.name)
-                fs.write("width", cam.width)
-                fs.write("height", cam.height)
-                fs.write("is_color", int(cam.is_color))
-                fs.write("K", np.array(cam.K))
-                fs.write("dist", np.array(cam.dist).reshape(1, 5))
-                fs.write("R", np.array(cam.R))
-                fs.write("t", np.array(cam.t).reshape(3, 1))
-                fs.endWriteStruct()
-            fs.endWriteStruct()
-        finally:
-            fs.release()
-
-
 def humaneva_like_rig(
     center: Sequence[float] = (0.0, 0.0, 0.0),
     radius: float = 5.0,
@@ -499,9 +314,9 @@ def humaneva_like_rig(
     rng = np.random.default_rng(seed)
     center = np.asarray(center, dtype=np.float64)
     target = center + [0.0, 0.0, aim_height]
-    layout = [("C1", 0.0, 1.0, True), ("C2", 100.0, 1.0, True), ("C3", 200.0, 1.0, True)] + [
-        (f"BW{i + 1}", 45.0 + 90.0 * i, 1.1, False) for i in range(4)
-    ]
+    azimuths = (0.0, 100.0, 200.0, 45.0, 135.0, 225.0, 315.0)  # the grey cameras in the corners, 10 % further out
+    layout = [(name, azimuth, 1.0 if name.startswith("C") else 1.1, name.startswith("C"))
+              for name, azimuth in zip(HUMANEVA_CAMERAS, azimuths)]  # fmt: skip
     scale = min(width / 640.0, height_px / 480.0)
     cameras = []
     for name, azimuth, distance, is_color in layout:

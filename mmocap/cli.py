@@ -45,17 +45,36 @@ app.add_typer(calib_app, name="calib")
 
 
 def main() -> None:
-    """Console-script entry point: run the app, mapping library errors to one line and exit 2."""
+    """Console-script entry point: run the app, mapping failures to one line on stderr.
+
+    Library errors (:class:`mmocap.errors.MmocapError`) and, as a last resort, any ``OSError`` the
+    library did not name give exit status 2; Ctrl-C gives 130 with one line saying what is kept.
+    """
     from mmocap.errors import MmocapError
 
     try:
         app()
+    except SystemExit as exit_:
+        # Typer turns Ctrl-C into a silent exit 130 before the handler below could see it.
+        if exit_.code == 130:
+            _interrupted()
+        raise
+    except KeyboardInterrupt:
+        _interrupted()
+        sys.exit(130)
     except MmocapError as error:
         typer.secho(f"error: {error}", err=True, fg=typer.colors.RED)
         sys.exit(2)
-    except KeyboardInterrupt:
-        typer.secho("interrupted: finished frames are kept; run the same command again to resume", err=True)
-        sys.exit(130)
+    except OSError as error:
+        from mmocap.atomic import describe
+
+        where = next((str(name) for name in (error.filename, error.filename2) if name is not None), None)
+        typer.secho(f"error: {where + ': ' if where else ''}{describe(error)}", err=True, fg=typer.colors.RED)
+        sys.exit(2)
+
+
+def _interrupted() -> None:
+    typer.secho("interrupted: finished frames are kept; run the same command again to resume", err=True)
 
 
 if __name__ == "__main__":

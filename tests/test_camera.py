@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.ndimage import map_coordinates
 
+from mmocap import calib
 from mmocap import camera as cm
 from mmocap.errors import MmocapError
 
@@ -192,12 +193,12 @@ def test_cal_round_trip(tmp_path, rig):
         K[0, 1] = 0.003 * K[0, 0]
         original = dataclasses.replace(cam, K=K)
         path = tmp_path / f"{cam.name}.cal"
-        cm.write_humaneva_cal(original, path)
+        calib.write_humaneva_cal(original, path)
         lines = path.read_text().splitlines()
         assert len(lines) == 22
         assert float(lines[4]) == pytest.approx(0.003)  # skew as a coefficient
         assert float(lines[19]) == pytest.approx(cam.t[0] * 1000.0)  # T in mm
-        back = cm.read_humaneva_cal(path)
+        back = calib.read_humaneva_cal(path)
         assert_same_camera(back, original, atol=1e-9)
     assert not list(tmp_path.glob(".*"))  # no temporary left behind
 
@@ -209,11 +210,11 @@ def test_cal_reads_toolkit_precision(tmp_path, rig):
     values = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], 0.0, *d, *cam.R.ravel(), *(cam.t * 1000)]
     path = tmp_path / "BW2.cal"
     path.write_text("".join(f"{v:f} \n" for v in values))
-    back = cm.read_humaneva_cal(path, width=640, height=480)
+    back = calib.read_humaneva_cal(path, width=640, height=480)
     assert back.name == "BW2" and not back.is_color
     np.testing.assert_allclose(back.R, cam.R, atol=2e-6)
     np.testing.assert_allclose(back.t, cam.t, atol=1e-6)
-    assert cm.read_humaneva_cal(path, name="C9").is_color
+    assert calib.read_humaneva_cal(path, name="C9").is_color
 
 
 @pytest.mark.parametrize(
@@ -229,18 +230,18 @@ def test_cal_reads_toolkit_precision(tmp_path, rig):
 )
 def test_cal_errors_name_the_file(tmp_path, rig, edit, words):
     good = tmp_path / "good.cal"
-    cm.write_humaneva_cal(rig[0], good)
+    calib.write_humaneva_cal(rig[0], good)
     bad = tmp_path / "C1.cal"
     bad.write_text("\n".join(edit(good.read_text().splitlines())) + "\n")
     with pytest.raises(MmocapError) as info:
-        cm.read_humaneva_cal(bad)
+        calib.read_humaneva_cal(bad)
     assert str(bad) in str(info.value) and words in str(info.value)
     assert info.value.source == str(bad)
 
 
 def test_cal_missing_file(tmp_path):
     with pytest.raises(MmocapError, match="cannot read calibration") as info:
-        cm.read_humaneva_cal(tmp_path / "nope.cal")
+        calib.read_humaneva_cal(tmp_path / "nope.cal")
     assert "nope.cal" in str(info.value)
 
 
@@ -249,8 +250,8 @@ def test_cal_missing_file(tmp_path):
 
 def test_yaml_round_trip(tmp_path, rig):
     path = tmp_path / "rig.yaml"
-    cm.write_opencv_yaml(rig, path)
-    back = cm.read_opencv_yaml(path)
+    calib.write_opencv_yaml(rig, path)
+    back = calib.read_opencv_yaml(path)
     assert [c.name for c in back] == NAMES
     for a, b in zip(rig, back):
         assert_same_camera(a, b, atol=1e-12)
@@ -272,7 +273,7 @@ cameras:
 """
     path = tmp_path / "calib.yml"
     path.write_text(text)
-    (back,) = cm.read_opencv_yaml(path)
+    (back,) = calib.read_opencv_yaml(path)
     assert back.name == "side" and back.is_color and back.dist[4] == 0.0
     np.testing.assert_allclose(back.R, cam.R, atol=1e-9)
     np.testing.assert_allclose(back.dist[:4], cam.dist[:4], atol=0)
@@ -281,7 +282,7 @@ cameras:
 @pytest.mark.parametrize("field", ["K", "dist", "R", "t", "width", "height", "name"])
 def test_yaml_missing_field_names_file_and_field(tmp_path, rig, field):
     path = tmp_path / "rig.yaml"
-    cm.write_opencv_yaml(rig[:2], path)
+    calib.write_opencv_yaml(rig[:2], path)
     text = path.read_text()
     # Drop the field from the second camera (matrices span several lines).
     head, second = text.split("   -\n")[0:2], text.split("   -\n")[2]
@@ -296,7 +297,7 @@ def test_yaml_missing_field_names_file_and_field(tmp_path, rig, field):
         kept.append(line)
     path.write_text("   -\n".join(head + ["".join(kept)]))
     with pytest.raises(MmocapError) as info:
-        cm.read_opencv_yaml(path)
+        calib.read_opencv_yaml(path)
     message = str(info.value)
     assert str(path) in message and "missing field" in message
     assert f".{field}" in message and "cameras[1]" in message
@@ -304,17 +305,26 @@ def test_yaml_missing_field_names_file_and_field(tmp_path, rig, field):
 
 def test_yaml_bad_files(tmp_path):
     with pytest.raises(MmocapError, match="no such calibration file"):
-        cm.read_opencv_yaml(tmp_path / "none.yaml")
+        calib.read_opencv_yaml(tmp_path / "none.yaml")
     path = tmp_path / "empty.yaml"
     path.write_text("%YAML:1.0\n---\nfoo: 1\n")
     with pytest.raises(MmocapError, match="missing field 'cameras'"):
-        cm.read_opencv_yaml(path)
+        calib.read_opencv_yaml(path)
     path.write_text("%YAML:1.0\n---\ncameras: [ {name: a, K: [1, 2]} ]\n")
     with pytest.raises(MmocapError, match=r"K' must have 9 numbers"):
-        cm.read_opencv_yaml(path)
+        calib.read_opencv_yaml(path)
     path.write_text("this: [is: not yaml\n")
     with pytest.raises(MmocapError, match="empty.yaml"):
-        cm.read_opencv_yaml(path)
+        calib.read_opencv_yaml(path)
+
+
+def test_file_formats_are_still_importable_from_camera():
+    from mmocap.camera import read_humaneva_cal, read_opencv_yaml, write_humaneva_cal, write_opencv_yaml
+
+    assert (read_humaneva_cal, write_humaneva_cal) == (calib.read_humaneva_cal, calib.write_humaneva_cal)
+    assert (read_opencv_yaml, write_opencv_yaml) == (calib.read_opencv_yaml, calib.write_opencv_yaml)
+    with pytest.raises(AttributeError):
+        cm.read_vicon_xcp
 
 
 # --- the synthetic HumanEva-like rig ----------------------------------------------------------

@@ -11,7 +11,8 @@ import pytest
 import scipy.io
 
 from mmocap.body import MARKER_NAMES
-from mmocap.camera import humaneva_like_rig, write_humaneva_cal
+from mmocap.calib import write_humaneva_cal
+from mmocap.camera import humaneva_like_rig
 from mmocap.datasets import humaneva
 from mmocap.errors import MmocapError
 

@@ -34,10 +34,11 @@ import numpy as np
 import scipy.io
 
 from mmocap.body import MARKER_NAMES
-from mmocap.camera import Camera, read_humaneva_cal
+from mmocap.calib import read_humaneva_cal
+from mmocap.camera import HUMANEVA_CAMERAS, Camera
 from mmocap.errors import MmocapError
 
-CAMERAS = ("C1", "C2", "C3", "BW1", "BW2", "BW3", "BW4")
+CAMERAS = HUMANEVA_CAMERAS
 FIRST_USABLE_FRAME = 6
 MIN_BACKGROUND_FRAMES = 10
 

@@ -37,7 +37,8 @@ import yaml
 
 from mmocap import atomic
 from mmocap.body import MARKER_NAMES, SkinnedMesh, Subject, load_skinned_mesh
-from mmocap.camera import Camera, humaneva_like_rig, write_humaneva_cal
+from mmocap.calib import write_humaneva_cal
+from mmocap.camera import Camera, humaneva_like_rig
 from mmocap.datasets import motion, render
 from mmocap.errors import MmocapError
 from mmocap.skeleton import JOINTS
