@@ -17,6 +17,7 @@ import contextlib
 import errno
 import os
 import re
+import shutil
 import stat
 import tempfile
 from collections.abc import Iterator
@@ -110,6 +111,35 @@ def remove_stale(folder: str | Path) -> list[Path]:
 
 
 @contextlib.contextmanager
+def temporary_folder(parent: str | Path, prefix: str) -> Iterator[Path]:
+    """A hidden folder ``parent/.<prefix>.<pid>.<random>`` for a multi-file output, removed on exit.
+
+    Those of dead processes (a killed run) are removed first (:func:`remove_stale_folders`).
+    """
+    parent = make_folder(parent)
+    remove_stale_folders(parent, prefix)
+    with os_errors(parent, "make a temporary folder in"):
+        folder = Path(tempfile.mkdtemp(prefix=f".{prefix}.{os.getpid()}.", dir=parent))
+    try:
+        yield folder
+    finally:
+        shutil.rmtree(folder, ignore_errors=True)
+
+
+def remove_stale_folders(parent: str | Path, prefix: str) -> list[Path]:
+    """Remove the :func:`temporary_folder` folders of ``prefix`` in ``parent`` whose process is gone."""
+    pattern = re.compile(rf"^\.{re.escape(prefix)}\.(?:(?P<pid>\d+)\.)?[A-Za-z0-9_]{{8}}$")
+    removed = []
+    with contextlib.suppress(OSError):
+        for entry in os.scandir(parent):
+            match = pattern.match(entry.name)
+            if match and entry.is_dir(follow_symlinks=False) and not (match["pid"] and _pid_alive(int(match["pid"]))):
+                shutil.rmtree(entry.path, ignore_errors=True)
+                removed.append(Path(entry.path))
+    return removed
+
+
+@contextlib.contextmanager
 def atomic_path(path: str | Path) -> Iterator[Path]:
     """Yield a temporary path beside ``path``; on success it replaces ``path``, on error it is removed.
 
@@ -186,4 +216,22 @@ def check_nonempty(tmp: Path, path: str | Path, what: str = "file") -> None:
         raise MmocapError(f"cannot write the {what}: {describe(error)}", source=path) from None
     if size == 0:
         raise MmocapError(f"cannot write the {what}: {os.strerror(errno.EIO)} (nothing was written; is the disk full?)",
+                          source=path)  # fmt: skip
+
+
+def check_video(tmp: Path, path: str | Path, frames: int) -> None:
+    """MmocapError naming ``path`` unless the video ``tmp`` reads back with ``frames`` frames.
+
+    ``cv2.VideoWriter`` reports no write error: on a full disk it leaves a short or empty file.
+    Reading the frame count back (from the container's header) costs one open.
+    """
+    import cv2
+
+    capture = cv2.VideoCapture(str(tmp))
+    try:
+        count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) if capture.isOpened() else 0
+    finally:
+        capture.release()
+    if count != frames:
+        raise MmocapError(f"cannot write the video: {max(count, 0)} of its {frames} frames read back (is the disk full?)",
                           source=path)  # fmt: skip

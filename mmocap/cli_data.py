@@ -120,11 +120,11 @@ def masks(
     wanted = _frame_numbers(frames, sequence.frames)
     extractors = [MaskExtractor.fit(sequence.background_images(cam.name), cam if undistort else None, detection_rate)
                   for cam in sequence.cameras]  # fmt: skip
-    out.mkdir(parents=True, exist_ok=True)
+    atomic.make_folder(out, source=f"--out ({out})")
     from tqdm import tqdm
 
     with contextlib.ExitStack() as stack:  # videos: released, then renamed into place (or removed on error)
-        writers = []
+        writers, videos = [], []
         if not png:
             for cam in sequence.cameras:
                 target = out / f"{action}_{trial}_({cam.name})_mask.avi"
@@ -134,6 +134,7 @@ def masks(
                 if not writer.isOpened():
                     raise MmocapError("OpenCV cannot write the mask video", source=target)
                 writers.append(writer)
+                videos.append((tmp, target))
         bar = stack.enter_context(tqdm(total=len(wanted), unit="frame", desc=f"masks {sequence.name}", dynamic_ncols=True))
         for number, images in sequence.iter_images(wanted[0], wanted[-1]):
             if number not in wanted:
@@ -142,10 +143,14 @@ def masks(
                 mask = extractors[c](image).astype(np.uint8) * 255
                 if png:
                     target = out / f"{action}_{trial}_({cam.name})_{number:05d}.png"
-                    with atomic.atomic_path(target) as tmp:
-                        if not cv2.imwrite(str(tmp), mask):
-                            raise MmocapError("cannot write the PNG", source=target)
+                    ok, encoded = cv2.imencode(".png", mask)
+                    if not ok:
+                        raise MmocapError("PNG encoding failed", source=target)
+                    atomic.write_bytes(target, encoded.tobytes())
                 else:
                     writers[c].write(mask)
             bar.update(1)
+        for writer, (tmp, target) in zip(writers, videos):  # OpenCV reports no write error: read the count back
+            writer.release()
+            atomic.check_video(tmp, target, len(wanted))
     typer.echo(f"wrote {len(wanted)} frame(s) x {len(sequence.cameras)} camera(s) of masks to {out}")

@@ -298,7 +298,7 @@ def render_run(folder: str | Path, out: str | Path | None = None, *, frames: lis
     written: list[Path] = []
 
     with contextlib.ExitStack() as stack:
-        writers = []
+        writers, temps, paths = [], [], []
         if video:
             sizes = [(round(cam.width * scale), round(cam.height * scale)) for cam in views]
             if mosaic:
@@ -341,6 +341,9 @@ def render_run(folder: str | Path, out: str | Path | None = None, *, frames: lis
             raise MmocapError(
                 f"the sequence gave no images for frame(s) {', '.join(map(str, not_seen or [first]))}", source=folder
             )
+        for writer, tmp, path in zip(writers, temps, paths):  # OpenCV reports no write error: read the count back
+            writer.release()
+            atomic.check_video(tmp, path, len(done))
     if video:
         written = [out / f"{label}.{container}" for label in labels] + written
     return written

@@ -22,8 +22,8 @@ import dataclasses
 import io
 import json
 import os
+import re
 import shutil
-import tempfile
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
@@ -76,6 +76,9 @@ _SKIN_MARKERS = {
     "LHEE": ("LAnkle", (0, 0, 0), (0, 1, 0)), "RHEE": ("RAnkle", (0, 0, 0), (0, 1, 0)),
 }  # fmt: skip
 
+# What a subject folder made by generate_sequence holds (and all that force may delete).
+_GENERATED = re.compile(r"^(Image_Data|Background|Calibration_Data|Sync_Data|Silhouettes|Mocap_Data|subject\.yaml|"
+                        r"synthetic\.yaml|.+\.complete\.json|\..+\.tmp.*)$")  # fmt: skip
 _LIGHT = np.array([0.3, 0.2, 1.0]) / np.linalg.norm([0.3, 0.2, 1.0])  # towards the light
 _AMBIENT = 0.45
 _SHADOW_STRENGTH = 0.4
@@ -266,13 +269,13 @@ class _VideoWriter:
     """A lossless AVI written by a worker thread of its own, so that PNG encoding (most of the
     generation time; OpenCV releases the GIL while encoding) overlaps the rendering."""
 
-    def __init__(self, path: Path, camera: Camera):
-        path.parent.mkdir(parents=True, exist_ok=True)
-        self.path = path
+    def __init__(self, path: Path, camera: Camera, shown: Path):
+        atomic.make_folder(path.parent, source=shown)
+        self.path, self.shown, self.frames = path, shown, 0
         self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*FOURCC), VIDEO_RATE,
                                       (camera.width, camera.height), camera.is_color)  # fmt: skip
         if not self.writer.isOpened():
-            raise MmocapError(f"OpenCV cannot write {FOURCC} video here", source=path)
+            raise MmocapError(f"OpenCV cannot write {FOURCC} video here", source=shown)
         self.pool = ThreadPoolExecutor(max_workers=1)
         self.pending: deque = deque()
 
@@ -280,14 +283,17 @@ class _VideoWriter:
         while len(self.pending) >= 4:  # bound the images held in memory
             self.pending.popleft().result()
         self.pending.append(self.pool.submit(self.writer.write, image))
+        self.frames += 1
 
     def close(self) -> None:
+        """Finish the file; MmocapError naming the video's final path if it does not read back whole (full disk)."""
         try:
             while self.pending:
                 self.pending.popleft().result()
         finally:
             self.pool.shutdown()
             self.writer.release()
+        atomic.check_video(self.path, self.shown, self.frames)
 
 
 def _write_mocap(path: Path, joints_mm: np.ndarray, skin_mm: np.ndarray, poses: np.ndarray) -> None:
@@ -311,20 +317,32 @@ def _write_mocap(path: Path, joints_mm: np.ndarray, skin_mm: np.ndarray, poses: 
 
 def _subject_setup(subject_dir: Path, settings: dict, force: bool) -> bool:
     """Refuse to mix settings in one subject folder (its calibration and backgrounds are shared) unless
-    ``force`` wipes it. True when the folder already holds this seed's scene."""
+    ``force`` wipes it. True when the folder already holds this seed's scene.
+
+    Only a folder this generator made is ever written into or wiped: one carrying its marker
+    (``synthetic.yaml``) and nothing but the files it writes (:data:`_GENERATED`).
+    """
     info = subject_dir / "synthetic.yaml"
-    if info.exists():
-        try:
-            recorded = yaml.safe_load(info.read_text(encoding="utf-8")) or {}
-        except (OSError, yaml.YAMLError):
-            recorded = {}
-        if recorded == settings:
-            return True
-        if not force:
-            shown = ", ".join(f"{key} {recorded.get(key)!r}" for key in settings)
-            raise MmocapError(f"was generated with {shown}; use another root or force to regenerate the whole subject",
-                              source=subject_dir)  # fmt: skip
-    if subject_dir.exists() and force:
+    if not info.is_file():
+        if subject_dir.is_dir() and any(subject_dir.iterdir()):
+            raise MmocapError("holds files that mmocap synth did not make (no synthetic.yaml); use another root, "
+                              "nothing there is changed or deleted", source=subject_dir)  # fmt: skip
+        return False
+    try:
+        recorded = yaml.safe_load(info.read_text(encoding="utf-8")) or {}
+    except (OSError, yaml.YAMLError):
+        recorded = {}
+    if recorded == settings:
+        return True
+    if not force:
+        shown = ", ".join(f"{key} {recorded.get(key)!r}" for key in settings)
+        raise MmocapError(f"was generated with {shown}; use another root or force to regenerate the whole subject",
+                          source=subject_dir)  # fmt: skip
+    foreign = sorted(p.name for p in subject_dir.iterdir() if not _GENERATED.match(p.name))
+    if foreign:
+        raise MmocapError(f"holds {', '.join(foreign)}, which mmocap synth did not make; force deletes only what it "
+                          "made: move them away or use another root", source=subject_dir)  # fmt: skip
+    with atomic.os_errors(subject_dir, "delete the old synthetic subject"):
         shutil.rmtree(subject_dir)
     return False
 
@@ -356,7 +374,8 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     image_scale : float
         Image size relative to 640 x 480 (tests use small images); intrinsics scale with it.
     force : bool
-        Wipe a subject folder generated with another seed or image scale.
+        Wipe a subject folder generated with another seed or image scale (only one this function
+        made: it carries ``synthetic.yaml`` and nothing else, see :func:`_subject_setup`).
     progress : callable, optional
         Called with 1 after each rendered video frame.
 
@@ -375,6 +394,7 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     style = SUBJECTS[subject]
     subject_dir = root / subject
     settings = {"seed": seed, "image_scale": float(image_scale), "format_version": FORMAT_VERSION}
+    atomic.make_folder(root)
     scene_exists = _subject_setup(subject_dir, settings, force)
     complete_marker(subject_dir, action, trial).unlink(missing_ok=True)
 
@@ -395,10 +415,10 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     faces = np.ascontiguousarray(mesh.faces, dtype=np.int32)
     albedo = _clothing(mesh, style, seed)
     rng = np.random.default_rng([seed, int(subject[1:]), trial, ACTIONS.index(action) if action in ACTIONS else 9])
-    root.mkdir(parents=True, exist_ok=True)
     started = time.perf_counter()
-    with tempfile.TemporaryDirectory(prefix=f".{subject}_{action}_{trial}.", dir=root) as tmp:
-        out_dir = Path(tmp) / subject
+    # A killed render leaves its hidden folder behind: temporary_folder removes those of dead processes.
+    with atomic.temporary_folder(root, f"{subject}_{action}_{trial}") as tmp, atomic.os_errors(root / subject):
+        out_dir = tmp / subject
         renderers = [_CameraRenderer(cam, scene) for cam in rig]
         files = {cam.name: sequence_files(out_dir, action, trial, cam.name) for cam in rig}
         bg_gains = _lighting(-30.0 + np.arange(BACKGROUND_FRAMES) / VIDEO_RATE, seed)
@@ -408,12 +428,13 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
             if not (scene_exists and existing.is_file()):  # the same settings render the same bytes
                 # One noise stream per camera, so that a background does not depend on the other cameras.
                 bg_rng = np.random.default_rng([seed, int(subject[1:]), 4242, RIG_CAMERAS.index(cam.name)])
-                writer = _VideoWriter(files[cam.name]["background"], cam)
+                writer = _VideoWriter(files[cam.name]["background"], cam, existing)
                 for gain in bg_gains:
                     writer.write(renderer.background(gain, bg_rng))
                 writer.close()
             atomic.write_text(files[cam.name]["sync"], f"1\n{MOCAP_START}\n{MOCAP_SCALE:.1f}\n")
-        writers = [_VideoWriter(files[cam.name]["video"], cam) for cam in rig]
+        writers = [_VideoWriter(files[cam.name]["video"], cam, subject_dir / files[cam.name]["video"].relative_to(out_dir))
+                   for cam in rig]  # fmt: skip
         masks = [np.zeros((n_frames, cam.height, (cam.width + 7) // 8), np.uint8) for cam in rig]  # packed bits
         gains = _lighting(np.arange(n_frames) / VIDEO_RATE, seed)
         for k in range(n_frames):
@@ -439,9 +460,10 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
         _write_mocap(out_dir / "Mocap_Data" / f"{action}_{trial}.mat", joints_mm, skin_mm, poses)
         atomic.write_text(out_dir / "subject.yaml", yaml.safe_dump(dict(style["measurements"]), sort_keys=True))
         atomic.write_text(out_dir / "synthetic.yaml", yaml.safe_dump(settings))
-        for path in sorted(p for p in out_dir.rglob("*") if p.is_file()):
+        # The marker first: a move cut short leaves a folder that is known to be the generator's.
+        for path in sorted((p for p in out_dir.rglob("*") if p.is_file()), key=lambda p: p.name != "synthetic.yaml"):
             target = subject_dir / path.relative_to(out_dir)
-            target.parent.mkdir(parents=True, exist_ok=True)
+            atomic.make_folder(target.parent, source=target)
             os.replace(path, target)
     seconds = time.perf_counter() - started
     summary = {"subject": subject, "action": action, "trial": trial, "frames": n_frames, "seed": seed,
