@@ -87,6 +87,17 @@ def export(
     Coordinates are the HumanEva world frame (Z up, floor at z = 0) unless --y-up.
     BVH carries the subject's rest offsets and, per frame, the root position and each joint's exact local rotation
     as Zrotation Yrotation Xrotation channels (degrees). See docs/export.md.
+
+    Frames: TRC, C3D and CSV carry the video frame numbers. BVH carries none:
+    its first motion line is the run's first tracked video frame (6 by default;
+    HumanEva's frames 1-5 are unusable), each further line the next video frame,
+    and Frame Time is 1/RATE at full precision.
+
+    Blender, File > Import > Motion Capture (.bvh):
+    Scale 0.01 for a cm file (1 with --units m);
+    Forward Y, Up Z for the default Z-up file (the importer's -Z, Y with --y-up);
+    Start Frame = the run's first tracked video frame (first row of poses.csv);
+    tick Update Scene FPS (60 Hz from the file) and Update Scene Duration.
     """
     from mmocap.export import export_run
 

@@ -347,8 +347,16 @@ def write_bvh(path: str | Path, body, frames: np.ndarray, poses: np.ndarray, rat
     Xrotation`` (degrees, ``R = Rz Ry Rx``, the exact local rotation, see the module docstring);
     the leaves end in End Sites at the head top, fingertips and toes. All-zero rotations and a
     Root position at the rest pivot give the rest (A-)pose.
+
+    BVH has no frame numbers: motion line ``k`` (0-based) is video frame ``frames[0] + k``, so
+    ``frames`` must be consecutive (a run's are), and ``Frame Time`` is ``1 / rate`` at full precision.
     """
     from mmocap.skeleton import JOINTS, PARENTS
+
+    gaps = np.flatnonzero(np.diff(np.asarray(frames)) != 1)
+    if gaps.size:
+        raise MmocapError(f"frames are not consecutive (after frame {int(frames[gaps[0]])} comes {int(frames[gaps[0] + 1])}); "
+                          "BVH has no frame numbers, export trc, c3d or csv instead", source=path)  # fmt: skip
 
     scale = unit_scale(units)
     axes = Y_UP if y_up else np.eye(3)
@@ -383,7 +391,9 @@ def write_bvh(path: str | Path, body, frames: np.ndarray, poses: np.ndarray, rat
         lines.append(f"{pad}}}")
 
     emit(0, 0)
-    lines += ["MOTION", f"Frames: {len(frames)}", f"Frame Time: {1.0 / rate:.8f}"]
+    # Full precision: Blender's importer sets the scene rate from 1 / Frame Time, and 0.01666667
+    # gives 59.99998 fps, a "custom" rate; repr(1 / 60) reads back as exactly 60.
+    lines += ["MOTION", f"Frames: {len(frames)}", f"Frame Time: {1.0 / rate!r}"]
     # Depth-first order of the hierarchy above is JOINTS order (parents precede children there).
     for position, frame_angles in zip(root, angles):
         lines.append(vec(position) + " " + " ".join(vec(a, 6) for a in frame_angles))

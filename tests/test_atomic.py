@@ -1,9 +1,15 @@
+import contextlib
+import errno
 import os
+import resource
 import stat
+import subprocess
+import sys
 
 import pytest
 
 from mmocap import atomic
+from mmocap.errors import MmocapError
 
 
 def test_a_failed_write_leaves_neither_the_file_nor_a_temporary(tmp_path):
@@ -23,3 +29,105 @@ def test_written_files_get_the_usual_permissions(tmp_path):
     mask = os.umask(0)
     os.umask(mask)
     assert stat.S_IMODE(target.stat().st_mode) == 0o666 & ~mask
+
+
+@contextlib.contextmanager
+def file_size_limit(size: int):
+    """Writes past ``size`` bytes fail with EFBIG in this process, as on a full disk (Python ignores SIGXFSZ)."""
+    soft, hard = resource.getrlimit(resource.RLIMIT_FSIZE)
+    resource.setrlimit(resource.RLIMIT_FSIZE, (size, hard))
+    try:
+        yield
+    finally:
+        resource.setrlimit(resource.RLIMIT_FSIZE, (soft, hard))
+
+
+def dead_pid() -> int:
+    """The id of a process that has exited."""
+    child = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    return int(child.stdout)
+
+
+def test_a_full_disk_is_one_error_naming_the_file_and_leaves_the_old_file(tmp_path):
+    target = tmp_path / "poses.csv"
+    target.write_text("old\n")
+    with file_size_limit(1000), pytest.raises(MmocapError) as info:
+        atomic.write_text(target, "x" * 5000)
+    assert str(info.value) == f"{target}: cannot write: File too large"
+    assert target.read_text() == "old\n"
+    assert [p.name for p in tmp_path.iterdir()] == ["poses.csv"]
+
+
+class FullDisk:
+    """A file opened for writing whose every write fails with ENOSPC (monkeypatched in as ``open``)."""
+
+    def __init__(self, path, mode="r", *args, **kwargs):
+        self.handle = open(path, mode, *args, **kwargs)
+
+    def write(self, data):
+        raise OSError(errno.ENOSPC, os.strerror(errno.ENOSPC))
+
+    def __enter__(self):
+        return self
+
+    def __exit__(self, *exc):
+        self.handle.close()
+
+
+def test_enospc_from_the_low_level_write_is_named(tmp_path, monkeypatch):
+    monkeypatch.setattr(atomic, "open", FullDisk, raising=False)
+    target = tmp_path / "run.json"
+    with pytest.raises(MmocapError) as info:
+        atomic.write_bytes(target, b"{}")
+    assert str(info.value) == f"{target}: cannot write: No space left on device"
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_a_path_below_a_regular_file(tmp_path):
+    (tmp_path / "notes.txt").write_text("mine\n")
+    target = tmp_path / "notes.txt" / "out" / "motion.trc"
+    with pytest.raises(MmocapError) as info:
+        atomic.write_text(target, "x")
+    assert str(info.value) == f"{target}: {tmp_path / 'notes.txt'} is a file, not a folder"
+    with pytest.raises(MmocapError, match="is a file, not a folder"):
+        atomic.make_folder(tmp_path / "notes.txt" / "masks", source="--out")
+    assert (tmp_path / "notes.txt").read_text() == "mine\n"
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full here")
+def test_a_device_or_a_folder_is_not_replaced(tmp_path):
+    with pytest.raises(MmocapError, match="not a regular file"):
+        atomic.write_text("/dev/full", "x")
+    assert stat.S_ISCHR(os.stat("/dev/full").st_mode)
+    with pytest.raises(MmocapError, match="is a folder"):
+        atomic.write_text(tmp_path, "x")
+
+
+def test_temporaries_of_dead_processes_are_removed_at_the_next_write(tmp_path):
+    dead, alive = dead_pid(), os.getppid()
+    stale = [tmp_path / f".fitness.{dead}.abcd1234.tmp.png", tmp_path / ".poses.k2j3h4g5.tmp.csv"]
+    live = tmp_path / f".errors.{alive}.abcd1234.tmp.csv"
+    for path in [*stale, live]:
+        path.write_text("half")
+    atomic.write_text(tmp_path / "run.json", "{}\n")
+    assert sorted(p.name for p in tmp_path.iterdir()) == sorted([live.name, "run.json"])
+    assert atomic.is_temporary(live.name) and not atomic.is_temporary("run.json")
+
+
+def test_stale_temporary_folders_are_removed(tmp_path):
+    stale = tmp_path / f".S1_Walking_1.{dead_pid()}.abcd1234"
+    other = tmp_path / ".S1_Walking_10.abcd1234"
+    for folder in (stale, other):
+        (folder / "S1").mkdir(parents=True)
+    with atomic.temporary_folder(tmp_path, "S1_Walking_1") as tmp:
+        assert tmp.is_dir() and tmp.name.startswith(f".S1_Walking_1.{os.getpid()}.")
+    assert sorted(p.name for p in tmp_path.iterdir()) == [other.name]
+
+
+def test_files_written_together_appear_together(tmp_path):
+    first, second = tmp_path / "intri.yml", tmp_path / "extri.yml"
+    with file_size_limit(1000), pytest.raises(MmocapError, match="extri.yml"):
+        atomic.write_files({first: "a" * 10, second: "b" * 5000})
+    assert list(tmp_path.iterdir()) == []
+    atomic.write_files({first: "a", second: "b"})
+    assert (first.read_text(), second.read_text()) == ("a", "b")
