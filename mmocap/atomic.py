@@ -68,6 +68,24 @@ def make_folder(folder: str | Path, source: str | Path | None = None) -> Path:
     return folder
 
 
+def check_target(path: str | Path, source: str | Path | None = None) -> Path:
+    """``path`` as a Path if a file can be written there; MmocapError naming ``source`` (default the path) if not.
+
+    Checks what can be told before writing, so that a command can refuse before its work: the
+    path is a folder or a device, or a part of its folder is a regular file.
+    """
+    path = Path(path)
+    source = path if source is None else source
+    if path.is_dir():
+        raise MmocapError("is a folder, not a file", source=source)
+    if path.exists() and not path.is_file():
+        raise MmocapError("is not a regular file (a device or a pipe); give a file path", source=source)
+    blocker = next((part for part in path.parents if part.exists() and not part.is_dir()), None)
+    if blocker is not None:
+        raise MmocapError(f"{blocker} is a file, not a folder", source=source)
+    return path
+
+
 def _pid_alive(pid: int) -> bool:
     if pid == os.getpid():
         return True
@@ -154,11 +172,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         I/O error), a parent that is a regular file, a target that is a folder or a device, or a
         block that left no file.
     """
-    path = Path(path)
-    if path.is_dir():
-        raise MmocapError("is a folder, not a file", source=path)
-    if path.exists() and not path.is_file():
-        raise MmocapError("is not a regular file (a device or a pipe); give a file path", source=path)
+    path = check_target(path)
     folder = make_folder(path.parent, source=path)
     if folder.resolve() not in _swept:
         remove_stale(folder)

@@ -10,8 +10,6 @@ from typing import Annotated, Optional
 
 import typer
 
-from mmocap.errors import MmocapError
-
 
 def bench(
     strategy: Annotated[
@@ -22,13 +20,13 @@ def bench(
     vertices: Annotated[
         list[str], typer.Option(help="Body size (repeatable): a count or a preset (27k, 20k, 13k); default: all three presets.")
     ] = [],
-    width: Annotated[int, typer.Option(help="Image width, pixels.")] = 640,
-    height: Annotated[int, typer.Option(help="Image height, pixels.")] = 480,
-    cameras: Annotated[int, typer.Option(help="Cameras of the HumanEva-like rig (1-7).")] = 7,
-    population: Annotated[int, typer.Option(help="Poses per evaluate() call.")] = 15,
-    repeats: Annotated[int, typer.Option(help="Timed calls per strategy and size (slow strategies stop earlier).")] = 20,
+    width: Annotated[int, typer.Option(min=8, help="Image width, pixels.")] = 640,
+    height: Annotated[int, typer.Option(min=8, help="Image height, pixels.")] = 480,
+    cameras: Annotated[int, typer.Option(min=1, max=7, help="Cameras of the HumanEva-like rig.")] = 7,
+    population: Annotated[int, typer.Option(min=1, help="Poses per evaluate() call.")] = 15,
+    repeats: Annotated[int, typer.Option(min=1, help="Timed calls per strategy and size (slow strategies stop earlier).")] = 20,
     json: Annotated[Optional[Path], typer.Option("--json", help="Also write the results as JSON to PATH.")] = None,
-    seed: Annotated[int, typer.Option(help="Seed of the pose, mask noise and population.")] = 0,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of the pose, mask noise and population.")] = 0,
 ) -> None:
     """Time the fitness strategies: us per (pose, camera) evaluation and speedups, like the paper's Tables 1-2."""
     import json as json_module
@@ -38,10 +36,8 @@ def bench(
     from mmocap.body import resolve_vertex_count
     from mmocap.kernels import BENCH_STRATEGIES, GPU_STRATEGIES, check_strategy
 
-    for name, value, low in (("width", width, 8), ("height", height, 8), ("cameras", cameras, 1),
-                             ("population", population, 1), ("repeats", repeats, 1)):  # fmt: skip
-        if value < low:
-            raise MmocapError(f"must be at least {low}, got {value}", source=f"--{name}")
+    if json is not None:  # refuse an unusable path before the timings, not after
+        atomic.check_target(json, source=f"--json ({json})")
     if strategy:
         names = [check_strategy(name, BENCH_STRATEGIES) for name in dict.fromkeys(strategy)]
     else:

@@ -65,12 +65,29 @@ def test_bench_command_writes_json(tmp_path):
     assert [row["strategy"] for row in rows] == ["simd", "naive"]
 
 
-@pytest.mark.parametrize("args", [["--population", "0"], ["-s", "nope"], ["--vertices", "99"], ["--cameras", "9"]])
+@pytest.mark.parametrize("args", [["-s", "nope"], ["--vertices", "99"]])
 def test_bench_command_rejects_bad_options(args):
     app = typer.Typer()
     app.command()(bench)
     run = CliRunner().invoke(app, ["--vertices", "600", "--width", "64", "--height", "48", *args])
     assert isinstance(run.exception, MmocapError)
+
+
+@pytest.mark.parametrize("args", [["--population", "0"], ["--cameras", "9"], ["--seed", "-1"], ["--width", "4"]])
+def test_bench_command_range_checks_name_the_option(args):
+    app = typer.Typer()
+    app.command()(bench)
+    run = CliRunner().invoke(app, ["--vertices", "600", *args])
+    assert run.exit_code == 2 and f"Invalid value for '{args[0]}'" in run.output
+
+
+def test_bench_json_below_a_file_is_refused_before_timing(tmp_path):
+    (tmp_path / "notes").write_text("mine")
+    app = typer.Typer()
+    app.command()(bench)
+    run = CliRunner().invoke(app, ["-s", "nope-not-checked-yet", "--json", str(tmp_path / "notes" / "bench.json")])
+    assert isinstance(run.exception, MmocapError) and "notes is a file, not a folder" in str(run.exception)
+    assert "--json" in str(run.exception) and (tmp_path / "notes").read_text() == "mine"
 
 
 def test_opencv_triangles_fitness_is_lower_for_the_true_pose():
