@@ -24,10 +24,11 @@ def synth(
     name: Annotated[list[str] | None, typer.Argument(help="Built-in sequences to make (default: all six).")] = None,
     root: Annotated[Path, typer.Option(help="Dataset root; short sequences go to ROOT/short.")] = Path("data/sequences"),
     short: Annotated[bool, typer.Option(help="Short sequences (30 frames), as the tests use.")] = False,
-    frames: Annotated[int | None, typer.Option(help="Video frames per sequence (default 300, or 30 with --short).")] = None,
-    seed: Annotated[int, typer.Option(help="Seed of scene, motion variations and noise (same seed, same bytes).")] = 0,
+    frames: Annotated[int | None, typer.Option(min=10, help="Video frames per sequence (default 300, or 30 with --short).")] = None,
+    seed: Annotated[int, typer.Option(min=0, help="Seed of scene, motion variations and noise (same seed, same bytes).")] = 0,
     bvh: Annotated[Path | None, typer.Option(help="Play this BVH file instead of the built-in motion.")] = None,
-    force: Annotated[bool, typer.Option(help="Regenerate complete sequences too (wipes a subject folder made with another seed).")] = False,
+    force: Annotated[bool, typer.Option(help="Regenerate complete sequences too (wipes a subject folder synth made with "
+                                        "another seed; never one holding other files).")] = False,
 ) -> None:
     """Render synthetic HumanEva-I-like sequences with ground truth (skips the complete ones)."""
     names = list(name) if name else list(BUILTINS)
@@ -43,36 +44,35 @@ def synth(
         typer.echo(f"{sequence}: {out / sequence.split('_')[0]}")
 
 
-def _video_frames(path: Path) -> int:
-    import cv2
-
-    capture = cv2.VideoCapture(str(path))
-    try:
-        return int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) if capture.isOpened() else -1
-    finally:
-        capture.release()
-
-
 def data_list(root: Annotated[Path, typer.Argument(help="Folder holding subject folders (S1, S2, ...).")] = Path("data/sequences")) -> None:
-    """List the subjects, actions/trials, cameras and frame counts found under ROOT (HumanEva-I layout)."""
+    """List the subjects, actions/trials, cameras and frame counts found under ROOT (HumanEva-I layout).
+
+    Frame counts are those that decode: a video cut short (a killed copy or render) shows as truncated.
+    """
+    from mmocap.calib import camera_order
+    from mmocap.datasets.humaneva import video_frames
+
     if not root.is_dir():
         raise MmocapError("not a folder", source=root)
     pattern = re.compile(r"^(?P<trial>.+)_\((?P<camera>[^)]+)\)\.avi$")
     found = False
     for subject_dir in sorted(p for p in root.iterdir() if (p / "Image_Data").is_dir()):
-        trials: dict[str, dict[str, int]] = {}
+        trials: dict[str, dict[str, tuple[int, int]]] = {}
         for video in sorted((subject_dir / "Image_Data").glob("*.avi")):
             match = pattern.match(video.name)
-            if match:
-                trials.setdefault(match["trial"], {})[match["camera"]] = _video_frames(video)
-        trials = {t: dict(sorted(c.items(), key=lambda item: (item[0].startswith("BW"), item[0]))) for t, c in trials.items()}
+            if match and not video.name.startswith("."):
+                trials.setdefault(match["trial"], {})[match["camera"]] = video_frames(video)[:2]
         for trial, cameras in trials.items():
             found = True
+            cameras = dict(sorted(cameras.items(), key=lambda item: camera_order(item[0])))
             mocap = [s for s in (".mat", ".c3d") if (subject_dir / "Mocap_Data" / f"{trial}{s}").is_file()]
-            counts = sorted(set(cameras.values()))
+            counts = sorted({decodable for _, decodable in cameras.values()})
             frames = str(counts[0]) if len(counts) == 1 else "/".join(map(str, counts)) + " (differ)"
+            cut = [f"{name} {decodable} of {claimed}" for name, (claimed, decodable) in cameras.items() if decodable < claimed]
             marker = subject_dir / f"{trial}.complete.json"
             state = "synthetic" if marker.is_file() else ("ground truth " + mocap[0] if mocap else "no ground truth")
+            if cut:
+                state += f"  TRUNCATED ({', '.join(cut)} frames decode)"
             typer.echo(f"{subject_dir.name:4s} {trial:16s} {len(cameras)} cameras ({' '.join(cameras)})  {frames} frames  {state}")
     if not found:
         typer.echo(f"no sequences under {root} (expected <subject>/Image_Data/<Action>_<Trial>_(<Camera>).avi)")
@@ -99,7 +99,7 @@ def masks(
     root: Annotated[Path, typer.Argument(help="Dataset root holding the subject folder.")],
     subject: Annotated[str, typer.Argument(help="Subject, e.g. S1.")],
     action: Annotated[str, typer.Argument(help="Action, e.g. Walking.")],
-    trial: Annotated[int, typer.Argument(help="Trial number.")] = 1,
+    trial: Annotated[int, typer.Argument(min=1, help="Trial number.")] = 1,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("masks"),
     frames: Annotated[str | None, typer.Option(help="Frames, e.g. 6,50,100 or 6-100 (default: every usable frame).")] = None,
     png: Annotated[bool, typer.Option("--png/--video", help="One PNG per camera and frame, or one mask video per camera.")] = True,

@@ -257,7 +257,20 @@ def test_truncated_avi(tmp_path):
     path = tmp_path / "S1" / "Image_Data" / "Walking_1_(C1).avi"
     data = path.read_bytes()
     path.write_bytes(data[: len(data) * 2 // 3])
-    assert "truncated" in _expect_error(tmp_path, "Walking_1_(C1).avi")
+    message = _expect_error(tmp_path, "Walking_1_(C1).avi")
+    capture, readable = cv2.VideoCapture(str(path)), 0
+    while capture.read()[0]:
+        readable += 1
+    assert 0 < readable < 12 and f"truncated: {readable} of its 12 frames decode" in message
+
+
+@pytest.mark.parametrize("factor", [2.0, 0.5])
+def test_calibration_for_another_image_size(tmp_path, factor):
+    make_sequence(tmp_path)
+    other = humaneva_like_rig(width=round(W * factor), height_px=round(H * factor))[3]
+    write_humaneva_cal(other, tmp_path / "S1" / "Calibration_Data" / "BW1.cal")
+    message = _expect_error(tmp_path, "BW1.cal")
+    assert f"{W}x{H} video Walking_1_(BW1).avi: the calibration was made for another image size" in message
 
 
 def test_background_video_too_short(tmp_path):

@@ -21,7 +21,9 @@ Synchronisation, validity and the 15 joints follow the HumanEva toolkit (Sigal, 
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
+import os
 import re
 import struct
 from collections.abc import Iterator
@@ -365,24 +367,85 @@ def synchronise(offsets: SequenceOf[tuple[float, float, float]]) -> tuple[np.nda
     return np.round(start).astype(np.int64), float(common_time), float(common_scaling)
 
 
+def video_frames(path: str | Path) -> tuple[int, int, int, int]:
+    """Frame count its header claims, frames that decode, width and height of a video; zeros if it cannot be opened.
+
+    A file cut short (a killed writer, a partial copy) keeps its header's count; the frames that
+    decode are found by seeking, in ~log2(count) reads, since a cut file decodes up to the cut.
+    """
+    capture = cv2.VideoCapture(str(path))
+    try:
+        if not capture.isOpened():
+            return 0, 0, 0, 0
+        claimed = max(int(capture.get(cv2.CAP_PROP_FRAME_COUNT)), 0)
+        width, height = int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT))
+
+        def decodes(index: int) -> bool:
+            capture.set(cv2.CAP_PROP_POS_FRAMES, index)
+            return bool(capture.read()[0])
+
+        with _native_stderr_silenced():  # FFmpeg prints a line per undecodable frame
+            if claimed == 0 or decodes(claimed - 1):
+                return claimed, claimed, width, height
+            good, bad = 0, claimed - 1  # frames before `good` decode, frame `bad` does not
+            while good < bad:
+                middle = (good + bad) // 2
+                good, bad = (middle + 1, bad) if decodes(middle) else (good, middle)
+        return claimed, good, width, height
+    finally:
+        capture.release()
+
+
+@contextlib.contextmanager
+def _native_stderr_silenced() -> Iterator[None]:
+    """Send file descriptor 2 (where C libraries print) to /dev/null for the block."""
+    try:
+        saved = os.dup(2)
+    except OSError:  # no stderr at all
+        yield
+        return
+    try:
+        with open(os.devnull, "wb") as null:
+            os.dup2(null.fileno(), 2)
+        yield
+    finally:
+        os.dup2(saved, 2)
+        os.close(saved)
+
+
 def _video_info(path: Path) -> tuple[int, int, int]:
     """Frame count, width, height of an AVI; MmocapError if it is missing, unreadable or truncated."""
     if not path.is_file():
         raise MmocapError("video not found", source=path)
-    capture = cv2.VideoCapture(str(path))
-    try:
-        if not capture.isOpened():
-            raise MmocapError("cannot open the video (unreadable or not a video)", source=path)
-        count = int(capture.get(cv2.CAP_PROP_FRAME_COUNT))
-        width, height = int(capture.get(cv2.CAP_PROP_FRAME_WIDTH)), int(capture.get(cv2.CAP_PROP_FRAME_HEIGHT))
-        if count <= 0 or width <= 0 or height <= 0:
-            raise MmocapError("the video has no frames", source=path)
-        capture.set(cv2.CAP_PROP_POS_FRAMES, count - 1)
-        if not capture.read()[0]:
-            raise MmocapError(f"the video is truncated: its last frame ({count}) cannot be decoded", source=path)
-    finally:
-        capture.release()
-    return count, width, height
+    claimed, decodable, width, height = video_frames(path)
+    if claimed == 0 and width == 0:
+        raise MmocapError("cannot open the video (unreadable or not a video)", source=path)
+    if claimed <= 0 or width <= 0 or height <= 0:
+        raise MmocapError("the video has no frames", source=path)
+    if decodable < claimed:
+        raise MmocapError(f"the video is truncated: {decodable} of its {claimed} frames decode", source=path)
+    return claimed, width, height
+
+
+#: Largest distance of a calibration's principal point from its video's centre, per image side.
+#: Real lenses stay within a few per cent; a calibration of another image size lands far out
+#: (one of a 2x larger image puts it at the corner of the smaller one, one of a 2x smaller image
+#: at a quarter of it).
+PRINCIPAL_POINT_SPREAD = 0.2
+
+
+def _check_image_size(camera: Camera, cal: Path, video: Path) -> Camera:
+    """``camera`` if its principal point lies near its video's centre; MmocapError naming the ``.cal`` if not.
+
+    ``.cal`` files store no image size, so this is the check that the calibration was made for
+    the video's size.
+    """
+    cx, cy = camera.K[0, 2], camera.K[1, 2]
+    w, h = camera.width, camera.height
+    if abs(cx - (w - 1) / 2) > PRINCIPAL_POINT_SPREAD * w or abs(cy - (h - 1) / 2) > PRINCIPAL_POINT_SPREAD * h:
+        raise MmocapError(f"principal point ({cx:.1f}, {cy:.1f}) px is far from the centre of the {w}x{h} video "
+                          f"{video.name}: the calibration was made for another image size", source=cal)  # fmt: skip
+    return camera
 
 
 def _as_camera_image(frame: np.ndarray, camera: Camera) -> np.ndarray:
@@ -578,7 +641,7 @@ def open_sequence(root: str | Path, subject: str = "S1", action: str = "Walking"
         cal = subject_dir / "Calibration_Data" / f"{name}.cal"
         if not cal.is_file():
             raise MmocapError("calibration not found", source=cal)
-        cams.append(read_humaneva_cal(cal, name=name, width=width, height=height))
+        cams.append(_check_image_size(read_humaneva_cal(cal, name=name, width=width, height=height), cal, path))
     sizes = [(w, h) for _, w, h in infos]
     odd = next((i for i, size in enumerate(sizes) if size != sizes[0]), None)
     if odd is not None:
