@@ -74,7 +74,7 @@ def main() -> None:
 
 
 def _interrupted() -> None:
-    typer.secho("interrupted: finished frames are kept; run the same command again to resume", err=True)
+    typer.secho("interrupted: nothing half-written is left; run the same command again to resume", err=True)
 
 
 if __name__ == "__main__":

@@ -1,11 +1,21 @@
 """The command line as a user meets it: help, one-line errors, exit codes."""
 
+import os
+import signal
 import subprocess
 import sys
+from pathlib import Path
+
+import pytest
+
+
+# Subprocesses import this checkout's mmocap, whatever their working folder.
+_ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")])}
 
 
 def _mmocap(*args, cwd=None):
-    return subprocess.run([sys.executable, "-m", "mmocap.cli", *args], capture_output=True, text=True, cwd=cwd, timeout=120)
+    return subprocess.run([sys.executable, "-m", "mmocap", *args], capture_output=True, text=True, cwd=cwd, timeout=120,
+                          env=_ENV)  # fmt: skip
 
 
 def test_help_lists_the_commands_without_importing_numba_or_cma():
@@ -44,3 +54,124 @@ def test_unknown_strategy_names_the_choices():
     result = _mmocap("track", "--strategy", "gpu-magic")
     assert result.returncode == 2
     assert "unknown strategy 'gpu-magic'" in result.stderr and "threads-simd" in result.stderr
+
+
+def _mmocap_limited(file_size: int, *args, cwd):
+    """``mmocap ARGS`` in a process whose writes fail past ``file_size`` bytes (EFBIG), as on a full disk."""
+    import resource
+
+    def limit():
+        resource.setrlimit(resource.RLIMIT_FSIZE, (file_size, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
+
+    return subprocess.run([sys.executable, "-m", "mmocap", *args], capture_output=True, text=True, cwd=cwd,
+                          timeout=120, preexec_fn=limit, env=_ENV)  # fmt: skip
+
+
+def _one_error_line(result) -> str:
+    assert result.returncode == 2, result.stderr
+    lines = result.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith("error: ") and "Traceback" not in result.stderr, result.stderr
+    return lines[0]
+
+
+def _rig_file(tmp_path):
+    from mmocap import calib
+    from mmocap.camera import humaneva_like_rig
+
+    source = tmp_path / "rig.yml"
+    calib.write_cameras(humaneva_like_rig(), source)
+    return source
+
+
+def test_python_dash_m_mmocap_is_the_command_line():
+    result = subprocess.run([sys.executable, "-m", "mmocap", "--help"], capture_output=True, text=True, timeout=120, env=_ENV)
+    assert result.returncode == 0 and "calib" in result.stdout and "track" in result.stdout
+
+
+@pytest.mark.parametrize("target, files", [
+    ("out.yml", ["out.yml"]), ("out.toml", ["out.toml"]), ("em", ["em/intri.yml", "em/extri.yml"]),
+    ("cal", ["cal/C1.cal"]),
+])  # fmt: skip
+def test_calib_convert_on_a_full_disk_is_one_line_and_writes_nothing(tmp_path, target, files):
+    source = _rig_file(tmp_path)
+    to = {"em": ["--to", "easymocap"], "cal": ["--to", "humaneva"]}.get(target, [])
+    # 300 bytes: a .cal file (~420 bytes) and every other output are cut short.
+    result = _mmocap_limited(300, "calib", "convert", str(source), target, *to, cwd=tmp_path)
+    line = _one_error_line(result)
+    assert "cannot write: File too large" in line and target in line
+    assert "camera(s)" not in result.stdout
+    for name in files:
+        assert not (tmp_path / name).exists()
+    assert not [p for p in tmp_path.rglob(".*")]
+
+
+def test_calib_convert_keeps_the_sequence_camera_order(tmp_path):
+    source = _rig_file(tmp_path)
+    assert _mmocap("calib", "convert", str(source), "cal", "--to", "humaneva", cwd=tmp_path).returncode == 0
+    result = _mmocap("calib", "convert", "cal", "back.yml", cwd=tmp_path)
+    assert result.returncode == 0, result.stderr
+    assert "7 camera(s) (C1, C2, C3, BW1, BW2, BW3, BW4)" in result.stdout
+
+
+@pytest.mark.parametrize("args", [
+    ["calib", "convert", "rig.yml", "notes.txt/calib/out.yml"],
+    ["calib", "convert", "rig.yml", "notes.txt/em", "--to", "easymocap"],
+    ["bench", "-s", "numpy", "--json", "notes.txt/bench.json"],
+    ["synth", "S1_Walking", "--short", "--root", "notes.txt/data"],
+    ["track", "--set", "sequence.root=notes.txt/data", "--out", "run"],
+])  # fmt: skip
+def test_a_path_below_a_regular_file_is_one_line(tmp_path, args):
+    _rig_file(tmp_path)
+    (tmp_path / "notes.txt").write_text("mine\n")
+    line = _one_error_line(_mmocap(*args, cwd=tmp_path))
+    assert "notes.txt is a file, not a folder" in line
+    assert (tmp_path / "notes.txt").read_text() == "mine\n"
+
+
+def test_synth_force_never_deletes_a_folder_it_did_not_make(tmp_path):
+    subject = tmp_path / "data" / "short" / "S1"
+    (subject / "Image_Data").mkdir(parents=True)
+    (subject / "Image_Data" / "Walking_1_(C1).avi").write_bytes(b"my own video")
+    (subject / "notes.txt").write_text("mine\n")
+    for extra in ([], ["--force"]):
+        line = _one_error_line(_mmocap("synth", "S1_Walking", "--short", "--root", "data", *extra, cwd=tmp_path))
+        assert "S1: holds files that mmocap synth did not make" in line
+    assert (subject / "notes.txt").read_text() == "mine\n"
+    assert (subject / "Image_Data" / "Walking_1_(C1).avi").read_bytes() == b"my own video"
+    # With the generator's marker but a file of someone else's, --force still deletes nothing.
+    (subject / "synthetic.yaml").write_text("seed: 99\nimage_scale: 1.0\nformat_version: 1\n")
+    line = _one_error_line(_mmocap("synth", "S1_Walking", "--short", "--root", "data", "--force", cwd=tmp_path))
+    assert "holds notes.txt, which mmocap synth did not make" in line
+    assert (subject / "notes.txt").exists()
+
+
+def _wait_for_fifo_open(pid: int, timeout: float = 60.0) -> None:
+    """Wait until process ``pid`` blocks opening a FIFO (its command has started and waits for input)."""
+    import time
+
+    deadline = time.monotonic() + timeout
+    while time.monotonic() < deadline:
+        try:
+            if "fifo" in open(f"/proc/{pid}/wchan").read():
+                return
+        except OSError:
+            break
+        time.sleep(0.1)
+    time.sleep(3.0)  # no /proc/PID/wchan here: give the command time to start
+
+
+@pytest.mark.skipif(not hasattr(os, "mkfifo") or not os.path.isdir("/proc"), reason="needs FIFOs and /proc")
+def test_ctrl_c_prints_one_line_and_exits_130(tmp_path):
+    fifo = tmp_path / "calibration.toml"
+    os.mkfifo(fifo)  # reading it blocks until a writer comes: a command waiting mid-run
+    process = subprocess.Popen([sys.executable, "-m", "mmocap", "calib", "convert", str(fifo), "out.yml"],
+                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_ENV)  # fmt: skip
+    try:
+        _wait_for_fifo_open(process.pid)
+        process.send_signal(signal.SIGINT)
+        out, err = process.communicate(timeout=60)
+    finally:
+        process.kill()
+    assert process.returncode == 130
+    assert err.strip().splitlines() == ["interrupted: nothing half-written is left; run the same command again to resume"]
+    assert not (tmp_path / "out.yml").exists()

@@ -518,14 +518,18 @@ def ensure_sequence(name: str, root: str | Path, short: bool = False, *, frames:
                 return root
         except (OSError, ValueError):
             pass
-    bar = None
-    if progress:
-        from tqdm import tqdm
+    bars = []
 
-        bar = tqdm(total=n_frames, unit="frame", desc=f"synth {name}", dynamic_ncols=True)
+    def advance(frames: int) -> None:
+        if not bars:  # opened at the first frame, so that a refusal before it prints only its error
+            from tqdm import tqdm
+
+            bars.append(tqdm(total=n_frames, unit="frame", desc=f"synth {name}", dynamic_ncols=True))
+        bars[0].update(frames)
+
     try:
         return generate_sequence(root, subject, action, 1, n_frames, seed=seed, motion_bvh=bvh, force=force,
-                                 progress=None if bar is None else bar.update)  # fmt: skip
+                                 progress=advance if progress else None)  # fmt: skip
     finally:
-        if bar is not None:
+        for bar in bars:
             bar.close()
