@@ -145,15 +145,16 @@ def test_synth_force_never_deletes_a_folder_it_did_not_make(tmp_path):
     assert (subject / "notes.txt").exists()
 
 
-def _wait_for_fifo_open(pid: int, timeout: float = 60.0) -> None:
+def _wait_for_fifo_open(pid: int, timeout: float = 30.0) -> None:
     """Wait until process ``pid`` blocks opening a FIFO (its command has started and waits for input)."""
     import time
 
     deadline = time.monotonic() + timeout
     while time.monotonic() < deadline:
         try:
-            if "fifo" in open(f"/proc/{pid}/wchan").read():
-                return
+            with open(f"/proc/{pid}/wchan") as wchan:
+                if wchan.read() in ("wait_for_partner", "fifo_open", "pipe_wait"):  # Linux names of a FIFO open
+                    return
         except OSError:
             break
         time.sleep(0.1)

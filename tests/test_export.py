@@ -332,3 +332,35 @@ def test_results_commands_import_nothing_heavy():
 
     code = "import sys, mmocap.cli_results; print(sorted(m for m in ('numba', 'cma', 'cv2', 'matplotlib') if m in sys.modules))"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("fmt", ["trc", "bvh", "c3d", "csv"])
+def test_export_on_a_full_disk_is_one_error_and_writes_nothing(run, fmt):
+    from test_atomic import file_size_limit
+    from typer.testing import CliRunner
+
+    folder = run[0]
+    with file_size_limit(2000):
+        result = CliRunner().invoke(_cli_app(), ["export", str(folder), "--format", fmt])
+    assert isinstance(result.exception, MmocapError)
+    assert str(result.exception) == f"{folder / f'motion.{fmt}'}: cannot write: File too large"
+    assert not (folder / f"motion.{fmt}").exists() and not _no_leftovers(folder)
+
+
+def test_export_out_below_a_regular_file(run, tmp_path):
+    from typer.testing import CliRunner
+
+    (tmp_path / "notes").write_text("mine")
+    result = CliRunner().invoke(_cli_app(), ["export", str(run[0]), "--out", str(tmp_path / "notes" / "motion.trc")])
+    assert isinstance(result.exception, MmocapError) and "notes is a file, not a folder" in str(result.exception)
+    assert (tmp_path / "notes").read_text() == "mine"
+
+
+def test_bvh_frame_time_reads_back_as_the_rate(tmp_path, run):
+    folder, body, frames, poses = run
+    export.write_bvh(tmp_path / "a.bvh", body, frames, poses, rate=60.0)
+    line = next(line for line in (tmp_path / "a.bvh").read_text().splitlines() if line.startswith("Frame Time:"))
+    assert 1.0 / float(line.split(":")[1]) == 60.0  # 8 digits (0.01666667) would give 59.99998
+    with pytest.raises(MmocapError, match="frames are not consecutive"):
+        export.write_bvh(tmp_path / "gap.bvh", body, np.delete(frames, 1), np.delete(poses, 1, axis=0))
+    assert not (tmp_path / "gap.bvh").exists()
