@@ -47,7 +47,9 @@ def render(
     cameras: Annotated[str | None, typer.Option(help="Cameras to draw, e.g. C1,C2; all of the run's by default.")] = None,
     out: Annotated[Path | None, typer.Option(help="Output folder (default: RUN/render).")] = None,
     format_: Annotated[str, typer.Option("--format", help="Video container: mp4 (mp4v codec) or avi (MJPG).")] = "mp4",
-    scale: Annotated[float | None, typer.Option(help="Resize factor per camera image (default: 1, or 0.5 in a mosaic).")] = None,
+    scale: Annotated[
+        float | None, typer.Option(min=0.05, max=4.0, help="Resize factor per camera image (default: 1, or 0.5 in a mosaic).")
+    ] = None,
     fps: Annotated[float, typer.Option(help="Video frame rate (HumanEva-I: 60).")] = 60.0,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar and no list of files.")] = False,
 ) -> None:

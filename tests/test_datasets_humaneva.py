@@ -298,3 +298,24 @@ def test_virtual_markers_without_the_subject_file(tmp_path):
     _virtual_sequence(tmp_path, "mat")
     (tmp_path / "S1" / "Mocap_Data" / "S1.mp").unlink()
     _expect_error(tmp_path, "S1.mp")
+
+
+def test_data_list_shows_a_truncated_video(tmp_path):
+    import typer
+    from typer.testing import CliRunner
+
+    from mmocap.cli_data import data_list
+
+    make_sequence(tmp_path, cameras=("BW1", "C1"))
+    path = tmp_path / "S1" / "Image_Data" / "Walking_1_(C1).avi"
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    capture, readable = cv2.VideoCapture(str(path)), 0
+    while capture.read()[0]:
+        readable += 1
+    app = typer.Typer()
+    app.command()(data_list)
+    result = CliRunner().invoke(app, [str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert "2 cameras (C1 BW1)" in result.output  # HumanEva's camera order, not the alphabet's
+    assert f"{readable}/12 (differ) frames" in result.output
+    assert f"TRUNCATED (C1 {readable} of 12 frames decode)" in result.output
