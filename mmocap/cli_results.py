@@ -47,7 +47,9 @@ def render(
     cameras: Annotated[str | None, typer.Option(help="Cameras to draw, e.g. C1,C2; all of the run's by default.")] = None,
     out: Annotated[Path | None, typer.Option(help="Output folder (default: RUN/render).")] = None,
     format_: Annotated[str, typer.Option("--format", help="Video container: mp4 (mp4v codec) or avi (MJPG).")] = "mp4",
-    scale: Annotated[float | None, typer.Option(help="Resize factor per camera image (default: 1, or 0.5 in a mosaic).")] = None,
+    scale: Annotated[
+        float | None, typer.Option(min=0.05, max=4.0, help="Resize factor per camera image (default: 1, or 0.5 in a mosaic).")
+    ] = None,
     fps: Annotated[float, typer.Option(help="Video frame rate (HumanEva-I: 60).")] = 60.0,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar and no list of files.")] = False,
 ) -> None:
@@ -87,6 +89,17 @@ def export(
     Coordinates are the HumanEva world frame (Z up, floor at z = 0) unless --y-up.
     BVH carries the subject's rest offsets and, per frame, the root position and each joint's exact local rotation
     as Zrotation Yrotation Xrotation channels (degrees). See docs/export.md.
+
+    Frames: TRC, C3D and CSV carry the video frame numbers. BVH carries none:
+    its first motion line is the run's first tracked video frame (6 by default;
+    HumanEva's frames 1-5 are unusable), each further line the next video frame,
+    and Frame Time is 1/RATE at full precision.
+
+    Blender, File > Import > Motion Capture (.bvh):
+    Scale 0.01 for a cm file (1 with --units m);
+    Forward Y, Up Z for the default Z-up file (the importer's -Z, Y with --y-up);
+    Start Frame = the run's first tracked video frame (first row of poses.csv);
+    tick Update Scene FPS (60 Hz from the file) and Update Scene Duration.
     """
     from mmocap.export import export_run
 

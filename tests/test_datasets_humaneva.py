@@ -11,7 +11,8 @@ import pytest
 import scipy.io
 
 from mmocap.body import MARKER_NAMES
-from mmocap.camera import humaneva_like_rig, write_humaneva_cal
+from mmocap.calib import write_humaneva_cal
+from mmocap.camera import humaneva_like_rig
 from mmocap.datasets import humaneva
 from mmocap.errors import MmocapError
 
@@ -256,7 +257,20 @@ def test_truncated_avi(tmp_path):
     path = tmp_path / "S1" / "Image_Data" / "Walking_1_(C1).avi"
     data = path.read_bytes()
     path.write_bytes(data[: len(data) * 2 // 3])
-    assert "truncated" in _expect_error(tmp_path, "Walking_1_(C1).avi")
+    message = _expect_error(tmp_path, "Walking_1_(C1).avi")
+    capture, readable = cv2.VideoCapture(str(path)), 0
+    while capture.read()[0]:
+        readable += 1
+    assert 0 < readable < 12 and f"truncated: {readable} of its 12 frames decode" in message
+
+
+@pytest.mark.parametrize("factor", [2.0, 0.5])
+def test_calibration_for_another_image_size(tmp_path, factor):
+    make_sequence(tmp_path)
+    other = humaneva_like_rig(width=round(W * factor), height_px=round(H * factor))[3]
+    write_humaneva_cal(other, tmp_path / "S1" / "Calibration_Data" / "BW1.cal")
+    message = _expect_error(tmp_path, "BW1.cal")
+    assert f"{W}x{H} video Walking_1_(BW1).avi: the calibration was made for another image size" in message
 
 
 def test_background_video_too_short(tmp_path):
@@ -284,3 +298,24 @@ def test_virtual_markers_without_the_subject_file(tmp_path):
     _virtual_sequence(tmp_path, "mat")
     (tmp_path / "S1" / "Mocap_Data" / "S1.mp").unlink()
     _expect_error(tmp_path, "S1.mp")
+
+
+def test_data_list_shows_a_truncated_video(tmp_path):
+    import typer
+    from typer.testing import CliRunner
+
+    from mmocap.cli_data import data_list
+
+    make_sequence(tmp_path, cameras=("BW1", "C1"))
+    path = tmp_path / "S1" / "Image_Data" / "Walking_1_(C1).avi"
+    path.write_bytes(path.read_bytes()[: path.stat().st_size // 2])
+    capture, readable = cv2.VideoCapture(str(path)), 0
+    while capture.read()[0]:
+        readable += 1
+    app = typer.Typer()
+    app.command()(data_list)
+    result = CliRunner().invoke(app, [str(tmp_path)])
+    assert result.exit_code == 0, result.output
+    assert "2 cameras (C1 BW1)" in result.output  # HumanEva's camera order, not the alphabet's
+    assert f"{readable}/12 (differ) frames" in result.output
+    assert f"TRUNCATED (C1 {readable} of 12 frames decode)" in result.output
