@@ -29,14 +29,10 @@ def track(
     """
     from mmocap.config import load_track_config
 
-    overrides = list(set_)
-    if strategy is not None:
-        overrides.append(f"tracker.strategy={strategy}")
-    if evaluations is not None:
-        overrides.append(f"tracker.evaluations={evaluations}")
-    if out is not None:
-        overrides.append(f"output.folder={out}")
-    resolved = load_track_config(config, overrides)
+    # The shortcuts are typed values, applied after the --set items, each blamed on its option.
+    shortcuts = {"tracker.strategy": (strategy, "--strategy"), "tracker.evaluations": (evaluations, "--evaluations"),
+                 "output.folder": (out, "--out")}  # fmt: skip
+    resolved = load_track_config(config, list(set_), {key: item for key, item in shortcuts.items() if item[0] is not None})
 
     from mmocap.track import run_track
 

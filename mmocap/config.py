@@ -1,12 +1,18 @@
 """Validated experiment configs (pydantic, unknown keys rejected). Defaults live only here.
 
 A track config is a YAML file with the sections below; any key can be overridden from the
-command line as ``section.key=value`` (the value is parsed as YAML). Errors name the file and
-the dotted key, e.g. ``configs/x.yaml: tracker.evaluations: must be > 0``.
+command line as ``section.key=value`` (the value is parsed as YAML), and the CLI's shortcuts
+(``--evaluations``, ``--out`` ...) set typed values. Every error is reported, on one line that
+names where the value came from (the file, the ``--set`` item or the option) and the dotted key,
+e.g. ``configs/x.yaml: tracker.evaluations: Input should be greater than 0``. Rules between
+fields (evaluations >= population) live in the models, so that a sweep checks them on loading.
 """
 
 from __future__ import annotations
 
+import math
+import re
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
@@ -18,6 +24,21 @@ from mmocap.errors import MmocapError
 BUILTIN_SEQUENCES = ("S1_Walking", "S1_Gestures", "S2_Walking", "S2_Gestures", "S3_Walking", "S3_Gestures")
 VERTEX_PRESETS = {"27k": 27393, "20k": 20544, "13k": 13695}
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
+# skeleton.DEFAULT_DOF_MASK.sum() (tests check it); importing the skeleton here would load numba.
+ACTIVE_DOF = 39
+
+
+def default_population() -> int:
+    """pycma's default CMA-ES population for the tracked degrees of freedom, 4 + floor(3 ln 39) = 14."""
+    return 4 + int(3 * math.log(ACTIVE_DOF))
+
+
+def check_path_name(value: str, key: str) -> str:
+    """``value`` if it can name a file or folder inside another; ValueError naming ``key`` if it
+    holds a path separator or ``..`` (it would lead out of its folder) or is empty."""
+    if not value or "/" in value or "\\" in value or ".." in value or "\0" in value:
+        raise ValueError(f"{key}: {value!r} becomes part of a path, so it may not be empty or hold '/', '\\' or '..'")
+    return value
 
 
 class _Strict(BaseModel):
@@ -42,8 +63,14 @@ class SequenceConfig(_Strict):
     def _check(self):
         if self.source == "synthetic" and self.name not in BUILTIN_SEQUENCES:
             raise ValueError(f"name: unknown synthetic sequence {self.name!r}; built-ins are {', '.join(BUILTIN_SEQUENCES)}")
-        if self.source == "humaneva" and (self.subject is None or self.action is None):
-            raise ValueError("subject and action are required for a humaneva sequence")
+        missing = [key for key in ("subject", "action") if getattr(self, key) is None]
+        if self.source == "humaneva" and missing:
+            raise ValueError(f"{missing[0]}: required for a humaneva sequence (subject and action are required)")
+        for key in ("subject", "action"):
+            if getattr(self, key) is not None:
+                check_path_name(getattr(self, key), key)
+        for camera in self.cameras or ():
+            check_path_name(camera, "cameras")
         if self.first_frame and self.last_frame and self.last_frame < self.first_frame:
             raise ValueError(f"last_frame ({self.last_frame}) is before first_frame ({self.first_frame})")
         if self.cameras is not None and len(self.cameras) == 0:
@@ -65,7 +92,7 @@ class BodyConfig(_Strict):
     measurements: dict[str, float] | None = Field(
         None, description="subject measurements in metres (height, thigh, ...); default: the sequence's, if it has them"
     )
-    seed: int = Field(0, description="seed of the surface resampling")
+    seed: int = Field(0, ge=0, description="seed of the surface resampling")
 
     @field_validator("vertices", mode="before")
     @classmethod
@@ -81,6 +108,18 @@ class BackgroundConfig(_Strict):
     background_frames: int = Field(40, ge=5, description="background frames used to fit the model")
     erode: int = Field(0, ge=0, le=5, description="pixels peeled off each mask's border (the blur halo around the person)")
     grey_shadows: bool = Field(True, description="remove cast shadows from grey cameras' masks by their texture")
+
+    @field_validator("per_camera")
+    @classmethod
+    def _thresholds(cls, value):
+        # Which thresholds a camera takes (colour or grey) is checked once its sequence is open.
+        from mmocap.background import COLOR_THRESHOLDS
+
+        for camera, overrides in value.items():
+            for key in overrides:
+                if key not in COLOR_THRESHOLDS:
+                    raise ValueError(f"{camera}.{key}: unknown threshold; choose from {', '.join(COLOR_THRESHOLDS)}")
+        return value
 
 
 class TrackerConfig(_Strict):
@@ -107,6 +146,15 @@ class TrackerConfig(_Strict):
             raise ValueError(f"unknown strategy {value!r}; choose one of {', '.join(STRATEGIES)}")
         return value
 
+    @model_validator(mode="after")
+    def _budget_and_seed(self):
+        population = default_population() if self.population is None else self.population
+        if self.evaluations < population:
+            raise ValueError(f"evaluations: must be at least the population ({population}), got {self.evaluations}")
+        if self.seed < 0:
+            raise ValueError(f"seed: must be >= 0, got {self.seed}")
+        return self
+
 
 class OutputConfig(_Strict):
     """Where the run's files go."""
@@ -128,13 +176,41 @@ class TrackConfig(_Strict):
         return Path(str(self.output.folder).replace("{sequence}", self.sequence.label))
 
 
-def _format_error(error: ValidationError) -> str:
-    first = error.errors()[0]
-    location = ".".join(str(part) for part in first["loc"])
-    message = first["msg"].removeprefix("Value error, ")
-    if first["type"] == "extra_forbidden":
-        message = "unknown key"
-    return f"{location}: {message}" if location else message
+def located_errors(error: ValidationError) -> list[tuple[str, str]]:
+    """Every error of a validation as (dotted key, message); a model rule's ``key: message``
+    names its key below the model's."""
+    located = []
+    for item in error.errors():
+        parts = [str(part) for part in item["loc"]]
+        message = item["msg"].removeprefix("Value error, ")
+        if item["type"] == "extra_forbidden":
+            message = "unknown key"
+        named = re.match(r"^([A-Za-z_][\w.-]*): (.*)$", message)
+        if named:
+            parts += named.group(1).split(".")
+            message = named.group(2)
+        located.append((".".join(parts), message))
+    return located
+
+
+def config_error(errors: Sequence[tuple[str, str]], source: str | Path, origins: Sequence[tuple[str, str]] = ()) -> MmocapError:
+    """One MmocapError, on one line, for every (dotted key, message) of a config.
+
+    Each error is blamed on the last of ``origins`` (dotted key, where its value came from:
+    ``--set tracker.seed=-1``, ``--evaluations``) that set its key, a section above it or a key
+    below it, else on ``source``; errors from one origin share it as the error's source.
+    """
+    groups: dict[str, list[str]] = {}
+    for key, message in errors:
+        origin = str(source)
+        for set_key, name in origins:
+            if key and (key == set_key or key.startswith(set_key + ".") or set_key.startswith(key + ".")):
+                origin = name
+        groups.setdefault(origin, []).append(f"{key}: {message}" if key else message)
+    if len(groups) == 1:
+        origin, items = next(iter(groups.items()))
+        return MmocapError("; ".join(items), source=origin)
+    return MmocapError("; ".join(f"{origin}: {item}" for origin, items in groups.items() for item in items))
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
@@ -155,48 +231,64 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     return data
 
 
-def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
-    """Apply ``section.key=value`` overrides (values parsed as YAML) to a nested dict, returning a new one."""
-    result = {key: dict(value) if isinstance(value, dict) else value for key, value in data.items()}
-    for item in overrides:
-        key, sep, raw = item.partition("=")
-        if not sep or not key.strip():
-            raise MmocapError(f"expected KEY=VALUE, got {item!r}", source="--set")
-        try:
-            value = yaml.safe_load(raw)
-        except yaml.YAMLError:
-            raise MmocapError(f"cannot parse the value of {key!r}: {raw!r}", source="--set") from None
-        parts = key.strip().split(".")
-        node = result
-        for part in parts[:-1]:
-            child = node.get(part)
-            if child is None:
-                child = node[part] = {}
-            elif not isinstance(child, dict):
-                raise MmocapError(f"{'.'.join(parts)}: {part} is not a section", source="--set")
-            else:
-                child = node[part] = dict(child)
-            node = child
-        node[parts[-1]] = value
+def parse_override(item: str) -> tuple[str, Any]:
+    """``section.key=value`` -> (dotted key, the value parsed as YAML); MmocapError naming ``--set``."""
+    key, sep, raw = item.partition("=")
+    if not sep or not key.strip():
+        raise MmocapError(f"expected KEY=VALUE, got {item!r}", source="--set")
+    try:
+        value = yaml.safe_load(raw)
+    except yaml.YAMLError:
+        raise MmocapError(f"cannot parse the value of {key.strip()!r}: {raw!r}", source=f"--set {item}") from None
+    return key.strip(), value
+
+
+def set_dotted(data: dict[str, Any], key: str, value: Any, source: str = "--set") -> dict[str, Any]:
+    """A copy of the nested dict ``data`` with the dotted ``key`` set to ``value`` (sections made
+    as needed); MmocapError naming ``source`` if a part of the key is a value, not a section."""
+    head, _, rest = key.partition(".")
+    result = dict(data)
+    if not rest:
+        result[head] = value
+        return result
+    child = result.get(head)
+    if child is not None and not isinstance(child, dict):
+        raise MmocapError(f"{key}: {head} is not a section", source=source)
+    result[head] = set_dotted(child or {}, rest, value, source)
     return result
 
 
-def parse_track_config(data: dict[str, Any], source: str | Path, overrides: list[str] = ()) -> TrackConfig:
-    """Validate a nested dict as a :class:`TrackConfig`; MmocapError names the key and its origin:
-    the ``--set`` override that gave it, else ``source``."""
+def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
+    """Apply ``section.key=value`` overrides (values parsed as YAML) to a nested dict, returning a new one."""
+    for item in overrides:
+        key, value = parse_override(item)
+        data = set_dotted(data, key, value, source=f"--set {item}")
+    return data
+
+
+def parse_track_config(data: dict[str, Any], source: str | Path, origins: Sequence[tuple[str, str]] = ()) -> TrackConfig:
+    """Validate a nested dict as a :class:`TrackConfig`; one MmocapError lists every error, each
+    blamed on the origin (see :func:`config_error`) that set its key, else on ``source``."""
     try:
         return TrackConfig.model_validate(data)
     except ValidationError as error:
-        message = _format_error(error)
-        for item in overrides:
-            key = item.partition("=")[0].strip()
-            if message.startswith(f"{key}:") or message.startswith(f"{key.split('.')[0]}: {key.split('.', 1)[-1]}:"):
-                raise MmocapError(message, source=f"--set {item}") from None
-        raise MmocapError(message, source=source) from None
+        raise config_error(located_errors(error), source, origins) from None
 
 
-def load_track_config(path: str | Path | None = None, overrides: list[str] = ()) -> TrackConfig:
-    """Read a track config (the built-in default when ``path`` is None) and apply overrides."""
+def load_track_config(
+    path: str | Path | None = None, overrides: Sequence[str] = (), values: Mapping[str, tuple[Any, str]] | None = None
+) -> TrackConfig:
+    """Read a track config (the built-in default when ``path`` is None) and patch it.
+
+    Parameters
+    ----------
+    path : path, optional
+    overrides : sequence of str
+        ``--set`` items, ``section.key=value`` with the value parsed as YAML.
+    values : mapping, optional
+        Dotted key -> (typed value, the option that gave it), applied after ``overrides``, as
+        they are (``Path("2024-01-01")`` stays a folder name, where YAML would read a date).
+    """
     if path is None:
         # configs/default.yaml spells out the model defaults for users to copy; an installed
         # (non-editable) package without the repository falls back to the same defaults.
@@ -205,8 +297,15 @@ def load_track_config(path: str | Path | None = None, overrides: list[str] = ())
     else:
         path = Path(path)
         data = read_yaml(path)
-    data = apply_overrides(data, list(overrides))
-    return parse_track_config(data, path, list(overrides))
+    origins = []
+    for item in overrides:
+        key, value = parse_override(item)
+        data = set_dotted(data, key, value, source=f"--set {item}")
+        origins.append((key, f"--set {item}"))
+    for key, (value, option) in (values or {}).items():
+        data = set_dotted(data, key, value, source=option)
+        origins.append((key, option))
+    return parse_track_config(data, path, origins)
 
 
 def config_to_dict(config: BaseModel) -> dict[str, Any]:

@@ -21,16 +21,16 @@ Times are ``(frame - 1) / rate``: HumanEva video frame 1 is t = 0; the rate defa
 
 from __future__ import annotations
 
-import csv
-import json
 import warnings
-from dataclasses import dataclass
 from pathlib import Path
 
 import numpy as np
 
 from mmocap import atomic
 from mmocap.errors import MmocapError
+
+# The run-folder readers live with the format they read; they are part of this module's API too.
+from mmocap.run_folder import RunErrors, RunPoses, open_run, read_errors, read_poses, read_run_config  # noqa: F401
 
 FORMATS: tuple[str, ...] = ("trc", "bvh", "c3d", "csv")
 #: File units per metre.
@@ -41,151 +41,6 @@ DEFAULT_RATE = 60.0
 Y_UP = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
 # The BVH leaves, whose End Site is the farthest vertex of their block (head top, fingertips, toes).
 _BVH_LEAVES = ("Neck", "LWrist", "RWrist", "LAnkle", "RAnkle")
-
-
-@dataclass(frozen=True)
-class RunPoses:
-    """The rows of a run's ``poses.csv``.
-
-    Attributes
-    ----------
-    folder : Path
-    frames : (F,) int64
-        Video frame numbers (HumanEva numbering), increasing.
-    fitness : (F,) float64
-    evaluations : (F,) int64
-    poses : (F, 51) float64
-    """
-
-    folder: Path
-    frames: np.ndarray
-    fitness: np.ndarray
-    evaluations: np.ndarray
-    poses: np.ndarray
-
-
-@dataclass(frozen=True)
-class RunErrors:
-    """The rows of a run's ``errors.csv`` (NaN where a frame has no ground truth).
-
-    Attributes
-    ----------
-    frames : (F,) int64
-    error_mm : (F,) float64
-        Eq. 8's mean over the joints.
-    joint_names : tuple of str
-        The per-joint columns without their ``_mm`` suffix.
-    per_joint_mm : (F, J) float64
-    """
-
-    frames: np.ndarray
-    error_mm: np.ndarray
-    joint_names: tuple[str, ...]
-    per_joint_mm: np.ndarray
-
-
-def _csv_rows(path: Path, what: str) -> tuple[list[str], list[list[str]]]:
-    """Header and complete rows of a CSV written row by row (a killed run may leave a partial last line)."""
-    if not path.is_file():
-        raise MmocapError(f"no {path.name}: not a run folder, or its run has not started ({what})", source=path)
-    try:
-        text = path.read_text(encoding="utf-8")
-    except (OSError, UnicodeDecodeError) as error:
-        raise MmocapError(f"cannot read: {error}", source=path) from None
-    lines = text.split("\n")
-    header = next(csv.reader([lines[0]])) if lines[0] else []
-    rows = []
-    for line in lines[1:-1]:  # what follows the last newline is not a complete row
-        fields = line.split(",")
-        if len(fields) != len(header):
-            break
-        rows.append(fields)
-    return header, rows
-
-
-def _floats(rows: list[list[str]], column: int, path: Path, name: str) -> np.ndarray:
-    try:
-        return np.array([float(row[column]) if row[column] != "" else np.nan for row in rows])
-    except ValueError:
-        raise MmocapError(f"column {name!r} holds a value that is not a number", source=path) from None
-
-
-def read_poses(folder: str | Path) -> RunPoses:
-    """Read ``poses.csv`` of a run folder.
-
-    Raises
-    ------
-    MmocapError
-        The file is missing, has another header, holds no complete row, or a bad number.
-    """
-    from mmocap.track import POSE_COLUMNS
-
-    folder = Path(folder)
-    path = folder / "poses.csv"
-    header, rows = _csv_rows(path, "poses are written frame by frame")
-    if tuple(header) != POSE_COLUMNS:
-        raise MmocapError(
-            "unexpected header; expected frame, fitness, evaluations, eval_ms, frame_ms, Tx ... RAnkle_Rz", source=path
-        )
-    if not rows:
-        raise MmocapError("no tracked frames (only a header)", source=path)
-    columns = [_floats(rows, i, path, name) for i, name in enumerate(POSE_COLUMNS)]
-    poses = np.stack(columns[5:], axis=1)
-    if not np.all(np.isfinite(poses)):
-        raise MmocapError("a pose parameter is missing or not finite", source=path)
-    frames = columns[0].astype(np.int64)
-    if np.any(np.diff(frames) <= 0):
-        raise MmocapError("frame numbers are not increasing", source=path)
-    return RunPoses(folder, frames, columns[1], columns[2].astype(np.int64), poses)
-
-
-def read_errors(folder: str | Path) -> RunErrors | None:
-    """Read ``errors.csv`` of a run folder; None if the run has none."""
-    path = Path(folder) / "errors.csv"
-    if not path.is_file():
-        return None
-    header, rows = _csv_rows(path, "")
-    if header[:2] != ["frame", "error_mm"]:
-        raise MmocapError("unexpected header; expected frame, error_mm, <joint>_mm ...", source=path)
-    columns = [_floats(rows, i, path, name) for i, name in enumerate(header)]
-    per_joint = np.stack(columns[2:], axis=1) if len(header) > 2 else np.empty((len(rows), 0))
-    names = tuple(name.removesuffix("_mm") for name in header[2:])
-    return RunErrors(np.asarray(columns[0], dtype=np.int64), columns[1], names, per_joint)
-
-
-def read_run_config(folder: str | Path):
-    """The resolved :class:`mmocap.config.TrackConfig` saved in a run folder's ``run.json``."""
-    from mmocap.config import parse_track_config
-
-    path = Path(folder) / "run.json"
-    try:
-        record = json.loads(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MmocapError("no run.json: not a run folder", source=path) from None
-    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as error:
-        raise MmocapError(f"unreadable run.json ({error})", source=path) from None
-    if not isinstance(record, dict) or not isinstance(record.get("config"), dict):
-        raise MmocapError("missing field 'config' (the resolved track config)", source=path)
-    return parse_track_config(record["config"], source=f"{path} (config)")
-
-
-def open_run(folder: str | Path, progress: bool = False):
-    """Reopen a run's sequence and rebuild its body exactly as ``mmocap track`` did.
-
-    Returns
-    -------
-    config : TrackConfig
-    sequence : the dataset sequence (``mmocap.datasets.humaneva``)
-    body : BodyModel
-        Same vertex count, subject measurements and sampling seed as the run.
-    """
-    from mmocap.body import load_body
-    from mmocap.track import open_configured_sequence
-
-    config = read_run_config(folder)
-    sequence = open_configured_sequence(config, progress=progress)
-    body = load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
-    return config, sequence, body
 
 
 # -- conversions ----------------------------------------------------------------------------------

@@ -99,7 +99,7 @@ def track_figures(run_folder: str | Path) -> list[Path]:
     MmocapError
         ``poses.csv`` is missing or holds no frame.
     """
-    from mmocap.export import read_errors, read_poses
+    from mmocap.run_folder import read_errors, read_poses
 
     folder = Path(run_folder)
     poses = read_poses(folder)

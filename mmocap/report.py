@@ -22,12 +22,16 @@ import pandas as pd
 
 from mmocap import atomic
 from mmocap.errors import MmocapError
+from mmocap.sweep import RUNS_COLUMNS
 
-REQUIRED_COLUMNS = ("sequence", "vertices", "evaluations", "strategy", "seed", "mean_error_mm", "frame_ms_per_frame")
-"""Columns a runs.csv must have; ``frames``, ``eval_ms_per_frame``, ``fps``, ``status`` and
-``run_folder`` are used when present (a missing ``status`` means every row is a complete run)."""
+REQUIRED_COLUMNS = tuple(
+    c for c in RUNS_COLUMNS if c in {"sequence", "vertices", "evaluations", "strategy", "seed", "mean_error_mm", "frame_ms_per_frame"}
+)
+"""The :data:`mmocap.sweep.RUNS_COLUMNS` a runs.csv must have; the others (``frames``,
+``eval_ms_per_frame``, ``fps``, ``status``, ``run_folder``, ``message``) are used when present (a
+missing ``status`` means every row is a complete run)."""
 _INTEGER_COLUMNS = ("vertices", "evaluations", "seed")
-_KNOWN_COLUMNS = frozenset(REQUIRED_COLUMNS) | {"frames", "eval_ms_per_frame", "fps", "status", "run_folder", "message"}
+_KNOWN_COLUMNS = frozenset(RUNS_COLUMNS)
 _NUMBER_COLUMNS = ("mean_error_mm", "frame_ms_per_frame")
 RECOMMENDATION_RULE = (
     "each axis is scaled to [0, 1] over all configurations (min-max), and the recommended configuration is "

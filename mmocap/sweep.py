@@ -23,13 +23,18 @@ absolute so that workers on other machines sharing the filesystem find the same 
 
 from __future__ import annotations
 
+import contextlib
+import copy
 import csv
 import io
 import itertools
 import json
 import math
+import multiprocessing
 import os
 import re
+import signal
+import threading
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -38,7 +43,7 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from mmocap import atomic
-from mmocap.config import TrackConfig, config_to_dict, parse_track_config, read_yaml
+from mmocap.config import TrackConfig, config_error, config_to_dict, located_errors, parse_track_config, read_yaml, set_dotted
 from mmocap.errors import MmocapError
 
 SWEEP_FORMAT = 1
@@ -96,9 +101,12 @@ class Sweep:
     runs: tuple[SweepRun, ...]
 
     def record(self) -> dict[str, Any]:
-        """What ``sweep.json`` holds: the format, the spec and the resolved base config."""
+        """What ``sweep.json`` holds: the format, the spec and the resolved base config (without
+        the output and the grid's keys, which the grid gives)."""
         base = config_to_dict(self.base)
         base.pop("output")
+        for key in self.grid:
+            _pop_dotted(base, key)
         return {"format": SWEEP_FORMAT, "source": str(self.source), "base": base, "grid": self.grid, "runs": len(self.runs)}
 
 
@@ -130,16 +138,18 @@ def _merge(base: dict[str, Any], over: dict[str, Any]) -> dict[str, Any]:
     return result
 
 
-def _set_dotted(data: dict[str, Any], key: str, value: Any) -> dict[str, Any]:
-    """A copy of ``data`` with ``a.b.c`` set to ``value``."""
+def _pop_dotted(data: dict[str, Any], key: str) -> None:
+    """Remove the dotted ``key`` from a nested dict, if it is there."""
     head, _, rest = key.partition(".")
-    result = dict(data)
-    if rest:
-        child = result.get(head)
-        result[head] = _set_dotted(child if isinstance(child, dict) else {}, rest, value)
-    else:
-        result[head] = value
-    return result
+    if rest and isinstance(data.get(head), dict):
+        _pop_dotted(data[head], rest)
+    elif not rest:
+        data.pop(head, None)
+
+
+def _covers(grid_key: str, key: str) -> bool:
+    """Whether an error at the dotted ``key`` is about a value the grid key gives."""
+    return key == grid_key or key.startswith(grid_key + ".") or grid_key.startswith(key + ".")
 
 
 def _check_grid_key(key: str, source: Path) -> None:
@@ -209,38 +219,44 @@ def load_sweep(path: str | Path, output: str | Path | None = None) -> Sweep:
     try:
         spec = _SweepFile.model_validate(data)
     except ValidationError as error:
-        first = error.errors()[0]
-        location = ".".join(str(part) for part in first["loc"])
-        message = "unknown key" if first["type"] == "extra_forbidden" else first["msg"]
-        raise MmocapError(f"{location}: {message}", source=path) from None
+        raise config_error(located_errors(error), path) from None
     base_data: dict[str, Any] = {}
     if spec.base_config is not None:
         base_path = spec.base_config if spec.base_config.is_absolute() else path.parent / spec.base_config
         base_data = read_yaml(base_path)
     base_data = _merge(base_data, spec.base)
     folder = spec.output.resolve()
-    # absolute like the runs' configs, so that sweep.json tells apart a resume from another directory
-    base = _absolute(parse_track_config(base_data, f"{path} (base)"), folder)
     if not spec.grid:
         raise MmocapError("grid: is empty; give at least one key with a list of values", source=path)
     for key, values in spec.grid.items():
         _check_grid_key(key, path)
         if not values:
             raise MmocapError(f"grid: {key}: the list of values is empty", source=path)
+    # The base alone need not be a whole config: the grid may give what it lacks (a subject).
+    try:
+        TrackConfig.model_validate(base_data)
+    except ValidationError as error:
+        errors = [(key, message) for key, message in located_errors(error) if not any(_covers(g, key) for g in spec.grid)]
+        if errors:
+            raise config_error(errors, f"{path} (base)") from None
     runs: list[SweepRun] = []
     names: dict[str, int] = {}
     for index, point in enumerate(itertools.product(*spec.grid.values())):
         values = dict(zip(spec.grid, point))
         point_data = base_data
         for key, value in values.items():
-            point_data = _set_dotted(point_data, key, value)
+            point_data = set_dotted(point_data, key, value)
         described = ", ".join(f"{key}={value}" for key, value in values.items())
         config = parse_track_config(point_data, f"{path}: grid point {index + 1} ({described})")
         name = run_name(config, values)
         if name in names:
             raise MmocapError(f"grid points {names[name] + 1} and {index + 1} get the same run folder {name!r}", source=path)
+        if Path(name).name != name or name in (".", ".."):  # run_name keeps to [A-Za-z0-9._-]; this guarantees it
+            raise MmocapError(f"grid point {index + 1} ({described}): its run folder {name!r} is not inside runs/", source=path)
         names[name] = index
         runs.append(SweepRun(index, name, values, _absolute(config, folder / "runs" / name)))
+    # absolute like the runs' configs, so that sweep.json tells apart a resume from another directory
+    base = runs[0].config
     return Sweep(path, folder, base, dict(spec.grid), tuple(runs))
 
 
@@ -269,15 +285,10 @@ def _row(config: TrackConfig, status: str, summary: dict[str, Any] | None = None
 
 def finished_row(config: TrackConfig) -> dict[str, Any] | None:
     """The row of a run whose folder already holds a complete run of this config, else None."""
-    from mmocap.track import config_digest
+    from mmocap.run_folder import finished_summary
 
-    try:
-        record = json.loads((config.run_folder / "run.json").read_text(encoding="utf-8"))
-    except (OSError, json.JSONDecodeError):
-        return None
-    if record.get("status") != "complete" or record.get("config_digest") != config_digest(config) or not record.get("summary"):
-        return None
-    return _row(config, "complete", record["summary"])
+    summary = finished_summary(config)
+    return None if summary is None else _row(config, "complete", summary)
 
 
 def _one_line(error: BaseException) -> str:
@@ -347,7 +358,7 @@ def _open_folder(sweep: Sweep) -> None:
                 "choose another sweep output folder (nothing was changed)",
                 source=record_path,
             )
-        if previous.get("base") != sweep.record()["base"]:
+        if not _same_base(previous, sweep.record()):
             raise MmocapError(
                 "holds a sweep of a different base config; choose another sweep output folder (the grid may change, "
                 "the base may not)",
@@ -357,6 +368,16 @@ def _open_folder(sweep: Sweep) -> None:
         atomic.write_text(record_path, json.dumps(sweep.record(), indent=2, default=str) + "\n")
     except OSError as error:
         raise MmocapError(f"cannot write the sweep folder: {error.strerror}", source=f"output ({sweep.folder})") from None
+
+
+def _same_base(previous: dict[str, Any], current: dict[str, Any]) -> bool:
+    """Whether two sweep.json records have the same base, leaving out what either grid gives."""
+    bases = [copy.deepcopy(previous.get("base") or {}), copy.deepcopy(current["base"])]
+    grid_keys = set(previous.get("grid") or {}) | set(current["grid"])
+    for base in bases:
+        for key in grid_keys:
+            _pop_dotted(base, key)
+    return bases[0] == bases[1]
 
 
 def _csv_field(value: Any) -> str:
@@ -381,41 +402,66 @@ def write_runs_csv(path: Path, rows: list[dict[str, Any]], extra: tuple[str, ...
     atomic.write_text(path, buffer.getvalue())
 
 
-def _executor(workers: int, scheduler: str | None, dask: bool):
-    """A context manager yielding ``submit(fn, *args) -> future`` and ``as_completed(futures)``."""
-    import contextlib
+def _ignore_sigint() -> None:
+    """Pool workers leave Ctrl-C to the sweep, which stops them (a terminal sends it to them too)."""
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
 
-    @contextlib.contextmanager
-    def process_pool():
-        import multiprocessing
-        from concurrent.futures import ProcessPoolExecutor, as_completed
 
-        # spawn: fresh interpreters, no numba thread pool or open files inherited from this one
-        with ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn")) as pool:
-            yield pool.submit, as_completed
+@contextlib.contextmanager
+def _process_pool(workers: int):
+    """``(submit, as_completed)`` of a spawned process pool whose workers are all stopped when the
+    block is left by an exception (Ctrl-C, SIGTERM), not left to finish their runs."""
+    from concurrent.futures import ProcessPoolExecutor, as_completed
 
-    @contextlib.contextmanager
-    def dask_client():
-        from distributed import Client, LocalCluster, as_completed
+    before = set(multiprocessing.active_children())
+    # spawn: fresh interpreters, no numba thread pool or open files inherited from this one
+    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint)
+    try:
+        yield pool.submit, as_completed
+    except BaseException:
+        workers_left = set(multiprocessing.active_children()) - before
+        pool.shutdown(wait=False, cancel_futures=True)
+        for process in workers_left:
+            process.terminate()
+        for process in workers_left:
+            process.join(timeout=10)
+        raise
+    pool.shutdown(wait=True)
 
-        with contextlib.ExitStack() as stack:
-            if scheduler is not None:
-                try:
-                    client = stack.enter_context(Client(scheduler, timeout="20s"))
-                except (OSError, TimeoutError) as error:
-                    raise MmocapError(
-                        f"cannot connect to the Dask scheduler: {error}", source=f"--scheduler {scheduler}"
-                    ) from None
-            else:
-                cluster = stack.enter_context(
-                    LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
-                )
-                client = stack.enter_context(Client(cluster))
-            yield (lambda fn, *args: client.submit(fn, *args, pure=False)), as_completed
 
-    if scheduler is not None or dask:
-        return dask_client()
-    return process_pool()
+@contextlib.contextmanager
+def _dask_client(workers: int, scheduler: str | None):
+    """``(submit, as_completed)`` of a Dask cluster: the one at ``scheduler``, or a local one."""
+    from distributed import Client, LocalCluster, as_completed
+
+    with contextlib.ExitStack() as stack:
+        if scheduler is not None:
+            try:
+                client = stack.enter_context(Client(scheduler, timeout="20s"))
+            except (OSError, TimeoutError, ValueError) as error:
+                raise MmocapError(f"cannot connect to the Dask scheduler: {error}", source=f"--scheduler {scheduler}") from None
+        else:
+            cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None))
+            client = stack.enter_context(Client(cluster))
+        yield (lambda fn, *args: client.submit(fn, *args, pure=False)), as_completed
+
+
+@contextlib.contextmanager
+def _sigterm_interrupts():
+    """SIGTERM raises KeyboardInterrupt in the main thread while the block runs, so that a killed
+    sweep stops its workers and keeps its runs.csv as Ctrl-C does."""
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+
+    def interrupt(signum, frame):
+        raise KeyboardInterrupt
+
+    previous = signal.signal(signal.SIGTERM, interrupt)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
 
 
 def run_sweep(
@@ -462,6 +508,22 @@ def run_sweep(
         raise MmocapError(f"must be at least 1, got {workers}", source="--workers")
     if scheduler is not None and dask:
         raise MmocapError("give either --scheduler (a running cluster) or --dask (a local one), not both", source="--dask")
+    from mmocap.run_folder import folder_lock
+
+    in_process = workers == 1 and scheduler is None and not dask
+    with contextlib.ExitStack() as stack:
+        stack.enter_context(_sigterm_interrupts())
+        executor = None
+        if not in_process:
+            # Connect first: a scheduler that cannot be reached leaves no sweep folder behind.
+            executor = stack.enter_context(_dask_client(workers, scheduler) if scheduler is not None or dask else _process_pool(workers))
+        stack.enter_context(folder_lock(sweep.folder))
+        return _run_locked(sweep, executor, None if scheduler is not None else max(1, (os.cpu_count() or 1) // workers),
+                           progress, runner, prepare)  # fmt: skip
+
+
+def _run_locked(sweep: Sweep, executor, threads: int | None, progress: bool, runner, prepare) -> SweepResult:
+    """The body of :func:`run_sweep`, with the sweep folder locked; ``executor`` None runs in-process."""
     _open_folder(sweep)
     rows: list[dict[str, Any]] = []
     todo: list[SweepRun] = []
@@ -498,7 +560,7 @@ def run_sweep(
             bar.update(1)
 
     try:
-        if workers == 1 and scheduler is None and not dask:
+        if executor is None:
             for run in todo:
                 try:
                     row = runner(config_to_dict(run.config), None)
@@ -506,16 +568,15 @@ def run_sweep(
                     row = _row(run.config, "failed", message=_one_line(error))
                 finish(run, row)
         else:
-            threads = None if scheduler is not None else max(1, (os.cpu_count() or 1) // workers)
-            with _executor(workers, scheduler, dask) as (submit, as_completed):
-                futures = {submit(runner, config_to_dict(run.config), threads): run for run in todo}
-                for future in as_completed(list(futures)):
-                    run = futures[future]
-                    try:
-                        row = future.result()
-                    except Exception as error:  # noqa: BLE001 - a failed task or lost worker fails its run only
-                        row = _row(run.config, "failed", message=_one_line(error))
-                    finish(run, row)
+            submit, as_completed = executor
+            futures = {submit(runner, config_to_dict(run.config), threads): run for run in todo}
+            for future in as_completed(list(futures)):
+                run = futures[future]
+                try:
+                    row = future.result()
+                except Exception as error:  # noqa: BLE001 - a failed task or lost worker fails its run only
+                    row = _row(run.config, "failed", message=_one_line(error))
+                finish(run, row)
     finally:
         if bar is not None:
             bar.close()

@@ -5,14 +5,13 @@ frame's pose -> the 15 markers -> Eq. 8's error against the ground truth. Rows o
 and ``errors.csv`` are appended and flushed frame by frame; a rerun of the same config resumes
 after the last complete frame. Each frame's search is seeded from (seed, frame number) and starts
 from the previous row as written (full precision), so a resumed run writes the same poses as an
-uninterrupted one.
+uninterrupted one. The folder's files, their formats, resume and the writer's lock belong to
+:mod:`mmocap.run_folder`.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import hashlib
-import json
 import time
 from collections.abc import Callable
 from dataclasses import dataclass
@@ -20,14 +19,11 @@ from pathlib import Path
 
 import numpy as np
 
-from mmocap import atomic
-from mmocap.config import TrackConfig, config_to_dict
+from mmocap import run_folder
+from mmocap.config import TrackConfig
 from mmocap.errors import MmocapError
-from mmocap.skeleton import DEFAULT_DOF_MASK, N_PARAMS, PARAM_NAMES, load_joint_limits, rest_pose
-
-POSE_COLUMNS = ("frame", "fitness", "evaluations", "eval_ms", "frame_ms") + PARAM_NAMES
-RUN_FORMAT = 1
-
+from mmocap.run_folder import POSE_COLUMNS, config_digest, open_configured_sequence  # noqa: F401 - re-exported
+from mmocap.skeleton import DEFAULT_DOF_MASK, N_PARAMS, load_joint_limits, rest_pose
 
 @dataclass(frozen=True)
 class TrackSummary:
@@ -49,32 +45,12 @@ class TrackSummary:
         return 1000.0 / self.frame_ms_per_frame if self.frame_ms_per_frame > 0 else float("nan")
 
 
-def config_digest(config: TrackConfig) -> str:
-    """Hash of everything that changes the poses (not the output folder)."""
-    data = config_to_dict(config)
-    data.pop("output")
-    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
-
-
 def frame_seed(seed: int, frame: int) -> int:
     """The search seed of one frame: independent streams per (seed, frame)."""
     return int(np.random.SeedSequence([seed, frame]).generate_state(1)[0])
 
 
 # -- the sequence and its masks ------------------------------------------------------------------
-
-
-def open_configured_sequence(config: TrackConfig, progress: bool = True):
-    """Open (generating it first if it is a missing built-in) the configured sequence."""
-    from mmocap.datasets import humaneva, synthetic
-
-    spec = config.sequence
-    if spec.source == "synthetic":
-        root = synthetic.ensure_sequence(spec.name, spec.root, short=spec.short, progress=progress)
-        subject, action = spec.name.split("_", 1)
-    else:
-        root, subject, action = spec.root, spec.subject, spec.action
-    return humaneva.open_sequence(root, subject, action, spec.trial, cameras=spec.cameras)
 
 
 def select_frames(sequence, first: int | None, last: int | None) -> np.ndarray:
@@ -110,92 +86,30 @@ def build_mask_extractors(sequence, config: TrackConfig):
     return extractors
 
 
+def check_per_camera(config: TrackConfig, cameras) -> None:
+    """MmocapError naming the camera and key of a ``background.per_camera`` override that the
+    sequence's cameras do not have (a colour camera takes the colour thresholds, a grey one ``diff``)."""
+    from mmocap.background import COLOR_THRESHOLDS, GREY_THRESHOLDS
+
+    by_name = {camera.name: camera for camera in cameras}
+    for name, overrides in config.background.per_camera.items():
+        if name not in by_name:
+            raise MmocapError(
+                f"no camera {name!r} in this run; its cameras are {', '.join(by_name)}", source=f"background.per_camera.{name}"
+            )
+        allowed = COLOR_THRESHOLDS if by_name[name].is_color else GREY_THRESHOLDS
+        for key in overrides:
+            if key not in allowed:
+                kind = "colour" if by_name[name].is_color else "grey"
+                raise MmocapError(
+                    f"unknown threshold {key!r} for the {kind} camera {name}; choose from {', '.join(allowed)}",
+                    source=f"background.per_camera.{name}.{key}",
+                )
+
+
 def pinhole(cameras):
     """The cameras without distortion: the kernels see masks already undistorted to these."""
     return [dataclasses.replace(cam, dist=np.zeros(5)) for cam in cameras]
-
-
-# -- resumable CSV output -------------------------------------------------------------------------
-
-
-def _complete_rows(path: Path, n_fields: int) -> list[list[str]]:
-    """Rows of a CSV written by this module, dropping a trailing partial line (a killed run)."""
-    if not path.exists():
-        return []
-    text = path.read_text(encoding="utf-8")
-    lines = text.split("\n")
-    rows = []
-    for line in lines[1:-1]:  # the header, and what follows the last newline, are not rows
-        fields = line.split(",")
-        if len(fields) != n_fields:
-            break
-        rows.append(fields)
-    return rows
-
-
-def _rewrite(path: Path, header: tuple[str, ...], rows: list[list[str]]) -> None:
-    atomic.write_text(path, ",".join(header) + "\n" + "".join(",".join(row) + "\n" for row in rows))
-
-
-@dataclass
-class _RunFiles:
-    poses: Path
-    errors: Path
-    run_json: Path
-    error_columns: tuple[str, ...]
-
-
-def _prepare_folder(folder: Path, config: TrackConfig, marker_names, overwrite: bool) -> tuple[_RunFiles, list[list[str]], list[list[str]]]:
-    """Create or reopen a run folder; return its files and the complete rows already there."""
-    files = _RunFiles(
-        folder / "poses.csv", folder / "errors.csv", folder / "run.json",
-        ("frame", "error_mm") + tuple(f"{name}_mm" for name in marker_names),
-    )  # fmt: skip
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        probe = folder / ".write-test"
-        probe.write_text("")
-        probe.unlink()
-    except OSError as error:
-        raise MmocapError(f"cannot write the output folder: {error.strerror}", source=f"output.folder ({folder})") from None
-    digest = config_digest(config)
-    if files.run_json.exists() and not overwrite:
-        try:
-            previous = json.loads(files.run_json.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
-            raise MmocapError("unreadable run.json; use --overwrite to start again", source=files.run_json) from None
-        if previous.get("config_digest") != digest:
-            raise MmocapError(
-                "holds a run of a different config; choose another output.folder or use --overwrite", source=files.run_json
-            )
-    if overwrite:
-        for path in (files.poses, files.errors, files.run_json):
-            path.unlink(missing_ok=True)
-    pose_rows = _complete_rows(files.poses, len(POSE_COLUMNS))
-    error_rows = _complete_rows(files.errors, len(files.error_columns))
-    # Keep only frames present in both files; the poses file is written first each frame.
-    done = min(len(pose_rows), len(error_rows))
-    pose_rows, error_rows = pose_rows[:done], error_rows[:done]
-    _rewrite(files.poses, POSE_COLUMNS, pose_rows)
-    _rewrite(files.errors, files.error_columns, error_rows)
-    return files, pose_rows, error_rows
-
-
-def _write_run_json(files: _RunFiles, config: TrackConfig, status: str, summary: dict | None, extra: dict) -> None:
-    from mmocap.machine import machine_info
-
-    record = {
-        "format": RUN_FORMAT,
-        "status": status,
-        "config": config_to_dict(config),
-        "config_digest": config_digest(config),
-        "seed": config.tracker.seed,
-        "strategy": config.tracker.strategy,
-        "machine": machine_info(),
-        "summary": summary,
-        **extra,
-    }
-    atomic.write_text(files.run_json, json.dumps(record, indent=2) + "\n")
 
 
 # -- the loop -----------------------------------------------------------------------------------------
@@ -245,8 +159,6 @@ def run_track(
     -------
     TrackSummary
     """
-    from threadpoolctl import threadpool_limits
-
     from mmocap.body import load_body
     from mmocap.kernels import make_evaluator
     from mmocap.optimize import FrameOptimizer
@@ -263,22 +175,38 @@ def run_track(
     optimizer = FrameOptimizer(
         evaluator.evaluate, limits.lower, limits.upper, DEFAULT_DOF_MASK, sigma, config.tracker.evaluations, config.tracker.population
     )
-    # Only now, with every input checked, does the run folder get touched.
-    files, pose_rows, error_rows = _prepare_folder(folder, config, body.marker_names, overwrite)
-    _write_run_json(files, config, "running", None, {"sequence": sequence.name})
+    check_per_camera(config, sequence.cameras)
+    # Only now, with every input checked, does the run folder get touched, by one process at a time.
+    with run_folder.folder_lock(folder):
+        finished = None if overwrite else run_folder.finished_summary(config)
+        if finished is not None and finished.get("frames") == len(indices):
+            return _summary_from_dict(folder, finished)  # nothing to do: run.json stays as it is
+        files, pose_rows, error_rows = run_folder.prepare_run_folder(folder, config, body.marker_names, sequence.name, overwrite)
+        done = len(pose_rows)
+        previous = run_folder.row_pose(pose_rows[-1]) if done else initial_pose(config, body, sequence, int(indices[0]))
+        timings = _track_frames(config, sequence, indices[done:], body, evaluator, extractors, optimizer, previous,
+                                files, pose_rows, error_rows, progress, on_frame)  # fmt: skip
+        from mmocap.plots import track_figures
 
-    done = len(pose_rows)
-    if done:
-        previous = np.array([float(v) for v in pose_rows[-1][len(POSE_COLUMNS) - N_PARAMS :]])
-    else:
-        previous = initial_pose(config, body, sequence, int(indices[0]))
-    todo = indices[done:]
+        track_figures(folder)
+        summary = _summarise(folder, pose_rows, error_rows, timings, resumed_from=done)
+        run_folder.write_json(files.run_json, run_folder.run_record(config, "complete", sequence.name, _summary_dict(summary)))
+    return summary
+
+
+def _track_frames(config, sequence, todo, body, evaluator, extractors, optimizer, previous, files, pose_rows, error_rows,
+                  progress, on_frame) -> list[tuple[float, float, float, float]]:  # fmt: skip
+    """Track the frames ``todo`` (indices into ``sequence.frames``), appending to the CSVs and to
+    ``pose_rows``/``error_rows``; return each frame's (masks, fitness, optimiser, frame) seconds."""
+    from threadpoolctl import threadpool_limits
+
     bar = None
     if progress and len(todo):
         from tqdm import tqdm
 
-        bar = tqdm(total=len(indices), initial=done, unit="frame", desc=sequence.name, dynamic_ncols=True)
+        bar = tqdm(total=len(pose_rows) + len(todo), initial=len(pose_rows), unit="frame", desc=sequence.name, dynamic_ncols=True)
     frame_index = {int(f): i for i, f in enumerate(sequence.frames)}
+    n_markers = len(files.error_columns) - 2
     timings: list[tuple[float, float, float, float]] = []
     with threadpool_limits(limits=1, user_api="blas"), open(files.poses, "a", encoding="utf-8") as poses_out, open(
         files.errors, "a", encoding="utf-8"
@@ -295,16 +223,17 @@ def run_track(
             previous = result.pose
             if sequence.valid[index]:
                 error, per_joint = marker_errors_mm(body.markers(result.pose[None])[0], sequence.joints[index])
-                error_fields = [str(int(frame_number)), repr(error)] + [repr(float(d)) for d in per_joint]
+                error_fields = run_folder.error_row(frame_number, n_markers, error, per_joint)
             else:
                 error = float("nan")
-                error_fields = [str(int(frame_number))] + [""] * (len(files.error_columns) - 1)
+                error_fields = run_folder.error_row(frame_number, n_markers)
             frame_seconds = time.perf_counter() - t0
             timings.append((masks_seconds, result.fitness_seconds, result.optimizer_seconds, frame_seconds))
-            pose_fields = [
-                str(int(frame_number)), repr(result.fitness), str(result.evaluations),
-                repr(result.fitness_seconds * 1e3), repr(frame_seconds * 1e3),
-            ] + [repr(float(v)) for v in result.pose]  # fmt: skip
+            pose_fields = run_folder.pose_row(
+                frame_number, result.fitness, result.evaluations, result.fitness_seconds * 1e3, frame_seconds * 1e3, result.pose
+            )
+            # One write and flush per line, poses first: a kill leaves a partial last line or a
+            # poses row without its errors row, both dropped on resume (run_folder.prepare_run_folder).
             poses_out.write(",".join(pose_fields) + "\n")
             poses_out.flush()
             errors_out.write(",".join(error_fields) + "\n")
@@ -320,12 +249,7 @@ def run_track(
             t0 = time.perf_counter()
     if bar is not None:
         bar.close()
-    from mmocap.plots import track_figures
-
-    track_figures(folder)
-    summary = _summarise(folder, pose_rows, error_rows, timings, resumed_from=done)
-    _write_run_json(files, config, "complete", _summary_dict(summary), {"sequence": sequence.name})
-    return summary
+    return timings
 
 
 def _summarise(folder: Path, pose_rows, error_rows, timings, resumed_from: int) -> TrackSummary:
@@ -358,3 +282,10 @@ def _summary_dict(summary: TrackSummary) -> dict:
     data["folder"] = str(summary.folder)
     data["fps"] = summary.fps
     return data
+
+
+def _summary_from_dict(folder: Path, data: dict) -> TrackSummary:
+    """A :class:`TrackSummary` from run.json's summary (``null`` figures read as NaN)."""
+    fields = {f.name for f in dataclasses.fields(TrackSummary)} - {"folder"}
+    values = {name: float("nan") if data.get(name) is None else data[name] for name in fields}
+    return TrackSummary(folder=folder, **{**values, "frames": int(values["frames"]), "resumed_from": int(data.get("frames") or 0)})

@@ -116,7 +116,7 @@ def run(tmp_path, monkeypatch):
     folder = tmp_path / "run"
     body, frames, poses = write_run_folder(folder)
     sequence = fake_sequence(body, poses)
-    monkeypatch.setattr("mmocap.track.open_configured_sequence", lambda config, progress=True: sequence)
+    monkeypatch.setattr("mmocap.run_folder.open_configured_sequence", lambda config, **options: sequence)
     return folder, body, frames, poses
 
 

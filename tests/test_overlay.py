@@ -115,7 +115,7 @@ def test_render_command(run, tmp_path, monkeypatch):
     from typer.testing import CliRunner
 
     folder, _, _, _, sequence = run
-    monkeypatch.setattr("mmocap.track.open_configured_sequence", lambda config, progress=True: sequence)
+    monkeypatch.setattr("mmocap.run_folder.open_configured_sequence", lambda config, **options: sequence)
     result = CliRunner().invoke(_cli_app(), ["render", str(folder), "--frames", "7,9", "--mosaic", "-q"])
     assert result.exit_code == 0, result.output
     assert sorted(p.name for p in (folder / "render").iterdir()) == ["frame_000007_mosaic.png", "frame_000009_mosaic.png"]

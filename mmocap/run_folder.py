@@ -1,0 +1,475 @@
+"""The run folder: its files, their formats, resume, the writer's lock, and reopening a run.
+
+A run folder (written by :func:`mmocap.track.run_track`) holds
+
+- ``poses.csv``: one row per tracked frame, :data:`POSE_COLUMNS` (the 51 pose parameters in
+  full precision, so that a resumed run continues from exactly the pose it wrote);
+- ``errors.csv``: one row per tracked frame, ``frame, error_mm, <marker>_mm ...`` (Eq. 8,
+  empty fields where a frame has no ground truth);
+- ``run.json``: the resolved config, its digest, the status (``running`` or ``complete``) and,
+  once complete, the summary; never NaN (JSON has none: a missing figure is ``null``);
+- ``.lock`` while a process writes the folder (:func:`folder_lock`).
+
+Each frame appends its poses row, then its errors row, each one ``write`` of a whole line, so a
+kill leaves at most a partial last line in either file, or a poses row without its errors row.
+:func:`prepare_run_folder` keeps the frames complete in both and rewrites the files to them.
+This module is the only one that reads or writes these files.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import fcntl
+import hashlib
+import json
+import math
+import os
+import socket
+from collections.abc import Iterator, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from mmocap import atomic
+from mmocap.config import TrackConfig, config_to_dict, parse_track_config
+from mmocap.errors import MmocapError
+from mmocap.skeleton import PARAM_NAMES
+
+POSE_COLUMNS = ("frame", "fitness", "evaluations", "eval_ms", "frame_ms") + PARAM_NAMES
+RUN_FORMAT = 1
+POSES_CSV = "poses.csv"
+ERRORS_CSV = "errors.csv"
+RUN_JSON = "run.json"
+LOCK_FILE = ".lock"
+
+
+def error_columns(marker_names: Sequence[str]) -> tuple[str, ...]:
+    """The header of ``errors.csv`` for these markers."""
+    return ("frame", "error_mm") + tuple(f"{name}_mm" for name in marker_names)
+
+
+def config_digest(config: TrackConfig) -> str:
+    """Hash of everything that changes the poses (not the output folder)."""
+    data = config_to_dict(config)
+    data.pop("output")
+    return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
+
+
+# -- CSV rows -----------------------------------------------------------------------------------------
+
+
+def read_rows(path: Path) -> tuple[list[str], list[list[str]]]:
+    """Header and complete rows of a CSV written row by row by this module.
+
+    What follows the last newline is a row cut by a kill and is dropped; a complete line with
+    the wrong number of fields is damage, not a kill, and is refused.
+
+    Raises
+    ------
+    MmocapError
+        The file is unreadable or a complete line does not have the header's field count.
+    """
+    try:
+        text = path.read_text(encoding="utf-8")
+    except (OSError, UnicodeDecodeError) as error:
+        raise MmocapError(f"cannot read: {error}", source=path) from None
+    lines = text.split("\n")
+    header = lines[0].split(",") if len(lines) > 1 and lines[0] else []
+    rows = []
+    for number, line in enumerate(lines[1:-1], start=2):
+        fields = line.split(",")
+        if len(fields) != len(header):
+            raise MmocapError(f"line {number} has {len(fields)} fields, the header {len(header)}", source=path)
+        rows.append(fields)
+    return header, rows
+
+
+def format_rows(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
+    """CSV text of a header and rows (fields are numbers or empty, so no quoting is needed)."""
+    return ",".join(header) + "\n" + "".join(",".join(row) + "\n" for row in rows)
+
+
+def pose_row(frame: int, fitness: float, evaluations: int, eval_ms: float, frame_ms: float, pose: np.ndarray) -> list[str]:
+    """One ``poses.csv`` row; floats as ``repr`` so that they read back bit for bit."""
+    return [str(int(frame)), repr(float(fitness)), str(int(evaluations)), repr(float(eval_ms)), repr(float(frame_ms))] + [
+        repr(float(v)) for v in pose
+    ]
+
+
+def error_row(frame: int, n_markers: int, error: float | None = None, per_joint: np.ndarray | None = None) -> list[str]:
+    """One ``errors.csv`` row; empty error fields for a frame without ground truth (``error`` None)."""
+    if error is None:
+        return [str(int(frame))] + [""] * (n_markers + 1)
+    return [str(int(frame)), repr(float(error))] + [repr(float(d)) for d in per_joint]
+
+
+def row_pose(row: Sequence[str]) -> np.ndarray:
+    """The ``(51,) float64`` pose of a ``poses.csv`` row."""
+    return np.array([float(v) for v in row[len(POSE_COLUMNS) - len(PARAM_NAMES) :]])
+
+
+# -- reading a run ----------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunPoses:
+    """The rows of a run's ``poses.csv``.
+
+    Attributes
+    ----------
+    folder : Path
+    frames : (F,) int64
+        Video frame numbers (HumanEva numbering), increasing.
+    fitness : (F,) float64
+    evaluations : (F,) int64
+    poses : (F, 51) float64
+    """
+
+    folder: Path
+    frames: np.ndarray
+    fitness: np.ndarray
+    evaluations: np.ndarray
+    poses: np.ndarray
+
+
+@dataclass(frozen=True)
+class RunErrors:
+    """The rows of a run's ``errors.csv`` (NaN where a frame has no ground truth).
+
+    Attributes
+    ----------
+    frames : (F,) int64
+    error_mm : (F,) float64
+        Eq. 8's mean over the joints.
+    joint_names : tuple of str
+        The per-joint columns without their ``_mm`` suffix.
+    per_joint_mm : (F, J) float64
+    """
+
+    frames: np.ndarray
+    error_mm: np.ndarray
+    joint_names: tuple[str, ...]
+    per_joint_mm: np.ndarray
+
+
+def _floats(rows: list[list[str]], column: int, path: Path, name: str) -> np.ndarray:
+    try:
+        return np.array([float(row[column]) if row[column] != "" else np.nan for row in rows])
+    except ValueError:
+        raise MmocapError(f"column {name!r} holds a value that is not a number", source=path) from None
+
+
+def read_poses(folder: str | Path) -> RunPoses:
+    """Read ``poses.csv`` of a run folder.
+
+    Raises
+    ------
+    MmocapError
+        The file is missing, has another header, holds no complete row, or a bad number.
+    """
+    folder = Path(folder)
+    path = folder / POSES_CSV
+    if not path.is_file():
+        raise MmocapError("no poses.csv: not a run folder, or its run has not started", source=path)
+    header, rows = read_rows(path)
+    if tuple(header) != POSE_COLUMNS:
+        raise MmocapError(
+            "unexpected header; expected frame, fitness, evaluations, eval_ms, frame_ms, Tx ... RAnkle_Rz", source=path
+        )
+    if not rows:
+        raise MmocapError("no tracked frames (only a header)", source=path)
+    columns = [_floats(rows, i, path, name) for i, name in enumerate(POSE_COLUMNS)]
+    poses = np.stack(columns[5:], axis=1)
+    if not np.all(np.isfinite(poses)):
+        raise MmocapError("a pose parameter is missing or not finite", source=path)
+    frames = columns[0].astype(np.int64)
+    if np.any(np.diff(frames) <= 0):
+        raise MmocapError("frame numbers are not increasing", source=path)
+    return RunPoses(folder, frames, columns[1], columns[2].astype(np.int64), poses)
+
+
+def read_errors(folder: str | Path) -> RunErrors | None:
+    """Read ``errors.csv`` of a run folder; None if the run has none."""
+    path = Path(folder) / ERRORS_CSV
+    if not path.is_file():
+        return None
+    header, rows = read_rows(path)
+    if header[:2] != ["frame", "error_mm"]:
+        raise MmocapError("unexpected header; expected frame, error_mm, <joint>_mm ...", source=path)
+    columns = [_floats(rows, i, path, name) for i, name in enumerate(header)]
+    per_joint = np.stack(columns[2:], axis=1) if len(header) > 2 else np.empty((len(rows), 0))
+    names = tuple(name.removesuffix("_mm") for name in header[2:])
+    return RunErrors(np.asarray(columns[0], dtype=np.int64), columns[1], names, per_joint)
+
+
+# -- run.json -----------------------------------------------------------------------------------------
+
+
+def _json_ready(value: Any) -> Any:
+    """``value`` with every non-finite float replaced by None (JSON has no NaN or infinity)."""
+    if isinstance(value, float):
+        return value if math.isfinite(value) else None
+    if isinstance(value, dict):
+        return {key: _json_ready(item) for key, item in value.items()}
+    if isinstance(value, (list, tuple)):
+        return [_json_ready(item) for item in value]
+    return value
+
+
+def write_json(path: Path, record: dict[str, Any]) -> None:
+    """Write a JSON record atomically, non-finite floats as ``null``."""
+    atomic.write_text(path, json.dumps(_json_ready(record), indent=2, allow_nan=False, default=str) + "\n")
+
+
+def read_json(path: Path) -> dict[str, Any] | None:
+    """A JSON object from ``path``; None if the file does not exist.
+
+    Raises
+    ------
+    MmocapError
+        The file is unreadable, not JSON (NaN included) or not an object.
+    """
+
+    def no_constants(name: str):
+        raise ValueError(f"{name} is not JSON")
+
+    try:
+        record = json.loads(path.read_text(encoding="utf-8"), parse_constant=no_constants)
+    except FileNotFoundError:
+        return None
+    except (OSError, UnicodeDecodeError, ValueError) as error:
+        raise MmocapError(f"unreadable ({error})", source=path) from None
+    if not isinstance(record, dict):
+        raise MmocapError("is not a JSON object", source=path)
+    return record
+
+
+def read_run_json(folder: str | Path) -> dict[str, Any] | None:
+    """The record in a run folder's ``run.json``, None if it has none (see :func:`read_json`)."""
+    return read_json(Path(folder) / RUN_JSON)
+
+
+def run_record(config: TrackConfig, status: str, sequence: str, summary: dict[str, Any] | None) -> dict[str, Any]:
+    """What ``run.json`` holds."""
+    from mmocap.machine import machine_info
+
+    return {
+        "format": RUN_FORMAT,
+        "status": status,
+        "config": config_to_dict(config),
+        "config_digest": config_digest(config),
+        "seed": config.tracker.seed,
+        "strategy": config.tracker.strategy,
+        "machine": machine_info(),
+        "sequence": sequence,
+        "summary": summary,
+    }
+
+
+def finished_summary(config: TrackConfig) -> dict[str, Any] | None:
+    """The summary in ``run.json`` if the config's run folder holds a complete run of it, else None
+    (also when run.json is unreadable: the run is then tried again, and reports why it cannot)."""
+    try:
+        record = read_run_json(config.run_folder)
+    except MmocapError:
+        return None
+    if not record or record.get("status") != "complete" or record.get("config_digest") != config_digest(config):
+        return None
+    summary = record.get("summary")
+    return summary if isinstance(summary, dict) else None
+
+
+def read_run_config(folder: str | Path) -> TrackConfig:
+    """The resolved :class:`mmocap.config.TrackConfig` saved in a run folder's ``run.json``."""
+    path = Path(folder) / RUN_JSON
+    record = read_run_json(folder)
+    if record is None:
+        raise MmocapError("no run.json: not a run folder", source=path)
+    if not isinstance(record.get("config"), dict):
+        raise MmocapError("missing field 'config' (the resolved track config)", source=path)
+    return parse_track_config(record["config"], source=f"{path} (config)")
+
+
+# -- the writer's lock --------------------------------------------------------------------------------
+
+
+def _holder(path: Path) -> str:
+    try:
+        text = path.read_text(encoding="utf-8").split()
+    except OSError:
+        return "another process"
+    return f"process {text[0]}" + (f" on {text[1]}" if len(text) > 1 and text[1] != socket.gethostname() else "") if text else "another process"
+
+
+@contextlib.contextmanager
+def folder_lock(folder: Path) -> Iterator[None]:
+    """Hold ``folder/.lock`` (creating the folder) while the block runs: one writer per folder.
+
+    The lock file names the holder's process id and host. The lock itself is an exclusive
+    ``flock`` on that file, which the kernel drops when its process dies, however it dies: the
+    file of a killed process is then a stale lock, taken over by the next writer.
+
+    Raises
+    ------
+    MmocapError
+        Naming the folder: another live process holds it, or the folder cannot be written.
+    """
+    path = folder / LOCK_FILE
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        while True:
+            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
+            try:
+                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                os.close(fd)
+                raise MmocapError(
+                    f"is being written by {_holder(path)} (one track or sweep per folder); wait for it to end or stop it",
+                    source=folder,
+                ) from None
+            # The holder may have released and removed the file between our open and flock.
+            try:
+                if os.path.samestat(os.fstat(fd), os.stat(path)):
+                    break
+            except FileNotFoundError:
+                pass
+            os.close(fd)
+        os.ftruncate(fd, 0)
+        os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
+    except OSError as error:
+        raise MmocapError(f"cannot write the folder: {error.strerror}", source=folder) from None
+    try:
+        yield
+    finally:
+        path.unlink(missing_ok=True)
+        os.close(fd)
+
+
+# -- resume ---------------------------------------------------------------------------------------------
+
+
+@dataclass(frozen=True)
+class RunFiles:
+    """The files of one run folder and the errors.csv header of its body's markers."""
+
+    folder: Path
+    error_columns: tuple[str, ...]
+
+    @property
+    def poses(self) -> Path:
+        return self.folder / POSES_CSV
+
+    @property
+    def errors(self) -> Path:
+        return self.folder / ERRORS_CSV
+
+    @property
+    def run_json(self) -> Path:
+        return self.folder / RUN_JSON
+
+
+def _resumable_rows(path: Path, header: tuple[str, ...]) -> list[list[str]]:
+    if not path.exists():
+        return []
+    found, rows = read_rows(path)
+    if found and tuple(found) != header:
+        raise MmocapError("unexpected header (not written by this mmocap); use --overwrite to start again", source=path)
+    return rows
+
+
+def prepare_run_folder(
+    folder: Path, config: TrackConfig, marker_names: Sequence[str], sequence: str, overwrite: bool
+) -> tuple[RunFiles, list[list[str]], list[list[str]]]:
+    """Create or reopen a run folder (the caller holds its :func:`folder_lock`).
+
+    Marks the run ``running`` in run.json, keeps the frames complete in both CSVs (a partial
+    last line in either, or a poses row without its errors row, is dropped) and rewrites the
+    CSVs to them, so that rows are appended to whole lines.
+
+    Returns
+    -------
+    files : RunFiles
+    pose_rows, error_rows : list of list of str
+        The complete rows already there, frame for frame.
+
+    Raises
+    ------
+    MmocapError
+        The folder holds another config's run, an unreadable run.json, rows but no run.json,
+        damaged CSVs, or the two CSVs disagree on their frames; nothing is changed then.
+    """
+    files = RunFiles(folder, error_columns(marker_names))
+    if overwrite:
+        pose_rows, error_rows = [], []
+    else:
+        record = read_run_json(folder)
+        if record is not None and record.get("config_digest") != config_digest(config):
+            raise MmocapError(
+                "holds a run of a different config; choose another output.folder or use --overwrite", source=files.run_json
+            )
+        pose_rows = _resumable_rows(files.poses, POSE_COLUMNS)
+        error_rows = _resumable_rows(files.errors, files.error_columns)
+        if record is None and (pose_rows or error_rows):
+            raise MmocapError("holds tracked rows but no run.json; use --overwrite to start again", source=folder)
+        done = min(len(pose_rows), len(error_rows))
+        pose_rows, error_rows = pose_rows[:done], error_rows[:done]
+        for number, (pose, error) in enumerate(zip(pose_rows, error_rows), start=2):
+            if pose[0] != error[0]:
+                raise MmocapError(
+                    f"line {number} is frame {error[0]}, poses.csv's is frame {pose[0]}; use --overwrite to start again",
+                    source=files.errors,
+                )
+    write_json(files.run_json, run_record(config, "running", sequence, None))
+    atomic.write_text(files.poses, format_rows(POSE_COLUMNS, pose_rows))
+    atomic.write_text(files.errors, format_rows(files.error_columns, error_rows))
+    return files, pose_rows, error_rows
+
+
+# -- reopening a run ------------------------------------------------------------------------------------
+
+
+def open_configured_sequence(config: TrackConfig, progress: bool = True, generate: bool = True):
+    """Open the configured sequence; a missing built-in synthetic one is generated first, or,
+    with ``generate=False``, an MmocapError says how to generate it."""
+    from mmocap.datasets import humaneva, synthetic
+
+    spec = config.sequence
+    if spec.source == "synthetic":
+        if generate:
+            root = synthetic.ensure_sequence(spec.name, spec.root, short=spec.short, progress=progress)
+        else:
+            root = spec.root / "short" if spec.short else spec.root
+            subject, action = spec.name.split("_", 1)
+            if not synthetic.complete_marker(root / subject, action, 1).exists():
+                raise MmocapError(
+                    f"the run's synthetic sequence {spec.name} is not (or not completely) there; generate it again with "
+                    f"`mmocap synth {spec.name} --root {spec.root}{' --short' if spec.short else ''}`",
+                    source=root / subject,
+                )
+        subject, action = spec.name.split("_", 1)
+    else:
+        root, subject, action = spec.root, spec.subject, spec.action
+    return humaneva.open_sequence(root, subject, action, spec.trial, cameras=spec.cameras)
+
+
+def open_run(folder: str | Path, progress: bool = False):
+    """Reopen a run's sequence and rebuild its body exactly as ``mmocap track`` did.
+
+    A synthetic sequence that is no longer there is not generated again behind the user's back
+    (it takes minutes): the MmocapError gives the ``mmocap synth`` command that does it.
+
+    Returns
+    -------
+    config : TrackConfig
+    sequence : the dataset sequence (``mmocap.datasets.humaneva``)
+    body : BodyModel
+        Same vertex count, subject measurements and sampling seed as the run.
+    """
+    from mmocap.body import load_body
+
+    config = read_run_config(folder)
+    sequence = open_configured_sequence(config, progress=progress, generate=False)
+    body = load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
+    return config, sequence, body
