@@ -47,6 +47,8 @@ from mmocap.config import TrackConfig, config_error, config_to_dict, located_err
 from mmocap.errors import MmocapError
 
 SWEEP_FORMAT = 1
+SCHEDULER_TIMEOUT = "20s"
+"""How long ``--scheduler`` tries to connect before the sweep gives up (and writes nothing)."""
 RUNS_COLUMNS = (
     "sequence", "vertices", "evaluations", "strategy", "seed", "frames", "mean_error_mm",
     "eval_ms_per_frame", "frame_ms_per_frame", "fps", "status", "run_folder", "message",
@@ -437,7 +439,7 @@ def _dask_client(workers: int, scheduler: str | None):
     with contextlib.ExitStack() as stack:
         if scheduler is not None:
             try:
-                client = stack.enter_context(Client(scheduler, timeout="20s"))
+                client = stack.enter_context(Client(scheduler, timeout=SCHEDULER_TIMEOUT))
             except (OSError, TimeoutError, ValueError) as error:
                 raise MmocapError(f"cannot connect to the Dask scheduler: {error}", source=f"--scheduler {scheduler}") from None
         else:

@@ -1,0 +1,182 @@
+"""The run folder's files: resume from every torn state a kill can leave, run.json without NaN,
+one writer per folder (a lock that a dead process does not keep)."""
+
+from __future__ import annotations
+
+import json
+import os
+import subprocess
+import sys
+import time
+
+import pytest
+
+from mmocap import run_folder
+from mmocap.config import TrackConfig
+from mmocap.errors import MmocapError
+from mmocap.run_folder import POSE_COLUMNS, folder_lock, prepare_run_folder
+
+MARKERS = ("pelvis", "head")
+ERROR_HEADER = "frame,error_mm,pelvis_mm,head_mm"
+
+
+def _config(folder, seed=0):
+    return TrackConfig.model_validate({"output": {"folder": str(folder)}, "tracker": {"seed": seed}})
+
+
+def _pose_line(frame):
+    return ",".join([str(frame), "0.25", "300", "4.0", "9.0"] + [f"{0.001 * frame + 0.01 * i!r}" for i in range(51)])
+
+
+def _error_line(frame):
+    return f"{frame},30.5,20.0,41.0"
+
+
+def _folder(tmp_path, poses: str, errors: str, record=True):
+    """A run folder with these CSV bodies (after their headers), as a killed run leaves it."""
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / "poses.csv").write_text(",".join(POSE_COLUMNS) + "\n" + poses)
+    (folder / "errors.csv").write_text(ERROR_HEADER + "\n" + errors)
+    if record:
+        config = _config(folder)
+        (folder / "run.json").write_text(json.dumps({"status": "running", "config_digest": run_folder.config_digest(config)}))
+    return folder
+
+
+def _lines(n, make):
+    return "".join(make(frame) + "\n" for frame in range(6, 6 + n))
+
+
+@pytest.mark.parametrize(
+    ("poses", "errors", "kept"),
+    [
+        (_lines(3, _pose_line), _lines(3, _error_line), 3),  # a clean stop
+        (_lines(3, _pose_line), _lines(2, _error_line), 2),  # killed between the two writes of a frame
+        (_lines(2, _pose_line) + _pose_line(8)[:40], _lines(2, _error_line), 2),  # in the middle of the poses row
+        (_lines(3, _pose_line), _lines(2, _error_line) + "8,30.", 2),  # in the middle of the errors row
+        (_lines(3, _pose_line), _lines(2, _error_line) + _error_line(8), 2),  # a whole errors row but no newline
+        (_lines(2, _pose_line) + _pose_line(8)[:-3], _lines(2, _error_line) + "8", 2),  # both cut
+        ("", "", 0),  # killed before the first frame
+    ],
+)
+def test_resume_keeps_the_frames_complete_in_both_files(tmp_path, poses, errors, kept):
+    folder = _folder(tmp_path, poses, errors)
+    files, pose_rows, error_rows = prepare_run_folder(folder, _config(folder), MARKERS, "S1_Walking_1", overwrite=False)
+    assert [row[0] for row in pose_rows] == [row[0] for row in error_rows] == [str(f) for f in range(6, 6 + kept)]
+    # The files now end after the kept rows, so that the next frame appends a whole line.
+    assert (folder / "poses.csv").read_text() == ",".join(POSE_COLUMNS) + "\n" + _lines(kept, _pose_line)
+    assert (folder / "errors.csv").read_text() == ERROR_HEADER + "\n" + _lines(kept, _error_line)
+    assert json.loads((folder / "run.json").read_text())["status"] == "running"
+
+
+@pytest.mark.parametrize(
+    ("poses", "errors", "record", "message"),
+    [
+        (_lines(1, _pose_line) + "7,0.5\n" + _lines(1, _pose_line), "", True, r"poses\.csv: line 3 has 2 fields"),
+        (_lines(2, _pose_line), "6,30.5,20.0,41.0\n9,30.5,20.0,41.0\n", True, r"errors\.csv: line 3 is frame 9"),
+        (_lines(2, _pose_line), _lines(2, _error_line), False, r"run: holds tracked rows but no run\.json"),
+    ],
+)
+def test_damaged_run_folders_are_refused_untouched(tmp_path, poses, errors, record, message):
+    folder = _folder(tmp_path, poses, errors, record)
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    with pytest.raises(MmocapError, match=message):
+        prepare_run_folder(folder, _config(folder), MARKERS, "S1_Walking_1", overwrite=False)
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+
+
+def test_another_configs_run_is_refused_and_overwrite_starts_again(tmp_path):
+    folder = _folder(tmp_path, _lines(2, _pose_line), _lines(2, _error_line))
+    other = _config(folder, seed=4)
+    with pytest.raises(MmocapError, match=r"run\.json: holds a run of a different config"):
+        prepare_run_folder(folder, other, MARKERS, "S1_Walking_1", overwrite=False)
+    _, pose_rows, _ = prepare_run_folder(folder, other, MARKERS, "S1_Walking_1", overwrite=True)
+    assert pose_rows == [] and (folder / "poses.csv").read_text() == ",".join(POSE_COLUMNS) + "\n"
+    assert json.loads((folder / "run.json").read_text())["config_digest"] == run_folder.config_digest(other)
+
+
+def test_json_records_never_hold_nan(tmp_path):
+    path = tmp_path / "run.json"
+    run_folder.write_json(path, {"summary": {"masks_ms_per_frame": float("nan"), "fps": float("inf"), "frames": 3}})
+    assert json.loads(path.read_text(), parse_constant=lambda name: pytest.fail(name)) == {
+        "summary": {"masks_ms_per_frame": None, "fps": None, "frames": 3}
+    }
+    path.write_text('{"summary": {"fps": NaN}}')
+    with pytest.raises(MmocapError, match=r"run\.json: unreadable \(NaN is not JSON\)"):
+        run_folder.read_json(path)
+    path.write_text("[1, 2]")
+    with pytest.raises(MmocapError, match=r"run\.json: is not a JSON object"):
+        run_folder.read_json(path)
+
+
+def test_a_complete_line_with_a_bad_field_count_is_named(tmp_path):
+    folder = _folder(tmp_path, _lines(1, _pose_line) + "7,0.5\n", "")
+    with pytest.raises(MmocapError, match=r"poses\.csv: line 3 has 2 fields, the header 56"):
+        run_folder.read_poses(folder)
+
+
+# -- one writer per folder -----------------------------------------------------------------------------
+
+HOLDER = (
+    "import sys, time\nfrom pathlib import Path\nfrom mmocap.run_folder import folder_lock\n"
+    "with folder_lock(Path(sys.argv[1])):\n    print('held', flush=True)\n    time.sleep(60)\n"
+)
+
+
+def _holder(folder):
+    process = subprocess.Popen([sys.executable, "-c", HOLDER, str(folder)], stdout=subprocess.PIPE, text=True)
+    assert process.stdout.readline().strip() == "held"
+    return process
+
+
+def test_a_held_folder_is_refused_and_a_killed_holders_lock_taken_over(tmp_path):
+    folder = tmp_path / "run"
+    holder = _holder(folder)
+    try:
+        with pytest.raises(MmocapError, match=rf"^{folder}: is being written by process {holder.pid} "):
+            with folder_lock(folder):
+                pass
+    finally:
+        holder.kill()
+        holder.wait()
+    # SIGKILL left the lock file naming a dead process: the next writer takes it over.
+    assert (folder / ".lock").read_text().split()[0] == str(holder.pid)
+    with folder_lock(folder):
+        assert (folder / ".lock").read_text().split()[0] == str(os.getpid())
+    assert not (folder / ".lock").exists()
+
+
+def test_a_stale_lock_file_of_a_dead_process_is_taken_over(tmp_path):
+    dead = subprocess.run([sys.executable, "-c", "import os; print(os.getpid())"], capture_output=True, text=True)
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / ".lock").write_text(f"{dead.stdout.strip()} somehost\n")
+    with folder_lock(folder):
+        assert (folder / ".lock").read_text().split()[0] == str(os.getpid())
+
+
+def test_a_second_sweep_on_a_held_folder_is_one_line_and_exit_2(tmp_path):
+    import yaml
+
+    out = tmp_path / "out"
+    sweep_file = tmp_path / "sweep.yaml"
+    sweep_file.write_text(yaml.safe_dump({"grid": {"tracker.seed": [0]}, "output": str(out)}))
+    holder = _holder(out)
+    try:
+        started = time.monotonic()
+        result = subprocess.run([sys.executable, "-m", "mmocap.cli", "sweep", str(sweep_file), "-q"], capture_output=True,
+                                text=True, timeout=120)  # fmt: skip
+    finally:
+        holder.kill()
+        holder.wait()
+    assert result.returncode == 2, result.stderr
+    assert result.stderr.strip() == f"error: {out}: is being written by process {holder.pid} (one track or sweep per folder); " \
+        "wait for it to end or stop it"
+    assert time.monotonic() - started < 60 and sorted(p.name for p in out.iterdir()) == [".lock"]
+
+
+def test_export_does_not_import_the_tracker():
+    # the readers and open_run live in run_folder, so export -> track -> plots -> export is gone
+    code = "import sys, mmocap.export, mmocap.plots; print(sorted(m for m in ('mmocap.track', 'mmocap.sweep') if m in sys.modules))"
+    assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
