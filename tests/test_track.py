@@ -1,6 +1,7 @@
 """End to end: the tracker on a tiny synthetic sequence (3 cameras at 320x240, 5 usable frames)."""
 
 import json
+import shutil
 
 import numpy as np
 import pandas as pd
@@ -10,7 +11,7 @@ from mmocap.config import load_track_config
 from mmocap.datasets.synthetic import generate_sequence
 from mmocap.errors import MmocapError
 from mmocap.skeleton import PARAM_NAMES
-from mmocap.track import run_track
+from mmocap.track import check_per_camera, marker_errors_mm, run_track
 
 
 @pytest.fixture(scope="module")
@@ -33,9 +34,19 @@ def _poses(folder):
     return pd.read_csv(folder / "poses.csv")[["frame", "fitness", *PARAM_NAMES]]
 
 
-def test_track_writes_poses_errors_and_run_json(sequence_root, tmp_path):
-    summary = run_track(_config(sequence_root, tmp_path / "run"), progress=False)
-    folder = tmp_path / "run"
+@pytest.fixture(scope="module")
+def whole_run(sequence_root, tmp_path_factory):
+    """An uninterrupted run of the five frames: (its folder, its summary)."""
+    folder = tmp_path_factory.mktemp("whole") / "run"
+    return folder, run_track(_config(sequence_root, folder), progress=False)
+
+
+def _strict_json(path):
+    return json.loads(path.read_text(), parse_constant=lambda name: pytest.fail(f"{path.name} holds {name}"))
+
+
+def test_track_writes_poses_errors_and_run_json(whole_run):
+    folder, summary = whole_run
     poses = pd.read_csv(folder / "poses.csv")
     errors = pd.read_csv(folder / "errors.csv")
     assert list(poses["frame"]) == [6, 7, 8, 9, 10]
@@ -47,16 +58,58 @@ def test_track_writes_poses_errors_and_run_json(sequence_root, tmp_path):
     # frame stays on the person: far closer than a body left standing where it started.
     assert summary.mean_error_mm < 80
     assert summary.mean_error_mm == pytest.approx(errors["error_mm"].mean())
-    record = json.loads((folder / "run.json").read_text())
+    record = _strict_json(folder / "run.json")
     assert record["status"] == "complete"
     assert record["config"]["tracker"]["evaluations"] == 140
     assert record["summary"]["frames"] == 5
-    assert (folder / "error_per_frame.png").exists()
+    assert (folder / "error_per_frame.png").exists() and not (folder / ".lock").exists()
 
 
-def test_interrupted_run_resumes_to_the_same_poses(sequence_root, tmp_path):
-    reference = tmp_path / "whole"
-    run_track(_config(sequence_root, reference), progress=False)
+def test_eq8_with_hand_computed_values():
+    truth = np.arange(45, dtype=float).reshape(15, 3) / 10.0
+    estimated = truth.copy()
+    estimated[4] += [0.006, 0.0, 0.008]  # 6 mm and 8 mm: 10 mm away
+    mean, per_joint = marker_errors_mm(estimated, truth)
+    np.testing.assert_allclose(per_joint, [0.0] * 4 + [10.0] + [0.0] * 10, atol=1e-9)
+    assert mean == pytest.approx(10.0 / 15)
+    truth[0] = np.nan  # a joint without ground truth is left out of the mean
+    mean, per_joint = marker_errors_mm(estimated, truth)
+    assert np.isnan(per_joint[0]) and mean == pytest.approx(10.0 / 14)
+
+
+def test_errors_csv_is_eq8_of_poses_csv_against_the_ground_truth(whole_run):
+    from mmocap.export import open_run
+
+    folder, _ = whole_run
+    _, sequence, body = open_run(folder)
+    poses = pd.read_csv(folder / "poses.csv")
+    errors = pd.read_csv(folder / "errors.csv")
+    markers = body.markers(poses[list(PARAM_NAMES)].to_numpy())  # (F, 15, 3) metres
+    truth = sequence.joints[np.searchsorted(sequence.frames, poses["frame"].to_numpy())]
+    per_joint = np.sqrt(((markers - truth) ** 2).sum(axis=2)) * 1000.0
+    np.testing.assert_allclose(errors[[f"{n}_mm" for n in body.marker_names]].to_numpy(), per_joint, rtol=1e-9)
+    np.testing.assert_allclose(errors["error_mm"].to_numpy(), per_joint.mean(axis=1), rtol=1e-9)
+
+
+def test_rerunning_a_finished_run_changes_nothing_and_writes_no_nan(sequence_root, whole_run, tmp_path):
+    folder, summary = whole_run
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    again = run_track(_config(sequence_root, folder), progress=False)
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+    assert (again.frames, again.mean_error_mm, again.resumed_from) == (5, summary.mean_error_mm, 5)
+    # Killed after its last frame, before run.json said complete: finished now, with no NaN.
+    copy = tmp_path / "copy"
+    shutil.copytree(folder, copy)
+    record = _strict_json(copy / "run.json")
+    (copy / "run.json").write_text(json.dumps(dict(record, status="running", summary=None)))
+    finished = run_track(_config(sequence_root, copy), progress=False)
+    record = _strict_json(copy / "run.json")
+    assert record["status"] == "complete" and record["summary"]["masks_ms_per_frame"] is None
+    assert finished.mean_error_mm == summary.mean_error_mm
+
+
+def test_interrupted_run_resumes_to_the_same_poses(sequence_root, whole_run, tmp_path):
+    reference = whole_run[0]
 
     def stop_after_two(done, error, seconds):
         if done == 2:
@@ -66,9 +119,10 @@ def test_interrupted_run_resumes_to_the_same_poses(sequence_root, tmp_path):
     with pytest.raises(KeyboardInterrupt):
         run_track(_config(sequence_root, resumed), progress=False, on_frame=stop_after_two)
     assert len(pd.read_csv(resumed / "poses.csv")) == 2
-    # A half-written row (a kill in mid-write) is dropped on resume.
-    with open(resumed / "poses.csv", "a") as partial:
-        partial.write("8,0.5,14")
+    # A kill between the two writes of frame 8, in the middle of its errors row.
+    with open(resumed / "poses.csv", "a") as poses, open(resumed / "errors.csv", "a") as errors:
+        poses.write((reference / "poses.csv").read_text().split("\n")[3] + "\n")
+        errors.write("8,0.5")
     summary = run_track(_config(sequence_root, resumed), progress=False)
     assert summary.resumed_from == 2
     pd.testing.assert_frame_equal(_poses(resumed), _poses(reference))
@@ -114,3 +168,14 @@ def test_unwritable_output_folder_is_named(sequence_root, tmp_path):
 def test_missing_sequence_is_named(tmp_path):
     with pytest.raises(MmocapError, match="S1"):
         run_track(_config(tmp_path / "nowhere", tmp_path / "run"), progress=False)
+
+
+def test_per_camera_overrides_name_the_camera_and_key(sequence_root, tmp_path):
+    from mmocap.camera import humaneva_like_rig
+
+    with pytest.raises(MmocapError, match=r"^background.per_camera.C9: no camera 'C9' in this run; its cameras are C1, C2, C3$"):
+        run_track(_config(sequence_root, tmp_path / "r", "background.per_camera={C9: {cd: 3.0}}"), progress=False)
+    assert not (tmp_path / "r").exists()
+    config = load_track_config(None, ["background.per_camera={BW1: {cd: 3.0}}"])
+    with pytest.raises(MmocapError, match=r"^background.per_camera.BW1.cd: unknown threshold 'cd' for the grey camera BW1"):
+        check_per_camera(config, humaneva_like_rig())
