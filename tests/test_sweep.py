@@ -14,7 +14,8 @@ from mmocap.sweep import TIMING_COLUMNS, load_sweep, run_sweep
 
 def write_sweep(tmp_path: Path, grid: dict, base: dict | None = None, name: str = "sweep.yaml", **extra) -> Path:
     path = tmp_path / name
-    spec = {"base": base or {}, "grid": grid, "output": str(tmp_path / "out"), **extra}
+    spec = {"base": base or {}, "grid": grid, "output": str(tmp_path / "out")}
+    spec.update(extra)
     path.write_text(yaml.safe_dump(spec, sort_keys=False))
     return path
 
@@ -75,6 +76,13 @@ def test_other_grid_keys_are_spelled_out_in_run_names(tmp_path):
         ({"tracker.strategy": ["threads", "quantum"]}, {}, r"grid point 2 .*unknown strategy 'quantum'"),
         ({"tracker.seed": [1, 1]}, {}, r"grid points 1 and 2 get the same run folder"),
         ({"tracker.seed": [1]}, {"workers": 2}, r"sweep.yaml: workers: unknown key"),
+        ({"tracker.evaluations": [1000, 10]}, {}, r"grid point 2 .*tracker.evaluations: must be at least the population \(20\)"),
+        ({"tracker.seed": [0, -1]}, {}, r"grid point 2 .*: tracker.seed: must be >= 0"),
+        ({"body.seed": [-3]}, {}, r"grid point 1 .*: body.seed: Input should be greater than or equal to 0"),
+        ({"sequence.subject": ["../S1"]}, {"base": {"sequence": {"source": "humaneva", "action": "Walking"}}},
+         r"grid point 1 \(sequence.subject=../S1\): sequence.subject: '../S1' becomes part of a path"),
+        ({"sequence.action": ["Walking/x"]}, {"base": {"sequence": {"source": "humaneva", "subject": "S1"}}},
+         r"grid point 1 .*: sequence.action: 'Walking/x' becomes part of a path"),
     ],
 )
 def test_bad_sweep_files_fail_up_front_with_one_line(tmp_path, grid, extra, message):
@@ -85,10 +93,26 @@ def test_bad_sweep_files_fail_up_front_with_one_line(tmp_path, grid, extra, mess
     assert not (tmp_path / "out").exists()
 
 
-def test_bad_base_names_the_file(tmp_path):
-    path = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": {"evaluations": 0}})
-    with pytest.raises(MmocapError, match=r"sweep.yaml \(base\): tracker.evaluations"):
+def test_bad_base_names_the_file_and_every_error(tmp_path):
+    path = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": {"evaluations": 0}, "body": {"vertices": 3}})
+    with pytest.raises(MmocapError, match=r"sweep.yaml \(base\): body.vertices: .*; tracker.evaluations: "):
         load_sweep(path)
+
+
+def test_a_grid_may_give_what_the_base_lacks(tmp_path):
+    base = {"sequence": {"source": "humaneva", "root": "/data/HumanEva"}}
+    path = write_sweep(tmp_path, {"sequence.subject": ["S1", "S2"], "sequence.action": ["Walking"]}, base=base)
+    spec = load_sweep(path)
+    assert [run.name for run in spec.runs] == [
+        "S1_Walking_1__ev1500__v27393__s0__threads-simd__subject-S1__action-Walking",
+        "S2_Walking_1__ev1500__v27393__s0__threads-simd__subject-S2__action-Walking",
+    ]
+    # a grid value that becomes a folder name cannot lead out of the sweep folder
+    assert all(run.config.run_folder.parent == tmp_path / "out" / "runs" for run in spec.runs)
+    run_sweep(spec, progress=False, runner=fake_runner, prepare=None)
+    # the grid may grow, and the base is the same as long as the grid gives the subject
+    grown = write_sweep(tmp_path, {"sequence.subject": ["S1", "S2", "S3"], "sequence.action": ["Walking"]}, base=base)
+    assert run_sweep(load_sweep(grown), progress=False, runner=fake_runner, prepare=None).skipped == 2
 
 
 # -- bookkeeping, with a fake runner ---------------------------------------------------------------
@@ -171,6 +195,14 @@ def test_a_local_dask_cluster_runs_each_point_as_a_task(tmp_path):
     result = run_sweep(load_sweep(path), dask=True, workers=1, progress=False, runner=fake_runner, prepare=None)
     assert [row["status"] for row in result.rows] == ["complete", "failed"]
     assert result.rows[1]["message"] == "RuntimeError: seed 13 is unlucky"
+
+
+def test_an_unreachable_scheduler_leaves_no_files(tmp_path, monkeypatch):
+    monkeypatch.setattr(sweep_module, "SCHEDULER_TIMEOUT", "1s")
+    spec = load_sweep(write_sweep(tmp_path, {"tracker.seed": [0]}))
+    with pytest.raises(MmocapError, match=r"^--scheduler tcp://127.0.0.1:1: cannot connect to the Dask scheduler"):
+        run_sweep(spec, scheduler="tcp://127.0.0.1:1", progress=False, runner=fake_runner, prepare=None)
+    assert not (tmp_path / "out").exists()
 
 
 def test_scheduler_and_dask_are_exclusive(tmp_path):
@@ -260,3 +292,57 @@ def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, mo
     assert "| **rank** |" in text and "Friedman test on the errors: not computed" in text  # one sequence
     assert "the front is ev" in text and "Recommended: **ev" in text
     assert "errors_S1_Walking_short.png" in text
+
+
+# -- killing a sweep stops its pool workers ------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def tiny_humaneva(tmp_path_factory):
+    from mmocap.datasets.synthetic import generate_sequence
+
+    root = tmp_path_factory.mktemp("humaneva")
+    generate_sequence(root, "S1", "Walking", n_frames=10, seed=0, cameras=["C1", "C2"], image_scale=0.5)
+    return root
+
+
+def _alive(pid: int) -> bool:
+    try:
+        with open(f"/proc/{pid}/stat") as stat:
+            return stat.read().split(") ")[-1][0] != "Z"
+    except FileNotFoundError:
+        return False
+
+
+@pytest.mark.parametrize("signal_name", ["SIGINT", "SIGTERM"])
+def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal_name):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    base = {
+        "sequence": {"source": "humaneva", "root": str(tiny_humaneva), "subject": "S1", "action": "Walking"},
+        "body": {"vertices": 2000}, "tracker": {"evaluations": 2000}, "background": {"background_frames": 20},
+    }  # fmt: skip
+    path = write_sweep(tmp_path, {"tracker.seed": [0, 1]}, base=base)
+    sweep = subprocess.Popen([sys.executable, "-m", "mmocap.cli", "sweep", str(path), "--workers", "2", "-q"],
+                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
+    try:
+        # each run holds its folder's lock, which names the worker process running it
+        deadline = time.monotonic() + 240
+        locks = []
+        while len(locks) < 2 and time.monotonic() < deadline and sweep.poll() is None:
+            locks = [lock for lock in (tmp_path / "out" / "runs").glob("*/.lock") if lock.read_text().strip()]
+            time.sleep(0.05)
+        assert len(locks) == 2, "the two runs did not start"
+        workers = [int(lock.read_text().split()[0]) for lock in locks]
+        sweep.send_signal(getattr(signal, signal_name))
+        _, stderr = sweep.communicate(timeout=60)
+    finally:
+        sweep.kill()
+    assert sweep.returncode == 130 and "Traceback" not in stderr
+    time.sleep(0.5)
+    assert [pid for pid in workers if _alive(pid)] == []
+    table = pd.read_csv(tmp_path / "out" / "runs.csv")
+    assert table["status"].tolist() == ["pending", "pending"] and not (tmp_path / "out" / ".lock").exists()
