@@ -245,25 +245,18 @@ def parse_override(item: str) -> tuple[str, Any]:
 
 def set_dotted(data: dict[str, Any], key: str, value: Any, source: str = "--set") -> dict[str, Any]:
     """A copy of the nested dict ``data`` with the dotted ``key`` set to ``value`` (sections made
-    as needed); MmocapError naming ``source`` if a part of the key is a value, not a section."""
-    head, _, rest = key.partition(".")
+    as needed, the others shared); MmocapError naming ``source`` if a part of the key is a value."""
+    parts = key.split(".")
     result = dict(data)
-    if not rest:
-        result[head] = value
-        return result
-    child = result.get(head)
-    if child is not None and not isinstance(child, dict):
-        raise MmocapError(f"{key}: {head} is not a section", source=source)
-    result[head] = set_dotted(child or {}, rest, value, source)
+    node = result
+    for part in parts[:-1]:
+        child = node.get(part)
+        if child is not None and not isinstance(child, dict):
+            raise MmocapError(f"{key}: {part} is not a section", source=source)
+        node[part] = dict(child or {})
+        node = node[part]
+    node[parts[-1]] = value
     return result
-
-
-def apply_overrides(data: dict[str, Any], overrides: list[str]) -> dict[str, Any]:
-    """Apply ``section.key=value`` overrides (values parsed as YAML) to a nested dict, returning a new one."""
-    for item in overrides:
-        key, value = parse_override(item)
-        data = set_dotted(data, key, value, source=f"--set {item}")
-    return data
 
 
 def parse_track_config(data: dict[str, Any], source: str | Path, origins: Sequence[tuple[str, str]] = ()) -> TrackConfig:

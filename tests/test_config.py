@@ -1,6 +1,10 @@
+import re
+
 import pytest
 
-from mmocap.config import TrackConfig, apply_overrides, load_track_config
+from pathlib import Path
+
+from mmocap.config import ACTIVE_DOF, TrackConfig, default_population, load_track_config
 from mmocap.errors import MmocapError
 
 
@@ -30,8 +34,12 @@ def test_run_folder_names_the_sequence():
         ("tracker.evaluations=lots", "tracker.evaluations"),
         ("tracker.strategy=quantum", "unknown strategy 'quantum'"),
         ("sequence.name=S9_Running", "unknown synthetic sequence"),
-        ("sequence.source=humaneva", "subject and action are required"),
+        ("sequence.source=humaneva", "sequence.subject: required for a humaneva sequence"),
         ("background.detection_rate=2", "background.detection_rate"),
+        ("tracker.seed=-1", r"tracker.seed: must be >= 0, got -1"),
+        ("body.seed=-2", r"body.seed: Input should be greater than or equal to 0"),
+        ("tracker.evaluations=19", r"tracker.evaluations: must be at least the population \(20\), got 19"),
+        ("background.per_camera={C1: {cdd: 4}}", r"background.per_camera.C1.cdd: unknown threshold; choose from cd, diff"),
     ],
 )
 def test_bad_values_name_the_key(override, message):
@@ -53,10 +61,75 @@ def test_config_file_errors_name_the_file(tmp_path):
 
 
 def test_malformed_override_is_rejected():
-    with pytest.raises(MmocapError, match="--set"):
-        apply_overrides({}, ["tracker.evaluations"])
+    with pytest.raises(MmocapError, match=r"^--set: expected KEY=VALUE, got 'tracker.evaluations'$"):
+        load_track_config(None, ["tracker.evaluations"])
+    with pytest.raises(MmocapError, match=r"^--set tracker.seed.x=1: tracker.seed.x: seed is not a section$"):
+        load_track_config(None, ["tracker.seed.x=1"])
 
 
-def test_a_bad_override_is_blamed_on_the_override():
+def test_a_bad_override_is_blamed_on_the_override_not_the_file(tmp_path):
     with pytest.raises(MmocapError, match=r"^--set tracker.evaluations=-5: tracker.evaluations"):
         load_track_config(None, ["tracker.evaluations=-5"])
+    config = tmp_path / "x.yaml"
+    config.write_text("tracker: {population: 10}\nbody: {vertices: 3}\n")
+    with pytest.raises(MmocapError) as error:
+        load_track_config(config, ["tracker.seed=-1", "tracker.population=30"])
+    # every error, each blamed where its value came from, on one line
+    assert str(error.value) == (
+        f"{config}: body.vertices: Input should be greater than or equal to 500; "
+        "--set tracker.seed=-1: tracker.seed: must be >= 0, got -1"
+    )
+
+
+def test_evaluations_below_the_default_population_are_caught_on_loading():
+    assert default_population() == 14
+    load_track_config(None, ["tracker.population=null", "tracker.evaluations=14"])
+    with pytest.raises(MmocapError, match=r"must be at least the population \(14\), got 13"):
+        load_track_config(None, ["tracker.population=null", "tracker.evaluations=13"])
+
+
+def test_the_active_dof_count_is_the_skeletons():
+    from mmocap.skeleton import DEFAULT_DOF_MASK
+
+    assert int(DEFAULT_DOF_MASK.sum()) == ACTIVE_DOF
+
+
+@pytest.mark.parametrize(
+    ("override", "key"),
+    [
+        ("sequence.subject=../S1", "sequence.subject"),
+        ("sequence.action=Walking/../../x", "sequence.action"),
+        ("sequence.action='..'", "sequence.action"),
+        ("sequence.subject=S1\\x", "sequence.subject"),
+        ("sequence.cameras=[C1, ../C2]", "sequence.cameras"),
+    ],
+)
+def test_names_that_become_paths_cannot_leave_their_folder(override, key):
+    base = ["sequence.source=humaneva", "sequence.subject=S1", "sequence.action=Walking"]
+    with pytest.raises(MmocapError, match=rf"^--set {re.escape(override)}: {key}: .* becomes part of a path"):
+        load_track_config(None, base + [override])
+
+
+def test_shortcuts_are_typed_values_blamed_on_their_option():
+    shortcut = {"output.folder": (Path("2024-01-01"), "--out")}
+    assert load_track_config(None, values=shortcut).run_folder == Path("2024-01-01")
+    assert load_track_config(None, values={"output.folder": (Path("yes"), "--out")}).run_folder == Path("yes")
+    with pytest.raises(MmocapError, match=r"^--evaluations: tracker.evaluations: must be at least the population"):
+        load_track_config(None, ["tracker.evaluations=100"], {"tracker.evaluations": (5, "--evaluations")})
+
+
+@pytest.mark.parametrize("out", ["2024-01-01", "yes", "1e3"])
+def test_track_command_takes_any_folder_name_for_out(tmp_path, monkeypatch, out):
+    import typer
+    from typer.testing import CliRunner
+
+    from mmocap.cli_track import track
+
+    seen = []
+    monkeypatch.setattr("mmocap.track.run_track", lambda config, **options: seen.append(config))
+    app = typer.Typer()
+    app.command()(track)
+    result = CliRunner().invoke(app, ["--out", str(tmp_path / out), "--evaluations", "300", "--strategy", "numpy", "-q"])
+    assert result.exit_code == 0, result.output
+    assert seen[0].run_folder == tmp_path / out
+    assert (seen[0].tracker.evaluations, seen[0].tracker.strategy) == (300, "numpy")

@@ -332,3 +332,26 @@ def test_results_commands_import_nothing_heavy():
 
     code = "import sys, mmocap.cli_results; print(sorted(m for m in ('numba', 'cma', 'cv2', 'matplotlib') if m in sys.modules))"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
+
+
+def test_a_run_whose_synthetic_sequence_is_gone_says_how_to_make_it(tmp_path):
+    folder = tmp_path / "run"
+    write_run_folder(folder, with_config=False)
+    config = TrackConfig.model_validate(
+        {"sequence": {"short": True, "root": str(tmp_path / "gone")}, "body": {"vertices": N_VERTICES}, "output": {"folder": str(folder)}}
+    )
+    (folder / "run.json").write_text(json.dumps({"format": 1, "status": "complete", "config": config_to_dict(config)}))
+    with pytest.raises(MmocapError, match=rf"mmocap synth S1_Walking --root {tmp_path / 'gone'} --short"):
+        export.export_run(folder, "trc")
+    # nothing is rendered behind the user's back, and nothing is exported
+    assert not (tmp_path / "gone").exists() and not list(folder.glob("motion.*"))
+
+
+def test_a_damaged_row_in_the_middle_is_named_not_skipped(tmp_path):
+    write_run_folder(tmp_path / "run")
+    path = tmp_path / "run" / "poses.csv"
+    lines = path.read_text().split("\n")
+    lines[3] = "8,0.21,300"
+    path.write_text("\n".join(lines))
+    with pytest.raises(MmocapError, match=r"poses\.csv: line 4 has 3 fields, the header 56"):
+        export.read_poses(tmp_path / "run")
