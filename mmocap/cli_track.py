@@ -39,13 +39,18 @@ def track(
     summary = run_track(resolved, overwrite=overwrite, progress=not quiet)
     if quiet:
         return
+    import math
+
+    def ms(value: float) -> str:  # a resumed run that tracked no frame has no time split
+        return "n/a" if math.isnan(value) else f"{value:.1f}"
+
     typer.echo(
         f"\n{summary.frames} frames tracked ({summary.resumed_from} resumed) with {resolved.tracker.strategy}, "
         f"{resolved.tracker.evaluations} evaluations per frame, {resolved.body.vertices} vertices\n"
         f"mean error {summary.mean_error_mm:.1f} mm (median {summary.median_error_mm:.1f} mm)\n"
-        f"per frame {summary.frame_ms_per_frame:.1f} ms = video and masks {summary.masks_ms_per_frame:.1f} "
-        f"+ fitness {summary.fitness_ms_per_frame:.1f} + optimizer {summary.optimizer_ms_per_frame:.1f} "
-        f"+ bookkeeping {summary.other_ms_per_frame:.1f} "
+        f"per frame {ms(summary.frame_ms_per_frame)} ms = video and masks {ms(summary.masks_ms_per_frame)} "
+        f"+ fitness {ms(summary.fitness_ms_per_frame)} + optimizer {ms(summary.optimizer_ms_per_frame)} "
+        f"+ bookkeeping {ms(summary.other_ms_per_frame)} "
         f"({summary.fps:.2f} fps)\n"
         f"outputs: {summary.folder / 'poses.csv'}, {summary.folder / 'errors.csv'}, {summary.folder / 'run.json'}"
     )

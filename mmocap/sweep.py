@@ -94,7 +94,9 @@ class SweepRun:
 
 @dataclass(frozen=True)
 class Sweep:
-    """A validated sweep: where it came from, its folder, its base config and its runs in grid order."""
+    """A validated sweep: where it came from, its folder, its base config (the base with the
+    grid's first values, so that it is whole when the grid gives what the base lacks) and its runs
+    in grid order."""
 
     source: Path
     folder: Path

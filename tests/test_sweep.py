@@ -229,9 +229,8 @@ def test_help_imports_neither_numba_nor_cma_nor_dask():
 
 # -- the real thing: run_track on a short synthetic sequence ---------------------------------------
 
-SEQUENCES = Path(__file__).resolve().parent.parent / "data" / "sequences"  # the shared cache of `mmocap track`
 TINY_BASE = {
-    "sequence": {"root": str(SEQUENCES), "short": True, "cameras": ["C1", "C2"], "first_frame": 6, "last_frame": 9},
+    "sequence": {"short": True, "cameras": ["C1", "C2"], "first_frame": 6, "last_frame": 9},
     "body": {"vertices": 2000},
     "background": {"background_frames": 10},
 }
@@ -243,14 +242,16 @@ def _without_timing(path: Path) -> pd.DataFrame:
 
 
 @pytest.mark.slow
-def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, monkeypatch):
+def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, monkeypatch, short_sequence_root):
     from distributed import LocalCluster
 
     from mmocap import track
     from mmocap.report import write_report
 
     (tmp_path / "a").mkdir()
-    resumed = load_sweep(write_sweep(tmp_path / "a", TINY_GRID, TINY_BASE))
+    # short_sequence_root is ROOT/short, where a short built-in sequence of root ROOT lives
+    base = {**TINY_BASE, "sequence": {**TINY_BASE["sequence"], "root": str(short_sequence_root.parent)}}
+    resumed = load_sweep(write_sweep(tmp_path / "a", TINY_GRID, base))
     real_run_track = track.run_track
 
     def interrupted(config, **options):
@@ -274,7 +275,7 @@ def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, mo
     assert (result.skipped, result.failed) == (1, 0)
 
     (tmp_path / "b").mkdir()
-    uninterrupted = load_sweep(write_sweep(tmp_path / "b", TINY_GRID, TINY_BASE))
+    uninterrupted = load_sweep(write_sweep(tmp_path / "b", TINY_GRID, base))
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
         on_dask = run_sweep(uninterrupted, scheduler=cluster.scheduler_address, progress=False)
     assert on_dask.failed == 0
