@@ -14,6 +14,7 @@ ordinary process.
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import os
 import subprocess
@@ -23,22 +24,24 @@ from pathlib import Path
 
 import numpy as np
 import pytest
-from numba import cuda, float32, int32
+from numba import cuda
 from scenes import tiny_scene
 
+from mmocap import skeleton
 from mmocap.errors import MmocapError
-from mmocap.kernels import cuda_kernels, make_evaluator
-from mmocap.kernels.base import MAX_PATCH, Scene, projection_parameters
+from mmocap.kernels import base, cuda_kernels, make_evaluator
+from mmocap.kernels import cuda as cuda_module
 from mmocap.kernels.cuda import (
     CudaEvaluator,
     MultiCudaEvaluator,
     cuda_available,
+    device_error_message,
     device_names,
     pack_mask_bits,
-    scene_constants,
+    scratch_problems,
     split_population,
 )
-from mmocap.skeleton import PARENTS, _forward_kinematics
+from mmocap.kernels.cuda_kernels import KernelVariant
 
 SIMULATED = os.environ.get("NUMBA_ENABLE_CUDASIM") == "1"
 REAL_GPU = os.environ.get("MMOCAP_REAL_GPU") == "1"
@@ -103,32 +106,72 @@ def test_without_a_gpu_the_strategies_fail_with_one_line():
 
 
 @pytest.mark.skipif(SIMULATED, reason="the simulator compiles nothing")
-def test_kernel_compiles_to_ptx_without_fused_multiply_adds(monkeypatch):
+@pytest.mark.parametrize("variant", ["baseline", "int32-index,one-fence,shared-tile"])
+def test_kernel_compiles_to_ptx_without_fused_multiply_adds(monkeypatch, variant):
     """The exactness argument of cuda_kernels, checked on the code NVVM emits for an H100."""
-    from numba import cuda, typeof
+    from numba import typeof
     from numba import types as nb_types
     from numba.cuda import dispatcher
     from numba.cuda.cudadrv import nvvm
-
-    from mmocap.kernels import cuda_kernels
 
     if not nvvm.is_available():
         pytest.skip("no CUDA toolkit NVVM to compile with")
     # Device functions ask the current device for its compute capability; there is none here.
     monkeypatch.setattr(dispatcher, "get_current_device", lambda: types.SimpleNamespace(compute_capability=(9, 0)))
-    f64, f32, i32, u32 = np.float64, np.float32, np.int32, np.uint32
+    f32, i32, u32 = np.float32, np.int32, np.uint32
     args = (
-        np.zeros((2, 16, 4, 4), f64), np.zeros((3, 16), f64), np.zeros((8, 10), f32), 40,
+        np.zeros((2, 2, 16, 16), f32), np.zeros((8, 10), f32), 40,
         np.zeros((2, 30, 2), u32), np.zeros((2, 2, 30, 2), u32), np.zeros((2, 2, 8), i32),
     )  # fmt: skip
     signature = nb_types.void(*[typeof(a) for a in args])
-    ptx, _ = cuda.compile_ptx(cuda_kernels.silhouette_counts.py_func, signature, cc=(9, 0))
+    kernel = cuda_kernels.build_kernel(KernelVariant.parse(variant))
+    ptx, _ = cuda.compile_ptx(kernel.py_func, signature, cc=(9, 0))
     instructions = [line.split()[0] for line in ptx.splitlines() if line.startswith("\t") and line.strip()]
-    assert not [op for op in instructions if op.startswith("fma")], "a product was fused into an FMA"
-    assert "mul.rn.f32" in instructions and "mul.rn.f64" in instructions
+    floats = [op for op in instructions if op.endswith((".f32", ".f64"))]
+    assert not [op for op in floats if op.startswith(("fma", "mad"))], "a product was fused into an FMA"
+    # ptxas may still fuse a plain mul.f32 with the add after it; mul.rn it never fuses.
+    assert not [op for op in floats if op.startswith("mul") and ".rn" not in op], "a product without .rn"
+    assert "mul.rn.f32" in instructions
     # float32 code stays float32: a promotion would show up as a float32 -> float64 conversion.
-    assert "cvt.f64.f32" not in instructions
-    assert "div.rn.f32" in instructions and "sqrt.rn.f64" in instructions
+    assert not [op for op in instructions if op.startswith("cvt.f64.f32") or op.endswith(".f64")]
+    assert "div.rn.f32" in instructions and not [op for op in floats if op.startswith("div") and ".rn" not in op]
+
+
+def test_kernel_constants_are_the_ones_of_base_and_skeleton():
+    """numba's on-disk cache does not see constants imported from other modules: the kernel keeps its own."""
+    assert cuda_kernels.MIN_DEPTH == base.MIN_DEPTH and cuda_kernels.MIN_DEPTH.dtype == base.MIN_DEPTH.dtype
+    assert cuda_kernels.MARGIN == base.MARGIN and cuda_kernels.MARGIN.dtype == base.MARGIN.dtype
+    assert cuda_kernels.N_JOINTS == skeleton.N_JOINTS
+    source = ast.parse(Path(cuda_kernels.__file__).read_text())
+    imported = {node.module for node in ast.walk(source) if isinstance(node, ast.ImportFrom)}
+    assert {name for name in imported if name and name.startswith("mmocap")} == {"mmocap.errors"}
+
+
+def test_variants_parse_and_name_themselves():
+    variant = KernelVariant.parse("one-fence, int32-index,registers-64")
+    assert variant == KernelVariant(int32_index=True, one_fence=True, max_registers=64)
+    assert KernelVariant.parse(variant.label) == variant
+    assert KernelVariant.parse("") == KernelVariant.parse("baseline") == KernelVariant()
+    for bad in ("fast", "registers-8", "registers-x"):
+        with pytest.raises(MmocapError, match="variant: unknown kernel variant"):
+            KernelVariant.parse(bad)
+    with pytest.raises(MmocapError, match="shared-tile needs 81920 bytes"):
+        cuda_kernels.tile_bytes(KernelVariant(shared_tile=True), 1024, 20)
+
+
+@pytest.mark.skipif(SIMULATED, reason="needs numba's real CUDA error types")
+def test_toolkit_and_driver_errors_read_as_one_line():
+    from numba.cuda.cudadrv.driver import CudaAPIError
+    from numba.cuda.cudadrv.error import NvvmSupportError
+
+    old_gpu = NvvmSupportError("GPU compute capability 3.5 is not supported(requires >=5.0)")
+    assert device_error_message(old_gpu) == (
+        "GPU compute capability 3.5 is not supported(requires >=5.0) by this CUDA toolkit (install one that supports this GPU)"
+    )
+    new_ptx = CudaAPIError(222, "Call to cuModuleLoadDataEx results in CUDA_ERROR_UNSUPPORTED_PTX_VERSION")
+    assert "newer than the NVIDIA driver" in device_error_message(new_ptx)
+    assert "out of device memory" in device_error_message(CudaAPIError(2, "CUDA_ERROR_OUT_OF_MEMORY"))
+    assert device_error_message(CudaAPIError(999, "first line\nsecond line")) == "[999] first line"
 
 
 def test_split_population_gives_contiguous_balanced_chunks():
@@ -153,22 +196,6 @@ def test_mask_bits_pack_columns_into_little_endian_words():
 # Device cases (simulator subprocess, or a real GPU).
 
 
-# At module level: the simulator swaps in its fake ``cuda`` module through kernels' globals.
-@cuda.jit
-def _prologue_kernel(transforms, constants, chi_out, patch_out):
-    """Grid (C, P): the fused kernel's chi/cam_local/patch prologue, written out."""
-    c, p = cuda.blockIdx.x, cuda.blockIdx.y
-    chi = cuda.shared.array((16, 16), float32)
-    patch = cuda.shared.array(16, int32)
-    for item in range(cuda.threadIdx.x, 256, cuda.blockDim.x):
-        cuda_kernels._joint_item(transforms, constants, p, c, item // 16, item % 16, chi, patch)
-    cuda.syncthreads()
-    for item in range(cuda.threadIdx.x, 256, cuda.blockDim.x):
-        chi_out[p, c, item // 16, item % 16] = chi[item // 16, item % 16]
-    if cuda.threadIdx.x < 16:
-        patch_out[p, c, cuda.threadIdx.x] = patch[cuda.threadIdx.x]
-
-
 def _clipping_scene():
     """Big patches spanning several words, a pose half out of the image, camera 0 inside the body.
 
@@ -181,25 +208,6 @@ def _clipping_scene():
     poses[1, 0] += 1.2  # sideways: the body straddles the image border of camera 0
     poses[2, :3] = cam.center
     return body, cameras, masks, poses
-
-
-@device
-def test_prologue_reproduces_projection_parameters_bit_for_bit():
-    """The kernel's chi/cam_local/patch prologue against base.projection_parameters."""
-    body, cameras, _, poses = _clipping_scene()
-    scene = Scene.from_body(body, cameras)
-    transforms = np.empty((len(poses), 16, 4, 4))
-    _forward_kinematics(poses, scene.offsets, scene.frames, PARENTS, transforms)
-    chi = cuda.device_array((len(poses), len(cameras), 16, 16), dtype=np.float32)
-    patch = cuda.device_array((len(poses), len(cameras), 16), dtype=np.int32)
-    args = [cuda.to_device(a) for a in (transforms, scene_constants(scene))]
-    _prologue_kernel[(len(cameras), len(poses)), THREADS](*args, chi, patch)
-    expected = projection_parameters(poses, scene)
-    chi = chi.copy_to_host()
-    np.testing.assert_array_equal(chi[..., :12].view(np.uint32), expected.chi.view(np.uint32))
-    np.testing.assert_array_equal(chi[..., 12:15].view(np.uint32), expected.cam_local.view(np.uint32))
-    np.testing.assert_array_equal(patch.copy_to_host(), expected.patch)
-    assert expected.patch.max() == MAX_PATCH, "the scene should reach the patch side's cap"
 
 
 @device
@@ -222,7 +230,7 @@ def test_counts_equal_the_reference(make_scene, vertices_per_thread):
 
 @device
 def test_masks_reload_between_frames_and_buffers_clear_between_generations():
-    body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=2, n_poses=2, seed=3)
+    body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=2, seed=3)
     evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
     evaluator.set_masks(masks)
     _assert_matches_reference(evaluator, body, cameras, masks, poses)
@@ -235,13 +243,100 @@ def test_masks_reload_between_frames_and_buffers_clear_between_generations():
     np.testing.assert_array_equal(evaluator.evaluate(poses), ref.evaluate(poses))
 
 
+def _assert_scratch_clean(evaluator):
+    for worker in evaluator._workers:
+        assert scratch_problems(*worker.scratch()) == [], worker.name
+
+
 @device
-def test_population_can_grow_and_shrink():
-    body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=4, seed=5)
+def test_population_can_grow_and_shrink_and_scratch_is_left_clean():
+    body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=3, seed=5)
     evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
     evaluator.set_masks(masks)
-    for n in (1, 4, 2):
+    for n in (1, 3, 2):
         _assert_matches_reference(evaluator, body, cameras, masks, poses[:n])
+    _assert_scratch_clean(evaluator)
+    # Each population size keeps its slices and launch configuration once built.
+    plans = dict(evaluator._workers[0]._plans)
+    evaluator.counts(poses[:2])
+    assert evaluator._workers[0]._plans[2] is plans[2] and sorted(plans) == [2, 3]
+
+
+@device
+@pytest.mark.parametrize("variant", ["int32-index,one-fence", "shared-tile,registers-64"])
+def test_kernel_variants_give_the_reference_counts(variant):
+    body, cameras, masks, poses = _clipping_scene()
+    cameras, masks = cameras[:1], masks[:1]  # the camera that clips and sits inside the body
+    evaluator = make_evaluator("cuda", body, cameras, **OPTIONS, variant=variant)
+    evaluator.set_masks(masks)
+    _assert_matches_reference(evaluator, body, cameras, masks, poses)
+    _assert_scratch_clean(evaluator)
+
+
+class _FailingKernel:
+    """Stands in for the compiled kernel: every launch raises ``error`` (a numba CUDA error)."""
+
+    def __init__(self, error):
+        self.error = error
+
+    def __getitem__(self, launch_configuration):
+        def launch(*args):
+            raise self.error
+
+        return launch
+
+
+def _cuda_api_error(code, name):
+    from numba.cuda.cudadrv.driver import CudaAPIError
+
+    return CudaAPIError(code, f"Call to cuLaunchKernel results in {name}")
+
+
+@device
+def test_a_gpu_that_cannot_run_the_kernel_fails_when_the_evaluator_is_built(monkeypatch):
+    body, cameras, _, _ = tiny_scene(500, 40, 30, n_cameras=1, n_poses=1)
+    monkeypatch.setattr(cuda_module, "_launch_limits", lambda kernel, args: (1024, None))
+    error = _cuda_api_error(222, "CUDA_ERROR_UNSUPPORTED_PTX_VERSION")
+    monkeypatch.setattr(cuda_module, "build_kernel", lambda variant: _FailingKernel(error))
+    with pytest.raises(MmocapError) as caught:
+        CudaEvaluator(body, cameras, **OPTIONS)
+    message = str(caught.value)
+    assert message.startswith("cuda: GPU 0 (") and "\n" not in message
+    assert message.endswith("cannot run the kernel: the CUDA toolkit is newer than the NVIDIA driver "
+                            "(update the driver, or install an older toolkit)")  # fmt: skip
+
+
+@device
+def test_block_size_is_capped_by_what_the_compiled_kernel_can_launch(monkeypatch):
+    body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=1)
+    # What the driver reports for a kernel of 96 registers a thread: 21 warps of 3,072 registers.
+    monkeypatch.setattr(cuda_module, "_launch_limits", lambda kernel, args: (672, 96))
+    with pytest.raises(MmocapError) as caught:
+        CudaEvaluator(body, cameras, threads_per_block=704)
+    assert str(caught.value).startswith("threads_per_block: must be at most 672 on GPU 0 (")
+    assert str(caught.value).endswith("where the kernel uses 96 registers a thread and a block has 65,536; got 704")
+    CudaEvaluator(body, cameras, threads_per_block=64)
+
+
+@device
+def test_out_of_device_memory_is_one_line(monkeypatch):
+    body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=3)
+    evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
+    evaluator.set_masks(masks)
+    evaluator.counts(poses[:1])
+    # Checked before growing: 3 poses of one 40x30 view need 3 * (30 * 2 * 4 + 32 + 1024) bytes.
+    memory = types.SimpleNamespace(get_memory_info=lambda: (1000, 8 * 2**30))
+    with monkeypatch.context() as patch:
+        patch.setattr(cuda_module.cuda, "current_context", lambda: memory)
+        with pytest.raises(MmocapError, match=r"^poses: 3 poses need 0 MiB of device memory on GPU 0 \(.*\), which has 0 MiB free$"):
+            evaluator.counts(poses)
+    # Or the allocation itself fails.
+    with monkeypatch.context() as patch:
+        patch.setattr(cuda_module.cuda, "device_array", lambda *a, **k: (_ for _ in ()).throw(_cuda_api_error(2, "CUDA_ERROR_OUT_OF_MEMORY")))
+        with pytest.raises(MmocapError, match=r"^cuda: GPU 0 \(.*\) cannot run the kernel: out of device memory"):
+            evaluator.counts(poses)
+    # Afterwards the evaluator still works.
+    _assert_matches_reference(evaluator, body, cameras, masks, poses)
 
 
 @device
@@ -265,16 +360,18 @@ def test_options_and_call_order_are_checked():
     from numba import cuda
 
     body, cameras, _, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=1)
-    assert make_evaluator("multi-cuda", body, cameras).devices == tuple(range(len(cuda.gpus)))
-    assert isinstance(make_evaluator("multi-cuda", body, cameras), MultiCudaEvaluator)
+    multi = make_evaluator("multi-cuda", body, cameras, **OPTIONS)
+    assert multi.devices == tuple(range(len(cuda.gpus))) and isinstance(multi, MultiCudaEvaluator)
     with pytest.raises(MmocapError, match="threads_per_block"):
         CudaEvaluator(body, cameras, threads_per_block=48)
     with pytest.raises(MmocapError, match="vertices_per_thread"):
         CudaEvaluator(body, cameras, vertices_per_thread=0)
     with pytest.raises(MmocapError, match="devices"):
         CudaEvaluator(body, cameras, devices=[len(cuda.gpus)])
+    with pytest.raises(MmocapError, match="variant"):
+        CudaEvaluator(body, cameras, variant="fastest")
     with pytest.raises(MmocapError, match="set_masks"):
-        CudaEvaluator(body, cameras).counts(poses)
+        CudaEvaluator(body, cameras, **OPTIONS).counts(poses)
     assert len(device_names()) == len(cuda.gpus)
 
 

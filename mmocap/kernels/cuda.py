@@ -1,24 +1,30 @@
 """The GPU strategies ``cuda`` and ``multi-cuda`` (paper section 5, Code 4), with numba.cuda.
 
+Both implement the private part of :class:`~mmocap.kernels.base.FitnessEvaluator` only
+(``_load_masks`` and ``_counts``), so the base class's guards, pose validation and shared
+projection parameters serve them as they serve the CPU strategies.
+
 Data movement
 -------------
 - ``__init__``: per device, the body as structure-of-arrays float32 rows (``vx, vy, vz, nx, ny,
-  nz, ndotv`` and each vertex's joint) and the constants (per camera ``K [R|t]``, centre, focal
-  length; Eq. 4's patch sides) go to the device once.
+  nz, ndotv`` and each vertex's joint) goes to the device once; the kernel is compiled (or loaded
+  from numba's cache) and launched once on a pose that draws nothing, so that an unusable GPU or
+  toolkit fails here, with one line, instead of in the first generation.
 - :meth:`~mmocap.kernels.base.FitnessEvaluator.set_masks`: the frame's masks, bit-packed into
   ``(C, H, ceil(W / 32)) uint32`` (32x less to read than bytes when counting, and the same layout
   as the silhouettes, so that ``popc(m & f)`` counts 32 pixels at once), once per frame.
-- per generation: the population's joint transforms go in (``P x 16 x 4 x 4`` float64, 2 KiB a
-  pose, from page-locked memory on the evaluator's stream), one kernel launch, and one
-  ``P x C x 8`` int32 record per (pose, camera) comes back with ``|M|`` and ``|M ∩ F|``. Scratch
-  (bit-packed silhouettes, the records with their bounding boxes and tickets, the transforms) is
-  allocated when the population first reaches a size and reused after; the kernel leaves it
-  cleared, so nothing is reset between launches.
+- per generation: the base class's projection parameters go in, packed into one
+  ``P x C x 16 x 16`` float32 array (7 KiB a pose at 7 cameras, from page-locked memory on the
+  evaluator's stream), one kernel launch, and one ``P x C x 8`` int32 record per (pose, camera)
+  comes back with ``|M|`` and ``|M ∩ F|``. Scratch (bit-packed silhouettes, the records with their
+  bounding boxes and tickets) is allocated when the population first reaches a size, after
+  checking the device's free memory, and reused after; the kernel leaves it cleared, so nothing
+  is reset between launches. The slices and the launch configuration of each population size are
+  built once.
 
-The kernel (:mod:`mmocap.kernels.cuda_kernels`) fuses Code 4's chi, projection and fitness stages
-into one launch and reproduces the ``numpy`` reference's counts exactly; its docstring says how
-(no fused multiply-adds; forward kinematics on the host, the rest of the projection parameters
-on the device in the reference's float64 order).
+The kernel (:mod:`mmocap.kernels.cuda_kernels`) fuses Code 4's projection and fitness stages into
+one launch and reproduces the ``numpy`` reference's counts exactly; its docstring says how (the
+host's float32 parameters, no fused multiply-adds) and which variants it can be compiled as.
 
 ``multi-cuda`` splits the population into contiguous chunks, one per visible GPU (section 5.4).
 Each device has its own context, stream and copies of body and masks; chunks are launched on all
@@ -26,47 +32,50 @@ devices before any is waited for, and the counts are gathered in population orde
 
 Expected speed (an estimate: no GPU was available when this was written)
 ------------------------------------------------------------------------
-Setting: 27,393 vertices, 640x480, 7 cameras, 2 px patches, population 15 (100 generations make
-a 1500-evaluation frame). Per (pose, camera) the kernel issues ~27k vertex iterations of ~90
-instructions (~80k warp instructions, ~0.1 µs of an H100's issue rate), ~28k ``red.or`` atomics
-(half the vertices face the camera, 2 patch rows each; ~0.2 µs at ~10^11 L2 atomics/s) and
-counts ~2k words of the silhouette's bounding box: ~0.3 µs when the GPU is full, so a frame's
-10,500 (pose, camera) pairs are ~3 ms of throughput. A generation of 15 poses has only 105 pairs
-(2,835 blocks, ~7 waves at 3 resident blocks per SM with the kernel's 80 registers) and is bound by
-each block's latencies (prologue, fence, ticket, the last block's count): ~20-30 µs, i.e.
-~0.25 µs per (pose, camera), inside the <= 1 µs goal. The host side is the larger cost at this
-size: forward kinematics (~2.5 µs a pose here), numba's launch (tens of µs; it grows with the
-number of arguments, hence the packed ones), two copies and a synchronisation, the shared
-``fitness_from_counts``: ~100-180 µs a generation, 10-18 ms a frame against the 15 ms goal.
-``scripts/gpu_check.sh`` measures it; if the launch is the bottleneck, launching with the driver
-API and prebuilt arguments or numba-cuda's cheaper launch are the next steps.
+Setting: 27,393 vertices, 640x480, 7 cameras, 2 px patches. Per (pose, camera) the kernel issues
+~27k vertex iterations of ~70 instructions, ~28k ``red.or`` atomics (half the vertices face the
+camera, 2 patch rows each; ~0.2 µs at ~10^11 L2 atomics/s) and counts ~2k words of the
+silhouette's bounding box: ~0.3 µs when the GPU is full. A generation of 15 poses (105 views,
+~2,800 blocks) is bound by each block's latencies (ticket, the last block's count): ~20-30 µs.
+The host side is the larger cost: ``base.projection_parameters`` took 8.5 µs a pose at
+population 15 and 14 µs at 500 on the 2-core development machine under load (of which forward
+kinematics 2.5-3.5 µs), then packing, the launch (tens of µs), two copies and a synchronisation.
+``scripts/gpu_check.sh`` measures both sides.
 """
 
 from __future__ import annotations
+
+import functools
+from dataclasses import dataclass
 
 import numpy as np
 from numba import config, cuda
 
 from mmocap.errors import MmocapError
-from mmocap.kernels.base import FitnessEvaluator, Scene
+from mmocap.kernels.base import FitnessEvaluator, ProjectionParameters, Scene
 from mmocap.kernels.cuda_kernels import (
     BODY_ROWS,
     BOX_EMPTY,
-    CONSTANT_COLUMNS,
     MODEL,
+    N_JOINTS,
     OVERLAP,
+    PARAM_COLUMNS,
+    PATCH_COLUMN,
     ROW_MAX,
     ROW_MIN,
+    TICKET,
     VIEW_FIELDS,
     WORD_MAX,
     WORD_MIN,
-    silhouette_counts,
+    KernelVariant,
+    build_kernel,
+    tile_bytes,
 )
-from mmocap.skeleton import N_JOINTS, PARENTS, _forward_kinematics, validate_poses
 
 CPU_STRATEGIES = ("numpy", "naive", "simd", "threads", "threads-simd")
 """What remains without a GPU (named in the error message)."""
 MAX_GRID_Z = 65535  # CUDA's limit on gridDim.z, the pose axis of the launch
+MIB = 2**20
 
 
 def cuda_available() -> tuple[bool, str]:
@@ -89,7 +98,7 @@ def cuda_available() -> tuple[bool, str]:
             return False, "a GPU was found but not the CUDA toolkit's NVVM compiler (set CUDA_HOME)"
         return True, f"{len(cuda.gpus)} GPU(s): {', '.join(device_names())}"
     except Exception as error:  # a broken driver raises many kinds; the user needs its first line
-        return False, f"none was usable ({str(error).strip().splitlines()[0] if str(error).strip() else type(error).__name__})"
+        return False, f"none was usable ({_first_line(error)})"
 
 
 def device_names() -> list[str]:
@@ -126,20 +135,66 @@ def pack_mask_bits(masks: np.ndarray) -> np.ndarray:
     return np.ascontiguousarray(packed.view("<u4"), dtype=np.uint32)
 
 
-def scene_constants(scene: Scene) -> np.ndarray:
-    """``(C + 1, 16) float64``: per camera ``K [R|t]`` row-major, centre, ``(fx + fy) / 2``; then the patch sides."""
-    cameras = np.hstack([scene.projection.reshape(-1, 12), scene.centers, scene.focal[:, None]])
-    constants = np.vstack([cameras, scene.patch_side[None, :]])
-    assert constants.shape[1] == CONSTANT_COLUMNS == N_JOINTS
-    return np.ascontiguousarray(constants)
-
-
 def scene_body(scene: Scene) -> np.ndarray:
     """``(8, N) float32`` rows ``vx, vy, vz, nx, ny, nz, ndotv`` and the joint of each vertex."""
     joint = np.repeat(np.arange(N_JOINTS, dtype=np.float32), np.diff(scene.joint_start))
     body = np.stack([scene.vx, scene.vy, scene.vz, scene.nx, scene.ny, scene.nz, scene.ndotv, joint])
     assert body.shape[0] == BODY_ROWS
     return body
+
+
+def _first_line(error: BaseException) -> str:
+    text = str(error).strip()
+    return text.splitlines()[0] if text else type(error).__name__
+
+
+def _device_error_types() -> tuple[type, ...]:
+    """numba's driver, toolkit and linker errors (the simulator defines fewer of them)."""
+    from numba.cuda.cudadrv import driver, error
+
+    names = ("CudaAPIError", "CudaDriverError", "CudaSupportError", "LinkerError", "NvvmError", "NvvmSupportError", "NvrtcError")
+    return tuple({getattr(module, name) for module in (driver, error) for name in names if hasattr(module, name)})
+
+
+def device_error_message(error: BaseException) -> str:
+    """What a numba CUDA error means for the user, in one line (the error's first line, with a hint)."""
+    text = str(error)
+    if "OUT_OF_MEMORY" in text:
+        return "out of device memory (free some, or evaluate smaller populations)"
+    if "UNSUPPORTED_PTX_VERSION" in text or ("PTX" in text and "unsupported" in text.lower()):
+        return "the CUDA toolkit is newer than the NVIDIA driver (update the driver, or install an older toolkit)"
+    if "compute capability" in text and "not supported" in text:
+        return f"{_first_line(error)} by this CUDA toolkit (install one that supports this GPU)"
+    return _first_line(error)
+
+
+def _launch_limits(kernel, args) -> tuple[int, int | None]:
+    """The compiled kernel's largest launchable block and its registers a thread (None in the simulator).
+
+    Compiles (or loads from numba's cache) the kernel for ``args`` on the current device, the very
+    signature the launches use, so that the first launch does not compile again.
+    """
+    if config.ENABLE_CUDASIM:
+        return 1024, None
+    compiled = kernel.compile(tuple(kernel.typeof_pyval(arg) for arg in args))
+    return compiled.max_threads_per_block, compiled.regs_per_thread
+
+
+def _launch_simulated(kernel, configuration, *args) -> None:
+    kernel[configuration](*args)
+
+
+@dataclass(frozen=True)
+class _Plan:
+    """Everything a launch of one population size needs, built once per size."""
+
+    launch: object  # the kernel configured with its grid, block, stream and shared memory
+    host_params: np.ndarray  # (n, C, 16, 16) float32, page-locked
+    params: object  # the device slice the host parameters go to
+    host_views: np.ndarray  # (n, C, 8) int32, page-locked
+    views: object
+    model: np.ndarray  # (n, C) int32 views into host_views
+    overlap: np.ndarray
 
 
 class _DeviceWorker:
@@ -151,21 +206,124 @@ class _DeviceWorker:
         Index into ``numba.cuda.gpus``.
     scene : Scene
     threads_per_block, vertices_per_thread : int
+    variant : KernelVariant
+
+    Raises
+    ------
+    MmocapError
+        When the device cannot compile, launch or hold the kernel (one line naming the device),
+        or ``threads_per_block`` is more than the compiled kernel can launch.
     """
 
-    def __init__(self, device_id: int, scene: Scene, threads_per_block: int, vertices_per_thread: int):
+    def __init__(self, device_id: int, scene: Scene, threads_per_block: int, vertices_per_thread: int, variant: KernelVariant):
+        self.device_id = device_id
         self._gpu = cuda.gpus[device_id]
         self._scene = scene
         self._threads = threads_per_block
         self._blocks_per_view = -(-scene.n_vertices // (threads_per_block * vertices_per_thread))
         self._words = -(-scene.width // 32)
+        self._kernel = build_kernel(variant)
+        self._shared_bytes = tile_bytes(variant, scene.height, self._words)
         self._capacity = 0
+        self._plans: dict[int, _Plan] = {}
+        try:
+            with self._gpu:
+                self._stream = cuda.stream()
+                self._body = cuda.to_device(scene_body(scene), stream=self._stream)
+                self._masks = cuda.to_device(np.zeros((scene.n_cameras, scene.height, self._words), np.uint32), stream=self._stream)
+                self._stream.synchronize()
+            self._reserve(1)
+            self._warm_up()
+        except _device_error_types() as error:
+            raise self.error(error) from error
+
+    @property
+    def name(self) -> str:
+        """The device in words, e.g. ``GPU 0 (NVIDIA H100 80GB HBM3)``."""
+        names = device_names()
+        return f"GPU {self.device_id} ({names[self.device_id] if self.device_id < len(names) else '?'})"
+
+    def error(self, error: BaseException) -> MmocapError:
+        """A numba CUDA error of this device as the one-line user error."""
+        return MmocapError(f"{self.name} cannot run the kernel: {device_error_message(error)}", source="cuda")
+
+    def _warm_up(self) -> None:
+        """Compile for this device, refuse a block it cannot launch, and launch once on a pose that draws nothing."""
         with self._gpu:
-            self._stream = cuda.stream()
-            self._body = cuda.to_device(scene_body(scene), stream=self._stream)
-            self._constants = cuda.to_device(scene_constants(scene), stream=self._stream)
-            self._masks = cuda.device_array((scene.n_cameras, scene.height, self._words), dtype=np.uint32, stream=self._stream)
+            args = (self._params, self._body, self._scene.width, self._masks, self._silhouettes, self._views)
+            limit, registers = _launch_limits(self._kernel, args)
+        if self._threads > limit:
+            raise MmocapError(
+                f"must be at most {limit} on {self.name}, where the kernel uses {registers} registers a thread "
+                f"and a block has 65,536; got {self._threads}",
+                source="threads_per_block",
+            )
+        # One block for pose 0 and camera 0, whose zero chi puts every vertex at depth 0, behind
+        # MIN_DEPTH: nothing is drawn, and the record (which starts at -1) must read 0, 0.
+        self._host_params[:1] = 0
+        self._host_params[:1, :, :, PATCH_COLUMN] = 1
+        with self._gpu:
+            self._params[:1].copy_to_device(self._host_params[:1], stream=self._stream)
+            self._kernel[(1, 1, 1), self._threads, self._stream, self._shared_bytes](*args)
+            self._views[:1].copy_to_host(self._host_views[:1], stream=self._stream)
             self._stream.synchronize()
+        counts = self._host_views[0, 0, [MODEL, OVERLAP]]
+        if counts.any():
+            raise MmocapError(f"{self.name} returned {counts.tolist()} for a test launch that draws nothing", source="cuda")
+
+    def _scratch_bytes(self, n_poses: int) -> int:
+        per_view = self._scene.height * self._words * 4 + VIEW_FIELDS * 4 + N_JOINTS * PARAM_COLUMNS * 4
+        return n_poses * self._scene.n_cameras * per_view
+
+    def _reserve(self, n_poses: int) -> None:
+        """Grow the per-pose buffers to ``n_poses``, checking the device's free memory first."""
+        if n_poses <= self._capacity:
+            return
+        if n_poses > MAX_GRID_Z:
+            raise MmocapError(f"at most {MAX_GRID_Z} poses per device and call, got {n_poses}", source="poses")
+        n_cameras, height = self._scene.n_cameras, self._scene.height
+        need = self._scratch_bytes(n_poses)
+        with self._gpu:
+            free = cuda.current_context().get_memory_info()[0]
+            # The current buffers are released before the new ones are made.
+            if need > free + self._scratch_bytes(self._capacity):
+                raise MmocapError(
+                    f"{n_poses} poses need {need / MIB:.0f} MiB of device memory on {self.name}, which has "
+                    f"{free / MIB:.0f} MiB free",
+                    source="poses",
+                )
+            self._plans.clear()
+            self._capacity = 0
+            self._params = self._silhouettes = self._views = None
+            views = np.zeros((n_poses, n_cameras, VIEW_FIELDS), dtype=np.int32)
+            views[..., [ROW_MIN, WORD_MIN]], views[..., [ROW_MAX, WORD_MAX]] = BOX_EMPTY
+            views[..., [MODEL, OVERLAP]] = -1  # so that the warm-up can tell a launch that ran
+            self._host_params = cuda.pinned_array((n_poses, n_cameras, N_JOINTS, PARAM_COLUMNS), dtype=np.float32)
+            self._host_views = cuda.pinned_array(views.shape, dtype=np.int32)
+            self._params = cuda.device_array(self._host_params.shape, dtype=np.float32, stream=self._stream)
+            self._silhouettes = cuda.to_device(np.zeros((n_poses, n_cameras, height, self._words), np.uint32), stream=self._stream)
+            self._views = cuda.to_device(views, stream=self._stream)
+            self._stream.synchronize()
+        self._capacity = n_poses
+
+    def _plan(self, n: int) -> _Plan:
+        plan = self._plans.get(n)
+        if plan is None:
+            grid = (self._blocks_per_view, self._scene.n_cameras, n)
+            host_views = self._host_views[:n]
+            configuration = (grid, self._threads, self._stream, self._shared_bytes)
+            if config.ENABLE_CUDASIM:  # the simulator's kernel keeps one configuration, the last one made
+                launch = functools.partial(_launch_simulated, self._kernel, configuration)
+            else:
+                launch = self._kernel[configuration]
+            plan = _Plan(
+                launch=launch,
+                host_params=self._host_params[:n], params=self._params[:n],
+                host_views=host_views, views=self._views[:n],
+                model=host_views[:, :, MODEL], overlap=host_views[:, :, OVERLAP],
+            )  # fmt: skip
+            self._plans[n] = plan
+        return plan
 
     def load_masks(self, bits: np.ndarray) -> None:
         """Copy ``(C, H, ceil(W / 32)) uint32`` foreground bits to the device."""
@@ -173,56 +331,59 @@ class _DeviceWorker:
             self._masks.copy_to_device(bits, stream=self._stream)
             self._stream.synchronize()
 
-    def _reserve(self, n_poses: int) -> None:
-        """Grow the per-pose buffers to ``n_poses`` (scratch starts cleared; the kernel keeps it so)."""
-        if n_poses <= self._capacity:
-            return
-        if n_poses > MAX_GRID_Z:
-            raise MmocapError(f"at most {MAX_GRID_Z} poses per device and call, got {n_poses}", source="poses")
-        n_cameras, height = self._scene.n_cameras, self._scene.height
-        silhouettes = np.zeros((n_poses, n_cameras, height, self._words), dtype=np.uint32)
-        views = np.zeros((n_poses, n_cameras, VIEW_FIELDS), dtype=np.int32)
-        views[..., [ROW_MIN, WORD_MIN]], views[..., [ROW_MAX, WORD_MAX]] = BOX_EMPTY
-        with self._gpu:
-            self._host_transforms = cuda.pinned_array((n_poses, N_JOINTS, 4, 4), dtype=np.float64)
-            self._host_views = cuda.pinned_array(views.shape, dtype=np.int32)
-            self._transforms = cuda.device_array(self._host_transforms.shape, dtype=np.float64, stream=self._stream)
-            self._silhouettes = cuda.to_device(silhouettes, stream=self._stream)
-            self._views = cuda.to_device(views, stream=self._stream)
-            self._stream.synchronize()
-        self._capacity = n_poses
-
-    def submit(self, poses: np.ndarray) -> None:
-        """Start evaluating ``poses (n, 51) float64`` (n >= 1) without waiting for the result."""
-        n = poses.shape[0]
+    def submit(self, chi: np.ndarray, cam_local: np.ndarray, patch: np.ndarray) -> None:
+        """Start evaluating n >= 1 poses' parameters (``ProjectionParameters`` fields) without waiting."""
+        n = chi.shape[0]
         self._reserve(n)
-        scene = self._scene
-        transforms = self._host_transforms[:n]
-        _forward_kinematics(poses, scene.offsets, scene.frames, PARENTS, transforms)
+        plan = self._plan(n)
+        host = plan.host_params
+        host[..., :12] = chi
+        host[..., 12:PATCH_COLUMN] = cam_local
+        host[..., PATCH_COLUMN] = patch
         with self._gpu:
-            self._transforms[:n].copy_to_device(transforms, stream=self._stream)
-            grid = (self._blocks_per_view, scene.n_cameras, n)
-            silhouette_counts[grid, self._threads, self._stream](
-                self._transforms, self._constants, self._body, scene.width, self._masks, self._silhouettes, self._views
-            )
-            self._views[:n].copy_to_host(self._host_views[:n], stream=self._stream)
+            plan.params.copy_to_device(host, stream=self._stream)
+            plan.launch(self._params, self._body, self._scene.width, self._masks, self._silhouettes, self._views)
+            plan.views.copy_to_host(plan.host_views, stream=self._stream)
 
     def collect(self, n: int) -> tuple[np.ndarray, np.ndarray]:
         """Wait for the chunk submitted last; its ``|M|`` and ``|M ∩ F|``, ``(n, C) int32`` views valid until the next submit."""
         with self._gpu:
             self._stream.synchronize()
-        return self._host_views[:n, :, MODEL], self._host_views[:n, :, OVERLAP]
+        plan = self._plans[n]
+        return plan.model, plan.overlap
+
+    def scratch(self) -> tuple[np.ndarray, np.ndarray]:
+        """Host copies of the scratch the kernel must leave cleared: silhouettes ``(capacity, C, H, words) uint32`` and records ``(capacity, C, 8) int32``."""
+        with self._gpu:
+            return self._silhouettes.copy_to_host(), self._views.copy_to_host()
+
+
+def scratch_problems(silhouettes: np.ndarray, views: np.ndarray) -> list[str]:
+    """What a worker's scratch (see :meth:`_DeviceWorker.scratch`) holds that the kernel should have cleared."""
+    problems = []
+    if silhouettes.any():
+        problems.append(f"{np.count_nonzero(silhouettes)} silhouette words are not zero")
+    boxes = views[..., [ROW_MIN, ROW_MAX, WORD_MIN, WORD_MAX]]
+    if (boxes != np.array([BOX_EMPTY[0], BOX_EMPTY[1], BOX_EMPTY[0], BOX_EMPTY[1]])).any():
+        problems.append("a bounding box is not empty")
+    if views[..., TICKET].any():
+        problems.append("a ticket is not zero")
+    return problems
 
 
 class CudaEvaluator(FitnessEvaluator):
     """Fitness on one GPU: a fused numba.cuda kernel per generation.
+
+    Sub-tree evaluation, where the base class offers it, falls back to full renders here, with
+    the same counts.
 
     Parameters
     ----------
     body : BodyModel
     cameras : list of Camera
     threads_per_block : int, optional
-        A multiple of 32, at most 1024 (256 as in the paper; small ones suit the simulator).
+        A multiple of 32, at most 1024 and at most what the compiled kernel can launch on each
+        device (256 as in the paper; small ones suit the simulator).
     vertices_per_thread : int, optional
         Vertices each thread projects (at most; the last block of a view may have fewer). More
         amortise each block's prologue, fence and ticket; fewer give more blocks to fill the GPU
@@ -232,16 +393,21 @@ class CudaEvaluator(FitnessEvaluator):
         Indices into ``numba.cuda.gpus``; the population is split across them in this order.
         The default is device 0 for ``cuda`` and every visible device for ``multi-cuda``. A device
         may be named twice (used by the tests to exercise the split on one GPU).
+    variant : str or KernelVariant, optional
+        Kernel variant to time, e.g. ``"int32-index,one-fence"`` (see
+        :class:`~mmocap.kernels.cuda_kernels.KernelVariant`); the baseline by default.
 
     Raises
     ------
     MmocapError
-        When no usable GPU (or the simulator) is present, with one line saying so.
+        When no usable GPU (or the simulator) is present, a device cannot compile, launch or hold
+        the kernel, or an option is out of range, with one line saying so.
     """
 
     name = "cuda"
 
-    def __init__(self, body, cameras, threads_per_block: int = 256, vertices_per_thread: int = 4, devices=None):
+    def __init__(self, body, cameras, threads_per_block: int = 256, vertices_per_thread: int = 4, devices=None,
+                 variant: str | KernelVariant = ""):  # fmt: skip
         available, reason = cuda_available()
         if not available:
             raise MmocapError(
@@ -252,12 +418,13 @@ class CudaEvaluator(FitnessEvaluator):
             raise MmocapError(f"must be a multiple of 32 within 32..1024, got {threads_per_block}", source="threads_per_block")
         if vertices_per_thread < 1:
             raise MmocapError(f"must be at least 1, got {vertices_per_thread}", source="vertices_per_thread")
+        self.variant = variant if isinstance(variant, KernelVariant) else KernelVariant.parse(variant)
         super().__init__(body, cameras)
         devices = self._default_devices() if devices is None else [int(d) for d in devices]
         if not devices or any(not 0 <= d < len(cuda.gpus) for d in devices):
             raise MmocapError(f"must be a non-empty list of indices below {len(cuda.gpus)}, got {devices}", source="devices")
         self.devices = tuple(devices)
-        self._workers = [_DeviceWorker(d, self.scene, threads_per_block, vertices_per_thread) for d in devices]
+        self._workers = [_DeviceWorker(d, self.scene, threads_per_block, vertices_per_thread, self.variant) for d in devices]
 
     def _default_devices(self) -> list[int]:
         return [0]
@@ -265,26 +432,33 @@ class CudaEvaluator(FitnessEvaluator):
     def _load_masks(self, masks: np.ndarray) -> None:
         bits = pack_mask_bits(masks)
         for worker in self._workers:
-            worker.load_masks(bits)
+            try:
+                worker.load_masks(bits)
+            except _device_error_types() as error:
+                raise worker.error(error) from error
 
-    def counts(self, poses) -> tuple[np.ndarray, np.ndarray]:
-        """``|M|`` and ``|M ∩ F|`` per (pose, camera), both ``(P, C) int64``."""
-        if self.foreground is None:
-            raise MmocapError("set_masks() must be called before evaluating poses", source=self.name)
-        poses = validate_poses(poses)
-        chunks = [(w, lo, hi) for w, (lo, hi) in zip(self._workers, split_population(len(poses), len(self._workers))) if hi > lo]
-        # Launch every chunk before waiting for any, so that the devices run concurrently.
-        for worker, lo, hi in chunks:
-            worker.submit(poses[lo:hi])
-        model = np.empty((len(poses), self.scene.n_cameras), dtype=np.int64)
+    def _counts(self, params: ProjectionParameters) -> tuple[np.ndarray, np.ndarray]:
+        n_poses = params.chi.shape[0]
+        chunks = [(w, lo, hi) for w, (lo, hi) in zip(self._workers, split_population(n_poses, len(self._workers))) if hi > lo]
+        model = np.empty((n_poses, self.scene.n_cameras), dtype=np.int64)
         overlap = np.empty_like(model)
-        for worker, lo, hi in chunks:
-            model[lo:hi], overlap[lo:hi] = worker.collect(hi - lo)
+        worker = None
+        try:
+            # Launch every chunk before waiting for any, so that the devices run concurrently.
+            for worker, lo, hi in chunks:
+                worker.submit(params.chi[lo:hi], params.cam_local[lo:hi], params.patch[lo:hi])
+            for worker, lo, hi in chunks:
+                model[lo:hi], overlap[lo:hi] = worker.collect(hi - lo)
+        except _device_error_types() as error:
+            raise worker.error(error) from error
         return model, overlap
 
 
 class MultiCudaEvaluator(CudaEvaluator):
-    """``cuda`` with the population split across all visible GPUs (paper section 5.4)."""
+    """``cuda`` with the population split across all visible GPUs (paper section 5.4).
+
+    Sub-tree evaluation falls back to full renders, as for ``cuda``, with the same counts.
+    """
 
     name = "multi-cuda"
 
