@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 from numba import cuda
-from scenes import tiny_scene
+from scenes import population, tiny_scene
 
 from mmocap import skeleton
 from mmocap.errors import MmocapError
@@ -382,3 +382,40 @@ def test_full_size_counts_equal_the_reference():
         evaluator = make_evaluator(name, body, cameras)
         evaluator.set_masks(masks)
         _assert_matches_reference(evaluator, body, cameras, masks, poses)
+
+
+@pytest.mark.skipif(not REAL_GPU, reason="a stress test of the real device's concurrency (the simulator runs one block at a time)")
+def test_stress_generations_with_varying_populations_match_the_reference():
+    """Hundreds of full-size generations, exact every time, and the scratch clean afterwards.
+
+    ``threads-simd`` checks every generation (it is exact against the reference, see
+    tests/test_kernels_cpu.py) and the ``numpy`` reference itself every 25th; the masks change every
+    25 generations, as frames do. ``MMOCAP_STRESS_GENERATIONS`` sets the count (300).
+    """
+    generations = int(os.environ.get("MMOCAP_STRESS_GENERATIONS", "300"))
+    body, cameras, masks, _ = tiny_scene(27393, 640, 480, n_cameras=7, n_poses=1, seed=8)
+    rng = np.random.default_rng(9)
+    names = ["cuda"] + (["multi-cuda"] if len(cuda.gpus) > 1 else [])
+    evaluators = {name: make_evaluator(name, body, cameras) for name in names}
+    checker, reference = make_evaluator("threads-simd", body, cameras), make_evaluator("numpy", body, cameras)
+    sizes = [1, 2, 7, 15, 20, 33, 64, 100, 500]
+    for generation in range(generations):
+        if generation % 25 == 0:
+            frame = masks if generation == 0 else np.roll(masks, int(rng.integers(-20, 20)), axis=2) ^ (rng.random(masks.shape) < 0.01)
+            for evaluator in (*evaluators.values(), checker, reference):
+                evaluator.set_masks(frame)
+        n = int(rng.choice(sizes))
+        # Mostly near the body, sometimes far off (clipped or outside the image).
+        poses = population(body, n, seed=int(rng.integers(2**31)), spread=float(rng.choice([0.05, 0.15, 0.4])))
+        poses[:, :3] += rng.normal(scale=float(rng.choice([0.02, 0.5, 2.0])), size=(n, 3))
+        expected = reference.counts(poses[:20]) if generation % 25 == 0 else None
+        checked = checker.counts(poses)
+        if expected is not None:
+            np.testing.assert_array_equal(checked[0][:20], expected[0], err_msg=f"threads-simd, generation {generation}")
+            np.testing.assert_array_equal(checked[1][:20], expected[1], err_msg=f"threads-simd, generation {generation}")
+        for name, evaluator in evaluators.items():
+            model, overlap = evaluator.counts(poses)
+            np.testing.assert_array_equal(model, checked[0], err_msg=f"{name}, generation {generation}, {n} poses")
+            np.testing.assert_array_equal(overlap, checked[1], err_msg=f"{name}, generation {generation}, {n} poses")
+    for evaluator in evaluators.values():
+        _assert_scratch_clean(evaluator)
