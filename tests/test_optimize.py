@@ -76,3 +76,25 @@ def test_budget_below_population_is_rejected():
     limits, target, sigma = _problem()
     with pytest.raises(MmocapError, match="tracker.evaluations"):
         FrameOptimizer(lambda p: p[:, 0], limits.lower, limits.upper, skeleton.DEFAULT_DOF_MASK, sigma, 5, 15)
+
+
+def test_first_generation_spreads_each_parameter_by_its_own_step_size():
+    # Wide bounds so that no candidate is clipped; steps differ by parameter and by unit: 1 cm
+    # for Tx, 5 cm for Ty and Tz, 0.3 rad for the rotations, 0.05 rad for two of them.
+    active = skeleton.DEFAULT_DOF_MASK
+    lower, upper = np.full(51, -100.0), np.full(51, 100.0)
+    sigma = np.full(51, 0.3)
+    sigma[:3] = [0.01, 0.05, 0.05]
+    sigma[[6, 7]] = 0.05
+    start = np.zeros(51)
+    fitness, calls = _calls(np.zeros(51))
+    population = 400
+    FrameOptimizer(fitness, lower, upper, active, sigma, population, population).optimize(start, seed=3)
+    first = calls[0]
+    assert first.shape == (population, 51)
+    spread = first.std(axis=0)[active]
+    # CMA-ES draws x0 + sigma_i N(0, 1) per coordinate in its first generation; with 400
+    # samples the measured spread is within 15 % of sigma_i (about 4 standard errors).
+    np.testing.assert_allclose(spread, sigma[active], rtol=0.15)
+    # ... centred on the start: each mean within 4 standard errors of it.
+    assert np.all(np.abs(first.mean(axis=0)[active] - start[active]) < 4 * sigma[active] / np.sqrt(population))

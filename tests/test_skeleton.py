@@ -112,3 +112,30 @@ def test_nan_poses_are_rejected():
     pose[7] = np.nan
     with pytest.raises(MmocapError, match="NaN"):
         skeleton.forward_kinematics(pose, _chain_offsets())
+
+
+def _axis_angle(axis, angle):
+    """Rodrigues' rotation matrix about the unit vector ``axis`` by ``angle`` radians."""
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def test_a_local_rotation_turns_about_the_frames_axis_for_a_probe_off_every_axis():
+    # A rest frame that is not symmetric under transposition (not a 180-degree turn, not about a
+    # world axis): its local Z axis is its third column. A local Rz by theta must turn any
+    # vector about that column by theta (Rodrigues), whatever the vector.
+    frame = _axis_angle([0.3, -0.5, 0.8], 0.9)
+    frames = np.broadcast_to(np.eye(3), (skeleton.N_JOINTS, 3, 3)).copy()
+    elbow = skeleton.joint_index("LElbow")
+    frames[elbow] = frame
+    probe = np.array([0.6, -0.25, 0.45])  # no zero component, not along any frame axis
+    for axis_index, theta in ((0, 0.7), (1, -0.4), (2, 1.1)):
+        pose = skeleton.rest_pose([0.0, 0.0, 0.0])
+        pose[3 + 3 * elbow + axis_index] = theta
+        g = skeleton.forward_kinematics(pose, _chain_offsets(), frames)[0]
+        # The parent is unrotated, so the elbow's world rotation is its own R_j.
+        expected = _axis_angle(frame[:, axis_index], theta) @ probe
+        np.testing.assert_allclose(g[elbow, :3, :3] @ probe, expected, atol=1e-12)
+        # Vectors along the local axis stay put: the hinge axis of the elbow.
+        np.testing.assert_allclose(g[elbow, :3, :3] @ frame[:, axis_index], frame[:, axis_index], atol=1e-12)
