@@ -89,6 +89,16 @@ def test_pareto_front_and_recommendation_on_a_hand_made_set():
     assert recommend(np.array([[1.0, 1.0], [1.0, 1.0]]), [0, 1]) == 0
 
 
+@pytest.mark.parametrize("order", [[0, 1, 2, 3], [3, 2, 1, 0], [2, 1, 0, 3]])
+def test_a_tie_for_the_recommendation_goes_to_the_faster_configuration(order):
+    # Times 100..110 ms and errors 20..30 mm scale to (0, 1), (0.3, 0.4), (0.4, 0.3), (1, 0): the
+    # middle two are both 0.5 from utopia, exactly (the same floats, swapped). The rule gives the
+    # tie to the faster one, 103 ms, in whatever order the front lists them.
+    points = np.array([[100.0, 30.0], [103.0, 24.0], [104.0, 23.0], [110.0, 20.0]])
+    assert pareto_front(points) == [0, 1, 2, 3]
+    assert recommend(points, order) == 1
+
+
 def _runs_frame(status_failed: bool = True) -> pd.DataFrame:
     rows = []
     errors = {500: 60.0, 1500: 45.0, 5000: 40.0}
@@ -103,7 +113,23 @@ def _runs_frame(status_failed: bool = True) -> pd.DataFrame:
                 })  # fmt: skip
     if status_failed:
         rows.append({**rows[0], "seed": 2, "mean_error_mm": "", "frame_ms_per_frame": "", "status": "failed"})
-    return pd.DataFrame(rows)
+    return _check_invariants(pd.DataFrame(rows))
+
+
+def _check_invariants(frame: pd.DataFrame) -> pd.DataFrame:
+    """``frame`` after checking what a runs.csv written by a sweep always holds, so that fixtures stay real.
+
+    Complete runs: the fitness time is part of the frame time, FPS is 1000 / frame time, errors
+    are positive.
+    """
+    complete = frame[frame["status"] == "complete"] if "status" in frame else frame
+    frame_ms = complete["frame_ms_per_frame"].astype(float)
+    if "eval_ms_per_frame" in complete:
+        assert (complete["eval_ms_per_frame"].astype(float) <= frame_ms).all()
+    if "fps" in complete:
+        np.testing.assert_allclose(complete["fps"].astype(float), 1000.0 / frame_ms)
+    assert (complete["mean_error_mm"].astype(float) > 0).all()
+    return frame
 
 
 def test_report_from_a_hand_made_runs_csv(tmp_path):
@@ -132,6 +158,12 @@ def test_report_from_a_hand_made_runs_csv(tmp_path):
     assert table.loc["average", "ev500 v13695"] == pytest.approx(61.5)
     pareto = pd.read_csv(tmp_path / "report" / "pareto.csv", index_col=0)
     assert pareto["front_raw"].all() and pareto.loc["ev1500 v13695", "recommended_ranks"]
+    # Table 1: frame times 0.2 ms per evaluation (+ 0.5 ms, the seeds' mean), fitness 90 % of it.
+    times = pd.read_csv(tmp_path / "report" / "times.csv", index_col=0)
+    np.testing.assert_allclose(times["frame_ms"], [100.5, 300.5, 1000.5])
+    np.testing.assert_allclose(times["eval_ms"], 0.9 * times["frame_ms"])
+    np.testing.assert_allclose(times["fps"], [1000 / 100.5, 1000 / 300.5, 1000 / 1000.5])
+    assert times["runs"].tolist() == [6, 6, 6]
 
 
 def test_report_notes_what_it_cannot_compute(tmp_path):
@@ -148,12 +180,16 @@ def test_report_notes_what_it_cannot_compute(tmp_path):
 
 def test_several_strategies_are_separate_configurations_and_time_columns(tmp_path):
     frame = _runs_frame(status_failed=False)
-    fast = frame.assign(strategy="cuda", frame_ms_per_frame=frame["frame_ms_per_frame"] / 10)
+    # cuda: every time 10x shorter (fitness time included, or it would exceed the frame time).
+    fast = _check_invariants(frame.assign(
+        strategy="cuda", frame_ms_per_frame=frame["frame_ms_per_frame"] / 10, eval_ms_per_frame=frame["eval_ms_per_frame"] / 10,
+        fps=frame["fps"] * 10,
+    ))  # fmt: skip
     pd.concat([frame, fast]).to_csv(tmp_path / "runs.csv", index=False)
     text = write_report(tmp_path).read_text()
     assert "| sequence | ev500 v13695 threads-simd | ev500 v13695 cuda | ev1500 v13695 threads-simd |" in text
     assert "| vertices | evaluations | threads-simd ms | threads-simd FPS | cuda ms | cuda FPS |" in text
-    assert "| 13695 | 500 | 100.5 (90.5) | 9.95 | 10.1 (90.5) | 99.50 |" in text
+    assert "| 13695 | 500 | 100.5 (90.5) | 9.95 | 10.1 (9.0) | 99.50 |" in text
     # equal errors, cuda 10x faster: only the cuda configurations are on the raw front
     pareto = pd.read_csv(tmp_path / "report" / "pareto.csv", index_col=0)
     assert pareto.index[pareto["front_raw"]].tolist() == [f"ev{e} v13695 cuda" for e in (500, 1500, 5000)]
