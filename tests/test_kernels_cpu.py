@@ -177,3 +177,76 @@ def test_cluster_layout_keeps_every_vertex_and_culls_only_back_facing_ones():
                     facing = ((block[3] * cam[0] + block[4] * cam[1]) + block[5] * cam[2]) > block[6]
                     assert not facing.any()
     assert culled > 0
+
+
+def _shift(cameras, shifts):
+    """The cameras with their principal points moved by ``shifts`` (C, 2) pixels (du, dv)."""
+    return [dataclasses.replace(cam, K=cam.K + np.array([[0, 0, du], [0, 0, dv], [0, 0, 0]]))
+            for cam, (du, dv) in zip(cameras, shifts)]  # fmt: skip
+
+
+def _silhouettes(body, cameras, poses):
+    """Reference silhouettes, ``(P, C, H, W) bool``."""
+    scene = Scene.from_body(body, cameras)
+    params = projection_parameters(poses, scene)
+    return np.array([[render_silhouette(params, scene, p, c) for c in range(len(cameras))] for p in range(len(poses))])
+
+
+# Where the silhouette's centre is moved to, as (column, row) with W = width - 1, H = height - 1.
+BORDERS = {
+    "left": (0, None), "right": ("W", None), "top": (None, 0), "bottom": (None, "H"),
+    "top-left": (0, 0), "bottom-right": ("W", "H"), "top-right": ("W", 0), "bottom-left": (0, "H"),
+}  # fmt: skip
+
+
+@pytest.mark.parametrize("zoom", [0.5, 1.0, 2.5])
+@pytest.mark.parametrize("border", list(BORDERS))
+def test_counts_equal_reference_with_the_body_across_each_image_border(zoom, border):
+    # Each camera's principal point is moved so that the body's silhouette is centred on a border
+    # or a corner: patches are clipped on that side, and the runs of the simd strategies meet the
+    # first or last row and word. 150 px: the last word of a row is partial.
+    width, height = 150, 60
+    body, cameras, _, poses = tiny_scene(width=width, height=height, n_poses=4, seed=10)
+    cameras = _zoom(cameras, zoom)
+    centred = _silhouettes(body, cameras, poses[:1])[0]
+    shifts = []
+    for silhouette in centred:
+        rows, cols = np.nonzero(silhouette)
+        target_col, target_row = BORDERS[border]
+        target_col = width - 1 if target_col == "W" else target_col
+        target_row = height - 1 if target_row == "H" else target_row
+        shifts.append((0.0 if target_col is None else target_col - (cols.min() + cols.max()) / 2,
+                       0.0 if target_row is None else target_row - (rows.min() + rows.max()) / 2))  # fmt: skip
+    shifted = _shift(cameras, shifts)
+    silhouettes = _silhouettes(body, shifted, poses)
+    # Masks: the first pose's silhouette with 5 % of the pixels flipped.
+    rng = np.random.default_rng(11)
+    masks = (silhouettes[0] ^ (rng.random(silhouettes[0].shape) < 0.05)).astype(np.uint8)
+    model = _assert_matches_reference(body, shifted, masks, poses)
+    assert model[0].min() > 0  # the centred pose is half in view in every camera (others may leave it)
+    # The first pose's silhouettes (the ones centred on the border) really reach it in every camera.
+    touches = {"left": silhouettes[..., :, 0], "right": silhouettes[..., :, -1],
+               "top": silhouettes[..., 0, :], "bottom": silhouettes[..., -1, :]}  # fmt: skip
+    for side in border.split("-"):
+        assert touches[side][0].any(axis=-1).all(), side
+
+
+def test_one_pixel_patches_on_the_last_row_and_column_match_the_reference():
+    # Zoomed out until every patch is one pixel, the bodies straddle the bottom-right corner, so
+    # single pixels land on the very last row and the very last column (the simd strategies'
+    # count box must include them).
+    width, height = 150, 60
+    body, cameras, _, poses = tiny_scene(width=width, height=height, n_poses=6, seed=12)
+    cameras = _zoom(cameras, 0.4)
+    assert projection_parameters(poses, Scene.from_body(body, cameras)).patch.max() == 1
+    centred = _silhouettes(body, cameras, poses[:1])[0]
+    shifts = []
+    for silhouette in centred:
+        rows, cols = np.nonzero(silhouette)
+        shifts.append((width - 1 - (cols.min() + cols.max()) / 2, height - 1 - (rows.min() + rows.max()) / 2))
+    for dv in (0.0, 0.5, -0.5, 3.0):  # the body's extremes at various sub-pixel phases
+        shifted = _shift(cameras, [(du + dv, r + dv) for du, r in shifts])
+        silhouettes = _silhouettes(body, shifted, poses)
+        assert silhouettes[..., -1, :].any() and silhouettes[..., :, -1].any()
+        for fill in (0, 1):
+            _assert_matches_reference(body, shifted, np.full((len(cameras), height, width), fill, np.uint8), poses)
