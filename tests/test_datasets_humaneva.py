@@ -193,8 +193,9 @@ def test_joints_from_virtual_markers_follow_the_toolkit(tmp_path, fmt):
     for name in MARKER_NAMES:
         if name != "thorax":
             np.testing.assert_allclose(got[name], expected[name] + shift, atol=0.05, err_msg=name)
-    # Thorax: mean of the torso's top (tilted by the torso radius) and the head's base (TRXO).
-    assert got["thorax"][2] == pytest.approx(1000 + 0.5 * (500 * np.cos(np.arctan2(163.0, 500.0)) + 500), abs=0.1)
+    # Thorax: mean of the torso's top and the head's base (TRXO); the torso is tilted by
+    # atan2(r / 2, torso length), r = |LSHO - RSHO| / 2 - 7 mm = 163 mm (cur_frame.m, ComputeLimbParameters.m).
+    assert got["thorax"][2] == pytest.approx(1000 + 0.5 * (500 * np.cos(np.arctan2(163.0 / 2, 500.0)) + 500), abs=0.1)
 
 
 def test_read_mp_and_ofs(tmp_path):
@@ -284,3 +285,159 @@ def test_virtual_markers_without_the_subject_file(tmp_path):
     _virtual_sequence(tmp_path, "mat")
     (tmp_path / "S1" / "Mocap_Data" / "S1.mp").unlink()
     _expect_error(tmp_path, "S1.mp")
+
+
+# -- a moving, non-trivial pose ---------------------------------------------------------------
+#
+# Every segment's axes are rotated off the world axes (the body faces 30 degrees off -Y and leans),
+# the knees and elbows are bent, the hips, knees, shoulders, elbows and neck swing from one mocap
+# sample to the next, and the shoulders have offsets in the .mp file. Expected joints follow the
+# toolkit's definitions (cur_frame.m, MarkerCoord2Xform.m, error.m), written out below in terms of
+# the segments' rotations rather than the markers.
+
+TOOLKIT_HEAD_MM = 316.103  # cur_frame.m: lengths(18)
+SHOULDER_OFFSET_MM = {"L": 60.0, "R": 40.0}
+
+
+def _rx(a):
+    return np.array([[1.0, 0.0, 0.0], [0.0, np.cos(a), -np.sin(a)], [0.0, np.sin(a), np.cos(a)]])
+
+
+def _ry(a):
+    return np.array([[np.cos(a), 0.0, np.sin(a)], [0.0, 1.0, 0.0], [-np.sin(a), 0.0, np.cos(a)]])
+
+
+def _rz(a):
+    return np.array([[np.cos(a), -np.sin(a), 0.0], [np.sin(a), np.cos(a), 0.0], [0.0, 0.0, 1.0]])
+
+
+def _toolkit_y_rotation(theta):
+    """yRotation.m (right-handed), 3x3: [[c, 0, -s], [0, 1, 0], [s, 0, c]]."""
+    return np.array([[np.cos(theta), 0.0, -np.sin(theta)], [0.0, 1.0, 0.0], [np.sin(theta), 0.0, np.cos(theta)]])
+
+
+BODY = _rz(np.radians(30)) @ _rx(0.12)  # the pelvis' axes: turned about Z, leaning
+# Per segment: R(k) = BODY @ Rx(a0 + w k) @ C, with k the (1-based, possibly fractional) mocap
+# sample. A rotation about one fixed axis is what the toolkit's slerp between two samples
+# follows, so at a fractional sample the segment's rotation is R(k) itself.
+SWING = {  # a0, w (radians, radians per sample), C
+    "HED": (0.1, 0.02, _ry(0.2)),
+    "LFE": (0.3, 0.25, _ry(0.15)), "RFE": (-0.2, -0.2, _ry(-0.1)),
+    "LTI": (-0.5, 0.22, _ry(0.1)), "RTI": (-0.9, -0.2, _ry(-0.05)),
+    "LHU": (0.4, -0.15, _ry(-0.35)), "RHU": (-0.3, 0.12, _ry(0.3)),
+    "LRA": (1.2, -0.1, _ry(-0.2)), "RRA": (1.4, 0.08, _ry(0.25)),
+}  # fmt: skip
+LENGTH = {"FE": 430.0, "TI": 410.0, "HU": 290.0, "RA": 250.0}
+CLAVICLE_OFF_AXIS = 15.0  # LCLO sits 15 mm off the humerus' axis (along its y)
+
+
+def _rotation(segment, k):
+    if segment in ("PEL", "TRX"):
+        return BODY
+    a0, w, constant = SWING[segment]
+    return BODY @ _rx(a0 + w * k) @ constant
+
+
+def _origins(k):
+    """Segment origins, hip centres (``?FEP``), shoulder markers at 1-based sample ``k`` (mm)."""
+    pel = np.array([50.0, 20.0, 950.0]) + k * np.array([4.0, -7.0, 0.5])
+    o = {"PEL": pel, "TRX": pel + BODY @ [10.0, -20.0, 480.0]}
+    o["HED"] = o["TRX"] + _rotation("HED", k) @ [0.0, 0.0, 150.0]
+    for s, sign in (("L", 1.0), ("R", -1.0)):
+        hip = pel + BODY @ [sign * 90.0, 5.0, -80.0]
+        o[s + "FEP"] = hip
+        o[s + "FE"] = hip - LENGTH["FE"] * _rotation(s + "FE", k)[:, 2]  # the knee: z points to the hip
+        o[s + "TI"] = o[s + "FE"] - LENGTH["TI"] * _rotation(s + "TI", k)[:, 2]  # the ankle
+        clavicle = o["TRX"] + BODY @ [sign * 180.0, 0.0, -40.0]
+        hu = _rotation(s + "HU", k)
+        o[s + "CL"] = clavicle
+        o[s + "HU"] = clavicle - LENGTH["HU"] * hu[:, 2] - CLAVICLE_OFF_AXIS * hu[:, 1]  # the elbow
+        o[s + "RA"] = o[s + "HU"] - LENGTH["RA"] * _rotation(s + "RA", k)[:, 2]  # the wrist
+        o[s + "SHO"] = o["TRX"] + BODY @ [sign * 170.0, 0.0, -20.0]
+    return o
+
+
+def _moving_markers(n_samples):
+    """Labels and (n_samples, N, 3) markers: for each segment O, then P (z), A (x), L (y) points."""
+    labels = []
+    for segment in ("PEL", "TRX", "HED", "LFE", "LTI", "RFE", "RTI", "LCL", "LHU", "LRA", "RCL", "RHU", "RRA"):
+        labels += [segment + suffix for suffix in "OPAL"]
+    labels += ["LSHO", "RSHO"]
+    labels += [n.split("|")[0] for n in humaneva._REQUIRED if humaneva._label_index(labels, n) is None]
+    markers = np.zeros((n_samples, len(labels), 3))
+    for k in range(1, n_samples + 1):
+        o = _origins(k)
+        points = {}
+        for segment in ("PEL", "TRX", "HED", "LFE", "LTI", "RFE", "RTI", "LCL", "LHU", "LRA", "RCL", "RHU", "RRA"):
+            rotation = BODY if segment.endswith("CL") else _rotation(segment, k)
+            origin = o[segment]
+            z_point = o[segment + "P"] if segment + "P" in o else origin + 80.0 * rotation[:, 2]
+            points.update({segment + "O": origin, segment + "P": z_point,
+                           segment + "A": origin + 80.0 * rotation[:, 0], segment + "L": origin + 80.0 * rotation[:, 1]})  # fmt: skip
+        points["LSHO"], points["RSHO"] = o["LSHO"], o["RSHO"]
+        markers[k - 1] = [points.get(label, (1.0, 2.0, 3.0)) for label in labels]
+    return labels, markers
+
+
+def _toolkit_joints(position):
+    """The 15 joints (mm) at a fractional 1-based mocap position, from the toolkit's definitions."""
+    low = int(np.floor(position))
+    alpha = position - low
+    a, b = _origins(low), _origins(low + 1)
+    o = {key: (1 - alpha) * a[key] + alpha * b[key] for key in a}  # origins: linear interpolation
+    rot = {segment: _rotation(segment, position) for segment in SWING}  # axes: slerp
+    torso = np.linalg.norm(a["TRX"] - a["PEL"])  # rigid: both samples agree
+    radius = np.linalg.norm(a["LSHO"] - a["RSHO"]) / 2.0 - 7.0  # ComputeLimbParameters: params(1, 1)
+    tilt = np.arctan2(radius / 2.0, torso)  # cur_frame.m: atan2(Params(1,1) / 2, lengths(1))
+    pelvis_rotation = BODY @ _toolkit_y_rotation(tilt)
+    pelvis_origin = o["PEL"] + BODY @ [-50.0, 0.0, 0.0]
+    joints = {
+        "pelvis": pelvis_origin,  # torsoDistal
+        "thorax": 0.5 * (pelvis_origin + pelvis_rotation @ [0.0, 0.0, torso] + o["TRX"]),  # torsoProximal, headProximal
+        "head": o["TRX"] + TOOLKIT_HEAD_MM * rot["HED"][:, 2],  # headDistal
+    }
+    for s in "LR":
+        side = s.lower()
+        upper = np.linalg.norm(a[s + "CL"] - a[s + "HU"])
+        lower = np.linalg.norm(a[s + "HU"] - a[s + "RA"])
+        thigh = np.linalg.norm(a[s + "FEP"] - a[s + "FE"])
+        shank = np.linalg.norm(a[s + "FE"] - a[s + "TI"])
+        offset = np.arctan2(SHOULDER_OFFSET_MM[s] / 2.0, upper)
+        upper_end_straight = o[s + "CL"] + rot[s + "HU"] @ [0.0, 0.0, -upper]
+        diff = o[s + "HU"] - upper_end_straight
+        upper_end = o[s + "CL"] + rot[s + "HU"] @ _toolkit_y_rotation(-offset) @ [0.0, 0.0, -upper]
+        elbow_origin = upper_end + diff
+        joints[side + "shoulder"] = o[s + "CL"]  # upperLArmProximal
+        joints[side + "elbow"] = 0.5 * (upper_end + elbow_origin)  # upperLArmDistal, lowerLArmProximal
+        joints[side + "wrist"] = elbow_origin + rot[s + "RA"] @ _toolkit_y_rotation(offset) @ [0.0, 0.0, -lower]
+        joints[side + "hip"] = o[s + "FEP"]  # upperLLegProximal
+        # yRotation(pi) turns the femur's and tibia's z around: their ends lie along -z.
+        joints[side + "knee"] = 0.5 * ((o[s + "FEP"] - thigh * rot[s + "FE"][:, 2]) + o[s + "FE"])
+        joints[side + "ankle"] = o[s + "FE"] - shank * rot[s + "TI"][:, 2]
+    return np.array([joints[name] for name in MARKER_NAMES])
+
+
+def test_joints_of_a_moving_bent_pose_follow_the_toolkit(tmp_path):
+    labels, markers = _moving_markers(40)
+    # ofs (1, 3, 1.5): frame k is mocap sample 3 + 1.5 (k - 1), every other one half-way between two.
+    make_sequence(tmp_path, cameras=("C1",), ofs=(1, 3, 1.5))
+    mocap = tmp_path / "S1" / "Mocap_Data"
+    write_mat(mocap / "Walking_1.mat", markers, labels)
+    (mocap / "S1.mp").write_text(
+        f"$Bodymass = 70\n$LShoulderOffset = {SHOULDER_OFFSET_MM['L']}\n$RShoulderOffset = {SHOULDER_OFFSET_MM['R']}\n"
+    )
+    seq = humaneva.open_sequence(tmp_path, "S1", "Walking", 1)
+    assert seq.valid.all()
+    positions = 3 + 1.5 * (seq.frames - 1)
+    assert set(positions % 1) == {0.0, 0.5}
+    for frame_joints, position in zip(seq.joints, positions):
+        expected = _toolkit_joints(position)
+        for name, got, want in zip(MARKER_NAMES, frame_joints * 1000.0, expected):
+            np.testing.assert_allclose(got, want, atol=0.01, err_msg=f"{name} at mocap position {position}")
+    # The pose is not trivial: knees and elbows bent by 20 degrees or more in every frame.
+    j = {name: seq.joints[:, i] for i, name in enumerate(MARKER_NAMES)}
+    limbs = [(s + "hip", s + "knee", s + "ankle") for s in "lr"] + [(s + "shoulder", s + "elbow", s + "wrist") for s in "lr"]
+    for hip, knee, ankle in limbs:
+        u, v = j[hip] - j[knee], j[ankle] - j[knee]
+        cos = np.sum(u * v, axis=1) / np.linalg.norm(u, axis=1) / np.linalg.norm(v, axis=1)
+        assert np.all(np.degrees(np.arccos(cos)) < 160), (hip, knee, ankle)

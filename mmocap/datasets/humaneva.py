@@ -306,7 +306,7 @@ def virtual_marker_joints(mocap: Mocap, positions: np.ndarray, mp: dict, static:
             continue
         torso = _length(*ends, i["TRXO"], i["PELO"])
         pelvis = xf["pelvis"] @ np.array([[1, 0, 0, -50.0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]) @ _y_rotation(
-            np.arctan2(torso_radius, torso))  # fmt: skip
+            np.arctan2(torso_radius / 2.0, torso))  # fmt: skip
         point = lambda xform, z: (xform @ np.array([0.0, 0.0, z, 1.0]))[:3]
         out = {"pelvis": point(pelvis, 0.0), "head": point(xf["head"], HEAD_LENGTH_MM),
                "thorax": 0.5 * (point(pelvis, torso) + point(xf["head"], 0.0))}  # fmt: skip
