@@ -218,3 +218,34 @@ def test_bad_runs_csv_names_the_file_and_column_and_writes_nothing(tmp_path, edi
 def test_missing_input_is_one_clear_line(tmp_path):
     with pytest.raises(MmocapError, match="no such file"):
         load_runs(tmp_path / "nowhere.csv")
+
+
+def test_report_figures_show_the_fps_the_front_and_the_recommendation(tmp_path, monkeypatch):
+    from mmocap import report
+
+    figures = {}
+    save = report._save
+    monkeypatch.setattr(report, "_save", lambda figure, path: (figures.__setitem__(path.name, figure), save(figure, path)))
+    _runs_frame().to_csv(tmp_path / "runs.csv", index=False)
+    write_report(tmp_path / "runs.csv")
+    # Fig. 3: one curve, FPS = 1000 / mean frame time (0.2 ms per evaluation + 0.5 ms).
+    axes = figures["fig3_fps.png"].axes[0]
+    (curve,) = axes.get_lines()
+    np.testing.assert_array_equal(curve.get_xdata(), [500, 1500, 5000])
+    np.testing.assert_allclose(curve.get_ydata(), [1000 / 100.5, 1000 / 300.5, 1000 / 1000.5])
+    assert (axes.get_xlabel(), axes.get_ylabel()) == ("evaluations per frame", "FPS")
+    # Raw front: every configuration, linked in time order; errors 61.5, 46.5, 41.5 mm (mean of
+    # sequences and seeds); the recommendation circles ev1500.
+    axes = figures["pareto_time_error.png"].axes[0]
+    (front,) = [line for line in axes.get_lines() if line.get_label() == "Pareto front"]
+    np.testing.assert_allclose(front.get_xdata(), [100.5, 300.5, 1000.5])
+    np.testing.assert_allclose(front.get_ydata(), [61.5, 46.5, 41.5])
+    (recommended,) = [c for c in axes.collections if c.get_label() == "recommended"]
+    np.testing.assert_allclose(recommended.get_offsets(), [[300.5, 46.5]])
+    assert (axes.get_xlabel(), axes.get_ylabel()) == ("time per frame (ms)", "mean error (mm)")
+    # Fig. 4: on ranks, (time rank, error rank) = (1, 3), (2, 2), (3, 1).
+    axes = figures["fig4_pareto_ranks.png"].axes[0]
+    (front,) = [line for line in axes.get_lines() if line.get_label() == "Pareto front"]
+    np.testing.assert_allclose(np.c_[front.get_xdata(), front.get_ydata()], [[1, 3], [2, 2], [3, 1]])
+    (recommended,) = [c for c in axes.collections if c.get_label() == "recommended"]
+    np.testing.assert_allclose(recommended.get_offsets(), [[2, 2]])
