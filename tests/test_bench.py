@@ -34,6 +34,13 @@ def test_run_bench_has_a_row_per_strategy_and_size(result):
         assert row.speedup_vs_naive > 0 and row.speedup_vs_numpy > 0
     assert result.row("naive", 600).speedup_vs_naive == 1.0
     assert result.row("numpy", 800).speedup_vs_numpy == 1.0
+    # The columns agree with each other: per-evaluation time is the call time over P * C, the
+    # fastest call is no slower than the median, speedups are ratios of the same run's medians.
+    for row in result.rows:
+        assert row.us_per_eval * 3 * 2 / 1e3 == pytest.approx(row.ms_per_call)
+        assert row.us_per_eval_min <= row.us_per_eval
+        for base, speedup in (("naive", row.speedup_vs_naive), ("numpy", row.speedup_vs_numpy)):
+            assert speedup == pytest.approx(result.row(base, row.vertices).ms_per_call / row.ms_per_call)
 
 
 def test_json_and_table(result):
@@ -86,3 +93,75 @@ def test_opencv_triangles_fitness_is_lower_for_the_true_pose():
     fitness = evaluator.evaluate(np.vstack([poses, far]))
     assert np.all((fitness >= 0) & (fitness <= 1))
     assert fitness[0] < 0.2 < fitness[1]
+
+
+class _Clock:
+    """A fake ``time.perf_counter`` that only the fake evaluators move, by known amounts."""
+
+    def __init__(self):
+        self.now = 1000.0
+
+    def perf_counter(self):
+        return self.now
+
+
+def _fake_strategies(monkeypatch, durations, setup_s=0.5, first_s=2.0):
+    """Evaluators whose calls take ``durations[name]`` seconds in turn (cycled) on a fake clock.
+
+    Returns the clock's log of (strategy, call) in the order the calls were made.
+    """
+    import types
+
+    from mmocap import bench, kernels
+
+    clock, log = _Clock(), []
+
+    class Fake:
+        def __init__(self, name):
+            self.name, self.calls = name, 0
+            clock.now += setup_s
+
+        def set_masks(self, masks):
+            pass
+
+        def evaluate(self, poses):
+            if self.calls == 0:
+                clock.now += first_s
+            else:
+                sequence = durations[self.name]
+                clock.now += sequence[(self.calls - 1) % len(sequence)]
+                log.append(self.name)
+            self.calls += 1
+            return np.zeros(len(poses))
+
+    monkeypatch.setattr(bench, "time", types.SimpleNamespace(perf_counter=clock.perf_counter))
+    monkeypatch.setattr(kernels, "make_evaluator", lambda name, body, cameras: Fake(name))
+    return log
+
+
+def test_bench_arithmetic_on_known_call_times(monkeypatch):
+    # population 3 x 2 cameras = 6 evaluations per call.
+    _fake_strategies(monkeypatch, {"numpy": [0.030, 0.010, 0.020], "naive": [0.006], "simd": [0.003, 0.001, 0.002]})
+    result = run_bench(["numpy", "naive", "simd"], vertices=(600,), width=64, height=48, n_cameras=2, population=3,
+                       repeats=3, budget_s=10.0)  # fmt: skip
+    numpy_row, naive_row, simd_row = (result.row(name, 600) for name in ("numpy", "naive", "simd"))
+    assert [row.repeats for row in result.rows] == [3, 3, 3]
+    assert numpy_row.us_per_eval == pytest.approx(0.020 / 6 * 1e6)  # the median call, not the mean (0.020) or the first
+    assert numpy_row.us_per_eval_min == pytest.approx(0.010 / 6 * 1e6)
+    assert numpy_row.ms_per_call == pytest.approx(20.0)
+    assert simd_row.us_per_eval == pytest.approx(0.002 / 6 * 1e6) and simd_row.us_per_eval_min == pytest.approx(0.001 / 6 * 1e6)
+    assert (numpy_row.speedup_vs_naive, naive_row.speedup_vs_naive, simd_row.speedup_vs_naive) == pytest.approx((0.3, 1.0, 3.0))
+    assert (numpy_row.speedup_vs_numpy, naive_row.speedup_vs_numpy, simd_row.speedup_vs_numpy) == pytest.approx((1.0, 20 / 6, 10.0))
+    assert all(row.first_call_s == pytest.approx(2.0) and row.setup_s == pytest.approx(0.5) for row in result.rows)
+    table = to_table(result)
+    assert "| numpy | 3333.3 | 0.3x | 1.0x | 2.00 |" in table and "| simd | 333.3 | 3.0x | 10.0x | 2.00 |" in table
+
+
+def test_bench_interleaves_the_strategies_and_stops_each_at_its_budget(monkeypatch):
+    log = _fake_strategies(monkeypatch, {"numpy": [0.03], "naive": [0.006], "simd": [0.001]})
+    result = run_bench(["numpy", "naive", "simd"], vertices=(600,), width=64, height=48, n_cameras=2, population=3,
+                       repeats=20, budget_s=0.05)  # fmt: skip
+    # numpy: 0.03, 0.06 s > 0.05 after 2 calls; naive: 9 calls reach 0.054 s; simd: all 20 repeats.
+    assert [row.repeats for row in result.rows] == [2, 9, 20]
+    assert log[:6] == ["numpy", "naive", "simd"] * 2  # rounds: one call of each strategy in turn
+    assert log[6:9] == ["naive", "simd", "naive"]
