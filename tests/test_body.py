@@ -14,6 +14,14 @@ from mmocap.skeleton import JOINTS, N_PARAMS, PARENTS, rest_pose
 SMALL = 2000
 
 
+def skin_area(mesh) -> float:
+    """Total triangle area of a mesh (m^2) by Heron's formula: not the module's cross products."""
+    corners = mesh.rest_vertices[mesh.faces]
+    a, b, c = (np.linalg.norm(corners[:, k] - corners[:, (k + 1) % 3], axis=1) for k in range(3))
+    s = (a + b + c) / 2
+    return float(np.sqrt(np.maximum(s * (s - a) * (s - b) * (s - c), 0.0)).sum())
+
+
 def joint_of_vertex(body) -> np.ndarray:
     return np.repeat(np.arange(len(JOINTS)), np.diff(body.joint_start))
 
@@ -90,7 +98,7 @@ def test_vertices_lie_on_the_skin_near_their_joint(small, mesh):
 def test_vertices_are_spread_evenly(small, mesh):
     spacing, _ = cKDTree(rest_world(small)).query(rest_world(small), k=2)
     spacing = spacing[:, 1]
-    area = body_module._triangle_areas(mesh.rest_vertices, mesh.faces.astype(np.int64)).sum()
+    area = skin_area(mesh)
     hexagonal = np.sqrt(2 * area / (np.sqrt(3) * SMALL))  # neighbour distance of a perfect packing
     assert np.percentile(spacing, 5) > 0.5 * hexagonal
     assert np.percentile(spacing, 95) < 1.2 * hexagonal
@@ -206,11 +214,15 @@ def test_same_seed_same_body_other_seed_other_samples():
     assert load_body(SMALL, seed=3) is load_body(SMALL, seed=3)
 
 
-def test_patch_side_follows_eq_4(small):
-    area = body_module._triangle_areas(load_skinned_mesh().rest_vertices, load_skinned_mesh().faces.astype(np.int64)).sum()
-    mean_side = np.sqrt(2 * area / (np.sqrt(3) * SMALL))
-    np.testing.assert_allclose(small.patch_side, np.sqrt(mean_side**2 / 2), rtol=1e-9)
-    assert np.all(load_body("13k").patch_side < small.patch_side)
+def test_patch_side_follows_eq_4(small, mesh):
+    # Eq. 4: l_r = sqrt(l_t^2 / 2), l_t the side of near-equilateral triangles when N vertices
+    # share the skin's area a (2N triangles): a / (2N) = sqrt(3) / 4 l_t^2.
+    area = skin_area(mesh)
+    assert 1.4 < area < 1.9  # m^2: an adult of 1.67 m (Du Bois: about 1.7 m^2 at 60 kg)
+    mean_side = np.sqrt(4 * area / (2 * SMALL) / np.sqrt(3))
+    np.testing.assert_allclose(small.patch_side, mean_side / np.sqrt(2), rtol=1e-9)
+    assert 0.02 < small.patch_side[0] < 0.03  # metres: about 2.3 cm at 2,000 vertices
+    np.testing.assert_allclose(load_body("13k").patch_side / small.patch_side, np.sqrt(SMALL / 13695), rtol=1e-9)
 
 
 def test_height_scaling():
@@ -287,3 +299,28 @@ def test_missing_or_corrupt_asset_names_the_file(tmp_path):
         load_body(SMALL, path=incomplete)
     with pytest.raises(MmocapError, match="missing.npz"):
         load_body(SMALL, path=tmp_path / "missing.npz")
+
+
+def _rodrigues(axis, angle):
+    axis = np.asarray(axis, float) / np.linalg.norm(axis)
+    k = np.array([[0.0, -axis[2], axis[1]], [axis[2], 0.0, -axis[0]], [-axis[1], axis[0], 0.0]])
+    return np.eye(3) + np.sin(angle) * k + (1 - np.cos(angle)) * k @ k
+
+
+def test_posed_markers_by_hand(small):
+    rest = {name: small.rest_pivots[small.marker_joint[i]] + small.marker_local[i] for i, name in enumerate(small.marker_names)}
+    root = small.rest_pivots[0]
+    # The whole body turned 90 degrees about the vertical through the Root pivot and moved 1 m along +X.
+    pose = pose_with(small, Root_Rz=90)
+    pose[0] += 1.0
+    turned = np.array([[0.0, -1.0, 0.0], [1.0, 0.0, 0.0], [0.0, 0.0, 1.0]])
+    for name in small.marker_names:
+        np.testing.assert_allclose(marker(small, pose, name), root + [1.0, 0.0, 0.0] + turned @ (rest[name] - root), atol=1e-12)
+    # An elbow bent by 70 degrees about its hinge (the local Z axis, the third column of its rest
+    # frame): the wrist turns about the elbow's pivot, the shoulder stays.
+    hinge = small.frames[JOINTS.index("LElbow")][:, 2]
+    bent = pose_with(small, LElbow_Rz=70)
+    elbow = small.rest_pivots[JOINTS.index("LElbow")]
+    expected = elbow + _rodrigues(hinge, np.radians(70)) @ (rest["lwrist"] - elbow)
+    np.testing.assert_allclose(marker(small, bent, "lwrist"), expected, atol=1e-12)
+    np.testing.assert_allclose(marker(small, bent, "lshoulder"), rest["lshoulder"], atol=1e-12)
