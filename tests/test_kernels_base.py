@@ -138,3 +138,34 @@ def test_a_body_out_of_view_in_one_camera_scores_one_there(name):
     # camera a: (9 - 4) / 18 + (9 - 4) / 18; camera b: 0.5 + 30 / 60.
     expected = ((5 / 18 + 5 / 18) + 1.0) / 2
     assert evaluator.evaluate(pose_at_pixel(8, 9))[0] == pytest.approx(expected, abs=1e-15)
+
+
+def _rotation_xyz(rx, ry, rz):
+    """docs/architecture.md's joint rotation for an identity rest frame: Rz(rz) @ Ry(ry) @ Rx(rx)."""
+    x = np.array([[1, 0, 0], [0, np.cos(rx), -np.sin(rx)], [0, np.sin(rx), np.cos(rx)]])
+    y = np.array([[np.cos(ry), 0, np.sin(ry)], [0, 1, 0], [-np.sin(ry), 0, np.cos(ry)]])
+    z = np.array([[np.cos(rz), -np.sin(rz), 0], [np.sin(rz), np.cos(rz), 0], [0, 0, 1]])
+    return z @ y @ x
+
+
+@pytest.mark.parametrize("name", STRATEGIES)
+def test_a_vertex_is_drawn_only_when_its_turned_normal_faces_the_camera(name):
+    # The vertex sits at the Root pivot, so turning the Root moves its normal, not its pixel:
+    # visible exactly when the world normal R n points towards the camera, n . R^T (c - p) > 0.
+    body = one_vertex_body(2.5)
+    normal = np.array([0.3, -0.5, -0.8]) / np.linalg.norm([0.3, -0.5, -0.8])
+    body.nx, body.ny, body.nz = (np.array([v], dtype=np.float32) for v in normal)
+    evaluator = make_evaluator(name, body, [camera_at_origin()])
+    evaluator.set_masks(np.zeros((1, HEIGHT, WIDTH), dtype=np.uint8))
+    rng = np.random.default_rng(5)
+    poses, expected = [], []
+    while len(poses) < 40:
+        pose = pose_at_pixel(8, 9)
+        pose[3:6] = rng.uniform(-np.pi, np.pi, 3)
+        facing = (_rotation_xyz(*pose[3:6]) @ normal) @ (np.zeros(3) - pose[:3])
+        if abs(facing) > 1e-3:  # away from the float32 edge case
+            poses.append(pose)
+            expected.append(9 if facing > 0 else 0)
+    model, _ = evaluator.counts(np.array(poses))
+    assert model[:, 0].tolist() == expected
+    assert 5 < sum(e > 0 for e in expected) < 35  # both cases occur

@@ -249,3 +249,10 @@ def test_report_figures_show_the_fps_the_front_and_the_recommendation(tmp_path, 
     np.testing.assert_allclose(np.c_[front.get_xdata(), front.get_ydata()], [[1, 3], [2, 2], [3, 1]])
     (recommended,) = [c for c in axes.collections if c.get_label() == "recommended"]
     np.testing.assert_allclose(recommended.get_offsets(), [[2, 2]])
+
+
+def test_the_recommendation_is_the_euclidean_nearest_to_utopia():
+    # Scaled: (0, 1), (0.1, 0.8), (0.5, 0.45), (1, 0). Euclidean distances 1, 0.806, 0.673, 1:
+    # the third. (The L1 distance would pick the second: 0.9 < 0.95.)
+    points = np.array([[100.0, 30.0], [101.0, 28.0], [105.0, 24.5], [110.0, 20.0]])
+    assert recommend(points, pareto_front(points)) == 2

@@ -139,3 +139,15 @@ def test_a_local_rotation_turns_about_the_frames_axis_for_a_probe_off_every_axis
         np.testing.assert_allclose(g[elbow, :3, :3] @ probe, expected, atol=1e-12)
         # Vectors along the local axis stay put: the hinge axis of the elbow.
         np.testing.assert_allclose(g[elbow, :3, :3] @ frame[:, axis_index], frame[:, axis_index], atol=1e-12)
+
+
+def test_joint_limits_are_the_yaml_degrees_in_radians():
+    # joint_limits.yaml: LKnee Rx [-5, 150] degrees, RHip Rx [-120, 45], translations in metres.
+    limits = skeleton.load_joint_limits()
+    knee = 3 + 3 * skeleton.joint_index("LKnee")
+    hip = 3 + 3 * skeleton.joint_index("RHip")
+    assert (limits.lower[knee], limits.upper[knee]) == pytest.approx((-5 * np.pi / 180, 150 * np.pi / 180))
+    assert (limits.lower[hip], limits.upper[hip]) == pytest.approx((-120 * np.pi / 180, 45 * np.pi / 180))
+    assert (limits.lower[2], limits.upper[2]) == (0.3, 2.5)
+    # Every joint but the Root (which may turn round and round about Z) stays within half a turn.
+    assert np.all(np.abs(limits.lower[6:]) <= np.pi) and np.all(np.abs(limits.upper[6:]) <= np.pi)
