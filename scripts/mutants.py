@@ -184,8 +184,8 @@ MUTANTS: tuple[Mutant, ...] = (
        'out[side + "wrist"] = point(elbow, lower)', T_HE, "HumanEva wrist: along +z of the forearm"),
     _m("pelvis-no-offset", "mmocap/datasets/humaneva.py", "[[1, 0, 0, -50.0], [0, 1, 0, 0]", "[[1, 0, 0, 0.0], [0, 1, 0, 0]",
        T_HE, "HumanEva pelvis: the toolkit's 50 mm offset forgotten"),
-    _m("torso-tilt-full-radius", "mmocap/datasets/humaneva.py", "_y_rotation(np.arctan2(torso_radius / 2.0, torso))",
-       "_y_rotation(np.arctan2(torso_radius, torso))", T_HE, "HumanEva thorax: the torso tilt from the radius, not half of it"),
+    _m("torso-tilt-full-radius", "mmocap/datasets/humaneva.py", "np.arctan2(torso_radius / 2.0, torso)",
+       "np.arctan2(torso_radius, torso)", T_HE, "HumanEva thorax: the torso tilt from the radius, not half of it"),
 )
 
 
