@@ -377,7 +377,8 @@ def _read_asset(path: str) -> _Asset:
     if not Path(path).is_file():
         raise MmocapError("body asset not found (rebuild it with scripts/build_body_asset.py)", source=path)
     try:
-        with np.load(path, allow_pickle=False) as data:
+        # Opened here, not by np.load, which leaves its own file open when the archive is corrupt.
+        with open(path, "rb") as file, np.load(file, allow_pickle=False) as data:
             arrays = {key: data[key] for key in data.files}
         asset = _Asset(
             vertices=arrays["vertices"].astype(np.float64),
