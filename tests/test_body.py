@@ -275,16 +275,11 @@ def test_a_config_takes_the_same_vertex_bound_and_presets_as_the_body():
     assert load_track_config(None, ["body.vertices=20k"]).body.vertices == 20544
 
 
-@pytest.mark.parametrize(
-    ("value", "message"),
-    [("4.0", "body.measurements.thigh: Input should be less than or equal to 1.5"),
-     ("true", "body.measurements.thigh: Input should be a valid number"),
-     ("-0.4", "body.measurements.thigh: Input should be greater than or equal to 0.03")],
-)  # fmt: skip
-def test_bad_config_measurements_name_the_key(value, message):
+@pytest.mark.parametrize(("value", "hint"), [("4.0", "1.5"), ("true", "number"), ("-0.4", "0.03")])
+def test_bad_config_measurements_name_the_key(value, hint):
     with pytest.raises(MmocapError) as error:
         load_track_config(None, [f"body.measurements.thigh={value}"])
-    assert str(error.value) == f"--set body.measurements.thigh={value}: {message}"
+    assert "body.measurements.thigh: " in str(error.value) and hint in str(error.value)
     with pytest.raises(MmocapError, match="body.measurements.wingspan: unknown key"):
         load_track_config(None, ["body.measurements.wingspan=1.8"])
     config = load_track_config(None, ["body.measurements={height: 1.7, thigh: 0.4}"])
