@@ -136,6 +136,7 @@ def _measurement_range(name: str) -> tuple[float, float]:
 
 
 def _measurement_type(name: str):
+    """The pydantic type of one measurement: a number within its range."""
     low, high = _measurement_range(name)
     return Annotated[float, Field(ge=low, le=high, strict=True)]  # strict: no bools, no strings
 
