@@ -136,6 +136,7 @@ def _measurement_range(name: str) -> tuple[float, float]:
 
 
 def _measurement_type(name: str):
+    """The pydantic type of one measurement: a number within its range."""
     low, high = _measurement_range(name)
     return Annotated[float, Field(ge=low, le=high, strict=True)]  # strict: no bools, no strings
 
@@ -377,8 +378,8 @@ def _read_asset(path: str) -> _Asset:
     if not Path(path).is_file():
         raise MmocapError("body asset not found (rebuild it with scripts/build_body_asset.py)", source=path)
     try:
-        # Our own file handle: np.load leaves its handle open when the archive is corrupt.
-        with open(path, "rb") as handle, np.load(handle, allow_pickle=False) as data:
+        # Opened here, not by np.load, which leaves its own file open when the archive is corrupt.
+        with open(path, "rb") as file, np.load(file, allow_pickle=False) as data:
             arrays = {key: data[key] for key in data.files}
         asset = _Asset(
             vertices=arrays["vertices"].astype(np.float64),
