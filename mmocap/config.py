@@ -146,7 +146,8 @@ class TrackerConfig(_Strict):
         "6-step", description="hierarchical search: 6-step, 12-step, or a list of stages {joints, share, sigma_scale, population}"
     )
     stage_population: int | None = Field(
-        None, ge=2, description="hierarchical search: CMA-ES population of stages that give none; null: pycma's default for each stage's dimension"
+        20, ge=2, description="hierarchical search: CMA-ES population of stages that give none; null: pycma's default for each "
+        "stage's dimension (7-11: more generations, the same accuracy, more optimiser time; docs/tracking.md)"
     )
     passes: int = Field(1, ge=1, le=10, description="hierarchical search: times the hierarchy is run per frame")
     refine: float = Field(0.0, ge=0, lt=1, description="hierarchical search: budget share of a last full-body stage")

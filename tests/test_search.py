@@ -100,7 +100,7 @@ def test_yaml_stages_with_shares_steps_and_populations(tmp_path):
     stages = make_plan(load_track_config(path).tracker)
     # 399 split 0.25 / 0.15 / 0.1 per pass: 99.75, 59.85, 39.9; the five left go to the largest remainders.
     assert [s.evaluations for s in stages] == [100, 60, 40, 99, 60, 40]
-    assert [s.population for s in stages[:3]] == [12, 4 + int(3 * np.log(12)), 4 + int(3 * np.log(12))]
+    assert [s.population for s in stages[:3]] == [12, 20, 20]  # tracker.stage_population for the others
     assert stages[1].sigma_scale == 2.0
 
 
@@ -137,7 +137,7 @@ def test_hierarchical_search_on_a_real_evaluator_renders_sub_trees_with_full_ren
     evaluator = make_evaluator(strategy, body, cameras)
     evaluator.set_masks(masks)
     config = load_track_config(None, ["tracker.search=hierarchical", "tracker.hierarchy=12-step",
-                                      "tracker.evaluations=200", "tracker.refine=0.1"])  # fmt: skip
+                                      "tracker.evaluations=200", "tracker.refine=0.1", "tracker.stage_population=null"])  # fmt: skip
     limits = skeleton.load_joint_limits()
     search = make_search(config.tracker, evaluator, limits.lower, limits.upper, MASK)
     result = search.optimize(limits.clip(poses[0]), seed=1)

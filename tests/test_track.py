@@ -135,7 +135,7 @@ def test_interrupted_run_resumes_to_the_same_poses(sequence_root, whole_run, tmp
 
 @pytest.mark.slow
 def test_interrupted_hierarchical_run_resumes_to_the_same_poses(sequence_root, tmp_path):
-    search = ["tracker.search=hierarchical", "tracker.refine=0.1"]
+    search = ["tracker.search=hierarchical", "tracker.refine=0.1", "tracker.stage_population=null"]
     reference = tmp_path / "whole"
     run_track(_config(sequence_root, reference, *search), progress=False)
 
@@ -153,7 +153,8 @@ def test_interrupted_hierarchical_run_resumes_to_the_same_poses(sequence_root, t
     assert (pd.read_csv(resumed / "poses.csv")["evaluations"] == 140).all()
 
 
-HIERARCHICAL = ["tracker.search=hierarchical", "tracker.hierarchy=12-step", "tracker.evaluations=200"]
+HIERARCHICAL = ["tracker.search=hierarchical", "tracker.hierarchy=12-step", "tracker.evaluations=200",
+                "tracker.stage_population=null"]  # fmt: skip
 
 
 @pytest.mark.slow
