@@ -26,9 +26,9 @@ tracker:
   strategy: threads-simd   # a tracker strategy of `mmocap bench --help`; threads-simd is the fastest CPU one
   evaluations: 1500
   population: 20           # flat search (and the full-body refinement); null = pycma's default, 14 at 39 DOF
-  search: flat             # flat | hierarchical (the body part by part: docs/tracking.md)
+  search: hierarchical     # hierarchical (the body part by part: docs/tracking.md) | flat (one CMA-ES over all 39)
   hierarchy: 6-step        # hierarchical: 6-step | 12-step | a list of {joints: [...], share, sigma_scale, population}
-  stage_population: 20     # hierarchical: population of stages that give none; null = pycma's default per stage
+  stage_population: 20     # hierarchical: population of stages that give none (cut to small budgets); null = pycma's default
   passes: 1                # hierarchical: times the hierarchy is run per frame
   refine: 0.0              # hierarchical: budget share of a final full-body stage
   sigma_translation: 0.02  # metres

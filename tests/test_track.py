@@ -134,8 +134,9 @@ def test_interrupted_run_resumes_to_the_same_poses(sequence_root, whole_run, tmp
 
 
 @pytest.mark.slow
-def test_interrupted_hierarchical_run_resumes_to_the_same_poses(sequence_root, tmp_path):
-    search = ["tracker.search=hierarchical", "tracker.refine=0.1", "tracker.stage_population=null"]
+def test_interrupted_flat_run_resumes_to_the_same_poses(sequence_root, tmp_path):
+    # The default search is hierarchical (the test above); the flat one resumes as exactly.
+    search = ["tracker.search=flat"]
     reference = tmp_path / "whole"
     run_track(_config(sequence_root, reference, *search), progress=False)
 
@@ -153,19 +154,18 @@ def test_interrupted_hierarchical_run_resumes_to_the_same_poses(sequence_root, t
     assert (pd.read_csv(resumed / "poses.csv")["evaluations"] == 140).all()
 
 
-HIERARCHICAL = ["tracker.search=hierarchical", "tracker.hierarchy=12-step", "tracker.evaluations=200",
-                "tracker.stage_population=null"]  # fmt: skip
+TWELVE_STEP = ["tracker.hierarchy=12-step", "tracker.evaluations=200", "tracker.stage_population=null"]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "strategy,search",
-    [("naive", []), ("simd", []), ("threads", []), ("numpy", HIERARCHICAL), ("simd", HIERARCHICAL)],
-    ids=["naive", "simd", "threads", "numpy-hierarchical", "simd-hierarchical"],
+    [("naive", []), ("simd", []), ("threads", []), ("numpy", TWELVE_STEP), ("simd", ["tracker.search=flat"])],
+    ids=["naive", "simd", "threads", "numpy-12-step", "simd-flat"],
 )
 def test_strategies_track_identically(sequence_root, tmp_path, strategy, search):
-    # With the hierarchical search, threads-simd and simd render sub-trees and numpy ORs them
-    # over its base image: the same counts, so the same poses.
+    # The hierarchical search (the default): threads-simd and simd render sub-trees, naive and
+    # threads copy a base image, numpy ORs over one: the same counts, so the same poses.
     last = ["sequence.last_frame=8", *search]
     run_track(_config(sequence_root, tmp_path / "ts", *last), progress=False)
     run_track(_config(sequence_root, tmp_path / strategy, f"tracker.strategy={strategy}", *last), progress=False)

@@ -18,12 +18,11 @@ __all__ = ["SEARCHES", "FrameOptimizer", "FrameResult", "HierarchicalSearch", "S
            "StageProblem", "StageSpec", "make_plan", "make_search", "stage_specs"]  # fmt: skip
 
 
-def stage_specs(hierarchy, population: int | None = None) -> tuple[StageSpec, ...]:
-    """``tracker.hierarchy`` (a built-in name or a sequence of stage configs) as StageSpecs;
-    ``population`` for the stages that give none."""
+def stage_specs(hierarchy) -> tuple[StageSpec, ...]:
+    """``tracker.hierarchy`` (a built-in name or a sequence of stage configs) as StageSpecs."""
     if isinstance(hierarchy, str):
-        return tuple(StageSpec(spec.joints, population=population) for spec in builtin_stages(hierarchy))
-    return tuple(StageSpec(tuple(s.joints), s.share, s.sigma_scale, s.population or population) for s in hierarchy)
+        return builtin_stages(hierarchy)
+    return tuple(StageSpec(tuple(s.joints), s.share, s.sigma_scale, s.population) for s in hierarchy)
 
 
 def make_search(tracker, evaluator, lower: np.ndarray, upper: np.ndarray, dof_mask: np.ndarray):
@@ -40,5 +39,5 @@ def make_plan(tracker, dof_mask: np.ndarray | None = None) -> list:
     from mmocap.skeleton import DEFAULT_DOF_MASK
 
     mask = DEFAULT_DOF_MASK if dof_mask is None else dof_mask
-    return plan_stages(stage_specs(tracker.hierarchy, tracker.stage_population), tracker.evaluations, mask, tracker.passes, tracker.refine,
-                       tracker.population)  # fmt: skip
+    return plan_stages(stage_specs(tracker.hierarchy), tracker.evaluations, mask, tracker.passes, tracker.refine,
+                       tracker.population, tracker.stage_population)  # fmt: skip

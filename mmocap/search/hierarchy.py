@@ -83,6 +83,7 @@ def plan_stages(
     passes: int = 1,
     refine: float = 0.0,
     refine_population: int | None = None,
+    stage_population: int | None = None,
 ) -> list[PlannedStage]:
     """Check a hierarchy and split a frame's budget over its stages.
 
@@ -100,6 +101,11 @@ def plan_stages(
         Share of the budget (0 <= refine < 1) for a last stage over every free parameter.
     refine_population : int, optional
         That stage's population (pycma's default for 39 parameters when omitted).
+    stage_population : int, optional
+        The population of stages that give none. Unlike a stage's own population it gives way to
+        a small budget: such a stage gets ``max(D's default, min(stage_population, budget))``, so
+        that small budgets still run (with pycma's default population ``4 + 3 ln D``) and large
+        ones spend fewer, larger generations (each costs pycma ~0.5 ms whatever its size).
 
     Returns
     -------
@@ -111,7 +117,8 @@ def plan_stages(
     MmocapError
         Naming ``tracker.hierarchy`` (unknown joint, a joint in two stages, no free parameter,
         shares given for some stages only or not adding up to 1), ``tracker.refine`` or
-        ``tracker.evaluations`` (a stage's budget below its population).
+        ``tracker.evaluations`` (a stage's budget below its own population, or below pycma's
+        default for its dimension).
     """
     key = "tracker.hierarchy"
     if not stages:
@@ -153,12 +160,12 @@ def plan_stages(
         if i < passes * len(stages):
             spec, mask = stages[i % len(stages)], masks[i % len(stages)]
             joints = tuple(JOINTS.index(name) for name in spec.joints)
-            population = spec.population or default_population(int(mask.sum()))
+            population = spec.population or _fitted(stage_population, int(mask.sum()), budget)
             sigma_scale = spec.sigma_scale
             label = f"stage {i % len(stages) + 1} ({', '.join(spec.joints)})"
         else:
             joints, mask = tuple(range(len(JOINTS))), np.asarray(dof_mask, dtype=bool)
-            population = refine_population or default_population(int(mask.sum()))
+            population = _fitted(refine_population, int(mask.sum()), budget)
             sigma_scale, label = 1.0, "the full-body refinement"
         if population < 2:
             raise MmocapError(f"{label}: population must be at least 2, got {population}", source=key)
@@ -167,6 +174,13 @@ def plan_stages(
                               "raise the budget or give the stage a larger share", source="tracker.evaluations")  # fmt: skip
         planned.append(PlannedStage(joints, mask, int(budget), int(population), float(sigma_scale)))
     return planned
+
+
+def _fitted(population: int | None, dimension: int, budget: int) -> int:
+    """A default population that fits the budget: ``population`` (pycma's default for ``dimension``
+    when None) cut to the budget, but never below pycma's default."""
+    default = default_population(dimension)
+    return default if population is None else max(default, min(population, budget))
 
 
 def _split(total: int, weights: np.ndarray) -> list[int]:
