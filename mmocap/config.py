@@ -126,7 +126,9 @@ class StageConfig(_Strict):
     """One stage of a hierarchical search (``tracker.hierarchy`` as a list)."""
 
     joints: list[str] = Field(description="joints whose free parameters the stage searches; their descendants move with them")
-    share: float | None = Field(None, gt=0, le=1, description="share of each pass's budget; null for all stages: by free parameters")
+    share: float | None = Field(
+        None, gt=0, le=1, description="share of each pass's budget; null for all stages: by free parameters"
+    )
     sigma_scale: float = Field(1.0, gt=0, description="factor on the initial step sizes")
     population: int | None = Field(None, ge=2, description="CMA-ES population; null: pycma's default for its dimension")
 

@@ -77,7 +77,8 @@ def test_a_stage_below_its_population_names_the_budget():
     [
         (["tracker.search=greedy"], "tracker.search"),
         (["tracker.search=hierarchical", "tracker.hierarchy=7-step"], "unknown hierarchy '7-step'"),
-        (["tracker.search=hierarchical", "tracker.hierarchy=[{joints: [Root]}, {joints: [Neck, Toe]}]"], "stage 2: unknown joint 'Toe'"),
+        (["tracker.search=hierarchical", "tracker.hierarchy=[{joints: [Root]}, {joints: [Neck, Toe]}]"],
+         "stage 2: unknown joint 'Toe'"),
         (["tracker.search=hierarchical", "tracker.hierarchy=[{joints: [Root], weight: 1}]"], "stage 1: weight: unknown key"),
         (["tracker.search=hierarchical", "tracker.evaluations=40"], "fewer than its population"),
         (["tracker.search=hierarchical", "tracker.refine=1.5"], "tracker.refine"),
@@ -136,8 +137,8 @@ def test_hierarchical_search_on_a_real_evaluator_renders_sub_trees_with_full_ren
     body, cameras, masks, poses = tiny_scene(n_poses=1, seed=20)
     evaluator = make_evaluator(strategy, body, cameras)
     evaluator.set_masks(masks)
-    config = load_track_config(None, ["tracker.search=hierarchical", "tracker.hierarchy=12-step",
-                                      "tracker.evaluations=200", "tracker.refine=0.1", "tracker.stage_population=null"])  # fmt: skip
+    config = load_track_config(None, ["tracker.search=hierarchical", "tracker.hierarchy=12-step", "tracker.evaluations=200",
+                                      "tracker.refine=0.1", "tracker.stage_population=null"])  # fmt: skip
     limits = skeleton.load_joint_limits()
     search = make_search(config.tracker, evaluator, limits.lower, limits.upper, MASK)
     result = search.optimize(limits.clip(poses[0]), seed=1)
