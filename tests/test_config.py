@@ -38,7 +38,7 @@ def test_run_folder_names_the_sequence():
         ("background.detection_rate=2", "background.detection_rate"),
         ("tracker.seed=-1", r"tracker.seed: must be >= 0, got -1"),
         ("body.seed=-2", r"body.seed: Input should be greater than or equal to 0"),
-        ("tracker.evaluations=19", r"tracker.evaluations: must be at least the population \(20\), got 19"),
+        ("tracker.evaluations=19", r"tracker.evaluations: must be at least the population of every stage: stage 1 "),
         ("background.per_camera={C1: {cdd: 4}}", r"background.per_camera.C1.cdd: unknown threshold; choose from cd, diff"),
     ],
 )
@@ -83,9 +83,10 @@ def test_a_bad_override_is_blamed_on_the_override_not_the_file(tmp_path):
 
 def test_evaluations_below_the_default_population_are_caught_on_loading():
     assert default_population() == 14
-    load_track_config(None, ["tracker.population=null", "tracker.evaluations=14"])
+    flat = ["tracker.search=flat", "tracker.population=null"]
+    load_track_config(None, [*flat, "tracker.evaluations=14"])
     with pytest.raises(MmocapError, match=r"must be at least the population \(14\), got 13"):
-        load_track_config(None, ["tracker.population=null", "tracker.evaluations=13"])
+        load_track_config(None, [*flat, "tracker.evaluations=13"])
 
 
 def test_the_active_dof_count_is_the_skeletons():

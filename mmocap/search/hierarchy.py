@@ -170,8 +170,9 @@ def plan_stages(
         if population < 2:
             raise MmocapError(f"{label}: population must be at least 2, got {population}", source=key)
         if budget < population:
-            raise MmocapError(f"{label} gets {budget} evaluations, fewer than its population {population}; "
-                              "raise the budget or give the stage a larger share", source="tracker.evaluations")  # fmt: skip
+            raise MmocapError(f"must be at least the population of every stage: {label} gets {budget} evaluations, "
+                              f"fewer than its population {population}; raise the budget or give the stage a larger share",
+                              source="tracker.evaluations")  # fmt: skip
         planned.append(PlannedStage(joints, mask, int(budget), int(population), float(sigma_scale)))
     return planned
 
