@@ -192,9 +192,11 @@ class TrackerConfig(_Strict):
             raise ValueError(f"seed: must be >= 0, got {self.seed}")
         if self.search == "flat":
             population = default_population() if self.population is None else self.population
-            if self.evaluations < population:
-                raise ValueError(f"evaluations: must be at least the population ({population}), got {self.evaluations}")
         else:
+            population = self.stage_population or 2
+        if self.evaluations < population:
+            raise ValueError(f"evaluations: must be at least the population ({population}), got {self.evaluations}")
+        if self.search == "hierarchical":
             from mmocap.search import make_plan
 
             try:

@@ -68,8 +68,13 @@ def test_bad_stage_lists_are_named(stages, message):
 
 
 def test_a_stage_below_its_population_names_the_budget():
+    # pycma's default population (7 at the neck's 3 parameters) does not give way to the budget...
     with pytest.raises(MmocapError, match="tracker.evaluations.*stage 2 \\(Neck\\).*population 7"):
         plan_stages(builtin_stages("6-step"), 60, MASK)
+    # ... tracker.stage_population does, down to 2: 60 evaluations run, 25 do not.
+    assert [s.population for s in plan_stages(builtin_stages("6-step"), 60, MASK, stage_population=20)] == [18, 5, 9, 9, 9, 9]
+    with pytest.raises(MmocapError, match="stage 2 \\(Neck\\) gets 1 evaluations, fewer than its population 2"):
+        plan_stages(builtin_stages("6-step"), 20, MASK, stage_population=20)
 
 
 @pytest.mark.parametrize(
@@ -80,7 +85,8 @@ def test_a_stage_below_its_population_names_the_budget():
         (["tracker.search=hierarchical", "tracker.hierarchy=[{joints: [Root]}, {joints: [Neck, Toe]}]"],
          "stage 2: unknown joint 'Toe'"),
         (["tracker.search=hierarchical", "tracker.hierarchy=[{joints: [Root], weight: 1}]"], "stage 1: weight: unknown key"),
-        (["tracker.search=hierarchical", "tracker.evaluations=40"], "fewer than its population"),
+        (["tracker.search=hierarchical", "tracker.evaluations=19"], "must be at least the population (20), got 19"),
+        (["tracker.search=hierarchical", "tracker.evaluations=20"], "stage 2 (Neck) gets 1 evaluations, fewer than its population 2"),
         (["tracker.search=hierarchical", "tracker.refine=1.5"], "tracker.refine"),
     ],
 )

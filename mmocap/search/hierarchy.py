@@ -102,10 +102,10 @@ def plan_stages(
     refine_population : int, optional
         That stage's population (pycma's default for 39 parameters when omitted).
     stage_population : int, optional
-        The population of stages that give none. Unlike a stage's own population it gives way to
-        a small budget: such a stage gets ``max(D's default, min(stage_population, budget))``, so
-        that small budgets still run (with pycma's default population ``4 + 3 ln D``) and large
-        ones spend fewer, larger generations (each costs pycma ~0.5 ms whatever its size).
+        The population of stages that give none (pycma's default ``4 + 3 ln D`` when None).
+        Unlike a stage's own population it gives way to a small budget: such a stage gets
+        ``max(2, min(stage_population, budget))``, so that small budgets still run and large ones
+        spend fewer, larger generations (each costs pycma ~0.5 ms whatever its size).
 
     Returns
     -------
@@ -117,8 +117,7 @@ def plan_stages(
     MmocapError
         Naming ``tracker.hierarchy`` (unknown joint, a joint in two stages, no free parameter,
         shares given for some stages only or not adding up to 1), ``tracker.refine`` or
-        ``tracker.evaluations`` (a stage's budget below its own population, or below pycma's
-        default for its dimension).
+        ``tracker.evaluations`` (a stage's budget below its population).
     """
     key = "tracker.hierarchy"
     if not stages:
@@ -178,10 +177,11 @@ def plan_stages(
 
 
 def _fitted(population: int | None, dimension: int, budget: int) -> int:
-    """A default population that fits the budget: ``population`` (pycma's default for ``dimension``
-    when None) cut to the budget, but never below pycma's default."""
-    default = default_population(dimension)
-    return default if population is None else max(default, min(population, budget))
+    """A default population that fits the budget: pycma's default for ``dimension`` when
+    ``population`` is None, else ``population`` cut to the budget (at least 2)."""
+    if population is None:
+        return default_population(dimension)
+    return max(2, min(population, budget))
 
 
 def _split(total: int, weights: np.ndarray) -> list[int]:
