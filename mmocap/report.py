@@ -306,17 +306,21 @@ def _per_frame_errors(runs: Runs) -> tuple[dict[str, pd.DataFrame], str]:
     """Per sequence, frames × configurations of errors.csv's error_mm averaged over seeds, and a note."""
     if "run_folder" not in runs.table.columns:
         return {}, "runs.csv has no run_folder column, so per-frame errors are not plotted."
+    from mmocap.run_folder import read_errors
+
     curves: dict[str, list[pd.Series]] = {}
     missing = 0
     for _, row in runs.table.iterrows():
         folder = Path(str(row["run_folder"]).strip())
         folder = folder if folder.is_absolute() else runs.source.parent / folder
         try:
-            errors = pd.read_csv(folder / "errors.csv", usecols=["frame", "error_mm"])
-        except (OSError, ValueError, pd.errors.ParserError):
+            errors = read_errors(folder)
+        except MmocapError:
+            errors = None
+        if errors is None:
             missing += 1
             continue
-        series = pd.to_numeric(errors["error_mm"], errors="coerce").set_axis(errors["frame"]).rename(row["configuration"])
+        series = pd.Series(errors.error_mm, index=errors.frames, name=row["configuration"])
         curves.setdefault(row["sequence"], []).append(series)
     tables = {
         sequence: pd.concat(series, axis=1).T.groupby(level=0).mean().T.reindex(columns=runs.configurations)

@@ -296,11 +296,15 @@ def read_run_config(folder: str | Path) -> TrackConfig:
 
 
 def _holder(path: Path) -> str:
+    """Who holds a lock file: ``process PID`` (``on HOST`` if not this one), from what it wrote."""
     try:
-        text = path.read_text(encoding="utf-8").split()
+        fields = path.read_text(encoding="utf-8").split()
     except OSError:
+        fields = []
+    if not fields:
         return "another process"
-    return f"process {text[0]}" + (f" on {text[1]}" if len(text) > 1 and text[1] != socket.gethostname() else "") if text else "another process"
+    elsewhere = len(fields) > 1 and fields[1] != socket.gethostname()
+    return f"process {fields[0]}" + (f" on {fields[1]}" if elsewhere else "")
 
 
 @contextlib.contextmanager

@@ -17,6 +17,9 @@ Rerunning a sweep skips runs whose ``run.json`` is complete for the same config 
 resumes the others (:func:`mmocap.track.run_track` resumes by itself), so an interrupted sweep,
 run again, ends with the same runs.csv as an uninterrupted one (timing columns aside).
 
+One process at a time writes a sweep folder: :func:`run_sweep` holds its ``.lock``
+(:func:`mmocap.run_folder.folder_lock`), as every run holds its run folder's.
+
 Runs execute in-process, on a local process pool or on Dask; every path in a run's config is
 absolute so that workers on other machines sharing the filesystem find the same folders.
 """
@@ -445,7 +448,9 @@ def _dask_client(workers: int, scheduler: str | None):
             except (OSError, TimeoutError, ValueError) as error:
                 raise MmocapError(f"cannot connect to the Dask scheduler: {error}", source=f"--scheduler {scheduler}") from None
         else:
-            cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None))
+            cluster = stack.enter_context(
+                LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+            )
             client = stack.enter_context(Client(cluster))
         yield (lambda fn, *args: client.submit(fn, *args, pure=False)), as_completed
 
@@ -503,6 +508,15 @@ def run_sweep(
     SweepResult
         Failed runs are in the rows with status ``failed``; the caller decides the exit status.
 
+    Raises
+    ------
+    MmocapError
+        Bad options, an unreachable scheduler (nothing is written then), a sweep folder that
+        another process holds (its ``.lock``) or that holds another sweep.
+    KeyboardInterrupt
+        On Ctrl-C, and on SIGTERM while it runs: pool workers are stopped first, finished runs
+        stay in runs.csv and unfinished ones resume next time.
+
     Notes
     -----
     Pool workers are spawned interpreters, which re-import the calling script: a script that
@@ -520,7 +534,8 @@ def run_sweep(
         executor = None
         if not in_process:
             # Connect first: a scheduler that cannot be reached leaves no sweep folder behind.
-            executor = stack.enter_context(_dask_client(workers, scheduler) if scheduler is not None or dask else _process_pool(workers))
+            dask_cluster = scheduler is not None or dask
+            executor = stack.enter_context(_dask_client(workers, scheduler) if dask_cluster else _process_pool(workers))
         stack.enter_context(folder_lock(sweep.folder))
         return _run_locked(sweep, executor, None if scheduler is not None else max(1, (os.cpu_count() or 1) // workers),
                            progress, runner, prepare)  # fmt: skip

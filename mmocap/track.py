@@ -168,6 +168,7 @@ def run_track(
     indices = select_frames(sequence, config.sequence.first_frame, config.sequence.last_frame)
     body = load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
     evaluator = make_evaluator(config.tracker.strategy, body, pinhole(sequence.cameras))
+    check_per_camera(config, sequence.cameras)
     extractors = build_mask_extractors(sequence, config)
     limits = load_joint_limits()
     sigma = np.full(N_PARAMS, config.tracker.sigma_rotation)
@@ -175,7 +176,7 @@ def run_track(
     optimizer = FrameOptimizer(
         evaluator.evaluate, limits.lower, limits.upper, DEFAULT_DOF_MASK, sigma, config.tracker.evaluations, config.tracker.population
     )
-    check_per_camera(config, sequence.cameras)
+    start = initial_pose(config, body, sequence, int(indices[0]))
     # Only now, with every input checked, does the run folder get touched, by one process at a time.
     with run_folder.folder_lock(folder):
         finished = None if overwrite else run_folder.finished_summary(config)
@@ -183,7 +184,7 @@ def run_track(
             return _summary_from_dict(folder, finished)  # nothing to do: run.json stays as it is
         files, pose_rows, error_rows = run_folder.prepare_run_folder(folder, config, body.marker_names, sequence.name, overwrite)
         done = len(pose_rows)
-        previous = run_folder.row_pose(pose_rows[-1]) if done else initial_pose(config, body, sequence, int(indices[0]))
+        previous = run_folder.row_pose(pose_rows[-1]) if done else start
         timings = _track_frames(config, sequence, indices[done:], body, evaluator, extractors, optimizer, previous,
                                 files, pose_rows, error_rows, progress, on_frame)  # fmt: skip
         from mmocap.plots import track_figures
@@ -288,4 +289,5 @@ def _summary_from_dict(folder: Path, data: dict) -> TrackSummary:
     """A :class:`TrackSummary` from run.json's summary (``null`` figures read as NaN)."""
     fields = {f.name for f in dataclasses.fields(TrackSummary)} - {"folder"}
     values = {name: float("nan") if data.get(name) is None else data[name] for name in fields}
-    return TrackSummary(folder=folder, **{**values, "frames": int(values["frames"]), "resumed_from": int(data.get("frames") or 0)})
+    values.update(frames=int(values["frames"]), resumed_from=int(values["frames"]))  # every frame was there already
+    return TrackSummary(folder=folder, **values)

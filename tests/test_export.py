@@ -338,7 +338,8 @@ def test_a_run_whose_synthetic_sequence_is_gone_says_how_to_make_it(tmp_path):
     folder = tmp_path / "run"
     write_run_folder(folder, with_config=False)
     config = TrackConfig.model_validate(
-        {"sequence": {"short": True, "root": str(tmp_path / "gone")}, "body": {"vertices": N_VERTICES}, "output": {"folder": str(folder)}}
+        {"sequence": {"short": True, "root": str(tmp_path / "gone")}, "body": {"vertices": N_VERTICES},
+         "output": {"folder": str(folder)}}  # fmt: skip
     )
     (folder / "run.json").write_text(json.dumps({"format": 1, "status": "complete", "config": config_to_dict(config)}))
     with pytest.raises(MmocapError, match=rf"mmocap synth S1_Walking --root {tmp_path / 'gone'} --short"):

@@ -178,5 +178,5 @@ def test_a_second_sweep_on_a_held_folder_is_one_line_and_exit_2(tmp_path):
 
 def test_export_does_not_import_the_tracker():
     # the readers and open_run live in run_folder, so export -> track -> plots -> export is gone
-    code = "import sys, mmocap.export, mmocap.plots; print(sorted(m for m in ('mmocap.track', 'mmocap.sweep') if m in sys.modules))"
+    code = "import sys, mmocap.export, mmocap.plots; print([m for m in ('mmocap.track', 'mmocap.sweep') if m in sys.modules])"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
