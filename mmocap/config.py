@@ -65,7 +65,8 @@ class SequenceConfig(_Strict):
             raise ValueError(f"name: unknown synthetic sequence {self.name!r}; built-ins are {', '.join(BUILTIN_SEQUENCES)}")
         missing = [key for key in ("subject", "action") if getattr(self, key) is None]
         if self.source == "humaneva" and missing:
-            raise ValueError(f"{missing[0]}: required for a humaneva sequence (subject and action are required)")
+            also = f" (and so is {missing[1]})" if len(missing) > 1 else ""
+            raise ValueError(f"{missing[0]}: required for a humaneva sequence{also}")
         for key in ("subject", "action"):
             if getattr(self, key) is not None:
                 check_path_name(getattr(self, key), key)
@@ -113,6 +114,8 @@ class BackgroundConfig(_Strict):
     @classmethod
     def _thresholds(cls, value):
         # Which thresholds a camera takes (colour or grey) is checked once its sequence is open.
+        if not value:
+            return value  # without importing cv2
         from mmocap.background import COLOR_THRESHOLDS
 
         for camera, overrides in value.items():

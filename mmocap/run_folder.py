@@ -308,17 +308,23 @@ def _holder(path: Path) -> str:
 
 
 @contextlib.contextmanager
-def folder_lock(folder: Path) -> Iterator[None]:
+def folder_lock(folder: Path, key: str) -> Iterator[None]:
     """Hold ``folder/.lock`` (creating the folder) while the block runs: one writer per folder.
 
     The lock file names the holder's process id and host. The lock itself is an exclusive
     ``flock`` on that file, which the kernel drops when its process dies, however it dies: the
     file of a killed process is then a stale lock, taken over by the next writer.
 
+    Parameters
+    ----------
+    folder : Path
+    key : str
+        The option or config key that gave the folder, named when it cannot be written.
+
     Raises
     ------
     MmocapError
-        Naming the folder: another live process holds it, or the folder cannot be written.
+        Naming the folder: another live process holds it, or it cannot be written.
     """
     path = folder / LOCK_FILE
     try:
@@ -343,7 +349,7 @@ def folder_lock(folder: Path) -> Iterator[None]:
         os.ftruncate(fd, 0)
         os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
     except OSError as error:
-        raise MmocapError(f"cannot write the folder: {error.strerror}", source=folder) from None
+        raise MmocapError(f"cannot write the folder: {error.strerror}", source=f"{key} ({folder})") from None
     try:
         yield
     finally:

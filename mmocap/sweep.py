@@ -353,12 +353,14 @@ def prepare_sequences(configs: Iterable[TrackConfig], progress: bool = True) -> 
 
 def _open_folder(sweep: Sweep) -> None:
     """Create the sweep folder, or check that an existing one holds this sweep in this format."""
+    from mmocap.run_folder import read_json, write_json
+
     record_path = sweep.folder / "sweep.json"
-    if record_path.exists():
-        try:
-            previous = json.loads(record_path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
-            raise MmocapError("unreadable sweep.json; choose another sweep output folder", source=record_path) from None
+    try:
+        previous = read_json(record_path)
+    except MmocapError as error:
+        raise MmocapError(f"{error}; choose another sweep output folder") from None
+    if previous is not None:
         if previous.get("format") != SWEEP_FORMAT:
             raise MmocapError(
                 f"written by sweep format {previous.get('format')!r}, this mmocap reads format {SWEEP_FORMAT}; "
@@ -372,7 +374,7 @@ def _open_folder(sweep: Sweep) -> None:
                 source=record_path,
             )
     try:
-        atomic.write_text(record_path, json.dumps(sweep.record(), indent=2, default=str) + "\n")
+        write_json(record_path, sweep.record())
     except OSError as error:
         raise MmocapError(f"cannot write the sweep folder: {error.strerror}", source=f"output ({sweep.folder})") from None
 
@@ -536,7 +538,7 @@ def run_sweep(
             # Connect first: a scheduler that cannot be reached leaves no sweep folder behind.
             dask_cluster = scheduler is not None or dask
             executor = stack.enter_context(_dask_client(workers, scheduler) if dask_cluster else _process_pool(workers))
-        stack.enter_context(folder_lock(sweep.folder))
+        stack.enter_context(folder_lock(sweep.folder, "output"))
         return _run_locked(sweep, executor, None if scheduler is not None else max(1, (os.cpu_count() or 1) // workers),
                            progress, runner, prepare)  # fmt: skip
 

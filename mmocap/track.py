@@ -178,7 +178,7 @@ def run_track(
     )
     start = initial_pose(config, body, sequence, int(indices[0]))
     # Only now, with every input checked, does the run folder get touched, by one process at a time.
-    with run_folder.folder_lock(folder):
+    with run_folder.folder_lock(folder, "output.folder"):
         finished = None if overwrite else run_folder.finished_summary(config)
         if finished is not None and finished.get("frames") == len(indices):
             return _summary_from_dict(folder, finished)  # nothing to do: run.json stays as it is

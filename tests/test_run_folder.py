@@ -120,7 +120,7 @@ def test_a_complete_line_with_a_bad_field_count_is_named(tmp_path):
 
 HOLDER = (
     "import sys, time\nfrom pathlib import Path\nfrom mmocap.run_folder import folder_lock\n"
-    "with folder_lock(Path(sys.argv[1])):\n    print('held', flush=True)\n    time.sleep(60)\n"
+    "with folder_lock(Path(sys.argv[1]), 'output.folder'):\n    print('held', flush=True)\n    time.sleep(60)\n"
 )
 
 
@@ -135,14 +135,14 @@ def test_a_held_folder_is_refused_and_a_killed_holders_lock_taken_over(tmp_path)
     holder = _holder(folder)
     try:
         with pytest.raises(MmocapError, match=rf"^{folder}: is being written by process {holder.pid} "):
-            with folder_lock(folder):
+            with folder_lock(folder, "output.folder"):
                 pass
     finally:
         holder.kill()
         holder.wait()
     # SIGKILL left the lock file naming a dead process: the next writer takes it over.
     assert (folder / ".lock").read_text().split()[0] == str(holder.pid)
-    with folder_lock(folder):
+    with folder_lock(folder, "output.folder"):
         assert (folder / ".lock").read_text().split()[0] == str(os.getpid())
     assert not (folder / ".lock").exists()
 
@@ -152,7 +152,7 @@ def test_a_stale_lock_file_of_a_dead_process_is_taken_over(tmp_path):
     folder = tmp_path / "run"
     folder.mkdir()
     (folder / ".lock").write_text(f"{dead.stdout.strip()} somehost\n")
-    with folder_lock(folder):
+    with folder_lock(folder, "output.folder"):
         assert (folder / ".lock").read_text().split()[0] == str(os.getpid())
 
 

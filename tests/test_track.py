@@ -1,6 +1,7 @@
 """End to end: the tracker on a tiny synthetic sequence (3 cameras at 320x240, 5 usable frames)."""
 
 import json
+import re
 import shutil
 
 import numpy as np
@@ -161,7 +162,8 @@ def test_a_folder_holding_another_config_is_not_touched(sequence_root, tmp_path)
 def test_unwritable_output_folder_is_named(sequence_root, tmp_path):
     blocker = tmp_path / "a-file"
     blocker.write_text("")
-    with pytest.raises(MmocapError, match="output.folder"):
+    expected = rf"^output\.folder \({re.escape(str(blocker / 'run'))}\): cannot write the folder: Not a directory$"
+    with pytest.raises(MmocapError, match=expected):
         run_track(_config(sequence_root, blocker / "run"), progress=False)
 
 
