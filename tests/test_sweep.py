@@ -315,6 +315,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signal_name", ["SIGINT", "SIGTERM"])
 def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal_name):
     import signal
@@ -324,7 +325,7 @@ def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal
 
     base = {
         "sequence": {"source": "humaneva", "root": str(tiny_humaneva), "subject": "S1", "action": "Walking"},
-        "body": {"vertices": 2000}, "tracker": {"evaluations": 2000}, "background": {"background_frames": 20},
+        "body": {"vertices": 2000}, "tracker": {"evaluations": 20000}, "background": {"background_frames": 20},
     }  # fmt: skip
     path = write_sweep(tmp_path, {"tracker.seed": [0, 1]}, base=base)
     sweep = subprocess.Popen([sys.executable, "-m", "mmocap.cli", "sweep", str(path), "--workers", "2", "-q"],
@@ -339,10 +340,13 @@ def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal
         assert len(locks) == 2, "the two runs did not start"
         workers = [int(lock.read_text().split()[0]) for lock in locks]
         sweep.send_signal(getattr(signal, signal_name))
-        _, stderr = sweep.communicate(timeout=60)
+        signalled = time.monotonic()
+        _, stderr = sweep.communicate(timeout=120)
+        stopped_after = time.monotonic() - signalled
     finally:
         sweep.kill()
-    assert sweep.returncode == 130 and "Traceback" not in stderr
+    # the runs (20,000 evaluations a frame) are far from done: the workers were stopped, not awaited
+    assert stopped_after < 30 and sweep.returncode == 130 and "Traceback" not in stderr
     time.sleep(0.5)
     assert [pid for pid in workers if _alive(pid)] == []
     table = pd.read_csv(tmp_path / "out" / "runs.csv")
