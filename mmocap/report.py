@@ -24,9 +24,8 @@ from mmocap import atomic
 from mmocap.errors import MmocapError
 from mmocap.sweep import RUNS_COLUMNS
 
-REQUIRED_COLUMNS = tuple(
-    c for c in RUNS_COLUMNS if c in {"sequence", "vertices", "evaluations", "strategy", "seed", "mean_error_mm", "frame_ms_per_frame"}
-)
+_REQUIRED = {"sequence", "vertices", "evaluations", "strategy", "seed", "mean_error_mm", "frame_ms_per_frame"}
+REQUIRED_COLUMNS = tuple(column for column in RUNS_COLUMNS if column in _REQUIRED)
 """The :data:`mmocap.sweep.RUNS_COLUMNS` a runs.csv must have; the others (``frames``,
 ``eval_ms_per_frame``, ``fps``, ``status``, ``run_folder``, ``message``) are used when present (a
 missing ``status`` means every row is a complete run)."""

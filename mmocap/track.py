@@ -61,7 +61,8 @@ def select_frames(sequence, first: int | None, last: int | None) -> np.ndarray:
     last = hi if last is None else last
     if first < lo or last > hi or first > hi or last < lo:
         raise MmocapError(
-            f"frames {first}..{last} are outside the sequence's usable frames {lo}..{hi}", source="sequence.first_frame/last_frame"
+            f"frames {first}..{last} are outside the sequence's usable frames {lo}..{hi}",
+            source="sequence.first_frame/last_frame",
         )
     indices = np.flatnonzero((frames >= first) & (frames <= last))
     if len(indices) == 0:

@@ -1,8 +1,7 @@
 import re
+from pathlib import Path
 
 import pytest
-
-from pathlib import Path
 
 from mmocap.config import ACTIVE_DOF, TrackConfig, default_population, load_track_config
 from mmocap.errors import MmocapError
