@@ -3,6 +3,7 @@ one writer per folder (a lock that a dead process does not keep)."""
 
 from __future__ import annotations
 
+import contextlib
 import json
 import os
 import subprocess
@@ -124,22 +125,23 @@ HOLDER = (
 )
 
 
+@contextlib.contextmanager
 def _holder(folder):
-    process = subprocess.Popen([sys.executable, "-c", HOLDER, str(folder)], stdout=subprocess.PIPE, text=True)
-    assert process.stdout.readline().strip() == "held"
-    return process
+    """A process holding ``folder``'s lock until it is killed (SIGKILL) when the block ends."""
+    with subprocess.Popen([sys.executable, "-c", HOLDER, str(folder)], stdout=subprocess.PIPE, text=True) as process:
+        try:
+            assert process.stdout.readline().strip() == "held"
+            yield process
+        finally:
+            process.kill()
 
 
 def test_a_held_folder_is_refused_and_a_killed_holders_lock_taken_over(tmp_path):
     folder = tmp_path / "run"
-    holder = _holder(folder)
-    try:
+    with _holder(folder) as holder:
         with pytest.raises(MmocapError, match=rf"^{folder}: is being written by process {holder.pid} "):
             with folder_lock(folder, "output.folder"):
                 pass
-    finally:
-        holder.kill()
-        holder.wait()
     # SIGKILL left the lock file naming a dead process: the next writer takes it over.
     assert (folder / ".lock").read_text().split()[0] == str(holder.pid)
     with folder_lock(folder, "output.folder"):
@@ -162,14 +164,10 @@ def test_a_second_sweep_on_a_held_folder_is_one_line_and_exit_2(tmp_path):
     out = tmp_path / "out"
     sweep_file = tmp_path / "sweep.yaml"
     sweep_file.write_text(yaml.safe_dump({"grid": {"tracker.seed": [0]}, "output": str(out)}))
-    holder = _holder(out)
-    try:
+    with _holder(out) as holder:
         started = time.monotonic()
         result = subprocess.run([sys.executable, "-m", "mmocap.cli", "sweep", str(sweep_file), "-q"], capture_output=True,
                                 text=True, timeout=120)  # fmt: skip
-    finally:
-        holder.kill()
-        holder.wait()
     assert result.returncode == 2, result.stderr
     assert result.stderr.strip() == f"error: {out}: is being written by process {holder.pid} (one track or sweep per folder); " \
         "wait for it to end or stop it"

@@ -328,23 +328,23 @@ def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal
         "body": {"vertices": 2000}, "tracker": {"evaluations": 20000}, "background": {"background_frames": 20},
     }  # fmt: skip
     path = write_sweep(tmp_path, {"tracker.seed": [0, 1]}, base=base)
-    sweep = subprocess.Popen([sys.executable, "-m", "mmocap.cli", "sweep", str(path), "--workers", "2", "-q"],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
-    try:
-        # each run holds its folder's lock, which names the worker process running it
-        deadline = time.monotonic() + 240
-        locks = []
-        while len(locks) < 2 and time.monotonic() < deadline and sweep.poll() is None:
-            locks = [lock for lock in (tmp_path / "out" / "runs").glob("*/.lock") if lock.read_text().strip()]
-            time.sleep(0.05)
-        assert len(locks) == 2, "the two runs did not start"
-        workers = [int(lock.read_text().split()[0]) for lock in locks]
-        sweep.send_signal(getattr(signal, signal_name))
-        signalled = time.monotonic()
-        _, stderr = sweep.communicate(timeout=120)
-        stopped_after = time.monotonic() - signalled
-    finally:
-        sweep.kill()
+    command = [sys.executable, "-m", "mmocap.cli", "sweep", str(path), "--workers", "2", "-q"]
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as sweep:
+        try:
+            # each run holds its folder's lock, which names the worker process running it
+            deadline = time.monotonic() + 240
+            locks = []
+            while len(locks) < 2 and time.monotonic() < deadline and sweep.poll() is None:
+                locks = [lock for lock in (tmp_path / "out" / "runs").glob("*/.lock") if lock.read_text().strip()]
+                time.sleep(0.05)
+            assert len(locks) == 2, "the two runs did not start"
+            workers = [int(lock.read_text().split()[0]) for lock in locks]
+            sweep.send_signal(getattr(signal, signal_name))
+            signalled = time.monotonic()
+            _, stderr = sweep.communicate(timeout=120)
+            stopped_after = time.monotonic() - signalled
+        finally:
+            sweep.kill()
     # the runs (20,000 evaluations a frame) are far from done: the workers were stopped, not awaited
     assert stopped_after < 30 and sweep.returncode == 130 and "Traceback" not in stderr
     time.sleep(0.5)
