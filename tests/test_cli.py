@@ -176,3 +176,26 @@ def test_ctrl_c_prints_one_line_and_exits_130(tmp_path):
     assert process.returncode == 130
     assert err.strip().splitlines() == ["interrupted: nothing half-written is left; run the same command again to resume"]
     assert not (tmp_path / "out.yml").exists()
+
+
+def test_report_on_a_full_disk_is_one_line(tmp_path):
+    from test_report import _runs_frame
+
+    _runs_frame().to_csv(tmp_path / "runs.csv", index=False)
+    line = _one_error_line(_mmocap_limited(500, "report", "runs.csv", cwd=tmp_path))
+    assert line.startswith("error: report/") and line.endswith("cannot write: File too large")
+    assert not [p for p in tmp_path.rglob(".*")]
+
+
+def test_an_os_error_no_one_named_is_still_one_line(tmp_path):
+    code = (
+        "import errno, sys\n"
+        "import mmocap.calib, mmocap.cli\n"
+        "def full(*args, **kwargs):\n"
+        "    raise OSError(errno.ENOSPC, 'No space left on device', 'runs/poses.csv')\n"
+        "mmocap.calib.convert = full\n"
+        "sys.argv = ['mmocap', 'calib', 'convert', 'a.yml', 'b.yml']\n"
+        "mmocap.cli.main()\n"
+    )
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120, env=_ENV)
+    assert _one_error_line(result) == "error: runs/poses.csv: No space left on device"

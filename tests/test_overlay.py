@@ -121,3 +121,17 @@ def test_render_command(run, tmp_path, monkeypatch):
     assert sorted(p.name for p in (folder / "render").iterdir()) == ["frame_000007_mosaic.png", "frame_000009_mosaic.png"]
     result = CliRunner().invoke(_cli_app(), ["render", str(folder), "--frames", "7,x"])
     assert isinstance(result.exception, MmocapError) and "comma-separated frame numbers" in str(result.exception)
+
+
+@pytest.mark.parametrize("video", [True, False])
+def test_a_full_disk_is_one_error_naming_the_file_and_leaves_nothing(run, tmp_path, video):
+    from test_atomic import file_size_limit
+
+    folder, body, _, _, sequence = run
+    out = tmp_path / "full"
+    with file_size_limit(2000), pytest.raises(MmocapError) as info:
+        overlay.render_run(folder, out, cameras=["C1"], container="avi", frames=None if video else [FIRST_FRAME],
+                           sequence=sequence, body=body)  # fmt: skip
+    name = "C1.avi" if video else f"frame_{FIRST_FRAME:06d}_C1.png"
+    assert str(info.value).startswith(f"{out / name}: cannot write")
+    assert list(out.iterdir()) == []
