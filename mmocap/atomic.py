@@ -14,7 +14,6 @@ them, since the names are hidden and end in ``.tmp<suffix>``.
 from __future__ import annotations
 
 import contextlib
-import errno
 import os
 import re
 import shutil
@@ -220,17 +219,6 @@ def write_files(texts: dict[str | Path, str]) -> None:
             tmp = stack.enter_context(atomic_path(path))
             with open(tmp, "wb") as handle:
                 handle.write(text.encode("utf-8"))
-
-
-def check_nonempty(tmp: Path, path: str | Path, what: str = "file") -> None:
-    """MmocapError naming ``path`` when the writer left ``tmp`` empty (OpenCV's writers fail silently)."""
-    try:
-        size = tmp.stat().st_size
-    except OSError as error:
-        raise MmocapError(f"cannot write the {what}: {describe(error)}", source=path) from None
-    if size == 0:
-        raise MmocapError(f"cannot write the {what}: {os.strerror(errno.EIO)} (nothing was written; is the disk full?)",
-                          source=path)  # fmt: skip
 
 
 def check_video(tmp: Path, path: str | Path, frames: int) -> None:

@@ -63,8 +63,6 @@ UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 AUTO_MM_DISTANCE = 100.0
 #: Largest entry-wise distance of a file's rotation matrix from a rotation that is snapped to it.
 SNAP_TOLERANCE = 1e-3
-#: The name the HumanEva reader used for it.
-CAL_ROTATION_TOLERANCE = SNAP_TOLERANCE
 _ANIPOSE_FIELDS = ("name", "size", "matrix", "distortions", "rotation", "translation")
 #: The numbers of a HumanEva ``.cal`` file, in order (T in millimetres).
 CAL_FIELDS = ("fx", "fy", "cx", "cy", "skew") + ("k1", "k2", "p1", "p2", "k3") + tuple(

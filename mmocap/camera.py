@@ -27,8 +27,7 @@ ROTATION_TOLERANCE = 1e-6
 #: HumanEva-I's cameras in their order: three colour, four grey.
 HUMANEVA_CAMERAS = ("C1", "C2", "C3", "BW1", "BW2", "BW3", "BW4")
 # Names of the file-format code that lives in mmocap.calib now (imported lazily: calib imports this module).
-_MOVED_TO_CALIB = ("read_humaneva_cal", "write_humaneva_cal", "read_opencv_yaml", "write_opencv_yaml",
-                   "CAL_FIELDS", "CAL_ROTATION_TOLERANCE")  # fmt: skip
+_MOVED_TO_CALIB = ("read_humaneva_cal", "write_humaneva_cal", "read_opencv_yaml", "write_opencv_yaml", "CAL_FIELDS")
 
 
 def __getattr__(name: str):

@@ -8,6 +8,7 @@ stays fast and imports neither numba nor cma.
 
 from __future__ import annotations
 
+import os
 import sys
 
 import typer
@@ -52,6 +53,9 @@ def main() -> None:
     """
     from mmocap.errors import MmocapError
 
+    # OpenCV's warnings (a warning per frame its video writer could not write, on a full disk) would
+    # bury the one line below; the commands check OpenCV's results themselves. Set before cv2 loads.
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
     try:
         app()
     except SystemExit as exit_:

@@ -24,7 +24,9 @@ def synth(
     name: Annotated[list[str] | None, typer.Argument(help="Built-in sequences to make (default: all six).")] = None,
     root: Annotated[Path, typer.Option(help="Dataset root; short sequences go to ROOT/short.")] = Path("data/sequences"),
     short: Annotated[bool, typer.Option(help="Short sequences (30 frames), as the tests use.")] = False,
-    frames: Annotated[int | None, typer.Option(min=10, help="Video frames per sequence (default 300, or 30 with --short).")] = None,
+    frames: Annotated[
+        int | None, typer.Option(min=10, help="Video frames per sequence (default 300, or 30 with --short).")
+    ] = None,
     seed: Annotated[int, typer.Option(min=0, help="Seed of scene, motion variations and noise (same seed, same bytes).")] = 0,
     bvh: Annotated[Path | None, typer.Option(help="Play this BVH file instead of the built-in motion.")] = None,
     force: Annotated[bool, typer.Option(help="Regenerate complete sequences too (wipes a subject folder synth made with "
