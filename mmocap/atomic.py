@@ -21,6 +21,7 @@ import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TextIO
 
 from mmocap.errors import MmocapError
 
@@ -210,6 +211,17 @@ def write_bytes(path: str | Path, data: bytes) -> None:
 def write_text(path: str | Path, text: str) -> None:
     """Write ``text`` to ``path`` atomically, UTF-8 (see :func:`atomic_path` for the errors)."""
     write_bytes(path, text.encode("utf-8"))
+
+
+@contextlib.contextmanager
+def open_append(path: str | Path) -> Iterator[TextIO]:
+    """Open ``path`` to append UTF-8 text (rows of a file written as work proceeds, such as a run's poses.csv).
+
+    Not atomic by nature: a reader must ignore a partial last line. An ``OSError`` in the block or
+    on closing (a full disk) becomes MmocapError naming the file, which a write error alone does not.
+    """
+    with os_errors(path), open(path, "a", encoding="utf-8") as handle:
+        yield handle
 
 
 def write_files(texts: dict[str | Path, str]) -> None:

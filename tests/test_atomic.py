@@ -131,3 +131,15 @@ def test_files_written_together_appear_together(tmp_path):
     assert list(tmp_path.iterdir()) == []
     atomic.write_files({first: "a", second: "b"})
     assert (first.read_text(), second.read_text()) == ("a", "b")
+
+
+def test_appending_on_a_full_disk_names_the_file(tmp_path):
+    target = tmp_path / "poses.csv"
+    target.write_text("frame,fitness\n")
+    with file_size_limit(100), pytest.raises(MmocapError) as info:
+        with atomic.open_append(target) as rows:
+            for frame in range(100):
+                rows.write(f"{frame},0.5\n")
+                rows.flush()
+    assert str(info.value) == f"{target}: cannot write: File too large"
+    assert target.read_text().startswith("frame,fitness\n0,0.5\n")
