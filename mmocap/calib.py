@@ -528,10 +528,14 @@ def read_humaneva_cal(path: str | Path, name: str | None = None, width: int = 64
 
 def write_humaneva_cal(camera: Camera, path: str | Path) -> None:
     """Write ``camera`` as a HumanEva ``.cal`` file (atomically, full float64 precision, T in mm)."""
+    atomic.write_text(path, _cal_text(camera))
+
+
+def _cal_text(camera: Camera) -> str:
     K = camera.K
     values = [K[0, 0], K[1, 1], K[0, 2], K[1, 2], K[0, 1] / K[0, 0], *camera.dist, *camera.R.ravel()]
     values += list(camera.t * 1000.0)
-    atomic.write_text(path, "".join(f"{float(v)!r}\n" for v in values))
+    return "".join(f"{float(v)!r}\n" for v in values)
 
 
 def camera_order(name: str) -> tuple:
@@ -561,7 +565,7 @@ def _cal_files(folder: Path) -> list[Path]:
 
 
 def write_humaneva_folder(cameras: Sequence[Camera], folder: str | Path) -> list[Path]:
-    """Write one ``<name>.cal`` per camera into ``folder`` (T in mm; the image size is not stored)."""
+    """Write one ``<name>.cal`` per camera into ``folder`` (T in mm; the image size is not stored), all or none."""
     folder = Path(folder)
     if folder.suffix.lower() == ".cal":
         if len(cameras) != 1:
@@ -569,8 +573,7 @@ def write_humaneva_folder(cameras: Sequence[Camera], folder: str | Path) -> list
         write_humaneva_cal(cameras[0], folder)
         return [folder]
     paths = [folder / f"{cam.name}.cal" for cam in cameras]
-    for cam, file in zip(cameras, paths):
-        write_humaneva_cal(cam, file)
+    atomic.write_files({file: _cal_text(cam) for cam, file in zip(cameras, paths)})  # all or none
     return paths
 
 
