@@ -309,12 +309,12 @@ def test_a_gpu_that_cannot_run_the_kernel_fails_when_the_evaluator_is_built(monk
 @device
 def test_block_size_is_capped_by_what_the_compiled_kernel_can_launch(monkeypatch):
     body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=1)
-    # What the driver reports for a kernel of 96 registers a thread: 21 warps of 3,072 registers.
-    monkeypatch.setattr(cuda_module, "_launch_limits", lambda kernel, args: (672, 96))
+    # What the driver reports for the baseline's 80 registers a thread: 25 warps of 2,560 registers.
+    monkeypatch.setattr(cuda_module, "_launch_limits", lambda kernel, args: (800, 80))
     with pytest.raises(MmocapError) as caught:
-        CudaEvaluator(body, cameras, threads_per_block=704)
-    assert str(caught.value).startswith("threads_per_block: must be at most 672 on GPU 0 (")
-    assert str(caught.value).endswith("where the kernel uses 96 registers a thread and a block has 65,536; got 704")
+        CudaEvaluator(body, cameras, threads_per_block=832)
+    assert str(caught.value).startswith("threads_per_block: must be at most 800 on GPU 0 (")
+    assert str(caught.value).endswith("where the kernel uses 80 registers a thread and a block has 65,536; got 832")
     CudaEvaluator(body, cameras, threads_per_block=64)
 
 

@@ -178,20 +178,23 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
     all_bits = np.uint32(0xFFFFFFFF)
 
     @cuda.jit(device=True)
-    def patch_of(body, i, chi, patch, height, width):
-        """Vertex ``i``'s clipped patch ``(row_lo, row_hi, col_lo, col_hi)``, half-open; rows empty when not drawn."""
+    def draw_vertex(body, i, chi, patch, height, width, silhouettes, tile, n_words, p, c):
+        """Rasterise vertex ``i`` (the rule of ``docs/architecture.md``) into silhouette (p, c), or the tile.
+
+        Returns the (row min, row max, word min, word max) it touched, or ``(FAR, NONE)`` twice.
+        """
         j = np.int32(body[7, i])
         vx, vy, vz = body[0, i], body[1, i], body[2, i]
         facing = (_mul(body[3, i], chi[j, 12]) + _mul(body[4, i], chi[j, 13])) + _mul(body[5, i], chi[j, 14])
         if not facing > body[6, i]:
-            return zero, zero, zero, zero
+            return far, none, far, none
         w = ((_mul(chi[j, 8], vx) + _mul(chi[j, 9], vy)) + _mul(chi[j, 10], vz)) + chi[j, 11]
         if not w > MIN_DEPTH:
-            return zero, zero, zero, zero
+            return far, none, far, none
         u = (((_mul(chi[j, 0], vx) + _mul(chi[j, 1], vy)) + _mul(chi[j, 2], vz)) + chi[j, 3]) / w
         v = (((_mul(chi[j, 4], vx) + _mul(chi[j, 5], vy)) + _mul(chi[j, 6], vz)) + chi[j, 7]) / w
         if not (u > -MARGIN and u < np.float32(width) + MARGIN and v > -MARGIN and v < np.float32(height) + MARGIN):
-            return zero, zero, zero, zero
+            return far, none, far, none
         side = index(patch[j])
         first = index((side - one) // two)
         # math.floor returns a float on the CUDA target (an int on the CPU): convert explicitly.
@@ -200,8 +203,16 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
         col_lo, col_hi = _larger(c0, zero), _smaller(index(c0 + side), width)
         row_lo, row_hi = _larger(r0, zero), _smaller(index(r0 + side), height)
         if col_lo >= col_hi or row_lo >= row_hi:
-            return zero, zero, zero, zero
-        return row_lo, row_hi, col_lo, col_hi
+            return far, none, far, none
+        word_lo, word_hi = index(col_lo >> five), index(index(col_hi - one) >> five)
+        for row in range(row_lo, row_hi):
+            for word in range(word_lo, index(word_hi + one)):
+                bits = word_bits_of(col_lo, col_hi, word)
+                if shared_tile:
+                    cuda.atomic.or_(tile, index(index(row * n_words) + word), bits)
+                else:
+                    cuda.atomic.or_(silhouettes, (p, c, row, word), bits)
+        return row_lo, index(row_hi - one), word_lo, word_hi
 
     @cuda.jit(device=True)
     def word_bits_of(col_lo, col_hi, word):
@@ -302,18 +313,9 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
         stop = _smaller(index(start + span), n_vertices)
         row_min, row_max, word_min, word_max = far, none, far, none
         for i in range(index(start + tid), stop, index(cuda.blockDim.x)):
-            row_lo, row_hi, col_lo, col_hi = patch_of(body, i, chi, patch, height, image_width)
-            if row_lo < row_hi:
-                word_lo, word_hi = index(col_lo >> five), index(index(col_hi - one) >> five)
-                for row in range(row_lo, row_hi):
-                    for word in range(word_lo, index(word_hi + one)):
-                        bits = word_bits_of(col_lo, col_hi, word)
-                        if shared_tile:
-                            cuda.atomic.or_(tile, index(index(row * n_words) + word), bits)
-                        else:
-                            cuda.atomic.or_(silhouettes, (p, c, row, word), bits)
-                row_min, row_max = _smaller(row_min, row_lo), _larger(row_max, index(row_hi - one))
-                word_min, word_max = _smaller(word_min, word_lo), _larger(word_max, word_hi)
+            r0, r1, w0, w1 = draw_vertex(body, i, chi, patch, height, image_width, silhouettes, tile, n_words, p, c)
+            row_min, row_max = _smaller(row_min, r0), _larger(row_max, r1)
+            word_min, word_max = _smaller(word_min, w0), _larger(word_max, w1)
         # One box update per thread, not per vertex.
         if row_max >= 0:
             _lower(block_box, 0, row_min)
