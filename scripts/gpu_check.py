@@ -138,6 +138,20 @@ def _variant_table(variants: dict) -> list[str]:
     return lines
 
 
+def _goals(benches: list[dict], out: Path) -> list[str]:
+    """Issue 15's targets against what was measured (nothing when neither was)."""
+    goals = []
+    for result in benches:
+        row = next((row for row in result["rows"] if row["strategy"] == "cuda"), None)
+        if row is not None and result["settings"]["population"] == 500:
+            goals.append(f"cuda at population 500: {row['us_per_eval']:.2f} µs per (pose, camera) (goal <= 1)")
+    if (out / "track.json").exists():
+        fitness_ms = json.loads((out / "track.json").read_text(encoding="utf-8")).get("fitness_ms", {})
+        if "track_cuda" in fitness_ms:
+            goals.append(f"cuda fitness time per 1500-evaluation frame: {fitness_ms['track_cuda']:.1f} ms (goal <= 20)")
+    return ["", "Goals: " + "; ".join(goals) + "."] if goals else []
+
+
 def summary(out: Path) -> str:
     """The check's results as Markdown, ready for ``docs/benchmarks.md``: machine, tables, checks."""
     lines = []
@@ -171,6 +185,7 @@ def summary(out: Path) -> str:
         fitness = ", ".join(f"{name} {ms:.1f} ms" for name, ms in track.get("fitness_ms", {}).items())
         lines += ["", f"`mmocap track` (short S1_Walking): cuda poses {'equal' if track['same'] else 'DIFFER from'} "
                   f"threads-simd's ({track['verdict']}); fitness time per frame: {fitness or '-'}."]  # fmt: skip
+    lines += _goals(benches, out)
     if steps:
         lines += ["", "| step | result | seconds |", "| --- | --- | ---: |"]
         lines += [f"| {name} | {result} | {seconds} |" for name, result, seconds in steps]

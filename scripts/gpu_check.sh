@@ -6,13 +6,13 @@
 #   2. the device tests for real (tests/test_kernels_cuda.py with MMOCAP_REAL_GPU=1);
 #   3. the stress test: 300 full-size generations of varying populations, exact every time, the
 #      device scratch clean afterwards;
-#   4. `mmocap bench` of threads-simd, cuda and (2+ GPUs) multi-cuda at 27,393 vertices for
+#   4. the tiny device cases under compute-sanitizer memcheck, racecheck and synccheck, when it
+#      is installed;
+#   5. `mmocap bench` of threads-simd, cuda and (2+ GPUs) multi-cuda at 27,393 vertices for
 #      populations 15, 100 and 500;
-#   5. one short `mmocap track` with cuda whose poses must equal threads-simd's (the short
+#   6. one short `mmocap track` with cuda whose poses must equal threads-simd's (the short
 #      synthetic S1_Walking, rendered into the output folder meanwhile);
-#   6. the cuda kernel variants timed side by side (scripts/gpu_check.py variants);
-#   7. the tiny device cases under compute-sanitizer memcheck, racecheck and synccheck, when it
-#      is installed.
+#   7. the cuda kernel variants timed side by side (scripts/gpu_check.py variants).
 #
 # Everything goes to files in the output folder: gpu_check.log (all output), steps.tsv, the
 # bench_p*.json, variants.json, track.json, versions.txt and gpu_check.md, the Markdown to paste
@@ -110,7 +110,7 @@ if ((n_gpus > 0 && !dry_run)); then
     synth_pid=$!
 fi
 
-step versions 60 bash -c "{ nvidia-smi || true; python -c '
+step versions 60 bash -c "{ nvidia-smi || true; uptime; python -c '
 import sys, numba, numpy
 from numba import cuda
 from mmocap.kernels.cuda import cuda_available, device_names
@@ -118,14 +118,29 @@ print(\"python\", sys.version.split()[0], \"numpy\", numpy.__version__, \"numba\
 print(\"cuda_available:\", cuda_available())
 print(\"device_names:\", device_names())
 if cuda_available()[0]:
-    print(\"cuda: driver\", \".\".join(map(str, cuda.cudadrv.driver.driver.get_version())),
-          \"runtime\", \".\".join(map(str, cuda.runtime.get_version())),
-          \"compute capability\", \".\".join(map(str, cuda.get_current_device().compute_capability)))
+    try:
+        print(\"cuda: driver\", \".\".join(map(str, cuda.cudadrv.driver.driver.get_version())),
+              \"runtime\", \".\".join(map(str, cuda.runtime.get_version())),
+              \"compute capability\", \".\".join(map(str, cuda.get_current_device().compute_capability)))
+    except Exception as error:
+        print(\"cuda: versions unknown:\", error)
 '; } 2>&1 | tee '$out/versions.txt'"
 
-device_tests=(env MMOCAP_REAL_GPU=1 python -m pytest -q -p no:cacheprovider -rs tests/test_kernels_cuda.py)
-! on_gpu tests || step tests 120 "${device_tests[@]}" -k "not stress"
-! on_gpu stress || step stress 120 "${device_tests[@]}" -k stress
+pytest_cuda=(python -m pytest -q -p no:cacheprovider -rs tests/test_kernels_cuda.py)
+! on_gpu tests || step tests 120 env MMOCAP_REAL_GPU=1 "${pytest_cuda[@]}" -k "not stress"
+! on_gpu stress || step stress 120 env MMOCAP_REAL_GPU=1 "${pytest_cuda[@]}" -k stress
+
+# The tiny device cases (the shared-tile variant for racecheck's sake) under each sanitizer tool.
+if on_gpu sanitizer; then
+    if command -v compute-sanitizer >/dev/null; then
+        for tool in memcheck racecheck synccheck; do
+            step "sanitizer-$tool" 60 env MMOCAP_REAL_GPU=1 compute-sanitizer --tool "$tool" --error-exitcode 1 \
+                "${pytest_cuda[@]}" -k "two-cameras or shared-tile"
+        done
+    else
+        skip sanitizer "compute-sanitizer is not installed"
+    fi
+fi
 
 # The bench: the GPU strategies with a GPU; at toy size with numpy alone in a dry run.
 if ((dry_run)); then
@@ -146,7 +161,7 @@ if on_gpu track; then
     step synth 150 bash -c "while kill -0 $synth_pid 2>/dev/null; do sleep 1; done
         python -m mmocap.cli synth S1_Walking --short --root '$seqroot'"
     for strategy in cuda threads-simd; do
-        step "track-$strategy" 60 python -m mmocap.cli track --quiet --strategy "$strategy" --set sequence.short=true \
+        step "track-$strategy" 90 python -m mmocap.cli track --quiet --strategy "$strategy" --set sequence.short=true \
             --set "sequence.root=$seqroot" --out "$out/track_$strategy"
     done
     step track-same-poses 30 python scripts/gpu_check.py same-poses "$out/track_cuda/poses.csv" \
@@ -155,17 +170,6 @@ fi
 
 ! on_gpu variants || step variants 75 python scripts/gpu_check.py variants "$out/variants.json" \
     --populations 15 100 500 --repeats 10 --budget-s 1
-
-if on_gpu sanitizer; then
-    if command -v compute-sanitizer >/dev/null; then
-        for tool in memcheck racecheck synccheck; do
-            step "sanitizer-$tool" 60 compute-sanitizer --tool "$tool" --error-exitcode 1 "${device_tests[@]}" \
-                -k "two-cameras or shared-tile"
-        done
-    else
-        skip sanitizer "compute-sanitizer is not installed"
-    fi
-fi
 
 step summary 30 python scripts/gpu_check.py summary "$out"
 

@@ -95,3 +95,5 @@ def test_summary_has_the_gpu_every_population_and_the_checks(tmp_path):
     assert "| 500 | 0.120 | 0.100 | 6.5 |" in markdown and "| registers a thread | 90 | 54 | |" in markdown
     assert "cuda poses equal threads-simd's (all 30 frames equal); fitness time per frame: track_cuda 12.5 ms." in markdown
     assert "| sanitizer-racecheck | FAILED (exit 1) | 30 |" in markdown
+    assert ("Goals: cuda at population 500: 0.12 µs per (pose, camera) (goal <= 1); "
+            "cuda fitness time per 1500-evaluation frame: 12.5 ms (goal <= 20).") in markdown  # fmt: skip
