@@ -13,9 +13,8 @@ Data movement
 - :meth:`~mmocap.kernels.base.FitnessEvaluator.set_masks`: the frame's masks, bit-packed into
   ``(C, H, ceil(W / 32)) uint32`` (32x less to read than bytes when counting, and the same layout
   as the silhouettes, so that ``popc(m & f)`` counts 32 pixels at once), once per frame.
-- per generation: the base class's projection parameters go in, packed into one
-  ``P x C x 16 x 16`` float32 array (7 KiB a pose at 7 cameras, from page-locked memory on the
-  evaluator's stream), one kernel launch, and one ``P x C x 8`` int32 record per (pose, camera)
+- per generation: the base class's projection parameters go in as they are (chi, camera-local
+  centres and patch sides: 7 KiB a pose at 7 cameras, on the evaluator's stream), one kernel launch, and one ``P x C x 8`` int32 record per (pose, camera)
   comes back with ``|M|`` and ``|M ∩ F|``. Scratch (bit-packed silhouettes, the records with their
   bounding boxes and tickets) is allocated when the population first reaches a size, after
   checking the device's free memory, and reused after; the kernel leaves it cleared, so nothing
@@ -60,7 +59,6 @@ from mmocap.kernels.cuda_kernels import (
     N_JOINTS,
     OVERLAP,
     PARAM_COLUMNS,
-    PATCH_COLUMN,
     ROW_MAX,
     ROW_MIN,
     TICKET,
@@ -189,8 +187,9 @@ class _Plan:
     """Everything a launch of one population size needs, built once per size."""
 
     launch: object  # the kernel configured with its grid, block, stream and shared memory
-    host_params: np.ndarray  # (n, C, 16, 16) float32, page-locked
-    params: object  # the device slice the host parameters go to
+    chi: object  # device slices the population's parameters go to
+    cam_local: object
+    patch: object
     host_views: np.ndarray  # (n, C, 8) int32, page-locked
     views: object
     model: np.ndarray  # (n, C) int32 views into host_views
@@ -250,7 +249,7 @@ class _DeviceWorker:
     def _warm_up(self) -> None:
         """Compile for this device, refuse a block it cannot launch, and launch once on a pose that draws nothing."""
         with self._gpu:
-            args = (self._params, self._body, self._scene.width, self._masks, self._silhouettes, self._views)
+            args = (self._chi, self._cam_local, self._patch, self._body, self._scene.width, self._masks, self._silhouettes, self._views)
             limit, registers = _launch_limits(self._kernel, args)
         if self._threads > limit:
             raise MmocapError(
@@ -260,10 +259,11 @@ class _DeviceWorker:
             )
         # One block for pose 0 and camera 0, whose zero chi puts every vertex at depth 0, behind
         # MIN_DEPTH: nothing is drawn, and the record (which starts at -1) must read 0, 0.
-        self._host_params[:1] = 0
-        self._host_params[:1, :, :, PATCH_COLUMN] = 1
+        n_cameras = self._scene.n_cameras
         with self._gpu:
-            self._params[:1].copy_to_device(self._host_params[:1], stream=self._stream)
+            self._chi[:1].copy_to_device(np.zeros((1, n_cameras, N_JOINTS, 12), np.float32), stream=self._stream)
+            self._cam_local[:1].copy_to_device(np.zeros((1, n_cameras, N_JOINTS, 3), np.float32), stream=self._stream)
+            self._patch[:1].copy_to_device(np.ones((1, n_cameras, N_JOINTS), np.int32), stream=self._stream)
             self._kernel[(1, 1, 1), self._threads, self._stream, self._shared_bytes](*args)
             self._views[:1].copy_to_host(self._host_views[:1], stream=self._stream)
             self._stream.synchronize()
@@ -294,13 +294,14 @@ class _DeviceWorker:
                 )
             self._plans.clear()
             self._capacity = 0
-            self._params = self._silhouettes = self._views = None
+            self._chi = self._cam_local = self._patch = self._silhouettes = self._views = None
             views = np.zeros((n_poses, n_cameras, VIEW_FIELDS), dtype=np.int32)
             views[..., [ROW_MIN, WORD_MIN]], views[..., [ROW_MAX, WORD_MAX]] = BOX_EMPTY
             views[..., [MODEL, OVERLAP]] = -1  # so that the warm-up can tell a launch that ran
-            self._host_params = cuda.pinned_array((n_poses, n_cameras, N_JOINTS, PARAM_COLUMNS), dtype=np.float32)
             self._host_views = cuda.pinned_array(views.shape, dtype=np.int32)
-            self._params = cuda.device_array(self._host_params.shape, dtype=np.float32, stream=self._stream)
+            self._chi = cuda.device_array((n_poses, n_cameras, N_JOINTS, 12), dtype=np.float32, stream=self._stream)
+            self._cam_local = cuda.device_array((n_poses, n_cameras, N_JOINTS, 3), dtype=np.float32, stream=self._stream)
+            self._patch = cuda.device_array((n_poses, n_cameras, N_JOINTS), dtype=np.int32, stream=self._stream)
             self._silhouettes = cuda.to_device(np.zeros((n_poses, n_cameras, height, self._words), np.uint32), stream=self._stream)
             self._views = cuda.to_device(views, stream=self._stream)
             self._stream.synchronize()
@@ -318,7 +319,7 @@ class _DeviceWorker:
                 launch = self._kernel[configuration]
             plan = _Plan(
                 launch=launch,
-                host_params=self._host_params[:n], params=self._params[:n],
+                chi=self._chi[:n], cam_local=self._cam_local[:n], patch=self._patch[:n],
                 host_views=host_views, views=self._views[:n],
                 model=host_views[:, :, MODEL], overlap=host_views[:, :, OVERLAP],
             )  # fmt: skip
@@ -332,17 +333,21 @@ class _DeviceWorker:
             self._stream.synchronize()
 
     def submit(self, chi: np.ndarray, cam_local: np.ndarray, patch: np.ndarray) -> None:
-        """Start evaluating n >= 1 poses' parameters (``ProjectionParameters`` fields) without waiting."""
+        """Start evaluating n >= 1 poses' parameters (C-contiguous ``ProjectionParameters`` fields) without waiting.
+
+        The parameters are copied as they are (the driver stages pageable memory itself): packing
+        them into one page-locked array first took 6.5 ms at population 500 and 7 cameras, five
+        times a contiguous copy of chi (2-core machine under load).
+        """
         n = chi.shape[0]
         self._reserve(n)
         plan = self._plan(n)
-        host = plan.host_params
-        host[..., :12] = chi
-        host[..., 12:PATCH_COLUMN] = cam_local
-        host[..., PATCH_COLUMN] = patch
         with self._gpu:
-            plan.params.copy_to_device(host, stream=self._stream)
-            plan.launch(self._params, self._body, self._scene.width, self._masks, self._silhouettes, self._views)
+            plan.chi.copy_to_device(chi, stream=self._stream)
+            plan.cam_local.copy_to_device(cam_local, stream=self._stream)
+            plan.patch.copy_to_device(patch, stream=self._stream)
+            plan.launch(self._chi, self._cam_local, self._patch, self._body, self._scene.width, self._masks,
+                        self._silhouettes, self._views)  # fmt: skip
             plan.views.copy_to_host(plan.host_views, stream=self._stream)
 
     def collect(self, n: int) -> tuple[np.ndarray, np.ndarray]:

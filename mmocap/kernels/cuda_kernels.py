@@ -5,9 +5,8 @@ projection, fitness reduction) in a single launch over a grid ``(B, C, P)`` of `
 blocks, where the B blocks of a (pose, camera) share its N vertices
 (``B = ceil(N / (TB * vertices_per_thread))``):
 
-1. **Parameters.** Every block copies the 16 rows of its (pose, camera) -- chi, the camera-local
-   centre and the patch side of each joint, i.e. ``base.projection_parameters``'s output packed by
-   the host -- into shared memory (1 KiB, coalesced).
+1. **Parameters.** Every block copies its (pose, camera)'s chi matrices, camera-local centres and
+   patch sides (``base.projection_parameters``'s output for its 16 joints) into shared memory.
 2. **Vertex projection.** A thread per vertex and pass (coalesced structure-of-arrays reads),
    back-face culling, the patch ORed into a bit-packed ``(H, ceil(W / 32)) uint32`` silhouette
    with one ``atomic.or_`` per touched (row, word); the block also reduces the bounding box of the
@@ -76,10 +75,8 @@ MIN_DEPTH = np.float32(1e-3)
 MARGIN = np.float32(64.0)
 N_JOINTS = 16
 HALF = np.float32(0.5)
-# Columns of a (pose, camera, joint) parameter row: chi (12), camera-local centre (3), patch side
-# (a small integer, exact in float32).
+# Columns of a joint's row of shared parameters: chi (12), then the camera-local centre (3).
 PARAM_COLUMNS = 16
-PATCH_COLUMN = 15
 # Rows of the body array: vx, vy, vz, nx, ny, nz, ndotv, joint (a small integer, exact in float32).
 BODY_ROWS = 8
 # Fields of a (pose, camera) record in the views array (int32; 8 keeps records 32-byte aligned).
@@ -253,7 +250,7 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
             cuda.atomic.add(totals, 0, np.int32(model))
             cuda.atomic.add(totals, 1, np.int32(overlap))
 
-    def silhouette_counts(params, body, width, masks, silhouettes, views):
+    def silhouette_counts(chi_in, cam_in, patch_in, body, width, masks, silhouettes, views):
         """Counts of every (pose, camera) of a population, in one launch.
 
         Grid ``(B, C, P)``, blocks of ``TB`` threads: ``blockIdx.y`` = camera, ``blockIdx.z`` =
@@ -262,9 +259,11 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
 
         Parameters
         ----------
-        params : (>=P, C, 16, 16) float32
-            Per (pose, camera, joint): chi (12, row-major), the camera-local centre (3) and the
-            patch side in pixels, from ``base.projection_parameters``.
+        chi_in : (>=P, C, 16, 12) float32
+        cam_in : (>=P, C, 16, 3) float32
+        patch_in : (>=P, C, 16) int32
+            ``base.projection_parameters``'s chi (row-major 3x4), camera-local centres and patch
+            sides in pixels.
         body : (8, N) float32
             Rows ``vx, vy, vz, nx, ny, nz, ndotv`` and the joint of each vertex.
         width : int
@@ -293,10 +292,12 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
         height, n_words, image_width = index(masks.shape[1]), index(masks.shape[2]), index(width)
         for item in range(tid, N_JOINTS * PARAM_COLUMNS, cuda.blockDim.x):
             j, q = item // PARAM_COLUMNS, item % PARAM_COLUMNS
-            value = params[p, c, j, q]
-            chi[j, q] = value
-            if q == PATCH_COLUMN:
-                patch[j] = np.int32(value)
+            if q < 12:
+                chi[j, q] = chi_in[p, c, j, q]
+            elif q < 15:
+                chi[j, q] = cam_in[p, c, j, q - 12]
+            else:
+                patch[j] = patch_in[p, c, j]
         if shared_tile:
             for k in range(index(tid), index(height * n_words), index(cuda.blockDim.x)):
                 tile[k] = 0
