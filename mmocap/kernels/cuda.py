@@ -257,10 +257,12 @@ class _DeviceWorker:
                 f"and a block has 65,536; got {self._threads}",
                 source="threads_per_block",
             )
-        # One block for pose 0 and camera 0, whose zero chi puts every vertex at depth 0, behind
-        # MIN_DEPTH: nothing is drawn, and the record (which starts at -1) must read 0, 0.
+        # One block for pose 0 and camera 0 over a block's worth of zero vertices (same array types,
+        # so the same compiled kernel): none faces the camera, nothing is drawn, and the record
+        # (which starts at -1) must read 0, 0.
         n_cameras = self._scene.n_cameras
         with self._gpu:
+            args = (*args[:3], cuda.to_device(np.zeros((BODY_ROWS, self._threads), np.float32), stream=self._stream), *args[4:])
             self._chi[:1].copy_to_device(np.zeros((1, n_cameras, N_JOINTS, 12), np.float32), stream=self._stream)
             self._cam_local[:1].copy_to_device(np.zeros((1, n_cameras, N_JOINTS, 3), np.float32), stream=self._stream)
             self._patch[:1].copy_to_device(np.ones((1, n_cameras, N_JOINTS), np.int32), stream=self._stream)
