@@ -32,14 +32,14 @@ devices before any is waited for, and the counts are gathered in population orde
 Expected speed (an estimate: no GPU was available when this was written)
 ------------------------------------------------------------------------
 Setting: 27,393 vertices, 640x480, 7 cameras, 2 px patches. Per (pose, camera) the kernel issues
-~27k vertex iterations of ~70 instructions, ~28k ``red.or`` atomics (half the vertices face the
+~27k vertex iterations of ~90 instructions, ~28k ``red.or`` atomics (half the vertices face the
 camera, 2 patch rows each; ~0.2 µs at ~10^11 L2 atomics/s) and counts ~2k words of the
 silhouette's bounding box: ~0.3 µs when the GPU is full. A generation of 15 poses (105 views,
 ~2,800 blocks) is bound by each block's latencies (ticket, the last block's count): ~20-30 µs.
 The host side is the larger cost: ``base.projection_parameters`` took 8.5 µs a pose at
 population 15 and 14 µs at 500 on the 2-core development machine under load (of which forward
-kinematics 2.5-3.5 µs), then packing, the launch (tens of µs), two copies and a synchronisation.
-``scripts/gpu_check.sh`` measures both sides.
+kinematics 2.5-3.5 µs), then four copies (three in, one out), the launch (tens of µs) and a
+synchronisation. ``scripts/gpu_check.sh`` measures both sides.
 """
 
 from __future__ import annotations
