@@ -11,7 +11,7 @@
 #   5. `mmocap bench` of threads-simd, cuda and (2+ GPUs) multi-cuda at 27,393 vertices for
 #      populations 15, 100 and 500;
 #   6. one short `mmocap track` with cuda whose poses must equal threads-simd's (the short
-#      synthetic S1_Walking, rendered into the output folder meanwhile);
+#      synthetic S1_Walking, rendered into a temporary folder meanwhile);
 #   7. the cuda kernel variants timed side by side (scripts/gpu_check.py variants).
 #
 # Everything goes to files in the output folder: gpu_check.log (all output), steps.tsv, the
@@ -25,8 +25,6 @@
 # Usage: bash scripts/gpu_check.sh [--dry-run] [--out DIR]   (from anywhere; DIR defaults to
 # $OUT if set, else a new temporary folder). Exit status: 1 if any step failed, else 0.
 set -uo pipefail
-cd "$(dirname "$0")/.."
-export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"  # this checkout's mmocap, installed or not
 
 dry_run=0
 out="${OUT:-}"
@@ -42,6 +40,8 @@ done
 [[ -n $out ]] || out=$(mktemp -d "${TMPDIR:-/tmp}/gpu_check.XXXXXX")
 mkdir -p "$out" || exit 2
 out=$(cd "$out" && pwd)
+cd "$(dirname "$0")/.." || exit 2
+export PYTHONPATH="$PWD${PYTHONPATH:+:$PYTHONPATH}"  # this checkout's mmocap, installed or not
 log="$out/gpu_check.log"
 : >"$log"
 : >"$out/steps.tsv"
@@ -102,10 +102,12 @@ on_gpu() {  # on_gpu NAME: true when NAME can run; else records it as skipped, s
     return 1
 }
 
-seqroot="$out/sequences"
 synth_pid=
 if ((n_gpus > 0 && !dry_run)); then
-    # Render the short sequence on the CPU while the device tests run (about a minute).
+    # Render the short sequence (~120 MB, kept out of the output folder) on the CPU while the
+    # device tests run: about a minute.
+    seqroot=$(mktemp -d "${TMPDIR:-/tmp}/gpu_check_sequences.XXXXXX")
+    trap 'kill $synth_pid 2>/dev/null; rm -rf "$seqroot"' EXIT
     python -m mmocap.cli synth S1_Walking --short --root "$seqroot" >"$out/synth.log" 2>&1 &
     synth_pid=$!
 fi
