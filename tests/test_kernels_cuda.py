@@ -6,10 +6,12 @@ numba first, so the device cases of this module run in one of two ways:
 - normally (no GPU): :func:`test_device_cases_in_the_simulator` runs this very file again in a
   subprocess with ``NUMBA_ENABLE_CUDASIM=1``, where the device cases run on tiny scenes;
 - on a GPU machine, ``MMOCAP_REAL_GPU=1 pytest tests/test_kernels_cuda.py`` runs them in-process on
-  the real device, plus a full-size scene (``scripts/gpu_check.sh`` does this).
+  the real device, plus a full-size scene and the stress test (``scripts/gpu_check.sh`` does this).
 
-The host cases (no-GPU error, chunking, mask packing, PTX without fused multiply-adds) run in the
-ordinary process.
+The host cases (no-GPU error, chunking, mask packing, kernel constants and variants, error
+messages, PTX without fused multiply-adds) run in the ordinary process. Failures of the device or
+toolkit are injected by making the launch raise numba's own CUDA error types: that tests our
+handling of them, not the device.
 """
 
 from __future__ import annotations
