@@ -392,7 +392,8 @@ def test_stress_generations_with_varying_populations_match_the_reference():
 
     ``threads-simd`` checks every generation (it is exact against the reference, see
     tests/test_kernels_cpu.py) and the ``numpy`` reference itself every 25th; the masks change every
-    25 generations, as frames do. ``MMOCAP_STRESS_GENERATIONS`` sets the count (300).
+    25 generations, as frames do. ``MMOCAP_STRESS_GENERATIONS`` (300) and ``MMOCAP_STRESS_SIZES``
+    (comma-separated populations, drawn at random) tune it.
     """
     generations = int(os.environ.get("MMOCAP_STRESS_GENERATIONS", "300"))
     body, cameras, masks, _ = tiny_scene(27393, 640, 480, n_cameras=7, n_poses=1, seed=8)
@@ -400,7 +401,7 @@ def test_stress_generations_with_varying_populations_match_the_reference():
     names = ["cuda"] + (["multi-cuda"] if len(cuda.gpus) > 1 else [])
     evaluators = {name: make_evaluator(name, body, cameras) for name in names}
     checker, reference = make_evaluator("threads-simd", body, cameras), make_evaluator("numpy", body, cameras)
-    sizes = [1, 2, 7, 15, 20, 33, 64, 100, 500]
+    sizes = [int(s) for s in os.environ.get("MMOCAP_STRESS_SIZES", "1,2,7,15,20,33,64,100,500").split(",")]
     for generation in range(generations):
         if generation % 25 == 0:
             frame = masks if generation == 0 else np.roll(masks, int(rng.integers(-20, 20)), axis=2) ^ (rng.random(masks.shape) < 0.01)
