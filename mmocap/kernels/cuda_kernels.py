@@ -37,7 +37,7 @@ Variants
 them give the same counts (the tests check each one):
 
 - ``int32-index``: index arithmetic in int32 instead of int64 (numba widens integer arithmetic
-  to 64 bits; the casts let LLVM narrow it back), fewer registers, ``popc.b32``;
+  to 64 bits; the casts let LLVM narrow it back): 56 registers instead of 80 on sm_90;
 - ``one-fence``: one ``threadfence`` by the ticket-taking thread after the block's barrier
   instead of one per thread (PTX fences are cumulative: the barrier orders every thread's
   atomics before that fence, as cooperative groups' grid sync relies on);
