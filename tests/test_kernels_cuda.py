@@ -149,6 +149,17 @@ def test_kernel_constants_are_the_ones_of_base_and_skeleton():
     assert {name for name in imported if name and name.startswith("mmocap")} == {"mmocap.errors"}
 
 
+@pytest.mark.skipif(SIMULATED, reason="the simulator caches nothing")
+def test_each_cached_variant_has_its_own_cache_key():
+    """numba keys the on-disk cache on the kernel's closure: the variants must not load each other."""
+    codegen = types.SimpleNamespace(magic_tuple=lambda: ("nvptx64-nvidia-cuda", (9, 0), ""))
+    labels = ("baseline", "int32-index", "one-fence", "shared-tile", "int32-index,one-fence,shared-tile")
+    keys = {cuda_kernels.build_kernel(KernelVariant.parse(label))._cache._index_key((), codegen) for label in labels}
+    assert len(keys) == len(labels)
+    # The register cap is a jit option, which the key does not see: that kernel is not cached.
+    assert type(cuda_kernels.build_kernel(KernelVariant.parse("registers-64"))._cache).__name__ == "NullCache"
+
+
 def test_variants_parse_and_name_themselves():
     variant = KernelVariant.parse("one-fence, int32-index,registers-64")
     assert variant == KernelVariant(int32_index=True, one_fence=True, max_registers=64)

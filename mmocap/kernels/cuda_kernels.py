@@ -163,7 +163,7 @@ def _raise(box, k, value):
 
 @functools.cache
 def build_kernel(variant: KernelVariant = KernelVariant()):
-    """The fused kernel of ``variant`` (compiled on first launch; cached on disk per variant).
+    """The fused kernel of ``variant``, compiled on first launch and cached on disk (but with a register cap).
 
     The variant's choices are closure constants: numba prunes the branches they rule out, and
     its cache keys each compiled kernel on the closure's values.
@@ -358,9 +358,12 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
             views[p, c, MODEL] = totals[0]
             views[p, c, OVERLAP] = totals[1]
 
-    # The simulator has no registers to limit.
-    options = {} if variant.max_registers is None or config.ENABLE_CUDASIM else {"max_registers": variant.max_registers}
-    return cuda.jit(cache=True, **options)(silhouette_counts)
+    if variant.max_registers is None:
+        return cuda.jit(cache=True)(silhouette_counts)
+    # numba's cache key has the closure but not the jit options: a capped kernel would load the
+    # uncapped one from disk, so it is not cached. (The simulator has no registers to cap.)
+    options = {} if config.ENABLE_CUDASIM else {"max_registers": variant.max_registers}
+    return cuda.jit(cache=False, **options)(silhouette_counts)
 
 
 def tile_bytes(variant: KernelVariant, height: int, words: int) -> int:
