@@ -179,10 +179,12 @@ def test_toolkit_and_driver_errors_read_as_one_line():
 
     old_gpu = NvvmSupportError("GPU compute capability 3.5 is not supported(requires >=5.0)")
     assert device_error_message(old_gpu) == (
-        "GPU compute capability 3.5 is not supported(requires >=5.0) by this CUDA toolkit (install one that supports this GPU)"
+        "GPU compute capability 3.5 is not supported(requires >=5.0): this CUDA toolkit cannot build code for this GPU "
+        "(install one that supports it)"
     )
     new_ptx = CudaAPIError(222, "Call to cuModuleLoadDataEx results in CUDA_ERROR_UNSUPPORTED_PTX_VERSION")
     assert "newer than the NVIDIA driver" in device_error_message(new_ptx)
+    assert "newer than the NVIDIA driver" in device_error_message(RuntimeError("ptxas fatal: Unsupported .version 8.8"))
     assert "out of device memory" in device_error_message(CudaAPIError(2, "CUDA_ERROR_OUT_OF_MEMORY"))
     assert device_error_message(CudaAPIError(999, "first line\nsecond line")) == "[999] first line"
 

@@ -156,13 +156,13 @@ def _device_error_types() -> tuple[type, ...]:
 
 def device_error_message(error: BaseException) -> str:
     """What a numba CUDA error means for the user, in one line (the error's first line, with a hint)."""
-    text = str(error)
-    if "OUT_OF_MEMORY" in text:
+    text = str(error).lower()
+    if "out_of_memory" in text:
         return "out of device memory (free some, or evaluate smaller populations)"
-    if "UNSUPPORTED_PTX_VERSION" in text or ("PTX" in text and "unsupported" in text.lower()):
+    if "unsupported_ptx_version" in text or ("ptx" in text and "unsupported" in text):
         return "the CUDA toolkit is newer than the NVIDIA driver (update the driver, or install an older toolkit)"
-    if "compute capability" in text and "not supported" in text:
-        return f"{_first_line(error)} by this CUDA toolkit (install one that supports this GPU)"
+    if "no_binary_for_gpu" in text or ("compute capability" in text and "not supported" in text):
+        return f"{_first_line(error)}: this CUDA toolkit cannot build code for this GPU (install one that supports it)"
     return _first_line(error)
 
 
