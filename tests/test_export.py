@@ -116,7 +116,7 @@ def run(tmp_path, monkeypatch):
     folder = tmp_path / "run"
     body, frames, poses = write_run_folder(folder)
     sequence = fake_sequence(body, poses)
-    monkeypatch.setattr("mmocap.track.open_configured_sequence", lambda config, progress=True: sequence)
+    monkeypatch.setattr("mmocap.run_folder.open_configured_sequence", lambda config, **options: sequence)
     return folder, body, frames, poses
 
 
@@ -332,3 +332,56 @@ def test_results_commands_import_nothing_heavy():
 
     code = "import sys, mmocap.cli_results; print(sorted(m for m in ('numba', 'cma', 'cv2', 'matplotlib') if m in sys.modules))"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
+
+
+@pytest.mark.parametrize("fmt", ["trc", "bvh", "c3d", "csv"])
+def test_export_on_a_full_disk_is_one_error_and_writes_nothing(run, fmt):
+    from test_atomic import file_size_limit
+    from typer.testing import CliRunner
+
+    folder = run[0]
+    with file_size_limit(2000):
+        result = CliRunner().invoke(_cli_app(), ["export", str(folder), "--format", fmt])
+    assert isinstance(result.exception, MmocapError)
+    assert str(result.exception) == f"{folder / f'motion.{fmt}'}: cannot write: File too large"
+    assert not (folder / f"motion.{fmt}").exists() and not _no_leftovers(folder)
+
+
+def test_export_out_below_a_regular_file(run, tmp_path):
+    from typer.testing import CliRunner
+
+    (tmp_path / "notes").write_text("mine")
+    result = CliRunner().invoke(_cli_app(), ["export", str(run[0]), "--out", str(tmp_path / "notes" / "motion.trc")])
+    assert isinstance(result.exception, MmocapError) and "notes is a file, not a folder" in str(result.exception)
+    assert (tmp_path / "notes").read_text() == "mine"
+
+
+def test_bvh_frame_time_reads_back_as_the_rate(tmp_path, run):
+    folder, body, frames, poses = run
+    export.write_bvh(tmp_path / "a.bvh", body, frames, poses, rate=60.0)
+    line = next(line for line in (tmp_path / "a.bvh").read_text().splitlines() if line.startswith("Frame Time:"))
+    assert 1.0 / float(line.split(":")[1]) == 60.0  # 8 digits (0.01666667) would give 59.99998
+    with pytest.raises(MmocapError, match="frames are not consecutive"):
+        export.write_bvh(tmp_path / "gap.bvh", body, np.delete(frames, 1), np.delete(poses, 1, axis=0))
+    assert not (tmp_path / "gap.bvh").exists()
+def test_a_run_whose_synthetic_sequence_is_gone_says_how_to_make_it(tmp_path):
+    folder = tmp_path / "run"
+    write_run_folder(folder, with_config=False)
+    config = TrackConfig.model_validate(
+        {"sequence": {"short": True, "root": str(tmp_path / "gone")}, "body": {"vertices": N_VERTICES}, "output": {"folder": str(folder)}}
+    )
+    (folder / "run.json").write_text(json.dumps({"format": 1, "status": "complete", "config": config_to_dict(config)}))
+    with pytest.raises(MmocapError, match=rf"mmocap synth S1_Walking --root {tmp_path / 'gone'} --short"):
+        export.export_run(folder, "trc")
+    # nothing is rendered behind the user's back, and nothing is exported
+    assert not (tmp_path / "gone").exists() and not list(folder.glob("motion.*"))
+
+
+def test_a_damaged_row_in_the_middle_is_named_not_skipped(tmp_path):
+    write_run_folder(tmp_path / "run")
+    path = tmp_path / "run" / "poses.csv"
+    lines = path.read_text().split("\n")
+    lines[3] = "8,0.21,300"
+    path.write_text("\n".join(lines))
+    with pytest.raises(MmocapError, match=r"poses\.csv: line 4 has 3 fields, the header 56"):
+        export.read_poses(tmp_path / "run")
