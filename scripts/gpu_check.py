@@ -167,8 +167,8 @@ def summary(out: Path) -> str:
         lines.append(f"Host: {machine.get('cpu')}, {machine.get('cores')} cores; numba {versions.get('numba')}, "
                      f"numpy {versions.get('numpy')}, Python {machine.get('python')}.")  # fmt: skip
     if (out / "versions.txt").exists():
-        cuda_lines = [line for line in (out / "versions.txt").read_text(encoding="utf-8").splitlines() if line.startswith("cuda:")]
-        lines.extend(line.replace("cuda:", "CUDA:", 1) for line in cuda_lines)
+        versions_text = (out / "versions.txt").read_text(encoding="utf-8")
+        lines.extend(line.replace("cuda:", "CUDA:", 1) for line in versions_text.splitlines() if line.startswith("cuda:"))
     if benches:
         s = benches[0]["settings"]
         lines += ["", f"`mmocap bench`: {s['vertices'][0]} vertices, {s['width']}x{s['height']}, {s['n_cameras']} cameras; "

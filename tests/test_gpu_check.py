@@ -26,6 +26,7 @@ def _load_script():
 gpu_check = _load_script()
 
 
+@pytest.mark.slow
 @pytest.mark.skipif(sys.platform == "win32", reason="a bash script")
 def test_dry_run_skips_the_gpu_steps_and_writes_the_summary(tmp_path):
     out = tmp_path / "out"
@@ -53,10 +54,11 @@ def _write_poses(path: Path, rows: list[list[str]]) -> Path:
 
 
 def test_same_poses_ignores_timings_and_names_a_changed_pose(tmp_path):
-    cuda = _write_poses(tmp_path / "track_cuda" / "poses.csv", [["1", "0.25", "300", "4.0", "9", "0.1", "0.2"],
-                                                                  ["2", "0.26", "300", "6.0", "9", "0.1", "0.3"]])  # fmt: skip
-    cpu = _write_poses(tmp_path / "track_threads-simd" / "poses.csv", [["1", "0.25", "300", "40.0", "60", "0.1", "0.2"],
-                                                                       ["2", "0.26", "300", "50.0", "70", "0.1", "0.3"]])  # fmt: skip
+    frame_1, frame_2 = ["1", "0.25", "300"], ["2", "0.26", "300"]
+    cuda = _write_poses(tmp_path / "track_cuda" / "poses.csv", [frame_1 + ["4.0", "9", "0.1", "0.2"],
+                                                                  frame_2 + ["6.0", "9", "0.1", "0.3"]])  # fmt: skip
+    cpu = _write_poses(tmp_path / "track_threads-simd" / "poses.csv", [frame_1 + ["40.0", "60", "0.1", "0.2"],
+                                                                       frame_2 + ["50.0", "70", "0.1", "0.3"]])  # fmt: skip
     verdict = tmp_path / "track.json"
     assert gpu_check.main(["same-poses", str(cuda), str(cpu), "--json", str(verdict)]) == 0
     assert json.loads(verdict.read_text()) == {
@@ -64,15 +66,16 @@ def test_same_poses_ignores_timings_and_names_a_changed_pose(tmp_path):
         "verdict": "all 2 frames equal in every column but eval_ms, frame_ms",
         "fitness_ms": {"track_cuda": 5.0, "track_threads-simd": 45.0},
     }
-    moved = _write_poses(tmp_path / "moved" / "poses.csv", [["1", "0.25", "300", "4.0", "9", "0.1", "0.2"],
-                                                            ["2", "0.26", "300", "6.0", "9", "0.1", "0.30000001"]])  # fmt: skip
+    moved = _write_poses(tmp_path / "moved" / "poses.csv", [frame_1 + ["4.0", "9", "0.1", "0.2"],
+                                                            frame_2 + ["6.0", "9", "0.1", "0.30000001"]])  # fmt: skip
     assert gpu_check.same_poses(moved, cpu)[:2] == (False, "frame 2 differs in root_y")
     assert gpu_check.same_poses(moved, _write_poses(tmp_path / "short" / "poses.csv", []))[:2] == (False, "2 frames against 0")
 
 
 def _bench(population: int, rows: dict[str, tuple[float, float]]) -> dict:
     return {
-        "machine": {"cpu": "Test CPU", "cores": 16, "python": "3.11", "versions": {"numba": "0.68.1"}, "gpu": "NVIDIA H100 80GB HBM3"},
+        "machine": {"cpu": "Test CPU", "cores": 16, "python": "3.11", "versions": {"numba": "0.68.1"},
+                    "gpu": "NVIDIA H100 80GB HBM3"},  # fmt: skip
         "settings": {"vertices": [27393], "width": 640, "height": 480, "n_cameras": 7, "population": population},
         "rows": [{"strategy": name, "us_per_eval": us, "ms_per_call": ms} for name, (us, ms) in rows.items()],
     }
@@ -86,7 +89,8 @@ def test_summary_has_the_gpu_every_population_and_the_checks(tmp_path):
         "registers": {"baseline": [90], "int32-index": [54]},
         "rows": [{"population": 500, "us_per_eval": {"baseline": 0.12, "int32-index": 0.1}, "host_parameters_us_per_pose": 6.5}],
     }))  # fmt: skip
-    (tmp_path / "track.json").write_text(json.dumps({"same": True, "verdict": "all 30 frames equal", "fitness_ms": {"track_cuda": 12.5}}))
+    track = {"same": True, "verdict": "all 30 frames equal", "fitness_ms": {"track_cuda": 12.5}}
+    (tmp_path / "track.json").write_text(json.dumps(track))
     (tmp_path / "steps.tsv").write_text("tests\tpassed\t40\nsanitizer-racecheck\tFAILED (exit 1)\t30\n")
     markdown = gpu_check.summary(tmp_path)
     assert markdown.startswith("## GPU check: NVIDIA H100 80GB HBM3\n")

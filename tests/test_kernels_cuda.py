@@ -345,11 +345,15 @@ def test_out_of_device_memory_is_one_line(monkeypatch):
     memory = types.SimpleNamespace(get_memory_info=lambda: (1000, 8 * 2**30))
     with monkeypatch.context() as patch:
         patch.setattr(cuda_module.cuda, "current_context", lambda: memory)
-        with pytest.raises(MmocapError, match=r"^poses: 3 poses need 0 MiB of device memory on GPU 0 \(.*\), which has 0 MiB free$"):
+        message = r"^poses: 3 poses need 0 MiB of device memory on GPU 0 \(.*\), which has 0 MiB free$"
+        with pytest.raises(MmocapError, match=message):
             evaluator.counts(poses)
     # Or the allocation itself fails.
     with monkeypatch.context() as patch:
-        patch.setattr(cuda_module.cuda, "device_array", lambda *a, **k: (_ for _ in ()).throw(_cuda_api_error(2, "CUDA_ERROR_OUT_OF_MEMORY")))
+        def device_array(*args, **kwargs):
+            raise _cuda_api_error(2, "CUDA_ERROR_OUT_OF_MEMORY")
+
+        patch.setattr(cuda_module.cuda, "device_array", device_array)
         with pytest.raises(MmocapError, match=r"^cuda: GPU 0 \(.*\) cannot run the kernel: out of device memory"):
             evaluator.counts(poses)
     # Afterwards the evaluator still works.
@@ -401,7 +405,7 @@ def test_full_size_counts_equal_the_reference():
         _assert_matches_reference(evaluator, body, cameras, masks, poses)
 
 
-@pytest.mark.skipif(not REAL_GPU, reason="a stress test of the real device's concurrency (the simulator runs one block at a time)")
+@pytest.mark.skipif(not REAL_GPU, reason="a stress test of the device's concurrency (the simulator runs one block at a time)")
 def test_stress_generations_with_varying_populations_match_the_reference():
     """Hundreds of full-size generations, exact every time, and the scratch clean afterwards.
 
@@ -419,7 +423,8 @@ def test_stress_generations_with_varying_populations_match_the_reference():
     sizes = [int(s) for s in os.environ.get("MMOCAP_STRESS_SIZES", "1,2,7,15,20,33,64,100,500").split(",")]
     for generation in range(generations):
         if generation % 25 == 0:
-            frame = masks if generation == 0 else np.roll(masks, int(rng.integers(-20, 20)), axis=2) ^ (rng.random(masks.shape) < 0.01)
+            shifted = np.roll(masks, int(rng.integers(-20, 20)), axis=2) ^ (rng.random(masks.shape) < 0.01)
+            frame = masks if generation == 0 else shifted
             for evaluator in (*evaluators.values(), checker, reference):
                 evaluator.set_masks(frame)
         n = int(rng.choice(sizes))

@@ -14,12 +14,12 @@ Data movement
   ``(C, H, ceil(W / 32)) uint32`` (32x less to read than bytes when counting, and the same layout
   as the silhouettes, so that ``popc(m & f)`` counts 32 pixels at once), once per frame.
 - per generation: the base class's projection parameters go in as they are (chi, camera-local
-  centres and patch sides: 7 KiB a pose at 7 cameras, on the evaluator's stream), one kernel launch, and one ``P x C x 8`` int32 record per (pose, camera)
-  comes back with ``|M|`` and ``|M ∩ F|``. Scratch (bit-packed silhouettes, the records with their
-  bounding boxes and tickets) is allocated when the population first reaches a size, after
-  checking the device's free memory, and reused after; the kernel leaves it cleared, so nothing
-  is reset between launches. The slices and the launch configuration of each population size are
-  built once.
+  centres and patch sides: 7 KiB a pose at 7 cameras, on the evaluator's stream), one kernel
+  launch, and one ``P x C x 8`` int32 record per (pose, camera) comes back with ``|M|`` and
+  ``|M ∩ F|``. Scratch (bit-packed silhouettes, the records with their bounding boxes and
+  tickets) is allocated when the population first reaches a size, after checking the device's
+  free memory, and reused after; the kernel leaves it cleared, so nothing is reset between
+  launches. The slices and the launch configuration of each population size are built once.
 
 The kernel (:mod:`mmocap.kernels.cuda_kernels`) fuses Code 4's projection and fitness stages into
 one launch and reproduces the ``numpy`` reference's counts exactly; its docstring says how (the
@@ -229,7 +229,8 @@ class _DeviceWorker:
             with self._gpu:
                 self._stream = cuda.stream()
                 self._body = cuda.to_device(scene_body(scene), stream=self._stream)
-                self._masks = cuda.to_device(np.zeros((scene.n_cameras, scene.height, self._words), np.uint32), stream=self._stream)
+                masks = np.zeros((scene.n_cameras, scene.height, self._words), np.uint32)
+                self._masks = cuda.to_device(masks, stream=self._stream)
                 self._stream.synchronize()
             self._reserve(1)
             self._warm_up()
@@ -249,7 +250,8 @@ class _DeviceWorker:
     def _warm_up(self) -> None:
         """Compile for this device, refuse a block it cannot launch, and launch once on a pose that draws nothing."""
         with self._gpu:
-            args = (self._chi, self._cam_local, self._patch, self._body, self._scene.width, self._masks, self._silhouettes, self._views)
+            args = (self._chi, self._cam_local, self._patch, self._body, self._scene.width, self._masks,
+                    self._silhouettes, self._views)  # fmt: skip
             limit, registers = _launch_limits(self._kernel, args)
         if self._threads > limit:
             raise MmocapError(
@@ -304,7 +306,8 @@ class _DeviceWorker:
             self._chi = cuda.device_array((n_poses, n_cameras, N_JOINTS, 12), dtype=np.float32, stream=self._stream)
             self._cam_local = cuda.device_array((n_poses, n_cameras, N_JOINTS, 3), dtype=np.float32, stream=self._stream)
             self._patch = cuda.device_array((n_poses, n_cameras, N_JOINTS), dtype=np.int32, stream=self._stream)
-            self._silhouettes = cuda.to_device(np.zeros((n_poses, n_cameras, height, self._words), np.uint32), stream=self._stream)
+            silhouettes = np.zeros((n_poses, n_cameras, height, self._words), np.uint32)
+            self._silhouettes = cuda.to_device(silhouettes, stream=self._stream)
             self._views = cuda.to_device(views, stream=self._stream)
             self._stream.synchronize()
         self._capacity = n_poses
@@ -360,7 +363,13 @@ class _DeviceWorker:
         return plan.model, plan.overlap
 
     def scratch(self) -> tuple[np.ndarray, np.ndarray]:
-        """Host copies of the scratch the kernel must leave cleared: silhouettes ``(capacity, C, H, words) uint32`` and records ``(capacity, C, 8) int32``."""
+        """Host copies of the scratch the kernel must leave cleared.
+
+        Returns
+        -------
+        silhouettes : (capacity, C, H, ceil(W / 32)) uint32
+        views : (capacity, C, 8) int32
+        """
         with self._gpu:
             return self._silhouettes.copy_to_host(), self._views.copy_to_host()
 

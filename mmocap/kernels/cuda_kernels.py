@@ -109,12 +109,13 @@ class KernelVariant:
         """From ``"int32-index,one-fence,registers-64,shared-tile"`` (any subset; ``""`` or ``"baseline"`` for none)."""
         flags: dict = {}
         for name in (part.strip() for part in text.split(",")):
+            cap = name.removeprefix("registers-")
             if name in ("", "baseline"):
                 continue
             if name in ("int32-index", "one-fence", "shared-tile"):
                 flags[name.replace("-", "_")] = True
-            elif name.startswith("registers-") and name[len("registers-"):].isdigit() and 16 <= int(name[len("registers-"):]) <= 255:
-                flags["max_registers"] = int(name[len("registers-"):])
+            elif cap != name and cap.isdigit() and 16 <= int(cap) <= 255:
+                flags["max_registers"] = int(cap)
             else:
                 raise MmocapError(
                     f"unknown kernel variant {name!r}; combine int32-index, one-fence, shared-tile and registers-N (16..255)",
