@@ -162,6 +162,17 @@ def test_each_cached_variant_has_its_own_cache_key():
     assert type(cuda_kernels.build_kernel(KernelVariant.parse("registers-64"))._cache).__name__ == "NullCache"
 
 
+@pytest.mark.skipif(SIMULATED, reason="the simulator does not warn")
+def test_small_grids_launch_without_numba_occupancy_warnings():
+    """numba warns about grids under 128 blocks; the warm-up and small populations need them."""
+    from numba.core.errors import NumbaPerformanceWarning
+
+    kernel = cuda_kernels.build_kernel(KernelVariant())
+    with pytest.warns(NumbaPerformanceWarning, match="Grid size 1 will likely result in GPU under-utilization"):
+        kernel[(1, 1, 1), 64, 0, 0]
+    assert cuda_module._configured(kernel, ((1, 1, 1), 64, 0, 0)).griddim == (1, 1, 1)  # warnings are errors here
+
+
 def test_variants_parse_and_name_themselves():
     variant = KernelVariant.parse("one-fence, int32-index,registers-64")
     assert variant == KernelVariant(int32_index=True, one_fence=True, max_registers=64)

@@ -45,10 +45,12 @@ synchronisation. ``scripts/gpu_check.sh`` measures both sides.
 from __future__ import annotations
 
 import functools
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from numba import config, cuda
+from numba.core.errors import NumbaPerformanceWarning
 
 from mmocap.errors import MmocapError
 from mmocap.kernels.base import FitnessEvaluator, ProjectionParameters, Scene
@@ -178,6 +180,17 @@ def _launch_limits(kernel, args) -> tuple[int, int | None]:
     return compiled.max_threads_per_block, compiled.regs_per_thread
 
 
+def _configured(kernel, configuration):
+    """``kernel[configuration]``, without numba's warning for grids under 128 blocks.
+
+    Small populations, scenes and the warm-up launch need small grids; the warning would print on
+    every new population size (and fail the tests, where warnings are errors).
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaPerformanceWarning)
+        return kernel[configuration]
+
+
 def _launch_simulated(kernel, configuration, *args) -> None:
     kernel[configuration](*args)
 
@@ -268,7 +281,7 @@ class _DeviceWorker:
             self._chi[:1].copy_to_device(np.zeros((1, n_cameras, N_JOINTS, 12), np.float32), stream=self._stream)
             self._cam_local[:1].copy_to_device(np.zeros((1, n_cameras, N_JOINTS, 3), np.float32), stream=self._stream)
             self._patch[:1].copy_to_device(np.ones((1, n_cameras, N_JOINTS), np.int32), stream=self._stream)
-            self._kernel[(1, 1, 1), self._threads, self._stream, self._shared_bytes](*args)
+            _configured(self._kernel, ((1, 1, 1), self._threads, self._stream, self._shared_bytes))(*args)
             self._views[:1].copy_to_host(self._host_views[:1], stream=self._stream)
             self._stream.synchronize()
         counts = self._host_views[0, 0, [MODEL, OVERLAP]]
@@ -321,7 +334,7 @@ class _DeviceWorker:
             if config.ENABLE_CUDASIM:  # the simulator's kernel keeps one configuration, the last one made
                 launch = functools.partial(_launch_simulated, self._kernel, configuration)
             else:
-                launch = self._kernel[configuration]
+                launch = _configured(self._kernel, configuration)
             plan = _Plan(
                 launch=launch,
                 chi=self._chi[:n], cam_local=self._cam_local[:n], patch=self._patch[:n],
