@@ -13,14 +13,13 @@ Data movement
 - :meth:`~mmocap.kernels.base.FitnessEvaluator.set_masks`: the frame's masks, bit-packed into
   ``(C, H, ceil(W / 32)) uint32`` (32x less to read than bytes when counting, and the same layout
   as the silhouettes, so that ``popc(m & f)`` counts 32 pixels at once), once per frame.
-- per generation: the base class's projection parameters go in, packed into one
-  ``P x C x 16 x 16`` float32 array (7 KiB a pose at 7 cameras, from page-locked memory on the
-  evaluator's stream), one kernel launch, and one ``P x C x 8`` int32 record per (pose, camera)
-  comes back with ``|M|`` and ``|M ∩ F|``. Scratch (bit-packed silhouettes, the records with their
-  bounding boxes and tickets) is allocated when the population first reaches a size, after
-  checking the device's free memory, and reused after; the kernel leaves it cleared, so nothing
-  is reset between launches. The slices and the launch configuration of each population size are
-  built once.
+- per generation: the base class's projection parameters go in as they are (chi, camera-local
+  centres and patch sides: 7 KiB a pose at 7 cameras, on the evaluator's stream), one kernel
+  launch, and one ``P x C x 8`` int32 record per (pose, camera) comes back with ``|M|`` and
+  ``|M ∩ F|``. Scratch (bit-packed silhouettes, the records with their bounding boxes and
+  tickets) is allocated when the population first reaches a size, after checking the device's
+  free memory, and reused after; the kernel leaves it cleared, so nothing is reset between
+  launches. The slices and the launch configuration of each population size are built once.
 
 The kernel (:mod:`mmocap.kernels.cuda_kernels`) fuses Code 4's projection and fitness stages into
 one launch and reproduces the ``numpy`` reference's counts exactly; its docstring says how (the
@@ -33,23 +32,25 @@ devices before any is waited for, and the counts are gathered in population orde
 Expected speed (an estimate: no GPU was available when this was written)
 ------------------------------------------------------------------------
 Setting: 27,393 vertices, 640x480, 7 cameras, 2 px patches. Per (pose, camera) the kernel issues
-~27k vertex iterations of ~70 instructions, ~28k ``red.or`` atomics (half the vertices face the
+~27k vertex iterations of ~90 instructions, ~28k ``red.or`` atomics (half the vertices face the
 camera, 2 patch rows each; ~0.2 µs at ~10^11 L2 atomics/s) and counts ~2k words of the
 silhouette's bounding box: ~0.3 µs when the GPU is full. A generation of 15 poses (105 views,
 ~2,800 blocks) is bound by each block's latencies (ticket, the last block's count): ~20-30 µs.
 The host side is the larger cost: ``base.projection_parameters`` took 8.5 µs a pose at
 population 15 and 14 µs at 500 on the 2-core development machine under load (of which forward
-kinematics 2.5-3.5 µs), then packing, the launch (tens of µs), two copies and a synchronisation.
-``scripts/gpu_check.sh`` measures both sides.
+kinematics 2.5-3.5 µs), then four copies (three in, one out), the launch (tens of µs) and a
+synchronisation. ``scripts/gpu_check.sh`` measures both sides.
 """
 
 from __future__ import annotations
 
 import functools
+import warnings
 from dataclasses import dataclass
 
 import numpy as np
 from numba import config, cuda
+from numba.core.errors import NumbaPerformanceWarning
 
 from mmocap.errors import MmocapError
 from mmocap.kernels.base import FitnessEvaluator, ProjectionParameters, Scene
@@ -60,7 +61,6 @@ from mmocap.kernels.cuda_kernels import (
     N_JOINTS,
     OVERLAP,
     PARAM_COLUMNS,
-    PATCH_COLUMN,
     ROW_MAX,
     ROW_MIN,
     TICKET,
@@ -158,13 +158,13 @@ def _device_error_types() -> tuple[type, ...]:
 
 def device_error_message(error: BaseException) -> str:
     """What a numba CUDA error means for the user, in one line (the error's first line, with a hint)."""
-    text = str(error)
-    if "OUT_OF_MEMORY" in text:
+    text = str(error).lower()
+    if "out_of_memory" in text:
         return "out of device memory (free some, or evaluate smaller populations)"
-    if "UNSUPPORTED_PTX_VERSION" in text or ("PTX" in text and "unsupported" in text.lower()):
+    if "unsupported_ptx_version" in text or ("ptx" in text and "unsupported" in text):
         return "the CUDA toolkit is newer than the NVIDIA driver (update the driver, or install an older toolkit)"
-    if "compute capability" in text and "not supported" in text:
-        return f"{_first_line(error)} by this CUDA toolkit (install one that supports this GPU)"
+    if "no_binary_for_gpu" in text or ("compute capability" in text and "not supported" in text):
+        return f"{_first_line(error)}: this CUDA toolkit cannot build code for this GPU (install one that supports it)"
     return _first_line(error)
 
 
@@ -180,6 +180,17 @@ def _launch_limits(kernel, args) -> tuple[int, int | None]:
     return compiled.max_threads_per_block, compiled.regs_per_thread
 
 
+def _configured(kernel, configuration):
+    """``kernel[configuration]``, without numba's warning for grids under 128 blocks.
+
+    Small populations, scenes and the warm-up launch need small grids; the warning would print on
+    every new population size (and fail the tests, where warnings are errors).
+    """
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", NumbaPerformanceWarning)
+        return kernel[configuration]
+
+
 def _launch_simulated(kernel, configuration, *args) -> None:
     kernel[configuration](*args)
 
@@ -189,8 +200,9 @@ class _Plan:
     """Everything a launch of one population size needs, built once per size."""
 
     launch: object  # the kernel configured with its grid, block, stream and shared memory
-    host_params: np.ndarray  # (n, C, 16, 16) float32, page-locked
-    params: object  # the device slice the host parameters go to
+    chi: object  # device slices the population's parameters go to
+    cam_local: object
+    patch: object
     host_views: np.ndarray  # (n, C, 8) int32, page-locked
     views: object
     model: np.ndarray  # (n, C) int32 views into host_views
@@ -230,7 +242,8 @@ class _DeviceWorker:
             with self._gpu:
                 self._stream = cuda.stream()
                 self._body = cuda.to_device(scene_body(scene), stream=self._stream)
-                self._masks = cuda.to_device(np.zeros((scene.n_cameras, scene.height, self._words), np.uint32), stream=self._stream)
+                masks = np.zeros((scene.n_cameras, scene.height, self._words), np.uint32)
+                self._masks = cuda.to_device(masks, stream=self._stream)
                 self._stream.synchronize()
             self._reserve(1)
             self._warm_up()
@@ -250,7 +263,8 @@ class _DeviceWorker:
     def _warm_up(self) -> None:
         """Compile for this device, refuse a block it cannot launch, and launch once on a pose that draws nothing."""
         with self._gpu:
-            args = (self._params, self._body, self._scene.width, self._masks, self._silhouettes, self._views)
+            args = (self._chi, self._cam_local, self._patch, self._body, self._scene.width, self._masks,
+                    self._silhouettes, self._views)  # fmt: skip
             limit, registers = _launch_limits(self._kernel, args)
         if self._threads > limit:
             raise MmocapError(
@@ -258,13 +272,16 @@ class _DeviceWorker:
                 f"and a block has 65,536; got {self._threads}",
                 source="threads_per_block",
             )
-        # One block for pose 0 and camera 0, whose zero chi puts every vertex at depth 0, behind
-        # MIN_DEPTH: nothing is drawn, and the record (which starts at -1) must read 0, 0.
-        self._host_params[:1] = 0
-        self._host_params[:1, :, :, PATCH_COLUMN] = 1
+        # One block for pose 0 and camera 0 over a block's worth of zero vertices (same array types,
+        # so the same compiled kernel): none faces the camera, nothing is drawn, and the record
+        # (which starts at -1) must read 0, 0.
+        n_cameras = self._scene.n_cameras
         with self._gpu:
-            self._params[:1].copy_to_device(self._host_params[:1], stream=self._stream)
-            self._kernel[(1, 1, 1), self._threads, self._stream, self._shared_bytes](*args)
+            args = (*args[:3], cuda.to_device(np.zeros((BODY_ROWS, self._threads), np.float32), stream=self._stream), *args[4:])
+            self._chi[:1].copy_to_device(np.zeros((1, n_cameras, N_JOINTS, 12), np.float32), stream=self._stream)
+            self._cam_local[:1].copy_to_device(np.zeros((1, n_cameras, N_JOINTS, 3), np.float32), stream=self._stream)
+            self._patch[:1].copy_to_device(np.ones((1, n_cameras, N_JOINTS), np.int32), stream=self._stream)
+            _configured(self._kernel, ((1, 1, 1), self._threads, self._stream, self._shared_bytes))(*args)
             self._views[:1].copy_to_host(self._host_views[:1], stream=self._stream)
             self._stream.synchronize()
         counts = self._host_views[0, 0, [MODEL, OVERLAP]]
@@ -294,14 +311,16 @@ class _DeviceWorker:
                 )
             self._plans.clear()
             self._capacity = 0
-            self._params = self._silhouettes = self._views = None
+            self._chi = self._cam_local = self._patch = self._silhouettes = self._views = None
             views = np.zeros((n_poses, n_cameras, VIEW_FIELDS), dtype=np.int32)
             views[..., [ROW_MIN, WORD_MIN]], views[..., [ROW_MAX, WORD_MAX]] = BOX_EMPTY
             views[..., [MODEL, OVERLAP]] = -1  # so that the warm-up can tell a launch that ran
-            self._host_params = cuda.pinned_array((n_poses, n_cameras, N_JOINTS, PARAM_COLUMNS), dtype=np.float32)
             self._host_views = cuda.pinned_array(views.shape, dtype=np.int32)
-            self._params = cuda.device_array(self._host_params.shape, dtype=np.float32, stream=self._stream)
-            self._silhouettes = cuda.to_device(np.zeros((n_poses, n_cameras, height, self._words), np.uint32), stream=self._stream)
+            self._chi = cuda.device_array((n_poses, n_cameras, N_JOINTS, 12), dtype=np.float32, stream=self._stream)
+            self._cam_local = cuda.device_array((n_poses, n_cameras, N_JOINTS, 3), dtype=np.float32, stream=self._stream)
+            self._patch = cuda.device_array((n_poses, n_cameras, N_JOINTS), dtype=np.int32, stream=self._stream)
+            silhouettes = np.zeros((n_poses, n_cameras, height, self._words), np.uint32)
+            self._silhouettes = cuda.to_device(silhouettes, stream=self._stream)
             self._views = cuda.to_device(views, stream=self._stream)
             self._stream.synchronize()
         self._capacity = n_poses
@@ -315,10 +334,10 @@ class _DeviceWorker:
             if config.ENABLE_CUDASIM:  # the simulator's kernel keeps one configuration, the last one made
                 launch = functools.partial(_launch_simulated, self._kernel, configuration)
             else:
-                launch = self._kernel[configuration]
+                launch = _configured(self._kernel, configuration)
             plan = _Plan(
                 launch=launch,
-                host_params=self._host_params[:n], params=self._params[:n],
+                chi=self._chi[:n], cam_local=self._cam_local[:n], patch=self._patch[:n],
                 host_views=host_views, views=self._views[:n],
                 model=host_views[:, :, MODEL], overlap=host_views[:, :, OVERLAP],
             )  # fmt: skip
@@ -332,17 +351,21 @@ class _DeviceWorker:
             self._stream.synchronize()
 
     def submit(self, chi: np.ndarray, cam_local: np.ndarray, patch: np.ndarray) -> None:
-        """Start evaluating n >= 1 poses' parameters (``ProjectionParameters`` fields) without waiting."""
+        """Start evaluating n >= 1 poses' parameters (C-contiguous ``ProjectionParameters`` fields) without waiting.
+
+        The parameters are copied as they are (the driver stages pageable memory itself): packing
+        them into one page-locked array first took 6.5 ms at population 500 and 7 cameras, five
+        times a contiguous copy of chi (2-core machine under load).
+        """
         n = chi.shape[0]
         self._reserve(n)
         plan = self._plan(n)
-        host = plan.host_params
-        host[..., :12] = chi
-        host[..., 12:PATCH_COLUMN] = cam_local
-        host[..., PATCH_COLUMN] = patch
         with self._gpu:
-            plan.params.copy_to_device(host, stream=self._stream)
-            plan.launch(self._params, self._body, self._scene.width, self._masks, self._silhouettes, self._views)
+            plan.chi.copy_to_device(chi, stream=self._stream)
+            plan.cam_local.copy_to_device(cam_local, stream=self._stream)
+            plan.patch.copy_to_device(patch, stream=self._stream)
+            plan.launch(self._chi, self._cam_local, self._patch, self._body, self._scene.width, self._masks,
+                        self._silhouettes, self._views)  # fmt: skip
             plan.views.copy_to_host(plan.host_views, stream=self._stream)
 
     def collect(self, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -353,7 +376,13 @@ class _DeviceWorker:
         return plan.model, plan.overlap
 
     def scratch(self) -> tuple[np.ndarray, np.ndarray]:
-        """Host copies of the scratch the kernel must leave cleared: silhouettes ``(capacity, C, H, words) uint32`` and records ``(capacity, C, 8) int32``."""
+        """Host copies of the scratch the kernel must leave cleared.
+
+        Returns
+        -------
+        silhouettes : (capacity, C, H, ceil(W / 32)) uint32
+        views : (capacity, C, 8) int32
+        """
         with self._gpu:
             return self._silhouettes.copy_to_host(), self._views.copy_to_host()
 
