@@ -162,7 +162,7 @@ def run_track(
     """
     from mmocap.body import load_body
     from mmocap.kernels import make_evaluator
-    from mmocap.optimize import FrameOptimizer
+    from mmocap.search import make_search
 
     folder = config.run_folder
     sequence = open_configured_sequence(config, progress=progress)
@@ -172,11 +172,7 @@ def run_track(
     check_per_camera(config, sequence.cameras)
     extractors = build_mask_extractors(sequence, config)
     limits = load_joint_limits()
-    sigma = np.full(N_PARAMS, config.tracker.sigma_rotation)
-    sigma[:3] = config.tracker.sigma_translation
-    optimizer = FrameOptimizer(
-        evaluator.evaluate, limits.lower, limits.upper, DEFAULT_DOF_MASK, sigma, config.tracker.evaluations, config.tracker.population
-    )
+    optimizer = make_search(config.tracker, evaluator, limits.lower, limits.upper, DEFAULT_DOF_MASK)
     start = initial_pose(config, body, sequence, int(indices[0]))
     # Only now, with every input checked, does the run folder get touched, by one process at a time.
     with run_folder.folder_lock(folder, "output.folder"):

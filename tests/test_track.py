@@ -113,8 +113,12 @@ def test_rerunning_a_finished_run_changes_nothing_and_writes_no_nan(sequence_roo
 
 
 @pytest.mark.slow
-def test_interrupted_run_resumes_to_the_same_poses(sequence_root, whole_run, tmp_path):
+@pytest.mark.parametrize("search", [[], ["tracker.search=hierarchical", "tracker.refine=0.1"]], ids=["flat", "hierarchical"])
+def test_interrupted_run_resumes_to_the_same_poses(sequence_root, whole_run, tmp_path, search):
     reference = whole_run[0]
+    if search:
+        reference = tmp_path / "whole"
+        run_track(_config(sequence_root, reference, *search), progress=False)
 
     def stop_after_two(done, error, seconds):
         if done == 2:
@@ -122,22 +126,31 @@ def test_interrupted_run_resumes_to_the_same_poses(sequence_root, whole_run, tmp
 
     resumed = tmp_path / "resumed"
     with pytest.raises(KeyboardInterrupt):
-        run_track(_config(sequence_root, resumed), progress=False, on_frame=stop_after_two)
+        run_track(_config(sequence_root, resumed, *search), progress=False, on_frame=stop_after_two)
     assert len(pd.read_csv(resumed / "poses.csv")) == 2
     # A kill between the two writes of frame 8, in the middle of its errors row.
     with open(resumed / "poses.csv", "a") as poses, open(resumed / "errors.csv", "a") as errors:
         poses.write((reference / "poses.csv").read_text().split("\n")[3] + "\n")
         errors.write("8,0.5")
-    summary = run_track(_config(sequence_root, resumed), progress=False)
+    summary = run_track(_config(sequence_root, resumed, *search), progress=False)
     assert summary.resumed_from == 2
     pd.testing.assert_frame_equal(_poses(resumed), _poses(reference))
     pd.testing.assert_frame_equal(pd.read_csv(resumed / "errors.csv"), pd.read_csv(reference / "errors.csv"))
 
 
+HIERARCHICAL = ["tracker.search=hierarchical", "tracker.hierarchy=12-step", "tracker.evaluations=200"]
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("strategy", ["naive", "simd", "threads"])
-def test_strategies_track_identically(sequence_root, tmp_path, strategy):
-    last = ["sequence.last_frame=8"]
+@pytest.mark.parametrize(
+    "strategy,search",
+    [("naive", []), ("simd", []), ("threads", []), ("numpy", HIERARCHICAL), ("simd", HIERARCHICAL)],
+    ids=["naive", "simd", "threads", "numpy-hierarchical", "simd-hierarchical"],
+)
+def test_strategies_track_identically(sequence_root, tmp_path, strategy, search):
+    # With the hierarchical search, threads-simd and simd render sub-trees and numpy ORs them
+    # over its base image: the same counts, so the same poses.
+    last = ["sequence.last_frame=8", *search]
     run_track(_config(sequence_root, tmp_path / "ts", *last), progress=False)
     run_track(_config(sequence_root, tmp_path / strategy, f"tracker.strategy={strategy}", *last), progress=False)
     pd.testing.assert_frame_equal(_poses(tmp_path / strategy), _poses(tmp_path / "ts"))
