@@ -191,7 +191,8 @@ class TrackerConfig(_Strict):
             try:
                 stages.append(StageConfig.model_validate(item))
             except ValidationError as error:
-                raise ValueError(f"stage {number}: {_format_error(error)}") from None
+                detail = "; ".join(f"{key}: {message}" if key else message for key, message in located_errors(error))
+                raise ValueError(f"stage {number}: {detail}") from None
         return tuple(stages)
 
     @model_validator(mode="after")

@@ -23,7 +23,7 @@ from mmocap import run_folder
 from mmocap.config import TrackConfig
 from mmocap.errors import MmocapError
 from mmocap.run_folder import POSE_COLUMNS, config_digest, open_configured_sequence  # noqa: F401 - re-exported
-from mmocap.skeleton import DEFAULT_DOF_MASK, N_PARAMS, load_joint_limits, rest_pose
+from mmocap.skeleton import DEFAULT_DOF_MASK, load_joint_limits, rest_pose
 
 @dataclass(frozen=True)
 class TrackSummary:
