@@ -32,3 +32,5 @@ tracker:
   init: ground-truth       # ground-truth | rest
 output:
   folder: results/track/{sequence}
+  mask_cache: true         # masks computed once per sequence and background settings, then read
+  mask_cache_folder: data/cache/masks

@@ -38,7 +38,9 @@ less than half of the image):
   (so a cast shadow, being darker, is foreground in grey cameras).
 
 The fitted arrays are float32 and the per-frame work is one numba pass over the pixels plus the
-gain's median (a few ms per 640 x 480 frame on one core).
+gain's median (a few ms per 640 x 480 frame on one core); the kernels release the GIL, so threads
+extract masks of several frames or cameras at once. :func:`camera_extractor` is the one recipe
+that turns a sequence and its ``background`` settings into the tracker's extractors.
 """
 
 from __future__ import annotations
@@ -73,7 +75,7 @@ GAIN_STEP = 4
 _FORMAT_VERSION = 1
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _moments(frames):
     """Per-pixel mean and sample variance, ``(H, W, C) float64`` each, of ``(N, H, W, C) uint8``."""
     n, h, w, c = frames.shape
@@ -92,7 +94,7 @@ def _moments(frames):
     return mean, var
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _gain(frame, w_alpha, bright, step):
     """Median brightness distortion over a grid of bright pixels (1.0 when there are none)."""
     h, w, c = frame.shape
@@ -111,7 +113,7 @@ def _gain(frame, w_alpha, bright, step):
     return np.float32(np.median(values[:n]))
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _distortions(frame, e, inv_s, w_alpha, use_alpha, gain, alpha, cd2, d2):
     """Fill ``alpha``, ``CD^2`` (``(I - alpha E)/s``) and ``D^2`` (``(I - gain E)/s``), ``(H, W) float32``.
 
@@ -138,7 +140,7 @@ def _distortions(frame, e, inv_s, w_alpha, use_alpha, gain, alpha, cd2, d2):
             d2[i, j] = sd
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _classify(frame, e, inv_s, w_alpha, use_alpha, gain, thr2, min_brightness, max_brightness, out):
     """Foreground test of every pixel into ``out (H, W) bool`` (same arithmetic as ``_distortions``)."""
     h, w, c = frame.shape
@@ -159,7 +161,7 @@ def _classify(frame, e, inv_s, w_alpha, use_alpha, gain, thr2, min_brightness, m
             out[i, j] = s > thr2[i, j]
 
 
-@numba.njit(cache=True, error_model="numpy")
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _histograms(alpha, cd2, d2, use_alpha, a, b, c, scale, hist_cd, hist_d, hist_alpha):
     """Add one frame's ``CD_hat``, ``D_hat`` and ``alpha_hat`` to fixed-width histograms."""
     h, w = alpha.shape
@@ -622,3 +624,55 @@ class MaskExtractor:
         if self.maps is None:
             return mask
         return remap_mask(mask, *self.maps)
+
+
+def camera_extractor(sequence, camera: int, settings, *, undistort: bool = True) -> MaskExtractor:
+    """The tracker's mask extractor of one camera of a sequence: the one recipe track, ``mmocap masks``,
+    the mask cache and ``scripts/mask_quality.py`` share.
+
+    Parameters
+    ----------
+    sequence : mmocap.datasets.humaneva.Sequence
+    camera : int
+        Index into ``sequence.cameras``.
+    settings : mmocap.config.BackgroundConfig
+        Its first ``background_frames`` background frames fit the model with ``detection_rate``
+        and the camera's ``per_camera`` threshold overrides; ``erode`` and ``grey_shadows`` set the
+        clean-up.
+    undistort : bool
+        Undistort into the camera's pinhole image (what the tracker sees); False keeps the raw
+        geometry (where the synthetic true silhouettes are).
+
+    Returns
+    -------
+    MaskExtractor
+    """
+    cam = sequence.cameras[camera]
+    frames = sequence.background_images(cam.name)[: settings.background_frames]
+    overrides = settings.per_camera.get(cam.name, {})
+    try:
+        return MaskExtractor.fit(frames, camera=cam if undistort else None, detection_rate=settings.detection_rate,
+                                 erode=settings.erode, grey_shadows=settings.grey_shadows, **overrides)
+    except MmocapError as error:
+        if error.source != "thresholds":
+            raise
+        raise MmocapError(str(error).removeprefix("thresholds: "), source=f"background.per_camera.{cam.name}") from None
+
+
+def check_overrides(cameras, settings) -> None:
+    """MmocapError naming ``background.per_camera.<camera>`` unless every override of the cameras is a
+    number for a threshold their kind of camera has (checked before any model is fitted)."""
+    for cam in cameras:
+        names = COLOR_THRESHOLDS if cam.is_color else GREY_THRESHOLDS
+        for key, value in settings.per_camera.get(cam.name, {}).items():
+            if key not in names:
+                raise MmocapError(f"unknown threshold {key} for a {'colour' if cam.is_color else 'grey'} camera; "
+                                  f"valid: {', '.join(names)}", source=f"background.per_camera.{cam.name}")
+            if not isinstance(value, (int, float)) or math.isnan(value):
+                raise MmocapError(f"threshold {key} must be a number, got {value!r}",
+                                  source=f"background.per_camera.{cam.name}")
+
+
+def sequence_extractors(sequence, settings, *, undistort: bool = True) -> list[MaskExtractor]:
+    """:func:`camera_extractor` of every camera of ``sequence``, in its camera order."""
+    return [camera_extractor(sequence, c, settings, undistort=undistort) for c in range(len(sequence.cameras))]

@@ -8,7 +8,6 @@ by ``mmocap.cli``. Heavy modules (numba, cv2) are imported inside the commands s
 
 from __future__ import annotations
 
-import contextlib
 import re
 from pathlib import Path
 from typing import Annotated
@@ -105,47 +104,20 @@ def masks(
     png: Annotated[bool, typer.Option("--png/--video", help="One PNG per camera and frame, or one mask video per camera.")] = True,
     cameras: Annotated[str | None, typer.Option(help="Cameras, e.g. C1,C2 (default: all the sequence has).")] = None,
     undistort: Annotated[bool, typer.Option(help="Undistort the masks into the pinhole image the tracker uses.")] = True,
-    detection_rate: Annotated[float, typer.Option(help="Horprasert detection rate that sets the thresholds.")] = 0.999,
+    config: Annotated[Path | None, typer.Option(help="Track config whose background and mask-cache settings to use (default: the built-in one).")] = None,
+    set_: Annotated[list[str], typer.Option("--set", help="Override a config key, e.g. --set background.erode=1.")] = [],
+    detection_rate: Annotated[float | None, typer.Option(help="Shortcut for --set background.detection_rate=R.")] = None,
 ) -> None:
-    """Write the Horprasert foreground masks of a sequence (white = foreground) for a look."""
-    import cv2
-    import numpy as np
-
-    from mmocap import atomic
-    from mmocap.background import MaskExtractor
+    """Write the Horprasert foreground masks of a sequence (white = foreground) for a look: the
+    masks the tracker sees with the same config, read from (or added to) the same mask cache."""
+    from mmocap.config import load_track_config
     from mmocap.datasets.humaneva import open_sequence
+    from mmocap.mask_cache import open_masks, write_mask_files
 
+    overrides = list(set_) + ([] if detection_rate is None else [f"background.detection_rate={detection_rate}"])
+    settings = load_track_config(config, overrides)
     names = None if cameras is None else [c.strip() for c in cameras.split(",") if c.strip()]
     sequence = open_sequence(root, subject, action, trial, cameras=names)
     wanted = _frame_numbers(frames, sequence.frames)
-    extractors = [MaskExtractor.fit(sequence.background_images(cam.name), cam if undistort else None, detection_rate)
-                  for cam in sequence.cameras]  # fmt: skip
-    out.mkdir(parents=True, exist_ok=True)
-    from tqdm import tqdm
-
-    with contextlib.ExitStack() as stack:  # videos: released, then renamed into place (or removed on error)
-        writers = []
-        if not png:
-            for cam in sequence.cameras:
-                target = out / f"{action}_{trial}_({cam.name})_mask.avi"
-                tmp = stack.enter_context(atomic.atomic_path(target))
-                writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"MPNG"), 60.0, (cam.width, cam.height), False)
-                stack.callback(writer.release)
-                if not writer.isOpened():
-                    raise MmocapError("OpenCV cannot write the mask video", source=target)
-                writers.append(writer)
-        bar = stack.enter_context(tqdm(total=len(wanted), unit="frame", desc=f"masks {sequence.name}", dynamic_ncols=True))
-        for number, images in sequence.iter_images(wanted[0], wanted[-1]):
-            if number not in wanted:
-                continue
-            for c, (cam, image) in enumerate(zip(sequence.cameras, images)):
-                mask = extractors[c](image).astype(np.uint8) * 255
-                if png:
-                    target = out / f"{action}_{trial}_({cam.name})_{number:05d}.png"
-                    with atomic.atomic_path(target) as tmp:
-                        if not cv2.imwrite(str(tmp), mask):
-                            raise MmocapError("cannot write the PNG", source=target)
-                else:
-                    writers[c].write(mask)
-            bar.update(1)
-    typer.echo(f"wrote {len(wanted)} frame(s) x {len(sequence.cameras)} camera(s) of masks to {out}")
+    written = write_mask_files(open_masks(sequence, settings, undistort=undistort), out, wanted, png=png)
+    typer.echo(f"wrote {len(wanted)} frame(s) x {len(sequence.cameras)} camera(s) of masks to {out} ({written} files)")

@@ -109,9 +109,12 @@ class TrackerConfig(_Strict):
 
 
 class OutputConfig(_Strict):
-    """Where the run's files go."""
+    """Where the run's files go, and the mask cache."""
 
     folder: Path = Field(Path("results/track/{sequence}"), description="run folder; {sequence} is replaced by the sequence label")
+    # Output keys never change the poses, so the run's config digest and a sweep's base leave them out.
+    mask_cache: bool = Field(True, description="keep each sequence's masks in mask_cache_folder, computed once")
+    mask_cache_folder: Path = Field(Path("data/cache/masks"), description="the mask cache (shared by runs and sweeps)")
 
 
 class TrackConfig(_Strict):

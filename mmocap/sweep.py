@@ -317,17 +317,24 @@ def run_one(config_dict: dict[str, Any], threads: int | None = None) -> dict[str
 
 
 def prepare_sequences(configs: Iterable[TrackConfig], progress: bool = True) -> None:
-    """Generate the built-in synthetic sequences the runs need, once, before workers start
-    (parallel workers would otherwise all generate the same missing sequence at once)."""
+    """Generate the built-in synthetic sequences the runs need and fill their mask caches, once,
+    before workers start (parallel workers would otherwise all make the same missing files at once)."""
     from mmocap.datasets import synthetic
+    from mmocap.mask_cache import fill_for_run
 
-    seen = set()
+    seen, filled = set(), set()
     for config in configs:
         spec = config.sequence
         key = (spec.name, str(spec.root), spec.short)
         if spec.source == "synthetic" and key not in seen:
             seen.add(key)
             synthetic.ensure_sequence(spec.name, spec.root, short=spec.short, progress=progress)
+        # Each sequence's masks once, before the runs, which then only read them.
+        data = config_to_dict(config)
+        masks_key = json.dumps([data["sequence"], data["background"], str(config.output.mask_cache_folder.resolve())])
+        if config.output.mask_cache and masks_key not in filled:
+            filled.add(masks_key)
+            fill_for_run(config, progress=progress)
 
 
 # -- the sweep folder -------------------------------------------------------------------------------

@@ -95,19 +95,9 @@ def select_frames(sequence, first: int | None, last: int | None) -> np.ndarray:
 
 def build_mask_extractors(sequence, config: TrackConfig):
     """One fitted Horprasert extractor per camera, undistorting into the camera's pinhole image."""
-    from mmocap.background import MaskExtractor
+    from mmocap.background import sequence_extractors
 
-    extractors = []
-    for camera in sequence.cameras:
-        background = sequence.background_images(camera.name)[: config.background.background_frames]
-        overrides = config.background.per_camera.get(camera.name, {})
-        extractors.append(
-            MaskExtractor.fit(
-                background, camera=camera, detection_rate=config.background.detection_rate,
-                erode=config.background.erode, grey_shadows=config.background.grey_shadows, **overrides,
-            )  # fmt: skip
-        )
-    return extractors
+    return sequence_extractors(sequence, config.background)
 
 
 def pinhole(cameras):
@@ -249,6 +239,7 @@ def run_track(
 
     from mmocap.body import load_body
     from mmocap.kernels import make_evaluator
+    from mmocap.mask_cache import open_masks
     from mmocap.optimize import FrameOptimizer
 
     folder = config.run_folder
@@ -256,7 +247,7 @@ def run_track(
     indices = select_frames(sequence, config.sequence.first_frame, config.sequence.last_frame)
     body = load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
     evaluator = make_evaluator(config.tracker.strategy, body, pinhole(sequence.cameras))
-    extractors = build_mask_extractors(sequence, config)
+    masks_source = open_masks(sequence, config)
     limits = load_joint_limits()
     sigma = np.full(N_PARAMS, config.tracker.sigma_rotation)
     sigma[:3] = config.tracker.sigma_translation
@@ -283,12 +274,12 @@ def run_track(
     with threadpool_limits(limits=1, user_api="blas"), open(files.poses, "a", encoding="utf-8") as poses_out, open(
         files.errors, "a", encoding="utf-8"
     ) as errors_out:
-        images = sequence.iter_images(int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])) if len(todo) else ()
-        # A frame's time runs from the end of the previous frame, so it includes decoding its videos.
+        masks_source.fill(sequence.frames[todo], progress=progress)  # the first user of a sequence's masks
+        frames = masks_source.iter_masks(int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])) if len(todo) else ()
+        # A frame's time runs from the end of the previous frame, so it includes its masks.
         t0 = time.perf_counter()
-        for frame_number, images in images:
+        for frame_number, masks in frames:
             index = frame_index[int(frame_number)]
-            masks = np.stack([extractor(image) for extractor, image in zip(extractors, images)])
             evaluator.set_masks(masks)
             masks_seconds = time.perf_counter() - t0
             result = optimizer.optimize(previous, seed=frame_seed(config.tracker.seed, int(frame_number)))

@@ -4,9 +4,9 @@ Usage::
 
     python scripts/mask_quality.py [--root data/sequences] [--short] [--step 1] [NAME ...]
 
-Generates (or reuses) the built-in sequences, fits one :class:`mmocap.background.MaskExtractor`
-per camera on its background video (the tracker's default settings, no undistortion: the masks are compared in
-the raw image, where the true silhouettes are), and prints a Markdown table of the mean IoU over
+Generates (or reuses) the built-in sequences, fits the tracker's extractors
+(:func:`mmocap.background.sequence_extractors` with the default config's ``background`` settings, no
+undistortion: the masks are compared in the raw image, where the true silhouettes are), and prints a Markdown table of the mean IoU over
 the usable frames (every ``--step``-th) of mask vs true silhouette, per camera and sequence.
 """
 
@@ -22,8 +22,8 @@ import numpy as np
 REPO = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(REPO))
 
-from mmocap.background import MaskExtractor
-from mmocap.config import BackgroundConfig
+from mmocap.background import sequence_extractors
+from mmocap.config import load_track_config
 from mmocap.datasets import humaneva, synthetic
 
 
@@ -31,12 +31,7 @@ def sequence_iou(root: Path, name: str, step: int) -> dict[str, float]:
     """Mean IoU per camera of one built-in sequence (trial 1) under ``root``."""
     subject, action = name.split("_")
     sequence = humaneva.open_sequence(root, subject, action, 1)
-    settings = BackgroundConfig()  # the tracker's defaults
-    extractors = [
-        MaskExtractor.fit(sequence.background_images(cam.name)[: settings.background_frames], detection_rate=settings.detection_rate,
-                          erode=settings.erode, grey_shadows=settings.grey_shadows)
-        for cam in sequence.cameras
-    ]  # fmt: skip
+    extractors = sequence_extractors(sequence, load_track_config().background, undistort=False)
     truth = [sequence.true_masks(cam.name) for cam in sequence.cameras]
     scores: list[list[float]] = [[] for _ in sequence.cameras]
     index = {int(f): i for i, f in enumerate(sequence.frames)}

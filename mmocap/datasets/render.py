@@ -29,7 +29,7 @@ NEAR = 0.05
 FLOOR, WALL, CEILING, BOX = 1, 2, 3, 4
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def rasterize(uv, depth, faces, colors, label, image, zbuf, labels):
     """Fill triangles into an image with a z-buffer (in place).
 
@@ -95,7 +95,7 @@ def rasterize(uv, depth, faces, colors, label, image, zbuf, labels):
                     image[r, c, k] = (w0 * colors[i0, k] + w1 * colors[i1, k] + w2 * colors[i2, k]) * z
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def vertex_normals(vertices, faces):
     """Unit vertex normals ``(V, 3) float64``: area-weighted sums of the adjacent face normals.
 
@@ -105,16 +105,87 @@ def vertex_normals(vertices, faces):
     normals = np.zeros(vertices.shape)
     for t in range(faces.shape[0]):
         a, b, c = faces[t, 0], faces[t, 1], faces[t, 2]
-        e1 = vertices[b] - vertices[a]
-        e2 = vertices[c] - vertices[a]
-        n = np.cross(e1, e2)  # length = twice the area: the area weighting
+        e1x, e1y, e1z = vertices[b, 0] - vertices[a, 0], vertices[b, 1] - vertices[a, 1], vertices[b, 2] - vertices[a, 2]
+        e2x, e2y, e2z = vertices[c, 0] - vertices[a, 0], vertices[c, 1] - vertices[a, 1], vertices[c, 2] - vertices[a, 2]
+        # The cross product (length = twice the area: the area weighting), in scalars: no array per face.
+        nx, ny, nz = e1y * e2z - e1z * e2y, e1z * e2x - e1x * e2z, e1x * e2y - e1y * e2x
         for i in (a, b, c):
-            normals[i] += n
+            normals[i, 0] += nx
+            normals[i, 1] += ny
+            normals[i, 2] += nz
     for i in range(normals.shape[0]):
         length = np.sqrt(normals[i, 0] ** 2 + normals[i, 1] ** 2 + normals[i, 2] ** 2)
         if length > 0.0:
             normals[i] /= length
     return normals
+
+
+@numba.njit(cache=True, nogil=True)
+def bounding_box(mask):
+    """Rows ``r0:r1`` and columns ``c0:c1`` holding every non-zero pixel of ``mask (H, W)``; r1 = 0 when none."""
+    height, width = mask.shape
+    r0, r1, c0, c1 = height, 0, width, 0
+    for r in range(height):
+        for c in range(width):
+            if mask[r, c] != 0:
+                r0, r1 = min(r0, r), max(r1, r + 1)
+                c0, c1 = min(c0, c), max(c1, c + 1)
+    return r0, r1, c0, c1
+
+
+@numba.njit(cache=True, nogil=True)
+def darken_floor(image, floor, soft, r0, c0, strength):
+    """``image[floor] *= 1 - strength * soft`` over the window of ``soft (h, w) float32`` at ``(r0, c0)``.
+
+    The float32 arithmetic of NumPy's ``image[floor] *= (1.0 - strength * soft[floor])[:, None]``
+    in the same order, so the images are the same bits; outside the window ``soft`` is 0.
+    """
+    one = np.float32(1.0)
+    for i in range(soft.shape[0]):
+        for j in range(soft.shape[1]):
+            if floor[r0 + i, c0 + j]:
+                factor = one - strength * soft[i, j]
+                for k in range(image.shape[2]):
+                    image[r0 + i, c0 + j, k] *= factor
+
+
+@numba.njit(cache=True, nogil=True)
+def scale_channels(image, gain):
+    """``image (H, W, C) float32 *= gain (C,) float32``, in place."""
+    for r in range(image.shape[0]):
+        for c in range(image.shape[1]):
+            for k in range(image.shape[2]):
+                image[r, c, k] *= gain[k]
+
+
+@numba.njit(cache=True, nogil=True)
+def bayer_mosaic(image):
+    """The RGGB raw image ``(H, W) float32`` of a BGR ``(H, W, 3) float32`` image."""
+    height, width = image.shape[:2]
+    raw = np.empty((height, width), np.float32)
+    for r in range(height):
+        for c in range(width):
+            # R at even row and column, B at odd/odd, G elsewhere (BGR channel 2, 0, 1).
+            raw[r, c] = image[r, c, 2 if (r % 2 == 0 and c % 2 == 0) else (0 if (r % 2 == 1 and c % 2 == 1) else 1)]
+    return raw
+
+
+@numba.njit(cache=True, nogil=True)
+def quantise_with_noise(raw, noise):
+    """Signal-dependent sensor noise and quantisation: ``(H, W) float32`` -> ``(H, W) uint8``.
+
+    ``clip(rint(raw + sqrt(2 + 0.025 max(raw, 0)) * noise), 0, 255)`` in float32, operation by
+    operation as NumPy computes it (same bits).
+    """
+    out = np.empty(raw.shape, np.uint8)
+    two, slope, zero, top = np.float32(2.0), np.float32(0.025), np.float32(0.0), np.float32(255.0)
+    for r in range(raw.shape[0]):
+        for c in range(raw.shape[1]):
+            x = raw[r, c]
+            sigma = np.sqrt(two + slope * max(x, zero))
+            y = np.rint(x + sigma * noise[r, c])
+            out[r, c] = np.uint8(min(max(y, zero), top))
+    return out
 
 
 @numba.njit(cache=True)
@@ -217,7 +288,7 @@ def _slab(o, d, lo, hi):
     return t_near, axis
 
 
-@numba.njit(cache=True)
+@numba.njit(cache=True, nogil=True)
 def raycast_room(origin, rays, optical_axis, room, boxes, palette, light, ambient, seed, color, depth, kind):
     """Ray cast the furnished room for every pixel of one camera (in place).
 

@@ -6,9 +6,10 @@ circle or gestures in a furnished, procedurally textured room seen by the seven 
 full-resolution skinned mesh (:mod:`mmocap.datasets.render`): vertices projected *with* lens
 distortion, z-buffered, Lambert-shaded clothing colours, a soft floor shadow, a slow lighting
 drift, a little optical blur, a Bayer mosaic on the colour cameras, signal-dependent sensor noise,
-grey cameras as single-channel images. Videos are PNG-in-AVI (fourcc ``MPNG``: lossless and bit-exact
-with OpenCV's FFmpeg backend, and, unlike FFV1, quick to seek and decode), so the same seed gives
-the same bytes.
+grey cameras as single-channel images. Videos are FFV1-in-AVI (lossless and bit-exact with OpenCV's
+FFmpeg backend, intra-only so seeking works; against PNG-in-AVI, ``MPNG``: 12-16 % smaller and a
+fifth of the encoding time, for twice the decoding time, which the mask cache pays once), so the
+same seed gives the same images; the cameras of a frame render on threads.
 
 Sequences of one subject folder share its calibration and background videos, so they share the
 seed and image scale too: ``synthetic.yaml`` in the subject folder records them, generating with
@@ -47,7 +48,7 @@ VIDEO_RATE = 60.0
 MOCAP_START, MOCAP_SCALE = 11, 2.0
 BACKGROUND_FRAMES = 40
 FULL_FRAMES, SHORT_FRAMES = 300, 30
-FOURCC = "MPNG"
+FOURCC = "FFV1"
 FORMAT_VERSION = 1
 ACTIONS = ("Walking", "Gestures")
 RIG_CAMERAS = ("C1", "C2", "C3", "BW1", "BW2", "BW3", "BW4")
@@ -206,8 +207,17 @@ def _lighting(t: np.ndarray, seed: int) -> np.ndarray:
     return np.stack([gain * (1.0 - tint), gain, gain * (1.0 + tint)], axis=1)
 
 
+def _blur_radius(sigma: float) -> int:
+    """Half the side of the kernel ``cv2.GaussianBlur`` picks for a float image and ``sigma``."""
+    return (int(round(sigma * 8 + 1)) | 1) // 2
+
+
 class _CameraRenderer:
-    """One camera's static room image and the per-frame compositing, optics and sensor model."""
+    """One camera's static room image and the per-frame compositing, optics and sensor model.
+
+    A frame's work runs in numba kernels and OpenCV calls that release the GIL, so the cameras of
+    a frame render on threads at once; buffers are made once per camera, not per frame.
+    """
 
     def __init__(self, camera: Camera, scene: dict):
         self.camera = camera
@@ -220,50 +230,65 @@ class _CameraRenderer:
                             self.room, self.depth, kind)  # fmt: skip
         self.floor = kind == render.FLOOR
         self.scale = camera.width / 640.0
+        self.shadow_sigma = 4.0 * self.scale
+        self._cover = np.zeros(shape, np.int32)
+        self._far = np.empty(shape)
+        self._unused = np.zeros(shape + (1,), np.float32)  # the shadow pass's colour output, never read
 
-    def frame(self, vertices, shadow_points, faces, colors, gain, rng) -> tuple[np.ndarray, np.ndarray]:
-        """Render one image (uint8, (H, W, 3) BGR or (H, W) grey) and the true silhouette (H, W) bool."""
+    def _shadow(self, image: np.ndarray, shadow_points: np.ndarray, faces: np.ndarray) -> None:
+        """Darken the floor under the soft shadow of ``shadow_points``, in place.
+
+        The blur runs on a window around the shadow only: the window keeps a margin of twice the
+        kernel radius of zeros, so every pixel of it comes out as a blur of the whole image gives
+        it, and outside it the blurred shadow is 0.
+        """
+        cam, cover = self.camera, self._cover
+        cover[:] = 0
+        self._far[:] = np.inf
+        render.rasterize(cam.project(shadow_points), cam.to_camera(shadow_points)[:, 2], faces,
+                         np.zeros((shadow_points.shape[0], 1), np.float32), 1, self._unused, self._far, cover)  # fmt: skip
+        r0, r1, c0, c1 = render.bounding_box(cover)
+        if r1 == 0:
+            return
+        margin = 2 * _blur_radius(self.shadow_sigma) + 1
+        height, width = cover.shape
+        r0, r1, c0, c1 = max(r0 - margin, 0), min(r1 + margin, height), max(c0 - margin, 0), min(c1 + margin, width)
+        soft = cv2.GaussianBlur(cover[r0:r1, c0:c1].astype(np.float32), (0, 0), self.shadow_sigma)
+        render.darken_floor(image, self.floor, soft, r0, c0, np.float32(_SHADOW_STRENGTH))
+
+    def frame(self, vertices, shadow_points, faces, colors, gain, noise) -> tuple[np.ndarray, np.ndarray | None]:
+        """Render one image (uint8, (H, W, 3) BGR or (H, W) grey) and the true silhouette (H, W) bool.
+
+        ``noise (H, W) float32``: the frame's standard normal sensor noise (drawn by the caller,
+        camera after camera, so that the stream does not depend on the threads).
+        """
         cam = self.camera
         image = self.room.copy()
-        shape = self.depth.shape
         if shadow_points is not None:
-            cover = np.zeros(shape, np.int32)
-            render.rasterize(cam.project(shadow_points), cam.to_camera(shadow_points)[:, 2], faces,
-                             np.zeros((shadow_points.shape[0], 1), np.float32), 1, np.zeros(shape + (1,), np.float32),
-                             np.full(shape, np.inf), cover)  # fmt: skip
-            soft = cv2.GaussianBlur(cover.astype(np.float32), (0, 0), 4.0 * self.scale)
-            image[self.floor] *= (1.0 - _SHADOW_STRENGTH * soft[self.floor])[:, None]
-        labels = np.zeros(shape, np.int32)
+            self._shadow(image, shadow_points, faces)
+        labels = None
         if vertices is not None:
+            labels = np.zeros(self.depth.shape, np.int32)
             render.rasterize(cam.project(vertices), cam.to_camera(vertices)[:, 2], faces, colors, 1, image,
                              self.depth.copy(), labels)  # fmt: skip
-        image *= gain.astype(np.float32)
+        render.scale_channels(image, gain.astype(np.float32))
         image = cv2.GaussianBlur(image, (0, 0), 0.6 * max(self.scale, 0.5))
-        return self._sensor(image, rng), labels == 1
+        return self._sensor(image, noise), None if labels is None else labels == 1
 
-    def background(self, gain, rng) -> np.ndarray:
+    def background(self, gain, noise) -> np.ndarray:
         """One frame of the empty room (uint8)."""
-        return self.frame(None, None, None, None, gain, rng)[0]
+        return self.frame(None, None, None, None, gain, noise)[0]
 
-    def _sensor(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def _sensor(self, image: np.ndarray, noise: np.ndarray) -> np.ndarray:
         """Bayer mosaic (colour) or grey conversion, signal-dependent noise, quantisation."""
-        if self.camera.is_color:
-            raw = np.empty(image.shape[:2], np.float32)
-            raw[0::2, 0::2] = image[0::2, 0::2, 2]  # RGGB
-            raw[0::2, 1::2] = image[0::2, 1::2, 1]
-            raw[1::2, 0::2] = image[1::2, 0::2, 1]
-            raw[1::2, 1::2] = image[1::2, 1::2, 0]
-        else:
-            raw = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        sigma = np.sqrt(2.0 + 0.025 * np.clip(raw, 0.0, None))
-        raw = raw + sigma * rng.standard_normal(raw.shape, dtype=np.float32)
-        raw = np.clip(np.rint(raw), 0, 255).astype(np.uint8)
+        raw = render.bayer_mosaic(image) if self.camera.is_color else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        raw = render.quantise_with_noise(raw, noise)
         return cv2.cvtColor(raw, cv2.COLOR_BayerBG2BGR) if self.camera.is_color else raw
 
 
 class _VideoWriter:
-    """A lossless AVI written by a worker thread of its own, so that PNG encoding (most of the
-    generation time; OpenCV releases the GIL while encoding) overlaps the rendering."""
+    """A lossless AVI written by a worker thread of its own, so that encoding (OpenCV releases the
+    GIL while encoding) overlaps the rendering."""
 
     def __init__(self, path: Path, camera: Camera):
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -326,6 +351,53 @@ def _subject_setup(subject_dir: Path, settings: dict, force: bool) -> bool:
     if subject_dir.exists() and force:
         shutil.rmtree(subject_dir)
     return False
+
+
+def _threads() -> int:
+    """Cameras rendered at once: the cores this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def _render_background(renderer: _CameraRenderer, path: Path, seed: int, subject: str) -> None:
+    """One camera's background video: :data:`BACKGROUND_FRAMES` frames of the empty room."""
+    cam = renderer.camera
+    # One noise stream per camera, so that a background does not depend on the other cameras.
+    rng = np.random.default_rng([seed, int(subject[1:]), 4242, RIG_CAMERAS.index(cam.name)])
+    writer = _VideoWriter(path, cam)
+    try:
+        for gain in _lighting(-30.0 + np.arange(BACKGROUND_FRAMES) / VIDEO_RATE, seed):
+            writer.write(renderer.background(gain, rng.standard_normal((cam.height, cam.width), dtype=np.float32)))
+    finally:
+        writer.close()
+
+
+def _render_frames(pool, renderers, paths, mesh, poses, faces, albedo, gains, rng, progress) -> list[np.ndarray]:
+    """Render and write every camera's video; returns the packed true silhouettes per camera,
+    ``(F, H, ceil(W / 8)) uint8`` each (``np.packbits`` rows)."""
+    writers = [_VideoWriter(path, r.camera) for path, r in zip(paths, renderers)]
+    n_frames = len(gains)
+    masks = [np.zeros((n_frames, r.camera.height, (r.camera.width + 7) // 8), np.uint8) for r in renderers]
+    try:
+        for k in range(n_frames):
+            pose = poses[MOCAP_START - 1 + int(MOCAP_SCALE * k)]
+            vertices = mesh.pose(pose)
+            normals = render.vertex_normals(vertices, faces)
+            shade = _AMBIENT + (1.0 - _AMBIENT) * np.clip(normals @ _LIGHT, 0.0, None)
+            colors = (albedo * shade[:, None]).astype(np.float32)
+            shadow = vertices - (vertices[:, 2:3] / _LIGHT[2]) * _LIGHT
+            # The noise is drawn camera after camera, as one stream, before the cameras render at once.
+            noise = [rng.standard_normal((r.camera.height, r.camera.width), dtype=np.float32) for r in renderers]
+            rendered = pool.map(lambda c: renderers[c].frame(vertices, shadow, faces, colors, gains[k], noise[c]),
+                                range(len(renderers)))  # fmt: skip
+            for c, (image, mask) in enumerate(rendered):
+                masks[c][k] = np.packbits(mask, axis=1)
+                writers[c].write(image)
+            if progress is not None:
+                progress(1)
+    finally:
+        for writer in writers:
+            writer.close()
+    return masks
 
 
 def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walking", trial: int = 1,
@@ -398,38 +470,17 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     started = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix=f".{subject}_{action}_{trial}.", dir=root) as tmp:
         out_dir = Path(tmp) / subject
-        renderers = [_CameraRenderer(cam, scene) for cam in rig]
         files = {cam.name: sequence_files(out_dir, action, trial, cam.name) for cam in rig}
-        bg_gains = _lighting(-30.0 + np.arange(BACKGROUND_FRAMES) / VIDEO_RATE, seed)
-        for cam, renderer in zip(rig, renderers):
-            write_humaneva_cal(cam, files[cam.name]["calibration"])
-            existing = subject_dir / files[cam.name]["background"].relative_to(out_dir)
-            if not (scene_exists and existing.is_file()):  # the same settings render the same bytes
-                # One noise stream per camera, so that a background does not depend on the other cameras.
-                bg_rng = np.random.default_rng([seed, int(subject[1:]), 4242, RIG_CAMERAS.index(cam.name)])
-                writer = _VideoWriter(files[cam.name]["background"], cam)
-                for gain in bg_gains:
-                    writer.write(renderer.background(gain, bg_rng))
-                writer.close()
-            atomic.write_text(files[cam.name]["sync"], f"1\n{MOCAP_START}\n{MOCAP_SCALE:.1f}\n")
-        writers = [_VideoWriter(files[cam.name]["video"], cam) for cam in rig]
-        masks = [np.zeros((n_frames, cam.height, (cam.width + 7) // 8), np.uint8) for cam in rig]  # packed bits
-        gains = _lighting(np.arange(n_frames) / VIDEO_RATE, seed)
-        for k in range(n_frames):
-            pose = poses[MOCAP_START - 1 + int(MOCAP_SCALE * k)]
-            vertices = mesh.pose(pose)
-            normals = render.vertex_normals(vertices, faces)
-            shade = _AMBIENT + (1.0 - _AMBIENT) * np.clip(normals @ _LIGHT, 0.0, None)
-            colors = (albedo * shade[:, None]).astype(np.float32)
-            shadow = vertices - (vertices[:, 2:3] / _LIGHT[2]) * _LIGHT
-            for c, renderer in enumerate(renderers):
-                image, mask = renderer.frame(vertices, shadow, faces, colors, gains[k], rng)
-                masks[c][k] = np.packbits(mask, axis=1)
-                writers[c].write(image)
-            if progress is not None:
-                progress(1)
-        for writer in writers:
-            writer.close()
+        with ThreadPoolExecutor(max_workers=_threads()) as pool:
+            renderers = list(pool.map(lambda cam: _CameraRenderer(cam, scene), rig))
+            for cam in rig:
+                write_humaneva_cal(cam, files[cam.name]["calibration"])
+                atomic.write_text(files[cam.name]["sync"], f"1\n{MOCAP_START}\n{MOCAP_SCALE:.1f}\n")
+            missing = [r for r in renderers  # the same settings render the same bytes
+                       if not (scene_exists and (subject_dir / files[r.camera.name]["background"].relative_to(out_dir)).is_file())]
+            list(pool.map(lambda r: _render_background(r, files[r.camera.name]["background"], seed, subject), missing))
+            masks = _render_frames(pool, renderers, [files[cam.name]["video"] for cam in rig], mesh, poses, faces, albedo,
+                                   _lighting(np.arange(n_frames) / VIDEO_RATE, seed), rng, progress)
         for cam, mask in zip(rig, masks):
             write_true_masks(files[cam.name]["silhouettes"], np.arange(1, n_frames + 1), mask, cam.width)
         joints_mm = 1000.0 * mesh.markers(poses)

@@ -1,0 +1,428 @@
+"""The masks of a sequence, computed once: a bit-packed cache on disk, and the frames the tracker reads.
+
+A camera's masks depend only on its video, its background video, its calibration (the
+undistortion), the background settings and the code that makes them, so they are computed once
+and kept under ``<folder>/<sequence name>/<camera>-<key>/``, where ``key`` is a digest of all of
+those (:func:`camera_key`). ``track``, every ``sweep`` run and ``mmocap masks`` read the same
+cache; the first user fills it, on threads across frames and cameras (the Horprasert kernels,
+OpenCV's decoding and clean-up release the GIL), later ones only read.
+
+Each folder holds chunk files ``<first video index>.masks`` of :data:`CHUNK` video frames, each
+written whole (a temporary file, then a rename): a killed fill leaves whole chunks and missing
+ones, and the next user computes only the missing ones. A chunk file is ``MAGIC``, a uint32
+(little-endian) header length, a JSON header (format, camera key, first index, count, height,
+width, row bytes and the SHA-256 of the payload) and the payload: the zlib-compressed
+``(count, H, row_bytes) uint8`` mask rows in the layout of :func:`mmocap.kernels.cpu.pack_masks`
+(column ``x`` is bit ``x % 8`` of byte ``x // 8``, little-endian bit order, rows padded to whole
+64-bit words with zeros). A file whose header or digest does not match is recomputed, never used.
+
+The fitness evaluators take ``(C, H, W)`` masks and pack them again (their ``set_masks``); reading
+a frame here unpacks its rows once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import errno
+import hashlib
+import json
+import os
+import sys
+import threading
+import zlib
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+from mmocap import atomic
+from mmocap.errors import MmocapError
+
+#: Video frames per chunk file: small enough that a short run fills little more than it needs,
+#: large enough that a 300-frame sequence is a few dozen files.
+CHUNK = 32
+MAGIC = b"MMOCAP-MASKS\n"
+CACHE_FORMAT = 1
+#: Bytes of the start and of the end of a video hashed into its key, besides its size and mtime:
+#: hashing whole videos (hundreds of MB) at every start would cost seconds.
+_SAMPLE = 1 << 16
+
+
+def _note_to_stderr(message: str) -> None:
+    print(message, file=sys.stderr, flush=True)
+
+
+def _file_signature(path: Path, whole: bool) -> dict:
+    """What identifies a file's content: size, mtime and either its whole digest or sampled bytes."""
+    stat = path.stat()
+    digest = hashlib.sha256()
+    with open(path, "rb") as f:
+        if whole or stat.st_size <= 2 * _SAMPLE:
+            digest.update(f.read())
+        else:
+            digest.update(f.read(_SAMPLE))
+            f.seek(-_SAMPLE, os.SEEK_END)
+            digest.update(f.read(_SAMPLE))
+    return {"name": path.name, "size": stat.st_size, "mtime_ns": stat.st_mtime_ns, "sha256": digest.hexdigest()}
+
+
+def _code_digest() -> str:
+    """Digest of the code that makes the masks (a changed algorithm never reads old masks)."""
+    from mmocap import background, camera
+
+    digest = hashlib.sha256(cv2.__version__.encode())
+    for module in (background, camera):
+        digest.update(Path(module.__file__).read_bytes())
+    return digest.hexdigest()
+
+
+def camera_key(sequence, camera: int, settings, undistort: bool = True) -> str:
+    """The cache key of one camera's masks: a digest of everything they depend on.
+
+    Parameters
+    ----------
+    sequence : mmocap.datasets.humaneva.Sequence
+    camera : int
+        Index into ``sequence.cameras``.
+    settings : mmocap.config.BackgroundConfig
+    undistort : bool
+        Masks undistorted into the pinhole image (the tracker's) or raw.
+
+    Returns
+    -------
+    str
+        24 hex digits.
+    """
+    cam = sequence.cameras[camera]
+    calibration = sequence.subject_dir / "Calibration_Data" / f"{cam.name}.cal"
+    record = {
+        "format": CACHE_FORMAT,
+        "camera": cam.name,
+        "video": _file_signature(sequence.videos[camera], whole=False),
+        "background": _file_signature(sequence.backgrounds[camera], whole=False),
+        "calibration": _file_signature(calibration, whole=True) if calibration.is_file() else None,
+        "image": [cam.width, cam.height, cam.is_color],
+        "settings": {"detection_rate": settings.detection_rate, "background_frames": settings.background_frames,
+                     "erode": settings.erode, "grey_shadows": settings.grey_shadows,
+                     "thresholds": settings.per_camera.get(cam.name, {}), "undistort": bool(undistort)},
+        "code": _code_digest(),
+    }  # fmt: skip
+    return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:24]
+
+
+def pack_rows(masks: np.ndarray) -> np.ndarray:
+    """``(N, H, W)`` bool masks -> ``(N, H, row_bytes) uint8`` rows in the CPU kernels' bit layout."""
+    from mmocap.kernels.cpu import pack_masks
+
+    return pack_masks(np.ascontiguousarray(masks, dtype=np.uint8)).view(np.uint8)
+
+
+def unpack_rows(rows: np.ndarray, width: int) -> np.ndarray:
+    """Inverse of :func:`pack_rows`: ``(..., H, row_bytes) uint8`` -> ``(..., H, width)`` bool."""
+    return np.unpackbits(rows, axis=-1, count=width, bitorder="little").view(bool)
+
+
+class CacheWriteError(Exception):
+    """The cache folder cannot take a file (read-only, full, I/O error); the message is one line."""
+
+
+class SequenceMasks:
+    """The masks of one sequence's cameras: cached chunks, filled on demand, or computed per frame.
+
+    Parameters
+    ----------
+    sequence : mmocap.datasets.humaneva.Sequence
+    settings : mmocap.config.BackgroundConfig
+    folder : path or None
+        The cache folder (``output.mask_cache_folder``); None computes every frame's masks and
+        keeps nothing.
+    undistort : bool
+        Undistorted masks (the tracker's) or raw ones.
+    note : callable
+        Takes the one-line notes (a cache that cannot be written); default: print to stderr.
+    """
+
+    def __init__(self, sequence, settings, folder: str | Path | None, *, undistort: bool = True,
+                 note: Callable[[str], None] = _note_to_stderr):
+        from mmocap.background import check_overrides
+
+        check_overrides(sequence.cameras, settings)
+        self.sequence, self.settings, self.undistort, self.note = sequence, settings, bool(undistort), note
+        self.height, self.width = sequence.cameras[0].height, sequence.cameras[0].width
+        self.keys = None
+        self.folders: list[Path] | None = None
+        if folder is not None:
+            self.keys = [camera_key(sequence, c, settings, undistort) for c in range(len(sequence.cameras))]
+            base = Path(folder) / sequence.name
+            self.folders = [base / f"{cam.name}-{key}" for cam, key in zip(sequence.cameras, self.keys)]
+        self._extractors: dict[int, object] = {}
+        self._lock = threading.Lock()
+        self._chunks: dict[int, tuple[int, np.ndarray]] = {}  # camera -> (first, rows) last read
+
+    @property
+    def cached(self) -> bool:
+        """Whether masks come from (and go to) the cache folder."""
+        return self.folders is not None
+
+    # -- the chunk files ----------------------------------------------------------------------------
+
+    def _chunk_count(self, camera: int, first: int) -> int:
+        total = self.sequence.frames[-1] + int(self.sequence.video_start[camera]) - 1
+        return int(min(CHUNK, total - first))
+
+    def _chunk_path(self, camera: int, first: int) -> Path:
+        return self.folders[camera] / f"{first:06d}.masks"
+
+    def _read_chunk(self, camera: int, first: int) -> np.ndarray | None:
+        """The chunk's ``(count, H, row_bytes) uint8`` rows, or None if missing, foreign or corrupt."""
+        try:
+            data = self._chunk_path(camera, first).read_bytes()
+        except OSError:
+            return None
+        count = self._chunk_count(camera, first)
+        row_bytes = -(-self.width // 64) * 8
+        try:
+            if not data.startswith(MAGIC):
+                return None
+            start = len(MAGIC) + 4
+            length = int.from_bytes(data[len(MAGIC) : start], "little")
+            header = json.loads(data[start : start + length])
+            payload = data[start + length :]
+            expected = {"format": CACHE_FORMAT, "key": self.keys[camera], "first": first, "count": count,
+                        "height": self.height, "width": self.width, "row_bytes": row_bytes}  # fmt: skip
+            if any(header.get(k) != v for k, v in expected.items()):
+                return None
+            if header.get("sha256") != hashlib.sha256(payload).hexdigest():
+                return None
+            rows = np.frombuffer(zlib.decompress(payload), dtype=np.uint8)
+            return rows.reshape(count, self.height, row_bytes)
+        except (ValueError, TypeError, AttributeError, zlib.error):
+            return None
+
+    def _write_chunk(self, camera: int, first: int, rows: np.ndarray) -> None:
+        payload = zlib.compress(np.ascontiguousarray(rows).tobytes(), 1)
+        header = json.dumps({
+            "format": CACHE_FORMAT, "key": self.keys[camera], "camera": self.sequence.cameras[camera].name,
+            "first": first, "count": int(rows.shape[0]), "height": self.height, "width": self.width,
+            "row_bytes": int(rows.shape[2]), "sha256": hashlib.sha256(payload).hexdigest(),
+        }).encode()  # fmt: skip
+        path = self._chunk_path(camera, first)
+        try:
+            path.parent.mkdir(parents=True, exist_ok=True)
+            with atomic.atomic_path(path) as tmp:
+                tmp.write_bytes(MAGIC + len(header).to_bytes(4, "little") + header + payload)
+        except OSError as error:
+            reason = "the disk is full" if error.errno == errno.ENOSPC else (error.strerror or str(error))
+            raise CacheWriteError(f"mask cache: cannot write {self.folders[camera].parent} ({reason}); going on without a cache") from None
+
+    def _chunks_of(self, frames: np.ndarray) -> list[tuple[int, int]]:
+        """``(camera, first video index)`` of every chunk holding one of ``frames`` (frame numbers)."""
+        chunks = []
+        for c in range(len(self.sequence.cameras)):
+            indices = np.asarray(frames, dtype=np.int64) + int(self.sequence.video_start[c]) - 2
+            chunks += [(c, int(k) * CHUNK) for k in np.unique(indices // CHUNK)]
+        return chunks
+
+    def missing(self, frames: np.ndarray) -> list[tuple[int, int]]:
+        """The chunks of ``frames`` that are not (validly) in the cache."""
+        if not self.cached:
+            return []
+        return [(c, first) for c, first in self._chunks_of(frames) if self._read_chunk(c, first) is None]
+
+    # -- computing masks ----------------------------------------------------------------------------
+
+    def extractor(self, camera: int):
+        """The camera's :func:`mmocap.background.camera_extractor`, fitted once (thread-safe)."""
+        from mmocap.background import camera_extractor
+
+        with self._lock:
+            if camera not in self._extractors:
+                self._extractors[camera] = camera_extractor(self.sequence, camera, self.settings, undistort=self.undistort)
+            return self._extractors[camera]
+
+    def _compute_chunk(self, camera: int, first: int) -> np.ndarray:
+        """Decode and mask one chunk of one camera's video: ``(count, H, row_bytes) uint8`` rows."""
+        from mmocap.datasets.humaneva import _as_camera_image
+
+        extractor, cam = self.extractor(camera), self.sequence.cameras[camera]
+        count = self._chunk_count(camera, first)
+        path = self.sequence.videos[camera]
+        capture = cv2.VideoCapture(str(path))
+        masks = np.empty((count, self.height, self.width), dtype=bool)
+        try:
+            capture.set(cv2.CAP_PROP_POS_FRAMES, first)
+            for i in range(count):
+                ok, image = capture.read()
+                if not ok:
+                    raise MmocapError(f"cannot decode video frame {first + i + 1}", source=path)
+                masks[i] = extractor(_as_camera_image(image, cam))
+        finally:
+            capture.release()
+        return pack_rows(masks)
+
+    def fill(self, frames: np.ndarray, workers: int | None = None, progress: bool = False) -> bool:
+        """Compute and store the missing chunks of ``frames`` (frame numbers) on ``workers`` threads.
+
+        Returns True when the cache holds them all; False (after one note) when the cache folder
+        cannot be written, and the cache is then off for this object.
+        """
+        todo = self.missing(frames)
+        if not todo:
+            return self.cached
+        workers = max(1, min(workers or len(os.sched_getaffinity(0)), len(todo)))
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            cameras = len({c for c, _ in todo})
+            bar = tqdm(total=len(todo), unit="chunk", dynamic_ncols=True,
+                       desc=f"masks {self.sequence.name} ({cameras} cameras) -> {self.folders[0].parent}")  # fmt: skip
+
+        def one(task):
+            camera, first = task
+            self._write_chunk(camera, first, self._compute_chunk(camera, first))
+            if bar is not None:
+                bar.update(1)
+
+        try:
+            with ThreadPoolExecutor(max_workers=workers) as pool:
+                futures = [pool.submit(one, task) for task in todo]
+                try:
+                    for future in futures:
+                        future.result()
+                except BaseException:
+                    for future in futures:
+                        future.cancel()
+                    raise
+        except CacheWriteError as error:
+            self.note(str(error))
+            self.folders = self.keys = None
+            return False
+        finally:
+            if bar is not None:
+                bar.close()
+        return True
+
+    # -- reading frames -----------------------------------------------------------------------------
+
+    def _cached_masks(self, frame: int) -> np.ndarray:
+        masks = np.empty((len(self.sequence.cameras), self.height, self.width), dtype=bool)
+        for c in range(len(self.sequence.cameras)):
+            index = frame + int(self.sequence.video_start[c]) - 2
+            first = index // CHUNK * CHUNK
+            held = self._chunks.get(c)
+            if held is None or held[0] != first:
+                rows = self._read_chunk(c, first)
+                if rows is None:
+                    rows = self._compute_chunk(c, first)  # removed or spoilt since the fill
+                held = self._chunks[c] = (first, rows)
+            masks[c] = unpack_rows(held[1][index - first], self.width)
+        return masks
+
+    def iter_masks(self, first: int, last: int) -> Iterator[tuple[int, np.ndarray]]:
+        """Yield ``(frame number, (C, H, W) bool masks)`` for frames ``first..last`` (inclusive).
+
+        Cached: read from the chunks (call :meth:`fill` first, or chunks are computed as they are
+        met). Not cached: each frame's videos decoded and masked.
+        """
+        if self.cached:
+            for frame in range(int(first), int(last) + 1):
+                yield frame, self._cached_masks(frame)
+            return
+        extractors = [self.extractor(c) for c in range(len(self.sequence.cameras))]
+        for frame, images in self.sequence.iter_images(first, last):
+            yield frame, np.stack([extractor(image) for extractor, image in zip(extractors, images)])
+
+
+def open_masks(sequence, config, *, undistort: bool = True, note: Callable[[str], None] = _note_to_stderr) -> SequenceMasks:
+    """The configured masks of ``sequence``: a track config's ``background`` settings, cached in
+    ``output.mask_cache_folder`` when ``output.mask_cache`` is on (nothing is computed yet).
+
+    A cache folder that cannot be made or written turns the cache off with one note; the masks
+    are then computed frame by frame.
+    """
+    folder = None
+    if config.output.mask_cache:
+        folder = Path(config.output.mask_cache_folder)
+        with contextlib.suppress(OSError):
+            folder.mkdir(parents=True, exist_ok=True)
+        if not (folder.is_dir() and os.access(folder, os.W_OK | os.X_OK)):
+            note(f"mask cache: cannot write {folder} (not a writable folder); going on without a cache")
+            folder = None
+    return SequenceMasks(sequence, config.background, folder, undistort=undistort, note=note)
+
+
+def fill_for_run(config, progress: bool = False) -> None:
+    """Fill the mask cache for the frames a track config runs on (a sweep does it once per
+    sequence, before its runs); nothing when the config's cache is off."""
+    from mmocap.track import open_configured_sequence, select_frames
+
+    if not config.output.mask_cache:
+        return
+    sequence = open_configured_sequence(config, progress=progress)
+    indices = select_frames(sequence, config.sequence.first_frame, config.sequence.last_frame)
+    open_masks(sequence, config).fill(sequence.frames[indices], progress=progress)
+
+
+def write_mask_files(masks: SequenceMasks, out: str | Path, frames: list[int], png: bool = True,
+                     progress: bool = True) -> int:
+    """Write a sequence's masks (white = foreground) for a look: what ``mmocap masks`` does.
+
+    Parameters
+    ----------
+    masks : SequenceMasks
+        From :func:`open_masks`; its cache (if on) is filled for ``frames`` first.
+    out : path
+        Folder for ``<Action>_<trial>_(<camera>)_<frame>.png`` files, or one
+        ``<Action>_<trial>_(<camera>)_mask.avi`` video per camera (lossless ``MPNG``).
+    frames : list of int
+        Sorted usable frame numbers.
+    png : bool
+        PNGs, or videos.
+
+    Returns
+    -------
+    int
+        Files written.
+    """
+    out = Path(out)
+    sequence = masks.sequence
+    stem = sequence.name.split("_", 1)[1]  # <Action>_<trial>
+    masks.fill(np.asarray(frames), progress=progress)
+    wanted = set(frames)
+    written = 0
+    with contextlib.ExitStack() as stack:  # videos: released, then renamed into place (or removed on error)
+        writers = []
+        if not png:
+            for cam in sequence.cameras:
+                target = out / f"{stem}_({cam.name})_mask.avi"
+                tmp = stack.enter_context(atomic.atomic_path(target))
+                writer = cv2.VideoWriter(str(tmp), cv2.VideoWriter_fourcc(*"MPNG"), 60.0, (cam.width, cam.height), False)
+                stack.callback(writer.release)
+                if not writer.isOpened():
+                    raise MmocapError("OpenCV cannot write the mask video", source=target)
+                writers.append(writer)
+                written += 1
+        bar = None
+        if progress:
+            from tqdm import tqdm
+
+            bar = stack.enter_context(tqdm(total=len(frames), unit="frame", desc=f"masks {sequence.name}", dynamic_ncols=True))
+        for number, frame_masks in masks.iter_masks(frames[0], frames[-1]):
+            if number not in wanted:
+                continue
+            for c, cam in enumerate(sequence.cameras):
+                image = frame_masks[c].view(np.uint8) * np.uint8(255)
+                if png:
+                    target = out / f"{stem}_({cam.name})_{number:05d}.png"
+                    with atomic.atomic_path(target) as tmp:
+                        if not cv2.imwrite(str(tmp), image):
+                            raise MmocapError("cannot write the PNG", source=target)
+                    written += 1
+                else:
+                    writers[c].write(image)
+            if bar is not None:
+                bar.update(1)
+    return written
