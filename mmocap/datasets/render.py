@@ -121,19 +121,6 @@ def vertex_normals(vertices, faces):
 
 
 @numba.njit(cache=True, nogil=True)
-def bounding_box(mask):
-    """Rows ``r0:r1`` and columns ``c0:c1`` holding every non-zero pixel of ``mask (H, W)``; r1 = 0 when none."""
-    height, width = mask.shape
-    r0, r1, c0, c1 = height, 0, width, 0
-    for r in range(height):
-        for c in range(width):
-            if mask[r, c] != 0:
-                r0, r1 = min(r0, r), max(r1, r + 1)
-                c0, c1 = min(c0, c), max(c1, c + 1)
-    return r0, r1, c0, c1
-
-
-@numba.njit(cache=True, nogil=True)
 def darken_floor(image, floor, soft, r0, c0, strength):
     """``image[floor] *= 1 - strength * soft`` over the window of ``soft (h, w) float32`` at ``(r0, c0)``.
 
@@ -151,11 +138,12 @@ def darken_floor(image, floor, soft, r0, c0, strength):
 
 @numba.njit(cache=True, nogil=True)
 def scale_channels(image, gain):
-    """``image (H, W, C) float32 *= gain (C,) float32``, in place."""
-    for r in range(image.shape[0]):
-        for c in range(image.shape[1]):
-            for k in range(image.shape[2]):
-                image[r, c, k] *= gain[k]
+    """``image (H, W, C) float32 *= gain (C,) float32``, in place (C-contiguous ``image``)."""
+    flat = image.reshape(-1, image.shape[2])
+    for k in range(image.shape[2]):
+        g = gain[k]
+        for i in range(flat.shape[0]):
+            flat[i, k] *= g
 
 
 @numba.njit(cache=True, nogil=True)

@@ -232,29 +232,36 @@ class _CameraRenderer:
         self.scale = camera.width / 640.0
         self.shadow_sigma = 4.0 * self.scale
         self._cover = np.zeros(shape, np.int32)
-        self._far = np.empty(shape)
+        self._far = np.full(shape, np.inf)
         self._unused = np.zeros(shape + (1,), np.float32)  # the shadow pass's colour output, never read
 
     def _shadow(self, image: np.ndarray, shadow_points: np.ndarray, faces: np.ndarray) -> None:
         """Darken the floor under the soft shadow of ``shadow_points``, in place.
 
-        The blur runs on a window around the shadow only: the window keeps a margin of twice the
-        kernel radius of zeros, so every pixel of it comes out as a blur of the whole image gives
-        it, and outside it the blurred shadow is 0.
+        Only a window around the shadow is touched: the triangles lie inside the box of their
+        projected vertices, and the blur runs on that box widened by twice the kernel radius of
+        zeros, so every pixel of it comes out as a blur of the whole image gives it, while outside
+        it the blurred shadow is 0.
         """
-        cam, cover = self.camera, self._cover
-        cover[:] = 0
-        self._far[:] = np.inf
-        render.rasterize(cam.project(shadow_points), cam.to_camera(shadow_points)[:, 2], faces,
-                         np.zeros((shadow_points.shape[0], 1), np.float32), 1, self._unused, self._far, cover)  # fmt: skip
-        r0, r1, c0, c1 = render.bounding_box(cover)
-        if r1 == 0:
+        cam, cover, far = self.camera, self._cover, self._far
+        uv, depth = cam.project(shadow_points), cam.to_camera(shadow_points)[:, 2]
+        seen = uv[depth > render.NEAR]
+        seen = seen[np.isfinite(seen).all(axis=1)]
+        height, width = cover.shape
+        if len(seen) == 0:
             return
         margin = 2 * _blur_radius(self.shadow_sigma) + 1
-        height, width = cover.shape
-        r0, r1, c0, c1 = max(r0 - margin, 0), min(r1 + margin, height), max(c0 - margin, 0), min(c1 + margin, width)
-        soft = cv2.GaussianBlur(cover[r0:r1, c0:c1].astype(np.float32), (0, 0), self.shadow_sigma)
+        (u_lo, v_lo), (u_hi, v_hi) = seen.min(axis=0), seen.max(axis=0)
+        r0, r1 = max(int(np.floor(v_lo)) - margin, 0), min(int(np.ceil(v_hi)) + 1 + margin, height)
+        c0, c1 = max(int(np.floor(u_lo)) - margin, 0), min(int(np.ceil(u_hi)) + 1 + margin, width)
+        if r0 >= r1 or c0 >= c1:
+            return
+        render.rasterize(uv, depth, faces, np.zeros((shadow_points.shape[0], 1), np.float32), 1, self._unused, far, cover)
+        window = cover[r0:r1, c0:c1]
+        soft = cv2.GaussianBlur(window.astype(np.float32), (0, 0), self.shadow_sigma)
         render.darken_floor(image, self.floor, soft, r0, c0, np.float32(_SHADOW_STRENGTH))
+        window[:] = 0  # the buffers are clean again for the next frame
+        far[r0:r1, c0:c1] = np.inf
 
     def frame(self, vertices, shadow_points, faces, colors, gain, noise) -> tuple[np.ndarray, np.ndarray | None]:
         """Render one image (uint8, (H, W, 3) BGR or (H, W) grey) and the true silhouette (H, W) bool.
@@ -377,16 +384,23 @@ def _render_frames(pool, renderers, paths, mesh, poses, faces, albedo, gains, rn
     writers = [_VideoWriter(path, r.camera) for path, r in zip(paths, renderers)]
     n_frames = len(gains)
     masks = [np.zeros((n_frames, r.camera.height, (r.camera.width + 7) // 8), np.uint8) for r in renderers]
+    def draw_noise():  # camera after camera, as one stream
+        return [rng.standard_normal((r.camera.height, r.camera.width), dtype=np.float32) for r in renderers]
+
+    # The next frame's noise is drawn (NumPy releases the GIL) while the cameras render this one.
+    noise_thread = ThreadPoolExecutor(max_workers=1)
+    next_noise = noise_thread.submit(draw_noise)
     try:
         for k in range(n_frames):
+            noise = next_noise.result()
+            if k + 1 < n_frames:
+                next_noise = noise_thread.submit(draw_noise)
             pose = poses[MOCAP_START - 1 + int(MOCAP_SCALE * k)]
             vertices = mesh.pose(pose)
             normals = render.vertex_normals(vertices, faces)
             shade = _AMBIENT + (1.0 - _AMBIENT) * np.clip(normals @ _LIGHT, 0.0, None)
             colors = (albedo * shade[:, None]).astype(np.float32)
             shadow = vertices - (vertices[:, 2:3] / _LIGHT[2]) * _LIGHT
-            # The noise is drawn camera after camera, as one stream, before the cameras render at once.
-            noise = [rng.standard_normal((r.camera.height, r.camera.width), dtype=np.float32) for r in renderers]
             rendered = pool.map(lambda c: renderers[c].frame(vertices, shadow, faces, colors, gains[k], noise[c]),
                                 range(len(renderers)))  # fmt: skip
             for c, (image, mask) in enumerate(rendered):
@@ -395,6 +409,7 @@ def _render_frames(pool, renderers, paths, mesh, poses, faces, albedo, gains, rn
             if progress is not None:
                 progress(1)
     finally:
+        noise_thread.shutdown()
         for writer in writers:
             writer.close()
     return masks
