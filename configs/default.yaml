@@ -33,4 +33,4 @@ tracker:
 output:
   folder: results/track/{sequence}
   mask_cache: true         # masks computed once per sequence and background settings, then read
-  mask_cache_folder: data/cache/masks
+  mask_cache_folder: null  # null = data/sequences/mask-cache (sequence.root/mask-cache); set it for a read-only root

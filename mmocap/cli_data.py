@@ -116,6 +116,8 @@ def masks(
 
     overrides = list(set_) + ([] if detection_rate is None else [f"background.detection_rate={detection_rate}"])
     settings = load_track_config(config, overrides)
+    # The mask cache's default place follows the sequence root given here.
+    settings = settings.model_copy(update={"sequence": settings.sequence.model_copy(update={"root": root})})
     names = None if cameras is None else [c.strip() for c in cameras.split(",") if c.strip()]
     sequence = open_sequence(root, subject, action, trial, cameras=names)
     wanted = _frame_numbers(frames, sequence.frames)

@@ -114,7 +114,9 @@ class OutputConfig(_Strict):
     folder: Path = Field(Path("results/track/{sequence}"), description="run folder; {sequence} is replaced by the sequence label")
     # Output keys never change the poses, so the run's config digest and a sweep's base leave them out.
     mask_cache: bool = Field(True, description="keep each sequence's masks in mask_cache_folder, computed once")
-    mask_cache_folder: Path = Field(Path("data/cache/masks"), description="the mask cache (shared by runs and sweeps)")
+    mask_cache_folder: Path | None = Field(
+        None, description="the mask cache (shared by runs and sweeps); null: mask-cache/ in sequence.root (set it for a read-only root)"
+    )
 
 
 class TrackConfig(_Strict):

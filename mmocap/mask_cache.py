@@ -336,6 +336,13 @@ class SequenceMasks:
             yield frame, np.stack([extractor(image) for extractor, image in zip(extractors, images)])
 
 
+def cache_folder(config) -> Path:
+    """A track config's mask cache folder: ``output.mask_cache_folder``, or ``mask-cache`` in the
+    sequence root when that is null."""
+    folder = config.output.mask_cache_folder
+    return Path(config.sequence.root) / "mask-cache" if folder is None else Path(folder)
+
+
 def open_masks(sequence, config, *, undistort: bool = True, note: Callable[[str], None] = _note_to_stderr) -> SequenceMasks:
     """The configured masks of ``sequence``: a track config's ``background`` settings, cached in
     ``output.mask_cache_folder`` when ``output.mask_cache`` is on (nothing is computed yet).
@@ -345,7 +352,7 @@ def open_masks(sequence, config, *, undistort: bool = True, note: Callable[[str]
     """
     folder = None
     if config.output.mask_cache:
-        folder = Path(config.output.mask_cache_folder)
+        folder = cache_folder(config)
         with contextlib.suppress(OSError):
             folder.mkdir(parents=True, exist_ok=True)
         if not (folder.is_dir() and os.access(folder, os.W_OK | os.X_OK)):

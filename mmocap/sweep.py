@@ -320,7 +320,7 @@ def prepare_sequences(configs: Iterable[TrackConfig], progress: bool = True) -> 
     """Generate the built-in synthetic sequences the runs need and fill their mask caches, once,
     before workers start (parallel workers would otherwise all make the same missing files at once)."""
     from mmocap.datasets import synthetic
-    from mmocap.mask_cache import fill_for_run
+    from mmocap.mask_cache import cache_folder, fill_for_run
 
     seen, filled = set(), set()
     for config in configs:
@@ -331,7 +331,7 @@ def prepare_sequences(configs: Iterable[TrackConfig], progress: bool = True) -> 
             synthetic.ensure_sequence(spec.name, spec.root, short=spec.short, progress=progress)
         # Each sequence's masks once, before the runs, which then only read them.
         data = config_to_dict(config)
-        masks_key = json.dumps([data["sequence"], data["background"], str(config.output.mask_cache_folder.resolve())])
+        masks_key = json.dumps([data["sequence"], data["background"], str(cache_folder(config).resolve())])
         if config.output.mask_cache and masks_key not in filled:
             filled.add(masks_key)
             fill_for_run(config, progress=progress)

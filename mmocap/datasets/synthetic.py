@@ -24,6 +24,7 @@ import io
 import json
 import os
 import shutil
+import sys
 import tempfile
 import time
 from collections import deque
@@ -517,6 +518,26 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     return root
 
 
+#: CPU seconds to render and encode one megapixel of video (frames and backgrounds), and to set
+#: up a camera (its ray-cast room), measured on the 2-core reference machine; and the bytes per
+#: pixel of the lossless videos of these scenes (colour, grey).
+RENDER_SECONDS_PER_MEGAPIXEL, SETUP_SECONDS_PER_CAMERA = 0.09, 0.6
+BYTES_PER_PIXEL = {True: 1.2, False: 0.49}
+
+
+def announcement(name: str, folder: Path, n_frames: int, cameras: Sequence[Camera] | None = None) -> str:
+    """The line printed before a sequence is rendered: what, where, about how long and how big."""
+    cameras = humaneva_like_rig() if cameras is None else cameras
+    frames = n_frames + BACKGROUND_FRAMES
+    pixels = sum(cam.width * cam.height for cam in cameras)
+    seconds = (frames * pixels / 1e6 * RENDER_SECONDS_PER_MEGAPIXEL + len(cameras) * SETUP_SECONDS_PER_CAMERA) / _threads()
+    size = frames * sum(cam.width * cam.height * BYTES_PER_PIXEL[cam.is_color] for cam in cameras)
+    took = f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min"
+    return (f"rendering the synthetic sequence {name} ({n_frames} frames, {len(cameras)} cameras at "
+            f"{cameras[0].width}x{cameras[0].height}) into {folder}, once: about {took} on {_threads()} cores "
+            f"and {size / 1e6:.0f} MB")
+
+
 def ensure_sequence(name: str, root: str | Path, short: bool = False, *, frames: int | None = None, seed: int = 0,
                     bvh: str | Path | None = None, force: bool = False, progress: bool = False) -> Path:  # fmt: skip
     """Generate built-in sequence ``name`` (e.g. ``"S1_Walking"``) under ``root`` unless it is complete.
@@ -565,6 +586,7 @@ def ensure_sequence(name: str, root: str | Path, short: bool = False, *, frames:
     if progress:
         from tqdm import tqdm
 
+        print(announcement(name, root / subject, n_frames), file=sys.stderr, flush=True)
         bar = tqdm(total=n_frames, unit="frame", desc=f"synth {name}", dynamic_ncols=True)
     try:
         return generate_sequence(root, subject, action, 1, n_frames, seed=seed, motion_bvh=bvh, force=force,
