@@ -84,6 +84,55 @@ def test_same_seed_gives_the_same_bytes(tmp_path):
     assert marker["frames"] == 10 and marker["seed"] == 5
 
 
+#: SHA-256 of the decoded frames of ``_tiny(root, 5)`` (both videos, both backgrounds, in file
+#: order, each frame's bytes prefixed by its file name) and of its true silhouettes
+#: (``_decoded_digest``), computed once with the renderer as it was before the cameras rendered on
+#: threads (commit 71f6b81, PNG-in-AVI videos): the faster renderer and the FFV1 videos must give
+#: the very same images.
+TINY_DECODED_SHA256 = "1e0aa1d5548808c733a375894bd2e349c92d825eab4a060a7831658e5a93ea58"
+
+
+def _decoded_digest(folder: Path) -> str:
+    import hashlib
+
+    import cv2
+
+    digest = hashlib.sha256()
+    for video in sorted(folder.rglob("*.avi")):
+        capture = cv2.VideoCapture(str(video))
+        while True:
+            ok, frame = capture.read()
+            if not ok:
+                break
+            digest.update(video.name.encode() + frame.tobytes())
+        capture.release()
+    for npz in sorted(folder.rglob("*.npz")):
+        frames, masks = synthetic.read_true_masks(npz)
+        digest.update(npz.name.encode() + frames.tobytes() + np.packbits(masks).tobytes())
+    return digest.hexdigest()
+
+
+def test_frames_are_the_images_the_reference_renderer_made(tmp_path):
+    folder = _tiny(tmp_path, 5)
+    assert _decoded_digest(folder) == TINY_DECODED_SHA256
+
+
+def test_a_line_says_what_is_rendered_where_how_long_and_how_big(tmp_path, monkeypatch, capsys):
+    seen = []
+
+    def fake_generate(root, subject, action, trial, n_frames, **kwargs):
+        seen.append(capsys.readouterr().err)  # what was printed before rendering started
+        return Path(root)
+
+    monkeypatch.setattr(synthetic, "generate_sequence", fake_generate)
+    synthetic.ensure_sequence("S2_Walking", tmp_path, progress=True)
+    lines = [line for line in seen[0].splitlines() if line.strip() and not line.startswith("synth ")]  # not the bar
+    assert len(lines) == 1
+    line = lines[0]
+    assert "S2_Walking" in line and str(tmp_path / "S2") in line and "300 frames" in line and "7 cameras" in line
+    assert " MB" in line and ("min" in line or " s " in line)
+
+
 def test_another_seed_into_the_same_subject_folder_is_refused(tmp_path):
     _tiny(tmp_path, 5)
     with pytest.raises(MmocapError, match="seed 5"):

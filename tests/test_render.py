@@ -134,3 +134,44 @@ def test_rasterised_sphere_fills_the_hull_of_its_projected_vertices():
     cv2.fillConvexPoly(hull, cv2.convexHull(np.round(uv).astype(np.int32)), 1)
     covered, expected = labels == 1, hull == 1
     assert np.count_nonzero(covered & expected) / np.count_nonzero(covered | expected) > 0.97
+
+
+def test_fused_kernels_give_numpys_bits():
+    """The synthetic images' per-pixel steps, fused into numba kernels, match NumPy bit for bit."""
+    rng = np.random.default_rng(3)
+    image = (rng.random((7, 9, 3)) * 300).astype(np.float32)
+    noise = rng.standard_normal((7, 9), dtype=np.float32)
+    raw = image[..., 1].copy()
+    sigma = np.sqrt(2.0 + 0.025 * np.clip(raw, 0.0, None))
+    expected = np.clip(np.rint(raw + sigma * noise), 0, 255).astype(np.uint8)
+    np.testing.assert_array_equal(render.quantise_with_noise(raw, noise), expected)
+    mosaic = np.empty((7, 9), np.float32)
+    mosaic[0::2, 0::2], mosaic[0::2, 1::2] = image[0::2, 0::2, 2], image[0::2, 1::2, 1]
+    mosaic[1::2, 0::2], mosaic[1::2, 1::2] = image[1::2, 0::2, 1], image[1::2, 1::2, 0]
+    np.testing.assert_array_equal(render.bayer_mosaic(image), mosaic)
+    gain = np.array([1.01, 0.97, 1.03], np.float32)
+    scaled = image.copy()
+    render.scale_channels(scaled, gain)
+    np.testing.assert_array_equal(scaled, image * gain)
+    floor = rng.random((7, 9)) < 0.5
+    soft = rng.random((4, 5)).astype(np.float32)
+    darkened, window = image.copy(), np.zeros((7, 9), np.float32)
+    window[2:6, 3:8] = soft
+    render.darken_floor(darkened, floor, soft, 2, 3, np.float32(0.4))
+    reference = image.copy()
+    reference[floor] *= (1.0 - 0.4 * window[floor])[:, None]
+    np.testing.assert_array_equal(darkened, reference)
+
+
+def test_vertex_normals_are_the_area_weighted_cross_products():
+    rng = np.random.default_rng(4)
+    vertices = rng.normal(size=(30, 3))
+    faces = rng.integers(0, 30, size=(60, 3)).astype(np.int32)
+    expected = np.zeros((30, 3))
+    for a, b, c in faces:
+        n = np.cross(vertices[b] - vertices[a], vertices[c] - vertices[a])
+        for i in (a, b, c):
+            expected[i] += n
+    length = np.sqrt((expected**2).sum(axis=1))
+    expected[length > 0] /= length[length > 0, None]
+    np.testing.assert_array_equal(render.vertex_normals(vertices, faces), expected)
