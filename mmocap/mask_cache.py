@@ -242,25 +242,41 @@ class SequenceMasks:
                 self._extractors[camera] = camera_extractor(self.sequence, camera, self.settings, undistort=self.undistort)
             return self._extractors[camera]
 
-    def _compute_chunk(self, camera: int, first: int) -> np.ndarray:
-        """Decode and mask one chunk of one camera's video: ``(count, H, row_bytes) uint8`` rows."""
+    def _compute_chunks(self, camera: int, firsts: list[int]) -> Iterator[tuple[int, np.ndarray]]:
+        """Decode and mask consecutive chunks of one camera's video, yielding ``(first, (count, H,
+        row_bytes) uint8 rows)`` one chunk at a time. The video is read straight through: OpenCV
+        seeks by decoding from a frame well before the target, which costs most in slow-to-decode
+        codecs."""
         from mmocap.datasets.humaneva import _as_camera_image
 
         extractor, cam = self.extractor(camera), self.sequence.cameras[camera]
-        count = self._chunk_count(camera, first)
         path = self.sequence.videos[camera]
         capture = cv2.VideoCapture(str(path))
-        masks = np.empty((count, self.height, self.width), dtype=bool)
         try:
-            capture.set(cv2.CAP_PROP_POS_FRAMES, first)
-            for i in range(count):
-                ok, image = capture.read()
-                if not ok:
-                    raise MmocapError(f"cannot decode video frame {first + i + 1}", source=path)
-                masks[i] = extractor(_as_camera_image(image, cam))
+            capture.set(cv2.CAP_PROP_POS_FRAMES, firsts[0])
+            for first in firsts:
+                count = self._chunk_count(camera, first)
+                masks = np.empty((count, self.height, self.width), dtype=bool)
+                for i in range(count):
+                    ok, image = capture.read()
+                    if not ok:
+                        raise MmocapError(f"cannot decode video frame {first + i + 1}", source=path)
+                    masks[i] = extractor(_as_camera_image(image, cam))
+                yield first, pack_rows(masks)
         finally:
             capture.release()
-        return pack_rows(masks)
+
+    def _runs(self, todo: list[tuple[int, int]], workers: int) -> list[tuple[int, list[int]]]:
+        """Missing chunks as ``(camera, consecutive firsts)`` tasks: one straight read per run, split
+        so that there are at least two tasks per worker where the chunks allow."""
+        longest = max(1, -(-len(todo) // (2 * workers)))
+        runs: list[tuple[int, list[int]]] = []
+        for camera, first in sorted(todo):
+            if runs and runs[-1][0] == camera and runs[-1][1][-1] + CHUNK == first and len(runs[-1][1]) < longest:
+                runs[-1][1].append(first)
+            else:
+                runs.append((camera, [first]))
+        return runs
 
     def fill(self, frames: np.ndarray, workers: int | None = None, progress: bool = False) -> bool:
         """Compute and store the missing chunks of ``frames`` (frame numbers) on ``workers`` threads.
@@ -280,15 +296,16 @@ class SequenceMasks:
             bar = tqdm(total=len(todo), unit="chunk", dynamic_ncols=True,
                        desc=f"masks {self.sequence.name} ({cameras} cameras) -> {self.folders[0].parent}")  # fmt: skip
 
-        def one(task):
-            camera, first = task
-            self._write_chunk(camera, first, self._compute_chunk(camera, first))
-            if bar is not None:
-                bar.update(1)
+        def run(task):
+            camera, firsts = task
+            for first, rows in self._compute_chunks(camera, firsts):
+                self._write_chunk(camera, first, rows)  # each chunk whole as soon as it is made
+                if bar is not None:
+                    bar.update(1)
 
         try:
             with ThreadPoolExecutor(max_workers=workers) as pool:
-                futures = [pool.submit(one, task) for task in todo]
+                futures = [pool.submit(run, task) for task in self._runs(todo, workers)]
                 try:
                     for future in futures:
                         future.result()
@@ -316,7 +333,7 @@ class SequenceMasks:
             if held is None or held[0] != first:
                 rows = self._read_chunk(c, first)
                 if rows is None:
-                    rows = self._compute_chunk(c, first)  # removed or spoilt since the fill
+                    rows = next(self._compute_chunks(c, [first]))[1]  # removed or spoilt since the fill
                 held = self._chunks[c] = (first, rows)
             masks[c] = unpack_rows(held[1][index - first], self.width)
         return masks

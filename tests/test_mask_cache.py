@@ -76,7 +76,7 @@ def test_cached_masks_are_the_tracker_masks_and_later_users_only_read(root, tmp_
     def refuse(*args, **kwargs):
         raise AssertionError("computed masks that are in the cache")
 
-    monkeypatch.setattr(mask_cache.SequenceMasks, "_compute_chunk", refuse)
+    monkeypatch.setattr(mask_cache.SequenceMasks, "_compute_chunks", refuse)
     monkeypatch.setattr(mask_cache.SequenceMasks, "extractor", refuse)
     second = mask_cache.open_masks(_sequence(root), config)
     assert second.fill(sequence.frames)
@@ -110,9 +110,14 @@ def test_a_killed_fill_is_completed_and_a_spoilt_file_recomputed(root, tmp_path,
     masks = mask_cache.open_masks(sequence, config)
     assert len(masks.missing(sequence.frames)) == 3
     computed = []
-    original = mask_cache.SequenceMasks._compute_chunk
-    monkeypatch.setattr(mask_cache.SequenceMasks, "_compute_chunk",
-                        lambda self, c, first: computed.append((c, first)) or original(self, c, first))  # fmt: skip
+    original = mask_cache.SequenceMasks._compute_chunks
+
+    def counting(self, camera, firsts):
+        for first, rows in original(self, camera, firsts):
+            computed.append((camera, first))
+            yield first, rows
+
+    monkeypatch.setattr(mask_cache.SequenceMasks, "_compute_chunks", counting)
     assert masks.fill(sequence.frames)
     assert len(computed) == 3  # only what was missing or spoilt
     assert masks.missing(sequence.frames) == []
