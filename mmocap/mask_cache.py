@@ -158,7 +158,7 @@ class SequenceMasks:
             base = Path(folder) / sequence.name
             self.folders = [base / f"{cam.name}-{key}" for cam, key in zip(sequence.cameras, self.keys)]
         self._extractors: dict[int, object] = {}
-        self._lock = threading.Lock()
+        self._locks = [threading.Lock() for _ in sequence.cameras]  # cameras fit at once on the fill's threads
         self._chunks: dict[int, tuple[int, np.ndarray]] = {}  # camera -> (first, rows) last read
 
     @property
@@ -237,7 +237,7 @@ class SequenceMasks:
         """The camera's :func:`mmocap.background.camera_extractor`, fitted once (thread-safe)."""
         from mmocap.background import camera_extractor
 
-        with self._lock:
+        with self._locks[camera]:
             if camera not in self._extractors:
                 self._extractors[camera] = camera_extractor(self.sequence, camera, self.settings, undistort=self.undistort)
             return self._extractors[camera]
@@ -325,18 +325,18 @@ class SequenceMasks:
     # -- reading frames -----------------------------------------------------------------------------
 
     def _cached_masks(self, frame: int) -> np.ndarray:
-        masks = np.empty((len(self.sequence.cameras), self.height, self.width), dtype=bool)
+        rows = []
         for c in range(len(self.sequence.cameras)):
             index = frame + int(self.sequence.video_start[c]) - 2
             first = index // CHUNK * CHUNK
             held = self._chunks.get(c)
             if held is None or held[0] != first:
-                rows = self._read_chunk(c, first)
-                if rows is None:
-                    rows = next(self._compute_chunks(c, [first]))[1]  # removed or spoilt since the fill
-                held = self._chunks[c] = (first, rows)
-            masks[c] = unpack_rows(held[1][index - first], self.width)
-        return masks
+                chunk = self._read_chunk(c, first)
+                if chunk is None:
+                    chunk = next(self._compute_chunks(c, [first]))[1]  # removed or spoilt since the fill
+                held = self._chunks[c] = (first, chunk)
+            rows.append(held[1][index - first])
+        return unpack_rows(np.stack(rows), self.width)
 
     def iter_masks(self, first: int, last: int) -> Iterator[tuple[int, np.ndarray]]:
         """Yield ``(frame number, (C, H, W) bool masks)`` for frames ``first..last`` (inclusive).
