@@ -121,7 +121,8 @@ def test_frames_are_the_images_the_reference_renderer_made(tmp_path):
 def test_a_line_says_what_is_rendered_where_how_long_and_how_big(tmp_path, monkeypatch, capsys):
     seen = []
 
-    def fake_generate(root, subject, action, trial, n_frames, **kwargs):
+    def fake_generate(root, subject, action, trial, n_frames, progress=None, **kwargs):
+        progress(0)  # as generate_sequence does once its checks have passed, before rendering
         seen.append(capsys.readouterr().err)  # what was printed before rendering started
         return Path(root)
 
