@@ -38,13 +38,22 @@ def describe(error: OSError) -> str:
     return os.strerror(error.errno) if error.errno else str(error) or error.__class__.__name__
 
 
+class OSFailure(MmocapError):
+    """An ``OSError`` told as one line; ``errno`` keeps the reason for callers that handle some
+    reasons themselves (the mask cache goes on without a cache on a full disk)."""
+
+    def __init__(self, message: str, source: str | Path, errno: int | None):
+        super().__init__(message, source=source)
+        self.errno = errno
+
+
 @contextlib.contextmanager
 def os_errors(path: str | Path, doing: str = "write") -> Iterator[None]:
     """Turn an ``OSError`` raised inside the block into ``MmocapError("cannot <doing>: <reason>", source=path)``."""
     try:
         yield
     except OSError as error:
-        raise MmocapError(f"cannot {doing}: {describe(error)}", source=path) from None
+        raise OSFailure(f"cannot {doing}: {describe(error)}", path, error.errno) from None
 
 
 def make_folder(folder: str | Path, source: str | Path | None = None) -> Path:
@@ -192,7 +201,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)
         if isinstance(error, OSError):
-            raise MmocapError(f"cannot write: {describe(error)}", source=path) from None
+            raise OSFailure(f"cannot write: {describe(error)}", path, error.errno) from None
         raise
 
 

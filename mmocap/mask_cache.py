@@ -213,8 +213,11 @@ class SequenceMasks:
             path.parent.mkdir(parents=True, exist_ok=True)
             with atomic.atomic_path(path) as tmp:
                 tmp.write_bytes(MAGIC + len(header).to_bytes(4, "little") + header + payload)
-        except OSError as error:
-            reason = "the disk is full" if error.errno == errno.ENOSPC else (error.strerror or str(error))
+        except (OSError, atomic.OSFailure) as error:
+            if isinstance(error, atomic.OSFailure):
+                reason = "the disk is full" if error.errno == errno.ENOSPC else str(error).rsplit(": ", 1)[-1]
+            else:
+                reason = "the disk is full" if error.errno == errno.ENOSPC else atomic.describe(error)
             raise CacheWriteError(f"mask cache: cannot write {self.folders[camera].parent} ({reason}); going on without a cache") from None
 
     def _chunks_of(self, frames: np.ndarray) -> list[tuple[int, int]]:
@@ -442,9 +445,10 @@ def write_mask_files(masks: SequenceMasks, out: str | Path, frames: list[int], p
                 image = frame_masks[c].view(np.uint8) * np.uint8(255)
                 if png:
                     target = out / f"{stem}_({cam.name})_{number:05d}.png"
-                    with atomic.atomic_path(target) as tmp:
-                        if not cv2.imwrite(str(tmp), image):
-                            raise MmocapError("cannot write the PNG", source=target)
+                    ok, encoded = cv2.imencode(".png", image)  # imwrite would not report a short write
+                    if not ok:
+                        raise MmocapError("PNG encoding failed", source=target)
+                    atomic.write_bytes(target, encoded.tobytes())
                     written += 1
                 else:
                     writers[c].write(image)
