@@ -457,8 +457,9 @@ def _dask_client(workers: int, scheduler: str | None):
             except (OSError, TimeoutError, ValueError) as error:
                 raise MmocapError(f"cannot connect to the Dask scheduler: {error}", source=f"--scheduler {scheduler}") from None
         else:
+            # ":0": a free port for the dashboard; 8787 may belong to another cluster on this machine.
             cluster = stack.enter_context(
-                LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+                LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
             )
             client = stack.enter_context(Client(cluster))
         yield (lambda fn, *args: client.submit(fn, *args, pure=False)), as_completed

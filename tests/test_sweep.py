@@ -276,7 +276,7 @@ def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, mo
 
     (tmp_path / "b").mkdir()
     uninterrupted = load_sweep(write_sweep(tmp_path / "b", TINY_GRID, base))
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as cluster:
         on_dask = run_sweep(uninterrupted, scheduler=cluster.scheduler_address, progress=False)
     assert on_dask.failed == 0
     expected = _without_timing(uninterrupted.folder / "runs.csv")
