@@ -21,7 +21,6 @@ import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
-from typing import TextIO
 
 from mmocap.errors import MmocapError
 
@@ -213,15 +212,39 @@ def write_text(path: str | Path, text: str) -> None:
     write_bytes(path, text.encode("utf-8"))
 
 
-@contextlib.contextmanager
-def open_append(path: str | Path) -> Iterator[TextIO]:
-    """Open ``path`` to append UTF-8 text (rows of a file written as work proceeds, such as a run's poses.csv).
+class AppendFile:
+    """A text file (UTF-8) appended to as work proceeds, such as a run's poses.csv; see :func:`open_append`."""
 
-    Not atomic by nature: a reader must ignore a partial last line. An ``OSError`` in the block or
-    on closing (a full disk) becomes MmocapError naming the file, which a write error alone does not.
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        with os_errors(self.path, "open for appending"):
+            self._handle = open(self.path, "a", encoding="utf-8")
+
+    def write(self, text: str) -> None:
+        """Append ``text`` and flush it to the OS, so that a kill loses at most a partial last line."""
+        with os_errors(self.path):
+            self._handle.write(text)
+            self._handle.flush()
+
+    def close(self) -> None:
+        with os_errors(self.path):
+            self._handle.close()
+
+    def __enter__(self) -> AppendFile:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_append(path: str | Path) -> AppendFile:
+    """Open ``path`` to append to (``with open_append(path) as rows: rows.write(line)``).
+
+    Not atomic by nature: a reader must ignore a partial last line. Unlike a plain ``open``, a
+    write error (a full disk) becomes MmocapError naming the file, while other errors in the
+    ``with`` block are left alone.
     """
-    with os_errors(path), open(path, "a", encoding="utf-8") as handle:
-        yield handle
+    return AppendFile(path)
 
 
 def write_files(texts: dict[str | Path, str]) -> None:

@@ -8,6 +8,7 @@ stays fast and imports neither numba nor cma.
 
 from __future__ import annotations
 
+import io
 import os
 import sys
 
@@ -72,9 +73,29 @@ def main() -> None:
     except OSError as error:
         from mmocap.atomic import describe
 
-        where = next((str(name) for name in (error.filename, error.filename2) if name is not None), None)
+        where = _file_of(error)
         typer.secho(f"error: {where + ': ' if where else ''}{describe(error)}", err=True, fg=typer.colors.RED)
         sys.exit(2)
+
+
+def _file_of(error: OSError) -> str | None:
+    """The file an OSError is about: its own file name, else an open file where it was raised.
+
+    A failed ``write`` names no file (a full disk under a library's cache, say); the file object
+    it was called on is then a local of the innermost frame.
+    """
+    for name in (error.filename, error.filename2):
+        if name is not None:
+            return str(name)
+    frame = error.__traceback__
+    while frame is not None and frame.tb_next is not None:
+        frame = frame.tb_next
+    if frame is None:
+        return None
+    for value in frame.tb_frame.f_locals.values():
+        if isinstance(value, io.IOBase) and isinstance(getattr(value, "name", None), str):
+            return value.name
+    return None
 
 
 def _interrupted() -> None:

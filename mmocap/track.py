@@ -19,7 +19,7 @@ from pathlib import Path
 
 import numpy as np
 
-from mmocap import run_folder
+from mmocap import atomic, run_folder
 from mmocap.config import TrackConfig
 from mmocap.errors import MmocapError
 from mmocap.run_folder import POSE_COLUMNS, config_digest, open_configured_sequence  # noqa: F401 - re-exported
@@ -206,8 +206,8 @@ def _track_frames(config, sequence, todo, body, evaluator, extractors, optimizer
     frame_index = {int(f): i for i, f in enumerate(sequence.frames)}
     n_markers = len(files.error_columns) - 2
     timings: list[tuple[float, float, float, float]] = []
-    with threadpool_limits(limits=1, user_api="blas"), open(files.poses, "a", encoding="utf-8") as poses_out, open(
-        files.errors, "a", encoding="utf-8"
+    with threadpool_limits(limits=1, user_api="blas"), atomic.open_append(files.poses) as poses_out, atomic.open_append(
+        files.errors
     ) as errors_out:
         images = sequence.iter_images(int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])) if len(todo) else ()
         # A frame's time runs from the end of the previous frame, so it includes decoding its videos.
@@ -232,10 +232,8 @@ def _track_frames(config, sequence, todo, body, evaluator, extractors, optimizer
             )
             # One write and flush per line, poses first: a kill leaves a partial last line or a
             # poses row without its errors row, both dropped on resume (run_folder.prepare_run_folder).
-            poses_out.write(",".join(pose_fields) + "\n")
-            poses_out.flush()
+            poses_out.write(",".join(pose_fields) + "\n")  # each write is flushed
             errors_out.write(",".join(error_fields) + "\n")
-            errors_out.flush()
             pose_rows.append(pose_fields)
             error_rows.append(error_fields)
             if bar is not None:

@@ -140,6 +140,7 @@ def test_appending_on_a_full_disk_names_the_file(tmp_path):
         with atomic.open_append(target) as rows:
             for frame in range(100):
                 rows.write(f"{frame},0.5\n")
-                rows.flush()
     assert str(info.value) == f"{target}: cannot write: File too large"
     assert target.read_text().startswith("frame,fitness\n0,0.5\n")
+    with pytest.raises(OSError), atomic.open_append(target):
+        raise FileNotFoundError("another file's error is not blamed on this one")

@@ -199,3 +199,8 @@ def test_an_os_error_no_one_named_is_still_one_line(tmp_path):
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120, env=_ENV)
     assert _one_error_line(result) == "error: runs/poses.csv: No space left on device"
+    # A failed write names no file (a library's cache on a full disk): the open file it was writing is named.
+    code = code.replace("    raise OSError(errno.ENOSPC, 'No space left on device', 'runs/poses.csv')\n",
+                        "    with open('cache.nbi', 'w') as handle:\n        raise OSError(errno.EFBIG, 'File too large')\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120, env=_ENV)
+    assert _one_error_line(result) == "error: cache.nbi: File too large"
