@@ -182,3 +182,19 @@ def test_bench_interleaves_the_strategies_and_stops_each_at_its_budget(monkeypat
     assert [row.repeats for row in result.rows] == [2, 9, 20]
     assert log[:6] == ["numpy", "naive", "simd"] * 2  # rounds: one call of each strategy in turn
     assert log[6:9] == ["naive", "simd", "naive"]
+
+
+def test_bench_json_on_a_full_disk_is_one_error_and_no_file(tmp_path):
+    from test_atomic import file_size_limit
+
+    app = typer.Typer()
+    app.command()(bench)
+    out = tmp_path / "bench.json"
+    args = ["-s", "numpy", "--vertices", "600", "--width", "64", "--height", "48", "--cameras", "1",
+            "--population", "2", "--repeats", "1", "--json", str(out)]  # fmt: skip
+    warm = CliRunner().invoke(app, [*args[:-1], str(tmp_path / "warm.json")])  # numba's caches before the limit
+    assert warm.exit_code == 0, warm.output
+    with file_size_limit(100):
+        run = CliRunner().invoke(app, args)
+    assert isinstance(run.exception, MmocapError) and str(run.exception) == f"{out}: cannot write: File too large"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["warm.json"]

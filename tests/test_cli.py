@@ -179,6 +179,7 @@ def test_ctrl_c_prints_one_line_and_exits_130(tmp_path):
 
 
 def test_report_on_a_full_disk_is_one_line(tmp_path):
+    import matplotlib.font_manager  # noqa: F401 - matplotlib's font cache is written now, not under the limit
     from test_report import _runs_frame
 
     _runs_frame().to_csv(tmp_path / "runs.csv", index=False)

@@ -301,17 +301,20 @@ def test_a_second_sequence_reuses_the_subject_backgrounds(tmp_path):
         synthetic.generate_sequence(tmp_path, "S1", "Walking", 1, n_frames=10, seed=5, cameras=["C2"], image_scale=0.5)
 
 
+@pytest.mark.slow
 def test_a_full_disk_stops_the_render_leaving_nothing_and_old_leftovers_go(tmp_path):
     from test_atomic import dead_pid, file_size_limit
 
-    stale = tmp_path / f".S1_Gestures_2.{dead_pid()}.abcd1234"  # a killed render's hidden folder
+    _tiny(tmp_path / "warm", 5)  # numba's caches written first: the limit below is for the render's own files
+    root = tmp_path / "full"
+    stale = root / f".S1_Gestures_2.{dead_pid()}.abcd1234"  # a killed render's hidden folder
     (stale / "S1" / "Image_Data").mkdir(parents=True)
     with file_size_limit(20_000), pytest.raises(MmocapError) as info:
-        _tiny(tmp_path, 5)
+        _tiny(root, 5)
     message = str(info.value)
-    assert message.startswith(str(tmp_path / "S1" / "Background" / "Background_1_(C2).avi"))
+    assert message.startswith(str(root / "S1" / "Background" / "Background_1_(C2).avi"))
     assert "cannot write the video" in message
-    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no subject folder, no hidden render folder
+    assert sorted(p.name for p in root.iterdir()) == []  # no subject folder, no hidden render folder
 
 
 def test_masks_write_errors_are_one_error_naming_the_file(small_root, tmp_path):
@@ -320,6 +323,10 @@ def test_masks_write_errors_are_one_error_naming_the_file(small_root, tmp_path):
 
     (tmp_path / "notes").write_text("mine")
     args = ["masks", str(small_root), "S2", "Walking", "1", "--frames", "6", "--cameras", "C1"]
+    # First a run that succeeds (it also writes numba's caches before the file-size limit below).
+    video = CliRunner().invoke(_cli(), [*args, "--out", str(tmp_path / "ok"), "--video"])
+    assert video.exit_code == 0, video.output
+    assert cv2.VideoCapture(str(tmp_path / "ok" / "Walking_1_(C1)_mask.avi")).get(cv2.CAP_PROP_FRAME_COUNT) == 1
     below = CliRunner().invoke(_cli(), [*args, "--out", str(tmp_path / "notes" / "masks")])
     assert isinstance(below.exception, MmocapError) and "--out" in str(below.exception)
     assert "notes is a file, not a folder" in str(below.exception)
@@ -331,6 +338,3 @@ def test_masks_write_errors_are_one_error_naming_the_file(small_root, tmp_path):
         name = "Walking_1_(C1)_00006.png" if kind == "--png" else "Walking_1_(C1)_mask.avi"
         assert str(result.exception).startswith(f"{out / name}: cannot write")
         assert list(out.iterdir()) == []
-    video = CliRunner().invoke(_cli(), [*args, "--out", str(tmp_path / "ok"), "--video"])
-    assert video.exit_code == 0, video.output
-    assert cv2.VideoCapture(str(tmp_path / "ok" / "Walking_1_(C1)_mask.avi")).get(cv2.CAP_PROP_FRAME_COUNT) == 1

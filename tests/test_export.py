@@ -340,6 +340,7 @@ def test_export_on_a_full_disk_is_one_error_and_writes_nothing(run, fmt):
     from typer.testing import CliRunner
 
     folder = run[0]
+    export.export_run(folder, fmt, folder.parent / f"warm.{fmt}")  # numba's caches written before the limit
     with file_size_limit(2000):
         result = CliRunner().invoke(_cli_app(), ["export", str(folder), "--format", fmt])
     assert isinstance(result.exception, MmocapError)

@@ -128,10 +128,12 @@ def test_a_full_disk_is_one_error_naming_the_file_and_leaves_nothing(run, tmp_pa
     from test_atomic import file_size_limit
 
     folder, body, _, _, sequence = run
+    frames = None if video else [FIRST_FRAME]
+    # A run that succeeds first: numba's caches are written before the file-size limit below.
+    overlay.render_run(folder, tmp_path / "ok", cameras=["C1"], container="avi", frames=frames, sequence=sequence, body=body)
     out = tmp_path / "full"
     with file_size_limit(2000), pytest.raises(MmocapError) as info:
-        overlay.render_run(folder, out, cameras=["C1"], container="avi", frames=None if video else [FIRST_FRAME],
-                           sequence=sequence, body=body)  # fmt: skip
+        overlay.render_run(folder, out, cameras=["C1"], container="avi", frames=frames, sequence=sequence, body=body)
     name = "C1.avi" if video else f"frame_{FIRST_FRAME:06d}_C1.png"
     assert str(info.value).startswith(f"{out / name}: cannot write")
     assert list(out.iterdir()) == []

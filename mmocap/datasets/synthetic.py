@@ -417,7 +417,7 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     rng = np.random.default_rng([seed, int(subject[1:]), trial, ACTIONS.index(action) if action in ACTIONS else 9])
     started = time.perf_counter()
     # A killed render leaves its hidden folder behind: temporary_folder removes those of dead processes.
-    with atomic.temporary_folder(root, f"{subject}_{action}_{trial}") as tmp, atomic.os_errors(root / subject):
+    with atomic.temporary_folder(root, f"{subject}_{action}_{trial}") as tmp:
         out_dir = tmp / subject
         renderers = [_CameraRenderer(cam, scene) for cam in rig]
         files = {cam.name: sequence_files(out_dir, action, trial, cam.name) for cam in rig}
@@ -464,7 +464,8 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
         for path in sorted((p for p in out_dir.rglob("*") if p.is_file()), key=lambda p: p.name != "synthetic.yaml"):
             target = subject_dir / path.relative_to(out_dir)
             atomic.make_folder(target.parent, source=target)
-            os.replace(path, target)
+            with atomic.os_errors(target, "move into place"):
+                os.replace(path, target)
     seconds = time.perf_counter() - started
     summary = {"subject": subject, "action": action, "trial": trial, "frames": n_frames, "seed": seed,
                "cameras": [cam.name for cam in rig], "image_size": [rig[0].width, rig[0].height],
