@@ -144,3 +144,17 @@ def test_appending_on_a_full_disk_names_the_file(tmp_path):
     assert target.read_text().startswith("frame,fitness\n0,0.5\n")
     with pytest.raises(OSError), atomic.open_append(target):
         raise FileNotFoundError("another file's error is not blamed on this one")
+
+
+@pytest.mark.parametrize("code", [errno.EROFS, errno.EACCES, errno.EIO])
+def test_a_read_only_or_failing_folder_is_named(tmp_path, monkeypatch, code):
+    # Tests run as root, where chmod does not stop writes: the refusal is simulated where the file is made.
+    def refuse(*args, **kwargs):
+        raise OSError(code, os.strerror(code))
+
+    monkeypatch.setattr(atomic.tempfile, "mkstemp", refuse)
+    target = tmp_path / "report.md"
+    with pytest.raises(MmocapError) as info:
+        atomic.write_text(target, "# report\n")
+    assert str(info.value) == f"{target}: cannot write: {os.strerror(code)}"
+    assert not target.exists()
