@@ -338,3 +338,16 @@ def test_masks_write_errors_are_one_error_naming_the_file(small_root, tmp_path):
         name = "Walking_1_(C1)_00006.png" if kind == "--png" else "Walking_1_(C1)_mask.avi"
         assert str(result.exception).startswith(f"{out / name}: cannot write")
         assert list(out.iterdir()) == []
+
+
+def test_force_wipes_a_folder_that_holds_only_what_the_generator_makes(tmp_path):
+    subject = tmp_path / "S1"
+    (subject / "Image_Data").mkdir(parents=True)
+    (subject / "Image_Data" / "Walking_1_(C1).avi").write_bytes(b"old render")
+    (subject / "Walking_1.complete.json").write_text("{}")
+    (subject / "synthetic.yaml").write_text("seed: 99\nimage_scale: 1.0\nformat_version: 1\n")
+    settings = {"seed": 0, "image_scale": 1.0, "format_version": synthetic.FORMAT_VERSION}
+    with pytest.raises(MmocapError, match="was generated with seed 99"):
+        synthetic._subject_setup(subject, settings, force=False)
+    assert synthetic._subject_setup(subject, settings, force=True) is False
+    assert not subject.exists()
