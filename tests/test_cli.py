@@ -179,6 +179,7 @@ def test_ctrl_c_prints_one_line_and_exits_130(tmp_path):
 
 
 def test_report_on_a_full_disk_is_one_line(tmp_path):
+    import matplotlib.font_manager  # noqa: F401 - matplotlib's font cache is written now, not under the limit
     from test_report import _runs_frame
 
     _runs_frame().to_csv(tmp_path / "runs.csv", index=False)
@@ -199,3 +200,8 @@ def test_an_os_error_no_one_named_is_still_one_line(tmp_path):
     )
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120, env=_ENV)
     assert _one_error_line(result) == "error: runs/poses.csv: No space left on device"
+    # A failed write names no file (a library's cache on a full disk): the open file it was writing is named.
+    code = code.replace("    raise OSError(errno.ENOSPC, 'No space left on device', 'runs/poses.csv')\n",
+                        "    with open('cache.nbi', 'w') as handle:\n        raise OSError(errno.EFBIG, 'File too large')\n")
+    result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120, env=_ENV)
+    assert _one_error_line(result) == "error: cache.nbi: File too large"
