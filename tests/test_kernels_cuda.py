@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import test_kernels_base as by_hand
 from numba import cuda
 from scenes import population, tiny_scene
 
@@ -254,6 +255,32 @@ def test_counts_equal_the_reference(make_scene, vertices_per_thread):
     evaluator = make_evaluator("cuda", body, cameras, **options)
     evaluator.set_masks(masks)
     _assert_matches_reference(evaluator, body, cameras, masks, poses)
+
+
+@device
+@pytest.mark.parametrize(
+    ("side", "row", "col", "expected_model"),
+    [
+        (4, 8, 9, 16),  # even side: rows r - 1 .. r + 2
+        (3, by_hand.HEIGHT - 1, by_hand.WIDTH - 1, 4),  # bottom-right corner
+        (1, by_hand.HEIGHT - 1, 0, 1),  # a 1-pixel patch on the first pixel of the last row
+        (4, by_hand.HEIGHT, by_hand.WIDTH, 1),  # centre past the corner: only the top-left pixel is inside
+        (2, -1, 9, 2),  # centre above the image, the patch's lower row inside
+    ],
+)
+def test_one_patch_at_the_image_border_counts_as_by_hand(side, row, col, expected_model):
+    """tests/test_kernels_base.py's one-vertex scene: the patch's pixels counted by hand."""
+    evaluator = make_evaluator("cuda", by_hand.one_vertex_body(side - 0.5), [by_hand.camera_at_origin()], threads_per_block=32)
+    mask = np.zeros((1, by_hand.HEIGHT, by_hand.WIDTH), dtype=np.uint8)
+    bar = {column for column in (col - 1, col) if 0 <= column < by_hand.WIDTH}  # through the patch's left part
+    mask[0, :, sorted(bar)] = 1
+    evaluator.set_masks(mask)
+    model, overlap = evaluator.counts(by_hand.pose_at_pixel(row, col))
+    first = (side - 1) // 2
+    rows = range(max(row - first, 0), min(row - first + side, by_hand.HEIGHT))
+    cols = range(max(col - first, 0), min(col - first + side, by_hand.WIDTH))
+    assert model.tolist() == [[expected_model]] == [[len(rows) * len(cols)]]
+    assert overlap.tolist() == [[len(rows) * len(set(cols) & bar)]]
 
 
 @device
