@@ -14,7 +14,6 @@ them, since the names are hidden and end in ``.tmp<suffix>``.
 from __future__ import annotations
 
 import contextlib
-import errno
 import os
 import re
 import shutil
@@ -22,6 +21,7 @@ import stat
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
+from typing import TextIO
 
 from mmocap.errors import MmocapError
 
@@ -213,6 +213,17 @@ def write_text(path: str | Path, text: str) -> None:
     write_bytes(path, text.encode("utf-8"))
 
 
+@contextlib.contextmanager
+def open_append(path: str | Path) -> Iterator[TextIO]:
+    """Open ``path`` to append UTF-8 text (rows of a file written as work proceeds, such as a run's poses.csv).
+
+    Not atomic by nature: a reader must ignore a partial last line. An ``OSError`` in the block or
+    on closing (a full disk) becomes MmocapError naming the file, which a write error alone does not.
+    """
+    with os_errors(path), open(path, "a", encoding="utf-8") as handle:
+        yield handle
+
+
 def write_files(texts: dict[str | Path, str]) -> None:
     """Write several text files (UTF-8) that belong together: all are renamed into place only when all are written."""
     with contextlib.ExitStack() as stack:
@@ -220,17 +231,6 @@ def write_files(texts: dict[str | Path, str]) -> None:
             tmp = stack.enter_context(atomic_path(path))
             with open(tmp, "wb") as handle:
                 handle.write(text.encode("utf-8"))
-
-
-def check_nonempty(tmp: Path, path: str | Path, what: str = "file") -> None:
-    """MmocapError naming ``path`` when the writer left ``tmp`` empty (OpenCV's writers fail silently)."""
-    try:
-        size = tmp.stat().st_size
-    except OSError as error:
-        raise MmocapError(f"cannot write the {what}: {describe(error)}", source=path) from None
-    if size == 0:
-        raise MmocapError(f"cannot write the {what}: {os.strerror(errno.EIO)} (nothing was written; is the disk full?)",
-                          source=path)  # fmt: skip
 
 
 def check_video(tmp: Path, path: str | Path, frames: int) -> None:

@@ -17,6 +17,9 @@ Rerunning a sweep skips runs whose ``run.json`` is complete for the same config 
 resumes the others (:func:`mmocap.track.run_track` resumes by itself), so an interrupted sweep,
 run again, ends with the same runs.csv as an uninterrupted one (timing columns aside).
 
+One process at a time writes a sweep folder: :func:`run_sweep` holds its ``.lock``
+(:func:`mmocap.run_folder.folder_lock`), as every run holds its run folder's.
+
 Runs execute in-process, on a local process pool or on Dask; every path in a run's config is
 absolute so that workers on other machines sharing the filesystem find the same folders.
 """
@@ -350,12 +353,14 @@ def prepare_sequences(configs: Iterable[TrackConfig], progress: bool = True) -> 
 
 def _open_folder(sweep: Sweep) -> None:
     """Create the sweep folder, or check that an existing one holds this sweep in this format."""
+    from mmocap.run_folder import read_json, write_json
+
     record_path = sweep.folder / "sweep.json"
-    if record_path.exists():
-        try:
-            previous = json.loads(record_path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
-            raise MmocapError("unreadable sweep.json; choose another sweep output folder", source=record_path) from None
+    try:
+        previous = read_json(record_path)
+    except MmocapError as error:
+        raise MmocapError(f"{error}; choose another sweep output folder") from None
+    if previous is not None:
         if previous.get("format") != SWEEP_FORMAT:
             raise MmocapError(
                 f"written by sweep format {previous.get('format')!r}, this mmocap reads format {SWEEP_FORMAT}; "
@@ -369,7 +374,7 @@ def _open_folder(sweep: Sweep) -> None:
                 source=record_path,
             )
     try:
-        atomic.write_text(record_path, json.dumps(sweep.record(), indent=2, default=str) + "\n")
+        write_json(record_path, sweep.record())
     except OSError as error:
         raise MmocapError(f"cannot write the sweep folder: {error.strerror}", source=f"output ({sweep.folder})") from None
 
@@ -445,7 +450,9 @@ def _dask_client(workers: int, scheduler: str | None):
             except (OSError, TimeoutError, ValueError) as error:
                 raise MmocapError(f"cannot connect to the Dask scheduler: {error}", source=f"--scheduler {scheduler}") from None
         else:
-            cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None))
+            cluster = stack.enter_context(
+                LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None)
+            )
             client = stack.enter_context(Client(cluster))
         yield (lambda fn, *args: client.submit(fn, *args, pure=False)), as_completed
 
@@ -503,6 +510,15 @@ def run_sweep(
     SweepResult
         Failed runs are in the rows with status ``failed``; the caller decides the exit status.
 
+    Raises
+    ------
+    MmocapError
+        Bad options, an unreachable scheduler (nothing is written then), a sweep folder that
+        another process holds (its ``.lock``) or that holds another sweep.
+    KeyboardInterrupt
+        On Ctrl-C, and on SIGTERM while it runs: pool workers are stopped first, finished runs
+        stay in runs.csv and unfinished ones resume next time.
+
     Notes
     -----
     Pool workers are spawned interpreters, which re-import the calling script: a script that
@@ -520,8 +536,9 @@ def run_sweep(
         executor = None
         if not in_process:
             # Connect first: a scheduler that cannot be reached leaves no sweep folder behind.
-            executor = stack.enter_context(_dask_client(workers, scheduler) if scheduler is not None or dask else _process_pool(workers))
-        stack.enter_context(folder_lock(sweep.folder))
+            dask_cluster = scheduler is not None or dask
+            executor = stack.enter_context(_dask_client(workers, scheduler) if dask_cluster else _process_pool(workers))
+        stack.enter_context(folder_lock(sweep.folder, "output"))
         return _run_locked(sweep, executor, None if scheduler is not None else max(1, (os.cpu_count() or 1) // workers),
                            progress, runner, prepare)  # fmt: skip
 

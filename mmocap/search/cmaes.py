@@ -1,0 +1,117 @@
+"""CMA-ES as a stage optimiser, with pycma's explicit ask/tell loop. The only module that imports ``cma``.
+
+It searches the stage's active parameters inside their bounds with per-coordinate initial step
+sizes, and spends exactly the stage's budget. Randomness comes from the generator it is given:
+pycma would otherwise seed and draw from NumPy's global state.
+"""
+
+from __future__ import annotations
+
+import time
+
+import cma
+import numpy as np
+
+from mmocap.search.base import BOUND_PENALTY, StageOutcome, StageProblem
+
+# pycma options that keep it silent and file-free: no outcmaes* logs, no signals file, no
+# display, and no seeding of the global NumPy state (a NaN seed skips it; see CMAOptions).
+_QUIET_OPTIONS = {
+    "verbose": -9,
+    "verb_log": 0,
+    "verb_disp": 0,
+    "verb_time": False,
+    "signals_filename": "",
+    "seed": np.nan,
+    # Eigendecompose C every 5 generations, not every one: Hansen's lazy update; at D = 39 this
+    # cuts pycma's ask/tell from ~0.64 to ~0.45 ms per generation on the 2-core machine.
+    "updatecovwait": 5,
+}
+
+
+def _evaluated_options(dimension: int, population: int, extra: tuple) -> dict:
+    """pycma's full option set for a dimension and population, with its string defaults
+    (``"4 + 3 * np.log(N)"``, ...) evaluated once: evaluating them is most of the cost of
+    building a CMAEvolutionStrategy (~2/3), which the hierarchical search does for every stage of
+    every frame. Values that pycma would not evaluate (numbers) are passed through unchanged, so
+    the search is the same as with the raw options.
+    """
+    key = (dimension, population, extra)
+    if key not in _OPTIONS_CACHE:
+        options = cma.CMAOptions(dict(_QUIET_OPTIONS, **dict(extra), popsize=population)).complement()
+        options.evalall({"N": dimension, "dim": dimension})
+        _OPTIONS_CACHE[key] = dict(options)
+    return _OPTIONS_CACHE[key]
+
+
+_OPTIONS_CACHE: dict[tuple, dict] = {}
+
+
+class CmaEs:
+    """CMA-ES (pycma) on one stage: see :class:`mmocap.search.base.StageOptimizer`.
+
+    Parameters
+    ----------
+    options : dict, optional
+        Further pycma options, e.g. ``{"CMA_active": False}``.
+    """
+
+    def __init__(self, options: dict | None = None):
+        self.options = dict(options or {})
+
+    def run(self, problem: StageProblem, rng: np.random.Generator) -> StageOutcome:
+        active = problem.active
+        start = problem.start
+        lower, upper = problem.lower[active], problem.upper[active]
+        sigma = problem.sigma[active]
+        x0 = start[active]
+        span = upper - lower
+        population = problem.population
+        options = dict(
+            _evaluated_options(len(x0), population, tuple(sorted(self.options.items()))),
+            CMA_stds=sigma / sigma.max(),
+            randn=lambda *shape: rng.standard_normal(shape),
+        )
+        t0 = time.perf_counter()
+        es = cma.CMAEvolutionStrategy(x0, float(sigma.max()), options)
+        optimizer_seconds = time.perf_counter() - t0
+        fitness_seconds = 0.0
+        spent = 0
+        best_x, best_f = x0, np.inf
+        poses = np.tile(start, (population, 1))
+
+        def evaluate(candidates: list[np.ndarray]) -> np.ndarray:
+            """Fitness of the candidates' projections into the bounds, plus the bound penalty."""
+            nonlocal fitness_seconds, spent, best_x, best_f
+            raw = np.asarray(candidates)
+            inside = np.clip(raw, lower, upper)
+            batch = poses[: len(candidates)]
+            batch[:, active] = inside
+            t = time.perf_counter()
+            values = np.asarray(problem.fitness(batch), dtype=np.float64)
+            fitness_seconds += time.perf_counter() - t
+            spent += len(candidates)
+            i = int(np.argmin(values))
+            if values[i] < best_f:
+                best_f, best_x = float(values[i]), inside[i].copy()
+            return values + BOUND_PENALTY * (((raw - inside) / span) ** 2).sum(axis=1)
+
+        while spent + population <= problem.evaluations:
+            t = time.perf_counter()
+            candidates = es.ask()
+            optimizer_seconds += time.perf_counter() - t
+            values = evaluate(candidates)
+            t = time.perf_counter()
+            es.tell(candidates, values.tolist())
+            optimizer_seconds += time.perf_counter() - t
+        remainder = problem.evaluations - spent
+        if remainder:
+            # The budget is exact: the last partial generation is sampled and evaluated but
+            # not told, since CMA-ES updates need a full population.
+            t = time.perf_counter()
+            candidates = es.ask()[:remainder]
+            optimizer_seconds += time.perf_counter() - t
+            evaluate(candidates)
+        pose = start.copy()
+        pose[active] = best_x
+        return StageOutcome(pose, best_f, spent, fitness_seconds, optimizer_seconds)
