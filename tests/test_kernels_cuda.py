@@ -399,6 +399,18 @@ def test_out_of_device_memory_is_one_line(monkeypatch):
 
 
 @device
+def test_sub_tree_evaluation_falls_back_to_full_renders_with_the_same_counts():
+    body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=2, seed=10)
+    evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
+    evaluator.set_masks(masks)
+    poses[1, :21] = poses[0, :21]  # the same root and spine, other arms and legs
+    evaluator.set_static(poses[0], ["LShoulder", "RShoulder", "LHip", "RHip"])
+    _assert_matches_reference(evaluator, body, cameras, masks, poses)
+    with pytest.raises(MmocapError, match="moves a static joint"):
+        evaluator.counts(poses[:1] + 0.01)
+
+
+@device
 def test_multi_cuda_splits_the_population_and_equals_cuda():
     body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=3, seed=6)
     single = make_evaluator("cuda", body, cameras, **OPTIONS)

@@ -1,8 +1,9 @@
 """The GPU strategies ``cuda`` and ``multi-cuda`` (paper section 5, Code 4), with numba.cuda.
 
 Both implement the private part of :class:`~mmocap.kernels.base.FitnessEvaluator` only
-(``_load_masks`` and ``_counts``), so the base class's guards, pose validation and shared
-projection parameters serve them as they serve the CPU strategies.
+(``_load_masks`` and ``_counts``), so the base class's guards, pose validation, shared
+projection parameters and sub-tree fallback (full renders after ``set_static``) serve them as
+they serve the CPU strategies.
 
 Data movement
 -------------
@@ -53,6 +54,7 @@ from numba import config, cuda
 from numba.core.errors import NumbaPerformanceWarning
 
 from mmocap.errors import MmocapError
+from mmocap.kernels import CPU_STRATEGIES
 from mmocap.kernels.base import FitnessEvaluator, ProjectionParameters, Scene
 from mmocap.kernels.cuda_kernels import (
     BODY_ROWS,
@@ -72,8 +74,6 @@ from mmocap.kernels.cuda_kernels import (
     tile_bytes,
 )
 
-CPU_STRATEGIES = ("numpy", "naive", "simd", "threads", "threads-simd")
-"""What remains without a GPU (named in the error message)."""
 MAX_GRID_Z = 65535  # CUDA's limit on gridDim.z, the pose axis of the launch
 MIB = 2**20
 
@@ -403,8 +403,9 @@ def scratch_problems(silhouettes: np.ndarray, views: np.ndarray) -> list[str]:
 class CudaEvaluator(FitnessEvaluator):
     """Fitness on one GPU: a fused numba.cuda kernel per generation.
 
-    Sub-tree evaluation, where the base class offers it, falls back to full renders here, with
-    the same counts.
+    Sub-tree evaluation (:meth:`~mmocap.kernels.base.FitnessEvaluator.set_static`) falls back to
+    the base class's full renders here: every joint of every candidate is rasterised, with the
+    same counts as a sub-tree render.
 
     Parameters
     ----------
@@ -486,7 +487,8 @@ class CudaEvaluator(FitnessEvaluator):
 class MultiCudaEvaluator(CudaEvaluator):
     """``cuda`` with the population split across all visible GPUs (paper section 5.4).
 
-    Sub-tree evaluation falls back to full renders, as for ``cuda``, with the same counts.
+    Sub-tree evaluation (``set_static``) falls back to full renders, as for ``cuda``, with the
+    same counts.
     """
 
     name = "multi-cuda"
