@@ -173,6 +173,7 @@ fi
 ! on_gpu variants || step variants 75 python scripts/gpu_check.py variants "$out/variants.json" \
     --populations 15 100 500 --repeats 10 --budget-s 1
 
+budget_end=$((SECONDS + 30))  # the summary runs whatever the budget left
 step summary 30 python scripts/gpu_check.py summary "$out"
 
 if ((${#failed[@]})); then
