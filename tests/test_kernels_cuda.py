@@ -461,14 +461,19 @@ def test_stress_generations_with_varying_populations_match_the_reference():
 
     ``threads-simd`` checks every generation (it is exact against the reference, see
     tests/test_kernels_cpu.py) and the ``numpy`` reference itself every 25th; the masks change every
-    25 generations, as frames do. ``MMOCAP_STRESS_GENERATIONS`` (300) and ``MMOCAP_STRESS_SIZES``
+    25 generations, as frames do. The variant with one fence and the shared tile runs alongside.
+    ``MMOCAP_STRESS_GENERATIONS`` (300) and ``MMOCAP_STRESS_SIZES``
     (comma-separated populations, drawn at random) tune it.
     """
     generations = int(os.environ.get("MMOCAP_STRESS_GENERATIONS", "300"))
     body, cameras, masks, _ = tiny_scene(27393, 640, 480, n_cameras=7, n_poses=1, seed=8)
     rng = np.random.default_rng(9)
-    names = ["cuda"] + (["multi-cuda"] if len(cuda.gpus) > 1 else [])
-    evaluators = {name: make_evaluator(name, body, cameras) for name in names}
+    evaluators = {"cuda": make_evaluator("cuda", body, cameras)}
+    # The variants that change the hand-over between blocks, which only a real GPU runs concurrently.
+    variant = "int32-index,one-fence,shared-tile"
+    evaluators[f"cuda {variant}"] = make_evaluator("cuda", body, cameras, variant=variant)
+    if len(cuda.gpus) > 1:
+        evaluators["multi-cuda"] = make_evaluator("multi-cuda", body, cameras)
     checker, reference = make_evaluator("threads-simd", body, cameras), make_evaluator("numpy", body, cameras)
     sizes = [int(s) for s in os.environ.get("MMOCAP_STRESS_SIZES", "1,2,7,15,20,33,64,100,500").split(",")]
     for generation in range(generations):
