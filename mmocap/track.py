@@ -23,7 +23,7 @@ from mmocap import run_folder
 from mmocap.config import TrackConfig
 from mmocap.errors import MmocapError
 from mmocap.run_folder import POSE_COLUMNS, config_digest, open_configured_sequence  # noqa: F401 - re-exported
-from mmocap.skeleton import DEFAULT_DOF_MASK, N_PARAMS, load_joint_limits, rest_pose
+from mmocap.skeleton import DEFAULT_DOF_MASK, load_joint_limits, rest_pose
 
 @dataclass(frozen=True)
 class TrackSummary:
@@ -68,23 +68,6 @@ def select_frames(sequence, first: int | None, last: int | None) -> np.ndarray:
     if len(indices) == 0:
         raise MmocapError(f"no usable frame in {first}..{last}", source="sequence.first_frame/last_frame")
     return indices
-
-
-def build_mask_extractors(sequence, config: TrackConfig):
-    """One fitted Horprasert extractor per camera, undistorting into the camera's pinhole image."""
-    from mmocap.background import MaskExtractor
-
-    extractors = []
-    for camera in sequence.cameras:
-        background = sequence.background_images(camera.name)[: config.background.background_frames]
-        overrides = config.background.per_camera.get(camera.name, {})
-        extractors.append(
-            MaskExtractor.fit(
-                background, camera=camera, detection_rate=config.background.detection_rate,
-                erode=config.background.erode, grey_shadows=config.background.grey_shadows, **overrides,
-            )  # fmt: skip
-        )
-    return extractors
 
 
 def check_per_camera(config: TrackConfig, cameras) -> None:
@@ -162,6 +145,7 @@ def run_track(
     """
     from mmocap.body import load_body
     from mmocap.kernels import make_evaluator
+    from mmocap.mask_cache import open_masks
     from mmocap.search import make_search
 
     folder = config.run_folder
@@ -170,7 +154,7 @@ def run_track(
     body = load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
     evaluator = make_evaluator(config.tracker.strategy, body, pinhole(sequence.cameras))
     check_per_camera(config, sequence.cameras)
-    extractors = build_mask_extractors(sequence, config)
+    masks_source = open_masks(sequence, config)
     limits = load_joint_limits()
     optimizer = make_search(config.tracker, evaluator, limits.lower, limits.upper, DEFAULT_DOF_MASK)
     start = initial_pose(config, body, sequence, int(indices[0]))
@@ -182,7 +166,7 @@ def run_track(
         files, pose_rows, error_rows = run_folder.prepare_run_folder(folder, config, body.marker_names, sequence.name, overwrite)
         done = len(pose_rows)
         previous = run_folder.row_pose(pose_rows[-1]) if done else start
-        timings = _track_frames(config, sequence, indices[done:], body, evaluator, extractors, optimizer, previous,
+        timings = _track_frames(config, sequence, indices[done:], body, evaluator, masks_source, optimizer, previous,
                                 files, pose_rows, error_rows, progress, on_frame)  # fmt: skip
         from mmocap.plots import track_figures
 
@@ -192,7 +176,7 @@ def run_track(
     return summary
 
 
-def _track_frames(config, sequence, todo, body, evaluator, extractors, optimizer, previous, files, pose_rows, error_rows,
+def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimizer, previous, files, pose_rows, error_rows,
                   progress, on_frame) -> list[tuple[float, float, float, float]]:  # fmt: skip
     """Track the frames ``todo`` (indices into ``sequence.frames``), appending to the CSVs and to
     ``pose_rows``/``error_rows``; return each frame's (masks, fitness, optimiser, frame) seconds."""
@@ -209,12 +193,12 @@ def _track_frames(config, sequence, todo, body, evaluator, extractors, optimizer
     with threadpool_limits(limits=1, user_api="blas"), open(files.poses, "a", encoding="utf-8") as poses_out, open(
         files.errors, "a", encoding="utf-8"
     ) as errors_out:
-        images = sequence.iter_images(int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])) if len(todo) else ()
-        # A frame's time runs from the end of the previous frame, so it includes decoding its videos.
+        masks_source.fill(sequence.frames[todo], progress=progress)  # the first user of a sequence's masks
+        frames = masks_source.iter_masks(int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])) if len(todo) else ()
+        # A frame's time runs from the end of the previous frame, so it includes its masks.
         t0 = time.perf_counter()
-        for frame_number, images in images:
+        for frame_number, masks in frames:
             index = frame_index[int(frame_number)]
-            masks = np.stack([extractor(image) for extractor, image in zip(extractors, images)])
             evaluator.set_masks(masks)
             masks_seconds = time.perf_counter() - t0
             result = optimizer.optimize(previous, seed=frame_seed(config.tracker.seed, int(frame_number)))
