@@ -26,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import test_kernels_base as by_hand
 from numba import cuda
 from scenes import population, tiny_scene
 
@@ -257,6 +258,32 @@ def test_counts_equal_the_reference(make_scene, vertices_per_thread):
 
 
 @device
+@pytest.mark.parametrize(
+    ("side", "row", "col", "expected_model"),
+    [
+        (4, 8, 9, 16),  # even side: rows r - 1 .. r + 2
+        (3, by_hand.HEIGHT - 1, by_hand.WIDTH - 1, 4),  # bottom-right corner
+        (1, by_hand.HEIGHT - 1, 0, 1),  # a 1-pixel patch on the first pixel of the last row
+        (4, by_hand.HEIGHT, by_hand.WIDTH, 1),  # centre past the corner: only the top-left pixel is inside
+        (2, -1, 9, 2),  # centre above the image, the patch's lower row inside
+    ],
+)
+def test_one_patch_at_the_image_border_counts_as_by_hand(side, row, col, expected_model):
+    """tests/test_kernels_base.py's one-vertex scene: the patch's pixels counted by hand."""
+    evaluator = make_evaluator("cuda", by_hand.one_vertex_body(side - 0.5), [by_hand.camera_at_origin()], threads_per_block=32)
+    mask = np.zeros((1, by_hand.HEIGHT, by_hand.WIDTH), dtype=np.uint8)
+    bar = {column for column in (col - 1, col) if 0 <= column < by_hand.WIDTH}  # through the patch's left part
+    mask[0, :, sorted(bar)] = 1
+    evaluator.set_masks(mask)
+    model, overlap = evaluator.counts(by_hand.pose_at_pixel(row, col))
+    first = (side - 1) // 2
+    rows = range(max(row - first, 0), min(row - first + side, by_hand.HEIGHT))
+    cols = range(max(col - first, 0), min(col - first + side, by_hand.WIDTH))
+    assert model.tolist() == [[expected_model]] == [[len(rows) * len(cols)]]
+    assert overlap.tolist() == [[len(rows) * len(set(cols) & bar)]]
+
+
+@device
 def test_masks_reload_between_frames_and_buffers_clear_between_generations():
     body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=2, seed=3)
     evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
@@ -372,6 +399,18 @@ def test_out_of_device_memory_is_one_line(monkeypatch):
 
 
 @device
+def test_sub_tree_evaluation_falls_back_to_full_renders_with_the_same_counts():
+    body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=2, seed=10)
+    evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
+    evaluator.set_masks(masks)
+    poses[1, :21] = poses[0, :21]  # the same root and spine, other arms and legs
+    evaluator.set_static(poses[0], ["LShoulder", "RShoulder", "LHip", "RHip"])
+    _assert_matches_reference(evaluator, body, cameras, masks, poses)
+    with pytest.raises(MmocapError, match="moves a static joint"):
+        evaluator.counts(poses[:1] + 0.01)
+
+
+@device
 def test_multi_cuda_splits_the_population_and_equals_cuda():
     body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=3, seed=6)
     single = make_evaluator("cuda", body, cameras, **OPTIONS)
@@ -422,14 +461,19 @@ def test_stress_generations_with_varying_populations_match_the_reference():
 
     ``threads-simd`` checks every generation (it is exact against the reference, see
     tests/test_kernels_cpu.py) and the ``numpy`` reference itself every 25th; the masks change every
-    25 generations, as frames do. ``MMOCAP_STRESS_GENERATIONS`` (300) and ``MMOCAP_STRESS_SIZES``
+    25 generations, as frames do. The variant with one fence and the shared tile runs alongside.
+    ``MMOCAP_STRESS_GENERATIONS`` (300) and ``MMOCAP_STRESS_SIZES``
     (comma-separated populations, drawn at random) tune it.
     """
     generations = int(os.environ.get("MMOCAP_STRESS_GENERATIONS", "300"))
     body, cameras, masks, _ = tiny_scene(27393, 640, 480, n_cameras=7, n_poses=1, seed=8)
     rng = np.random.default_rng(9)
-    names = ["cuda"] + (["multi-cuda"] if len(cuda.gpus) > 1 else [])
-    evaluators = {name: make_evaluator(name, body, cameras) for name in names}
+    evaluators = {"cuda": make_evaluator("cuda", body, cameras)}
+    # The variants that change the hand-over between blocks, which only a real GPU runs concurrently.
+    variant = "int32-index,one-fence,shared-tile"
+    evaluators[f"cuda {variant}"] = make_evaluator("cuda", body, cameras, variant=variant)
+    if len(cuda.gpus) > 1:
+        evaluators["multi-cuda"] = make_evaluator("multi-cuda", body, cameras)
     checker, reference = make_evaluator("threads-simd", body, cameras), make_evaluator("numpy", body, cameras)
     sizes = [int(s) for s in os.environ.get("MMOCAP_STRESS_SIZES", "1,2,7,15,20,33,64,100,500").split(",")]
     for generation in range(generations):
