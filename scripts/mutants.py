@@ -47,6 +47,8 @@ TIMEOUT_S = 900
 class Mutant:
     """One deliberate bug: ``old`` replaced by ``new`` in ``path``, to be caught by ``tests``.
 
+    ``path`` may list files the code may have moved between, ``"a.py|b.py"``: the one holding
+    ``old`` is mutated.
     ``tests`` are pytest arguments (files, node ids, ``-k`` expressions); ``must_kill`` marks the
     bugs of issue 16's table, which the suite must catch (a survivor makes the exit status 1).
     """
@@ -70,6 +72,8 @@ KR = "mmocap/kernels/reference.py"
 T_BASE = ["tests/test_kernels_base.py"]
 T_CPU = ["tests/test_kernels_cpu.py"]
 T_TRACK = ["tests/test_track.py", "tests/test_run_folder.py"]
+# The run-folder code (CSV writing, resume) may move from track.py into run_folder.py.
+TRACK = "mmocap/track.py|mmocap/run_folder.py"
 T_HE = ["tests/test_datasets_humaneva.py"]
 
 MUTANTS: tuple[Mutant, ...] = (
@@ -84,12 +88,12 @@ MUTANTS: tuple[Mutant, ...] = (
     _m("simd-box-row-short", KC, "bottom = max(bottom, slots[5 * s + 2] + slots[5 * s] - 1)",
        "bottom = max(bottom, slots[5 * s + 2] + slots[5 * s] - 2)", T_CPU + ["-k", "border or one_pixel"],
        "simd: the count box stops one row short of the last patch row", True),
-    _m("eq8-14-joints", "mmocap/track.py", "return float(np.nanmean(distances)), distances",
+    _m("eq8-14-joints", TRACK, "return float(np.nanmean(distances)), distances",
        "return float(np.nanmean(distances[:14])), distances", T_TRACK, "Eq. 8: mean over 14 of the 15 joints", True),
-    _m("eq8-cm-as-mm", "mmocap/track.py", "distances = np.linalg.norm(estimated - truth, axis=1) * 1000.0",
+    _m("eq8-cm-as-mm", TRACK, "distances = np.linalg.norm(estimated - truth, axis=1) * 1000.0",
        "distances = np.linalg.norm(estimated - truth, axis=1) * 100.0", T_TRACK,
        "Eq. 8: the error x100 (centimetres written as millimetres)", True),
-    _m("resume-torn-row", "mmocap/track.py", "done = min(len(pose_rows), len(error_rows))", "done = len(pose_rows)",
+    _m("resume-torn-row", TRACK, "done = min(len(pose_rows), len(error_rows))", "done = len(pose_rows)",
        T_TRACK, "resume: a poses row without its errors row (killed between the two writes) is kept", True),
     _m("knee-thigh-end-only", "mmocap/datasets/humaneva.py",
        'out[side + "knee"] = 0.5 * (point(xf[s + "thigh"], thigh) + point(xf[s + "tibia"], 0.0))',
@@ -193,9 +197,18 @@ MUTANTS: tuple[Mutant, ...] = (
 
 
 def _project_files() -> list[str]:
-    """The repository's tracked and untracked, not ignored, files (relative paths)."""
-    listing = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=REPO, capture_output=True, check=True)
-    return sorted(p for p in listing.stdout.decode().split("\0") if p and "__pycache__" not in p and (REPO / p).is_file())
+    """The repository's tracked and untracked, not ignored, files (relative paths).
+
+    Outside a git checkout (an exported tree): every file but caches, data and results.
+    """
+    listing = subprocess.run(["git", "ls-files", "-co", "--exclude-standard", "-z"], cwd=REPO, capture_output=True)
+    if listing.returncode == 0:
+        names = listing.stdout.decode().split("\0")
+    else:
+        top, anywhere = {"data", "results", "build", ".git"}, {"__pycache__", ".pytest_cache"}
+        parts = [p.relative_to(REPO).parts for p in REPO.rglob("*") if p.is_file()]
+        names = ["/".join(q) for q in parts if q[0] not in top and not anywhere & set(q)]
+    return sorted(p for p in names if p and "__pycache__" not in p and (REPO / p).is_file())
 
 
 def _copy_repository(destination: Path, files: list[str]) -> None:
@@ -207,14 +220,20 @@ def _copy_repository(destination: Path, files: list[str]) -> None:
         shutil.copy2(REPO / relative, target)
 
 
+def _target(mutant: Mutant) -> str | None:
+    """The one file of ``mutant.path`` ("a.py" or "a.py|b.py": where the code may have moved) holding the snippet."""
+    holding = [p for p in mutant.path.split("|") if (REPO / p).is_file() and mutant.old in (REPO / p).read_text(encoding="utf-8")]
+    return holding[0] if len(holding) == 1 else None
+
+
 def _status(mutant: Mutant) -> str:
     """'ok', or why the mutant cannot be applied to the current code."""
-    path = REPO / mutant.path
-    if not path.is_file():
-        return f"file {mutant.path} not found"
-    count = path.read_text(encoding="utf-8").count(mutant.old)
+    target = _target(mutant)
+    if target is None:
+        return "snippet not found (code moved?)"
+    count = (REPO / target).read_text(encoding="utf-8").count(mutant.old)
     if count != 1:
-        return "snippet not found (code moved?)" if count == 0 else f"snippet found {count} times"
+        return f"snippet found {count} times"
     files = [t.split("::")[0] for t in mutant.tests if t.startswith("tests/")]
     missing = [f for f in files if not (REPO / f).is_file()]
     if files and len(missing) == len(files):
@@ -343,9 +362,10 @@ def main(argv: list[str] | None = None) -> int:
                 print(f"{m.name}: not applicable: {status}", flush=True)
                 continue
             _copy_repository(repo_copy, files)
-            target = repo_copy / m.path
+            relative = _target(m)
+            target = repo_copy / relative
             target.write_text(target.read_text(encoding="utf-8").replace(m.old, m.new, 1), encoding="utf-8")
-            _prepare_cache(warm, cache, repo_copy, _stale_cache_stems(m.path, files))
+            _prepare_cache(warm, cache, repo_copy, _stale_cache_stems(relative, files))
             outcome, seconds, tail = _pytest(repo_copy, cache, _test_args(m.tests), args.timeout)
             result = {"failed": "killed", "timeout": "killed (timeout)", "passed": "survived"}.get(outcome, f"error: {tail}")
             rows.append((m, result, seconds))

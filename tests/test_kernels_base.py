@@ -169,3 +169,19 @@ def test_a_vertex_is_drawn_only_when_its_turned_normal_faces_the_camera(name):
     model, _ = evaluator.counts(np.array(poses))
     assert model[:, 0].tolist() == expected
     assert 5 < sum(e > 0 for e in expected) < 35  # both cases occur
+
+
+@pytest.mark.parametrize("name", STRATEGIES)
+def test_a_point_falls_in_the_pixel_whose_centre_is_nearest(name):
+    # docs/architecture.md: pixel (floor(v + 0.5), floor(u + 0.5)); pixel centres are integers.
+    body = one_vertex_body(0.5)  # 1-pixel patches
+    evaluator = make_evaluator(name, body, [camera_at_origin()])
+    mask = np.zeros((1, HEIGHT, WIDTH), dtype=np.uint8)
+    mask[0, 8, 9] = 1
+    evaluator.set_masks(mask)
+    inside = [(dv, du) for dv in (-0.45, -0.2, 0.3, 0.45) for du in (-0.4, 0.1, 0.45)]
+    outside = [(-0.55, 0.0), (0.0, -0.6), (0.55, 0.0), (0.0, 0.7)]
+    poses = np.array([pose_at_pixel(8 + dv, 9 + du) for dv, du in inside + outside])
+    model, overlap = evaluator.counts(poses)
+    assert model[:, 0].tolist() == [1] * len(poses)
+    assert overlap[:, 0].tolist() == [1] * len(inside) + [0] * len(outside)
