@@ -151,7 +151,8 @@ def test_bench_arithmetic_on_known_call_times(monkeypatch):
     assert numpy_row.ms_per_call == pytest.approx(20.0)
     assert simd_row.us_per_eval == pytest.approx(0.002 / 6 * 1e6) and simd_row.us_per_eval_min == pytest.approx(0.001 / 6 * 1e6)
     assert (numpy_row.speedup_vs_naive, naive_row.speedup_vs_naive, simd_row.speedup_vs_naive) == pytest.approx((0.3, 1.0, 3.0))
-    assert (numpy_row.speedup_vs_numpy, naive_row.speedup_vs_numpy, simd_row.speedup_vs_numpy) == pytest.approx((1.0, 20 / 6, 10.0))
+    speedups = (numpy_row.speedup_vs_numpy, naive_row.speedup_vs_numpy, simd_row.speedup_vs_numpy)
+    assert speedups == pytest.approx((1.0, 20 / 6, 10.0))
     assert all(row.first_call_s == pytest.approx(2.0) and row.setup_s == pytest.approx(0.5) for row in result.rows)
     table = to_table(result)
     assert "| numpy | 3333.3 | 0.3x | 1.0x | 2.00 |" in table and "| simd | 333.3 | 3.0x | 10.0x | 2.00 |" in table

@@ -372,8 +372,8 @@ def _moving_markers(n_samples):
             rotation = BODY if segment.endswith("CL") else _rotation(segment, k)
             origin = o[segment]
             z_point = o[segment + "P"] if segment + "P" in o else origin + 80.0 * rotation[:, 2]
-            points.update({segment + "O": origin, segment + "P": z_point,
-                           segment + "A": origin + 80.0 * rotation[:, 0], segment + "L": origin + 80.0 * rotation[:, 1]})  # fmt: skip
+            points[segment + "O"], points[segment + "P"] = origin, z_point
+            points[segment + "A"], points[segment + "L"] = origin + 80.0 * rotation[:, 0], origin + 80.0 * rotation[:, 1]
         points["LSHO"], points["RSHO"] = o["LSHO"], o["RSHO"]
         markers[k - 1] = [points.get(label, (1.0, 2.0, 3.0)) for label in labels]
     return labels, markers
