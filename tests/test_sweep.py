@@ -197,12 +197,16 @@ def test_help_imports_neither_numba_nor_cma_nor_dask():
 
 # -- the real thing: run_track on a short synthetic sequence ---------------------------------------
 
-SEQUENCES = Path(__file__).resolve().parent.parent / "data" / "sequences"  # the shared cache of `mmocap track`
-TINY_BASE = {
-    "sequence": {"root": str(SEQUENCES), "short": True, "cameras": ["C1", "C2"], "first_frame": 6, "last_frame": 9},
-    "body": {"vertices": 2000},
-    "background": {"background_frames": 10},
-}
+def _tiny_base(short_sequence_root: Path) -> dict:
+    """Runs on the tests' short S1_Walking (a pytest folder: nothing lands in the project's data/)."""
+    return {
+        "sequence": {"root": str(short_sequence_root.parent), "short": True, "cameras": ["C1", "C2"], "first_frame": 6,
+                     "last_frame": 9},
+        "body": {"vertices": 2000},
+        "background": {"background_frames": 10},
+    }  # fmt: skip
+
+
 TINY_GRID = {"sequence.name": ["S1_Walking"], "tracker.evaluations": [50, 100, 150]}
 
 
@@ -211,14 +215,15 @@ def _without_timing(path: Path) -> pd.DataFrame:
 
 
 @pytest.mark.slow
-def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, monkeypatch):
+def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, monkeypatch, short_sequence_root):
     from distributed import LocalCluster
 
     from mmocap import track
     from mmocap.report import write_report
 
     (tmp_path / "a").mkdir()
-    resumed = load_sweep(write_sweep(tmp_path / "a", TINY_GRID, TINY_BASE))
+    tiny_base = _tiny_base(short_sequence_root)
+    resumed = load_sweep(write_sweep(tmp_path / "a", TINY_GRID, tiny_base))
     real_run_track = track.run_track
 
     def interrupted(config, **options):
@@ -240,10 +245,14 @@ def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, mo
     assert len(pd.read_csv(second / "poses.csv")) == 2
     result = run_sweep(resumed, progress=False)
     assert (result.skipped, result.failed) == (1, 0)
+    # The sequence's masks were computed once, before the runs, for the two cameras the runs use.
+    cached = {p.parent.name.split("-")[0] for p in (short_sequence_root.parent / "mask-cache").rglob("*.masks")}
+    assert cached == {"C1", "C2"}
 
     (tmp_path / "b").mkdir()
-    uninterrupted = load_sweep(write_sweep(tmp_path / "b", TINY_GRID, TINY_BASE))
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+    uninterrupted = load_sweep(write_sweep(tmp_path / "b", TINY_GRID, tiny_base))
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None,
+                      local_directory=str(tmp_path / "dask")) as cluster:  # fmt: skip
         on_dask = run_sweep(uninterrupted, scheduler=cluster.scheduler_address, progress=False)
     assert on_dask.failed == 0
     expected = _without_timing(uninterrupted.folder / "runs.csv")
