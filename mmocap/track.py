@@ -93,13 +93,6 @@ def select_frames(sequence, first: int | None, last: int | None) -> np.ndarray:
     return indices
 
 
-def build_mask_extractors(sequence, config: TrackConfig):
-    """One fitted Horprasert extractor per camera, undistorting into the camera's pinhole image."""
-    from mmocap.background import sequence_extractors
-
-    return sequence_extractors(sequence, config.background)
-
-
 def pinhole(cameras):
     """The cameras without distortion: the kernels see masks already undistorted to these."""
     return [dataclasses.replace(cam, dist=np.zeros(5)) for cam in cameras]
@@ -264,6 +257,7 @@ def run_track(
     else:
         previous = initial_pose(config, body, sequence, int(indices[0]))
     todo = indices[done:]
+    masks_source.fill(sequence.frames[todo], progress=progress)  # the first user of a sequence's masks fills the cache
     bar = None
     if progress and len(todo):
         from tqdm import tqdm
@@ -274,7 +268,6 @@ def run_track(
     with threadpool_limits(limits=1, user_api="blas"), open(files.poses, "a", encoding="utf-8") as poses_out, open(
         files.errors, "a", encoding="utf-8"
     ) as errors_out:
-        masks_source.fill(sequence.frames[todo], progress=progress)  # the first user of a sequence's masks
         frames = masks_source.iter_masks(int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])) if len(todo) else ()
         # A frame's time runs from the end of the previous frame, so it includes its masks.
         t0 = time.perf_counter()
