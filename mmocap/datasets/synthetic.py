@@ -518,9 +518,9 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     return root
 
 
-#: CPU seconds to render and encode one megapixel of video (frames and backgrounds), and to set
-#: up a camera (its ray-cast room), measured on the 2-core reference machine; and the bytes per
-#: pixel of the lossless videos of these scenes (colour, grey).
+#: CPU seconds to render and encode one megapixel of video (frames and backgrounds) and to set up
+#: a camera (its ray-cast room), from the measurement in docs/data.md (0.094 s/MP, 0.6 s); and
+#: the bytes per pixel of the FFV1 videos of these scenes (colour, grey).
 RENDER_SECONDS_PER_MEGAPIXEL, SETUP_SECONDS_PER_CAMERA = 0.09, 0.6
 BYTES_PER_PIXEL = {True: 1.2, False: 0.49}
 
