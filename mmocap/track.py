@@ -182,6 +182,7 @@ def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimiz
     ``pose_rows``/``error_rows``; return each frame's (masks, fitness, optimiser, frame) seconds."""
     from threadpoolctl import threadpool_limits
 
+    masks_source.fill(sequence.frames[todo], progress=progress)  # the first user of a sequence's masks fills the cache
     bar = None
     if progress and len(todo):
         from tqdm import tqdm
@@ -193,7 +194,6 @@ def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimiz
     with threadpool_limits(limits=1, user_api="blas"), atomic.open_append(files.poses) as poses_out, atomic.open_append(
         files.errors
     ) as errors_out:
-        masks_source.fill(sequence.frames[todo], progress=progress)  # the first user of a sequence's masks
         frames = masks_source.iter_masks(int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])) if len(todo) else ()
         # A frame's time runs from the end of the previous frame, so it includes its masks.
         t0 = time.perf_counter()

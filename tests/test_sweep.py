@@ -273,10 +273,14 @@ def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, mo
     assert len(pd.read_csv(second / "poses.csv")) == 2
     result = run_sweep(resumed, progress=False)
     assert (result.skipped, result.failed) == (1, 0)
+    # The sequence's masks were computed once, before the runs, for the two cameras the runs use.
+    cached = {p.parent.name.split("-")[0] for p in (short_sequence_root.parent / "mask-cache").rglob("*.masks")}
+    assert cached == {"C1", "C2"}
 
     (tmp_path / "b").mkdir()
     uninterrupted = load_sweep(write_sweep(tmp_path / "b", TINY_GRID, base))
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0") as cluster:
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0",
+                      local_directory=str(tmp_path / "dask")) as cluster:  # fmt: skip
         on_dask = run_sweep(uninterrupted, scheduler=cluster.scheduler_address, progress=False)
     assert on_dask.failed == 0
     expected = _without_timing(uninterrupted.folder / "runs.csv")
