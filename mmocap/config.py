@@ -143,13 +143,14 @@ class TrackerConfig(_Strict):
         20, ge=2, description="CMA-ES population of the flat search and of the hierarchical search's full-body refinement; "
         "null for pycma's default 4 + 3 ln(39) = 14 (docs/tracking.md compares them)"
     )
-    search: Literal["flat", "hierarchical"] = Field("flat", description="flat: one CMA-ES over all 39 parameters; "
+    search: Literal["flat", "hierarchical"] = Field("hierarchical", description="flat: one CMA-ES over all 39 parameters; "
                                                      "hierarchical: the body part by part (docs/tracking.md)")
     hierarchy: str | tuple[StageConfig, ...] = Field(
         "6-step", description="hierarchical search: 6-step, 12-step, or a list of stages {joints, share, sigma_scale, population}"
     )
     stage_population: int | None = Field(
-        None, ge=2, description="hierarchical search: CMA-ES population of stages that give none; null: pycma's default for each stage's dimension"
+        20, ge=2, description="hierarchical search: CMA-ES population of stages that give none, cut to a small stage's "
+        "budget but not below pycma's default; null: pycma's default for each stage's dimension (docs/tracking.md)"
     )
     passes: int = Field(1, ge=1, le=10, description="hierarchical search: times the hierarchy is run per frame")
     refine: float = Field(0.0, ge=0, lt=1, description="hierarchical search: budget share of a last full-body stage")
@@ -169,15 +170,6 @@ class TrackerConfig(_Strict):
             raise ValueError(f"unknown strategy {value!r}; choose one of {', '.join(STRATEGIES)}")
         return value
 
-    @model_validator(mode="after")
-    def _budget_and_seed(self):
-        population = default_population() if self.population is None else self.population
-        if self.evaluations < population:
-            raise ValueError(f"evaluations: must be at least the population ({population}), got {self.evaluations}")
-        if self.seed < 0:
-            raise ValueError(f"seed: must be >= 0, got {self.seed}")
-        return self
-
     @field_validator("hierarchy", mode="before")
     @classmethod
     def _hierarchy(cls, value):
@@ -191,13 +183,19 @@ class TrackerConfig(_Strict):
             try:
                 stages.append(StageConfig.model_validate(item))
             except ValidationError as error:
-                detail = "; ".join(f"{key}: {message}" if key else message for key, message in located_errors(error))
-                raise ValueError(f"stage {number}: {detail}") from None
+                details = "; ".join(f"{key}: {message}" if key else message for key, message in located_errors(error))
+                raise ValueError(f"stage {number}: {details}") from None
         return tuple(stages)
 
     @model_validator(mode="after")
-    def _plan(self):
-        if self.search == "hierarchical":
+    def _budget_and_seed(self):
+        if self.seed < 0:
+            raise ValueError(f"seed: must be >= 0, got {self.seed}")
+        if self.search == "flat":
+            population = default_population() if self.population is None else self.population
+            if self.evaluations < population:
+                raise ValueError(f"evaluations: must be at least the population ({population}), got {self.evaluations}")
+        else:
             from mmocap.search import make_plan
 
             try:

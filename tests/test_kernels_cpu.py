@@ -250,6 +250,8 @@ def test_one_pixel_patches_on_the_last_row_and_column_match_the_reference():
         assert silhouettes[..., -1, :].any() and silhouettes[..., :, -1].any()
         for fill in (0, 1):
             _assert_matches_reference(body, shifted, np.full((len(cameras), height, width), fill, np.uint8), poses)
+
+
 # -- sub-tree rendering: set_static(pose, moving joints), then only the moving joints are drawn.
 
 
