@@ -43,7 +43,7 @@ def test_run_folder_names_the_sequence():
 )
 def test_bad_values_name_the_key(override, message):
     with pytest.raises(MmocapError, match=message):
-        load_track_config(None, [override])
+        load_track_config(None, ["tracker.search=flat", override])
 
 
 def test_config_file_errors_name_the_file(tmp_path):
@@ -82,9 +82,15 @@ def test_a_bad_override_is_blamed_on_the_override_not_the_file(tmp_path):
 
 def test_evaluations_below_the_default_population_are_caught_on_loading():
     assert default_population() == 14
-    load_track_config(None, ["tracker.population=null", "tracker.evaluations=14"])
+    flat = ["tracker.search=flat", "tracker.population=null"]
+    load_track_config(None, [*flat, "tracker.evaluations=14"])
     with pytest.raises(MmocapError, match=r"must be at least the population \(14\), got 13"):
-        load_track_config(None, ["tracker.population=null", "tracker.evaluations=13"])
+        load_track_config(None, [*flat, "tracker.evaluations=13"])
+
+
+def test_a_budget_too_small_for_the_hierarchys_stages_names_the_stage():
+    with pytest.raises(MmocapError, match=r"^--set tracker.evaluations=40: tracker.evaluations: stage \d+ \(.+\) gets \d+ evaluations"):
+        load_track_config(None, ["tracker.search=hierarchical", "tracker.evaluations=40"])
 
 
 def test_the_active_dof_count_is_the_skeletons():
@@ -114,7 +120,7 @@ def test_shortcuts_are_typed_values_blamed_on_their_option():
     assert load_track_config(None, values=shortcut).run_folder == Path("2024-01-01")
     assert load_track_config(None, values={"output.folder": (Path("yes"), "--out")}).run_folder == Path("yes")
     with pytest.raises(MmocapError, match=r"^--evaluations: tracker.evaluations: must be at least the population"):
-        load_track_config(None, ["tracker.evaluations=100"], {"tracker.evaluations": (5, "--evaluations")})
+        load_track_config(None, ["tracker.search=flat", "tracker.evaluations=100"], {"tracker.evaluations": (5, "--evaluations")})
 
 
 @pytest.mark.parametrize("out", ["2024-01-01", "yes", "1e3"])

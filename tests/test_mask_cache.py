@@ -172,7 +172,7 @@ def test_bad_threshold_overrides_are_refused_before_any_work(root, tmp_path):
 def test_track_with_and_without_the_cache_writes_the_same_poses(root, tmp_path):
     from mmocap.track import run_track
 
-    track = ["body.vertices=1000", "tracker.evaluations=40", "tracker.population=8"]
+    track = ["body.vertices=1000", "tracker.search=flat", "tracker.evaluations=40", "tracker.population=8"]
     cached = run_track(_config(root, tmp_path / "cache", *track, f"output.folder={tmp_path / 'a'}"), progress=False)
     assert _chunk_files(tmp_path / "cache")
     plain = run_track(_config(root, tmp_path / "cache", *track, "output.mask_cache=false",

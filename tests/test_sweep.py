@@ -76,7 +76,9 @@ def test_other_grid_keys_are_spelled_out_in_run_names(tmp_path):
         ({"tracker.strategy": ["threads", "quantum"]}, {}, r"grid point 2 .*unknown strategy 'quantum'"),
         ({"tracker.seed": [1, 1]}, {}, r"grid points 1 and 2 get the same run folder"),
         ({"tracker.seed": [1]}, {"workers": 2}, r"sweep.yaml: workers: unknown key"),
-        ({"tracker.evaluations": [1000, 10]}, {}, r"grid point 2 .*tracker.evaluations: must be at least the population \(20\)"),
+        ({"tracker.evaluations": [1000, 10], "tracker.search": ["flat"]}, {},
+         r"grid point 2 .*tracker.evaluations: must be at least the population \(20\)"),
+        ({"tracker.evaluations": [1000, 10]}, {}, r"grid point 2 .*tracker.evaluations: stage \d+ .* gets \d+ evaluations"),
         ({"tracker.seed": [0, -1]}, {}, r"grid point 2 .*: tracker.seed: must be >= 0"),
         ({"body.seed": [-3]}, {}, r"grid point 1 .*: body.seed: Input should be greater than or equal to 0"),
         ({"sequence.subject": ["../S1"]}, {"base": {"sequence": {"source": "humaneva", "action": "Walking"}}},
@@ -232,6 +234,7 @@ def test_help_imports_neither_numba_nor_cma_nor_dask():
 TINY_BASE = {
     "sequence": {"short": True, "cameras": ["C1", "C2"], "first_frame": 6, "last_frame": 9},
     "body": {"vertices": 2000},
+    "tracker": {"search": "flat"},  # budgets of 50-150 evaluations: too small for the hierarchy's stages
     "background": {"background_frames": 10},
 }
 TINY_GRID = {"sequence.name": ["S1_Walking"], "tracker.evaluations": [50, 100, 150]}
