@@ -6,10 +6,10 @@ circle or gestures in a furnished, procedurally textured room seen by the seven 
 full-resolution skinned mesh (:mod:`mmocap.datasets.render`): vertices projected *with* lens
 distortion, z-buffered, Lambert-shaded clothing colours, a soft floor shadow, a slow lighting
 drift, a little optical blur, a Bayer mosaic on the colour cameras, signal-dependent sensor noise,
-grey cameras as single-channel images. Videos are FFV1-in-AVI (lossless and bit-exact with OpenCV's
-FFmpeg backend, intra-only so seeking works; against PNG-in-AVI, ``MPNG``: 12-16 % smaller and a
-fifth of the encoding time, for twice the decoding time, which the mask cache pays once), so the
-same seed gives the same images; the cameras of a frame render on threads.
+grey cameras as single-channel images. Videos are lossless AVIs, bit-exact through OpenCV's FFmpeg
+backend and intra-only (:data:`FOURCC`: HuffYUV for colour, FFV1 for grey cameras; against the
+PNG-in-AVI of before, encoding takes a tenth of the time, decoding and seeking no longer, files
+3 % more), so the same seed gives the same images; the cameras of a frame render on threads.
 
 Sequences of one subject folder share its calibration and background videos, so they share the
 seed and image scale too: ``synthetic.yaml`` in the subject folder records them, generating with
@@ -49,7 +49,9 @@ VIDEO_RATE = 60.0
 MOCAP_START, MOCAP_SCALE = 11, 2.0
 BACKGROUND_FRAMES = 40
 FULL_FRAMES, SHORT_FRAMES = 300, 30
-FOURCC = "FFV1"
+#: Lossless codecs, colour and grey cameras (docs/data.md compares them): HuffYUV encodes a colour
+#: frame 16x faster than PNG and decodes it faster too; FFV1 makes grey frames smaller than PNG.
+FOURCC = {True: "HFYU", False: "FFV1"}
 FORMAT_VERSION = 1
 ACTIONS = ("Walking", "Gestures")
 RIG_CAMERAS = ("C1", "C2", "C3", "BW1", "BW2", "BW3", "BW4")
@@ -301,10 +303,11 @@ class _VideoWriter:
     def __init__(self, path: Path, camera: Camera):
         path.parent.mkdir(parents=True, exist_ok=True)
         self.path = path
-        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*FOURCC), VIDEO_RATE,
+        fourcc = FOURCC[camera.is_color]
+        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), VIDEO_RATE,
                                       (camera.width, camera.height), camera.is_color)  # fmt: skip
         if not self.writer.isOpened():
-            raise MmocapError(f"OpenCV cannot write {FOURCC} video here", source=path)
+            raise MmocapError(f"OpenCV cannot write {fourcc} video here", source=path)
         self.pool = ThreadPoolExecutor(max_workers=1)
         self.pending: deque = deque()
 
@@ -520,9 +523,9 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
 
 #: CPU seconds to render and encode one megapixel of video (frames and backgrounds) and to set up
 #: a camera (its ray-cast room), from the measurement in docs/data.md (0.094 s/MP, 0.6 s); and
-#: the bytes per pixel of the FFV1 videos of these scenes (colour, grey).
+#: the bytes per pixel of the videos of these scenes (colour, grey).
 RENDER_SECONDS_PER_MEGAPIXEL, SETUP_SECONDS_PER_CAMERA = 0.09, 0.6
-BYTES_PER_PIXEL = {True: 1.2, False: 0.49}
+BYTES_PER_PIXEL = {True: 1.55, False: 0.49}
 
 
 def announcement(name: str, folder: Path, n_frames: int, cameras: Sequence[Camera] | None = None) -> str:
