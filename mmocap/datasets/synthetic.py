@@ -522,9 +522,9 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
 
 
 #: CPU seconds to render and encode one megapixel of video (frames and backgrounds) and to set up
-#: a camera (its ray-cast room), from the measurement in docs/data.md (0.094 s/MP, 0.6 s); and
+#: a camera (its ray-cast room), from the measurement in docs/data.md (0.068 s/MP, 0.6 s); and
 #: the bytes per pixel of the videos of these scenes (colour, grey).
-RENDER_SECONDS_PER_MEGAPIXEL, SETUP_SECONDS_PER_CAMERA = 0.09, 0.6
+RENDER_SECONDS_PER_MEGAPIXEL, SETUP_SECONDS_PER_CAMERA = 0.07, 0.6
 BYTES_PER_PIXEL = {True: 1.55, False: 0.49}
 
 
