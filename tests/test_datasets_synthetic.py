@@ -87,8 +87,8 @@ def test_same_seed_gives_the_same_bytes(tmp_path):
 #: SHA-256 of the decoded frames of ``_tiny(root, 5)`` (both videos, both backgrounds, in file
 #: order, each frame's bytes prefixed by its file name) and of its true silhouettes
 #: (``_decoded_digest``), computed once with the renderer as it was before the cameras rendered on
-#: threads (commit 71f6b81, PNG-in-AVI videos): the faster renderer and the FFV1 videos must give
-#: the very same images.
+#: threads (commit 71f6b81, PNG-in-AVI videos; this test's code run on that checkout): the faster
+#: renderer and its HuffYUV/FFV1 videos must give the very same images.
 TINY_DECODED_SHA256 = "1e0aa1d5548808c733a375894bd2e349c92d825eab4a060a7831658e5a93ea58"
 
 
