@@ -172,7 +172,8 @@ def write_cameras(cameras: Sequence[Camera], path: str | Path, fmt: str | None =
 
 
 def convert(source: str | Path, target: str | Path, from_fmt: str | None = None, to_fmt: str | None = None, *,
-            units: str = "auto", out_units: str = "m", size: tuple[int, int] | None = None) -> tuple[list[Camera], list[Path]]:  # fmt: skip
+            units: str = "auto", out_units: str = "m",
+            size: tuple[int, int] | None = None) -> tuple[list[Camera], list[Path]]:  # fmt: skip
     """Read ``source`` and write its cameras to ``target``; returns (cameras, files written)."""
     cameras = read_cameras(source, from_fmt, units=units, size=size)
     return cameras, write_cameras(cameras, target, to_fmt, units=out_units)

@@ -45,7 +45,9 @@ def synth(
         typer.echo(f"{sequence}: {out / sequence.split('_')[0]}")
 
 
-def data_list(root: Annotated[Path, typer.Argument(help="Folder holding subject folders (S1, S2, ...).")] = Path("data/sequences")) -> None:
+def data_list(
+    root: Annotated[Path, typer.Argument(help="Folder holding subject folders (S1, S2, ...).")] = Path("data/sequences"),
+) -> None:
     """List the subjects, actions/trials, cameras and frame counts found under ROOT (HumanEva-I layout).
 
     Frame counts are those that decode: a video cut short (a killed copy or render) shows as truncated.
@@ -74,7 +76,8 @@ def data_list(root: Annotated[Path, typer.Argument(help="Folder holding subject 
             state = "synthetic" if marker.is_file() else ("ground truth " + mocap[0] if mocap else "no ground truth")
             if cut:
                 state += f"  TRUNCATED ({', '.join(cut)} frames decode)"
-            typer.echo(f"{subject_dir.name:4s} {trial:16s} {len(cameras)} cameras ({' '.join(cameras)})  {frames} frames  {state}")
+            names = " ".join(cameras)
+            typer.echo(f"{subject_dir.name:4s} {trial:16s} {len(cameras)} cameras ({names})  {frames} frames  {state}")
     if not found:
         typer.echo(f"no sequences under {root} (expected <subject>/Image_Data/<Action>_<Trial>_(<Camera>).avi)")
 
@@ -103,10 +106,15 @@ def masks(
     trial: Annotated[int, typer.Argument(min=1, help="Trial number.")] = 1,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("masks"),
     frames: Annotated[str | None, typer.Option(help="Frames, e.g. 6,50,100 or 6-100 (default: every usable frame).")] = None,
-    png: Annotated[bool, typer.Option("--png/--video", help="One PNG per camera and frame, or one mask video per camera.")] = True,
+    png: Annotated[
+        bool, typer.Option("--png/--video", help="One PNG per camera and frame, or one mask video per camera.")
+    ] = True,
     cameras: Annotated[str | None, typer.Option(help="Cameras, e.g. C1,C2 (default: all the sequence has).")] = None,
     undistort: Annotated[bool, typer.Option(help="Undistort the masks into the pinhole image the tracker uses.")] = True,
-    config: Annotated[Path | None, typer.Option(help="Track config whose background and mask-cache settings to use (default: the built-in one).")] = None,
+    config: Annotated[
+        Path | None,
+        typer.Option(help="Track config whose background and mask-cache settings to use (default: the built-in one)."),
+    ] = None,
     set_: Annotated[list[str], typer.Option("--set", help="Override a config key, e.g. --set background.erode=1.")] = [],
     detection_rate: Annotated[float | None, typer.Option(help="Shortcut for --set background.detection_rate=R.")] = None,
 ) -> None:

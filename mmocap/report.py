@@ -360,7 +360,10 @@ def _test_line(name: str, test: tuple[float, float], n_blocks: int, n_configs: i
         if n_configs < 3 or n_blocks < 2:
             reason = f"it needs at least 3 configurations and 2 sequences; here there are {n_configs} and {n_blocks}"
         return f"Friedman test on {name}: not computed ({reason})."
-    return f"Friedman test on {name}: chi-square = {test[0]:.3f} (df = {n_configs - 1}), p = {test[1]:.3g}, over {n_blocks} sequences."
+    return (
+        f"Friedman test on {name}: chi-square = {test[0]:.3f} (df = {n_configs - 1}), p = {test[1]:.3g}, "
+        f"over {n_blocks} sequences."
+    )
 
 
 def _describe(configs: pd.DataFrame, i: int) -> str:

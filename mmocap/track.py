@@ -25,6 +25,7 @@ from mmocap.errors import MmocapError
 from mmocap.run_folder import POSE_COLUMNS, config_digest, open_configured_sequence  # noqa: F401 - re-exported
 from mmocap.skeleton import DEFAULT_DOF_MASK, load_joint_limits, rest_pose
 
+
 @dataclass(frozen=True)
 class TrackSummary:
     """What a finished run reports (also saved in ``run.json``)."""

@@ -175,7 +175,8 @@ def test_positive_elbow_rz_flexes_the_elbow(small, side):
     rest_wrist = marker(small, pose_with(small), f"{side.lower()}wrist")
     bent_wrist = marker(small, pose_with(small, **{f"{side}Elbow_Rz": 40}), f"{side.lower()}wrist")
     straight_wrist = marker(small, pose_with(small, **{f"{side}Elbow_Rz": -40}), f"{side.lower()}wrist")
-    assert np.linalg.norm(bent_wrist - shoulder) < np.linalg.norm(rest_wrist - shoulder) < np.linalg.norm(straight_wrist - shoulder)
+    reach = [np.linalg.norm(wrist - shoulder) for wrist in (bent_wrist, rest_wrist, straight_wrist)]
+    assert reach[0] < reach[1] < reach[2]
     assert bent_wrist[1] < rest_wrist[1]  # forward is -Y
 
 

@@ -324,7 +324,7 @@ def test_file_formats_are_still_importable_from_camera():
     assert (read_humaneva_cal, write_humaneva_cal) == (calib.read_humaneva_cal, calib.write_humaneva_cal)
     assert (read_opencv_yaml, write_opencv_yaml) == (calib.read_opencv_yaml, calib.write_opencv_yaml)
     with pytest.raises(AttributeError):
-        cm.read_vicon_xcp
+        getattr(cm, "read_vicon_xcp")  # noqa: B009 - an attribute that must not exist
 
 
 # --- the synthetic HumanEva-like rig ----------------------------------------------------------

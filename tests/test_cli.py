@@ -8,7 +8,6 @@ from pathlib import Path
 
 import pytest
 
-
 # Subprocesses import this checkout's mmocap, whatever their working folder.
 _ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")])}
 

@@ -89,7 +89,8 @@ def test_evaluations_below_the_default_population_are_caught_on_loading():
 
 
 def test_a_budget_too_small_for_the_hierarchys_stages_names_the_stage():
-    with pytest.raises(MmocapError, match=r"^--set tracker.evaluations=40: tracker.evaluations: stage \d+ \(.+\) gets \d+ evaluations"):
+    expected = r"^--set tracker.evaluations=40: tracker.evaluations: stage \d+ \(.+\) gets \d+ evaluations"
+    with pytest.raises(MmocapError, match=expected):
         load_track_config(None, ["tracker.search=hierarchical", "tracker.evaluations=40"])
 
 

@@ -167,7 +167,8 @@ def test_other_grid_keys_get_columns_and_separate_report_configurations(tmp_path
     table = pd.read_csv(tmp_path / "out" / "runs.csv")
     assert table["tracker.population"].tolist() == [14, 20]
     assert list(table.columns[-3:]) == ["tracker.population", "run_folder", "message"]
-    assert load_runs(tmp_path / "out").configurations == ["ev100 v27393 tracker.population=14", "ev100 v27393 tracker.population=20"]
+    expected = ["ev100 v27393 tracker.population=14", "ev100 v27393 tracker.population=20"]
+    assert load_runs(tmp_path / "out").configurations == expected
 
 
 def test_a_raising_runner_in_a_process_pool_fails_only_its_run(tmp_path):

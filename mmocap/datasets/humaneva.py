@@ -76,7 +76,9 @@ def read_ofs(path: str | Path) -> tuple[float, float, float]:
     except (OSError, UnicodeDecodeError) as error:
         raise MmocapError(f"cannot read sync file: {error.__class__.__name__}", source=path) from None
     if len(tokens) != 3:
-        raise MmocapError(f"expected 3 numbers (image start, mocap start, mocap frames per image frame), found {len(tokens)}", source=path)
+        raise MmocapError(
+            f"expected 3 numbers (image start, mocap start, mocap frames per image frame), found {len(tokens)}", source=path
+        )
     try:
         im_st, mc_st, mc_sc = (float(token) for token in tokens)
     except ValueError:
@@ -163,7 +165,9 @@ def read_mocap(path: str | Path) -> Mocap:
         raise MmocapError(f"{len(labels)} labels for {markers.shape[1]} markers", source=path)
     if not np.all(np.isfinite(markers)):
         frame = int(np.argwhere(~np.isfinite(markers))[0, 0]) + 1
-        raise MmocapError(f"Markers has NaN/inf values (first at mocap frame {frame}); missing markers must be zeros", source=path)
+        raise MmocapError(
+            f"Markers has NaN/inf values (first at mocap frame {frame}); missing markers must be zeros", source=path
+        )
     if poses is not None and poses.shape != (markers.shape[0], 51):
         raise MmocapError(f"Poses must have shape ({markers.shape[0]}, 51), got {poses.shape}", source=path)
     return Mocap(markers, tuple(labels), rate, poses)
@@ -180,7 +184,8 @@ def read_c3d(path: Path) -> tuple[np.ndarray, list[str], float]:
             labels = [label.strip() for label in reader.point_labels]
             frames = [points[:, :3] * np.where(points[:, 3:4] < 0, 0.0, 1.0) for _, points, _ in reader.read_frames()]
             rate = float(reader.point_rate)
-    except (OSError, ValueError, AssertionError, KeyError, IndexError, EOFError, struct.error) as error:  # the c3d package's failures
+    # The c3d package's failures.
+    except (OSError, ValueError, AssertionError, KeyError, IndexError, EOFError, struct.error) as error:
         raise MmocapError(f"cannot read C3D: {error.__class__.__name__}: {error}", source=path) from None
     if not frames:
         raise MmocapError("the C3D file has no frames", source=path)
@@ -204,8 +209,14 @@ def interpolate_points(markers: np.ndarray, indices, positions: np.ndarray) -> t
 
 
 # Markers whose presence makes a real mocap frame valid (cur_frame.m's midx; "RFRM|RFRA": either name).
-_REQUIRED = ["RASI", "LASI", "LPSI", "RELB", "STRN", "LTHI", "LWRA", "LELB", "T10", "RWRA", "RUPA", "RKNE", "RBAK", "LKNE", "CLAV", "RSHO", "LSHO", "C7", "RTIB", "LTIB", "LBHD", "RBHD", "RFHD", "LFHD", "LANK", "LHEE", "RANK", "LTOE", "RTOE", "RHEE", "LFIN", "RFRM|RFRA", "LFRM|LFRA", "RWRB", "RFIN", "LWRB", "RTHI", "LUPA", "RPSI"]  # fmt: skip
-_VIRTUAL = ("PELO", "TRXO", "HEDO", "LFEP", "LFEO", "LTIO", "RFEP", "RFEO", "RTIO", "LCLO", "LHUO", "LRAO", "RCLO", "RHUO", "RRAO")
+_REQUIRED = [
+    "RASI", "LASI", "LPSI", "RELB", "STRN", "LTHI", "LWRA", "LELB", "T10", "RWRA", "RUPA", "RKNE", "RBAK", "LKNE", "CLAV",
+    "RSHO", "LSHO", "C7", "RTIB", "LTIB", "LBHD", "RBHD", "RFHD", "LFHD", "LANK", "LHEE", "RANK", "LTOE", "RTOE", "RHEE",
+    "LFIN", "RFRM|RFRA", "LFRM|LFRA", "RWRB", "RFIN", "LWRB", "RTHI", "LUPA", "RPSI",
+]  # fmt: skip
+_VIRTUAL = (
+    "PELO", "TRXO", "HEDO", "LFEP", "LFEO", "LTIO", "RFEP", "RFEO", "RTIO", "LCLO", "LHUO", "LRAO", "RCLO", "RHUO", "RRAO",
+)  # fmt: skip
 HEAD_LENGTH_MM = 316.103  # cur_frame.m's fixed head length
 
 
@@ -274,7 +285,8 @@ def virtual_marker_joints(mocap: Mocap, positions: np.ndarray, mp: dict, static:
     index = {name: _label_index(labels, name) for name in _VIRTUAL + ("LSHO", "RSHO")}
     missing = [name for name, i in index.items() if i is None] + [n for n in _REQUIRED if _label_index(labels, n) is None]
     if missing:
-        raise MmocapError(f"mocap lacks the markers {', '.join(sorted(set(missing)))} needed for the HumanEva joints", source=source)
+        names = ", ".join(sorted(set(missing)))
+        raise MmocapError(f"mocap lacks the markers {names} needed for the HumanEva joints", source=source)
     offsets = {}
     for side in "LR":
         key = next((k for k in mp if f"{side}ShoulderOffset" in k), None)
@@ -311,7 +323,9 @@ def virtual_marker_joints(mocap: Mocap, positions: np.ndarray, mp: dict, static:
         torso = _length(*ends, i["TRXO"], i["PELO"])
         pelvis = xf["pelvis"] @ np.array([[1, 0, 0, -50.0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]) @ _y_rotation(
             np.arctan2(torso_radius / 2.0, torso))  # fmt: skip
-        point = lambda xform, z: (xform @ np.array([0.0, 0.0, z, 1.0]))[:3]
+        def point(xform, z):  # a point on a segment's axis, z millimetres from its origin
+            return (xform @ np.array([0.0, 0.0, z, 1.0]))[:3]
+
         out = {"pelvis": point(pelvis, 0.0), "head": point(xf["head"], HEAD_LENGTH_MM),
                "thorax": 0.5 * (point(pelvis, torso) + point(xf["head"], 0.0))}  # fmt: skip
         for s in "LR":
@@ -544,7 +558,9 @@ class Sequence:
         finally:
             capture.release()
         if len(frames) < MIN_BACKGROUND_FRAMES:
-            raise MmocapError(f"background video has {len(frames)} readable frames, needs at least {MIN_BACKGROUND_FRAMES}", source=path)
+            raise MmocapError(
+                f"background video has {len(frames)} readable frames, needs at least {MIN_BACKGROUND_FRAMES}", source=path
+            )
         return np.stack(frames)
 
     def true_masks(self, camera_name: str) -> np.ndarray | None:
@@ -577,7 +593,9 @@ def _find_mocap(subject_dir: Path, action: str, trial: int) -> Path:
     raise MmocapError(f"no ground truth {action}_{trial}.mat or .c3d", source=subject_dir / "Mocap_Data")
 
 
-def _ground_truth(subject_dir: Path, mocap_path: Path, positions: np.ndarray) -> tuple[np.ndarray, np.ndarray, dict, np.ndarray | None]:
+def _ground_truth(
+    subject_dir: Path, mocap_path: Path, positions: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, dict, np.ndarray | None]:
     """Joints (F, 15, 3) mm, valid (F,), other markers and poses at fractional mocap ``positions`` (1-based)."""
     mocap = read_mocap(mocap_path)
     if all(name in mocap.labels for name in MARKER_NAMES):  # synthetic: the joints themselves
@@ -651,8 +669,11 @@ def open_sequence(root: str | Path, subject: str = "S1", action: str = "Walking"
     sizes = [(w, h) for _, w, h in infos]
     odd = next((i for i, size in enumerate(sizes) if size != sizes[0]), None)
     if odd is not None:
-        raise MmocapError(f"video is {sizes[odd][0]}x{sizes[odd][1]}, {cameras[0]}'s is {sizes[0][0]}x{sizes[0][1]}: videos have different sizes",
-                          source=videos[odd])  # fmt: skip
+        (width, height), (first_width, first_height) = sizes[odd], sizes[0]
+        raise MmocapError(
+            f"video is {width}x{height}, {cameras[0]}'s is {first_width}x{first_height}: videos have different sizes",
+            source=videos[odd],
+        )
     offsets = []
     for name in cameras:
         ofs = subject_dir / "Sync_Data" / f"{stem}_({name}).ofs"
@@ -663,8 +684,8 @@ def open_sequence(root: str | Path, subject: str = "S1", action: str = "Walking"
     lengths = np.array([count for count, _, _ in infos]) - start + 1
     if len(set(lengths.tolist())) > 1:
         longest = int(np.argmax(lengths))
-        raise MmocapError(f"videos have different lengths after synchronisation ({', '.join(f'{c}: {n}' for c, n in zip(cameras, lengths))})",
-                          source=videos[longest])  # fmt: skip
+        listed = ", ".join(f"{c}: {n}" for c, n in zip(cameras, lengths))
+        raise MmocapError(f"videos have different lengths after synchronisation ({listed})", source=videos[longest])
     if lengths[0] < FIRST_USABLE_FRAME:
         raise MmocapError(f"has {lengths[0]} frames; frames 1-5 are unusable, so nothing is left", source=videos[0])
     frames = np.arange(FIRST_USABLE_FRAME, int(lengths[0]) + 1, dtype=np.int64)

@@ -269,7 +269,8 @@ def gestures(mesh: SkinnedMesh, duration: float, rate: float = MOCAP_RATE, seed:
     raise_r = _smooth((local - 0.3) / 0.6) - _smooth((local - 2.6) / 0.6)
     raise_l = _smooth((local - 3.0) / 0.6) - _smooth((local - 4.9) / 0.6)
     waving = np.sin(2.0 * np.pi * 1.7 * (local - 0.9)) * _smooth((local - 0.9) / 0.3) * (1.0 - _smooth((local - 2.3) / 0.3))
-    sweep = np.sin(2.0 * np.pi * 0.6 * (local - 3.6) + jitter[repeat, 0]) * _smooth((local - 3.6) / 0.3) * (1.0 - _smooth((local - 4.6) / 0.3))
+    window = _smooth((local - 3.6) / 0.3) * (1.0 - _smooth((local - 4.6) / 0.3))
+    sweep = np.sin(2.0 * np.pi * 0.6 * (local - 3.6) + jitter[repeat, 0]) * window
     for side, target, weight in (("R", wave, raise_r), ("L", point, raise_l)):
         angles = rest[side][None, :] + weight[:, None] * (target - rest[side])[None, :]
         for k, axis in enumerate(("Rx", "Ry", "Rz")):
@@ -488,7 +489,9 @@ def bvh_motion(path: str | Path, mesh: SkinnedMesh, duration: float, rate: float
     bvh = read_bvh(path)
     available = bvh.frame_time * (bvh.motion.shape[0] - 1)
     if available + 0.5 * bvh.frame_time < duration:  # the last half frame is held
-        raise MmocapError(f"has {available:.2f} s of motion, the sequence needs {duration:.2f} s (ask for fewer frames)", source=path)
+        raise MmocapError(
+            f"has {available:.2f} s of motion, the sequence needs {duration:.2f} s (ask for fewer frames)", source=path
+        )
     names = [name.split(":")[-1] for name in bvh.names]
     missing = [b for b in ("Hips", "LeftUpLeg", "RightUpLeg") if b not in names]
     if missing:
