@@ -14,9 +14,8 @@ from typing import Annotated
 
 import typer
 
+from mmocap.datasets import BUILTIN_SEQUENCES
 from mmocap.errors import MmocapError
-
-BUILTINS = ("S1_Walking", "S1_Gestures", "S2_Walking", "S2_Gestures", "S3_Walking", "S3_Gestures")
 
 
 def synth(
@@ -32,10 +31,10 @@ def synth(
                                         "another seed; never one holding other files).")] = False,
 ) -> None:
     """Render synthetic HumanEva-I-like sequences with ground truth (skips the complete ones)."""
-    names = list(name) if name else list(BUILTINS)
-    unknown = [n for n in names if n not in BUILTINS]
+    names = list(name) if name else list(BUILTIN_SEQUENCES)
+    unknown = [n for n in names if n not in BUILTIN_SEQUENCES]
     if unknown:
-        raise MmocapError(f"unknown sequence(s) {', '.join(unknown)}; built-ins are {', '.join(BUILTINS)}", source="NAME")
+        raise MmocapError(f"unknown sequence(s) {', '.join(unknown)}; built-ins are {', '.join(BUILTIN_SEQUENCES)}", source="NAME")
     if bvh is not None and not bvh.is_file():
         raise MmocapError("BVH file not found", source=bvh)
     from mmocap.datasets import synthetic

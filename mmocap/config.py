@@ -20,9 +20,9 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from mmocap.body import MAX_VERTICES, MIN_VERTICES, VERTEX_PRESETS, Measurements
+from mmocap.datasets import BUILTIN_SEQUENCES
 from mmocap.errors import MmocapError
 
-BUILTIN_SEQUENCES = ("S1_Walking", "S1_Gestures", "S2_Walking", "S2_Gestures", "S3_Walking", "S3_Gestures")
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
 # skeleton.DEFAULT_DOF_MASK.sum() (tests check it); importing the skeleton here would load numba.
 ACTIVE_DOF = 39

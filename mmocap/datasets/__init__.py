@@ -9,3 +9,7 @@
 The submodules are not imported here, so that importing the package stays cheap (no numba, no cv2).
 File formats: ``docs/data.md``.
 """
+
+#: The motions the generator has built in, and the six built-in sequences (subjects S1-S3).
+ACTIONS = ("Walking", "Gestures")
+BUILTIN_SEQUENCES = tuple(f"{subject}_{action}" for subject in ("S1", "S2", "S3") for action in ACTIONS)

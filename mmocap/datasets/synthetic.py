@@ -40,8 +40,8 @@ import yaml
 from mmocap import atomic
 from mmocap.body import MARKER_NAMES, SkinnedMesh, Subject, load_skinned_mesh
 from mmocap.calib import write_humaneva_cal
-from mmocap.camera import Camera, humaneva_like_rig
-from mmocap.datasets import motion, render
+from mmocap.camera import HUMANEVA_CAMERAS, Camera, humaneva_like_rig
+from mmocap.datasets import ACTIONS, BUILTIN_SEQUENCES, motion, render
 from mmocap.errors import MmocapError
 from mmocap.skeleton import JOINTS
 
@@ -54,9 +54,7 @@ FULL_FRAMES, SHORT_FRAMES = 300, 30
 #: frame 16x faster than PNG and decodes it faster too; FFV1 makes grey frames smaller than PNG.
 FOURCC = {True: "HFYU", False: "FFV1"}
 FORMAT_VERSION = 1
-ACTIONS = ("Walking", "Gestures")
-RIG_CAMERAS = ("C1", "C2", "C3", "BW1", "BW2", "BW3", "BW4")
-BUILTIN_SEQUENCES = tuple(f"{s}_{a}" for s in ("S1", "S2", "S3") for a in ACTIONS)
+RIG_CAMERAS = HUMANEVA_CAMERAS
 
 #: Measurements (metres, see :class:`mmocap.body.Subject`) and clothes (BGR albedos 0..255) per subject.
 SUBJECTS = {
