@@ -8,7 +8,6 @@ by ``mmocap.cli``. Heavy modules (numba, cv2) are imported inside the commands s
 
 from __future__ import annotations
 
-import re
 from pathlib import Path
 from typing import Annotated
 
@@ -34,7 +33,8 @@ def synth(
     names = list(name) if name else list(BUILTIN_SEQUENCES)
     unknown = [n for n in names if n not in BUILTIN_SEQUENCES]
     if unknown:
-        raise MmocapError(f"unknown sequence(s) {', '.join(unknown)}; built-ins are {', '.join(BUILTIN_SEQUENCES)}", source="NAME")
+        builtins = ", ".join(BUILTIN_SEQUENCES)
+        raise MmocapError(f"unknown sequence(s) {', '.join(unknown)}; built-ins are {builtins}", source="NAME")
     if bvh is not None and not bvh.is_file():
         raise MmocapError("BVH file not found", source=bvh)
     from mmocap.datasets import synthetic
@@ -51,33 +51,12 @@ def data_list(
 
     Frame counts are those that decode: a video cut short (a killed copy or render) shows as truncated.
     """
-    from mmocap.calib import camera_order
-    from mmocap.datasets.humaneva import video_frames
+    from mmocap.datasets.listing import list_trials
 
-    if not root.is_dir():
-        raise MmocapError("not a folder", source=root)
-    pattern = re.compile(r"^(?P<trial>.+)_\((?P<camera>[^)]+)\)\.avi$")
-    found = False
-    for subject_dir in sorted(p for p in root.iterdir() if (p / "Image_Data").is_dir()):
-        trials: dict[str, dict[str, tuple[int, int]]] = {}
-        for video in sorted((subject_dir / "Image_Data").glob("*.avi")):
-            match = pattern.match(video.name)
-            if match and not video.name.startswith("."):
-                trials.setdefault(match["trial"], {})[match["camera"]] = video_frames(video)[:2]
-        for trial, cameras in trials.items():
-            found = True
-            cameras = dict(sorted(cameras.items(), key=lambda item: camera_order(item[0])))
-            mocap = [s for s in (".mat", ".c3d") if (subject_dir / "Mocap_Data" / f"{trial}{s}").is_file()]
-            counts = sorted({decodable for _, decodable in cameras.values()})
-            frames = str(counts[0]) if len(counts) == 1 else "/".join(map(str, counts)) + " (differ)"
-            cut = [f"{name} {decodable} of {claimed}" for name, (claimed, decodable) in cameras.items() if decodable < claimed]
-            marker = subject_dir / f"{trial}.complete.json"
-            state = "synthetic" if marker.is_file() else ("ground truth " + mocap[0] if mocap else "no ground truth")
-            if cut:
-                state += f"  TRUNCATED ({', '.join(cut)} frames decode)"
-            names = " ".join(cameras)
-            typer.echo(f"{subject_dir.name:4s} {trial:16s} {len(cameras)} cameras ({names})  {frames} frames  {state}")
-    if not found:
+    listings = list_trials(root)
+    for listing in listings:
+        typer.echo(listing.line())
+    if not listings:
         typer.echo(f"no sequences under {root} (expected <subject>/Image_Data/<Action>_<Trial>_(<Camera>).avi)")
 
 
