@@ -108,7 +108,7 @@ if ((n_gpus > 0 && !dry_run)); then
     # device tests run: about a minute.
     seqroot=$(mktemp -d "${TMPDIR:-/tmp}/gpu_check_sequences.XXXXXX")
     trap 'kill $synth_pid 2>/dev/null; rm -rf "$seqroot"' EXIT
-    python -m mmocap.cli synth S1_Walking --short --root "$seqroot" >"$out/synth.log" 2>&1 &
+    python -m mmocap synth S1_Walking --short --root "$seqroot" >"$out/synth.log" 2>&1 &
     synth_pid=$!
 fi
 
@@ -147,13 +147,13 @@ fi
 # The bench: the GPU strategies with a GPU; at toy size with numpy alone in a dry run.
 if ((dry_run)); then
     skip bench "dry run: numpy alone, on a toy scene"
-    step bench-p3 60 python -m mmocap.cli bench --strategy numpy --vertices 500 --width 80 --height 60 \
+    step bench-p3 60 python -m mmocap bench --strategy numpy --vertices 500 --width 80 --height 60 \
         --cameras 2 --population 3 --repeats 2 --json "$out/bench_p3.json"
 elif on_gpu bench; then
     strategies=(--strategy threads-simd --strategy cuda)
     ((n_gpus < 2)) || strategies+=(--strategy multi-cuda)
     for population in 15 100 500; do
-        step "bench-p$population" 60 python -m mmocap.cli bench "${strategies[@]}" --vertices 27393 \
+        step "bench-p$population" 60 python -m mmocap bench "${strategies[@]}" --vertices 27393 \
             --population "$population" --repeats 20 --json "$out/bench_p$population.json"
     done
 fi
@@ -161,9 +161,9 @@ fi
 if on_gpu track; then
     # Wait for the background render, then make sure it is complete (this renders what is missing).
     step synth 150 bash -c "while kill -0 $synth_pid 2>/dev/null; do sleep 1; done
-        python -m mmocap.cli synth S1_Walking --short --root '$seqroot'"
+        python -m mmocap synth S1_Walking --short --root '$seqroot'"
     for strategy in cuda threads-simd; do
-        step "track-$strategy" 90 python -m mmocap.cli track --quiet --strategy "$strategy" --set sequence.short=true \
+        step "track-$strategy" 90 python -m mmocap track --quiet --strategy "$strategy" --set sequence.short=true \
             --set "sequence.root=$seqroot" --out "$out/track_$strategy"
     done
     step track-same-poses 30 python scripts/gpu_check.py same-poses "$out/track_cuda/poses.csv" \

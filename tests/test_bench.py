@@ -7,15 +7,15 @@ import json
 import numpy as np
 import pytest
 import typer
+from scenes import tiny_scene
 from typer.testing import CliRunner
 
 from mmocap.bench import run_bench, to_json, to_table
-from mmocap.cli_bench import bench
+from mmocap.cli.bench import bench
 from mmocap.errors import MmocapError
 from mmocap.kernels import make_evaluator
 from mmocap.kernels.base import Scene, projection_parameters
 from mmocap.kernels.reference import render_silhouette
-from scenes import tiny_scene
 
 TINY = dict(vertices=(600, 800), width=96, height=72, n_cameras=2, population=3, repeats=2)
 STRATEGIES = ["numpy", "naive", "simd", "threads", "threads-simd", "opencv-triangles"]

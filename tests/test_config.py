@@ -129,7 +129,7 @@ def test_track_command_takes_any_folder_name_for_out(tmp_path, monkeypatch, out)
     import typer
     from typer.testing import CliRunner
 
-    from mmocap.cli_track import track
+    from mmocap.cli.track import track
 
     seen = []
     monkeypatch.setattr("mmocap.track.run_track", lambda config, **options: seen.append(config))

@@ -305,7 +305,7 @@ def test_data_list_shows_a_truncated_video(tmp_path):
     import typer
     from typer.testing import CliRunner
 
-    from mmocap.cli_data import data_list
+    from mmocap.cli.data import data_list
 
     make_sequence(tmp_path, cameras=("BW1", "C1"))
     path = tmp_path / "S1" / "Image_Data" / "Walking_1_(C1).avi"

@@ -313,7 +313,7 @@ def test_short_builtin_sequence(short_sequence_root):
 def _cli():
     import typer
 
-    from mmocap import cli_data
+    from mmocap.cli import data as cli_data
 
     app = typer.Typer()
     app.command("synth")(cli_data.synth)

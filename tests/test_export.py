@@ -304,7 +304,7 @@ def test_partial_last_row_is_ignored(tmp_path):
 def _cli_app():
     import typer
 
-    from mmocap.cli_results import calib_app, export, render
+    from mmocap.cli.results import calib_app, export, render
 
     app = typer.Typer()
     app.command("export")(export)
@@ -330,7 +330,7 @@ def test_results_commands_import_nothing_heavy():
     import subprocess
     import sys
 
-    code = "import sys, mmocap.cli_results; print(sorted(m for m in ('numba', 'cma', 'cv2', 'matplotlib') if m in sys.modules))"
+    code = "import sys, mmocap.cli.results; print(sorted(m for m in ('numba', 'cma', 'cv2', 'matplotlib') if m in sys.modules))"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
 
 

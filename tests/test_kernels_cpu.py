@@ -7,6 +7,7 @@ import dataclasses
 import numba
 import numpy as np
 import pytest
+from scenes import population, small_rig, tiny_scene
 
 from mmocap.body import load_body
 from mmocap.errors import MmocapError
@@ -14,7 +15,6 @@ from mmocap.kernels import CPU_STRATEGIES, REGISTRY, SUBTREE_STRATEGIES, evaluat
 from mmocap.kernels.base import FitnessEvaluator, Scene, moving_closure, projection_parameters, static_parameters
 from mmocap.kernels.cpu import LANES, _cull_clusters, cluster_layout, pack_masks
 from mmocap.kernels.reference import render_silhouette
-from scenes import population, small_rig, tiny_scene
 
 CPU = tuple(name for name in CPU_STRATEGIES if name != "numpy")
 

@@ -166,7 +166,7 @@ def test_a_second_sweep_on_a_held_folder_is_one_line_and_exit_2(tmp_path):
     sweep_file.write_text(yaml.safe_dump({"grid": {"tracker.seed": [0]}, "output": str(out)}))
     with _holder(out) as holder:
         started = time.monotonic()
-        result = subprocess.run([sys.executable, "-m", "mmocap.cli", "sweep", str(sweep_file), "-q"], capture_output=True,
+        result = subprocess.run([sys.executable, "-m", "mmocap", "sweep", str(sweep_file), "-q"], capture_output=True,
                                 text=True, timeout=120)  # fmt: skip
     assert result.returncode == 2, result.stderr
     assert result.stderr.strip() == f"error: {out}: is being written by process {holder.pid} (one track or sweep per folder); " \

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from scenes import tiny_scene
 
 from mmocap import skeleton
 from mmocap.config import load_track_config
@@ -11,7 +12,6 @@ from mmocap.errors import MmocapError
 from mmocap.kernels import make_evaluator
 from mmocap.search import HierarchicalSearch, StageSpec, make_plan, make_search, plan_stages
 from mmocap.search.hierarchy import builtin_stages, joint_parameters
-from scenes import tiny_scene
 
 MASK = skeleton.DEFAULT_DOF_MASK
 

@@ -221,7 +221,7 @@ def test_help_imports_neither_numba_nor_cma_nor_dask():
     import sys
 
     code = (
-        "import sys, typer; from mmocap.cli_sweep import sweep, report; app = typer.Typer(); "
+        "import sys, typer; from mmocap.cli.sweep import sweep, report; app = typer.Typer(); "
         "app.command('sweep')(sweep); app.command('report')(report)\n"
         "try:\n    app(['sweep', '--help'])\nexcept SystemExit:\n    pass\n"
         "print(sorted(m for m in ('numba', 'cma', 'dask', 'distributed', 'matplotlib') if m in sys.modules))"
@@ -336,7 +336,7 @@ def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal
         "body": {"vertices": 2000}, "tracker": {"evaluations": 20000}, "background": {"background_frames": 20},
     }  # fmt: skip
     path = write_sweep(tmp_path, {"tracker.seed": [0, 1]}, base=base)
-    command = [sys.executable, "-m", "mmocap.cli", "sweep", str(path), "--workers", "2", "-q"]
+    command = [sys.executable, "-m", "mmocap", "sweep", str(path), "--workers", "2", "-q"]
     with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as sweep:
         try:
             # each run holds its folder's lock, which names the worker process running it

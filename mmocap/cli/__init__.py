@@ -14,11 +14,11 @@ import sys
 
 import typer
 
-from mmocap.cli_bench import bench
-from mmocap.cli_data import data_list, masks, synth
-from mmocap.cli_results import calib_app, export, render
-from mmocap.cli_sweep import report, sweep
-from mmocap.cli_track import track
+from mmocap.cli.bench import bench
+from mmocap.cli.data import data_list, masks, synth
+from mmocap.cli.results import calib_app, export, render
+from mmocap.cli.sweep import report, sweep
+from mmocap.cli.track import track
 
 app = typer.Typer(
     name="mmocap",
