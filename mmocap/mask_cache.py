@@ -12,7 +12,7 @@ written whole (a temporary file, then a rename): a killed fill leaves whole chun
 ones, and the next user computes only the missing ones. A chunk file is ``MAGIC``, a uint32
 (little-endian) header length, a JSON header (format, camera key, first index, count, height,
 width, row bytes and the SHA-256 of the payload) and the payload: the zlib-compressed
-``(count, H, row_bytes) uint8`` mask rows in the layout of :func:`mmocap.kernels.cpu.pack_masks`
+``(count, H, row_bytes) uint8`` mask rows in the layout of :func:`mmocap.kernels.base.pack_bits`
 (column ``x`` is bit ``x % 8`` of byte ``x // 8``, little-endian bit order, rows padded to whole
 64-bit words with zeros). A file whose header or digest does not match is recomputed, never used.
 
@@ -114,9 +114,9 @@ def camera_key(sequence, camera: int, settings, undistort: bool = True) -> str:
 
 def pack_rows(masks: np.ndarray) -> np.ndarray:
     """``(N, H, W)`` bool masks -> ``(N, H, row_bytes) uint8`` rows in the CPU kernels' bit layout."""
-    from mmocap.kernels.cpu import pack_masks
+    from mmocap.kernels.base import pack_bits
 
-    return pack_masks(np.ascontiguousarray(masks, dtype=np.uint8)).view(np.uint8)
+    return pack_bits(np.ascontiguousarray(masks, dtype=np.uint8)).view(np.uint8)
 
 
 def unpack_rows(rows: np.ndarray, width: int) -> np.ndarray:

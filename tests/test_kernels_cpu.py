@@ -12,8 +12,8 @@ from scenes import population, small_rig, tiny_scene
 from mmocap.body import load_body
 from mmocap.errors import MmocapError
 from mmocap.kernels import CPU_STRATEGIES, REGISTRY, SUBTREE_STRATEGIES, evaluator_class, make_evaluator
-from mmocap.kernels.base import FitnessEvaluator, Scene, moving_closure, projection_parameters, static_parameters
-from mmocap.kernels.cpu import LANES, _cull_clusters, cluster_layout, pack_masks
+from mmocap.kernels.base import FitnessEvaluator, Scene, moving_closure, pack_bits, projection_parameters, static_parameters
+from mmocap.kernels.cpu import LANES, _cull_clusters, cluster_layout
 from mmocap.kernels.reference import render_silhouette
 
 CPU = tuple(name for name in CPU_STRATEGIES if name != "numpy")
@@ -147,7 +147,7 @@ def test_bad_masks_and_missing_masks_raise(name):
 def test_pack_masks_round_trip():
     rng = np.random.default_rng(0)
     masks = (rng.random((2, 5, 130)) < 0.5).astype(np.uint8)
-    packed = pack_masks(masks)
+    packed = pack_bits(masks)
     assert packed.shape == (2, 5, 3) and packed.dtype == np.uint64
     bits = np.unpackbits(packed.view(np.uint8), axis=2, bitorder="little")
     np.testing.assert_array_equal(bits[:, :, :130], masks)

@@ -40,7 +40,6 @@ from mmocap.kernels.cuda import (
     cuda_available,
     device_error_message,
     device_names,
-    pack_mask_bits,
     scratch_problems,
     split_population,
 )
@@ -213,7 +212,7 @@ def test_split_population_gives_contiguous_balanced_chunks():
 def test_mask_bits_pack_columns_into_little_endian_words():
     rng = np.random.default_rng(0)
     masks = (rng.random((2, 5, 70)) < 0.4).astype(np.uint8)
-    bits = pack_mask_bits(masks)
+    bits = base.pack_bits(masks, 32)
     assert bits.shape == (2, 5, 3) and bits.dtype == np.uint32
     columns = np.arange(96)
     unpacked = (bits[:, :, columns // 32] >> (columns % 32).astype(np.uint32)) & 1

@@ -14,7 +14,7 @@ from mmocap.background import camera_extractor
 from mmocap.config import load_track_config
 from mmocap.datasets import humaneva, synthetic
 from mmocap.errors import MmocapError
-from mmocap.kernels.cpu import pack_masks
+from mmocap.kernels.base import pack_bits
 
 
 @pytest.fixture(scope="module")
@@ -88,7 +88,7 @@ def test_chunks_hold_rows_in_the_cpu_kernels_bit_layout(root, tmp_path):
     masks = mask_cache.open_masks(sequence, config)
     masks.fill(sequence.frames)
     frame = int(sequence.frames[2])
-    expected = pack_masks(_computed(sequence, config)[frame].astype(np.uint8)).view(np.uint8)
+    expected = pack_bits(_computed(sequence, config)[frame].astype(np.uint8)).view(np.uint8)
     for c in range(len(sequence.cameras)):
         index = frame + int(sequence.video_start[c]) - 2
         rows = masks._read_chunk(c, index // mask_cache.CHUNK * mask_cache.CHUNK)

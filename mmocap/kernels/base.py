@@ -206,6 +206,31 @@ def fitness_from_counts(model: np.ndarray, overlap: np.ndarray, foreground: np.n
     return (model_term + mask_term).mean(axis=1)
 
 
+def pack_bits(masks: np.ndarray, word_bits: int = 64) -> np.ndarray:
+    """Bit-pack ``(C, H, W)`` 0/1 masks into rows of words, the layout every kernel counts in.
+
+    Parameters
+    ----------
+    masks : (C, H, W) uint8 or bool
+    word_bits : {64, 32}
+        64 for the CPU kernels (``uint64`` words, one ``popcnt`` each), 32 for the GPU's
+        (``uint32``, ``popc.b32``).
+
+    Returns
+    -------
+    (C, H, ceil(W / word_bits)) uint64 or uint32
+        Column ``x`` is bit ``x % word_bits`` of word ``x // word_bits`` (little-endian bit order);
+        padding bits past ``W`` are 0. Viewed as bytes, both word sizes hold the same bits.
+    """
+    dtype = {64: np.uint64, 32: np.uint32}[word_bits]
+    n_cameras, height, width = masks.shape
+    words = -(-width // word_bits)
+    padded = np.zeros((n_cameras, height, words * word_bits), dtype=np.uint8)
+    padded[:, :, :width] = masks
+    packed = np.packbits(padded, axis=2, bitorder="little")
+    return np.ascontiguousarray(packed).view(np.dtype(dtype).newbyteorder("<")).astype(dtype)
+
+
 def validate_masks(masks, scene: Scene) -> np.ndarray:
     """Return ``masks`` as a C-contiguous ``(C, H, W) uint8`` 0/1 array, or raise naming it."""
     array = np.asarray(masks)

@@ -34,7 +34,16 @@ from numba.core import cgutils
 from numba.extending import intrinsic
 
 from mmocap.errors import MmocapError
-from mmocap.kernels.base import MARGIN, MAX_PATCH, MIN_DEPTH, FitnessEvaluator, ProjectionParameters, Scene, StaticPart
+from mmocap.kernels.base import (
+    MARGIN,
+    MAX_PATCH,
+    MIN_DEPTH,
+    FitnessEvaluator,
+    ProjectionParameters,
+    Scene,
+    StaticPart,
+    pack_bits,
+)
 from mmocap.skeleton import N_JOINTS
 
 # Run images keep PAD rows above row 0: a patch of side p <= MAX_PATCH whose top row is up to
@@ -608,20 +617,6 @@ def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE) -> Layout:
                   cones=np.ascontiguousarray(np.array(cones, dtype=np.float64).reshape(-1, 9).T), corners=corners)  # fmt: skip
 
 
-def pack_masks(masks: np.ndarray) -> np.ndarray:
-    """Bit-pack ``(C, H, W) uint8`` 0/1 masks into ``(C, H, ceil(W / 64)) uint64`` rows.
-
-    Column ``x`` is bit ``x % 64`` of word ``x // 64`` (little-endian bit order); padding bits
-    past ``W`` are 0.
-    """
-    n_cameras, height, width = masks.shape
-    stride = -(-width // 64)
-    padded = np.zeros((n_cameras, height, stride * 64), dtype=np.uint8)
-    padded[:, :, :width] = masks
-    packed = np.packbits(padded, axis=2, bitorder="little")
-    return np.ascontiguousarray(packed).view("<u8").astype(np.uint64)
-
-
 class _CpuEvaluator(FitnessEvaluator):
     """Shared set-up of the numba strategies: the number of scratch buffers."""
 
@@ -728,7 +723,7 @@ class SimdEvaluator(_CpuEvaluator):
         self._base_counts = np.zeros((scene.n_cameras, 2), dtype=np.int64)
 
     def _load_masks(self, masks: np.ndarray) -> None:
-        packed = pack_masks(masks)
+        packed = pack_bits(masks)
         self._fg = packed.reshape(packed.shape[0], -1)
 
     def _layout_args(self):

@@ -55,7 +55,7 @@ from numba.core.errors import NumbaPerformanceWarning
 
 from mmocap.errors import MmocapError
 from mmocap.kernels import CPU_STRATEGIES
-from mmocap.kernels.base import FitnessEvaluator, ProjectionParameters, Scene
+from mmocap.kernels.base import FitnessEvaluator, ProjectionParameters, Scene, pack_bits
 from mmocap.kernels.cuda_kernels import (
     BODY_ROWS,
     BOX_EMPTY,
@@ -123,16 +123,6 @@ def split_population(n_poses: int, n_devices: int) -> list[tuple[int, int]]:
         chunks.append((start, stop))
         start = stop
     return chunks
-
-
-def pack_mask_bits(masks: np.ndarray) -> np.ndarray:
-    """``(C, H, W) uint8`` 0/1 masks as ``(C, H, ceil(W / 32)) uint32``: column ``32 w + b`` is bit b of word w."""
-    n_cameras, height, width = masks.shape
-    words = -(-width // 32)
-    padded = np.zeros((n_cameras, height, 32 * words), dtype=np.uint8)
-    padded[:, :, :width] = masks
-    packed = np.packbits(padded, axis=2, bitorder="little")
-    return np.ascontiguousarray(packed.view("<u4"), dtype=np.uint32)
 
 
 def scene_body(scene: Scene) -> np.ndarray:
@@ -460,7 +450,7 @@ class CudaEvaluator(FitnessEvaluator):
         return [0]
 
     def _load_masks(self, masks: np.ndarray) -> None:
-        bits = pack_mask_bits(masks)
+        bits = pack_bits(masks, 32)
         for worker in self._workers:
             try:
                 worker.load_masks(bits)
