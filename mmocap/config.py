@@ -216,7 +216,8 @@ class OutputConfig(_Strict):
     # Output keys never change the poses, so the run's config digest and a sweep's base leave them out.
     mask_cache: bool = Field(True, description="keep each sequence's masks in mask_cache_folder, computed once")
     mask_cache_folder: Path | None = Field(
-        None, description="the mask cache (shared by runs and sweeps); null: mask-cache/ in sequence.root (set it for a read-only root)"
+        None,
+        description="the mask cache, shared by runs and sweeps; null: mask-cache/ in sequence.root (set it for a read-only root)",
     )
 
 

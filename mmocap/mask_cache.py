@@ -218,7 +218,8 @@ class SequenceMasks:
                 reason = "the disk is full" if error.errno == errno.ENOSPC else str(error).rsplit(": ", 1)[-1]
             else:
                 reason = "the disk is full" if error.errno == errno.ENOSPC else atomic.describe(error)
-            raise CacheWriteError(f"mask cache: cannot write {self.folders[camera].parent} ({reason}); going on without a cache") from None
+            folder = self.folders[camera].parent
+            raise CacheWriteError(f"mask cache: cannot write {folder} ({reason}); going on without a cache") from None
 
     def _chunks_of(self, frames: np.ndarray) -> list[tuple[int, int]]:
         """``(camera, first video index)`` of every chunk holding one of ``frames`` (frame numbers)."""

@@ -6,8 +6,8 @@ Usage::
 
 Generates (or reuses) the built-in sequences, fits the tracker's extractors
 (:func:`mmocap.background.sequence_extractors` with the default config's ``background`` settings, no
-undistortion: the masks are compared in the raw image, where the true silhouettes are), and prints a Markdown table of the mean IoU over
-the usable frames (every ``--step``-th) of mask vs true silhouette, per camera and sequence.
+undistortion: the masks are compared in the raw image, where the true silhouettes are), and prints a
+Markdown table of the mean IoU over the usable frames (every ``--step``-th) of mask vs true silhouette, per camera and sequence.
 """
 
 from __future__ import annotations
@@ -18,9 +18,6 @@ import time
 from pathlib import Path
 
 import numpy as np
-
-REPO = Path(__file__).resolve().parents[1]
-sys.path.insert(0, str(REPO))
 
 from mmocap.background import sequence_extractors
 from mmocap.config import load_track_config
@@ -63,7 +60,7 @@ def markdown(results: dict[str, dict[str, float]]) -> str:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("names", nargs="*", default=list(synthetic.BUILTIN_SEQUENCES), help="built-in sequences")
-    parser.add_argument("--root", type=Path, default=REPO / "data" / "sequences")
+    parser.add_argument("--root", type=Path, default=Path(__file__).resolve().parents[1] / "data" / "sequences")
     parser.add_argument("--short", action="store_true", help="use the 30-frame test sequences")
     parser.add_argument("--step", type=int, default=1, help="score every STEP-th usable frame")
     args = parser.parse_args()

@@ -260,7 +260,8 @@ def _write_bvh(path: Path, n: int = 31, frame_time: float = 1 / 30) -> np.ndarra
     motion_rows[:, 7] = -30 * s[:, 0]  # LeftUpLeg Xrotation: thigh forward
     motion_rows[:, 10] = 40 * s[:, 0]  # LeftLeg Xrotation: knee flexion
     motion_rows[:, 21] = -70 + 20 * s[:, 0]  # LeftArm Zrotation: down from the T-pose
-    text = BVH + f"Frames: {n}\nFrame Time: {frame_time:.6f}\n" + "\n".join(" ".join(f"{v:.4f}" for v in row) for row in motion_rows)
+    motion = "\n".join(" ".join(f"{v:.4f}" for v in row) for row in motion_rows)
+    text = BVH + f"Frames: {n}\nFrame Time: {frame_time:.6f}\n" + motion
     path.write_text(text + "\n")
     return motion_rows
 
@@ -331,7 +332,8 @@ def test_cli_lists_sequences_and_writes_masks(small_root, tmp_path):
     assert listed.exit_code == 0, listed.output
     assert "S2" in listed.output and "Walking_1" in listed.output and "3 cameras (C1 C3 BW2)  16 frames" in listed.output
     out = tmp_path / "masks"
-    result = runner.invoke(_cli(), ["masks", str(small_root), "S2", "Walking", "1", "--out", str(out), "--frames", "6,8", "--cameras", "C1"])
+    arguments = ["masks", str(small_root), "S2", "Walking", "1", "--out", str(out), "--frames", "6,8", "--cameras", "C1"]
+    result = runner.invoke(_cli(), arguments)
     assert result.exit_code == 0, result.output
     assert sorted(p.name for p in out.iterdir()) == ["Walking_1_(C1)_00006.png", "Walking_1_(C1)_00008.png"]
     bad = runner.invoke(_cli(), ["masks", str(small_root), "S2", "Walking", "1", "--frames", "2-4"])

@@ -44,7 +44,8 @@ def test_masked_parameters_never_move_and_bounds_hold():
     start = target.copy()
     result = optimizer.optimize(start, seed=2)
     every = np.concatenate(calls)
-    np.testing.assert_array_equal(every[:, ~skeleton.DEFAULT_DOF_MASK], np.broadcast_to(start[~skeleton.DEFAULT_DOF_MASK], (len(every), 12)))
+    held = ~skeleton.DEFAULT_DOF_MASK
+    np.testing.assert_array_equal(every[:, held], np.broadcast_to(start[held], (len(every), 12)))
     assert np.all(every >= limits.lower) and np.all(every <= limits.upper)
     assert np.all(result.pose >= limits.lower) and np.all(result.pose <= limits.upper)
 

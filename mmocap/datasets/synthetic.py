@@ -30,6 +30,7 @@ import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from itertools import repeat
 from pathlib import Path
 
 import cv2
@@ -180,7 +181,8 @@ def _clothing(mesh: SkinnedMesh, style: dict, seed: int) -> np.ndarray:
     colors[skin] = style["skin"]
     top = rest[:, 2].max()
     head_centre = pivots[j["Neck"], 2] + 0.6 * (top - pivots[j["Neck"], 2])
-    hair = (dominant == j["Neck"]) & ((rest[:, 2] > top - 0.07) | ((rest[:, 1] > pivots[j["Neck"], 1] + 0.02) & (rest[:, 2] > head_centre)))
+    behind_neck = (rest[:, 1] > pivots[j["Neck"], 1] + 0.02) & (rest[:, 2] > head_centre)
+    hair = (dominant == j["Neck"]) & ((rest[:, 2] > top - 0.07) | behind_neck)
     colors[hair] = style["hair"]
     shirt = np.all(colors == style["shirt"], axis=1)
     if style["pattern"] == "stripes":
@@ -424,8 +426,8 @@ def _render_frames(pool, renderers, paths, shown, mesh, poses, faces, albedo, ga
             shade = _AMBIENT + (1.0 - _AMBIENT) * np.clip(normals @ _LIGHT, 0.0, None)
             colors = (albedo * shade[:, None]).astype(np.float32)
             shadow = vertices - (vertices[:, 2:3] / _LIGHT[2]) * _LIGHT
-            rendered = pool.map(lambda c: renderers[c].frame(vertices, shadow, faces, colors, gains[k], noise[c]),
-                                range(len(renderers)))  # fmt: skip
+            rendered = pool.map(_CameraRenderer.frame, renderers, repeat(vertices), repeat(shadow), repeat(faces),
+                                repeat(colors), repeat(gains[k]), noise)  # fmt: skip
             for c, (image, mask) in enumerate(rendered):
                 masks[c][k] = np.packbits(mask, axis=1)
                 writers[c].write(image)
