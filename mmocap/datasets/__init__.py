@@ -3,7 +3,7 @@
 - :mod:`mmocap.datasets.humaneva`: ``open_sequence(root, subject, action, trial, cameras=None)``,
   the reader of real HumanEva-I folders and of the synthetic ones alike;
 - :mod:`mmocap.datasets.synthetic`: ``generate_sequence`` and ``ensure_sequence`` (the six built-in
-  sequences ``S1_Walking`` ... ``S3_Gestures``), rendered by :mod:`mmocap.datasets.render` from the
+  sequences ``S1_Walking`` ... ``S3_Gestures``), rendered by :mod:`mmocap.datasets.raster` from the
   motions of :mod:`mmocap.datasets.motion`.
 
 The submodules are not imported here, so that importing the package stays cheap (no numba, no cv2).

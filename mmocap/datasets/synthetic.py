@@ -3,7 +3,7 @@
 A subject (one of :data:`SUBJECTS`: S1, S2, S3, with different measurements and clothes) walks a
 circle or gestures in a furnished, procedurally textured room seen by the seven cameras of
 :func:`mmocap.camera.humaneva_like_rig`. Each image is made by real triangle rasterisation of the
-full-resolution skinned mesh (:mod:`mmocap.datasets.render`): vertices projected *with* lens
+full-resolution skinned mesh (:mod:`mmocap.datasets.raster`): vertices projected *with* lens
 distortion, z-buffered, Lambert-shaded clothing colours, a soft floor shadow, a slow lighting
 drift, a little optical blur, a Bayer mosaic on the colour cameras, signal-dependent sensor noise,
 grey cameras as single-channel images. Videos are lossless AVIs, bit-exact through OpenCV's FFmpeg
@@ -42,7 +42,7 @@ from mmocap import atomic
 from mmocap.body import MARKER_NAMES, SkinnedMesh, Subject, load_skinned_mesh
 from mmocap.calib import write_humaneva_cal
 from mmocap.camera import HUMANEVA_CAMERAS, Camera, humaneva_like_rig
-from mmocap.datasets import ACTIONS, BUILTIN_SEQUENCES, motion, render
+from mmocap.datasets import ACTIONS, BUILTIN_SEQUENCES, motion, raster
 from mmocap.errors import MmocapError
 from mmocap.skeleton import JOINTS
 
@@ -232,10 +232,10 @@ class _CameraRenderer:
         self.room = np.empty(shape + (3,), np.float32)
         self.depth = np.empty(shape)
         kind = np.empty(shape, np.uint8)
-        render.raycast_room(camera.center, render.undistorted_rays(camera), camera.R[2], scene["room"],
+        raster.raycast_room(camera.center, raster.undistorted_rays(camera), camera.R[2], scene["room"],
                             scene["boxes"], scene["palette"], _LIGHT, _AMBIENT, scene["seed"],
                             self.room, self.depth, kind)  # fmt: skip
-        self.floor = kind == render.FLOOR
+        self.floor = kind == raster.FLOOR
         self.scale = camera.width / 640.0
         self.shadow_sigma = 4.0 * self.scale
         self._cover = np.zeros(shape, np.int32)
@@ -252,7 +252,7 @@ class _CameraRenderer:
         """
         cam, cover, far = self.camera, self._cover, self._far
         uv, depth = cam.project(shadow_points), cam.to_camera(shadow_points)[:, 2]
-        seen = uv[depth > render.NEAR]
+        seen = uv[depth > raster.NEAR]
         seen = seen[np.isfinite(seen).all(axis=1)]
         height, width = cover.shape
         if len(seen) == 0:
@@ -263,10 +263,10 @@ class _CameraRenderer:
         c0, c1 = max(int(np.floor(u_lo)) - margin, 0), min(int(np.ceil(u_hi)) + 1 + margin, width)
         if r0 >= r1 or c0 >= c1:
             return
-        render.rasterize(uv, depth, faces, np.zeros((shadow_points.shape[0], 1), np.float32), 1, self._unused, far, cover)
+        raster.rasterize(uv, depth, faces, np.zeros((shadow_points.shape[0], 1), np.float32), 1, self._unused, far, cover)
         window = cover[r0:r1, c0:c1]
         soft = cv2.GaussianBlur(window.astype(np.float32), (0, 0), self.shadow_sigma)
-        render.darken_floor(image, self.floor, soft, r0, c0, np.float32(_SHADOW_STRENGTH))
+        raster.darken_floor(image, self.floor, soft, r0, c0, np.float32(_SHADOW_STRENGTH))
         window[:] = 0  # the buffers are clean again for the next frame
         far[r0:r1, c0:c1] = np.inf
 
@@ -283,9 +283,9 @@ class _CameraRenderer:
         labels = None
         if vertices is not None:
             labels = np.zeros(self.depth.shape, np.int32)
-            render.rasterize(cam.project(vertices), cam.to_camera(vertices)[:, 2], faces, colors, 1, image,
+            raster.rasterize(cam.project(vertices), cam.to_camera(vertices)[:, 2], faces, colors, 1, image,
                              self.depth.copy(), labels)  # fmt: skip
-        render.scale_channels(image, gain.astype(np.float32))
+        raster.scale_channels(image, gain.astype(np.float32))
         image = cv2.GaussianBlur(image, (0, 0), 0.6 * max(self.scale, 0.5))
         return self._sensor(image, noise), None if labels is None else labels == 1
 
@@ -295,8 +295,8 @@ class _CameraRenderer:
 
     def _sensor(self, image: np.ndarray, noise: np.ndarray) -> np.ndarray:
         """Bayer mosaic (colour) or grey conversion, signal-dependent noise, quantisation."""
-        raw = render.bayer_mosaic(image) if self.camera.is_color else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        raw = render.quantise_with_noise(raw, noise)
+        raw = raster.bayer_mosaic(image) if self.camera.is_color else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        raw = raster.quantise_with_noise(raw, noise)
         return cv2.cvtColor(raw, cv2.COLOR_BayerBG2BGR) if self.camera.is_color else raw
 
 
@@ -422,7 +422,7 @@ def _render_frames(pool, renderers, paths, shown, mesh, poses, faces, albedo, ga
                 next_noise = noise_thread.submit(draw_noise)
             pose = poses[MOCAP_START - 1 + int(MOCAP_SCALE * k)]
             vertices = mesh.pose(pose)
-            normals = render.vertex_normals(vertices, faces)
+            normals = raster.vertex_normals(vertices, faces)
             shade = _AMBIENT + (1.0 - _AMBIENT) * np.clip(normals @ _LIGHT, 0.0, None)
             colors = (albedo * shade[:, None]).astype(np.float32)
             shadow = vertices - (vertices[:, 2:3] / _LIGHT[2]) * _LIGHT

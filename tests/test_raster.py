@@ -8,7 +8,7 @@ import pytest
 import trimesh
 
 from mmocap.camera import Camera, humaneva_like_rig, look_at_rotation
-from mmocap.datasets import render
+from mmocap.datasets import raster
 
 
 def _draw(uv, depth, faces, colors=None, label=1, shape=(8, 10), image=None, zbuf=None, labels=None):
@@ -17,7 +17,7 @@ def _draw(uv, depth, faces, colors=None, label=1, shape=(8, 10), image=None, zbu
     image = np.zeros(shape + (colors.shape[1],), np.float32) if image is None else image
     zbuf = np.full(shape, np.inf) if zbuf is None else zbuf
     labels = np.zeros(shape, np.int32) if labels is None else labels
-    render.rasterize(uv, np.asarray(depth, float), np.asarray(faces, np.int32), colors, label, image, zbuf, labels)
+    raster.rasterize(uv, np.asarray(depth, float), np.asarray(faces, np.int32), colors, label, image, zbuf, labels)
     return image, zbuf, labels
 
 
@@ -66,7 +66,7 @@ def test_depth_is_interpolated_perspective_correctly():
 
 
 def test_triangles_behind_the_near_plane_or_degenerate_are_skipped():
-    _, _, labels = _draw([[0, 0], [6, 0], [0, 6]], [2, 2, render.NEAR / 2], [[0, 1, 2]])
+    _, _, labels = _draw([[0, 0], [6, 0], [0, 6]], [2, 2, raster.NEAR / 2], [[0, 1, 2]])
     assert not labels.any()
     _, _, labels = _draw([[0, 0], [3, 3], [6, 6]], [2, 2, 2], [[0, 1, 2]])
     assert not labels.any()
@@ -76,7 +76,7 @@ def test_triangles_behind_the_near_plane_or_degenerate_are_skipped():
 
 def test_vertex_normals_point_outward():
     sphere = trimesh.creation.icosphere(subdivisions=2, radius=0.3)
-    normals = render.vertex_normals(np.asarray(sphere.vertices, float), np.asarray(sphere.faces, np.int32))
+    normals = raster.vertex_normals(np.asarray(sphere.vertices, float), np.asarray(sphere.faces, np.int32))
     radial = sphere.vertices / np.linalg.norm(sphere.vertices, axis=1, keepdims=True)
     assert np.min(np.sum(normals * radial, axis=1)) > 0.99
     np.testing.assert_allclose(np.linalg.norm(normals, axis=1), 1.0)
@@ -84,7 +84,7 @@ def test_vertex_normals_point_outward():
 
 def test_undistorted_rays_invert_the_lens_model():
     camera = humaneva_like_rig()[0]  # strong barrel distortion (k1 ~ -0.23)
-    rays = render.undistorted_rays(camera)
+    rays = raster.undistorted_rays(camera)
     points = np.array([[0.3, 0.2, 0.0], [-1.0, 1.2, 1.7], [1.4, -1.0, 0.4]])
     uv = camera.project(points)
     for point, (u, v) in zip(points, uv):
@@ -102,9 +102,9 @@ def test_room_seen_from_above_is_floor_at_the_right_depth():
     shape = (24, 32)
     color, depth, kind = np.empty(shape + (3,), np.float32), np.empty(shape), np.empty(shape, np.uint8)
     palette = np.full((11, 3), 100.0)
-    render.raycast_room(camera.center, render.undistorted_rays(camera), camera.R[2], np.array([3.0, 3.0, 3.0]),
+    raster.raycast_room(camera.center, raster.undistorted_rays(camera), camera.R[2], np.array([3.0, 3.0, 3.0]),
                         np.zeros((0, 7)), palette, np.array([0, 0, 1.0]), 0.5, 0, color, depth, kind)  # fmt: skip
-    assert np.all(kind == render.FLOOR)
+    assert np.all(kind == raster.FLOOR)
     np.testing.assert_allclose(depth, 2.5, rtol=1e-9)  # camera depth of a plane facing the camera
     assert np.all(color > 0) and np.all(np.isfinite(color))
 
@@ -117,11 +117,11 @@ def test_furniture_box_occludes_the_wall_behind_it():
     shape = (24, 32)
     color, depth, kind = np.empty(shape + (3,), np.float32), np.empty(shape), np.empty(shape, np.uint8)
     boxes = np.array([[3.0, -0.5, 0.0, 3.5, 0.5, 2.0, 7]])
-    render.raycast_room(camera.center, render.undistorted_rays(camera), camera.R[2], np.array([5.0, 5.0, 3.0]),
+    raster.raycast_room(camera.center, raster.undistorted_rays(camera), camera.R[2], np.array([5.0, 5.0, 3.0]),
                         boxes, np.full((11, 3), 100.0), np.array([0, 0, 1.0]), 0.5, 0, color, depth, kind)  # fmt: skip
-    assert kind[11, 15] == render.BOX
+    assert kind[11, 15] == raster.BOX
     assert depth[11, 15] == pytest.approx(3.0, rel=1e-6)
-    assert render.WALL in kind and render.FLOOR in kind
+    assert raster.WALL in kind and raster.FLOOR in kind
 
 
 def test_rasterised_sphere_fills_the_hull_of_its_projected_vertices():
@@ -144,20 +144,20 @@ def test_fused_kernels_give_numpys_bits():
     raw = image[..., 1].copy()
     sigma = np.sqrt(2.0 + 0.025 * np.clip(raw, 0.0, None))
     expected = np.clip(np.rint(raw + sigma * noise), 0, 255).astype(np.uint8)
-    np.testing.assert_array_equal(render.quantise_with_noise(raw, noise), expected)
+    np.testing.assert_array_equal(raster.quantise_with_noise(raw, noise), expected)
     mosaic = np.empty((7, 9), np.float32)
     mosaic[0::2, 0::2], mosaic[0::2, 1::2] = image[0::2, 0::2, 2], image[0::2, 1::2, 1]
     mosaic[1::2, 0::2], mosaic[1::2, 1::2] = image[1::2, 0::2, 1], image[1::2, 1::2, 0]
-    np.testing.assert_array_equal(render.bayer_mosaic(image), mosaic)
+    np.testing.assert_array_equal(raster.bayer_mosaic(image), mosaic)
     gain = np.array([1.01, 0.97, 1.03], np.float32)
     scaled = image.copy()
-    render.scale_channels(scaled, gain)
+    raster.scale_channels(scaled, gain)
     np.testing.assert_array_equal(scaled, image * gain)
     floor = rng.random((7, 9)) < 0.5
     soft = rng.random((4, 5)).astype(np.float32)
     darkened, window = image.copy(), np.zeros((7, 9), np.float32)
     window[2:6, 3:8] = soft
-    render.darken_floor(darkened, floor, soft, 2, 3, np.float32(0.4))
+    raster.darken_floor(darkened, floor, soft, 2, 3, np.float32(0.4))
     reference = image.copy()
     reference[floor] *= (1.0 - 0.4 * window[floor])[:, None]
     np.testing.assert_array_equal(darkened, reference)
@@ -174,4 +174,4 @@ def test_vertex_normals_are_the_area_weighted_cross_products():
             expected[i] += n
     length = np.sqrt((expected**2).sum(axis=1))
     expected[length > 0] /= length[length > 0, None]
-    np.testing.assert_array_equal(render.vertex_normals(vertices, faces), expected)
+    np.testing.assert_array_equal(raster.vertex_normals(vertices, faces), expected)
