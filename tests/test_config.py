@@ -37,13 +37,13 @@ def test_run_folder_names_the_sequence():
         ("background.detection_rate=2", "background.detection_rate"),
         ("tracker.seed=-1", r"tracker.seed: must be >= 0, got -1"),
         ("body.seed=-2", r"body.seed: Input should be greater than or equal to 0"),
-        ("tracker.evaluations=19", r"tracker.evaluations: must be at least the population \(20\), got 19"),
+        ("tracker.evaluations=19", r"tracker.evaluations: must be at least the population of every stage: stage 1 "),
         ("background.per_camera={C1: {cdd: 4}}", r"background.per_camera.C1.cdd: unknown threshold; choose from cd, diff"),
     ],
 )
 def test_bad_values_name_the_key(override, message):
     with pytest.raises(MmocapError, match=message):
-        load_track_config(None, ["tracker.search=flat", override])
+        load_track_config(None, [override])
 
 
 def test_config_file_errors_name_the_file(tmp_path):
@@ -89,8 +89,8 @@ def test_evaluations_below_the_default_population_are_caught_on_loading():
 
 
 def test_a_budget_too_small_for_the_hierarchys_stages_names_the_stage():
-    expected = r"^--set tracker.evaluations=40: tracker.evaluations: stage \d+ \(.+\) gets \d+ evaluations"
-    with pytest.raises(MmocapError, match=expected):
+    expected = r"^--set tracker.evaluations=40: tracker.evaluations: must be at least the population of every stage: stage \d+"
+    with pytest.raises(MmocapError, match=expected + r" \(.+\) gets \d+ evaluations"):
         load_track_config(None, ["tracker.search=hierarchical", "tracker.evaluations=40"])
 
 
