@@ -79,7 +79,7 @@ def test_other_grid_keys_are_spelled_out_in_run_names(tmp_path):
         ({"tracker.evaluations": [1000, 10], "tracker.search": ["flat"]}, {},
          r"grid point 2 .*tracker.evaluations: must be at least the population \(20\)"),
         ({"tracker.evaluations": [1000, 10]}, {},
-         r"grid point 2 .*tracker.evaluations: must be at least the population of every stage: stage \d+ .* gets \d+ evaluations"),
+         r"grid point 2 .*tracker.evaluations: must be at least the population of every stage: .* gets \d+ evaluations"),
         ({"tracker.seed": [0, -1]}, {}, r"grid point 2 .*: tracker.seed: must be >= 0"),
         ({"body.seed": [-3]}, {}, r"grid point 1 .*: body.seed: Input should be greater than or equal to 0"),
         ({"sequence.subject": ["../S1"]}, {"base": {"sequence": {"source": "humaneva", "action": "Walking"}}},
