@@ -37,3 +37,5 @@ tracker:
   init: ground-truth       # ground-truth | rest
 output:
   folder: results/track/{sequence}
+  mask_cache: true         # masks computed once per sequence and background settings, then read
+  mask_cache_folder: null  # null = data/sequences/mask-cache (sequence.root/mask-cache); set it for a read-only root

@@ -14,7 +14,6 @@ them, since the names are hidden and end in ``.tmp<suffix>``.
 from __future__ import annotations
 
 import contextlib
-import errno
 import os
 import re
 import shutil
@@ -38,13 +37,22 @@ def describe(error: OSError) -> str:
     return os.strerror(error.errno) if error.errno else str(error) or error.__class__.__name__
 
 
+class OSFailure(MmocapError):
+    """An ``OSError`` told as one line; ``errno`` keeps the reason for callers that handle some
+    reasons themselves (the mask cache goes on without a cache on a full disk)."""
+
+    def __init__(self, message: str, source: str | Path, errno: int | None):
+        super().__init__(message, source=source)
+        self.errno = errno
+
+
 @contextlib.contextmanager
 def os_errors(path: str | Path, doing: str = "write") -> Iterator[None]:
     """Turn an ``OSError`` raised inside the block into ``MmocapError("cannot <doing>: <reason>", source=path)``."""
     try:
         yield
     except OSError as error:
-        raise MmocapError(f"cannot {doing}: {describe(error)}", source=path) from None
+        raise OSFailure(f"cannot {doing}: {describe(error)}", path, error.errno) from None
 
 
 def make_folder(folder: str | Path, source: str | Path | None = None) -> Path:
@@ -192,7 +200,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)
         if isinstance(error, OSError):
-            raise MmocapError(f"cannot write: {describe(error)}", source=path) from None
+            raise OSFailure(f"cannot write: {describe(error)}", path, error.errno) from None
         raise
 
 
@@ -213,6 +221,41 @@ def write_text(path: str | Path, text: str) -> None:
     write_bytes(path, text.encode("utf-8"))
 
 
+class AppendFile:
+    """A text file (UTF-8) appended to as work proceeds, such as a run's poses.csv; see :func:`open_append`."""
+
+    def __init__(self, path: str | Path):
+        self.path = Path(path)
+        with os_errors(self.path, "open for appending"):
+            self._handle = open(self.path, "a", encoding="utf-8")
+
+    def write(self, text: str) -> None:
+        """Append ``text`` and flush it to the OS, so that a kill loses at most a partial last line."""
+        with os_errors(self.path):
+            self._handle.write(text)
+            self._handle.flush()
+
+    def close(self) -> None:
+        with os_errors(self.path):
+            self._handle.close()
+
+    def __enter__(self) -> AppendFile:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def open_append(path: str | Path) -> AppendFile:
+    """Open ``path`` to append to (``with open_append(path) as rows: rows.write(line)``).
+
+    Not atomic by nature: a reader must ignore a partial last line. Unlike a plain ``open``, a
+    write error (a full disk) becomes MmocapError naming the file, while other errors in the
+    ``with`` block are left alone.
+    """
+    return AppendFile(path)
+
+
 def write_files(texts: dict[str | Path, str]) -> None:
     """Write several text files (UTF-8) that belong together: all are renamed into place only when all are written."""
     with contextlib.ExitStack() as stack:
@@ -220,17 +263,6 @@ def write_files(texts: dict[str | Path, str]) -> None:
             tmp = stack.enter_context(atomic_path(path))
             with open(tmp, "wb") as handle:
                 handle.write(text.encode("utf-8"))
-
-
-def check_nonempty(tmp: Path, path: str | Path, what: str = "file") -> None:
-    """MmocapError naming ``path`` when the writer left ``tmp`` empty (OpenCV's writers fail silently)."""
-    try:
-        size = tmp.stat().st_size
-    except OSError as error:
-        raise MmocapError(f"cannot write the {what}: {describe(error)}", source=path) from None
-    if size == 0:
-        raise MmocapError(f"cannot write the {what}: {os.strerror(errno.EIO)} (nothing was written; is the disk full?)",
-                          source=path)  # fmt: skip
 
 
 def check_video(tmp: Path, path: str | Path, frames: int) -> None:

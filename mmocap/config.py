@@ -20,9 +20,9 @@ import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from mmocap.body import MAX_VERTICES, MIN_VERTICES, VERTEX_PRESETS, Measurements
+from mmocap.datasets import BUILTIN_SEQUENCES
 from mmocap.errors import MmocapError
 
-BUILTIN_SEQUENCES = ("S1_Walking", "S1_Gestures", "S2_Walking", "S2_Gestures", "S3_Walking", "S3_Gestures")
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
 # skeleton.DEFAULT_DOF_MASK.sum() (tests check it); importing the skeleton here would load numba.
 ACTIVE_DOF = 39
@@ -65,7 +65,8 @@ class SequenceConfig(_Strict):
             raise ValueError(f"name: unknown synthetic sequence {self.name!r}; built-ins are {', '.join(BUILTIN_SEQUENCES)}")
         missing = [key for key in ("subject", "action") if getattr(self, key) is None]
         if self.source == "humaneva" and missing:
-            raise ValueError(f"{missing[0]}: required for a humaneva sequence (subject and action are required)")
+            also = f" (and so is {missing[1]})" if len(missing) > 1 else ""
+            raise ValueError(f"{missing[0]}: required for a humaneva sequence{also}")
         for key in ("subject", "action"):
             if getattr(self, key) is not None:
                 check_path_name(getattr(self, key), key)
@@ -113,6 +114,8 @@ class BackgroundConfig(_Strict):
     @classmethod
     def _thresholds(cls, value):
         # Which thresholds a camera takes (colour or grey) is checked once its sequence is open.
+        if not value:
+            return value  # without importing cv2
         from mmocap.background import COLOR_THRESHOLDS
 
         for camera, overrides in value.items():
@@ -209,9 +212,15 @@ class TrackerConfig(_Strict):
 
 
 class OutputConfig(_Strict):
-    """Where the run's files go."""
+    """Where the run's files go, and the mask cache."""
 
     folder: Path = Field(Path("results/track/{sequence}"), description="run folder; {sequence} is replaced by the sequence label")
+    # Output keys never change the poses, so the run's config digest and a sweep's base leave them out.
+    mask_cache: bool = Field(True, description="keep each sequence's masks in mask_cache_folder, computed once")
+    mask_cache_folder: Path | None = Field(
+        None,
+        description="the mask cache, shared by runs and sweeps; null: mask-cache/ in sequence.root (set it for a read-only root)",
+    )
 
 
 class TrackConfig(_Strict):

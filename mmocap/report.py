@@ -24,9 +24,8 @@ from mmocap import atomic
 from mmocap.errors import MmocapError
 from mmocap.sweep import RUNS_COLUMNS
 
-REQUIRED_COLUMNS = tuple(
-    c for c in RUNS_COLUMNS if c in {"sequence", "vertices", "evaluations", "strategy", "seed", "mean_error_mm", "frame_ms_per_frame"}
-)
+_REQUIRED = {"sequence", "vertices", "evaluations", "strategy", "seed", "mean_error_mm", "frame_ms_per_frame"}
+REQUIRED_COLUMNS = tuple(column for column in RUNS_COLUMNS if column in _REQUIRED)
 """The :data:`mmocap.sweep.RUNS_COLUMNS` a runs.csv must have; the others (``frames``,
 ``eval_ms_per_frame``, ``fps``, ``status``, ``run_folder``, ``message``) are used when present (a
 missing ``status`` means every row is a complete run)."""
@@ -306,17 +305,21 @@ def _per_frame_errors(runs: Runs) -> tuple[dict[str, pd.DataFrame], str]:
     """Per sequence, frames × configurations of errors.csv's error_mm averaged over seeds, and a note."""
     if "run_folder" not in runs.table.columns:
         return {}, "runs.csv has no run_folder column, so per-frame errors are not plotted."
+    from mmocap.run_folder import read_errors
+
     curves: dict[str, list[pd.Series]] = {}
     missing = 0
     for _, row in runs.table.iterrows():
         folder = Path(str(row["run_folder"]).strip())
         folder = folder if folder.is_absolute() else runs.source.parent / folder
         try:
-            errors = pd.read_csv(folder / "errors.csv", usecols=["frame", "error_mm"])
-        except (OSError, ValueError, pd.errors.ParserError):
+            errors = read_errors(folder)
+        except MmocapError:
+            errors = None
+        if errors is None:
             missing += 1
             continue
-        series = pd.to_numeric(errors["error_mm"], errors="coerce").set_axis(errors["frame"]).rename(row["configuration"])
+        series = pd.Series(errors.error_mm, index=errors.frames, name=row["configuration"])
         curves.setdefault(row["sequence"], []).append(series)
     tables = {
         sequence: pd.concat(series, axis=1).T.groupby(level=0).mean().T.reindex(columns=runs.configurations)
@@ -357,7 +360,10 @@ def _test_line(name: str, test: tuple[float, float], n_blocks: int, n_configs: i
         if n_configs < 3 or n_blocks < 2:
             reason = f"it needs at least 3 configurations and 2 sequences; here there are {n_configs} and {n_blocks}"
         return f"Friedman test on {name}: not computed ({reason})."
-    return f"Friedman test on {name}: chi-square = {test[0]:.3f} (df = {n_configs - 1}), p = {test[1]:.3g}, over {n_blocks} sequences."
+    return (
+        f"Friedman test on {name}: chi-square = {test[0]:.3f} (df = {n_configs - 1}), p = {test[1]:.3g}, "
+        f"over {n_blocks} sequences."
+    )
 
 
 def _describe(configs: pd.DataFrame, i: int) -> str:

@@ -17,6 +17,9 @@ Rerunning a sweep skips runs whose ``run.json`` is complete for the same config 
 resumes the others (:func:`mmocap.track.run_track` resumes by itself), so an interrupted sweep,
 run again, ends with the same runs.csv as an uninterrupted one (timing columns aside).
 
+One process at a time writes a sweep folder: :func:`run_sweep` holds its ``.lock``
+(:func:`mmocap.run_folder.folder_lock`), as every run holds its run folder's.
+
 Runs execute in-process, on a local process pool or on Dask; every path in a run's config is
 absolute so that workers on other machines sharing the filesystem find the same folders.
 """
@@ -332,17 +335,24 @@ def run_one(config_dict: dict[str, Any], threads: int | None = None) -> dict[str
 
 
 def prepare_sequences(configs: Iterable[TrackConfig], progress: bool = True) -> None:
-    """Generate the built-in synthetic sequences the runs need, once, before workers start
-    (parallel workers would otherwise all generate the same missing sequence at once)."""
+    """Generate the built-in synthetic sequences the runs need and fill their mask caches, once,
+    before workers start (parallel workers would otherwise all make the same missing files at once)."""
     from mmocap.datasets import synthetic
+    from mmocap.mask_cache import cache_folder, fill_for_run
 
-    seen = set()
+    seen, filled = set(), set()
     for config in configs:
         spec = config.sequence
         key = (spec.name, str(spec.root), spec.short)
         if spec.source == "synthetic" and key not in seen:
             seen.add(key)
             synthetic.ensure_sequence(spec.name, spec.root, short=spec.short, progress=progress)
+        # Each sequence's masks once, before the runs, which then only read them.
+        data = config_to_dict(config)
+        masks_key = json.dumps([data["sequence"], data["background"], str(cache_folder(config).resolve())])
+        if config.output.mask_cache and masks_key not in filled:
+            filled.add(masks_key)
+            fill_for_run(config, progress=progress)
 
 
 # -- the sweep folder -------------------------------------------------------------------------------
@@ -350,12 +360,14 @@ def prepare_sequences(configs: Iterable[TrackConfig], progress: bool = True) -> 
 
 def _open_folder(sweep: Sweep) -> None:
     """Create the sweep folder, or check that an existing one holds this sweep in this format."""
+    from mmocap.run_folder import read_json, write_json
+
     record_path = sweep.folder / "sweep.json"
-    if record_path.exists():
-        try:
-            previous = json.loads(record_path.read_text(encoding="utf-8"))
-        except (OSError, json.JSONDecodeError):
-            raise MmocapError("unreadable sweep.json; choose another sweep output folder", source=record_path) from None
+    try:
+        previous = read_json(record_path)
+    except MmocapError as error:
+        raise MmocapError(f"{error}; choose another sweep output folder") from None
+    if previous is not None:
         if previous.get("format") != SWEEP_FORMAT:
             raise MmocapError(
                 f"written by sweep format {previous.get('format')!r}, this mmocap reads format {SWEEP_FORMAT}; "
@@ -369,7 +381,7 @@ def _open_folder(sweep: Sweep) -> None:
                 source=record_path,
             )
     try:
-        atomic.write_text(record_path, json.dumps(sweep.record(), indent=2, default=str) + "\n")
+        write_json(record_path, sweep.record())
     except OSError as error:
         raise MmocapError(f"cannot write the sweep folder: {error.strerror}", source=f"output ({sweep.folder})") from None
 
@@ -445,7 +457,10 @@ def _dask_client(workers: int, scheduler: str | None):
             except (OSError, TimeoutError, ValueError) as error:
                 raise MmocapError(f"cannot connect to the Dask scheduler: {error}", source=f"--scheduler {scheduler}") from None
         else:
-            cluster = stack.enter_context(LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=None))
+            # ":0": a free port for the dashboard; 8787 may belong to another cluster on this machine.
+            cluster = stack.enter_context(
+                LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
+            )
             client = stack.enter_context(Client(cluster))
         yield (lambda fn, *args: client.submit(fn, *args, pure=False)), as_completed
 
@@ -503,6 +518,15 @@ def run_sweep(
     SweepResult
         Failed runs are in the rows with status ``failed``; the caller decides the exit status.
 
+    Raises
+    ------
+    MmocapError
+        Bad options, an unreachable scheduler (nothing is written then), a sweep folder that
+        another process holds (its ``.lock``) or that holds another sweep.
+    KeyboardInterrupt
+        On Ctrl-C, and on SIGTERM while it runs: pool workers are stopped first, finished runs
+        stay in runs.csv and unfinished ones resume next time.
+
     Notes
     -----
     Pool workers are spawned interpreters, which re-import the calling script: a script that
@@ -520,8 +544,9 @@ def run_sweep(
         executor = None
         if not in_process:
             # Connect first: a scheduler that cannot be reached leaves no sweep folder behind.
-            executor = stack.enter_context(_dask_client(workers, scheduler) if scheduler is not None or dask else _process_pool(workers))
-        stack.enter_context(folder_lock(sweep.folder))
+            dask_cluster = scheduler is not None or dask
+            executor = stack.enter_context(_dask_client(workers, scheduler) if dask_cluster else _process_pool(workers))
+        stack.enter_context(folder_lock(sweep.folder, "output"))
         return _run_locked(sweep, executor, None if scheduler is not None else max(1, (os.cpu_count() or 1) // workers),
                            progress, runner, prepare)  # fmt: skip
 

@@ -19,11 +19,12 @@ from pathlib import Path
 
 import numpy as np
 
-from mmocap import run_folder
+from mmocap import atomic, run_folder
 from mmocap.config import TrackConfig
 from mmocap.errors import MmocapError
 from mmocap.run_folder import POSE_COLUMNS, config_digest, open_configured_sequence  # noqa: F401 - re-exported
 from mmocap.skeleton import DEFAULT_DOF_MASK, load_joint_limits, rest_pose
+
 
 @dataclass(frozen=True)
 class TrackSummary:
@@ -61,29 +62,13 @@ def select_frames(sequence, first: int | None, last: int | None) -> np.ndarray:
     last = hi if last is None else last
     if first < lo or last > hi or first > hi or last < lo:
         raise MmocapError(
-            f"frames {first}..{last} are outside the sequence's usable frames {lo}..{hi}", source="sequence.first_frame/last_frame"
+            f"frames {first}..{last} are outside the sequence's usable frames {lo}..{hi}",
+            source="sequence.first_frame/last_frame",
         )
     indices = np.flatnonzero((frames >= first) & (frames <= last))
     if len(indices) == 0:
         raise MmocapError(f"no usable frame in {first}..{last}", source="sequence.first_frame/last_frame")
     return indices
-
-
-def build_mask_extractors(sequence, config: TrackConfig):
-    """One fitted Horprasert extractor per camera, undistorting into the camera's pinhole image."""
-    from mmocap.background import MaskExtractor
-
-    extractors = []
-    for camera in sequence.cameras:
-        background = sequence.background_images(camera.name)[: config.background.background_frames]
-        overrides = config.background.per_camera.get(camera.name, {})
-        extractors.append(
-            MaskExtractor.fit(
-                background, camera=camera, detection_rate=config.background.detection_rate,
-                erode=config.background.erode, grey_shadows=config.background.grey_shadows, **overrides,
-            )  # fmt: skip
-        )
-    return extractors
 
 
 def check_per_camera(config: TrackConfig, cameras) -> None:
@@ -161,6 +146,7 @@ def run_track(
     """
     from mmocap.body import load_body
     from mmocap.kernels import make_evaluator
+    from mmocap.mask_cache import open_masks
     from mmocap.search import make_search
 
     folder = config.run_folder
@@ -168,19 +154,20 @@ def run_track(
     indices = select_frames(sequence, config.sequence.first_frame, config.sequence.last_frame)
     body = load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
     evaluator = make_evaluator(config.tracker.strategy, body, pinhole(sequence.cameras))
-    extractors = build_mask_extractors(sequence, config)
+    check_per_camera(config, sequence.cameras)
+    masks_source = open_masks(sequence, config)
     limits = load_joint_limits()
     optimizer = make_search(config.tracker, evaluator, limits.lower, limits.upper, DEFAULT_DOF_MASK)
-    check_per_camera(config, sequence.cameras)
+    start = initial_pose(config, body, sequence, int(indices[0]))
     # Only now, with every input checked, does the run folder get touched, by one process at a time.
-    with run_folder.folder_lock(folder):
+    with run_folder.folder_lock(folder, "output.folder"):
         finished = None if overwrite else run_folder.finished_summary(config)
         if finished is not None and finished.get("frames") == len(indices):
             return _summary_from_dict(folder, finished)  # nothing to do: run.json stays as it is
         files, pose_rows, error_rows = run_folder.prepare_run_folder(folder, config, body.marker_names, sequence.name, overwrite)
         done = len(pose_rows)
-        previous = run_folder.row_pose(pose_rows[-1]) if done else initial_pose(config, body, sequence, int(indices[0]))
-        timings = _track_frames(config, sequence, indices[done:], body, evaluator, extractors, optimizer, previous,
+        previous = run_folder.row_pose(pose_rows[-1]) if done else start
+        timings = _track_frames(config, sequence, indices[done:], body, evaluator, masks_source, optimizer, previous,
                                 files, pose_rows, error_rows, progress, on_frame)  # fmt: skip
         from mmocap.plots import track_figures
 
@@ -190,12 +177,13 @@ def run_track(
     return summary
 
 
-def _track_frames(config, sequence, todo, body, evaluator, extractors, optimizer, previous, files, pose_rows, error_rows,
+def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimizer, previous, files, pose_rows, error_rows,
                   progress, on_frame) -> list[tuple[float, float, float, float]]:  # fmt: skip
     """Track the frames ``todo`` (indices into ``sequence.frames``), appending to the CSVs and to
     ``pose_rows``/``error_rows``; return each frame's (masks, fitness, optimiser, frame) seconds."""
     from threadpoolctl import threadpool_limits
 
+    masks_source.fill(sequence.frames[todo], progress=progress)  # the first user of a sequence's masks fills the cache
     bar = None
     if progress and len(todo):
         from tqdm import tqdm
@@ -204,15 +192,14 @@ def _track_frames(config, sequence, todo, body, evaluator, extractors, optimizer
     frame_index = {int(f): i for i, f in enumerate(sequence.frames)}
     n_markers = len(files.error_columns) - 2
     timings: list[tuple[float, float, float, float]] = []
-    with threadpool_limits(limits=1, user_api="blas"), open(files.poses, "a", encoding="utf-8") as poses_out, open(
-        files.errors, "a", encoding="utf-8"
+    with threadpool_limits(limits=1, user_api="blas"), atomic.open_append(files.poses) as poses_out, atomic.open_append(
+        files.errors
     ) as errors_out:
-        images = sequence.iter_images(int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])) if len(todo) else ()
-        # A frame's time runs from the end of the previous frame, so it includes decoding its videos.
+        frames = masks_source.iter_masks(int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])) if len(todo) else ()
+        # A frame's time runs from the end of the previous frame, so it includes its masks.
         t0 = time.perf_counter()
-        for frame_number, images in images:
+        for frame_number, masks in frames:
             index = frame_index[int(frame_number)]
-            masks = np.stack([extractor(image) for extractor, image in zip(extractors, images)])
             evaluator.set_masks(masks)
             masks_seconds = time.perf_counter() - t0
             result = optimizer.optimize(previous, seed=frame_seed(config.tracker.seed, int(frame_number)))
@@ -230,10 +217,8 @@ def _track_frames(config, sequence, todo, body, evaluator, extractors, optimizer
             )
             # One write and flush per line, poses first: a kill leaves a partial last line or a
             # poses row without its errors row, both dropped on resume (run_folder.prepare_run_folder).
-            poses_out.write(",".join(pose_fields) + "\n")
-            poses_out.flush()
+            poses_out.write(",".join(pose_fields) + "\n")  # each write is flushed
             errors_out.write(",".join(error_fields) + "\n")
-            errors_out.flush()
             pose_rows.append(pose_fields)
             error_rows.append(error_fields)
             if bar is not None:
@@ -284,4 +269,5 @@ def _summary_from_dict(folder: Path, data: dict) -> TrackSummary:
     """A :class:`TrackSummary` from run.json's summary (``null`` figures read as NaN)."""
     fields = {f.name for f in dataclasses.fields(TrackSummary)} - {"folder"}
     values = {name: float("nan") if data.get(name) is None else data[name] for name in fields}
-    return TrackSummary(folder=folder, **{**values, "frames": int(values["frames"]), "resumed_from": int(data.get("frames") or 0)})
+    values.update(frames=int(values["frames"]), resumed_from=int(values["frames"]))  # every frame was there already
+    return TrackSummary(folder=folder, **values)

@@ -7,15 +7,15 @@ import json
 import numpy as np
 import pytest
 import typer
+from scenes import tiny_scene
 from typer.testing import CliRunner
 
 from mmocap.bench import run_bench, to_json, to_table
-from mmocap.cli_bench import bench
+from mmocap.cli.bench import bench
 from mmocap.errors import MmocapError
 from mmocap.kernels import make_evaluator
 from mmocap.kernels.base import Scene, projection_parameters
 from mmocap.kernels.reference import render_silhouette
-from scenes import tiny_scene
 
 TINY = dict(vertices=(600, 800), width=96, height=72, n_cameras=2, population=3, repeats=2)
 STRATEGIES = ["numpy", "naive", "simd", "threads", "threads-simd", "opencv-triangles"]
@@ -168,7 +168,8 @@ def test_bench_arithmetic_on_known_call_times(monkeypatch):
     assert numpy_row.ms_per_call == pytest.approx(20.0)
     assert simd_row.us_per_eval == pytest.approx(0.002 / 6 * 1e6) and simd_row.us_per_eval_min == pytest.approx(0.001 / 6 * 1e6)
     assert (numpy_row.speedup_vs_naive, naive_row.speedup_vs_naive, simd_row.speedup_vs_naive) == pytest.approx((0.3, 1.0, 3.0))
-    assert (numpy_row.speedup_vs_numpy, naive_row.speedup_vs_numpy, simd_row.speedup_vs_numpy) == pytest.approx((1.0, 20 / 6, 10.0))
+    speedups = (numpy_row.speedup_vs_numpy, naive_row.speedup_vs_numpy, simd_row.speedup_vs_numpy)
+    assert speedups == pytest.approx((1.0, 20 / 6, 10.0))
     assert all(row.first_call_s == pytest.approx(2.0) and row.setup_s == pytest.approx(0.5) for row in result.rows)
     table = to_table(result)
     assert "| numpy | 3333.3 | 0.3x | 1.0x | 2.00 |" in table and "| simd | 333.3 | 3.0x | 10.0x | 2.00 |" in table
@@ -182,3 +183,19 @@ def test_bench_interleaves_the_strategies_and_stops_each_at_its_budget(monkeypat
     assert [row.repeats for row in result.rows] == [2, 9, 20]
     assert log[:6] == ["numpy", "naive", "simd"] * 2  # rounds: one call of each strategy in turn
     assert log[6:9] == ["naive", "simd", "naive"]
+
+
+def test_bench_json_on_a_full_disk_is_one_error_and_no_file(tmp_path):
+    from test_atomic import file_size_limit
+
+    app = typer.Typer()
+    app.command()(bench)
+    out = tmp_path / "bench.json"
+    args = ["-s", "numpy", "--vertices", "600", "--width", "64", "--height", "48", "--cameras", "1",
+            "--population", "2", "--repeats", "1", "--json", str(out)]  # fmt: skip
+    warm = CliRunner().invoke(app, [*args[:-1], str(tmp_path / "warm.json")])  # numba's caches before the limit
+    assert warm.exit_code == 0, warm.output
+    with file_size_limit(100):
+        run = CliRunner().invoke(app, args)
+    assert isinstance(run.exception, MmocapError) and str(run.exception) == f"{out}: cannot write: File too large"
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["warm.json"]

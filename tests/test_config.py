@@ -1,8 +1,7 @@
 import re
+from pathlib import Path
 
 import pytest
-
-from pathlib import Path
 
 from mmocap.config import ACTIVE_DOF, TrackConfig, default_population, load_track_config
 from mmocap.errors import MmocapError
@@ -89,6 +88,12 @@ def test_evaluations_below_the_default_population_are_caught_on_loading():
         load_track_config(None, [*flat, "tracker.evaluations=13"])
 
 
+def test_a_budget_too_small_for_the_hierarchys_stages_names_the_stage():
+    expected = r"^--set tracker.evaluations=40: tracker.evaluations: must be at least the population of every stage: stage \d+"
+    with pytest.raises(MmocapError, match=expected + r" \(.+\) gets \d+ evaluations"):
+        load_track_config(None, ["tracker.search=hierarchical", "tracker.evaluations=40"])
+
+
 def test_the_active_dof_count_is_the_skeletons():
     from mmocap.skeleton import DEFAULT_DOF_MASK
 
@@ -116,7 +121,7 @@ def test_shortcuts_are_typed_values_blamed_on_their_option():
     assert load_track_config(None, values=shortcut).run_folder == Path("2024-01-01")
     assert load_track_config(None, values={"output.folder": (Path("yes"), "--out")}).run_folder == Path("yes")
     with pytest.raises(MmocapError, match=r"^--evaluations: tracker.evaluations: must be at least the population"):
-        load_track_config(None, ["tracker.evaluations=100"], {"tracker.evaluations": (5, "--evaluations")})
+        load_track_config(None, ["tracker.search=flat", "tracker.evaluations=100"], {"tracker.evaluations": (5, "--evaluations")})
 
 
 @pytest.mark.parametrize("out", ["2024-01-01", "yes", "1e3"])
@@ -124,7 +129,7 @@ def test_track_command_takes_any_folder_name_for_out(tmp_path, monkeypatch, out)
     import typer
     from typer.testing import CliRunner
 
-    from mmocap.cli_track import track
+    from mmocap.cli.track import track
 
     seen = []
     monkeypatch.setattr("mmocap.track.run_track", lambda config, **options: seen.append(config))

@@ -85,6 +85,56 @@ def test_same_seed_gives_the_same_bytes(tmp_path):
     assert marker["frames"] == 10 and marker["seed"] == 5
 
 
+#: SHA-256 of the decoded frames of ``_tiny(root, 5)`` (both videos, both backgrounds, in file
+#: order, each frame's bytes prefixed by its file name) and of its true silhouettes
+#: (``_decoded_digest``), computed once with the renderer as it was before the cameras rendered on
+#: threads (commit 71f6b81, PNG-in-AVI videos; this test's code run on that checkout): the faster
+#: renderer and its HuffYUV/FFV1 videos must give the very same images.
+TINY_DECODED_SHA256 = "1e0aa1d5548808c733a375894bd2e349c92d825eab4a060a7831658e5a93ea58"
+
+
+def _decoded_digest(folder: Path) -> str:
+    import hashlib
+
+    import cv2
+
+    digest = hashlib.sha256()
+    for video in sorted(folder.rglob("*.avi")):
+        capture = cv2.VideoCapture(str(video))
+        while True:
+            ok, frame = capture.read()
+            if not ok:
+                break
+            digest.update(video.name.encode() + frame.tobytes())
+        capture.release()
+    for npz in sorted(folder.rglob("*.npz")):
+        frames, masks = synthetic.read_true_masks(npz)
+        digest.update(npz.name.encode() + frames.tobytes() + np.packbits(masks).tobytes())
+    return digest.hexdigest()
+
+
+def test_frames_are_the_images_the_reference_renderer_made(tmp_path):
+    folder = _tiny(tmp_path, 5)
+    assert _decoded_digest(folder) == TINY_DECODED_SHA256
+
+
+def test_a_line_says_what_is_rendered_where_how_long_and_how_big(tmp_path, monkeypatch, capsys):
+    seen = []
+
+    def fake_generate(root, subject, action, trial, n_frames, progress=None, **kwargs):
+        progress(0)  # as generate_sequence does once its checks have passed, before rendering
+        seen.append(capsys.readouterr().err)  # what was printed before rendering started
+        return Path(root)
+
+    monkeypatch.setattr(synthetic, "generate_sequence", fake_generate)
+    synthetic.ensure_sequence("S2_Walking", tmp_path, progress=True)
+    lines = [line for line in seen[0].splitlines() if line.strip() and not line.startswith("synth ")]  # not the bar
+    assert len(lines) == 1
+    line = lines[0]
+    assert "S2_Walking" in line and str(tmp_path / "S2") in line and "300 frames" in line and "7 cameras" in line
+    assert " MB" in line and ("min" in line or " s " in line)
+
+
 def test_another_seed_into_the_same_subject_folder_is_refused(tmp_path):
     _tiny(tmp_path, 5)
     with pytest.raises(MmocapError, match="seed 5"):
@@ -210,7 +260,8 @@ def _write_bvh(path: Path, n: int = 31, frame_time: float = 1 / 30) -> np.ndarra
     motion_rows[:, 7] = -30 * s[:, 0]  # LeftUpLeg Xrotation: thigh forward
     motion_rows[:, 10] = 40 * s[:, 0]  # LeftLeg Xrotation: knee flexion
     motion_rows[:, 21] = -70 + 20 * s[:, 0]  # LeftArm Zrotation: down from the T-pose
-    text = BVH + f"Frames: {n}\nFrame Time: {frame_time:.6f}\n" + "\n".join(" ".join(f"{v:.4f}" for v in row) for row in motion_rows)
+    motion = "\n".join(" ".join(f"{v:.4f}" for v in row) for row in motion_rows)
+    text = BVH + f"Frames: {n}\nFrame Time: {frame_time:.6f}\n" + motion
     path.write_text(text + "\n")
     return motion_rows
 
@@ -263,7 +314,7 @@ def test_short_builtin_sequence(short_sequence_root):
 def _cli():
     import typer
 
-    from mmocap import cli_data
+    from mmocap.cli import data as cli_data
 
     app = typer.Typer()
     app.command("synth")(cli_data.synth)
@@ -281,7 +332,8 @@ def test_cli_lists_sequences_and_writes_masks(small_root, tmp_path):
     assert listed.exit_code == 0, listed.output
     assert "S2" in listed.output and "Walking_1" in listed.output and "3 cameras (C1 C3 BW2)  16 frames" in listed.output
     out = tmp_path / "masks"
-    result = runner.invoke(_cli(), ["masks", str(small_root), "S2", "Walking", "1", "--out", str(out), "--frames", "6,8", "--cameras", "C1"])
+    arguments = ["masks", str(small_root), "S2", "Walking", "1", "--out", str(out), "--frames", "6,8", "--cameras", "C1"]
+    result = runner.invoke(_cli(), arguments)
     assert result.exit_code == 0, result.output
     assert sorted(p.name for p in out.iterdir()) == ["Walking_1_(C1)_00006.png", "Walking_1_(C1)_00008.png"]
     bad = runner.invoke(_cli(), ["masks", str(small_root), "S2", "Walking", "1", "--frames", "2-4"])
@@ -301,17 +353,20 @@ def test_a_second_sequence_reuses_the_subject_backgrounds(tmp_path):
         synthetic.generate_sequence(tmp_path, "S1", "Walking", 1, n_frames=10, seed=5, cameras=["C2"], image_scale=0.5)
 
 
+@pytest.mark.slow
 def test_a_full_disk_stops_the_render_leaving_nothing_and_old_leftovers_go(tmp_path):
     from test_atomic import dead_pid, file_size_limit
 
-    stale = tmp_path / f".S1_Gestures_2.{dead_pid()}.abcd1234"  # a killed render's hidden folder
+    _tiny(tmp_path / "warm", 5)  # numba's caches written first: the limit below is for the render's own files
+    root = tmp_path / "full"
+    stale = root / f".S1_Gestures_2.{dead_pid()}.abcd1234"  # a killed render's hidden folder
     (stale / "S1" / "Image_Data").mkdir(parents=True)
     with file_size_limit(20_000), pytest.raises(MmocapError) as info:
-        _tiny(tmp_path, 5)
+        _tiny(root, 5)
     message = str(info.value)
-    assert message.startswith(str(tmp_path / "S1" / "Background" / "Background_1_(C2).avi"))
+    assert message.startswith(str(root / "S1" / "Background" / "Background_1_(C2).avi"))
     assert "cannot write the video" in message
-    assert sorted(p.name for p in tmp_path.iterdir()) == []  # no subject folder, no hidden render folder
+    assert sorted(p.name for p in root.iterdir()) == []  # no subject folder, no hidden render folder
 
 
 def test_masks_write_errors_are_one_error_naming_the_file(small_root, tmp_path):
@@ -320,6 +375,10 @@ def test_masks_write_errors_are_one_error_naming_the_file(small_root, tmp_path):
 
     (tmp_path / "notes").write_text("mine")
     args = ["masks", str(small_root), "S2", "Walking", "1", "--frames", "6", "--cameras", "C1"]
+    # First a run that succeeds (it also writes numba's caches before the file-size limit below).
+    video = CliRunner().invoke(_cli(), [*args, "--out", str(tmp_path / "ok"), "--video"])
+    assert video.exit_code == 0, video.output
+    assert cv2.VideoCapture(str(tmp_path / "ok" / "Walking_1_(C1)_mask.avi")).get(cv2.CAP_PROP_FRAME_COUNT) == 1
     below = CliRunner().invoke(_cli(), [*args, "--out", str(tmp_path / "notes" / "masks")])
     assert isinstance(below.exception, MmocapError) and "--out" in str(below.exception)
     assert "notes is a file, not a folder" in str(below.exception)
@@ -331,6 +390,16 @@ def test_masks_write_errors_are_one_error_naming_the_file(small_root, tmp_path):
         name = "Walking_1_(C1)_00006.png" if kind == "--png" else "Walking_1_(C1)_mask.avi"
         assert str(result.exception).startswith(f"{out / name}: cannot write")
         assert list(out.iterdir()) == []
-    video = CliRunner().invoke(_cli(), [*args, "--out", str(tmp_path / "ok"), "--video"])
-    assert video.exit_code == 0, video.output
-    assert cv2.VideoCapture(str(tmp_path / "ok" / "Walking_1_(C1)_mask.avi")).get(cv2.CAP_PROP_FRAME_COUNT) == 1
+
+
+def test_force_wipes_a_folder_that_holds_only_what_the_generator_makes(tmp_path):
+    subject = tmp_path / "S1"
+    (subject / "Image_Data").mkdir(parents=True)
+    (subject / "Image_Data" / "Walking_1_(C1).avi").write_bytes(b"old render")
+    (subject / "Walking_1.complete.json").write_text("{}")
+    (subject / "synthetic.yaml").write_text("seed: 99\nimage_scale: 1.0\nformat_version: 1\n")
+    settings = {"seed": 0, "image_scale": 1.0, "format_version": synthetic.FORMAT_VERSION}
+    with pytest.raises(MmocapError, match="was generated with seed 99"):
+        synthetic._subject_setup(subject, settings, force=False)
+    assert synthetic._subject_setup(subject, settings, force=True) is False
+    assert not subject.exists()

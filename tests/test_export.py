@@ -304,7 +304,7 @@ def test_partial_last_row_is_ignored(tmp_path):
 def _cli_app():
     import typer
 
-    from mmocap.cli_results import calib_app, export, render
+    from mmocap.cli.results import calib_app, export, render
 
     app = typer.Typer()
     app.command("export")(export)
@@ -330,7 +330,7 @@ def test_results_commands_import_nothing_heavy():
     import subprocess
     import sys
 
-    code = "import sys, mmocap.cli_results; print(sorted(m for m in ('numba', 'cma', 'cv2', 'matplotlib') if m in sys.modules))"
+    code = "import sys, mmocap.cli.results; print(sorted(m for m in ('numba', 'cma', 'cv2', 'matplotlib') if m in sys.modules))"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
 
 
@@ -340,6 +340,7 @@ def test_export_on_a_full_disk_is_one_error_and_writes_nothing(run, fmt):
     from typer.testing import CliRunner
 
     folder = run[0]
+    export.export_run(folder, fmt, folder.parent / f"warm.{fmt}")  # numba's caches written before the limit
     with file_size_limit(2000):
         result = CliRunner().invoke(_cli_app(), ["export", str(folder), "--format", fmt])
     assert isinstance(result.exception, MmocapError)
@@ -368,7 +369,8 @@ def test_a_run_whose_synthetic_sequence_is_gone_says_how_to_make_it(tmp_path):
     folder = tmp_path / "run"
     write_run_folder(folder, with_config=False)
     config = TrackConfig.model_validate(
-        {"sequence": {"short": True, "root": str(tmp_path / "gone")}, "body": {"vertices": N_VERTICES}, "output": {"folder": str(folder)}}
+        {"sequence": {"short": True, "root": str(tmp_path / "gone")}, "body": {"vertices": N_VERTICES},
+         "output": {"folder": str(folder)}}  # fmt: skip
     )
     (folder / "run.json").write_text(json.dumps({"format": 1, "status": "complete", "config": config_to_dict(config)}))
     with pytest.raises(MmocapError, match=rf"mmocap synth S1_Walking --root {tmp_path / 'gone'} --short"):

@@ -6,10 +6,12 @@ numba first, so the device cases of this module run in one of two ways:
 - normally (no GPU): :func:`test_device_cases_in_the_simulator` runs this very file again in a
   subprocess with ``NUMBA_ENABLE_CUDASIM=1``, where the device cases run on tiny scenes;
 - on a GPU machine, ``MMOCAP_REAL_GPU=1 pytest tests/test_kernels_cuda.py`` runs them in-process on
-  the real device, plus a full-size scene (``scripts/gpu_check.sh`` does this).
+  the real device, plus a full-size scene and the stress test (``scripts/gpu_check.sh`` does this).
 
-The host cases (no-GPU error, chunking, mask packing, PTX without fused multiply-adds) run in the
-ordinary process.
+The host cases (no-GPU error, chunking, mask packing, kernel constants and variants, error
+messages, PTX without fused multiply-adds) run in the ordinary process. Failures of the device or
+toolkit are injected by making the launch raise numba's own CUDA error types: that tests our
+handling of them, not the device.
 """
 
 from __future__ import annotations
@@ -24,6 +26,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+import test_kernels_base as by_hand
 from numba import cuda
 from scenes import population, tiny_scene
 
@@ -37,7 +40,6 @@ from mmocap.kernels.cuda import (
     cuda_available,
     device_error_message,
     device_names,
-    pack_mask_bits,
     scratch_problems,
     split_population,
 )
@@ -122,7 +124,7 @@ def test_kernel_compiles_to_ptx_without_fused_multiply_adds(monkeypatch, variant
     monkeypatch.setattr(dispatcher, "get_current_device", lambda: types.SimpleNamespace(compute_capability=(9, 0)))
     f32, i32, u32 = np.float32, np.int32, np.uint32
     args = (
-        np.zeros((2, 2, 16, 16), f32), np.zeros((8, 10), f32), 40,
+        np.zeros((2, 2, 16, 12), f32), np.zeros((2, 2, 16, 3), f32), np.zeros((2, 2, 16), i32), np.zeros((8, 10), f32), 40,
         np.zeros((2, 30, 2), u32), np.zeros((2, 2, 30, 2), u32), np.zeros((2, 2, 8), i32),
     )  # fmt: skip
     signature = nb_types.void(*[typeof(a) for a in args])
@@ -149,6 +151,28 @@ def test_kernel_constants_are_the_ones_of_base_and_skeleton():
     assert {name for name in imported if name and name.startswith("mmocap")} == {"mmocap.errors"}
 
 
+@pytest.mark.skipif(SIMULATED, reason="the simulator caches nothing")
+def test_each_cached_variant_has_its_own_cache_key():
+    """numba keys the on-disk cache on the kernel's closure: the variants must not load each other."""
+    codegen = types.SimpleNamespace(magic_tuple=lambda: ("nvptx64-nvidia-cuda", (9, 0), ""))
+    labels = ("baseline", "int32-index", "one-fence", "shared-tile", "int32-index,one-fence,shared-tile")
+    keys = {cuda_kernels.build_kernel(KernelVariant.parse(label))._cache._index_key((), codegen) for label in labels}
+    assert len(keys) == len(labels)
+    # The register cap is a jit option, which the key does not see: that kernel is not cached.
+    assert type(cuda_kernels.build_kernel(KernelVariant.parse("registers-64"))._cache).__name__ == "NullCache"
+
+
+@pytest.mark.skipif(SIMULATED, reason="the simulator does not warn")
+def test_small_grids_launch_without_numba_occupancy_warnings():
+    """numba warns about grids under 128 blocks; the warm-up and small populations need them."""
+    from numba.core.errors import NumbaPerformanceWarning
+
+    kernel = cuda_kernels.build_kernel(KernelVariant())
+    with pytest.warns(NumbaPerformanceWarning, match="Grid size 1 will likely result in GPU under-utilization"):
+        kernel[(1, 1, 1), 64, 0, 0]
+    assert cuda_module._configured(kernel, ((1, 1, 1), 64, 0, 0)).griddim == (1, 1, 1)  # warnings are errors here
+
+
 def test_variants_parse_and_name_themselves():
     variant = KernelVariant.parse("one-fence, int32-index,registers-64")
     assert variant == KernelVariant(int32_index=True, one_fence=True, max_registers=64)
@@ -168,10 +192,12 @@ def test_toolkit_and_driver_errors_read_as_one_line():
 
     old_gpu = NvvmSupportError("GPU compute capability 3.5 is not supported(requires >=5.0)")
     assert device_error_message(old_gpu) == (
-        "GPU compute capability 3.5 is not supported(requires >=5.0) by this CUDA toolkit (install one that supports this GPU)"
+        "GPU compute capability 3.5 is not supported(requires >=5.0): this CUDA toolkit cannot build code for this GPU "
+        "(install one that supports it)"
     )
     new_ptx = CudaAPIError(222, "Call to cuModuleLoadDataEx results in CUDA_ERROR_UNSUPPORTED_PTX_VERSION")
     assert "newer than the NVIDIA driver" in device_error_message(new_ptx)
+    assert "newer than the NVIDIA driver" in device_error_message(RuntimeError("ptxas fatal: Unsupported .version 8.8"))
     assert "out of device memory" in device_error_message(CudaAPIError(2, "CUDA_ERROR_OUT_OF_MEMORY"))
     assert device_error_message(CudaAPIError(999, "first line\nsecond line")) == "[999] first line"
 
@@ -186,7 +212,7 @@ def test_split_population_gives_contiguous_balanced_chunks():
 def test_mask_bits_pack_columns_into_little_endian_words():
     rng = np.random.default_rng(0)
     masks = (rng.random((2, 5, 70)) < 0.4).astype(np.uint8)
-    bits = pack_mask_bits(masks)
+    bits = base.pack_bits(masks, 32)
     assert bits.shape == (2, 5, 3) and bits.dtype == np.uint32
     columns = np.arange(96)
     unpacked = (bits[:, :, columns // 32] >> (columns % 32).astype(np.uint32)) & 1
@@ -228,6 +254,32 @@ def test_counts_equal_the_reference(make_scene, vertices_per_thread):
     evaluator = make_evaluator("cuda", body, cameras, **options)
     evaluator.set_masks(masks)
     _assert_matches_reference(evaluator, body, cameras, masks, poses)
+
+
+@device
+@pytest.mark.parametrize(
+    ("side", "row", "col", "expected_model"),
+    [
+        (4, 8, 9, 16),  # even side: rows r - 1 .. r + 2
+        (3, by_hand.HEIGHT - 1, by_hand.WIDTH - 1, 4),  # bottom-right corner
+        (1, by_hand.HEIGHT - 1, 0, 1),  # a 1-pixel patch on the first pixel of the last row
+        (4, by_hand.HEIGHT, by_hand.WIDTH, 1),  # centre past the corner: only the top-left pixel is inside
+        (2, -1, 9, 2),  # centre above the image, the patch's lower row inside
+    ],
+)
+def test_one_patch_at_the_image_border_counts_as_by_hand(side, row, col, expected_model):
+    """tests/test_kernels_base.py's one-vertex scene: the patch's pixels counted by hand."""
+    evaluator = make_evaluator("cuda", by_hand.one_vertex_body(side - 0.5), [by_hand.camera_at_origin()], threads_per_block=32)
+    mask = np.zeros((1, by_hand.HEIGHT, by_hand.WIDTH), dtype=np.uint8)
+    bar = {column for column in (col - 1, col) if 0 <= column < by_hand.WIDTH}  # through the patch's left part
+    mask[0, :, sorted(bar)] = 1
+    evaluator.set_masks(mask)
+    model, overlap = evaluator.counts(by_hand.pose_at_pixel(row, col))
+    first = (side - 1) // 2
+    rows = range(max(row - first, 0), min(row - first + side, by_hand.HEIGHT))
+    cols = range(max(col - first, 0), min(col - first + side, by_hand.WIDTH))
+    assert model.tolist() == [[expected_model]] == [[len(rows) * len(cols)]]
+    assert overlap.tolist() == [[len(rows) * len(set(cols) & bar)]]
 
 
 @device
@@ -311,12 +363,12 @@ def test_a_gpu_that_cannot_run_the_kernel_fails_when_the_evaluator_is_built(monk
 @device
 def test_block_size_is_capped_by_what_the_compiled_kernel_can_launch(monkeypatch):
     body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=1)
-    # What the driver reports for a kernel of 96 registers a thread: 21 warps of 3,072 registers.
-    monkeypatch.setattr(cuda_module, "_launch_limits", lambda kernel, args: (672, 96))
+    # What the driver reports for the baseline's 80 registers a thread: 25 warps of 2,560 registers.
+    monkeypatch.setattr(cuda_module, "_launch_limits", lambda kernel, args: (800, 80))
     with pytest.raises(MmocapError) as caught:
-        CudaEvaluator(body, cameras, threads_per_block=704)
-    assert str(caught.value).startswith("threads_per_block: must be at most 672 on GPU 0 (")
-    assert str(caught.value).endswith("where the kernel uses 96 registers a thread and a block has 65,536; got 704")
+        CudaEvaluator(body, cameras, threads_per_block=832)
+    assert str(caught.value).startswith("threads_per_block: must be at most 800 on GPU 0 (")
+    assert str(caught.value).endswith("where the kernel uses 80 registers a thread and a block has 65,536; got 832")
     CudaEvaluator(body, cameras, threads_per_block=64)
 
 
@@ -330,15 +382,31 @@ def test_out_of_device_memory_is_one_line(monkeypatch):
     memory = types.SimpleNamespace(get_memory_info=lambda: (1000, 8 * 2**30))
     with monkeypatch.context() as patch:
         patch.setattr(cuda_module.cuda, "current_context", lambda: memory)
-        with pytest.raises(MmocapError, match=r"^poses: 3 poses need 0 MiB of device memory on GPU 0 \(.*\), which has 0 MiB free$"):
+        message = r"^poses: 3 poses need 0 MiB of device memory on GPU 0 \(.*\), which has 0 MiB free$"
+        with pytest.raises(MmocapError, match=message):
             evaluator.counts(poses)
     # Or the allocation itself fails.
     with monkeypatch.context() as patch:
-        patch.setattr(cuda_module.cuda, "device_array", lambda *a, **k: (_ for _ in ()).throw(_cuda_api_error(2, "CUDA_ERROR_OUT_OF_MEMORY")))
+        def device_array(*args, **kwargs):
+            raise _cuda_api_error(2, "CUDA_ERROR_OUT_OF_MEMORY")
+
+        patch.setattr(cuda_module.cuda, "device_array", device_array)
         with pytest.raises(MmocapError, match=r"^cuda: GPU 0 \(.*\) cannot run the kernel: out of device memory"):
             evaluator.counts(poses)
     # Afterwards the evaluator still works.
     _assert_matches_reference(evaluator, body, cameras, masks, poses)
+
+
+@device
+def test_sub_tree_evaluation_falls_back_to_full_renders_with_the_same_counts():
+    body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=2, seed=10)
+    evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
+    evaluator.set_masks(masks)
+    poses[1, :21] = poses[0, :21]  # the same root and spine, other arms and legs
+    evaluator.set_static(poses[0], ["LShoulder", "RShoulder", "LHip", "RHip"])
+    _assert_matches_reference(evaluator, body, cameras, masks, poses)
+    with pytest.raises(MmocapError, match="moves a static joint"):
+        evaluator.counts(poses[:1] + 0.01)
 
 
 @device
@@ -386,24 +454,31 @@ def test_full_size_counts_equal_the_reference():
         _assert_matches_reference(evaluator, body, cameras, masks, poses)
 
 
-@pytest.mark.skipif(not REAL_GPU, reason="a stress test of the real device's concurrency (the simulator runs one block at a time)")
+@pytest.mark.skipif(not REAL_GPU, reason="a stress test of the device's concurrency (the simulator runs one block at a time)")
 def test_stress_generations_with_varying_populations_match_the_reference():
     """Hundreds of full-size generations, exact every time, and the scratch clean afterwards.
 
     ``threads-simd`` checks every generation (it is exact against the reference, see
     tests/test_kernels_cpu.py) and the ``numpy`` reference itself every 25th; the masks change every
-    25 generations, as frames do. ``MMOCAP_STRESS_GENERATIONS`` sets the count (300).
+    25 generations, as frames do. The variant with one fence and the shared tile runs alongside.
+    ``MMOCAP_STRESS_GENERATIONS`` (300) and ``MMOCAP_STRESS_SIZES``
+    (comma-separated populations, drawn at random) tune it.
     """
     generations = int(os.environ.get("MMOCAP_STRESS_GENERATIONS", "300"))
     body, cameras, masks, _ = tiny_scene(27393, 640, 480, n_cameras=7, n_poses=1, seed=8)
     rng = np.random.default_rng(9)
-    names = ["cuda"] + (["multi-cuda"] if len(cuda.gpus) > 1 else [])
-    evaluators = {name: make_evaluator(name, body, cameras) for name in names}
+    evaluators = {"cuda": make_evaluator("cuda", body, cameras)}
+    # The variants that change the hand-over between blocks, which only a real GPU runs concurrently.
+    variant = "int32-index,one-fence,shared-tile"
+    evaluators[f"cuda {variant}"] = make_evaluator("cuda", body, cameras, variant=variant)
+    if len(cuda.gpus) > 1:
+        evaluators["multi-cuda"] = make_evaluator("multi-cuda", body, cameras)
     checker, reference = make_evaluator("threads-simd", body, cameras), make_evaluator("numpy", body, cameras)
-    sizes = [1, 2, 7, 15, 20, 33, 64, 100, 500]
+    sizes = [int(s) for s in os.environ.get("MMOCAP_STRESS_SIZES", "1,2,7,15,20,33,64,100,500").split(",")]
     for generation in range(generations):
         if generation % 25 == 0:
-            frame = masks if generation == 0 else np.roll(masks, int(rng.integers(-20, 20)), axis=2) ^ (rng.random(masks.shape) < 0.01)
+            shifted = np.roll(masks, int(rng.integers(-20, 20)), axis=2) ^ (rng.random(masks.shape) < 0.01)
+            frame = masks if generation == 0 else shifted
             for evaluator in (*evaluators.values(), checker, reference):
                 evaluator.set_masks(frame)
         n = int(rng.choice(sizes))

@@ -76,7 +76,10 @@ def test_other_grid_keys_are_spelled_out_in_run_names(tmp_path):
         ({"tracker.strategy": ["threads", "quantum"]}, {}, r"grid point 2 .*unknown strategy 'quantum'"),
         ({"tracker.seed": [1, 1]}, {}, r"grid points 1 and 2 get the same run folder"),
         ({"tracker.seed": [1]}, {"workers": 2}, r"sweep.yaml: workers: unknown key"),
-        ({"tracker.evaluations": [1000, 10]}, {}, r"grid point 2 .*tracker.evaluations: must be at least the population \(20\)"),
+        ({"tracker.evaluations": [1000, 10], "tracker.search": ["flat"]}, {},
+         r"grid point 2 .*tracker.evaluations: must be at least the population \(20\)"),
+        ({"tracker.evaluations": [1000, 10]}, {},
+         r"grid point 2 .*tracker.evaluations: must be at least the population of every stage: .* gets \d+ evaluations"),
         ({"tracker.seed": [0, -1]}, {}, r"grid point 2 .*: tracker.seed: must be >= 0"),
         ({"body.seed": [-3]}, {}, r"grid point 1 .*: body.seed: Input should be greater than or equal to 0"),
         ({"sequence.subject": ["../S1"]}, {"base": {"sequence": {"source": "humaneva", "action": "Walking"}}},
@@ -165,7 +168,8 @@ def test_other_grid_keys_get_columns_and_separate_report_configurations(tmp_path
     table = pd.read_csv(tmp_path / "out" / "runs.csv")
     assert table["tracker.population"].tolist() == [14, 20]
     assert list(table.columns[-3:]) == ["tracker.population", "run_folder", "message"]
-    assert load_runs(tmp_path / "out").configurations == ["ev100 v27393 tracker.population=14", "ev100 v27393 tracker.population=20"]
+    expected = ["ev100 v27393 tracker.population=14", "ev100 v27393 tracker.population=20"]
+    assert load_runs(tmp_path / "out").configurations == expected
 
 
 def test_a_raising_runner_in_a_process_pool_fails_only_its_run(tmp_path):
@@ -218,7 +222,7 @@ def test_help_imports_neither_numba_nor_cma_nor_dask():
     import sys
 
     code = (
-        "import sys, typer; from mmocap.cli_sweep import sweep, report; app = typer.Typer(); "
+        "import sys, typer; from mmocap.cli.sweep import sweep, report; app = typer.Typer(); "
         "app.command('sweep')(sweep); app.command('report')(report)\n"
         "try:\n    app(['sweep', '--help'])\nexcept SystemExit:\n    pass\n"
         "print(sorted(m for m in ('numba', 'cma', 'dask', 'distributed', 'matplotlib') if m in sys.modules))"
@@ -232,6 +236,7 @@ def test_help_imports_neither_numba_nor_cma_nor_dask():
 TINY_BASE = {
     "sequence": {"short": True, "cameras": ["C1", "C2"], "first_frame": 6, "last_frame": 9},
     "body": {"vertices": 2000},
+    "tracker": {"search": "flat"},  # budgets of 50-150 evaluations: too small for the hierarchy's stages
     "background": {"background_frames": 10},
 }
 TINY_GRID = {"sequence.name": ["S1_Walking"], "tracker.evaluations": [50, 100, 150]}
@@ -273,10 +278,14 @@ def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, mo
     assert len(pd.read_csv(second / "poses.csv")) == 2
     result = run_sweep(resumed, progress=False)
     assert (result.skipped, result.failed) == (1, 0)
+    # The sequence's masks were computed once, before the runs, for the two cameras the runs use.
+    cached = {p.parent.name.split("-")[0] for p in (short_sequence_root.parent / "mask-cache").rglob("*.masks")}
+    assert cached == {"C1", "C2"}
 
     (tmp_path / "b").mkdir()
     uninterrupted = load_sweep(write_sweep(tmp_path / "b", TINY_GRID, base))
-    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=None) as cluster:
+    with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0",
+                      local_directory=str(tmp_path / "dask")) as cluster:  # fmt: skip
         on_dask = run_sweep(uninterrupted, scheduler=cluster.scheduler_address, progress=False)
     assert on_dask.failed == 0
     expected = _without_timing(uninterrupted.folder / "runs.csv")
@@ -315,6 +324,7 @@ def _alive(pid: int) -> bool:
         return False
 
 
+@pytest.mark.slow
 @pytest.mark.parametrize("signal_name", ["SIGINT", "SIGTERM"])
 def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal_name):
     import signal
@@ -324,25 +334,28 @@ def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal
 
     base = {
         "sequence": {"source": "humaneva", "root": str(tiny_humaneva), "subject": "S1", "action": "Walking"},
-        "body": {"vertices": 2000}, "tracker": {"evaluations": 2000}, "background": {"background_frames": 20},
+        "body": {"vertices": 2000}, "tracker": {"evaluations": 20000}, "background": {"background_frames": 20},
     }  # fmt: skip
     path = write_sweep(tmp_path, {"tracker.seed": [0, 1]}, base=base)
-    sweep = subprocess.Popen([sys.executable, "-m", "mmocap.cli", "sweep", str(path), "--workers", "2", "-q"],
-                             stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)  # fmt: skip
-    try:
-        # each run holds its folder's lock, which names the worker process running it
-        deadline = time.monotonic() + 240
-        locks = []
-        while len(locks) < 2 and time.monotonic() < deadline and sweep.poll() is None:
-            locks = [lock for lock in (tmp_path / "out" / "runs").glob("*/.lock") if lock.read_text().strip()]
-            time.sleep(0.05)
-        assert len(locks) == 2, "the two runs did not start"
-        workers = [int(lock.read_text().split()[0]) for lock in locks]
-        sweep.send_signal(getattr(signal, signal_name))
-        _, stderr = sweep.communicate(timeout=60)
-    finally:
-        sweep.kill()
-    assert sweep.returncode == 130 and "Traceback" not in stderr
+    command = [sys.executable, "-m", "mmocap", "sweep", str(path), "--workers", "2", "-q"]
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as sweep:
+        try:
+            # each run holds its folder's lock, which names the worker process running it
+            deadline = time.monotonic() + 240
+            locks = []
+            while len(locks) < 2 and time.monotonic() < deadline and sweep.poll() is None:
+                locks = [lock for lock in (tmp_path / "out" / "runs").glob("*/.lock") if lock.read_text().strip()]
+                time.sleep(0.05)
+            assert len(locks) == 2, "the two runs did not start"
+            workers = [int(lock.read_text().split()[0]) for lock in locks]
+            sweep.send_signal(getattr(signal, signal_name))
+            signalled = time.monotonic()
+            _, stderr = sweep.communicate(timeout=120)
+            stopped_after = time.monotonic() - signalled
+        finally:
+            sweep.kill()
+    # the runs (20,000 evaluations a frame) are far from done: the workers were stopped, not awaited
+    assert stopped_after < 30 and sweep.returncode == 130 and "Traceback" not in stderr
     time.sleep(0.5)
     assert [pid for pid in workers if _alive(pid)] == []
     table = pd.read_csv(tmp_path / "out" / "runs.csv")

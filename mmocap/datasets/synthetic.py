@@ -3,12 +3,13 @@
 A subject (one of :data:`SUBJECTS`: S1, S2, S3, with different measurements and clothes) walks a
 circle or gestures in a furnished, procedurally textured room seen by the seven cameras of
 :func:`mmocap.camera.humaneva_like_rig`. Each image is made by real triangle rasterisation of the
-full-resolution skinned mesh (:mod:`mmocap.datasets.render`): vertices projected *with* lens
+full-resolution skinned mesh (:mod:`mmocap.datasets.raster`): vertices projected *with* lens
 distortion, z-buffered, Lambert-shaded clothing colours, a soft floor shadow, a slow lighting
 drift, a little optical blur, a Bayer mosaic on the colour cameras, signal-dependent sensor noise,
-grey cameras as single-channel images. Videos are PNG-in-AVI (fourcc ``MPNG``: lossless and bit-exact
-with OpenCV's FFmpeg backend, and, unlike FFV1, quick to seek and decode), so the same seed gives
-the same bytes.
+grey cameras as single-channel images. Videos are lossless AVIs, bit-exact through OpenCV's FFmpeg
+backend and intra-only (:data:`FOURCC`: HuffYUV for colour, FFV1 for grey cameras; against the
+PNG-in-AVI of before, encoding takes a tenth of the time, decoding and seeking no longer, files
+3 % more), so the same seed gives the same images; the cameras of a frame render on threads.
 
 Sequences of one subject folder share its calibration and background videos, so they share the
 seed and image scale too: ``synthetic.yaml`` in the subject folder records them, generating with
@@ -24,10 +25,12 @@ import json
 import os
 import re
 import shutil
+import sys
 import time
 from collections import deque
 from collections.abc import Callable, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from itertools import repeat
 from pathlib import Path
 
 import cv2
@@ -38,8 +41,8 @@ import yaml
 from mmocap import atomic
 from mmocap.body import MARKER_NAMES, SkinnedMesh, Subject, load_skinned_mesh
 from mmocap.calib import write_humaneva_cal
-from mmocap.camera import Camera, humaneva_like_rig
-from mmocap.datasets import motion, render
+from mmocap.camera import HUMANEVA_CAMERAS, Camera, humaneva_like_rig
+from mmocap.datasets import ACTIONS, BUILTIN_SEQUENCES, motion, raster
 from mmocap.errors import MmocapError
 from mmocap.skeleton import JOINTS
 
@@ -48,11 +51,11 @@ VIDEO_RATE = 60.0
 MOCAP_START, MOCAP_SCALE = 11, 2.0
 BACKGROUND_FRAMES = 40
 FULL_FRAMES, SHORT_FRAMES = 300, 30
-FOURCC = "MPNG"
+#: Lossless codecs, colour and grey cameras (docs/data.md compares them): HuffYUV encodes a colour
+#: frame 16x faster than PNG and decodes it faster too; FFV1 makes grey frames smaller than PNG.
+FOURCC = {True: "HFYU", False: "FFV1"}
 FORMAT_VERSION = 1
-ACTIONS = ("Walking", "Gestures")
-RIG_CAMERAS = ("C1", "C2", "C3", "BW1", "BW2", "BW3", "BW4")
-BUILTIN_SEQUENCES = tuple(f"{s}_{a}" for s in ("S1", "S2", "S3") for a in ACTIONS)
+RIG_CAMERAS = HUMANEVA_CAMERAS
 
 #: Measurements (metres, see :class:`mmocap.body.Subject`) and clothes (BGR albedos 0..255) per subject.
 SUBJECTS = {
@@ -178,7 +181,8 @@ def _clothing(mesh: SkinnedMesh, style: dict, seed: int) -> np.ndarray:
     colors[skin] = style["skin"]
     top = rest[:, 2].max()
     head_centre = pivots[j["Neck"], 2] + 0.6 * (top - pivots[j["Neck"], 2])
-    hair = (dominant == j["Neck"]) & ((rest[:, 2] > top - 0.07) | ((rest[:, 1] > pivots[j["Neck"], 1] + 0.02) & (rest[:, 2] > head_centre)))
+    behind_neck = (rest[:, 1] > pivots[j["Neck"], 1] + 0.02) & (rest[:, 2] > head_centre)
+    hair = (dominant == j["Neck"]) & ((rest[:, 2] > top - 0.07) | behind_neck)
     colors[hair] = style["hair"]
     shirt = np.all(colors == style["shirt"], axis=1)
     if style["pattern"] == "stripes":
@@ -210,8 +214,17 @@ def _lighting(t: np.ndarray, seed: int) -> np.ndarray:
     return np.stack([gain * (1.0 - tint), gain, gain * (1.0 + tint)], axis=1)
 
 
+def _blur_radius(sigma: float) -> int:
+    """Half the side of the kernel ``cv2.GaussianBlur`` picks for a float image and ``sigma``."""
+    return (int(round(sigma * 8 + 1)) | 1) // 2
+
+
 class _CameraRenderer:
-    """One camera's static room image and the per-frame compositing, optics and sensor model."""
+    """One camera's static room image and the per-frame compositing, optics and sensor model.
+
+    A frame's work runs in numba kernels and OpenCV calls that release the GIL, so the cameras of
+    a frame render on threads at once; buffers are made once per camera, not per frame.
+    """
 
     def __init__(self, camera: Camera, scene: dict):
         self.camera = camera
@@ -219,63 +232,86 @@ class _CameraRenderer:
         self.room = np.empty(shape + (3,), np.float32)
         self.depth = np.empty(shape)
         kind = np.empty(shape, np.uint8)
-        render.raycast_room(camera.center, render.undistorted_rays(camera), camera.R[2], scene["room"],
+        raster.raycast_room(camera.center, raster.undistorted_rays(camera), camera.R[2], scene["room"],
                             scene["boxes"], scene["palette"], _LIGHT, _AMBIENT, scene["seed"],
                             self.room, self.depth, kind)  # fmt: skip
-        self.floor = kind == render.FLOOR
+        self.floor = kind == raster.FLOOR
         self.scale = camera.width / 640.0
+        self.shadow_sigma = 4.0 * self.scale
+        self._cover = np.zeros(shape, np.int32)
+        self._far = np.full(shape, np.inf)
+        self._unused = np.zeros(shape + (1,), np.float32)  # the shadow pass's colour output, never read
 
-    def frame(self, vertices, shadow_points, faces, colors, gain, rng) -> tuple[np.ndarray, np.ndarray]:
-        """Render one image (uint8, (H, W, 3) BGR or (H, W) grey) and the true silhouette (H, W) bool."""
+    def _shadow(self, image: np.ndarray, shadow_points: np.ndarray, faces: np.ndarray) -> None:
+        """Darken the floor under the soft shadow of ``shadow_points``, in place.
+
+        Only a window around the shadow is touched: the triangles lie inside the box of their
+        projected vertices, and the blur runs on that box widened by twice the kernel radius of
+        zeros, so every pixel of it comes out as a blur of the whole image gives it, while outside
+        it the blurred shadow is 0.
+        """
+        cam, cover, far = self.camera, self._cover, self._far
+        uv, depth = cam.project(shadow_points), cam.to_camera(shadow_points)[:, 2]
+        seen = uv[depth > raster.NEAR]
+        seen = seen[np.isfinite(seen).all(axis=1)]
+        height, width = cover.shape
+        if len(seen) == 0:
+            return
+        margin = 2 * _blur_radius(self.shadow_sigma) + 1
+        (u_lo, v_lo), (u_hi, v_hi) = seen.min(axis=0), seen.max(axis=0)
+        r0, r1 = max(int(np.floor(v_lo)) - margin, 0), min(int(np.ceil(v_hi)) + 1 + margin, height)
+        c0, c1 = max(int(np.floor(u_lo)) - margin, 0), min(int(np.ceil(u_hi)) + 1 + margin, width)
+        if r0 >= r1 or c0 >= c1:
+            return
+        raster.rasterize(uv, depth, faces, np.zeros((shadow_points.shape[0], 1), np.float32), 1, self._unused, far, cover)
+        window = cover[r0:r1, c0:c1]
+        soft = cv2.GaussianBlur(window.astype(np.float32), (0, 0), self.shadow_sigma)
+        raster.darken_floor(image, self.floor, soft, r0, c0, np.float32(_SHADOW_STRENGTH))
+        window[:] = 0  # the buffers are clean again for the next frame
+        far[r0:r1, c0:c1] = np.inf
+
+    def frame(self, vertices, shadow_points, faces, colors, gain, noise) -> tuple[np.ndarray, np.ndarray | None]:
+        """Render one image (uint8, (H, W, 3) BGR or (H, W) grey) and the true silhouette (H, W) bool.
+
+        ``noise (H, W) float32``: the frame's standard normal sensor noise (drawn by the caller,
+        camera after camera, so that the stream does not depend on the threads).
+        """
         cam = self.camera
         image = self.room.copy()
-        shape = self.depth.shape
         if shadow_points is not None:
-            cover = np.zeros(shape, np.int32)
-            render.rasterize(cam.project(shadow_points), cam.to_camera(shadow_points)[:, 2], faces,
-                             np.zeros((shadow_points.shape[0], 1), np.float32), 1, np.zeros(shape + (1,), np.float32),
-                             np.full(shape, np.inf), cover)  # fmt: skip
-            soft = cv2.GaussianBlur(cover.astype(np.float32), (0, 0), 4.0 * self.scale)
-            image[self.floor] *= (1.0 - _SHADOW_STRENGTH * soft[self.floor])[:, None]
-        labels = np.zeros(shape, np.int32)
+            self._shadow(image, shadow_points, faces)
+        labels = None
         if vertices is not None:
-            render.rasterize(cam.project(vertices), cam.to_camera(vertices)[:, 2], faces, colors, 1, image,
+            labels = np.zeros(self.depth.shape, np.int32)
+            raster.rasterize(cam.project(vertices), cam.to_camera(vertices)[:, 2], faces, colors, 1, image,
                              self.depth.copy(), labels)  # fmt: skip
-        image *= gain.astype(np.float32)
+        raster.scale_channels(image, gain.astype(np.float32))
         image = cv2.GaussianBlur(image, (0, 0), 0.6 * max(self.scale, 0.5))
-        return self._sensor(image, rng), labels == 1
+        return self._sensor(image, noise), None if labels is None else labels == 1
 
-    def background(self, gain, rng) -> np.ndarray:
+    def background(self, gain, noise) -> np.ndarray:
         """One frame of the empty room (uint8)."""
-        return self.frame(None, None, None, None, gain, rng)[0]
+        return self.frame(None, None, None, None, gain, noise)[0]
 
-    def _sensor(self, image: np.ndarray, rng: np.random.Generator) -> np.ndarray:
+    def _sensor(self, image: np.ndarray, noise: np.ndarray) -> np.ndarray:
         """Bayer mosaic (colour) or grey conversion, signal-dependent noise, quantisation."""
-        if self.camera.is_color:
-            raw = np.empty(image.shape[:2], np.float32)
-            raw[0::2, 0::2] = image[0::2, 0::2, 2]  # RGGB
-            raw[0::2, 1::2] = image[0::2, 1::2, 1]
-            raw[1::2, 0::2] = image[1::2, 0::2, 1]
-            raw[1::2, 1::2] = image[1::2, 1::2, 0]
-        else:
-            raw = cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        sigma = np.sqrt(2.0 + 0.025 * np.clip(raw, 0.0, None))
-        raw = raw + sigma * rng.standard_normal(raw.shape, dtype=np.float32)
-        raw = np.clip(np.rint(raw), 0, 255).astype(np.uint8)
+        raw = raster.bayer_mosaic(image) if self.camera.is_color else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
+        raw = raster.quantise_with_noise(raw, noise)
         return cv2.cvtColor(raw, cv2.COLOR_BayerBG2BGR) if self.camera.is_color else raw
 
 
 class _VideoWriter:
-    """A lossless AVI written by a worker thread of its own, so that PNG encoding (most of the
-    generation time; OpenCV releases the GIL while encoding) overlaps the rendering."""
+    """A lossless AVI written by a worker thread of its own, so that encoding (OpenCV releases the
+    GIL while encoding) overlaps the rendering."""
 
     def __init__(self, path: Path, camera: Camera, shown: Path):
         atomic.make_folder(path.parent, source=shown)
         self.path, self.shown, self.frames = path, shown, 0
-        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*FOURCC), VIDEO_RATE,
+        fourcc = FOURCC[camera.is_color]
+        self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), VIDEO_RATE,
                                       (camera.width, camera.height), camera.is_color)  # fmt: skip
         if not self.writer.isOpened():
-            raise MmocapError(f"OpenCV cannot write {FOURCC} video here", source=shown)
+            raise MmocapError(f"OpenCV cannot write {fourcc} video here", source=shown)
         self.pool = ThreadPoolExecutor(max_workers=1)
         self.pending: deque = deque()
 
@@ -345,6 +381,63 @@ def _subject_setup(subject_dir: Path, settings: dict, force: bool) -> bool:
     with atomic.os_errors(subject_dir, "delete the old synthetic subject"):
         shutil.rmtree(subject_dir)
     return False
+
+
+def _threads() -> int:
+    """Cameras rendered at once: the cores this process may use."""
+    return len(os.sched_getaffinity(0)) if hasattr(os, "sched_getaffinity") else (os.cpu_count() or 1)
+
+
+def _render_background(renderer: _CameraRenderer, path: Path, shown: Path, seed: int, subject: str) -> None:
+    """One camera's background video: :data:`BACKGROUND_FRAMES` frames of the empty room, written
+    to ``path`` (errors name ``shown``, its final place)."""
+    cam = renderer.camera
+    # One noise stream per camera, so that a background does not depend on the other cameras.
+    rng = np.random.default_rng([seed, int(subject[1:]), 4242, RIG_CAMERAS.index(cam.name)])
+    writer = _VideoWriter(path, cam, shown)
+    try:
+        for gain in _lighting(-30.0 + np.arange(BACKGROUND_FRAMES) / VIDEO_RATE, seed):
+            writer.write(renderer.background(gain, rng.standard_normal((cam.height, cam.width), dtype=np.float32)))
+    finally:
+        writer.close()
+
+
+def _render_frames(pool, renderers, paths, shown, mesh, poses, faces, albedo, gains, rng, progress) -> list[np.ndarray]:
+    """Render and write every camera's video to ``paths`` (errors name ``shown``, their final
+    places); returns the packed true silhouettes per camera, ``(F, H, ceil(W / 8)) uint8`` each
+    (``np.packbits`` rows)."""
+    writers = [_VideoWriter(path, r.camera, final) for path, final, r in zip(paths, shown, renderers)]
+    n_frames = len(gains)
+    masks = [np.zeros((n_frames, r.camera.height, (r.camera.width + 7) // 8), np.uint8) for r in renderers]
+    def draw_noise():  # camera after camera, as one stream
+        return [rng.standard_normal((r.camera.height, r.camera.width), dtype=np.float32) for r in renderers]
+
+    # The next frame's noise is drawn (NumPy releases the GIL) while the cameras render this one.
+    noise_thread = ThreadPoolExecutor(max_workers=1)
+    next_noise = noise_thread.submit(draw_noise)
+    try:
+        for k in range(n_frames):
+            noise = next_noise.result()
+            if k + 1 < n_frames:
+                next_noise = noise_thread.submit(draw_noise)
+            pose = poses[MOCAP_START - 1 + int(MOCAP_SCALE * k)]
+            vertices = mesh.pose(pose)
+            normals = raster.vertex_normals(vertices, faces)
+            shade = _AMBIENT + (1.0 - _AMBIENT) * np.clip(normals @ _LIGHT, 0.0, None)
+            colors = (albedo * shade[:, None]).astype(np.float32)
+            shadow = vertices - (vertices[:, 2:3] / _LIGHT[2]) * _LIGHT
+            rendered = pool.map(_CameraRenderer.frame, renderers, repeat(vertices), repeat(shadow), repeat(faces),
+                                repeat(colors), repeat(gains[k]), noise)  # fmt: skip
+            for c, (image, mask) in enumerate(rendered):
+                masks[c][k] = np.packbits(mask, axis=1)
+                writers[c].write(image)
+            if progress is not None:
+                progress(1)
+    finally:
+        noise_thread.shutdown()
+        for writer in writers:
+            writer.close()
+    return masks
 
 
 def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walking", trial: int = 1,
@@ -417,41 +510,27 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     rng = np.random.default_rng([seed, int(subject[1:]), trial, ACTIONS.index(action) if action in ACTIONS else 9])
     started = time.perf_counter()
     # A killed render leaves its hidden folder behind: temporary_folder removes those of dead processes.
-    with atomic.temporary_folder(root, f"{subject}_{action}_{trial}") as tmp, atomic.os_errors(root / subject):
+    with atomic.temporary_folder(root, f"{subject}_{action}_{trial}") as tmp:
         out_dir = tmp / subject
-        renderers = [_CameraRenderer(cam, scene) for cam in rig]
         files = {cam.name: sequence_files(out_dir, action, trial, cam.name) for cam in rig}
-        bg_gains = _lighting(-30.0 + np.arange(BACKGROUND_FRAMES) / VIDEO_RATE, seed)
-        for cam, renderer in zip(rig, renderers):
-            write_humaneva_cal(cam, files[cam.name]["calibration"])
-            existing = subject_dir / files[cam.name]["background"].relative_to(out_dir)
-            if not (scene_exists and existing.is_file()):  # the same settings render the same bytes
-                # One noise stream per camera, so that a background does not depend on the other cameras.
-                bg_rng = np.random.default_rng([seed, int(subject[1:]), 4242, RIG_CAMERAS.index(cam.name)])
-                writer = _VideoWriter(files[cam.name]["background"], cam, existing)
-                for gain in bg_gains:
-                    writer.write(renderer.background(gain, bg_rng))
-                writer.close()
-            atomic.write_text(files[cam.name]["sync"], f"1\n{MOCAP_START}\n{MOCAP_SCALE:.1f}\n")
-        writers = [_VideoWriter(files[cam.name]["video"], cam, subject_dir / files[cam.name]["video"].relative_to(out_dir))
-                   for cam in rig]  # fmt: skip
-        masks = [np.zeros((n_frames, cam.height, (cam.width + 7) // 8), np.uint8) for cam in rig]  # packed bits
-        gains = _lighting(np.arange(n_frames) / VIDEO_RATE, seed)
-        for k in range(n_frames):
-            pose = poses[MOCAP_START - 1 + int(MOCAP_SCALE * k)]
-            vertices = mesh.pose(pose)
-            normals = render.vertex_normals(vertices, faces)
-            shade = _AMBIENT + (1.0 - _AMBIENT) * np.clip(normals @ _LIGHT, 0.0, None)
-            colors = (albedo * shade[:, None]).astype(np.float32)
-            shadow = vertices - (vertices[:, 2:3] / _LIGHT[2]) * _LIGHT
-            for c, renderer in enumerate(renderers):
-                image, mask = renderer.frame(vertices, shadow, faces, colors, gains[k], rng)
-                masks[c][k] = np.packbits(mask, axis=1)
-                writers[c].write(image)
-            if progress is not None:
-                progress(1)
-        for writer in writers:
-            writer.close()
+
+        def final(path: Path) -> Path:  # where a file of the hidden folder ends up
+            return subject_dir / path.relative_to(out_dir)
+
+        if progress is not None:
+            progress(0)  # every check passed: the caller may announce the render now
+        with ThreadPoolExecutor(max_workers=_threads()) as pool:
+            renderers = list(pool.map(lambda cam: _CameraRenderer(cam, scene), rig))
+            for cam in rig:
+                write_humaneva_cal(cam, files[cam.name]["calibration"])
+                atomic.write_text(files[cam.name]["sync"], f"1\n{MOCAP_START}\n{MOCAP_SCALE:.1f}\n")
+            missing = [r for r in renderers  # the same settings render the same bytes
+                       if not (scene_exists and final(files[r.camera.name]["background"]).is_file())]
+            list(pool.map(lambda r: _render_background(r, files[r.camera.name]["background"],
+                                                       final(files[r.camera.name]["background"]), seed, subject), missing))
+            videos = [files[cam.name]["video"] for cam in rig]
+            masks = _render_frames(pool, renderers, videos, [final(v) for v in videos], mesh, poses, faces, albedo,
+                                   _lighting(np.arange(n_frames) / VIDEO_RATE, seed), rng, progress)
         for cam, mask in zip(rig, masks):
             write_true_masks(files[cam.name]["silhouettes"], np.arange(1, n_frames + 1), mask, cam.width)
         joints_mm = 1000.0 * mesh.markers(poses)
@@ -464,7 +543,8 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
         for path in sorted((p for p in out_dir.rglob("*") if p.is_file()), key=lambda p: p.name != "synthetic.yaml"):
             target = subject_dir / path.relative_to(out_dir)
             atomic.make_folder(target.parent, source=target)
-            os.replace(path, target)
+            with atomic.os_errors(target, "move into place"):
+                os.replace(path, target)
     seconds = time.perf_counter() - started
     summary = {"subject": subject, "action": action, "trial": trial, "frames": n_frames, "seed": seed,
                "cameras": [cam.name for cam in rig], "image_size": [rig[0].width, rig[0].height],
@@ -472,6 +552,26 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
                "format_version": FORMAT_VERSION}  # fmt: skip
     atomic.write_text(complete_marker(subject_dir, action, trial), json.dumps(summary, indent=1) + "\n")
     return root
+
+
+#: CPU seconds to render and encode one megapixel of video (frames and backgrounds) and to set up
+#: a camera (its ray-cast room), from the measurement in docs/data.md (0.068 s/MP, 0.6 s); and
+#: the bytes per pixel of the videos of these scenes (colour, grey).
+RENDER_SECONDS_PER_MEGAPIXEL, SETUP_SECONDS_PER_CAMERA = 0.07, 0.6
+BYTES_PER_PIXEL = {True: 1.55, False: 0.49}
+
+
+def announcement(name: str, folder: Path, n_frames: int, cameras: Sequence[Camera] | None = None) -> str:
+    """The line printed before a sequence is rendered: what, where, about how long and how big."""
+    cameras = humaneva_like_rig() if cameras is None else cameras
+    frames = n_frames + BACKGROUND_FRAMES
+    pixels = sum(cam.width * cam.height for cam in cameras)
+    seconds = (frames * pixels / 1e6 * RENDER_SECONDS_PER_MEGAPIXEL + len(cameras) * SETUP_SECONDS_PER_CAMERA) / _threads()
+    size = frames * sum(cam.width * cam.height * BYTES_PER_PIXEL[cam.is_color] for cam in cameras)
+    took = f"{seconds:.0f} s" if seconds < 90 else f"{seconds / 60:.0f} min"
+    return (f"rendering the synthetic sequence {name} ({n_frames} frames, {len(cameras)} cameras at "
+            f"{cameras[0].width}x{cameras[0].height}) into {folder}, once: about {took} on {_threads()} cores "
+            f"and {size / 1e6:.0f} MB")
 
 
 def ensure_sequence(name: str, root: str | Path, short: bool = False, *, frames: int | None = None, seed: int = 0,
@@ -524,6 +624,7 @@ def ensure_sequence(name: str, root: str | Path, short: bool = False, *, frames:
         if not bars:  # opened at the first frame, so that a refusal before it prints only its error
             from tqdm import tqdm
 
+            print(announcement(name, root / subject, n_frames), file=sys.stderr, flush=True)
             bars.append(tqdm(total=n_frames, unit="frame", desc=f"synth {name}", dynamic_ncols=True))
         bars[0].update(frames)
 

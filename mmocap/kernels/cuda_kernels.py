@@ -5,9 +5,8 @@ projection, fitness reduction) in a single launch over a grid ``(B, C, P)`` of `
 blocks, where the B blocks of a (pose, camera) share its N vertices
 (``B = ceil(N / (TB * vertices_per_thread))``):
 
-1. **Parameters.** Every block copies the 16 rows of its (pose, camera) -- chi, the camera-local
-   centre and the patch side of each joint, i.e. ``base.projection_parameters``'s output packed by
-   the host -- into shared memory (1 KiB, coalesced).
+1. **Parameters.** Every block copies its (pose, camera)'s chi matrices, camera-local centres and
+   patch sides (``base.projection_parameters``'s output for its 16 joints) into shared memory.
 2. **Vertex projection.** A thread per vertex and pass (coalesced structure-of-arrays reads),
    back-face culling, the patch ORed into a bit-packed ``(H, ceil(W / 32)) uint32`` silhouette
    with one ``atomic.or_`` per touched (row, word); the block also reduces the bounding box of the
@@ -38,7 +37,7 @@ Variants
 them give the same counts (the tests check each one):
 
 - ``int32-index``: index arithmetic in int32 instead of int64 (numba widens integer arithmetic
-  to 64 bits; the casts let LLVM narrow it back), fewer registers, ``popc.b32``;
+  to 64 bits; the casts let LLVM narrow it back): 56 registers instead of 80 on sm_90;
 - ``one-fence``: one ``threadfence`` by the ticket-taking thread after the block's barrier
   instead of one per thread (PTX fences are cumulative: the barrier orders every thread's
   atomics before that fence, as cooperative groups' grid sync relies on);
@@ -76,10 +75,8 @@ MIN_DEPTH = np.float32(1e-3)
 MARGIN = np.float32(64.0)
 N_JOINTS = 16
 HALF = np.float32(0.5)
-# Columns of a (pose, camera, joint) parameter row: chi (12), camera-local centre (3), patch side
-# (a small integer, exact in float32).
+# Columns of a joint's row of shared parameters: chi (12), then the camera-local centre (3).
 PARAM_COLUMNS = 16
-PATCH_COLUMN = 15
 # Rows of the body array: vx, vy, vz, nx, ny, nz, ndotv, joint (a small integer, exact in float32).
 BODY_ROWS = 8
 # Fields of a (pose, camera) record in the views array (int32; 8 keeps records 32-byte aligned).
@@ -112,12 +109,13 @@ class KernelVariant:
         """From ``"int32-index,one-fence,registers-64,shared-tile"`` (any subset; ``""`` or ``"baseline"`` for none)."""
         flags: dict = {}
         for name in (part.strip() for part in text.split(",")):
+            cap = name.removeprefix("registers-")
             if name in ("", "baseline"):
                 continue
             if name in ("int32-index", "one-fence", "shared-tile"):
                 flags[name.replace("-", "_")] = True
-            elif name.startswith("registers-") and name[len("registers-"):].isdigit() and 16 <= int(name[len("registers-"):]) <= 255:
-                flags["max_registers"] = int(name[len("registers-"):])
+            elif cap != name and cap.isdigit() and 16 <= int(cap) <= 255:
+                flags["max_registers"] = int(cap)
             else:
                 raise MmocapError(
                     f"unknown kernel variant {name!r}; combine int32-index, one-fence, shared-tile and registers-N (16..255)",
@@ -166,7 +164,7 @@ def _raise(box, k, value):
 
 @functools.cache
 def build_kernel(variant: KernelVariant = KernelVariant()):
-    """The fused kernel of ``variant`` (compiled on first launch; cached on disk per variant).
+    """The fused kernel of ``variant``, compiled on first launch and cached on disk (but with a register cap).
 
     The variant's choices are closure constants: numba prunes the branches they rule out, and
     its cache keys each compiled kernel on the closure's values.
@@ -178,20 +176,23 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
     all_bits = np.uint32(0xFFFFFFFF)
 
     @cuda.jit(device=True)
-    def patch_of(body, i, chi, patch, height, width):
-        """Vertex ``i``'s clipped patch ``(row_lo, row_hi, col_lo, col_hi)``, half-open; rows empty when not drawn."""
+    def draw_vertex(body, i, chi, patch, height, width, silhouettes, tile, n_words, p, c):
+        """Rasterise vertex ``i`` (the rule of ``docs/architecture.md``) into silhouette (p, c), or the tile.
+
+        Returns the (row min, row max, word min, word max) it touched, or ``(FAR, NONE)`` twice.
+        """
         j = np.int32(body[7, i])
         vx, vy, vz = body[0, i], body[1, i], body[2, i]
         facing = (_mul(body[3, i], chi[j, 12]) + _mul(body[4, i], chi[j, 13])) + _mul(body[5, i], chi[j, 14])
         if not facing > body[6, i]:
-            return zero, zero, zero, zero
+            return far, none, far, none
         w = ((_mul(chi[j, 8], vx) + _mul(chi[j, 9], vy)) + _mul(chi[j, 10], vz)) + chi[j, 11]
         if not w > MIN_DEPTH:
-            return zero, zero, zero, zero
+            return far, none, far, none
         u = (((_mul(chi[j, 0], vx) + _mul(chi[j, 1], vy)) + _mul(chi[j, 2], vz)) + chi[j, 3]) / w
         v = (((_mul(chi[j, 4], vx) + _mul(chi[j, 5], vy)) + _mul(chi[j, 6], vz)) + chi[j, 7]) / w
         if not (u > -MARGIN and u < np.float32(width) + MARGIN and v > -MARGIN and v < np.float32(height) + MARGIN):
-            return zero, zero, zero, zero
+            return far, none, far, none
         side = index(patch[j])
         first = index((side - one) // two)
         # math.floor returns a float on the CUDA target (an int on the CPU): convert explicitly.
@@ -200,8 +201,16 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
         col_lo, col_hi = _larger(c0, zero), _smaller(index(c0 + side), width)
         row_lo, row_hi = _larger(r0, zero), _smaller(index(r0 + side), height)
         if col_lo >= col_hi or row_lo >= row_hi:
-            return zero, zero, zero, zero
-        return row_lo, row_hi, col_lo, col_hi
+            return far, none, far, none
+        word_lo, word_hi = index(col_lo >> five), index(index(col_hi - one) >> five)
+        for row in range(row_lo, row_hi):
+            for word in range(word_lo, index(word_hi + one)):
+                bits = word_bits_of(col_lo, col_hi, word)
+                if shared_tile:
+                    cuda.atomic.or_(tile, index(index(row * n_words) + word), bits)
+                else:
+                    cuda.atomic.or_(silhouettes, (p, c, row, word), bits)
+        return row_lo, index(row_hi - one), word_lo, word_hi
 
     @cuda.jit(device=True)
     def word_bits_of(col_lo, col_hi, word):
@@ -242,7 +251,7 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
             cuda.atomic.add(totals, 0, np.int32(model))
             cuda.atomic.add(totals, 1, np.int32(overlap))
 
-    def silhouette_counts(params, body, width, masks, silhouettes, views):
+    def silhouette_counts(chi_in, cam_in, patch_in, body, width, masks, silhouettes, views):
         """Counts of every (pose, camera) of a population, in one launch.
 
         Grid ``(B, C, P)``, blocks of ``TB`` threads: ``blockIdx.y`` = camera, ``blockIdx.z`` =
@@ -251,9 +260,11 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
 
         Parameters
         ----------
-        params : (>=P, C, 16, 16) float32
-            Per (pose, camera, joint): chi (12, row-major), the camera-local centre (3) and the
-            patch side in pixels, from ``base.projection_parameters``.
+        chi_in : (>=P, C, 16, 12) float32
+        cam_in : (>=P, C, 16, 3) float32
+        patch_in : (>=P, C, 16) int32
+            ``base.projection_parameters``'s chi (row-major 3x4), camera-local centres and patch
+            sides in pixels.
         body : (8, N) float32
             Rows ``vx, vy, vz, nx, ny, nz, ndotv`` and the joint of each vertex.
         width : int
@@ -282,10 +293,12 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
         height, n_words, image_width = index(masks.shape[1]), index(masks.shape[2]), index(width)
         for item in range(tid, N_JOINTS * PARAM_COLUMNS, cuda.blockDim.x):
             j, q = item // PARAM_COLUMNS, item % PARAM_COLUMNS
-            value = params[p, c, j, q]
-            chi[j, q] = value
-            if q == PATCH_COLUMN:
-                patch[j] = np.int32(value)
+            if q < 12:
+                chi[j, q] = chi_in[p, c, j, q]
+            elif q < 15:
+                chi[j, q] = cam_in[p, c, j, q - 12]
+            else:
+                patch[j] = patch_in[p, c, j]
         if shared_tile:
             for k in range(index(tid), index(height * n_words), index(cuda.blockDim.x)):
                 tile[k] = 0
@@ -302,18 +315,9 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
         stop = _smaller(index(start + span), n_vertices)
         row_min, row_max, word_min, word_max = far, none, far, none
         for i in range(index(start + tid), stop, index(cuda.blockDim.x)):
-            row_lo, row_hi, col_lo, col_hi = patch_of(body, i, chi, patch, height, image_width)
-            if row_lo < row_hi:
-                word_lo, word_hi = index(col_lo >> five), index(index(col_hi - one) >> five)
-                for row in range(row_lo, row_hi):
-                    for word in range(word_lo, index(word_hi + one)):
-                        bits = word_bits_of(col_lo, col_hi, word)
-                        if shared_tile:
-                            cuda.atomic.or_(tile, index(index(row * n_words) + word), bits)
-                        else:
-                            cuda.atomic.or_(silhouettes, (p, c, row, word), bits)
-                row_min, row_max = _smaller(row_min, row_lo), _larger(row_max, index(row_hi - one))
-                word_min, word_max = _smaller(word_min, word_lo), _larger(word_max, word_hi)
+            r0, r1, w0, w1 = draw_vertex(body, i, chi, patch, height, image_width, silhouettes, tile, n_words, p, c)
+            row_min, row_max = _smaller(row_min, r0), _larger(row_max, r1)
+            word_min, word_max = _smaller(word_min, w0), _larger(word_max, w1)
         # One box update per thread, not per vertex.
         if row_max >= 0:
             _lower(block_box, 0, row_min)
@@ -355,9 +359,12 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
             views[p, c, MODEL] = totals[0]
             views[p, c, OVERLAP] = totals[1]
 
-    # The simulator has no registers to limit.
-    options = {} if variant.max_registers is None or config.ENABLE_CUDASIM else {"max_registers": variant.max_registers}
-    return cuda.jit(cache=True, **options)(silhouette_counts)
+    if variant.max_registers is None:
+        return cuda.jit(cache=True)(silhouette_counts)
+    # numba's cache key has the closure but not the jit options: a capped kernel would load the
+    # uncapped one from disk, so it is not cached. (The simulator has no registers to cap.)
+    options = {} if config.ENABLE_CUDASIM else {"max_registers": variant.max_registers}
+    return cuda.jit(cache=False, **options)(silhouette_counts)
 
 
 def tile_bytes(variant: KernelVariant, height: int, words: int) -> int:

@@ -8,15 +8,17 @@ stays fast and imports neither numba nor cma.
 
 from __future__ import annotations
 
+import io
+import os
 import sys
 
 import typer
 
-from mmocap.cli_bench import bench
-from mmocap.cli_data import data_list, masks, synth
-from mmocap.cli_results import calib_app, export, render
-from mmocap.cli_sweep import report, sweep
-from mmocap.cli_track import track
+from mmocap.cli.bench import bench
+from mmocap.cli.data import data_list, masks, synth
+from mmocap.cli.results import calib_app, export, render
+from mmocap.cli.sweep import report, sweep
+from mmocap.cli.track import track
 
 app = typer.Typer(
     name="mmocap",
@@ -52,6 +54,9 @@ def main() -> None:
     """
     from mmocap.errors import MmocapError
 
+    # OpenCV's warnings (a warning per frame its video writer could not write, on a full disk) would
+    # bury the one line below; the commands check OpenCV's results themselves. Set before cv2 loads.
+    os.environ.setdefault("OPENCV_LOG_LEVEL", "ERROR")
     try:
         app()
     except SystemExit as exit_:
@@ -68,9 +73,29 @@ def main() -> None:
     except OSError as error:
         from mmocap.atomic import describe
 
-        where = next((str(name) for name in (error.filename, error.filename2) if name is not None), None)
+        where = _file_of(error)
         typer.secho(f"error: {where + ': ' if where else ''}{describe(error)}", err=True, fg=typer.colors.RED)
         sys.exit(2)
+
+
+def _file_of(error: OSError) -> str | None:
+    """The file an OSError is about: its own file name, else an open file where it was raised.
+
+    A failed ``write`` names no file (a full disk under a library's cache, say); the file object
+    it was called on is then a local of the innermost frame.
+    """
+    for name in (error.filename, error.filename2):
+        if name is not None:
+            return str(name)
+    frame = error.__traceback__
+    while frame is not None and frame.tb_next is not None:
+        frame = frame.tb_next
+    if frame is None:
+        return None
+    for value in frame.tb_frame.f_locals.values():
+        if isinstance(value, io.IOBase) and isinstance(getattr(value, "name", None), str):
+            return value.name
+    return None
 
 
 def _interrupted() -> None:
