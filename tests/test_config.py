@@ -89,9 +89,11 @@ def test_evaluations_below_the_default_population_are_caught_on_loading():
 
 
 def test_a_budget_too_small_for_the_hierarchys_stages_names_the_stage():
-    expected = r"^--set tracker.evaluations=40: tracker.evaluations: must be at least the population of every stage: stage \d+"
+    # 20 evaluations: the stage population gives way down to 2, but the neck's share is 1.
+    expected = r"^--set tracker.evaluations=20: tracker.evaluations: must be at least the population of every stage: stage \d+"
     with pytest.raises(MmocapError, match=expected + r" \(.+\) gets \d+ evaluations"):
-        load_track_config(None, ["tracker.search=hierarchical", "tracker.evaluations=40"])
+        load_track_config(None, ["tracker.search=hierarchical", "tracker.evaluations=20"])
+    load_track_config(None, ["tracker.search=hierarchical", "tracker.evaluations=40"])
 
 
 def test_the_active_dof_count_is_the_skeletons():
