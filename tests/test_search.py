@@ -86,7 +86,8 @@ def test_a_stage_below_its_population_names_the_budget():
          "stage 2: unknown joint 'Toe'"),
         (["tracker.search=hierarchical", "tracker.hierarchy=[{joints: [Root], weight: 1}]"], "stage 1: weight: unknown key"),
         (["tracker.search=hierarchical", "tracker.evaluations=19"], "must be at least the population (20), got 19"),
-        (["tracker.search=hierarchical", "tracker.evaluations=20"], "stage 2 (Neck) gets 1 evaluations, fewer than its population 2"),
+        (["tracker.search=hierarchical", "tracker.evaluations=20"],
+         "stage 2 (Neck) gets 1 evaluations, fewer than its population 2"),
         (["tracker.search=hierarchical", "tracker.refine=1.5"], "tracker.refine"),
     ],
 )
