@@ -78,7 +78,7 @@ def test_other_grid_keys_are_spelled_out_in_run_names(tmp_path):
         ({"tracker.seed": [1]}, {"workers": 2}, r"sweep.yaml: workers: unknown key"),
         ({"tracker.evaluations": [1000, 10], "tracker.search": ["flat"]}, {},
          r"grid point 2 .*tracker.evaluations: must be at least the population \(20\)"),
-        ({"tracker.evaluations": [1000, 10]}, {},
+        ({"tracker.evaluations": [1000, 20]}, {},
          r"grid point 2 .*tracker.evaluations: must be at least the population of every stage: .* gets \d+ evaluations"),
         ({"tracker.seed": [0, -1]}, {}, r"grid point 2 .*: tracker.seed: must be >= 0"),
         ({"body.seed": [-3]}, {}, r"grid point 1 .*: body.seed: Input should be greater than or equal to 0"),
