@@ -38,21 +38,22 @@ def describe(error: OSError) -> str:
 
 
 class OSFailure(MmocapError):
-    """An ``OSError`` told as one line; ``errno`` keeps the reason for callers that handle some
-    reasons themselves (the mask cache goes on without a cache on a full disk)."""
+    """An ``OSError`` told as one line, ``cannot <doing>: <reason>``; ``errno`` and ``reason`` stay
+    at hand for callers that handle some failures themselves (the mask cache goes on without a
+    cache on a full disk)."""
 
-    def __init__(self, message: str, source: str | Path, errno: int | None):
-        super().__init__(message, source=source)
-        self.errno = errno
+    def __init__(self, doing: str, error: OSError, source: str | Path):
+        self.errno, self.reason = error.errno, describe(error)
+        super().__init__(f"cannot {doing}: {self.reason}", source=source)
 
 
 @contextlib.contextmanager
 def os_errors(path: str | Path, doing: str = "write") -> Iterator[None]:
-    """Turn an ``OSError`` raised inside the block into ``MmocapError("cannot <doing>: <reason>", source=path)``."""
+    """Turn an ``OSError`` raised inside the block into :class:`OSFailure` naming ``path``."""
     try:
         yield
     except OSError as error:
-        raise OSFailure(f"cannot {doing}: {describe(error)}", path, error.errno) from None
+        raise OSFailure(doing, error, path) from None
 
 
 def make_folder(folder: str | Path, source: str | Path | None = None) -> Path:
@@ -200,7 +201,7 @@ def atomic_path(path: str | Path) -> Iterator[Path]:
         with contextlib.suppress(OSError):
             tmp.unlink(missing_ok=True)
         if isinstance(error, OSError):
-            raise OSFailure(f"cannot write: {describe(error)}", path, error.errno) from None
+            raise OSFailure("write", error, path) from None
         raise
 
 

@@ -660,17 +660,23 @@ def camera_extractor(sequence, camera: int, settings, *, undistort: bool = True)
 
 
 def check_overrides(cameras, settings) -> None:
-    """MmocapError naming ``background.per_camera.<camera>`` unless every override of the cameras is a
-    number for a threshold their kind of camera has (checked before any model is fitted)."""
-    for cam in cameras:
+    """MmocapError naming ``background.per_camera.<camera>[.<key>]`` unless every override names one
+    of ``cameras`` and is a number for a threshold that kind of camera has (a colour camera takes
+    the colour thresholds, a grey one ``diff``); checked before any model is fitted."""
+    by_name = {cam.name: cam for cam in cameras}
+    for name, overrides in settings.per_camera.items():
+        if name not in by_name:
+            raise MmocapError(f"no camera {name!r} in this run; its cameras are {', '.join(by_name)}",
+                              source=f"background.per_camera.{name}")  # fmt: skip
+        cam = by_name[name]
         names = COLOR_THRESHOLDS if cam.is_color else GREY_THRESHOLDS
-        for key, value in settings.per_camera.get(cam.name, {}).items():
+        for key, value in overrides.items():
             if key not in names:
-                raise MmocapError(f"unknown threshold {key} for a {'colour' if cam.is_color else 'grey'} camera; "
-                                  f"valid: {', '.join(names)}", source=f"background.per_camera.{cam.name}")
+                kind = "colour" if cam.is_color else "grey"
+                raise MmocapError(f"unknown threshold {key!r} for the {kind} camera {name}; choose from {', '.join(names)}",
+                                  source=f"background.per_camera.{name}.{key}")  # fmt: skip
             if not isinstance(value, (int, float)) or math.isnan(value):
-                raise MmocapError(f"threshold {key} must be a number, got {value!r}",
-                                  source=f"background.per_camera.{cam.name}")
+                raise MmocapError(f"must be a number, got {value!r}", source=f"background.per_camera.{name}.{key}")
 
 
 def sequence_extractors(sequence, settings, *, undistort: bool = True) -> list[MaskExtractor]:

@@ -214,10 +214,8 @@ class SequenceMasks:
             with atomic.atomic_path(path) as tmp:
                 tmp.write_bytes(MAGIC + len(header).to_bytes(4, "little") + header + payload)
         except (OSError, atomic.OSFailure) as error:
-            if isinstance(error, atomic.OSFailure):
-                reason = "the disk is full" if error.errno == errno.ENOSPC else str(error).rsplit(": ", 1)[-1]
-            else:
-                reason = "the disk is full" if error.errno == errno.ENOSPC else atomic.describe(error)
+            described = error.reason if isinstance(error, atomic.OSFailure) else atomic.describe(error)
+            reason = "the disk is full" if error.errno == errno.ENOSPC else described
             folder = self.folders[camera].parent
             raise CacheWriteError(f"mask cache: cannot write {folder} ({reason}); going on without a cache") from None
 

@@ -71,27 +71,6 @@ def select_frames(sequence, first: int | None, last: int | None) -> np.ndarray:
     return indices
 
 
-def check_per_camera(config: TrackConfig, cameras) -> None:
-    """MmocapError naming the camera and key of a ``background.per_camera`` override that the
-    sequence's cameras do not have (a colour camera takes the colour thresholds, a grey one ``diff``)."""
-    from mmocap.background import COLOR_THRESHOLDS, GREY_THRESHOLDS
-
-    by_name = {camera.name: camera for camera in cameras}
-    for name, overrides in config.background.per_camera.items():
-        if name not in by_name:
-            raise MmocapError(
-                f"no camera {name!r} in this run; its cameras are {', '.join(by_name)}", source=f"background.per_camera.{name}"
-            )
-        allowed = COLOR_THRESHOLDS if by_name[name].is_color else GREY_THRESHOLDS
-        for key in overrides:
-            if key not in allowed:
-                kind = "colour" if by_name[name].is_color else "grey"
-                raise MmocapError(
-                    f"unknown threshold {key!r} for the {kind} camera {name}; choose from {', '.join(allowed)}",
-                    source=f"background.per_camera.{name}.{key}",
-                )
-
-
 def pinhole(cameras):
     """The cameras without distortion: the kernels see masks already undistorted to these."""
     return [dataclasses.replace(cam, dist=np.zeros(5)) for cam in cameras]
@@ -154,8 +133,7 @@ def run_track(
     indices = select_frames(sequence, config.sequence.first_frame, config.sequence.last_frame)
     body = load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
     evaluator = make_evaluator(config.tracker.strategy, body, pinhole(sequence.cameras))
-    check_per_camera(config, sequence.cameras)
-    masks_source = open_masks(sequence, config)
+    masks_source = open_masks(sequence, config)  # checks background.per_camera against the cameras
     limits = load_joint_limits()
     optimizer = make_search(config.tracker, evaluator, limits.lower, limits.upper, DEFAULT_DOF_MASK)
     start = initial_pose(config, body, sequence, int(indices[0]))

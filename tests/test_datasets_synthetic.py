@@ -135,6 +135,20 @@ def test_a_line_says_what_is_rendered_where_how_long_and_how_big(tmp_path, monke
     assert " MB" in line and ("min" in line or " s " in line)
 
 
+def test_the_generator_reports_its_start_before_the_first_frame(tmp_path):
+    # ensure_sequence prints its announcement at the first progress call, so that call must come
+    # before any rendering (the backgrounds included), not with the first frame.
+    calls = []
+
+    def progress(frames):
+        calls.append((frames, sorted(p.name for p in tmp_path.rglob("*.avi"))))
+
+    synthetic.generate_sequence(tmp_path, "S1", "Walking", 1, n_frames=10, seed=0, cameras=["BW4"], image_scale=0.25,
+                                progress=progress)  # fmt: skip
+    assert calls[0] == (0, [])  # announced before any video was written
+    assert sum(frames for frames, _ in calls) == 10
+
+
 def test_another_seed_into_the_same_subject_folder_is_refused(tmp_path):
     _tiny(tmp_path, 5)
     with pytest.raises(MmocapError, match="seed 5"):

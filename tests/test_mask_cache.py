@@ -165,7 +165,7 @@ def test_a_full_disk_leaves_nothing_half_written(root, tmp_path, monkeypatch):
 
 
 def test_bad_threshold_overrides_are_refused_before_any_work(root, tmp_path):
-    with pytest.raises(MmocapError, match=r"background\.per_camera\.BW4.*unknown threshold cd"):
+    with pytest.raises(MmocapError, match=r"background\.per_camera\.BW4\.cd: unknown threshold 'cd'"):
         mask_cache.open_masks(_sequence(root), _config(root, tmp_path, "background.per_camera={BW4: {cd: 3.0}}"))
 
 

@@ -11,7 +11,7 @@ from mmocap.config import load_track_config
 from mmocap.datasets.synthetic import generate_sequence
 from mmocap.errors import MmocapError
 from mmocap.skeleton import PARAM_NAMES
-from mmocap.track import check_per_camera, marker_errors_mm, run_track
+from mmocap.track import marker_errors_mm, run_track
 
 
 @pytest.fixture(scope="module")
@@ -211,6 +211,7 @@ def test_missing_sequence_is_named(tmp_path):
 
 @pytest.mark.slow
 def test_per_camera_overrides_name_the_camera_and_key(sequence_root, tmp_path):
+    from mmocap.background import check_overrides
     from mmocap.camera import humaneva_like_rig
 
     with pytest.raises(MmocapError, match=r"^background.per_camera.C9: no camera 'C9' in this run; its cameras are C1, C2, C3$"):
@@ -218,4 +219,4 @@ def test_per_camera_overrides_name_the_camera_and_key(sequence_root, tmp_path):
     assert not (tmp_path / "r").exists()
     config = load_track_config(None, ["background.per_camera={BW1: {cd: 3.0}}"])
     with pytest.raises(MmocapError, match=r"^background.per_camera.BW1.cd: unknown threshold 'cd' for the grey camera BW1"):
-        check_per_camera(config, humaneva_like_rig())
+        check_overrides(humaneva_like_rig(), config.background)
