@@ -31,6 +31,7 @@ tracker:
   stage_population: 20     # hierarchical: population of stages that give none (cut to small budgets); null = pycma's default
   passes: 1                # hierarchical: times the hierarchy is run per frame
   refine: 0.0              # hierarchical: budget share of a final full-body stage
+  hierarchy_evaluations: 1500  # hierarchical: most evaluations of the stages; a larger budget's rest refines the whole body
   sigma_translation: 0.02  # metres
   sigma_rotation: 0.06     # radians
   seed: 0

@@ -156,6 +156,10 @@ class TrackerConfig(_Strict):
     )
     passes: int = Field(1, ge=1, le=10, description="hierarchical search: times the hierarchy is run per frame")
     refine: float = Field(0.0, ge=0, lt=1, description="hierarchical search: budget share of a last full-body stage")
+    hierarchy_evaluations: int | None = Field(
+        1500, gt=0, description="hierarchical search: most evaluations per frame for the hierarchy's stages; the rest of "
+        "tracker.evaluations goes to a last full-body stage (null: no cap; docs/tracking.md)"
+    )
     sigma_translation: float = Field(0.02, gt=0, description="initial step size of Tx, Ty, Tz (metres)")
     sigma_rotation: float = Field(0.06, gt=0, description="initial step size of the rotations (radians)")
     seed: int = Field(0, description="seed of the search")

@@ -89,12 +89,31 @@ def test_a_stage_below_its_population_names_the_budget():
         (["tracker.search=hierarchical", "tracker.evaluations=20"],
          "stage 2 (Neck) gets 1 evaluations, fewer than its population 2"),
         (["tracker.search=hierarchical", "tracker.refine=1.5"], "tracker.refine"),
+        (["tracker.search=hierarchical", "tracker.hierarchy_evaluations=0"], "tracker.hierarchy_evaluations"),
     ],
 )
 def test_config_errors_name_the_key(overrides, message):
     with pytest.raises(MmocapError, match="tracker") as error:
         load_track_config(None, overrides)
     assert message in str(error.value)
+
+
+@pytest.mark.parametrize("evaluations,cap,hierarchy,refinement", [
+    (1500, 1500, 1499, 0),  # within the cap: the default run has no refinement
+    (5000, 1500, 1500, 3499),  # the budget beyond the cap goes to the full-body stage
+    (5000, None, 4999, 0),
+    (3000, 1000, 1000, 1999),
+])  # fmt: skip
+def test_the_hierarchy_spends_at_most_its_cap_and_the_rest_refines_the_whole_body(evaluations, cap, hierarchy, refinement):
+    stages = plan_stages(builtin_stages("6-step"), evaluations, MASK, refine_population=20, stage_population=20,
+                         hierarchy_evaluations=cap)  # fmt: skip
+    assert sum(s.evaluations for s in stages[:6]) == hierarchy
+    assert sum(s.evaluations for s in stages[6:]) == refinement
+    if refinement:
+        assert len(stages) == 7 and stages[-1].active.sum() == 39  # one last stage over every free parameter
+    # A larger explicit refinement share wins over the cap's.
+    wider = plan_stages(builtin_stages("6-step"), 5000, MASK, refine=0.8, refine_population=20, hierarchy_evaluations=1500)
+    assert wider[-1].evaluations == 3999
 
 
 def test_yaml_stages_with_shares_steps_and_populations(tmp_path):

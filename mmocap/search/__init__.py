@@ -40,4 +40,4 @@ def make_plan(tracker, dof_mask: np.ndarray | None = None) -> list:
 
     mask = DEFAULT_DOF_MASK if dof_mask is None else dof_mask
     return plan_stages(stage_specs(tracker.hierarchy), tracker.evaluations, mask, tracker.passes, tracker.refine,
-                       tracker.population, tracker.stage_population)  # fmt: skip
+                       tracker.population, tracker.stage_population, tracker.hierarchy_evaluations)  # fmt: skip

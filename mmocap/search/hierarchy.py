@@ -84,6 +84,7 @@ def plan_stages(
     refine: float = 0.0,
     refine_population: int | None = None,
     stage_population: int | None = None,
+    hierarchy_evaluations: int | None = None,
 ) -> list[PlannedStage]:
     """Check a hierarchy and split a frame's budget over its stages.
 
@@ -106,6 +107,10 @@ def plan_stages(
         Unlike a stage's own population it gives way to a small budget: such a stage gets
         ``max(2, min(stage_population, budget))``, so that small budgets still run and large ones
         spend fewer, larger generations (each costs pycma ~0.5 ms whatever its size).
+    hierarchy_evaluations : int, optional
+        Most evaluations the hierarchy's stages spend (all passes together); what the budget has
+        beyond it goes to the full-body refinement, whose share becomes at least
+        ``1 - hierarchy_evaluations / (evaluations - 1)``. None: no cap.
 
     Returns
     -------
@@ -150,6 +155,11 @@ def plan_stages(
         shares /= shares.sum()
     if not 0.0 <= refine < 1.0:
         raise MmocapError(f"must be within [0, 1), got {refine}", source="tracker.refine")
+    if hierarchy_evaluations is not None:
+        if hierarchy_evaluations < 1:
+            raise MmocapError(f"must be at least 1, got {hierarchy_evaluations}", source="tracker.hierarchy_evaluations")
+        if evaluations - 1 > hierarchy_evaluations:
+            refine = max(refine, 1.0 - hierarchy_evaluations / (evaluations - 1))
     weights = [share * (1.0 - refine) / passes for _ in range(passes) for share in shares]
     if refine > 0:
         weights.append(refine)
