@@ -185,3 +185,21 @@ def test_a_point_falls_in_the_pixel_whose_centre_is_nearest(name):
     model, overlap = evaluator.counts(poses)
     assert model[:, 0].tolist() == [1] * len(poses)
     assert overlap[:, 0].tolist() == [1] * len(inside) + [0] * len(outside)
+
+
+def test_projection_parameters_of_some_joints_are_those_of_all_joints_and_zero_elsewhere():
+    from scenes import tiny_scene
+
+    from mmocap.kernels.base import Scene, projection_parameters
+
+    body, cameras, _, poses = tiny_scene(n_poses=3, seed=4)
+    scene = Scene.from_body(body, cameras)
+    full = projection_parameters(poses, scene)
+    arm = np.array([5, 6, 7])
+    some = projection_parameters(poses, scene, arm)
+    others = np.setdiff1d(np.arange(N_JOINTS), arm)
+    for name in ("chi", "cam_local", "patch"):
+        whole, part = getattr(full, name), getattr(some, name)
+        np.testing.assert_array_equal(part[:, :, arm], whole[:, :, arm])
+        assert not part[:, :, others].any()
+    assert full.chi.dtype == np.float32 and full.patch.dtype == np.int32 and full.patch.min() >= 1

@@ -131,12 +131,14 @@ class ProjectionParameters:
 
 
 @numba.njit(cache=True)
-def _projection_parameters(transforms, projection, centers, focal, patch_side, chi, cam_local, patch):
-    """Fill chi, cam_local and patch for every (pose, camera, joint); see :func:`projection_parameters`."""
-    n_poses, n_joints = transforms.shape[0], transforms.shape[1]
+def _projection_parameters(transforms, projection, centers, focal, patch_side, joints, chi, cam_local, patch):
+    """Fill chi, cam_local and patch for every pose, camera and joint of ``joints`` (K,) int64; see
+    :func:`projection_parameters`."""
+    n_poses = transforms.shape[0]
     n_cameras = projection.shape[0]
     for p in range(n_poses):
-        for j in range(n_joints):
+        for jj in range(joints.shape[0]):
+            j = joints[jj]
             g = transforms[p, j]
             for c in range(n_cameras):
                 for r in range(3):
@@ -156,13 +158,20 @@ def _projection_parameters(transforms, projection, centers, focal, patch_side, c
                 patch[p, c, j] = max(1, min(side, MAX_PATCH))
 
 
-def projection_parameters(poses, scene: Scene) -> ProjectionParameters:
+_ALL_JOINTS = np.arange(N_JOINTS, dtype=np.int64)
+
+
+def projection_parameters(poses, scene: Scene, joints: np.ndarray | None = None) -> ProjectionParameters:
     """Forward kinematics and the per-joint projection inputs for a population.
 
     Parameters
     ----------
     poses : (P, 51) float64
     scene : Scene
+    joints : (K,) int64, optional
+        Compute the inputs of these joints only (the moving joints of a sub-tree render, ~5x
+        less host work for one limb); the other joints' entries are zero. All joints when
+        omitted.
 
     Returns
     -------
@@ -174,11 +183,15 @@ def projection_parameters(poses, scene: Scene) -> ProjectionParameters:
     n_poses, n_cameras = poses.shape[0], scene.n_cameras
     transforms = np.empty((n_poses, N_JOINTS, 4, 4))
     _forward_kinematics(poses, scene.offsets, scene.frames, PARENTS, transforms)
-    chi = np.empty((n_poses, n_cameras, N_JOINTS, 12))
-    cam_local = np.empty((n_poses, n_cameras, N_JOINTS, 3))
-    patch = np.empty((n_poses, n_cameras, N_JOINTS), dtype=np.int32)
-    _projection_parameters(transforms, scene.projection, scene.centers, scene.focal, scene.patch_side, chi, cam_local, patch)
-    return ProjectionParameters(chi.astype(np.float32), cam_local.astype(np.float32), patch)
+    # The kernel computes in float64 and rounds each value once as it stores it.
+    allocate = np.empty if joints is None else np.zeros
+    chi = allocate((n_poses, n_cameras, N_JOINTS, 12), dtype=np.float32)
+    cam_local = allocate((n_poses, n_cameras, N_JOINTS, 3), dtype=np.float32)
+    patch = allocate((n_poses, n_cameras, N_JOINTS), dtype=np.int32)
+    joints = _ALL_JOINTS if joints is None else np.asarray(joints, dtype=np.int64)
+    _projection_parameters(transforms, scene.projection, scene.centers, scene.focal, scene.patch_side, joints, chi,
+                           cam_local, patch)  # fmt: skip
+    return ProjectionParameters(chi, cam_local, patch)
 
 
 def fitness_from_counts(model: np.ndarray, overlap: np.ndarray, foreground: np.ndarray) -> np.ndarray:
@@ -313,7 +326,8 @@ class FitnessEvaluator:
     with sub-tree rendering (``subtree`` in the registry of :mod:`mmocap.kernels`) also implement
     ``_load_static(params, static: StaticPart)``, which rasterises the static joints of the one
     pose of ``params``, and ``_counts_moving(params, static)``, which rasterises only the moving
-    joints over that base. The defaults render every candidate in full: the same counts.
+    joints over that base and reads only their entries of ``params`` (the others are not
+    computed). The defaults render every candidate in full: the same counts.
 
     Parameters
     ----------
@@ -381,7 +395,10 @@ class FitnessEvaluator:
         if self.static is None:
             return self._counts(projection_parameters(poses, self.scene))
         self._check_static(poses)
-        return self._counts_moving(projection_parameters(poses, self.scene), self.static)
+        # A strategy with sub-tree rendering draws only the moving joints, so only theirs are computed.
+        subtree = type(self)._counts_moving is not FitnessEvaluator._counts_moving
+        joints = self.static.moving_joints if subtree else None
+        return self._counts_moving(projection_parameters(poses, self.scene, joints), self.static)
 
     def evaluate(self, poses) -> np.ndarray:
         """Fitness of each pose, ``(P, 51) float64 -> (P,) float64`` (0 = perfect match)."""
