@@ -16,8 +16,10 @@ width, row bytes and the SHA-256 of the payload) and the payload: the zlib-compr
 (column ``x`` is bit ``x % 8`` of byte ``x // 8``, little-endian bit order, rows padded to whole
 64-bit words with zeros). A file whose header or digest does not match is recomputed, never used.
 
-The fitness evaluators take ``(C, H, W)`` masks and pack them again (their ``set_masks``); reading
-a frame here unpacks its rows once.
+The tracker hands a cached frame's rows to the fitness evaluators as they are
+(:meth:`SequenceMasks.iter_packed`, ``FitnessEvaluator.set_packed_masks``): the strategies that
+count in packed words read them without unpacking and repacking; :meth:`SequenceMasks.iter_masks`
+unpacks them for users of ``(C, H, W)`` masks.
 """
 
 from __future__ import annotations
@@ -326,7 +328,8 @@ class SequenceMasks:
 
     # -- reading frames -----------------------------------------------------------------------------
 
-    def _cached_masks(self, frame: int) -> np.ndarray:
+    def _cached_rows(self, frame: int) -> np.ndarray:
+        """The frame's ``(C, H, row_bytes) uint8`` rows, from the chunks read last or read now."""
         rows = []
         for c in range(len(self.sequence.cameras)):
             index = frame + int(self.sequence.video_start[c]) - 2
@@ -338,7 +341,7 @@ class SequenceMasks:
                     chunk = next(self._compute_chunks(c, [first]))[1]  # removed or spoilt since the fill
                 held = self._chunks[c] = (first, chunk)
             rows.append(held[1][index - first])
-        return unpack_rows(np.stack(rows), self.width)
+        return np.stack(rows)
 
     def iter_masks(self, first: int, last: int) -> Iterator[tuple[int, np.ndarray]]:
         """Yield ``(frame number, (C, H, W) bool masks)`` for frames ``first..last`` (inclusive).
@@ -348,11 +351,24 @@ class SequenceMasks:
         """
         if self.cached:
             for frame in range(int(first), int(last) + 1):
-                yield frame, self._cached_masks(frame)
+                yield frame, unpack_rows(self._cached_rows(frame), self.width)
             return
         extractors = [self.extractor(c) for c in range(len(self.sequence.cameras))]
         for frame, images in self.sequence.iter_images(first, last):
             yield frame, np.stack([extractor(image) for extractor, image in zip(extractors, images)])
+
+    def iter_packed(self, first: int, last: int) -> Iterator[tuple[int, np.ndarray]]:
+        """Yield ``(frame number, (C, H, row_bytes) uint8 rows)`` for frames ``first..last`` (inclusive).
+
+        The rows of :func:`pack_rows`, for ``FitnessEvaluator.set_packed_masks``: cached, the
+        chunks' rows as they are read; not cached, each frame's masks packed once.
+        """
+        if self.cached:
+            for frame in range(int(first), int(last) + 1):
+                yield frame, self._cached_rows(frame)
+            return
+        for frame, masks in self.iter_masks(first, last):
+            yield frame, pack_rows(masks)
 
 
 def cache_folder(config) -> Path:

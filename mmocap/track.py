@@ -173,12 +173,21 @@ def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimiz
     with threadpool_limits(limits=1, user_api="blas"), atomic.open_append(files.poses) as poses_out, atomic.open_append(
         files.errors
     ) as errors_out:
-        frames = masks_source.iter_masks(int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])) if len(todo) else ()
+        # The cache's bit-packed rows go to the evaluator as they are (no unpacking and repacking);
+        # decided after the fill, which turns the cache off when it cannot be written.
+        packed = masks_source.cached
+        frames = ()
+        if len(todo):
+            span = int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])
+            frames = masks_source.iter_packed(*span) if packed else masks_source.iter_masks(*span)
         # A frame's time runs from the end of the previous frame, so it includes its masks.
         t0 = time.perf_counter()
         for frame_number, masks in frames:
             index = frame_index[int(frame_number)]
-            evaluator.set_masks(masks)
+            if packed:
+                evaluator.set_packed_masks(masks, masks_source.width)
+            else:
+                evaluator.set_masks(masks)
             masks_seconds = time.perf_counter() - t0
             result = optimizer.optimize(previous, seed=frame_seed(config.tracker.seed, int(frame_number)))
             previous = result.pose

@@ -95,6 +95,21 @@ def test_chunks_hold_rows_in_the_cpu_kernels_bit_layout(root, tmp_path):
         np.testing.assert_array_equal(rows[index % mask_cache.CHUNK], expected[c])
 
 
+@pytest.mark.parametrize("cache", [True, False])
+def test_packed_frames_are_the_frames_masks_packed(root, tmp_path, cache):
+    sequence = _sequence(root)
+    config = _config(root, tmp_path / "cache", f"output.mask_cache={str(cache).lower()}")
+    masks = mask_cache.open_masks(sequence, config)
+    masks.fill(sequence.frames)
+    assert masks.cached == cache
+    truth = _computed(sequence, config)
+    packed = dict(masks.iter_packed(int(sequence.frames[0]), int(sequence.frames[-1])))
+    assert packed.keys() == truth.keys()
+    for frame, rows in packed.items():
+        assert rows.dtype == np.uint8 and rows.shape == (2, 120, 24)  # 160 px: three 64-bit words a row
+        np.testing.assert_array_equal(rows, pack_bits(truth[frame].astype(np.uint8)).view(np.uint8))
+
+
 def test_a_killed_fill_is_completed_and_a_spoilt_file_recomputed(root, tmp_path, small_chunks, monkeypatch):
     sequence, config = _sequence(root), _config(root, tmp_path / "cache")
     truth = _computed(sequence, config)

@@ -1,7 +1,8 @@
 """The contract every fitness strategy implements, and the steps they all share.
 
 A strategy is built once per sequence (:class:`FitnessEvaluator`), gets the frame's undistorted
-foreground masks once per frame (:meth:`FitnessEvaluator.set_masks`) and then evaluates whole
+foreground masks once per frame (:meth:`FitnessEvaluator.set_masks`, or
+:meth:`FitnessEvaluator.set_packed_masks` for the mask cache's bit-packed rows) and then evaluates whole
 CMA-ES populations (:meth:`FitnessEvaluator.evaluate`). A search that moves only some joints
 fixes the rest once (:meth:`FitnessEvaluator.set_static`): strategies that support sub-tree
 rendering then rasterise only the moving joints over a base silhouette of the static ones, with
@@ -242,6 +243,42 @@ def validate_masks(masks, scene: Scene) -> np.ndarray:
     return np.ascontiguousarray(array != 0, dtype=np.uint8)
 
 
+def packed_row_bytes(width: int) -> int:
+    """Bytes of one bit-packed row of ``width`` pixels: whole 64-bit words, as :func:`pack_bits` makes."""
+    return 8 * -(-int(width) // 64)
+
+
+def validate_packed_masks(rows, width: int, scene: Scene) -> np.ndarray:
+    """Return bit-packed mask rows as a C-contiguous ``(C, H, row_bytes) uint8`` array, or raise naming ``masks``.
+
+    Parameters
+    ----------
+    rows : (C, H, row_bytes) uint8
+        :func:`pack_bits`' words as bytes (``row_bytes = 8 * ceil(W / 64)``), padding bits zero.
+    width : int
+        The pixels per row ``W``; must be the scene's.
+    scene : Scene
+
+    Only the padding bytes are read (none when ``W`` is a multiple of 64): a set padding bit
+    would count as foreground.
+    """
+    array = np.asarray(rows)
+    if isinstance(width, bool) or not isinstance(width, int | np.integer) or width != scene.width:
+        raise MmocapError(f"rows must be {scene.width} pixels wide (the cameras'), got width {width!r}", source="masks")
+    expected = (scene.n_cameras, scene.height, packed_row_bytes(scene.width))
+    if array.shape != expected:
+        raise MmocapError(f"packed rows must have shape (cameras, height, row bytes) = {expected}, got {array.shape}",
+                          source="masks")  # fmt: skip
+    if array.dtype != np.uint8:
+        raise MmocapError(f"packed rows must be uint8, got dtype {array.dtype}", source="masks")
+    array = np.ascontiguousarray(array)
+    full = scene.width // 8
+    padding = np.packbits(np.arange(expected[2] * 8) >= scene.width, bitorder="little")[full:]
+    if (array[:, :, full:] & padding).any():
+        raise MmocapError(f"packed rows have bits set past column {scene.width - 1} (padding must be 0)", source="masks")
+    return array
+
+
 def moving_closure(joints) -> np.ndarray:
     """The joints that move when ``joints`` do: them and all their descendants, ``(16,) bool``.
 
@@ -309,7 +346,9 @@ class FitnessEvaluator:
     """Base class of the fitness strategies.
 
     Subclasses implement ``_load_masks(masks (C, H, W) uint8)`` and
-    ``_counts(params: ProjectionParameters) -> (model, overlap)``, both (P, C) int64. Those
+    ``_counts(params: ProjectionParameters) -> (model, overlap)``, both (P, C) int64; those that
+    count in packed words also override ``_load_packed(rows (C, H, row_bytes) uint8)``, which
+    :meth:`set_packed_masks` calls (the default unpacks the rows for ``_load_masks``). Those
     with sub-tree rendering (``subtree`` in the registry of :mod:`mmocap.kernels`) also implement
     ``_load_static(params, static: StaticPart)``, which rasterises the static joints of the one
     pose of ``params``, and ``_counts_moving(params, static)``, which rasterises only the moving
@@ -339,6 +378,28 @@ class FitnessEvaluator:
         self.static = None
         self.foreground = masks.reshape(masks.shape[0], -1).sum(axis=1, dtype=np.int64)
         self._load_masks(masks)
+
+    def set_packed_masks(self, rows, width: int) -> None:
+        """Set the frame's foreground masks from bit-packed rows, as the mask cache keeps them.
+
+        Parameters
+        ----------
+        rows : (C, H, 8 * ceil(W / 64)) uint8
+            :func:`pack_bits`' 64-bit words as bytes (column ``x`` is bit ``x % 8`` of byte
+            ``x // 8``), padding bits zero. The evaluator may keep a view of them: leave them
+            unchanged until the next masks are set.
+        width : int
+            ``W``, the cameras' image width.
+
+        The same as :meth:`set_masks` of the unpacked masks (counts, fitness, the static part
+        cleared), without unpacking them for the strategies that count in packed words.
+        """
+        rows = validate_packed_masks(rows, width, self.scene)
+        self.static = None
+        # Every row is whole 64-bit words; popcounts of words are fewer than of bytes.
+        words = np.bitwise_count(rows.view(np.uint64))
+        self.foreground = words.reshape(words.shape[0], -1).sum(axis=1, dtype=np.int64)
+        self._load_packed(rows)
 
     def set_static(self, pose, moving_joints) -> None:
         """Hold every joint but ``moving_joints`` (and their descendants) at ``pose`` until cleared.
@@ -412,6 +473,10 @@ class FitnessEvaluator:
     def _counts_moving(self, params: ProjectionParameters, static: StaticPart) -> tuple[np.ndarray, np.ndarray]:
         """Counts with the static part set; the default renders every joint (the same counts)."""
         return self._counts(params)
+
+    def _load_packed(self, rows: np.ndarray) -> None:
+        """Take validated ``(C, H, row_bytes) uint8`` rows; the default unpacks them for ``_load_masks``."""
+        self._load_masks(np.unpackbits(rows, axis=2, count=self.scene.width, bitorder="little"))
 
     def _load_masks(self, masks: np.ndarray) -> None:
         raise NotImplementedError

@@ -726,6 +726,11 @@ class SimdEvaluator(_CpuEvaluator):
         packed = pack_bits(masks)
         self._fg = packed.reshape(packed.shape[0], -1)
 
+    def _load_packed(self, rows: np.ndarray) -> None:
+        # The rows are pack_bits' uint64 words as bytes: viewed, copied only if misaligned.
+        words = np.require(rows.view("<u8"), dtype=np.uint64, requirements=["C", "A"])
+        self._fg = words.reshape(words.shape[0], -1)
+
     def _layout_args(self):
         layout = self._layout
         return (layout.soa, layout.joint_cluster, layout.cluster_start, layout.cones, layout.corners, self._spare, self._fg)

@@ -1,7 +1,7 @@
 """The GPU strategies ``cuda`` and ``multi-cuda`` (paper section 5, Code 4), with numba.cuda.
 
 Both implement the private part of :class:`~mmocap.kernels.base.FitnessEvaluator` only
-(``_load_masks`` and ``_counts``), so the base class's guards, pose validation, shared
+(``_load_masks``, ``_load_packed`` and ``_counts``), so the base class's guards, pose validation, shared
 projection parameters and sub-tree fallback (full renders after ``set_static``) serve them as
 they serve the CPU strategies.
 
@@ -13,7 +13,9 @@ Data movement
   toolkit fails here, with one line, instead of in the first generation.
 - :meth:`~mmocap.kernels.base.FitnessEvaluator.set_masks`: the frame's masks, bit-packed into
   ``(C, H, ceil(W / 32)) uint32`` (32x less to read than bytes when counting, and the same layout
-  as the silhouettes, so that ``popc(m & f)`` counts 32 pixels at once), once per frame.
+  as the silhouettes, so that ``popc(m & f)`` counts 32 pixels at once), once per frame;
+  :meth:`~mmocap.kernels.base.FitnessEvaluator.set_packed_masks` uploads the mask cache's rows,
+  which hold those very words, without repacking them.
 - per generation: the base class's projection parameters go in as they are (chi, camera-local
   centres and patch sides: 7 KiB a pose at 7 cameras, on the evaluator's stream), one kernel
   launch, and one ``P x C x 8`` int32 record per (pose, camera) comes back with ``|M|`` and
@@ -450,7 +452,16 @@ class CudaEvaluator(FitnessEvaluator):
         return [0]
 
     def _load_masks(self, masks: np.ndarray) -> None:
-        bits = pack_bits(masks, 32)
+        self._upload(pack_bits(masks, 32))
+
+    def _load_packed(self, rows: np.ndarray) -> None:
+        # The same bits as uint32 words (little-endian); rows hold whole 64-bit words, one
+        # uint32 more than the kernel's ceil(W / 32) when that is odd, and then are copied once.
+        words = rows.view("<u4").astype(np.uint32, copy=False)
+        self._upload(np.ascontiguousarray(words[:, :, : -(-self.scene.width // 32)]))
+
+    def _upload(self, bits: np.ndarray) -> None:
+        """Copy ``(C, H, ceil(W / 32)) uint32`` foreground bits to every device."""
         for worker in self._workers:
             try:
                 worker.load_masks(bits)
