@@ -297,6 +297,17 @@ def test_masks_reload_between_frames_and_buffers_clear_between_generations():
     np.testing.assert_array_equal(evaluator.evaluate(poses), ref.evaluate(poses))
 
 
+@device
+@pytest.mark.parametrize("width", [40, 80])  # rows of 2 uint32 words, as the kernel reads; rows of 4 for its 3
+def test_packed_rows_upload_as_the_kernels_words_with_the_reference_counts(width):
+    body, cameras, masks, poses = tiny_scene(500, width, 30, n_cameras=2, n_poses=2, seed=8)
+    evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
+    evaluator.set_packed_masks(base.pack_bits(masks).view(np.uint8), width)
+    assert evaluator.foreground.tolist() == masks.reshape(2, -1).sum(axis=1).tolist()
+    model, _ = _assert_matches_reference(evaluator, body, cameras, masks, poses)
+    assert model.min() > 0
+
+
 def _assert_scratch_clean(evaluator):
     for worker in evaluator._workers:
         assert scratch_problems(*worker.scratch()) == [], worker.name
