@@ -141,26 +141,53 @@ def test_fused_kernels_give_numpys_bits():
     rng = np.random.default_rng(3)
     image = (rng.random((7, 9, 3)) * 300).astype(np.float32)
     noise = rng.standard_normal((7, 9), dtype=np.float32)
-    raw = image[..., 1].copy()
-    sigma = np.sqrt(2.0 + 0.025 * np.clip(raw, 0.0, None))
-    expected = np.clip(np.rint(raw + sigma * noise), 0, 255).astype(np.uint8)
-    np.testing.assert_array_equal(raster.quantise_with_noise(raw, noise), expected)
+
+    def quantised(raw):
+        sigma = np.sqrt(2.0 + 0.025 * np.clip(raw, 0.0, None))
+        return np.clip(np.rint(raw + sigma * noise), 0, 255).astype(np.uint8)
+
+    np.testing.assert_array_equal(raster.quantise_with_noise(image[..., 1].copy(), noise), quantised(image[..., 1]))
     mosaic = np.empty((7, 9), np.float32)
     mosaic[0::2, 0::2], mosaic[0::2, 1::2] = image[0::2, 0::2, 2], image[0::2, 1::2, 1]
     mosaic[1::2, 0::2], mosaic[1::2, 1::2] = image[1::2, 0::2, 1], image[1::2, 1::2, 0]
-    np.testing.assert_array_equal(raster.bayer_mosaic(image), mosaic)
+    np.testing.assert_array_equal(raster.mosaic_with_noise(image, noise), quantised(mosaic))
     gain = np.array([1.01, 0.97, 1.03], np.float32)
-    scaled = image.copy()
-    raster.scale_channels(scaled, gain)
+    scaled = np.empty_like(image)
+    assert raster.scale_channels(image, gain, scaled) is scaled
     np.testing.assert_array_equal(scaled, image * gain)
+    # The shadow on the lit room: darkened first, then lit, as two NumPy passes round it.
     floor = rng.random((7, 9)) < 0.5
     soft = rng.random((4, 5)).astype(np.float32)
-    darkened, window = image.copy(), np.zeros((7, 9), np.float32)
+    window = np.zeros((7, 9), np.float32)
     window[2:6, 3:8] = soft
-    raster.darken_floor(darkened, floor, soft, 2, 3, np.float32(0.4))
+    raster.darken_floor(scaled, image, floor, soft, 2, 3, np.float32(0.4), gain)
     reference = image.copy()
     reference[floor] *= (1.0 - 0.4 * window[floor])[:, None]
-    np.testing.assert_array_equal(darkened, reference)
+    np.testing.assert_array_equal(scaled, reference * gain)
+
+
+def test_the_body_is_lit_packed_and_its_buffers_restored():
+    rng = np.random.default_rng(5)
+    image = (rng.random((5, 11, 3)) * 300).astype(np.float32)
+    labels = (rng.random((5, 11)) < 0.4).astype(np.int32)
+    depth = rng.random((5, 11)) + 1.0
+    zbuf = np.where(labels == 1, 0.5, depth)  # the body drew nearer than the room where it is labelled
+    gain = np.array([1.01, 0.97, 1.03], np.float32)
+    packed = np.empty((5, 2), np.uint8)
+    expected = np.where((labels == 1)[..., None], image * gain, image)
+    silhouette = labels == 1
+    raster.finish_body(image, labels, zbuf, depth, gain, packed)
+    np.testing.assert_array_equal(image, expected)
+    np.testing.assert_array_equal(packed, np.packbits(silhouette, axis=1))
+    assert not labels.any()
+    np.testing.assert_array_equal(zbuf, depth)
+
+
+def test_point_box_spans_the_points_in_front_of_the_camera():
+    uv = np.array([[5.0, 1.0], [-3.0, 8.0], [100.0, -50.0], [np.nan, 2.0], [2.0, np.inf]])
+    depth = np.array([1.0, 2.0, raster.NEAR / 2, 1.0, 1.0])  # the third lies too near
+    assert raster.point_box(uv, depth) == (-3.0, 1.0, 5.0, 8.0)
+    assert raster.point_box(uv[2:], depth[2:]) is None
 
 
 def test_vertex_normals_are_the_area_weighted_cross_products():

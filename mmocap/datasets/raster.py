@@ -121,11 +121,41 @@ def vertex_normals(vertices, faces):
 
 
 @numba.njit(cache=True, nogil=True)
-def darken_floor(image, floor, soft, r0, c0, strength):
-    """``image[floor] *= 1 - strength * soft`` over the window of ``soft (h, w) float32`` at ``(r0, c0)``.
+def point_box(uv, depth):
+    """The box ``(u_lo, v_lo, u_hi, v_hi)`` of the image points in front of the camera, or None.
 
-    The float32 arithmetic of NumPy's ``image[floor] *= (1.0 - strength * soft[floor])[:, None]``
-    in the same order, so the images are the same bits; outside the window ``soft`` is 0.
+    Points with ``depth`` (V,) float64 above :data:`NEAR` and finite ``uv`` (V, 2) float64 count:
+    the extent of the triangles :func:`rasterize` can draw.
+    """
+    u_lo, v_lo, u_hi, v_hi = np.inf, np.inf, -np.inf, -np.inf
+    for i in range(uv.shape[0]):
+        u, v = uv[i, 0], uv[i, 1]
+        if depth[i] > NEAR and np.isfinite(u) and np.isfinite(v):
+            u_lo, v_lo, u_hi, v_hi = min(u_lo, u), min(v_lo, v), max(u_hi, u), max(v_hi, v)
+    if u_lo > u_hi:
+        return None
+    return u_lo, v_lo, u_hi, v_hi
+
+
+@numba.njit(cache=True, nogil=True)
+def scale_channels(source, gain, out):
+    """``out = source * gain``: ``(H, W, C) float32`` C-contiguous arrays, ``gain (C,) float32``; returns ``out``."""
+    flat, into = source.reshape(-1, source.shape[2]), out.reshape(-1, out.shape[2])
+    for k in range(source.shape[2]):
+        g = gain[k]
+        for i in range(flat.shape[0]):
+            into[i, k] = flat[i, k] * g
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def darken_floor(image, room, floor, soft, r0, c0, strength, gain):
+    """``image[floor] = room[floor] * (1 - strength * soft) * gain`` over the window of ``soft (h, w)
+    float32`` at ``(r0, c0)``; ``image`` and ``room`` (H, W, C) float32, ``gain`` (C,) float32.
+
+    The float32 arithmetic of NumPy's ``image = room.copy()``, ``image[floor] *= (1.0 - strength *
+    soft[floor])[:, None]``, ``image *= gain`` in the same order, so the images are the same bits;
+    outside the window ``soft`` is 0 and ``image`` is ``room * gain`` already.
     """
     one = np.float32(1.0)
     for i in range(soft.shape[0]):
@@ -133,29 +163,51 @@ def darken_floor(image, floor, soft, r0, c0, strength):
             if floor[r0 + i, c0 + j]:
                 factor = one - strength * soft[i, j]
                 for k in range(image.shape[2]):
-                    image[r0 + i, c0 + j, k] *= factor
+                    image[r0 + i, c0 + j, k] = (room[r0 + i, c0 + j, k] * factor) * gain[k]
 
 
 @numba.njit(cache=True, nogil=True)
-def scale_channels(image, gain):
-    """``image (H, W, C) float32 *= gain (C,) float32``, in place (C-contiguous ``image``)."""
-    flat = image.reshape(-1, image.shape[2])
-    for k in range(image.shape[2]):
-        g = gain[k]
-        for i in range(flat.shape[0]):
-            flat[i, k] *= g
+def finish_body(image, labels, zbuf, depth, gain, packed):
+    """After :func:`rasterize` drew the body (label 1) over the lit room: scale its pixels by
+    ``gain`` (C,) float32 as the rest of ``image`` (H, W, C) float32 already is, pack its
+    silhouette into ``packed`` (H, ceil(W / 8)) uint8 (``np.packbits(labels == 1, axis=1)``'s
+    bits), and leave ``labels`` (H, W) int32 at 0 and ``zbuf`` (H, W) float64 at ``depth`` again
+    (the pixels the body drew are exactly those it labelled), ready for the next frame.
+    """
+    height, width = labels.shape
+    for r in range(height):
+        for b in range(packed.shape[1]):
+            bits = 0
+            for c in range(8 * b, min(8 * b + 8, width)):
+                if labels[r, c] == 1:
+                    bits |= 0x80 >> (c - 8 * b)
+                    for k in range(image.shape[2]):
+                        image[r, c, k] *= gain[k]
+                    labels[r, c] = 0
+                    zbuf[r, c] = depth[r, c]
+            packed[r, b] = bits
 
 
 @numba.njit(cache=True, nogil=True)
-def bayer_mosaic(image):
-    """The RGGB raw image ``(H, W) float32`` of a BGR ``(H, W, 3) float32`` image."""
+def _quantise(x, noise):
+    """One pixel of :func:`quantise_with_noise` (float32 in, uint8 out)."""
+    sigma = np.sqrt(np.float32(2.0) + np.float32(0.025) * max(x, np.float32(0.0)))
+    y = np.rint(x + sigma * noise)
+    return np.uint8(min(max(y, np.float32(0.0)), np.float32(255.0)))
+
+
+@numba.njit(cache=True, nogil=True)
+def mosaic_with_noise(image, noise):
+    """The RGGB raw image of a BGR ``(H, W, 3) float32`` image, through :func:`quantise_with_noise`:
+    ``(H, W) uint8`` (one pass: no float32 raw image in between)."""
     height, width = image.shape[:2]
-    raw = np.empty((height, width), np.float32)
+    out = np.empty((height, width), np.uint8)
     for r in range(height):
         for c in range(width):
             # R at even row and column, B at odd/odd, G elsewhere (BGR channel 2, 0, 1).
-            raw[r, c] = image[r, c, 2 if (r % 2 == 0 and c % 2 == 0) else (0 if (r % 2 == 1 and c % 2 == 1) else 1)]
-    return raw
+            k = 2 if (r % 2 == 0 and c % 2 == 0) else (0 if (r % 2 == 1 and c % 2 == 1) else 1)
+            out[r, c] = _quantise(image[r, c, k], noise[r, c])
+    return out
 
 
 @numba.njit(cache=True, nogil=True)
@@ -166,13 +218,9 @@ def quantise_with_noise(raw, noise):
     operation as NumPy computes it (same bits).
     """
     out = np.empty(raw.shape, np.uint8)
-    two, slope, zero, top = np.float32(2.0), np.float32(0.025), np.float32(0.0), np.float32(255.0)
     for r in range(raw.shape[0]):
         for c in range(raw.shape[1]):
-            x = raw[r, c]
-            sigma = np.sqrt(two + slope * max(x, zero))
-            y = np.rint(x + sigma * noise[r, c])
-            out[r, c] = np.uint8(min(max(y, zero), top))
+            out[r, c] = _quantise(raw[r, c], noise[r, c])
     return out
 
 
@@ -365,6 +413,24 @@ def raycast_room(origin, rays, optical_axis, room, boxes, palette, light, ambien
             depth[r, c] = t_hit * (d[0] * optical_axis[0] + d[1] * optical_axis[1] + d[2] * optical_axis[2])
 
 
+# The lens model of mmocap.camera compiled as it is: the same operations in the same order on
+# scalars as NumPy makes on arrays, so the rays (and the images) keep their bits.
+_distort_one = numba.njit(cache=True, nogil=True)(distort_normalized)
+
+
+@numba.njit(cache=True, nogil=True)
+def _undistort(xd, yd, dist, iterations, x, y):
+    """Fixed-point inversion of the lens model, pixel by pixel: ``(N,) float64`` distorted
+    normalised coordinates ``xd, yd`` to ideal ``x, y`` (written). One pass over the grid instead
+    of 30 of NumPy's, each of a dozen full-grid temporaries."""
+    for i in range(xd.shape[0]):
+        xi, yi = xd[i], yd[i]
+        for _ in range(iterations):
+            dx, dy = _distort_one(xi, yi, dist)
+            xi, yi = xi + (xd[i] - dx), yi + (yd[i] - dy)
+        x[i], y[i] = xi, yi
+
+
 def undistorted_rays(camera: Camera, iterations: int = 30) -> np.ndarray:
     """World directions of the rays through the centres of every pixel of ``camera``.
 
@@ -381,9 +447,7 @@ def undistorted_rays(camera: Camera, iterations: int = 30) -> np.ndarray:
     rows, cols = np.mgrid[0 : camera.height, 0 : camera.width].astype(np.float64)
     yd = (rows - K[1, 2]) / K[1, 1]
     xd = (cols - K[0, 2] - K[0, 1] * yd) / K[0, 0]
-    x, y = xd.copy(), yd.copy()
-    for _ in range(iterations):
-        dx, dy = distort_normalized(x, y, camera.dist)
-        x, y = x + (xd - dx), y + (yd - dy)
+    x, y = np.empty_like(xd), np.empty_like(yd)
+    _undistort(xd.ravel(), yd.ravel(), np.asarray(camera.dist, dtype=np.float64), iterations, x.ravel(), y.ravel())
     directions = np.stack([x, y, np.ones_like(x)], axis=-1) @ camera.R  # R.T @ d per pixel
     return directions / np.linalg.norm(directions, axis=-1, keepdims=True)

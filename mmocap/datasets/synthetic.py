@@ -241,9 +241,14 @@ class _CameraRenderer:
         self._cover = np.zeros(shape, np.int32)
         self._far = np.full(shape, np.inf)
         self._unused = np.zeros(shape + (1,), np.float32)  # the shadow pass's colour output, never read
+        # Reused every frame (fresh arrays of this size cost page faults): the lit image and its
+        # blur, and the body's z-buffer and labels, which finish_body leaves as they start.
+        self._image, self._blurred = np.empty_like(self.room), np.empty_like(self.room)
+        self._zbuf, self._labels = self.depth.copy(), np.zeros(shape, np.int32)
 
-    def _shadow(self, image: np.ndarray, shadow_points: np.ndarray, faces: np.ndarray) -> None:
-        """Darken the floor under the soft shadow of ``shadow_points``, in place.
+    def _shadow(self, image: np.ndarray, shadow_points: np.ndarray, faces: np.ndarray, gain: np.ndarray) -> None:
+        """Darken the floor under the soft shadow of ``shadow_points``: ``image`` (the room lit by
+        ``gain``) gets ``room * (1 - strength * shadow) * gain`` there, in place.
 
         Only a window around the shadow is touched: the triangles lie inside the box of their
         projected vertices, and the blur runs on that box widened by twice the kernel radius of
@@ -252,13 +257,12 @@ class _CameraRenderer:
         """
         cam, cover, far = self.camera, self._cover, self._far
         uv, depth = cam.project(shadow_points), cam.to_camera(shadow_points)[:, 2]
-        seen = uv[depth > raster.NEAR]
-        seen = seen[np.isfinite(seen).all(axis=1)]
+        box = raster.point_box(uv, depth)
         height, width = cover.shape
-        if len(seen) == 0:
+        if box is None:
             return
         margin = 2 * _blur_radius(self.shadow_sigma) + 1
-        (u_lo, v_lo), (u_hi, v_hi) = seen.min(axis=0), seen.max(axis=0)
+        u_lo, v_lo, u_hi, v_hi = box
         r0, r1 = max(int(np.floor(v_lo)) - margin, 0), min(int(np.ceil(v_hi)) + 1 + margin, height)
         c0, c1 = max(int(np.floor(u_lo)) - margin, 0), min(int(np.ceil(u_hi)) + 1 + margin, width)
         if r0 >= r1 or c0 >= c1:
@@ -266,28 +270,32 @@ class _CameraRenderer:
         raster.rasterize(uv, depth, faces, np.zeros((shadow_points.shape[0], 1), np.float32), 1, self._unused, far, cover)
         window = cover[r0:r1, c0:c1]
         soft = cv2.GaussianBlur(window.astype(np.float32), (0, 0), self.shadow_sigma)
-        raster.darken_floor(image, self.floor, soft, r0, c0, np.float32(_SHADOW_STRENGTH))
+        raster.darken_floor(image, self.room, self.floor, soft, r0, c0, np.float32(_SHADOW_STRENGTH), gain)
         window[:] = 0  # the buffers are clean again for the next frame
         far[r0:r1, c0:c1] = np.inf
 
     def frame(self, vertices, shadow_points, faces, colors, gain, noise) -> tuple[np.ndarray, np.ndarray | None]:
-        """Render one image (uint8, (H, W, 3) BGR or (H, W) grey) and the true silhouette (H, W) bool.
+        """Render one image (uint8, (H, W, 3) BGR or (H, W) grey) and the true silhouette as
+        ``np.packbits`` rows ``(H, ceil(W / 8)) uint8`` (None without a body).
 
         ``noise (H, W) float32``: the frame's standard normal sensor noise (drawn by the caller,
         camera after camera, so that the stream does not depend on the threads).
         """
         cam = self.camera
-        image = self.room.copy()
+        gain = gain.astype(np.float32)
+        # The lighting gain goes on as each pixel is made (room, shadow, body), one pass fewer
+        # over the image, in the order that a gain pass after the others rounds: the same bits.
+        image = raster.scale_channels(self.room, gain, self._image)
         if shadow_points is not None:
-            self._shadow(image, shadow_points, faces)
-        labels = None
+            self._shadow(image, shadow_points, faces, gain)
+        packed = None
         if vertices is not None:
-            labels = np.zeros(self.depth.shape, np.int32)
             raster.rasterize(cam.project(vertices), cam.to_camera(vertices)[:, 2], faces, colors, 1, image,
-                             self.depth.copy(), labels)  # fmt: skip
-        raster.scale_channels(image, gain.astype(np.float32))
-        image = cv2.GaussianBlur(image, (0, 0), 0.6 * max(self.scale, 0.5))
-        return self._sensor(image, noise), None if labels is None else labels == 1
+                             self._zbuf, self._labels)  # fmt: skip
+            packed = np.empty((cam.height, (cam.width + 7) // 8), np.uint8)
+            raster.finish_body(image, self._labels, self._zbuf, self.depth, gain, packed)
+        blurred = cv2.GaussianBlur(image, (0, 0), 0.6 * max(self.scale, 0.5), dst=self._blurred)
+        return self._sensor(blurred, noise), packed
 
     def background(self, gain, noise) -> np.ndarray:
         """One frame of the empty room (uint8)."""
@@ -295,9 +303,9 @@ class _CameraRenderer:
 
     def _sensor(self, image: np.ndarray, noise: np.ndarray) -> np.ndarray:
         """Bayer mosaic (colour) or grey conversion, signal-dependent noise, quantisation."""
-        raw = raster.bayer_mosaic(image) if self.camera.is_color else cv2.cvtColor(image, cv2.COLOR_BGR2GRAY)
-        raw = raster.quantise_with_noise(raw, noise)
-        return cv2.cvtColor(raw, cv2.COLOR_BayerBG2BGR) if self.camera.is_color else raw
+        if self.camera.is_color:
+            return cv2.cvtColor(raster.mosaic_with_noise(image, noise), cv2.COLOR_BayerBG2BGR)
+        return raster.quantise_with_noise(cv2.cvtColor(image, cv2.COLOR_BGR2GRAY), noise)
 
 
 class _VideoWriter:
@@ -429,7 +437,7 @@ def _render_frames(pool, renderers, paths, shown, mesh, poses, faces, albedo, ga
             rendered = pool.map(_CameraRenderer.frame, renderers, repeat(vertices), repeat(shadow), repeat(faces),
                                 repeat(colors), repeat(gains[k]), noise)  # fmt: skip
             for c, (image, mask) in enumerate(rendered):
-                masks[c][k] = np.packbits(mask, axis=1)
+                masks[c][k] = mask
                 writers[c].write(image)
             if progress is not None:
                 progress(1)
