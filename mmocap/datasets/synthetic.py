@@ -563,9 +563,9 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
 
 
 #: CPU seconds to render and encode one megapixel of video (frames and backgrounds) and to set up
-#: a camera (its ray-cast room), from the measurement in docs/data.md (0.068 s/MP, 0.6 s); and
-#: the bytes per pixel of the videos of these scenes (colour, grey).
-RENDER_SECONDS_PER_MEGAPIXEL, SETUP_SECONDS_PER_CAMERA = 0.07, 0.6
+#: a camera (its pixel rays and ray-cast room), from the measurement in docs/data.md (0.071 s/MP,
+#: 0.22 s); and the bytes per pixel of the videos of these scenes (colour, grey).
+RENDER_SECONDS_PER_MEGAPIXEL, SETUP_SECONDS_PER_CAMERA = 0.07, 0.22
 BYTES_PER_PIXEL = {True: 1.55, False: 0.49}
 
 
