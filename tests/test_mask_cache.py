@@ -215,3 +215,56 @@ def test_mmocap_masks_writes_what_the_tracker_sees_with_the_config(root, tmp_pat
     np.testing.assert_array_equal(written, expected)
     default = camera_extractor(sequence, 0, _config(root, tmp_path).background)(dict(sequence.iter_images(7, 7))[7][0])
     assert written.sum() < default.sum()  # the erosion the tracker would apply is there
+
+
+def test_prefetched_keeps_the_order_and_computes_the_next_item_while_the_current_one_is_used():
+    import threading
+
+    from mmocap.mask_cache import prefetched
+
+    made = {i: threading.Event() for i in range(4)}
+
+    def items():
+        for i in range(4):
+            made[i].set()
+            yield i
+
+    seen = []
+    for item in prefetched(items()):
+        seen.append(item)
+        if item < 3:
+            # The next item is made without being asked for: the thread works ahead.
+            assert made[item + 1].wait(timeout=10)
+    assert seen == [0, 1, 2, 3]
+
+
+def test_prefetched_raises_the_producers_error_in_place_and_stops_its_thread_when_closed():
+    import threading
+
+    from mmocap.mask_cache import prefetched
+
+    def failing():
+        yield "first"
+        raise OSError("video unreadable")
+
+    stream = prefetched(failing())
+    assert next(stream) == "first"
+    with pytest.raises(OSError, match="video unreadable"):
+        next(stream)
+
+    closed = threading.Event()
+
+    def endless():
+        try:
+            i = 0
+            while True:
+                yield i
+                i += 1
+        finally:
+            closed.set()
+
+    stream = prefetched(endless())
+    assert [next(stream) for _ in range(3)] == [0, 1, 2]
+    stream.close()
+    assert closed.is_set()  # the source was closed and the thread joined
+    assert not any(t.name == "mmocap-prefetch" for t in threading.enumerate())
