@@ -136,6 +136,46 @@ class StageConfig(_Strict):
     population: int | None = Field(None, ge=2, description="CMA-ES population; null: pycma's default for its dimension")
 
 
+class PsoConfig(_Strict):
+    """``tracker.optimizer: pso``: constriction PSO, global best (Clerc & Kennedy 2002)."""
+
+    chi: float = Field(0.7298, gt=0, le=1, description="constriction factor")
+    c1: float = Field(2.05, ge=0, description="cognitive coefficient (pull to a particle's own best)")
+    c2: float = Field(2.05, ge=0, description="social coefficient (pull to the swarm's best)")
+    velocity: float = Field(2.0, gt=0, description="velocity limit per coordinate, in its initial step sizes")
+
+
+class DeConfig(_Strict):
+    """``tracker.optimizer: de``: DE/rand/1/bin (Storn & Price 1997)."""
+
+    f: float = Field(0.5, gt=0, le=2, description="differential weight F")
+    cr: float = Field(0.9, ge=0, le=1, description="crossover probability CR")
+
+
+class ApfConfig(_Strict):
+    """``tracker.optimizer: apf``: the annealed particle filter (Deutscher & Reid 2005)."""
+
+    layers: int = Field(10, ge=1, le=100, description="annealing layers (fewer where a stage's budget holds fewer populations)")
+    survival: float = Field(0.5, gt=0, lt=1, description="survival rate alpha of a layer; the diffusion shrinks by it per layer")
+
+
+OPTIMIZER_OPTIONS = {"pso": PsoConfig, "de": DeConfig, "apf": ApfConfig}
+"""The optimisers with options, each under ``tracker.<name>``."""
+
+
+def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
+    """A config dict (:func:`config_to_dict`) without what cannot change the poses: the options of
+    the optimisers ``tracker.optimizer`` does not name, and the key itself when it is the default
+    CMA-ES, so that digests of CMA-ES runs are those from before the other optimisers."""
+    tracker = dict(data.get("tracker") or {})
+    for name in OPTIMIZER_OPTIONS:
+        if tracker.get("optimizer") != name:
+            tracker.pop(name, None)
+    if tracker.get("optimizer") == "cmaes":
+        tracker.pop("optimizer")
+    return dict(data, tracker=tracker)
+
+
 class TrackerConfig(_Strict):
     """The optimiser and the fitness strategy."""
 
@@ -147,6 +187,13 @@ class TrackerConfig(_Strict):
     )
     search: Literal["flat", "hierarchical"] = Field("hierarchical", description="flat: one CMA-ES over all 39 parameters; "
                                                      "hierarchical: the body part by part (docs/tracking.md)")
+    optimizer: Literal["cmaes", "pso", "de", "apf"] = Field(
+        "cmaes", description="stage optimiser of either search: cmaes (pycma), pso, de or apf, with options under "
+        "tracker.pso, tracker.de, tracker.apf (docs/tracking.md)"
+    )
+    pso: PsoConfig = PsoConfig()
+    de: DeConfig = DeConfig()
+    apf: ApfConfig = ApfConfig()
     hierarchy: str | tuple[StageConfig, ...] = Field(
         "6-step", description="hierarchical search: 6-step, 12-step, or a list of stages {joints, share, sigma_scale, population}"
     )

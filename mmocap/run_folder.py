@@ -33,7 +33,7 @@ from typing import Any
 import numpy as np
 
 from mmocap import atomic
-from mmocap.config import TrackConfig, config_to_dict, parse_track_config
+from mmocap.config import TrackConfig, config_to_dict, parse_track_config, pose_relevant
 from mmocap.errors import MmocapError
 from mmocap.skeleton import PARAM_NAMES
 
@@ -52,7 +52,7 @@ def error_columns(marker_names: Sequence[str]) -> tuple[str, ...]:
 
 def config_digest(config: TrackConfig) -> str:
     """Hash of everything that changes the poses (not the output folder)."""
-    data = config_to_dict(config)
+    data = pose_relevant(config_to_dict(config))
     data.pop("output")
     return hashlib.sha256(json.dumps(data, sort_keys=True).encode()).hexdigest()[:16]
 

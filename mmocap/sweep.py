@@ -46,7 +46,16 @@ from typing import Any
 from pydantic import BaseModel, ConfigDict, ValidationError
 
 from mmocap import atomic
-from mmocap.config import TrackConfig, config_error, config_to_dict, located_errors, parse_track_config, read_yaml, set_dotted
+from mmocap.config import (
+    TrackConfig,
+    config_error,
+    config_to_dict,
+    located_errors,
+    parse_track_config,
+    pose_relevant,
+    read_yaml,
+    set_dotted,
+)
 from mmocap.errors import MmocapError
 
 SWEEP_FORMAT = 1
@@ -388,7 +397,8 @@ def _open_folder(sweep: Sweep) -> None:
 
 def _same_base(previous: dict[str, Any], current: dict[str, Any]) -> bool:
     """Whether two sweep.json records have the same base, leaving out what either grid gives."""
-    bases = [copy.deepcopy(previous.get("base") or {}), copy.deepcopy(current["base"])]
+    # Without the options of optimisers the base does not use: a record from before they existed matches.
+    bases = [pose_relevant(copy.deepcopy(previous.get("base") or {})), pose_relevant(copy.deepcopy(current["base"]))]
     grid_keys = set(previous.get("grid") or {}) | set(current["grid"])
     for base in bases:
         for key in grid_keys:

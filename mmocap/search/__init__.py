@@ -1,7 +1,8 @@
-"""Per-frame pose searches: ``flat`` (one CMA-ES run over the 39 free parameters) and
+"""Per-frame pose searches: ``flat`` (one stage over the 39 free parameters) and
 ``hierarchical`` (the body part by part, :mod:`mmocap.search.hierarchy`), behind one interface:
 ``search.optimize(start (51,), seed) -> FrameResult``, exactly ``tracker.evaluations`` fitness
-evaluations per frame, all randomness from the seed.
+evaluations per frame, all randomness from the seed. Either runs its stages with the stage
+optimiser ``tracker.optimizer`` names (:data:`OPTIMIZERS`).
 """
 
 from __future__ import annotations
@@ -13,9 +14,10 @@ from mmocap.search.flat import FrameOptimizer
 from mmocap.search.hierarchy import HierarchicalSearch, StageSpec, builtin_stages, plan_stages
 
 SEARCHES = ("flat", "hierarchical")
+OPTIMIZERS = ("cmaes", "pso", "de", "apf")
 
-__all__ = ["SEARCHES", "FrameOptimizer", "FrameResult", "HierarchicalSearch", "StageOptimizer", "StageOutcome",
-           "StageProblem", "StageSpec", "make_plan", "make_search", "stage_specs"]  # fmt: skip
+__all__ = ["OPTIMIZERS", "SEARCHES", "FrameOptimizer", "FrameResult", "HierarchicalSearch", "StageOptimizer", "StageOutcome",
+           "StageProblem", "StageSpec", "make_optimizer", "make_plan", "make_search", "stage_specs"]  # fmt: skip
 
 
 def stage_specs(hierarchy) -> tuple[StageSpec, ...]:
@@ -29,9 +31,29 @@ def make_search(tracker, evaluator, lower: np.ndarray, upper: np.ndarray, dof_ma
     """The search ``tracker`` (a ``TrackerConfig``) asks for, over ``evaluator``'s fitness."""
     sigma = np.full(len(lower), tracker.sigma_rotation)
     sigma[:3] = tracker.sigma_translation
+    optimizer = make_optimizer(tracker)
     if tracker.search == "flat":
-        return FrameOptimizer(evaluator.evaluate, lower, upper, dof_mask, sigma, tracker.evaluations, tracker.population)
-    return HierarchicalSearch(evaluator, lower, upper, sigma, make_plan(tracker, dof_mask))
+        return FrameOptimizer(evaluator.evaluate, lower, upper, dof_mask, sigma, tracker.evaluations, tracker.population,
+                              optimizer)  # fmt: skip
+    return HierarchicalSearch(evaluator, lower, upper, sigma, make_plan(tracker, dof_mask), optimizer)
+
+
+def make_optimizer(tracker) -> StageOptimizer | None:
+    """The stage optimiser ``tracker.optimizer`` names, with its options (``tracker.pso`` ...);
+    None for ``cmaes``, which leaves each search its own CMA-ES (plain CMA in the hierarchical one)."""
+    if tracker.optimizer == "pso":
+        from mmocap.search.pso import Pso
+
+        return Pso(**tracker.pso.model_dump())
+    if tracker.optimizer == "de":
+        from mmocap.search.de import De
+
+        return De(**tracker.de.model_dump())
+    if tracker.optimizer == "apf":
+        from mmocap.search.apf import Apf
+
+        return Apf(**tracker.apf.model_dump())
+    return None
 
 
 def make_plan(tracker, dof_mask: np.ndarray | None = None) -> list:
