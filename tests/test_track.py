@@ -154,6 +154,43 @@ def test_interrupted_flat_run_resumes_to_the_same_poses(sequence_root, tmp_path)
     assert (pd.read_csv(resumed / "poses.csv")["evaluations"] == 140).all()
 
 
+@pytest.mark.slow
+@pytest.mark.parametrize("optimizer", ["pso", "de", "apf"])
+@pytest.mark.parametrize("search", ["hierarchical", "flat"])
+def test_other_optimizers_track_inside_the_joint_limits(sequence_root, tmp_path, optimizer, search):
+    from mmocap.skeleton import load_joint_limits
+
+    folder = tmp_path / "run"
+    summary = run_track(_config(sequence_root, folder, f"tracker.optimizer={optimizer}", f"tracker.search={search}",
+                                "sequence.last_frame=8"), progress=False)  # fmt: skip
+    poses = pd.read_csv(folder / "poses.csv")
+    values = poses[list(PARAM_NAMES)].to_numpy()
+    limits = load_joint_limits()
+    assert list(poses["frame"]) == [6, 7, 8] and (poses["evaluations"] == 140).all()
+    assert np.isfinite(values).all() and np.all(values >= limits.lower) and np.all(values <= limits.upper)
+    assert poses["fitness"].between(0, 1).all() and np.isfinite(pd.read_csv(folder / "errors.csv")["error_mm"]).all()
+    assert summary.mean_error_mm < 80  # still on the person, as CMA-ES is (test_track_writes_poses_errors_and_run_json)
+    assert _strict_json(folder / "run.json")["config"]["tracker"]["optimizer"] == optimizer
+
+
+@pytest.mark.slow
+def test_an_interrupted_pso_run_resumes_to_the_same_poses(sequence_root, tmp_path):
+    pso = ["tracker.optimizer=pso", "sequence.last_frame=9"]
+    reference = tmp_path / "whole"
+    run_track(_config(sequence_root, reference, *pso), progress=False)
+
+    def stop_after_two(done, error, seconds):
+        if done == 2:
+            raise KeyboardInterrupt
+
+    resumed = tmp_path / "resumed"
+    with pytest.raises(KeyboardInterrupt):
+        run_track(_config(sequence_root, resumed, *pso), progress=False, on_frame=stop_after_two)
+    assert len(pd.read_csv(resumed / "poses.csv")) == 2
+    assert run_track(_config(sequence_root, resumed, *pso), progress=False).resumed_from == 2
+    pd.testing.assert_frame_equal(_poses(resumed), _poses(reference))
+
+
 TWELVE_STEP = ["tracker.hierarchy=12-step", "tracker.evaluations=200", "tracker.stage_population=null"]
 
 
