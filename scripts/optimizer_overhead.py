@@ -1,0 +1,89 @@
+"""Each stage optimiser's own time per generation, with a fitness that costs next to nothing.
+
+Usage::
+
+    python scripts/optimizer_overhead.py [--population 20] [--generations 30] [--repeats 21]
+
+Every optimiser (CMA-ES as the hierarchical search runs it, PSO, DE, APF) solves one stage of
+``population x generations`` evaluations over 7 parameters (the first seven free ones, a
+hierarchical stage's size) and over all 39, on a quadratic bowl (one NumPy expression per
+batch). Its ``optimizer_seconds`` (everything outside the fitness calls, its set-up included)
+over the generations is its time per generation; APF runs ``generations`` layers, so that each
+layer has ``population`` particles. The optimisers take turns in every repeat, so that load from
+other processes hits them alike; the table has the medians (µs per generation) and each one's
+ratio to CMA-ES at the same dimension.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from mmocap import skeleton  # noqa: E402
+from mmocap.search.apf import Apf  # noqa: E402
+from mmocap.search.base import StageProblem  # noqa: E402
+from mmocap.search.cmaes import CmaEs  # noqa: E402
+from mmocap.search.de import De  # noqa: E402
+from mmocap.search.pso import Pso  # noqa: E402
+
+
+def optimizers(generations: int) -> dict:
+    """The optimisers timed, by the name the table gives them."""
+    return {
+        # Plain CMA, as the hierarchical search runs it: active CMA (the flat search's) costs about
+        # the same per generation but, near a noiseless bowl's optimum, drives a variance below zero.
+        "cmaes": CmaEs({"CMA_active": False}),
+        "pso": Pso(),
+        "de": De(),
+        "apf": Apf(layers=generations),
+    }
+
+
+def stage(active: np.ndarray, population: int, generations: int) -> StageProblem:
+    """A stage over ``active`` (51,) bool from the rest pose, on a quadratic bowl a frame's motion away."""
+    limits = skeleton.load_joint_limits()
+    start = limits.clip(skeleton.rest_pose([0.5, 0.2, 1.0]))
+    target = limits.clip(start + 0.05)
+    sigma = np.full(51, 0.06)
+    sigma[:3] = 0.02
+    return StageProblem(lambda poses: ((poses - target) ** 2).sum(axis=1), start, active, limits.lower, limits.upper,
+                        sigma, population * generations, population)  # fmt: skip
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--population", type=int, default=20)
+    parser.add_argument("--generations", type=int, default=30)
+    parser.add_argument("--repeats", type=int, default=21)
+    args = parser.parse_args()
+    first_seven = np.zeros(51, dtype=bool)
+    first_seven[np.flatnonzero(skeleton.DEFAULT_DOF_MASK)[:7]] = True  # the root and a spine rotation: a stage's size
+    masks = {7: first_seven, 39: skeleton.DEFAULT_DOF_MASK}
+    named = optimizers(args.generations)
+    times = {(name, d): [] for name in named for d in masks}
+    for repeat in range(args.repeats + 1):
+        for d, mask in masks.items():
+            problem = stage(mask, args.population, args.generations)
+            for name, optimizer in named.items():
+                outcome = optimizer.run(problem, np.random.default_rng(repeat))
+                if repeat:  # the first round warms caches (pycma's option defaults, NumPy's dispatch)
+                    times[(name, d)].append(outcome.optimizer_seconds / args.generations * 1e6)
+    print(f"population {args.population}, {args.generations} generations, median of {args.repeats} (µs per generation)\n")
+    print("| optimizer | D = 7 | / cmaes | D = 39 | / cmaes |")
+    print("| --- | ---: | ---: | ---: | ---: |")
+    base = {d: np.median(times[("cmaes", d)]) for d in masks}
+    for name in named:
+        cells = []
+        for d in masks:
+            median = np.median(times[(name, d)])
+            cells += [f"{median:.0f}", f"{median / base[d]:.2f}"]
+        print(f"| {name} | " + " | ".join(cells) + " |")
+
+
+if __name__ == "__main__":
+    main()
