@@ -98,7 +98,7 @@ def test_the_same_seed_repeats_and_another_differs_without_global_state(name):
 
 @pytest.mark.parametrize("name", OPTIMIZERS)
 def test_a_stage_quadratic_ends_well_below_its_start_and_returns_its_best_candidate(name):
-    active = _left_arm()  # 7 parameters, a hierarchical stage's size
+    active = _left_arm()  # 6 parameters, a hierarchical stage of the default 6-step
     start = skeleton.rest_pose([0.5, 0.2, 1.0])
     target = start.copy()
     target[active] += np.random.default_rng(3).normal(scale=0.06, size=int(active.sum()))  # a frame's motion
@@ -266,3 +266,17 @@ def test_a_sweep_folder_from_before_the_optimizers_still_resumes(tmp_path):
     changed = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": {"optimizer": "de"}}, name="de.yaml")
     with pytest.raises(MmocapError, match="different base config"):
         run_sweep(load_sweep(changed), progress=False, runner=fake_runner, prepare=None)
+
+
+def test_the_report_keeps_each_optimizer_apart(tmp_path):
+    from test_sweep import fake_runner, write_sweep
+
+    from mmocap.report import load_runs
+    from mmocap.sweep import load_sweep, run_sweep
+
+    path = write_sweep(tmp_path, {"tracker.optimizer": ["cmaes", "apf"], "tracker.evaluations": [100, 200]})
+    run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
+    assert load_runs(tmp_path / "out").configurations == [
+        "ev100 v27393 tracker.optimizer=cmaes", "ev100 v27393 tracker.optimizer=apf",
+        "ev200 v27393 tracker.optimizer=cmaes", "ev200 v27393 tracker.optimizer=apf",
+    ]  # fmt: skip
