@@ -27,6 +27,10 @@ tracker:
   evaluations: 1500
   population: 20           # flat search (and the full-body refinement); null = pycma's default, 14 at 39 DOF
   search: hierarchical     # hierarchical (the body part by part: docs/tracking.md) | flat (one CMA-ES over all 39)
+  optimizer: cmaes         # stage optimiser of either search: cmaes | pso | de | apf (docs/tracking.md)
+  pso: {chi: 0.7298, c1: 2.05, c2: 2.05, velocity: 2.0}   # Clerc & Kennedy 2002; velocity limit in step sizes
+  de: {f: 0.5, cr: 0.9}                                   # DE/rand/1/bin, Storn & Price 1997
+  apf: {layers: 10, survival: 0.5}                        # annealed particle filter, Deutscher & Reid 2005
   hierarchy: 6-step        # hierarchical: 6-step | 12-step | a list of {joints: [...], share, sigma_scale, population}
   stage_population: 20     # hierarchical: population of stages that give none (cut to small budgets); null = pycma's default
   passes: 1                # hierarchical: times the hierarchy is run per frame

@@ -182,8 +182,8 @@ class TrackerConfig(_Strict):
     strategy: str = Field("threads-simd", description="fitness strategy (mmocap bench lists them)")
     evaluations: int = Field(1500, gt=0, description="fitness evaluations per frame")
     population: int | None = Field(
-        20, ge=2, description="CMA-ES population of the flat search and of the hierarchical search's full-body refinement; "
-        "null for pycma's default 4 + 3 ln(39) = 14 (docs/tracking.md compares them)"
+        20, ge=2, description="population (APF: least particles per layer) of the flat search and of the hierarchical "
+        "search's full-body refinement; null for pycma's default 4 + 3 ln(39) = 14 (docs/tracking.md compares them)"
     )
     search: Literal["flat", "hierarchical"] = Field("hierarchical", description="flat: one CMA-ES over all 39 parameters; "
                                                      "hierarchical: the body part by part (docs/tracking.md)")
@@ -198,7 +198,7 @@ class TrackerConfig(_Strict):
         "6-step", description="hierarchical search: 6-step, 12-step, or a list of stages {joints, share, sigma_scale, population}"
     )
     stage_population: int | None = Field(
-        20, ge=2, description="hierarchical search: CMA-ES population of stages that give none, cut to a small stage's "
+        20, ge=2, description="hierarchical search: population of stages that give none, cut to a small stage's "
         "budget but not below pycma's default; null: pycma's default for each stage's dimension (docs/tracking.md)"
     )
     passes: int = Field(1, ge=1, le=10, description="hierarchical search: times the hierarchy is run per frame")
