@@ -3,8 +3,9 @@
 A frame's search is a sequence of *stages*: each searches some of the pose parameters (its
 ``active`` mask) from a start pose, with the others held, for an exact number of fitness
 evaluations. The flat search is one stage over every free parameter; the hierarchical search
-runs one stage per body part. A stage optimiser (:class:`StageOptimizer`: CMA-ES today, other
-population methods later) sees only a :class:`StageProblem` and returns a :class:`StageOutcome`.
+runs one stage per body part. A stage optimiser (:class:`StageOptimizer`: CMA-ES, PSO, DE or the
+annealed particle filter, ``tracker.optimizer``) sees only a :class:`StageProblem` and returns a
+:class:`StageOutcome`.
 """
 
 from __future__ import annotations
