@@ -8,10 +8,10 @@ base:
   sequence:
     first_frame: 6
     last_frame: 65
-grid:
-  tracker.optimizer: [cmaes, pso, de, apf]
+grid:                              # seeds, then budgets, outermost: a sweep cut short still compares every optimiser
   tracker.seed: [0, 1]
+  tracker.evaluations: [500, 1500]
+  tracker.optimizer: [cmaes, pso, de, apf]
   sequence.name: [S1_Gestures, S1_Walking, S2_Gestures, S2_Walking, S3_Gestures, S3_Walking]
   body.vertices: [27393]
-  tracker.evaluations: [500, 1500]
 output: results/sweeps/optimizers
