@@ -1,18 +1,32 @@
-# The paper's accuracy/cost study (section 6, Tables 1 and 3, Figs. 3 and 4): six sequences x
-# evaluations {500, 1500, 3000, 5000} x vertices {27393, 20544, 13695} x 10 seeds = 720 runs of
-# the full synthetic sequences, all seven cameras, strategy threads-simd.
-#   mmocap sweep configs/sweep_paper.yaml --workers 2          # local, or
-#   mmocap sweep configs/sweep_paper.yaml --scheduler tcp://HOST:8786   # a Dask cluster
-#   mmocap report results/sweeps/paper
-# The seed is the outermost grid key, so runs go seed by seed: after the first 72 runs the report
-# already has a complete Table 3 (one seed each), and every later seed refines it.
+# The paper's accuracy/cost study (Cano et al., section 6: Tables 1 and 3, Figs. 3 and 4) on the
+# six synthetic sequences, their first 60 usable frames (video frames 6-65), all seven cameras,
+# strategy threads-simd: evaluations {500, 1500, 3000, 5000} x vertices {27393, 20544, 13695}
+# x both searches (flat, the paper's; hierarchical, the default) x seeds 0-2 = 432 runs
+# (6 x 4 x 3 x 2 x 3). docs/paper.md puts the report beside the paper's tables.
+#   mmocap sweep configs/sweep_paper.yaml                # in-process: the right choice on 2 cores
+#   mmocap report results/paper                          # -> results/paper/report/
+#   python scripts/paper_tables.py                       # fills the "ours" columns of docs/paper.md
+# Time: 2.7-3.3 hours on the quiet 2-core machine (flat 1.7 h, hierarchical 1.0-1.6 h), estimated,
+# not run, from the per-frame times of docs/tracking.md and the per-vertex bench times of
+# docs/benchmarks.md (docs/paper.md, "Running it", shows the sum); a shared machine at load 10
+# takes several times longer. Up to 8 minutes more the first time, to render the six sequences
+# and fill their mask caches.
+# The seed is the outermost key: runs go seed by seed (144 runs, 0.9-1.1 hours each), so a sweep
+# stopped after a seed already reports every configuration on every sequence. To add seeds later,
+# extend the list (tracker.seed: [0, 1, 2, 3, 4]) and run the same command: finished runs are
+# skipped. Evaluations and the search vary fastest, so cheap and dear runs alternate; the
+# progress bar's time left is weighted by each run's evaluations x frames.
 base_config: default.yaml          # relative to this file
 base:
+  sequence:
+    first_frame: 6
+    last_frame: 65
   tracker:
     strategy: threads-simd
 grid:
-  tracker.seed: [0, 1, 2, 3, 4, 5, 6, 7, 8, 9]
+  tracker.seed: [0, 1, 2]
   sequence.name: [S1_Gestures, S1_Walking, S2_Gestures, S2_Walking, S3_Gestures, S3_Walking]
   body.vertices: [27393, 20544, 13695]
   tracker.evaluations: [500, 1500, 3000, 5000]
-output: results/sweeps/paper
+  tracker.search: [flat, hierarchical]
+output: results/paper

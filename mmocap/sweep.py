@@ -48,6 +48,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 from mmocap import atomic
 from mmocap.config import TrackConfig, config_error, config_to_dict, located_errors, parse_track_config, read_yaml, set_dotted
 from mmocap.errors import MmocapError
+from mmocap.sweep_progress import TimeLeft, progress_bar, run_cost
 
 SWEEP_FORMAT = 1
 SCHEDULER_TIMEOUT = "20s"
@@ -508,7 +509,8 @@ def run_sweep(
     dask : bool
         Start a local Dask cluster of ``workers`` single-threaded worker processes.
     progress : bool
-        A progress bar of runs done, failed and remaining (the runs' own bars are always off).
+        A progress bar of runs done, failed and remaining, with the time left weighted by each run's
+        evaluations × frames (:mod:`mmocap.sweep_progress`); the runs' own bars are always off.
     runner, prepare
         What runs one grid point, and what prepares the data before any runs (None: nothing);
         the defaults are :func:`run_one` and :func:`prepare_sequences`.
@@ -572,11 +574,10 @@ def _run_locked(sweep: Sweep, executor, threads: int | None, progress: bool, run
     if todo and prepare is not None:
         prepare([run.config for run in todo], progress)
 
-    bar = None
+    bar = time_left = None
     if progress:
-        from tqdm import tqdm
-
-        bar = tqdm(total=len(rows), initial=skipped, unit="run", desc="sweep", dynamic_ncols=True)
+        time_left = TimeLeft(run_cost(run.config) for run in todo)
+        bar = progress_bar(len(rows), skipped)
     failed = 0
 
     def finish(run: SweepRun, row: dict[str, Any]) -> None:
@@ -585,7 +586,9 @@ def _run_locked(sweep: Sweep, executor, threads: int | None, progress: bool, run
         failed += row["status"] == "failed"
         write_runs_csv(sweep.folder / "runs.csv", rows, extra)
         if bar is not None:
-            bar.set_postfix(failed=failed, remaining=sum(r["status"] == "pending" for r in rows), refresh=False)
+            time_left.done(run_cost(run.config))
+            bar.set_postfix(failed=failed, remaining=sum(r["status"] == "pending" for r in rows), left=time_left.text(),
+                            refresh=False)  # fmt: skip
             bar.update(1)
 
     try:

@@ -160,6 +160,50 @@ def test_failed_runs_are_recorded_and_retried_and_finished_ones_skipped(tmp_path
     assert pd.read_csv(tmp_path / "out" / "runs.csv", keep_default_na=False).equals(table)
 
 
+def test_the_time_left_is_weighted_by_each_runs_evaluations_and_frames(tmp_path, monkeypatch, capsys):
+    import re
+
+    from mmocap import sweep_progress
+
+    # Runs alternate 100 and 1000 evaluations over 4 frames; each takes 10 ms per evaluation-frame
+    # of a fake clock: 4 s, 40 s, 4 s, 40 s. After the first (cheap) run 84 s are left, not the
+    # 12 s that 4 s per run would give; after the second, 44 s.
+    now = [0.0]
+    monkeypatch.setattr(sweep_progress, "_clock", lambda: now[0])
+    base = {"sequence": {"first_frame": 6, "last_frame": 9}}
+    path = write_sweep(tmp_path, {"tracker.seed": [0, 1], "tracker.evaluations": [100, 1000]}, base=base)
+
+    def runner(config_dict, threads):
+        now[0] += config_dict["tracker"]["evaluations"] * 4 * 0.01
+        return fake_runner(config_dict, threads)
+
+    run_sweep(load_sweep(path), progress=True, runner=runner, prepare=None)
+    shown = re.findall(r"(\d+)/4 runs [^\r\n]*?left=([0-9:]+)", capsys.readouterr().err)
+    assert list(dict.fromkeys(shown)) == [("1", "01:24"), ("2", "00:44"), ("3", "00:40"), ("4", "00:00")]
+
+
+def test_a_resumed_sweep_estimates_from_the_runs_of_this_execution(monkeypatch):
+    from mmocap import sweep_progress
+
+    now = [100.0]
+    monkeypatch.setattr(sweep_progress, "_clock", lambda: now[0])
+    left = sweep_progress.TimeLeft([500.0, 5000.0])  # the runs still to do; finished ones do not count
+    assert left.seconds() is None and left.text() == "?"
+    now[0] += 5.0
+    left.done(500.0)
+    assert left.seconds() == pytest.approx(50.0)  # 5 s per 500 evaluation-frames, 5000 to go
+
+
+def test_a_runs_cost_is_its_evaluations_times_its_frames():
+    from mmocap.config import TrackConfig
+    from mmocap.sweep_progress import run_cost
+
+    paper = TrackConfig.model_validate({"sequence": {"first_frame": 6, "last_frame": 65}, "tracker": {"evaluations": 1500}})
+    assert run_cost(paper) == 1500 * 60
+    # without a last frame the length is unknown: evaluations alone (runs of one sequence compare right)
+    assert run_cost(TrackConfig.model_validate({"tracker": {"evaluations": 500}})) == 500
+
+
 def test_other_grid_keys_get_columns_and_separate_report_configurations(tmp_path):
     from mmocap.report import load_runs
 
