@@ -1,7 +1,8 @@
 """The paper's section-6 analysis of a sweep: Table 3, Friedman ranks, timing, Pareto fronts, figures.
 
 Input is a runs.csv (a sweep's, or any table with its columns); a *configuration* is a distinct
-(evaluations, vertices) pair, plus the strategy when several ran; seeds are averaged. Sequences
+(evaluations, vertices) pair, plus the strategy when several ran and any other column that varies;
+seeds are averaged. Runs of several searches are reported search by search (:mod:`mmocap.report_groups`). Sequences
 are the Friedman test's blocks and configurations its treatments; lower error (and lower time)
 ranks first, ties get averaged ranks.
 
@@ -117,6 +118,7 @@ class Runs:
     excluded: int
     configurations: list[str]
     several_strategies: bool
+    extra: tuple[str, ...] = ()  # the other runs.csv columns that vary: part of every configuration's label
 
 
 def _numbers(frame: pd.DataFrame, column: str, source: Path, integer: bool, required: bool) -> pd.Series:
@@ -177,13 +179,18 @@ def load_runs(path: str | Path) -> Runs:
     used = used.sort_values(["vertices", "evaluations", "strategy_order"], ascending=[False, True, True], kind="stable")
     # Other columns (a sweep writes one per extra grid key, e.g. tracker.population) that vary
     # between runs are part of the configuration too.
-    extra = [c for c in frame.columns if c not in _KNOWN_COLUMNS and used[c].str.strip().nunique() > 1]
-    used["configuration"] = [
-        f"ev{e} v{v}" + (f" {s}" if several else "") + "".join(f" {c}={used.at[i, c].strip()}" for c in extra)
-        for i, e, v, s in zip(used.index, used["evaluations"], used["vertices"], used["strategy"])
-    ]
+    extra = tuple(c for c in frame.columns if c not in _KNOWN_COLUMNS and used[c].str.strip().nunique() > 1)
+    used["configuration"] = configuration_labels(used, extra, several)
     configurations = list(dict.fromkeys(used["configuration"]))
-    return Runs(used.drop(columns="strategy_order").sort_index(), source, int((~complete).sum()), configurations, several)
+    return Runs(used.drop(columns="strategy_order").sort_index(), source, int((~complete).sum()), configurations, several, extra)
+
+
+def configuration_labels(table: pd.DataFrame, extra: tuple[str, ...], several: bool) -> list[str]:
+    """``ev<evaluations> v<vertices>``, the strategy when ``several``, then ``column=value`` of each ``extra`` column, per row."""
+    return [
+        f"ev{e} v{v}" + (f" {s}" if several else "") + "".join(f" {c}={table.at[i, c].strip()}" for c in extra)
+        for i, e, v, s in zip(table.index, table["evaluations"], table["vertices"], table["strategy"])
+    ]
 
 
 # -- tables ---------------------------------------------------------------------------------------
@@ -375,11 +382,11 @@ def _fmt(value: float) -> str:
     return "" if pd.isna(value) else f"{value:.1f}"
 
 
-def _report_text(runs: Runs, analysis: Analysis, figures: list[str], error_note: str) -> str:
+def _report_text(runs: Runs, analysis: Analysis, figures: list[str], error_note: str, title: str = "") -> str:
     configs, errors, blocks = analysis.configs, analysis.errors, analysis.blocks
     excluded = f" {runs.excluded} run(s) not complete (failed or pending) are left out." if runs.excluded else ""
     blocks_text = [
-        "# Sweep report",
+        "# Sweep report" + (f": {title}" if title else ""),
         (
             f"From `{runs.source}`: {len(runs.table)} complete runs, {len(errors.index)} sequences, {len(configs)} "
             f"configurations (configuration = evaluations, vertices{', strategy' if runs.several_strategies else ''}; "
@@ -470,15 +477,49 @@ def write_report(runs_csv_or_folder: str | Path, out: str | Path | None = None) 
     ------
     MmocapError
         For an unusable runs.csv (see :func:`load_runs`); nothing is written then.
+
+    Notes
+    -----
+    Runs that differ in a column of :data:`mmocap.report_groups.GROUP_COLUMNS` (``tracker.search``)
+    get one report per value, in ``out/<value>/``, and a top report.md that links them, sets them
+    side by side and gives the front over all of them (:mod:`mmocap.report_groups`).
     """
+    from mmocap.report_groups import split_runs, write_index
+
     runs = load_runs(runs_csv_or_folder)
-    analysis = analyse(runs)
-    curves, error_note = _per_frame_errors(runs)
+    groups = split_runs(runs)
     out = runs.source.parent / "report" if out is None else Path(out)
     try:
         out.mkdir(parents=True, exist_ok=True)
     except OSError as error:
         raise MmocapError(f"cannot create the report folder: {error.strerror}", source=out) from None
+    if not groups:
+        return write_one(runs, analyse(runs), out)
+    analyses = {group.folder: (group, analyse(group.runs)) for group in groups}
+    for folder, (group, analysis) in analyses.items():
+        write_one(group.runs, analysis, out / folder, title=group.title)
+    return write_index(runs, analyses, out)
+
+
+def write_one(runs: Runs, analysis: Analysis, out: Path, title: str = "") -> Path:
+    """Write the report of one set of configurations (every file of :func:`write_report`) into ``out``.
+
+    Parameters
+    ----------
+    runs, analysis
+        From :func:`load_runs` (or one group of them) and :func:`analyse`.
+    out : Path
+        The report folder, created when missing.
+    title : str
+        Added to report.md's heading (the group the runs are).
+
+    Returns
+    -------
+    Path
+        The report.md written.
+    """
+    out.mkdir(parents=True, exist_ok=True)
+    curves, error_note = _per_frame_errors(runs)
     configs = analysis.configs
     table = analysis.errors.copy()
     table.loc["average"] = configs["error_mm"]
@@ -510,5 +551,5 @@ def write_report(runs_csv_or_folder: str | Path, out: str | Path | None = None) 
         figures.append(f"errors_{_safe_name(sequence)}.png")
         _save(_errors_figure(sequence, curve), out / figures[-1])
     report = out / "report.md"
-    atomic.write_text(report, _report_text(runs, analysis, figures, error_note))
+    atomic.write_text(report, _report_text(runs, analysis, figures, error_note, title))
     return report
