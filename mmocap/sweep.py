@@ -587,8 +587,8 @@ def _run_locked(sweep: Sweep, executor, threads: int | None, progress: bool, run
         write_runs_csv(sweep.folder / "runs.csv", rows, extra)
         if bar is not None:
             time_left.done(run_cost(run.config))
-            bar.set_postfix(failed=failed, remaining=sum(r["status"] == "pending" for r in rows), left=time_left.text(),
-                            refresh=False)  # fmt: skip
+            pending = sum(r["status"] == "pending" for r in rows)
+            bar.set_postfix({"failed": failed, "remaining": pending, "left": time_left.text()}, refresh=False)
             bar.update(1)
 
     try:

@@ -72,7 +72,9 @@ def report(
     Friedman ranks and test), time per frame and FPS (Table 1), FPS against
     evaluations (Fig. 3), Pareto fronts of time against error on means and
     on ranks (Fig. 4) with a recommended trade-off, and per-frame errors
-    when the run folders are there.
+    when the run folders are there. Runs of several tracker.search values
+    get one such report per search, in report/<search>/, and a top
+    report.md that sets them side by side.
     """
     from mmocap.report import write_report
 
