@@ -351,6 +351,30 @@ def test_the_paper_grid_is_reported_per_search_with_twelve_configurations_each(t
     assert groups.index[groups["recommended_raw"]].tolist() == ["ev500 v27393 tracker.search=hierarchical"]
 
 
+def test_the_paper_grid_figures_show_each_search_alone(tmp_path, monkeypatch):
+    from mmocap import report
+
+    figures = {}
+    save = report._save
+    monkeypatch.setattr(report, "_save", lambda figure, path: (figures.__setitem__(f"{path.parent.name}/{path.name}", figure),
+                                                               save(figure, path)))  # fmt: skip
+    _paper_grid_frame().to_csv(tmp_path / "runs.csv", index=False)
+    write_report(tmp_path / "runs.csv")
+    for search, factor in (("flat", 1.0), ("hierarchical", 0.6)):
+        # Fig. 3: one line per vertex count, four budgets each, FPS = 1000 / (10 + factor x ms per evaluation)
+        lines = figures[f"{search}/fig3_fps.png"].axes[0].get_lines()
+        assert [line.get_label() for line in lines] == [f"threads-simd, {v} vertices" for v in PAPER_VERTICES]
+        for line, vertices in zip(lines, PAPER_VERTICES):
+            np.testing.assert_array_equal(line.get_xdata(), PAPER_EVALUATIONS)
+            expected = [1000 / (10 + factor * e * MS_PER_EVALUATION[vertices]) for e in PAPER_EVALUATIONS]
+            np.testing.assert_allclose(line.get_ydata(), expected)
+        # Fig. 4: the 12 configurations of this search only
+        axes = figures[f"{search}/fig4_pareto_ranks.png"].axes[0]
+        points = [c for c in axes.collections if c.get_label().endswith("vertices")]
+        assert sum(len(c.get_offsets()) for c in points) == 12
+    assert not [name for name in figures if name.startswith("report/")]  # none at the top, where both searches meet
+
+
 def test_a_sweep_with_one_search_keeps_one_report(tmp_path):
     frame = _paper_grid_frame()
     frame[frame["tracker.search"] == "flat"].to_csv(tmp_path / "runs.csv", index=False)
