@@ -3,6 +3,7 @@
 # strategy threads-simd: evaluations {500, 1500, 3000, 5000} x vertices {27393, 20544, 13695}
 # x both searches (flat, the paper's; hierarchical, the default) x seeds 0-2 = 432 runs
 # (6 x 4 x 3 x 2 x 3). docs/paper.md puts the report beside the paper's tables.
+#   mmocap sweep configs/sweep_paper.yaml --plan         # the runs, how many are finished, the cost left
 #   mmocap sweep configs/sweep_paper.yaml                # in-process: the right choice on 2 cores
 #   mmocap report results/paper                          # -> results/paper/report/
 #   python scripts/paper_tables.py                       # fills the "ours" columns of docs/paper.md

@@ -74,6 +74,33 @@ class TimeLeft:
         return "?" if seconds is None else tqdm.format_interval(seconds)
 
 
+def plan_text(sweep) -> str:
+    """What ``mmocap sweep --plan`` prints: the runs, how many are finished, the cost still to run.
+
+    Parameters
+    ----------
+    sweep : mmocap.sweep.Sweep
+        From :func:`mmocap.sweep.load_sweep`; nothing is run or written.
+
+    Returns
+    -------
+    str
+        Lines: the count and folder, the grid's sizes, the first and last run folder names.
+    """
+    from mmocap.run_folder import finished_summary
+
+    todo = [run for run in sweep.runs if finished_summary(run.config) is None]
+    cost = sum(run_cost(run.config) for run in todo)
+    sizes = " x ".join(f"{key} {len(values)}" for key, values in sweep.grid.items())
+    return "\n".join([
+        f"{sweep.source}: {len(sweep.runs)} runs into {sweep.folder} ({len(sweep.runs) - len(todo)} finished, "
+        f"{len(todo)} to run: {cost:,.0f} evaluation-frames)",
+        f"grid: {sizes} (the last varies fastest)",
+        f"first run: {sweep.runs[0].name}",
+        f"last run: {sweep.runs[-1].name}",
+    ])  # fmt: skip
+
+
 def progress_bar(total: int, done: int):
     """A tqdm bar of runs (``done`` of ``total`` already finished) without tqdm's own time left,
     which :class:`TimeLeft` replaces in the postfix; every update is drawn (runs are minutes apart)."""

@@ -204,6 +204,25 @@ def test_a_runs_cost_is_its_evaluations_times_its_frames():
     assert run_cost(TrackConfig.model_validate({"tracker": {"evaluations": 500}})) == 500
 
 
+def test_plan_counts_the_runs_left_and_their_cost_and_writes_nothing(tmp_path):
+    from typer.testing import CliRunner
+
+    from mmocap.cli import app
+
+    base = {"sequence": {"first_frame": 6, "last_frame": 9}}
+    run_sweep(load_sweep(write_sweep(tmp_path, {"tracker.seed": [0], "tracker.evaluations": [100, 1000]}, base=base)),
+              progress=False, runner=fake_runner, prepare=None)  # fmt: skip
+    grown = write_sweep(tmp_path, {"tracker.seed": [0, 1], "tracker.evaluations": [100, 1000]}, base=base)
+    before = {p: p.read_bytes() for p in (tmp_path / "out").rglob("*") if p.is_file()}
+    result = CliRunner().invoke(app, ["sweep", str(grown), "--plan"])
+    assert result.exit_code == 0, result.output
+    # seed 0 ran; seed 1 is left: (100 + 1000) evaluations x 4 frames
+    assert "4 runs into " in result.output and "(2 finished, 2 to run: 4,400 evaluation-frames)" in result.output
+    assert "grid: tracker.seed 2 x tracker.evaluations 2" in result.output
+    assert "last run: S1_Walking__ev1000__v27393__s1__threads-simd" in result.output
+    assert {p: p.read_bytes() for p in (tmp_path / "out").rglob("*") if p.is_file()} == before
+
+
 def test_other_grid_keys_get_columns_and_separate_report_configurations(tmp_path):
     from mmocap.report import load_runs
 

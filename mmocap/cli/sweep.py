@@ -37,6 +37,12 @@ def sweep(
     ] = False,
     out: Annotated[Path | None, typer.Option(help="Sweep folder, instead of the file's output.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar and no summary.")] = False,
+    plan: Annotated[
+        bool,
+        typer.Option(
+            "--plan", help="Print how many runs the grid has, how many are finished and the cost still to run; run nothing."
+        ),
+    ] = False,
 ) -> None:
     """Run every grid point of a sweep as one tracking run, into runs.csv.
 
@@ -49,6 +55,11 @@ def sweep(
     from mmocap.sweep import load_sweep, run_sweep
 
     spec = load_sweep(config, output=out)
+    if plan:
+        from mmocap.sweep_progress import plan_text
+
+        typer.echo(plan_text(spec))
+        return
     result = run_sweep(spec, workers=workers, scheduler=scheduler, dask=dask, progress=not quiet)
     failed = [row for row in result.rows if row["status"] == "failed"]
     if not quiet:
