@@ -5,7 +5,9 @@ per second that tqdm would extrapolate from says little while cheap and dear run
 is wrong by that factor when the cheap ones go first. The time left here is the time spent so far
 (in this execution) scaled by the cost still to run over the cost finished, where a run's cost is
 its evaluations times its frames (:func:`run_cost`): the fitness and the optimiser, which take
-most of a frame once the masks are cached (docs/tracking.md), grow with the evaluations.
+most of a frame once the masks are cached (docs/tracking.md), grow with the evaluations. A run
+resumed after some of its frames counts its whole cost, so the estimate just after a resume is
+a little high.
 """
 
 from __future__ import annotations
