@@ -14,9 +14,10 @@
 # and fill their mask caches.
 # The seed is the outermost key: runs go seed by seed (144 runs, 0.9-1.1 hours each), so a sweep
 # stopped after a seed already reports every configuration on every sequence. To add seeds later,
-# extend the list (tracker.seed: [0, 1, 2, 3, 4]) and run the same command: finished runs are
-# skipped. Evaluations and the search vary fastest, so cheap and dear runs alternate; the
-# progress bar's time left is weighted by each run's evaluations x frames.
+# extend the list (tracker.seed: [0, 1, 2, 3, 4]) and run the same command from the same
+# checkout (the sequences' absolute path is part of the base config): finished runs are skipped.
+# Evaluations and the search vary fastest, so cheap and dear runs alternate; the progress bar's
+# time left is weighted by each run's evaluations x frames.
 base_config: default.yaml          # relative to this file
 base:
   sequence:
