@@ -115,10 +115,10 @@ def write_index(runs: Runs, analyses: dict[str, tuple[ReportGroup, Analysis]], o
     for folder, (group, analysis) in analyses.items():
         names = analysis.configs.index
         test = _test_line("the errors", analysis.error_test, len(analysis.blocks), len(analysis.configs))
-        best = f"recommended on raw means **{names[analysis.best_raw]}**"
+        best = f"on raw means **{names[analysis.best_raw]}**"
         if analysis.best_ranks is not None:
             best += f", on ranks (Fig. 4) **{names[analysis.best_ranks]}**"
-        lines.append(f"- [{group.title}]({folder}/report.md): {test} The {best}.")
+        lines.append(f"- [{group.title}]({folder}/report.md): {test} Recommended: {best}.")
     within = list(dict.fromkeys(combined["within"]))
     rows = []
     for label in within:

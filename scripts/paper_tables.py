@@ -89,9 +89,10 @@ def _names(labels) -> str:
 
 
 def _table3(table: pd.DataFrame) -> str:
-    """Our Table 3 in the paper's layout (mm, the paper's column order), from table3_errors.csv."""
-    pairs = [(v, e) for v in VERTICES for e in EVALUATIONS if _label(v, e) in table.columns]
-    order = [_label(v, e) for v, e in pairs]
+    """Our Table 3 in the paper's layout (mm; the paper's configurations in its order, then any
+    other), from table3_errors.csv."""
+    paper = [_label(v, e) for v in VERTICES for e in EVALUATIONS]
+    order = [c for c in paper if c in table.columns] + [c for c in table.columns if c not in paper]
 
     def row(name: str, values, fmt: str) -> str:
         return f"| {name} | " + " | ".join("" if math.isnan(x) else fmt.format(x) for x in values) + " |"
@@ -101,7 +102,7 @@ def _table3(table: pd.DataFrame) -> str:
     rows.append(row("**average**", table.loc["average", order], "**{:.1f}**"))
     if "rank" in table.index:
         rows.append(row("Friedman rank", table.loc["rank", order], "{:.2f}"))
-    header = "| sequence | " + " | ".join(f"v{v} ev{e}" for v, e in pairs) + " |"
+    header = "| sequence | " + " | ".join(re.sub(r"^ev(\d+) v(\d+)", r"v\2 ev\1", c) for c in order) + " |"
     return "\n".join([header, "| --- |" + " ---: |" * len(order), *rows])
 
 

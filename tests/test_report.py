@@ -341,7 +341,7 @@ def test_the_paper_grid_is_reported_per_search_with_twelve_configurations_each(t
     assert "| configuration | flat mm | flat ms/frame | hierarchical mm | hierarchical ms/frame |" in text
     # On ranks the hierarchical front is (time, error) (1, 6) .. (6, 1): (3, 4) and (4, 3) tie for
     # the nearest, and the tie goes to the faster, ev500 v27393.
-    assert "The recommended on raw means **ev1500 v20544**, on ranks (Fig. 4) **ev500 v27393**." in text
+    assert "Recommended: on raw means **ev1500 v20544**, on ranks (Fig. 4) **ev500 v27393**." in text
     assert "| ev1500 v27393 | 42.5 | 310.0 | 22.5 | 190.0 |" in text
     groups = pd.read_csv(tmp_path / "report" / "groups.csv", index_col="configuration")
     assert len(groups) == 24
