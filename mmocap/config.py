@@ -165,14 +165,22 @@ OPTIMIZER_OPTIONS = {"pso": PsoConfig, "de": DeConfig, "apf": ApfConfig}
 
 def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     """A config dict (:func:`config_to_dict`) without what cannot change the poses: the options of
-    the optimisers ``tracker.optimizer`` does not name, and the key itself when it is the default
-    CMA-ES, so that digests of CMA-ES runs are those from before the other optimisers."""
+    the optimisers ``tracker.optimizer`` does not name, the key itself when it is the default
+    CMA-ES, and ``tracker.hierarchy_evaluations`` where it splits no budget, so that the digests
+    of those runs are those from before the keys existed."""
     tracker = dict(data.get("tracker") or {})
     for name in OPTIMIZER_OPTIONS:
         if tracker.get("optimizer") != name:
             tracker.pop(name, None)
     if tracker.get("optimizer") == "cmaes":
         tracker.pop("optimizer")
+    # The hierarchy's cap changes a run only where it splits the budget (a hierarchical search
+    # with more than cap + 1 evaluations); elsewhere the runs are those from before the cap.
+    cap, evaluations = tracker.get("hierarchy_evaluations"), tracker.get("evaluations")
+    if "hierarchy_evaluations" in tracker and (
+        tracker.get("search") == "flat" or cap is None or (evaluations is not None and evaluations - 1 <= cap)
+    ):
+        tracker.pop("hierarchy_evaluations")
     return dict(data, tracker=tracker)
 
 

@@ -174,3 +174,19 @@ def test_hierarchical_search_on_a_real_evaluator_renders_sub_trees_with_full_ren
     full.set_masks(masks)
     assert full.evaluate(result.pose[None])[0] == result.fitness
     assert result.fitness <= full.evaluate(limits.clip(poses[0])[None])[0]
+
+
+def test_the_hierarchys_cap_changes_a_runs_digest_only_where_it_splits_the_budget():
+    from mmocap.run_folder import config_digest
+
+    def digest(*overrides):
+        return config_digest(load_track_config(None, list(overrides)))
+
+    # Within the cap (the default 1500) and for the flat search the cap changes nothing, so those
+    # runs keep the digests they had before it existed and resume.
+    assert digest("tracker.hierarchy_evaluations=1000", "tracker.evaluations=900") == digest("tracker.evaluations=900")
+    assert digest("tracker.hierarchy_evaluations=null") == digest()
+    assert digest("tracker.search=flat", "tracker.hierarchy_evaluations=100") == digest("tracker.search=flat")
+    # Where it splits the budget it is part of the run.
+    assert digest("tracker.evaluations=5000") != digest("tracker.evaluations=5000", "tracker.hierarchy_evaluations=null")
+    assert digest("tracker.evaluations=5000") != digest("tracker.evaluations=5000", "tracker.hierarchy_evaluations=2000")
