@@ -29,7 +29,6 @@ import errno
 import hashlib
 import json
 import os
-import queue
 import sys
 import threading
 import zlib
@@ -355,13 +354,8 @@ class SequenceMasks:
                 yield frame, unpack_rows(self._cached_rows(frame), self.width)
             return
         extractors = [self.extractor(c) for c in range(len(self.sequence.cameras))]
-
-        def decoded_and_masked():
-            for frame, images in self.sequence.iter_images(first, last):
-                yield frame, np.stack([extractor(image) for extractor, image in zip(extractors, images)])
-
-        # Not cached, frame t + 1 is decoded and masked on a thread while frame t is searched.
-        yield from prefetched(decoded_and_masked())
+        for frame, images in self.sequence.iter_images(first, last):
+            yield frame, np.stack([extractor(image) for extractor, image in zip(extractors, images)])
 
     def iter_packed(self, first: int, last: int) -> Iterator[tuple[int, np.ndarray]]:
         """Yield ``(frame number, (C, H, row_bytes) uint8 rows)`` for frames ``first..last`` (inclusive).
@@ -375,54 +369,6 @@ class SequenceMasks:
             return
         for frame, masks in self.iter_masks(first, last):
             yield frame, pack_rows(masks)
-
-
-def prefetched(items: Iterator, depth: int = 1) -> Iterator:
-    """Yield ``items`` in order while a thread computes up to ``depth`` items ahead.
-
-    An exception of ``items`` is raised where its item would have been yielded. Closing the
-    generator early (a consumer that stops, Ctrl-C) stops the thread after its current item.
-    """
-    done = object()
-    ready: queue.Queue = queue.Queue(maxsize=depth)
-    stop = threading.Event()
-
-    def offer(entry) -> bool:
-        """Put ``entry`` unless the consumer has stopped; whether it was put."""
-        while not stop.is_set():
-            try:
-                ready.put(entry, timeout=0.1)
-                return True
-            except queue.Full:
-                continue
-        return False
-
-    def produce():
-        try:
-            for item in items:
-                if not offer((item, None)):
-                    return
-            offer((done, None))
-        except BaseException as error:  # handed to the consumer, raised there
-            offer((done, error))
-        finally:
-            close = getattr(items, "close", None)
-            if close is not None:
-                close()
-
-    worker = threading.Thread(target=produce, name="mmocap-prefetch", daemon=True)
-    worker.start()
-    try:
-        while True:
-            item, error = ready.get()
-            if item is done:
-                if error is not None:
-                    raise error
-                return
-            yield item
-    finally:
-        stop.set()
-        worker.join()
 
 
 def cache_folder(config) -> Path:
