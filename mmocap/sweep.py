@@ -404,7 +404,19 @@ def _same_base(previous: dict[str, Any], current: dict[str, Any]) -> bool:
     for base in bases:
         for key in grid_keys:
             _pop_dotted(base, key)
+    # A key the config gained after the previous record was written matches its absence at its default.
+    _drop_added_defaults(*bases, config_to_dict(parse_track_config({}, source="the built-in default")))
     return bases[0] == bases[1]
+
+
+def _drop_added_defaults(old: dict[str, Any], new: dict[str, Any], defaults: dict[str, Any]) -> None:
+    """Remove from ``new`` (in place) the keys ``old`` lacks whose value is their default."""
+    for key in list(new):
+        if key not in old:
+            if key in defaults and new[key] == defaults[key]:
+                del new[key]
+        elif isinstance(new[key], dict) and isinstance(old[key], dict) and isinstance(defaults.get(key), dict):
+            _drop_added_defaults(old[key], new[key], defaults[key])
 
 
 def _csv_field(value: Any) -> str:

@@ -423,3 +423,16 @@ def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal
     assert [pid for pid in workers if _alive(pid)] == []
     table = pd.read_csv(tmp_path / "out" / "runs.csv")
     assert table["status"].tolist() == ["pending", "pending"] and not (tmp_path / "out" / ".lock").exists()
+
+
+def test_a_sweep_folder_from_before_a_config_key_existed_resumes_while_the_key_is_at_its_default(tmp_path):
+    path = write_sweep(tmp_path, {"tracker.seed": [0]})
+    run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
+    record_path = tmp_path / "out" / "sweep.json"
+    record = json.loads(record_path.read_text())
+    del record["base"]["tracker"]["hierarchy_evaluations"]  # what sweep.json held before the key existed
+    record_path.write_text(json.dumps(record))
+    assert run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None).skipped == 1
+    changed = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": {"hierarchy_evaluations": 1000}}, name="cap.yaml")
+    with pytest.raises(MmocapError, match="different base config"):
+        run_sweep(load_sweep(changed), progress=False, runner=fake_runner, prepare=None)
