@@ -459,11 +459,13 @@ def _process_pool(workers: int):
         yield pool.submit, as_completed
     except BaseException:
         workers_left = set(multiprocessing.active_children()) - before
-        pool.shutdown(wait=False, cancel_futures=True)
         for process in workers_left:
             process.terminate()
         for process in workers_left:
             process.join(timeout=10)
+        # With its workers gone the pool's manager thread ends at once; waiting for it here keeps
+        # CPython's exit hook from waking it through a pipe it is closing (a traceback at exit).
+        pool.shutdown(wait=True, cancel_futures=True)
         raise
     pool.shutdown(wait=True)
 

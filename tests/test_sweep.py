@@ -418,7 +418,7 @@ def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal
         finally:
             sweep.kill()
     # the runs (20,000 evaluations a frame) are far from done: the workers were stopped, not awaited
-    assert stopped_after < 30 and sweep.returncode == 130 and "Traceback" not in stderr
+    assert stopped_after < 30 and sweep.returncode == 130 and "Traceback" not in stderr, stderr
     time.sleep(0.5)
     assert [pid for pid in workers if _alive(pid)] == []
     table = pd.read_csv(tmp_path / "out" / "runs.csv")
