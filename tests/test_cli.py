@@ -7,6 +7,7 @@ import sys
 from pathlib import Path
 
 import pytest
+from processes import default_sigint
 
 # Subprocesses import this checkout's mmocap, whatever their working folder.
 _ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve().parents[1]), os.environ.get("PYTHONPATH", "")])}
@@ -165,7 +166,8 @@ def test_ctrl_c_prints_one_line_and_exits_130(tmp_path):
     fifo = tmp_path / "calibration.toml"
     os.mkfifo(fifo)  # reading it blocks until a writer comes: a command waiting mid-run
     process = subprocess.Popen([sys.executable, "-m", "mmocap", "calib", "convert", str(fifo), "out.yml"],
-                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_ENV)  # fmt: skip
+                               cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_ENV,
+                               preexec_fn=default_sigint)  # fmt: skip
     try:
         _wait_for_fifo_open(process.pid)
         process.send_signal(signal.SIGINT)

@@ -6,6 +6,7 @@ from pathlib import Path
 import pandas as pd
 import pytest
 import yaml
+from processes import default_sigint
 
 from mmocap import sweep as sweep_module
 from mmocap.errors import MmocapError
@@ -401,7 +402,7 @@ def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal
     }  # fmt: skip
     path = write_sweep(tmp_path, {"tracker.seed": [0, 1]}, base=base)
     command = [sys.executable, "-m", "mmocap", "sweep", str(path), "--workers", "2", "-q"]
-    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True) as sweep:
+    with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint) as sweep:
         try:
             # each run holds its folder's lock, which names the worker process running it
             deadline = time.monotonic() + 240
