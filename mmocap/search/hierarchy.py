@@ -4,9 +4,12 @@ A *hierarchy* is an ordered list of stages, each a set of joints whose free para
 optimiser (CMA-ES) searches while every other parameter stays at the best pose so far; its
 descendants move with it, so only they are rasterised per candidate (``set_static`` of the
 evaluator). The hierarchy can be run in several passes and be followed by a full-body
-refinement. Every frame spends exactly its budget: one evaluation of the start pose (so that a
-stage that finds nothing better leaves the pose as it was) and the rest split over the stages by
-their shares (by default each stage's number of free parameters), largest remainders first.
+refinement; it spends at most ``hierarchy_evaluations`` a frame, the rest of a larger budget
+going to that refinement (a torso stage with a large budget twists the spine to cover limbs held
+at the previous frame's angles, which only a stage over the whole body undoes). Every frame
+spends exactly its budget: one evaluation of the start pose (so that a stage that finds nothing
+better leaves the pose as it was) and the rest split over the stages by their shares (by default
+each stage's number of free parameters), largest remainders first.
 """
 
 from __future__ import annotations
