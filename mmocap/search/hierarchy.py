@@ -1,7 +1,7 @@
 """The hierarchical search: the body searched part by part, each part a small stage with the rest held.
 
 A *hierarchy* is an ordered list of stages, each a set of joints whose free parameters one stage
-optimiser (CMA-ES) searches while every other parameter stays at the best pose so far; its
+optimiser (CMA-ES by default) searches while every other parameter stays at the best pose so far; its
 descendants move with it, so only they are rasterised per candidate (``set_static`` of the
 evaluator). The hierarchy can be run in several passes and be followed by a full-body
 refinement; it spends at most ``hierarchy_evaluations`` a frame, the rest of a larger budget
