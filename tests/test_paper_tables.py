@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-import importlib.util
 import re
 from pathlib import Path
 
 import pandas as pd
 import pytest
+from script_modules import load_script
 
 from mmocap.report import write_report
 
@@ -16,14 +16,7 @@ PAGE = ROOT / "docs" / "paper.md"
 PUBLISHED = ROOT / "results" / "paper"
 
 
-def _load_script():
-    spec = importlib.util.spec_from_file_location("paper_tables", ROOT / "scripts" / "paper_tables.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
-
-
-paper_tables = _load_script()
+paper_tables = load_script("paper_tables")
 
 # (vertices, evaluations) -> per search: errors on S1_Walking and S2_Walking (mm), frame and fitness ms
 FAKE = {

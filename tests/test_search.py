@@ -111,7 +111,9 @@ def test_the_hierarchy_spends_at_most_its_cap_and_the_rest_refines_the_whole_bod
     assert sum(s.evaluations for s in stages[6:]) == refinement
     if refinement:
         assert len(stages) == 7 and stages[-1].active.sum() == 39  # one last stage over every free parameter
-    # A larger explicit refinement share wins over the cap's.
+
+
+def test_a_larger_refinement_share_than_the_caps_wins():
     wider = plan_stages(builtin_stages("6-step"), 5000, MASK, refine=0.8, refine_population=20, hierarchy_evaluations=1500)
     assert wider[-1].evaluations == 3999
 

@@ -134,27 +134,6 @@ def test_interrupted_run_resumes_to_the_same_poses(sequence_root, whole_run, tmp
 
 
 @pytest.mark.slow
-def test_interrupted_flat_run_resumes_to_the_same_poses(sequence_root, tmp_path):
-    # The default search is hierarchical (the test above); the flat one resumes as exactly.
-    search = ["tracker.search=flat"]
-    reference = tmp_path / "whole"
-    run_track(_config(sequence_root, reference, *search), progress=False)
-
-    def stop_after_two(done, error, seconds):
-        if done == 2:
-            raise KeyboardInterrupt
-
-    resumed = tmp_path / "resumed"
-    with pytest.raises(KeyboardInterrupt):
-        run_track(_config(sequence_root, resumed, *search), progress=False, on_frame=stop_after_two)
-    assert len(pd.read_csv(resumed / "poses.csv")) == 2
-    summary = run_track(_config(sequence_root, resumed, *search), progress=False)
-    assert summary.resumed_from == 2
-    pd.testing.assert_frame_equal(_poses(resumed), _poses(reference))
-    assert (pd.read_csv(resumed / "poses.csv")["evaluations"] == 140).all()
-
-
-@pytest.mark.slow
 @pytest.mark.parametrize("optimizer", ["pso", "de", "apf"])
 @pytest.mark.parametrize("search", ["hierarchical", "flat"])
 def test_other_optimizers_track_inside_the_joint_limits(sequence_root, tmp_path, optimizer, search):
@@ -174,10 +153,11 @@ def test_other_optimizers_track_inside_the_joint_limits(sequence_root, tmp_path,
 
 
 @pytest.mark.slow
-def test_an_interrupted_pso_run_resumes_to_the_same_poses(sequence_root, tmp_path):
-    pso = ["tracker.optimizer=pso", "sequence.last_frame=9"]
+@pytest.mark.parametrize("overrides", [["tracker.search=flat"], ["tracker.optimizer=pso", "sequence.last_frame=9"]])
+def test_interrupted_runs_of_other_searches_and_optimizers_resume_to_the_same_poses(sequence_root, tmp_path, overrides):
+    # The default (hierarchical CMA-ES) is the test above; the flat search and PSO resume as exactly.
     reference = tmp_path / "whole"
-    run_track(_config(sequence_root, reference, *pso), progress=False)
+    run_track(_config(sequence_root, reference, *overrides), progress=False)
 
     def stop_after_two(done, error, seconds):
         if done == 2:
@@ -185,10 +165,11 @@ def test_an_interrupted_pso_run_resumes_to_the_same_poses(sequence_root, tmp_pat
 
     resumed = tmp_path / "resumed"
     with pytest.raises(KeyboardInterrupt):
-        run_track(_config(sequence_root, resumed, *pso), progress=False, on_frame=stop_after_two)
+        run_track(_config(sequence_root, resumed, *overrides), progress=False, on_frame=stop_after_two)
     assert len(pd.read_csv(resumed / "poses.csv")) == 2
-    assert run_track(_config(sequence_root, resumed, *pso), progress=False).resumed_from == 2
+    assert run_track(_config(sequence_root, resumed, *overrides), progress=False).resumed_from == 2
     pd.testing.assert_frame_equal(_poses(resumed), _poses(reference))
+    assert (pd.read_csv(resumed / "poses.csv")["evaluations"] == 140).all()
 
 
 TWELVE_STEP = ["tracker.hierarchy=12-step", "tracker.evaluations=200", "tracker.stage_population=null"]
