@@ -1,6 +1,7 @@
 # The built-in default run of `mmocap track`: the synthetic S1 Walking sequence (generated into
 # data/sequences/ on first use), all 7 cameras, the paper's 27,393-vertex body and 1500
-# evaluations per frame. Every key can be overridden: mmocap track --set tracker.evaluations=500
+# evaluations per frame, searched with PSO over all 39 parameters from a constant-velocity start.
+# Every key can be overridden: mmocap track --set tracker.evaluations=500
 sequence:
   source: synthetic        # synthetic | humaneva
   name: S1_Walking         # S1|S2|S3 _ Walking|Gestures (synthetic source)
@@ -26,8 +27,8 @@ tracker:
   strategy: threads-simd   # a tracker strategy of `mmocap bench --help`; threads-simd is the fastest CPU one
   evaluations: 1500
   population: 20           # flat search (and the full-body refinement); null = pycma's default, 14 at 39 DOF
-  search: hierarchical     # hierarchical (the body part by part: docs/tracking.md) | flat (one CMA-ES over all 39)
-  optimizer: cmaes         # stage optimiser of either search: cmaes | pso | de | apf (docs/tracking.md)
+  search: flat             # flat (one search over all 39 parameters) | hierarchical (the body part by part: docs/tracking.md)
+  optimizer: pso           # pso | cmaes (pycma, the paper's) | de | apf, in either search (docs/tracking.md)
   pso: {chi: 0.7298, c1: 2.05, c2: 2.05, velocity: 2.0}   # Clerc & Kennedy 2002; velocity limit in step sizes
   de: {f: 0.5, cr: 0.9}                                   # DE/rand/1/bin, Storn & Price 1997
   apf: {layers: 10, survival: 0.5}                        # annealed particle filter, Deutscher & Reid 2005
@@ -36,6 +37,7 @@ tracker:
   passes: 1                # hierarchical: times the hierarchy is run per frame
   refine: 0.0              # hierarchical: budget share of a final full-body stage
   hierarchy_evaluations: 1500  # hierarchical: most evaluations of the stages; a larger budget's rest refines the whole body
+  prediction: 1.0          # share of the root's last move added to the next frame's start; 0 = the previous pose
   sigma_translation: 0.02  # metres
   sigma_rotation: 0.06     # radians
   seed: 0

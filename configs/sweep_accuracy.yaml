@@ -9,6 +9,8 @@ base:
     last_frame: 65
   tracker:
     strategy: threads-simd
+    optimizer: cmaes               # as measured in docs/tracking.md: CMA-ES started at the previous pose
+    prediction: 0.0
 grid:
   tracker.search: [flat, hierarchical]
   tracker.seed: [0, 1]

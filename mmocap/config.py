@@ -162,18 +162,24 @@ class ApfConfig(_Strict):
 OPTIMIZER_OPTIONS = {"pso": PsoConfig, "de": DeConfig, "apf": ApfConfig}
 """The optimisers with options, each under ``tracker.<name>``."""
 
+ABSENT_MEANT = {"tracker": {"prediction": 0.0}}
+"""Keys added to the config whose absence from a record written before them means another value
+than their default: every run then started at the previous frame's pose."""
+
 
 def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     """A config dict (:func:`config_to_dict`) without what cannot change the poses: the options of
     the optimisers ``tracker.optimizer`` does not name, the key itself when it is the default
-    CMA-ES, and ``tracker.hierarchy_evaluations`` where it splits no budget, so that the digests
-    of those runs are those from before the keys existed."""
+    CMA-ES, ``tracker.hierarchy_evaluations`` where it splits no budget and ``tracker.prediction``
+    at 0, so that the digests of those runs are those from before the keys existed."""
     tracker = dict(data.get("tracker") or {})
     for name in OPTIMIZER_OPTIONS:
         if tracker.get("optimizer") != name:
             tracker.pop(name, None)
     if tracker.get("optimizer") == "cmaes":
         tracker.pop("optimizer")
+    if tracker.get("prediction") == 0:
+        tracker.pop("prediction")
     # The hierarchy's cap changes a run only where it splits the budget (a hierarchical search
     # with more than cap + 1 evaluations); elsewhere the runs are those from before the cap.
     cap, evaluations = tracker.get("hierarchy_evaluations"), tracker.get("evaluations")
@@ -193,11 +199,11 @@ class TrackerConfig(_Strict):
         20, ge=2, description="population (APF: least particles per layer) of the flat search and of the hierarchical "
         "search's full-body refinement; null for pycma's default 4 + 3 ln(39) = 14 (docs/tracking.md compares them)"
     )
-    search: Literal["flat", "hierarchical"] = Field("hierarchical", description="flat: one CMA-ES over all 39 parameters; "
+    search: Literal["flat", "hierarchical"] = Field("flat", description="flat: one search over all 39 parameters; "
                                                      "hierarchical: the body part by part (docs/tracking.md)")
     optimizer: Literal["cmaes", "pso", "de", "apf"] = Field(
-        "cmaes", description="stage optimiser of either search: cmaes (pycma), pso, de or apf, with options under "
-        "tracker.pso, tracker.de, tracker.apf (docs/tracking.md)"
+        "pso", description="optimiser of either search: pso (constriction PSO), cmaes (pycma, the paper's), de or apf, "
+        "with options under tracker.pso, tracker.de, tracker.apf (docs/tracking.md)"
     )
     pso: PsoConfig = PsoConfig()
     de: DeConfig = DeConfig()
@@ -214,6 +220,10 @@ class TrackerConfig(_Strict):
     hierarchy_evaluations: int | None = Field(
         1500, gt=0, description="hierarchical search: most evaluations per frame for the hierarchy's stages; the rest of "
         "tracker.evaluations goes to a last full-body stage (null: no cap; docs/tracking.md)"
+    )
+    prediction: float = Field(
+        1.0, ge=0, le=1, description="share of the root's last move (Tx, Ty, Tz from the frame before the previous to "
+        "the previous) added to the next frame's start; 0: start at the previous pose (docs/tracking.md)"
     )
     sigma_translation: float = Field(0.02, gt=0, description="initial step size of Tx, Ty, Tz (metres)")
     sigma_rotation: float = Field(0.06, gt=0, description="initial step size of the rotations (radians)")

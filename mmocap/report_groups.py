@@ -20,8 +20,9 @@ import pandas as pd
 from mmocap import atomic
 from mmocap.report import Analysis, Runs, _fmt, _markdown, _safe_name, _test_line, configuration_labels, pareto_front, recommend
 
-GROUP_COLUMNS = ("tracker.search",)
-"""runs.csv columns (grid keys) whose values are reported apart, each in its own subfolder."""
+GROUP_COLUMNS = ("tracker.search", "arm")
+"""runs.csv columns (grid keys) whose values are reported apart, each in its own subfolder: the
+search and the arm (:data:`mmocap.sweep.ARM_KEY`), a set of keys the sweep file names."""
 
 
 @dataclass(frozen=True)

@@ -9,6 +9,15 @@ A sweep file is YAML with three keys::
       tracker.evaluations: [500, 1500]
     output: results/sweeps/example     # the sweep folder (relative to the working directory)
 
+Settings that differ in several keys at once (a method against another) are **arms**, named sets
+of dotted keys, crossed with the rest of the grid by the grid key ``arm``::
+
+    arms:
+      paper: {tracker.optimizer: cmaes, tracker.prediction: 0.0}
+      default: {}                      # the base as it is
+    grid:
+      arm: [paper, default]
+
 Every grid point is validated before anything runs and becomes one run folder
 ``<output>/runs/<name>`` whose name spells out the point (``S1_Walking__ev500__v27393__s0__threads-simd``).
 ``<output>/runs.csv`` holds one row per grid point in grid order and is rewritten (atomically)
@@ -47,6 +56,7 @@ from pydantic import BaseModel, ConfigDict, ValidationError
 
 from mmocap import atomic
 from mmocap.config import (
+    ABSENT_MEANT,
     TrackConfig,
     config_error,
     config_to_dict,
@@ -86,11 +96,16 @@ _NAME_PARTS = (
 )
 
 
+ARM_KEY = "arm"
+"""The grid key whose values are the names of the sweep file's ``arms``."""
+
+
 class _SweepFile(BaseModel):
     model_config = ConfigDict(extra="forbid", frozen=True)
 
     base_config: Path | None = None
     base: dict[str, Any] = {}
+    arms: dict[str, dict[str, Any]] = {}
     grid: dict[str, list[Any]]
     output: Path
 
@@ -116,15 +131,17 @@ class Sweep:
     base: TrackConfig
     grid: dict[str, list[Any]]
     runs: tuple[SweepRun, ...]
+    arms: dict[str, dict[str, Any]]
 
     def record(self) -> dict[str, Any]:
         """What ``sweep.json`` holds: the format, the spec and the resolved base config (without
-        the output and the grid's keys, which the grid gives)."""
+        the output and the keys that the grid or the arms give)."""
         base = config_to_dict(self.base)
         base.pop("output")
-        for key in self.grid:
+        for key in _varied_keys(self.grid, self.arms):
             _pop_dotted(base, key)
-        return {"format": SWEEP_FORMAT, "source": str(self.source), "base": base, "grid": self.grid, "runs": len(self.runs)}
+        record = {"format": SWEEP_FORMAT, "source": str(self.source), "base": base, "grid": self.grid, "runs": len(self.runs)}
+        return dict(record, arms=self.arms) if self.arms else record
 
 
 @dataclass(frozen=True)
@@ -164,19 +181,45 @@ def _pop_dotted(data: dict[str, Any], key: str) -> None:
         data.pop(head, None)
 
 
+def _varied_keys(grid: dict[str, Any], arms: dict[str, dict[str, Any]]) -> set[str]:
+    """The dotted keys that the grid and its arms give."""
+    return (set(grid) - {ARM_KEY}) | {key for settings in arms.values() for key in settings}
+
+
+def _check_arms(spec: _SweepFile, path: Path) -> None:
+    """MmocapError unless the arms and the grid's ``arm`` key name each other and every arm's keys are config keys."""
+    if ARM_KEY in spec.grid and not spec.arms:
+        raise MmocapError(f"grid: {ARM_KEY}: names arms, but the sweep file has no arms", source=path)
+    if spec.arms and ARM_KEY not in spec.grid:
+        raise MmocapError(f"arms: given, but the grid has no {ARM_KEY} key to cross them with the grid", source=path)
+    for name, settings in spec.arms.items():
+        if not re.fullmatch(r"[A-Za-z0-9_-]+", name):
+            raise MmocapError(f"arms: {name!r}: an arm name is letters, digits, _ and - (it names run folders)", source=path)
+        for key in settings:
+            if key in spec.grid:
+                raise MmocapError(f"arms: {name}: {key}: the grid gives this key too", source=path)
+            _check_grid_key(key, path, where=f"arms: {name}")
+    for value in spec.grid.get(ARM_KEY, []):
+        if value not in spec.arms:
+            raise MmocapError(f"grid: {ARM_KEY}: unknown arm {value!r}; the sweep's arms are {', '.join(spec.arms)}", source=path)
+
+
 def _covers(grid_key: str, key: str) -> bool:
     """Whether an error at the dotted ``key`` is about a value the grid key gives."""
     return key == grid_key or key.startswith(grid_key + ".") or grid_key.startswith(key + ".")
 
 
-def _check_grid_key(key: str, source: Path) -> None:
-    """MmocapError unless ``key`` is ``section.field`` (or deeper) of a track config, other than the output."""
+def _check_grid_key(key: str, source: Path, where: str = "grid") -> None:
+    """MmocapError unless ``key`` is ``section.field`` (or deeper) of a track config, other than the
+    output; the message starts with ``where`` (the grid, or an arm)."""
     parts = key.split(".")
     section = TrackConfig.model_fields.get(parts[0])
     if len(parts) < 2 or section is None or parts[1] not in section.annotation.model_fields:
-        raise MmocapError(f"grid: {key}: no such config key (keys are section.key, e.g. tracker.evaluations)", source=source)
+        raise MmocapError(f"{where}: {key}: no such config key (keys are section.key, e.g. tracker.evaluations)",
+                          source=source)  # fmt: skip
     if parts[0] == "output":
-        raise MmocapError(f"grid: {key}: the sweep sets each run's output folder; set the sweep's output instead", source=source)
+        raise MmocapError(f"{where}: {key}: the sweep sets each run's output folder; set the sweep's output instead",
+                          source=source)  # fmt: skip
 
 
 def _value_text(value: Any) -> str:
@@ -246,14 +289,17 @@ def load_sweep(path: str | Path, output: str | Path | None = None) -> Sweep:
     if not spec.grid:
         raise MmocapError("grid: is empty; give at least one key with a list of values", source=path)
     for key, values in spec.grid.items():
-        _check_grid_key(key, path)
+        if key != ARM_KEY:
+            _check_grid_key(key, path)
         if not values:
             raise MmocapError(f"grid: {key}: the list of values is empty", source=path)
+    _check_arms(spec, path)
+    varied = _varied_keys(spec.grid, spec.arms)
     # The base alone need not be a whole config: the grid may give what it lacks (a subject).
     try:
         TrackConfig.model_validate(base_data)
     except ValidationError as error:
-        errors = [(key, message) for key, message in located_errors(error) if not any(_covers(g, key) for g in spec.grid)]
+        errors = [(key, message) for key, message in located_errors(error) if not any(_covers(g, key) for g in varied)]
         if errors:
             raise config_error(errors, f"{path} (base)") from None
     runs: list[SweepRun] = []
@@ -262,7 +308,9 @@ def load_sweep(path: str | Path, output: str | Path | None = None) -> Sweep:
         values = dict(zip(spec.grid, point))
         point_data = base_data
         for key, value in values.items():
-            point_data = set_dotted(point_data, key, value)
+            settings = spec.arms[value].items() if key == ARM_KEY else [(key, value)]
+            for dotted, setting in settings:
+                point_data = set_dotted(point_data, dotted, setting)
         described = ", ".join(f"{key}={value}" for key, value in values.items())
         config = parse_track_config(point_data, f"{path}: grid point {index + 1} ({described})")
         name = run_name(config, values)
@@ -274,7 +322,7 @@ def load_sweep(path: str | Path, output: str | Path | None = None) -> Sweep:
         runs.append(SweepRun(index, name, values, _absolute(config, folder / "runs" / name)))
     # absolute like the runs' configs, so that sweep.json tells apart a resume from another directory
     base = runs[0].config
-    return Sweep(path, folder, base, dict(spec.grid), tuple(runs))
+    return Sweep(path, folder, base, dict(spec.grid), tuple(runs), dict(spec.arms))
 
 
 # -- one run ----------------------------------------------------------------------------------------
@@ -400,12 +448,16 @@ def _same_base(previous: dict[str, Any], current: dict[str, Any]) -> bool:
     """Whether two sweep.json records have the same base, leaving out what either grid gives."""
     # Without the options of optimisers the base does not use: a record from before they existed matches.
     bases = [pose_relevant(copy.deepcopy(previous.get("base") or {})), pose_relevant(copy.deepcopy(current["base"]))]
-    grid_keys = set(previous.get("grid") or {}) | set(current["grid"])
+    grid_keys = _varied_keys(previous.get("grid") or {}, previous.get("arms") or {}) | _varied_keys(
+        current["grid"], current.get("arms") or {}
+    )
     for base in bases:
         for key in grid_keys:
             _pop_dotted(base, key)
-    # A key the config gained after the previous record was written matches its absence at its default.
-    _drop_added_defaults(*bases, config_to_dict(parse_track_config({}, source="the built-in default")))
+    # A key the config gained after the previous record was written matches its absence at the
+    # value it had before it existed: its default, or what ABSENT_MEANT says.
+    defaults = _merge(config_to_dict(parse_track_config({}, source="the built-in default")), ABSENT_MEANT)
+    _drop_added_defaults(*bases, defaults)
     return bases[0] == bases[1]
 
 

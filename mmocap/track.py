@@ -1,11 +1,12 @@
 """The per-sequence tracking loop, its resumable outputs and its summary.
 
-Per frame: foreground masks (Horprasert, undistorted) -> CMA-ES warm-started from the previous
-frame's pose -> the 15 markers -> Eq. 8's error against the ground truth. Rows of ``poses.csv``
-and ``errors.csv`` are appended and flushed frame by frame; a rerun of the same config resumes
-after the last complete frame. Each frame's search is seeded from (seed, frame number) and starts
-from the previous row as written (full precision), so a resumed run writes the same poses as an
-uninterrupted one. The folder's files, their formats, resume and the writer's lock belong to
+Per frame: foreground masks (Horprasert, undistorted) -> the search (``tracker.search`` with
+``tracker.optimizer``), started at the previous frame's pose with its root moved on by
+``tracker.prediction`` of its last move -> the 15 markers -> Eq. 8's error against the ground
+truth. Rows of ``poses.csv`` and ``errors.csv`` are appended and flushed frame by frame; a rerun
+of the same config resumes after the last complete frame. Each frame's search is seeded from
+(seed, frame number) and starts from the last two rows as written (full precision), so a resumed
+run writes the same poses as an uninterrupted one. The folder's files, their formats, resume and the writer's lock belong to
 :mod:`mmocap.run_folder`.
 """
 
@@ -44,6 +45,21 @@ class TrackSummary:
     @property
     def fps(self) -> float:
         return 1000.0 / self.frame_ms_per_frame if self.frame_ms_per_frame > 0 else float("nan")
+
+
+def predicted_start(previous: np.ndarray, before: np.ndarray | None, share: float) -> np.ndarray:
+    """The start of the next frame's search: ``previous`` (51,) with its root translation moved on
+    by ``share`` of its last step, from ``before`` (51,) to ``previous``; ``previous`` itself on the
+    first frame (``before`` None) or with ``share`` 0.
+
+    A walking subject moves ~2 cm a frame at 60 Hz, one translation step size: started at the
+    previous pose, the search ends behind the body by about that much (docs/tracking.md).
+    """
+    if before is None or share == 0:
+        return previous
+    start = previous.copy()
+    start[:3] += share * (previous[:3] - before[:3])
+    return start
 
 
 def frame_seed(seed: int, frame: int) -> int:
@@ -145,8 +161,9 @@ def run_track(
         files, pose_rows, error_rows = run_folder.prepare_run_folder(folder, config, body.marker_names, sequence.name, overwrite)
         done = len(pose_rows)
         previous = run_folder.row_pose(pose_rows[-1]) if done else start
-        timings = _track_frames(config, sequence, indices[done:], body, evaluator, masks_source, optimizer, previous,
-                                files, pose_rows, error_rows, progress, on_frame)  # fmt: skip
+        before = run_folder.row_pose(pose_rows[-2]) if done >= 2 else None
+        timings = _track_frames(config, sequence, indices[done:], body, evaluator, masks_source, optimizer,
+                                (previous, before), files, pose_rows, error_rows, progress, on_frame)  # fmt: skip
         from mmocap.plots import track_figures
 
         track_figures(folder)
@@ -155,9 +172,10 @@ def run_track(
     return summary
 
 
-def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimizer, previous, files, pose_rows, error_rows,
+def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimizer, last_poses, files, pose_rows, error_rows,
                   progress, on_frame) -> list[tuple[float, float, float, float]]:  # fmt: skip
-    """Track the frames ``todo`` (indices into ``sequence.frames``), appending to the CSVs and to
+    """Track the frames ``todo`` (indices into ``sequence.frames``) from ``last_poses`` (the
+    previous frame's pose and the one before it, or None), appending to the CSVs and to
     ``pose_rows``/``error_rows``; return each frame's (masks, fitness, optimiser, frame) seconds."""
     from threadpoolctl import threadpool_limits
 
@@ -168,6 +186,7 @@ def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimiz
 
         bar = tqdm(total=len(pose_rows) + len(todo), initial=len(pose_rows), unit="frame", desc=sequence.name, dynamic_ncols=True)
     frame_index = {int(f): i for i, f in enumerate(sequence.frames)}
+    previous, before = last_poses
     n_markers = len(files.error_columns) - 2
     timings: list[tuple[float, float, float, float]] = []
     with threadpool_limits(limits=1, user_api="blas"), atomic.open_append(files.poses) as poses_out, atomic.open_append(
@@ -189,8 +208,9 @@ def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimiz
             else:
                 evaluator.set_masks(masks)
             masks_seconds = time.perf_counter() - t0
-            result = optimizer.optimize(previous, seed=frame_seed(config.tracker.seed, int(frame_number)))
-            previous = result.pose
+            start = predicted_start(previous, before, config.tracker.prediction)
+            result = optimizer.optimize(start, seed=frame_seed(config.tracker.seed, int(frame_number)))
+            previous, before = result.pose, previous
             if sequence.valid[index]:
                 error, per_joint = marker_errors_mm(body.markers(result.pose[None])[0], sequence.joints[index])
                 error_fields = run_folder.error_row(frame_number, n_markers, error, per_joint)

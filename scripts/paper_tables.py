@@ -4,16 +4,17 @@ Usage::
 
     python scripts/paper_tables.py [--report results/paper/report] [--page docs/paper.md] [--check]
 
-``mmocap report results/paper`` writes one report per search (``report/flat/``,
-``report/hierarchical/``). This script reads their CSV files and rewrites, in the page, only what
-lies between ``<!-- ours:NAME -->`` and ``<!-- /ours:NAME -->``:
+``mmocap report results/paper`` writes one report per arm of the sweep (``report/flat-cmaes/``,
+the paper's search, and ``report/default/``, the tracker's default). This script reads their CSV
+files and rewrites, in the page, only what lies between ``<!-- ours:NAME -->`` and
+``<!-- /ours:NAME -->``:
 
 - ``summary`` and ``table1`` hold tables that set the paper's columns beside ours; only the
-  cells of the columns named ``<search> ...`` are filled (rows found by their vertices and
+  cells of the columns named ``<arm> ...`` are filled (rows found by their vertices and
   evaluations), the paper's cells are left as typed in;
-- ``table3:<search>``, ``friedman``, ``pareto`` and ``figures`` are written whole.
+- ``table3:<arm>``, ``friedman``, ``pareto`` and ``figures`` are written whole.
 
-A search without a report folder keeps its cells and blocks as they are. ``--check`` writes
+An arm without a report folder keeps its cells and blocks as they are. ``--check`` writes
 nothing and exits 1 when the page is not what the report gives (the test of the published page).
 """
 
@@ -33,10 +34,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from mmocap.errors import MmocapError  # noqa: E402
 from mmocap.report import friedman_ranks  # noqa: E402
 
-SEARCHES = ("flat", "hierarchical")
+ARMS = ("flat-cmaes", "default")
+"""The arms of configs/sweep_paper.yaml, as the report's subfolders name them."""
 VERTICES = (27393, 20544, 13695)
 EVALUATIONS = (500, 1500, 3000, 5000)
-# Per search, the cells of the two side-by-side tables: column header suffix -> (CSV, column, format).
+# Per arm, the cells of the two side-by-side tables: column header suffix -> (CSV, column, format).
 CELLS = {
     "summary": {"mm": ("pareto.csv", "error_mm", "{:.1f}"), "rank": ("pareto.csv", "error_rank", "{:.2f}"),
                 "ms": ("pareto.csv", "frame_ms", "{:.0f}")},
@@ -114,9 +116,9 @@ def _friedman(table: pd.DataFrame) -> str:
     return f"χ² = {statistic:.1f}, df {blocks.shape[1] - 1}, p = {pvalue:.2g} over {len(blocks)} sequences"
 
 
-def _pareto(search: str, pareto: pd.DataFrame) -> str:
-    """One search's two fronts and recommendations, from its pareto.csv."""
-    text = (f"- **{search}**: on mean time and error the front is {_names(pareto.index[pareto['front_raw']])}; "
+def _pareto(arm: str, pareto: pd.DataFrame) -> str:
+    """One arm's two fronts and recommendations, from its pareto.csv."""
+    text = (f"- **{arm}**: on mean time and error the front is {_names(pareto.index[pareto['front_raw']])}; "
             f"recommended **{pareto.index[pareto['recommended_raw']][0]}**.")  # fmt: skip
     if "front_ranks" in pareto.columns:
         text += (f" On ranks (Fig. 4) the front is {_names(pareto.index[pareto['front_ranks'].astype(bool)])}; "
@@ -127,26 +129,26 @@ def _pareto(search: str, pareto: pd.DataFrame) -> str:
 def update_page(page: str, report: Path, page_folder: Path) -> str:
     """The page with every block and cell that ``report`` (a ``mmocap report`` folder) can fill;
     figures are linked relative to ``page_folder``, where the page lives."""
-    found = {s: report / s for s in SEARCHES if (report / s / "table3_errors.csv").is_file()}
+    found = {arm: report / arm for arm in ARMS if (report / arm / "table3_errors.csv").is_file()}
     for name, columns in CELLS.items():
         values: dict[tuple[int, int], dict[str, str]] = {}
-        for search, folder in found.items():
+        for arm, folder in found.items():
             for suffix, (csv, column, fmt) in columns.items():
                 data = pd.read_csv(folder / csv, index_col=0)
                 for _, row in data.iterrows():
                     if not pd.isna(row[column]):
                         key = (int(row["vertices"]), int(row["evaluations"]))
-                        values.setdefault(key, {})[f"{search} {suffix}"] = fmt.format(row[column])
+                        values.setdefault(key, {})[f"{arm} {suffix}"] = fmt.format(row[column])
         page = replace_block(page, name, fill_cells(_block(page, name).group(2), values))
     if not found:
         return page
     tests, fronts, figures = [], [], []
-    for search, folder in found.items():
+    for arm, folder in found.items():
         table = pd.read_csv(folder / "table3_errors.csv", index_col="sequence")
-        page = replace_block(page, f"table3:{search}", _table3(table) + f"\n\nFriedman test: {_friedman(table)}.")
-        tests.append(f"- **{search}**: {_friedman(table)}.")
-        fronts.append(_pareto(search, pd.read_csv(folder / "pareto.csv", index_col=0)))
-        figures += [f"![{search}: {what}]({Path(os.path.relpath(folder / name, page_folder)).as_posix()})"
+        page = replace_block(page, f"table3:{arm}", _table3(table) + f"\n\nFriedman test: {_friedman(table)}.")
+        tests.append(f"- **{arm}**: {_friedman(table)}.")
+        fronts.append(_pareto(arm, pd.read_csv(folder / "pareto.csv", index_col=0)))
+        figures += [f"![{arm}: {what}]({Path(os.path.relpath(folder / name, page_folder)).as_posix()})"
                     for name, what in FIGURES if (folder / name).is_file()]  # fmt: skip
     page = replace_block(page, "friedman", "\n".join(tests))
     groups = report / "groups.csv"
@@ -154,7 +156,7 @@ def update_page(page: str, report: Path, page_folder: Path) -> str:
         combined = pd.read_csv(groups, index_col="configuration")
         front = _names(combined.index[combined["front_raw"]])
         best = combined.index[combined["recommended_raw"]][0]
-        fronts.append(f"- **both searches**, on mean time and error: the front is {front}; recommended **{best}**.")
+        fronts.append(f"- **both arms**, on mean time and error: the front is {front}; recommended **{best}**.")
     page = replace_block(page, "pareto", "\n".join(fronts))
     return replace_block(page, "figures", "\n\n".join(figures) or "No figures in the report.")
 

@@ -36,6 +36,7 @@ def test_run_folder_names_the_sequence():
         ("sequence.source=humaneva", "sequence.subject: required for a humaneva sequence"),
         ("background.detection_rate=2", "background.detection_rate"),
         ("tracker.seed=-1", r"tracker.seed: must be >= 0, got -1"),
+        ("tracker.prediction=1.5", r"tracker.prediction: Input should be less than or equal to 1"),
         ("body.seed=-2", r"body.seed: Input should be greater than or equal to 0"),
         ("tracker.evaluations=19", r"tracker.evaluations: must be at least the population \(20\), got 19"),
         ("background.per_camera={C1: {cdd: 4}}", r"background.per_camera.C1.cdd: unknown threshold; choose from cd, diff"),

@@ -182,7 +182,7 @@ def test_the_hierarchys_cap_changes_a_runs_digest_only_where_it_splits_the_budge
     from mmocap.run_folder import config_digest
 
     def digest(*overrides):
-        return config_digest(load_track_config(None, list(overrides)))
+        return config_digest(load_track_config(None, ["tracker.search=hierarchical", *overrides]))
 
     # Within the cap (the default 1500) and for the flat search the cap changes nothing, so those
     # runs keep the digests they had before it existed and resume.

@@ -178,22 +178,25 @@ def test_make_search_hands_the_chosen_optimizer_its_options(search, name):
     assert {key: getattr(built, key) for key in expected} == expected
 
 
-def test_cmaes_stays_each_searches_own_default():
+def test_cmaes_keeps_each_searches_own_options():
     from mmocap.search.cmaes import CmaEs
 
     for search, options in (("flat", {}), ("hierarchical", {"CMA_active": False})):
-        config = load_track_config(None, [f"tracker.search={search}"])
+        config = load_track_config(None, [f"tracker.search={search}", "tracker.optimizer=cmaes"])
         built = make_search(config.tracker, _Evaluator(), LIMITS.lower, LIMITS.upper, MASK).optimizer
         assert isinstance(built, CmaEs) and built.options == options
 
 
 def test_only_the_chosen_optimizers_options_change_a_runs_digest():
-    default = config_digest(load_track_config(None))
-    assert config_digest(load_track_config(None, ["tracker.de.f=0.9", "tracker.apf.layers=3"])) == default
-    pso = config_digest(load_track_config(None, ["tracker.optimizer=pso"]))
-    assert pso != default
-    assert config_digest(load_track_config(None, ["tracker.optimizer=pso", "tracker.de.f=0.9"])) == pso
-    assert config_digest(load_track_config(None, ["tracker.optimizer=pso", "tracker.pso.c1=1.0"])) != pso
+    def digest(*overrides):
+        return config_digest(load_track_config(None, list(overrides)))
+
+    cmaes = digest("tracker.optimizer=cmaes")
+    assert digest("tracker.optimizer=cmaes", "tracker.de.f=0.9", "tracker.pso.c1=1.0", "tracker.apf.layers=3") == cmaes
+    pso = digest()  # the default
+    assert pso != cmaes
+    assert digest("tracker.de.f=0.9") == pso
+    assert digest("tracker.pso.c1=1.0") != pso
 
 
 @pytest.mark.parametrize(
@@ -208,7 +211,7 @@ def test_only_the_chosen_optimizers_options_change_a_runs_digest():
         (["tracker.apf.survival=1"], "tracker.apf.survival: Input should be less than 1"),
         (["tracker.optimizer=de", "tracker.search=flat", "tracker.evaluations=12"],
          "tracker.evaluations: must be at least the population (20), got 12"),
-        (["tracker.optimizer=apf", "tracker.evaluations=20"],
+        (["tracker.optimizer=apf", "tracker.search=hierarchical", "tracker.evaluations=20"],
          "tracker.evaluations: must be at least the population of every stage: stage 2 (Neck) gets 1 evaluations"),
     ],
 )

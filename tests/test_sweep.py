@@ -79,7 +79,7 @@ def test_other_grid_keys_are_spelled_out_in_run_names(tmp_path):
         ({"tracker.seed": [1]}, {"workers": 2}, r"sweep.yaml: workers: unknown key"),
         ({"tracker.evaluations": [1000, 10], "tracker.search": ["flat"]}, {},
          r"grid point 2 .*tracker.evaluations: must be at least the population \(20\)"),
-        ({"tracker.evaluations": [1000, 20]}, {},
+        ({"tracker.evaluations": [1000, 20]}, {"base": {"tracker": {"search": "hierarchical"}}},
          r"grid point 2 .*tracker.evaluations: must be at least the population of every stage: .* gets \d+ evaluations"),
         ({"tracker.seed": [0, -1]}, {}, r"grid point 2 .*: tracker.seed: must be >= 0"),
         ({"body.seed": [-3]}, {}, r"grid point 1 .*: body.seed: Input should be greater than or equal to 0"),
@@ -87,6 +87,13 @@ def test_other_grid_keys_are_spelled_out_in_run_names(tmp_path):
          r"grid point 1 \(sequence.subject=../S1\): sequence.subject: '../S1' becomes part of a path"),
         ({"sequence.action": ["Walking/x"]}, {"base": {"sequence": {"source": "humaneva", "subject": "S1"}}},
          r"grid point 1 .*: sequence.action: 'Walking/x' becomes part of a path"),
+        ({"arm": ["paper"]}, {}, r"sweep.yaml: grid: arm: names arms, but the sweep file has no arms"),
+        ({"tracker.seed": [0]}, {"arms": {"paper": {}}}, r"sweep.yaml: arms: given, but the grid has no arm key"),
+        ({"arm": ["papr"]}, {"arms": {"paper": {}}}, r"grid: arm: unknown arm 'papr'; the sweep's arms are paper"),
+        ({"arm": ["a"]}, {"arms": {"a": {"tracker.optimiser": "pso"}}}, r"sweep.yaml: arms: a: tracker.optimiser: no such"),
+        ({"arm": ["a/b"]}, {"arms": {"a/b": {}}}, r"arms: 'a/b': an arm name is letters, digits"),
+        ({"arm": ["a"], "tracker.seed": [0]}, {"arms": {"a": {"tracker.seed": 1}}}, r"arms: a: tracker.seed: the grid gives"),
+        ({"arm": ["a"]}, {"arms": {"a": {"tracker.prediction": 2}}}, r"grid point 1 \(arm=a\): tracker.prediction: "),
     ],
 )
 def test_bad_sweep_files_fail_up_front_with_one_line(tmp_path, grid, extra, message):
@@ -234,6 +241,32 @@ def test_other_grid_keys_get_columns_and_separate_report_configurations(tmp_path
     assert list(table.columns[-3:]) == ["tracker.population", "run_folder", "message"]
     expected = ["ev100 v27393 tracker.population=14", "ev100 v27393 tracker.population=20"]
     assert load_runs(tmp_path / "out").configurations == expected
+
+
+def test_arms_set_several_keys_at_once_and_are_reported_apart(tmp_path):
+    from mmocap.config import TrackerConfig
+    from mmocap.report import load_runs
+    from mmocap.report_groups import split_runs
+
+    arms = {"paper": {"tracker.optimizer": "cmaes", "tracker.search": "flat"}, "ours": {}}
+    path = write_sweep(tmp_path, {"tracker.evaluations": [100, 200], "arm": ["paper", "ours"]},
+                       base={"tracker": {"optimizer": "pso"}}, arms=arms)  # fmt: skip
+    spec = load_sweep(path)
+    assert [run.name for run in spec.runs][:2] == ["S1_Walking__ev100__v27393__s0__threads-simd__arm-paper",
+                                                   "S1_Walking__ev100__v27393__s0__threads-simd__arm-ours"]  # fmt: skip
+    paper, ours = spec.runs[0].config.tracker, spec.runs[1].config.tracker
+    assert (paper.optimizer, paper.search, ours.optimizer) == ("cmaes", "flat", "pso")
+    assert ours.search == TrackerConfig().search  # an empty arm is the base as it is
+    run_sweep(spec, progress=False, runner=fake_runner, prepare=None)
+    assert pd.read_csv(tmp_path / "out" / "runs.csv")["arm"].tolist() == ["paper", "ours"] * 2
+    groups = split_runs(load_runs(tmp_path / "out"))
+    configurations = ["ev100 v27393", "ev200 v27393"]
+    assert [(g.folder, g.runs.configurations) for g in groups] == [("paper", configurations), ("ours", configurations)]
+    # What an arm sets is not the base's: changing an arm changes its runs, not the sweep.
+    arms["paper"]["tracker.optimizer"] = "de"
+    again = write_sweep(tmp_path, {"tracker.evaluations": [100, 200], "arm": ["paper", "ours"]},
+                        base={"tracker": {"optimizer": "pso"}}, arms=arms, name="again.yaml")  # fmt: skip
+    assert run_sweep(load_sweep(again), progress=False, runner=fake_runner, prepare=None).skipped == 2
 
 
 def test_a_raising_runner_in_a_process_pool_fails_only_its_run(tmp_path):
@@ -427,13 +460,29 @@ def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal
 
 
 def test_a_sweep_folder_from_before_a_config_key_existed_resumes_while_the_key_is_at_its_default(tmp_path):
-    path = write_sweep(tmp_path, {"tracker.seed": [0]})
+    hierarchical = {"search": "hierarchical"}
+    path = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": hierarchical})
     run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
     record_path = tmp_path / "out" / "sweep.json"
     record = json.loads(record_path.read_text())
     del record["base"]["tracker"]["hierarchy_evaluations"]  # what sweep.json held before the key existed
     record_path.write_text(json.dumps(record))
     assert run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None).skipped == 1
-    changed = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": {"hierarchy_evaluations": 1000}}, name="cap.yaml")
+    changed = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": dict(hierarchical, hierarchy_evaluations=1000)},
+                          name="cap.yaml")  # fmt: skip
     with pytest.raises(MmocapError, match="different base config"):
         run_sweep(load_sweep(changed), progress=False, runner=fake_runner, prepare=None)
+
+
+def test_a_sweep_folder_from_before_the_prediction_existed_matches_only_prediction_off(tmp_path):
+    # Before tracker.prediction existed every run started at the previous pose: its absence means 0,
+    # not the default, so such a folder is not taken for a sweep with the default prediction.
+    off = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": {"prediction": 0.0}}, name="off.yaml")
+    run_sweep(load_sweep(off), progress=False, runner=fake_runner, prepare=None)
+    record_path = tmp_path / "out" / "sweep.json"
+    record = json.loads(record_path.read_text())
+    del record["base"]["tracker"]["prediction"]  # what sweep.json held before the key existed
+    record_path.write_text(json.dumps(record))
+    assert run_sweep(load_sweep(off), progress=False, runner=fake_runner, prepare=None).skipped == 1
+    with pytest.raises(MmocapError, match="different base config"):
+        run_sweep(load_sweep(write_sweep(tmp_path, {"tracker.seed": [0]})), progress=False, runner=fake_runner, prepare=None)

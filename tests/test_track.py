@@ -11,7 +11,7 @@ from mmocap.config import load_track_config
 from mmocap.datasets.synthetic import generate_sequence
 from mmocap.errors import MmocapError
 from mmocap.skeleton import PARAM_NAMES
-from mmocap.track import marker_errors_mm, run_track
+from mmocap.track import marker_errors_mm, predicted_start, run_track
 
 
 @pytest.fixture(scope="module")
@@ -153,7 +153,8 @@ def test_other_optimizers_track_inside_the_joint_limits(sequence_root, tmp_path,
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("overrides", [["tracker.search=flat"], ["tracker.optimizer=pso", "sequence.last_frame=9"]])
+@pytest.mark.parametrize("overrides", [["tracker.search=flat"], ["tracker.optimizer=pso", "sequence.last_frame=9"],
+                                       ["tracker.search=flat", "tracker.prediction=0.7"]])  # fmt: skip
 def test_interrupted_runs_of_other_searches_and_optimizers_resume_to_the_same_poses(sequence_root, tmp_path, overrides):
     # The default (hierarchical CMA-ES) is the test above; the flat search and PSO resume as exactly.
     reference = tmp_path / "whole"
@@ -238,3 +239,25 @@ def test_per_camera_overrides_name_the_camera_and_key(sequence_root, tmp_path):
     config = load_track_config(None, ["background.per_camera={BW1: {cd: 3.0}}"])
     with pytest.raises(MmocapError, match=r"^background.per_camera.BW1.cd: unknown threshold 'cd' for the grey camera BW1"):
         check_overrides(humaneva_like_rig(), config.background)
+
+
+def test_the_predicted_start_moves_only_the_root_translation_on():
+    before, previous = np.zeros(len(PARAM_NAMES)), np.full(len(PARAM_NAMES), 0.1)
+    previous[:3] = [1.0, 0.5, 0.9]
+    start = predicted_start(previous, np.r_[[0.98, 0.5, 0.9], before[3:]], 0.5)
+    np.testing.assert_allclose(start[:3], [1.01, 0.5, 0.9])
+    np.testing.assert_array_equal(start[3:], previous[3:])  # the angles start where they were
+    assert predicted_start(previous, None, 0.5) is previous  # the first frame has no last move
+    assert predicted_start(previous, before, 0.0) is previous
+
+
+def test_prediction_off_keeps_the_digest_of_runs_from_before_the_key():
+    from mmocap.config import config_to_dict, pose_relevant
+    from mmocap.run_folder import config_digest
+
+    def config(*overrides):
+        return load_track_config(None, ["tracker.search=flat", *overrides])
+
+    # Off, the key is left out of what the digest hashes, as in the runs written before it existed.
+    assert "prediction" not in pose_relevant(config_to_dict(config("tracker.prediction=0")))["tracker"]
+    assert config_digest(config("tracker.prediction=0")) != config_digest(config("tracker.prediction=0.5"))

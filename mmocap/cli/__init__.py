@@ -24,7 +24,7 @@ app = typer.Typer(
     name="mmocap",
     help=(
         "Markerless multi-camera human motion capture: a 39-DOF skinned body fitted to background-"
-        "subtraction silhouettes with CMA-ES, with CPU and GPU fitness kernels."
+        "subtraction silhouettes with PSO or CMA-ES, with CPU and GPU fitness kernels."
     ),
     no_args_is_help=True,
     add_completion=False,
