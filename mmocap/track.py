@@ -161,7 +161,8 @@ def run_track(
         files, pose_rows, error_rows = run_folder.prepare_run_folder(folder, config, body.marker_names, sequence.name, overwrite)
         done = len(pose_rows)
         previous = run_folder.row_pose(pose_rows[-1]) if done else start
-        before = run_folder.row_pose(pose_rows[-2]) if done >= 2 else None
+        # The pose before the previous: what an uninterrupted run would hold (the start after one frame).
+        before = run_folder.row_pose(pose_rows[-2]) if done >= 2 else (start if done == 1 else None)
         timings = _track_frames(config, sequence, indices[done:], body, evaluator, masks_source, optimizer,
                                 (previous, before), files, pose_rows, error_rows, progress, on_frame)  # fmt: skip
         from mmocap.plots import track_figures

@@ -153,22 +153,28 @@ def test_other_optimizers_track_inside_the_joint_limits(sequence_root, tmp_path,
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("overrides", [["tracker.search=flat"], ["tracker.optimizer=pso", "sequence.last_frame=9"],
-                                       ["tracker.search=flat", "tracker.prediction=0.7"]])  # fmt: skip
-def test_interrupted_runs_of_other_searches_and_optimizers_resume_to_the_same_poses(sequence_root, tmp_path, overrides):
-    # The default (hierarchical CMA-ES) is the test above; the flat search and PSO resume as exactly.
+@pytest.mark.parametrize(
+    ("overrides", "stop"),
+    [
+        (["tracker.search=hierarchical", "tracker.optimizer=cmaes", "tracker.prediction=0"], 2),  # the former default
+        (["tracker.optimizer=cmaes", "sequence.last_frame=9"], 2),
+        (["sequence.last_frame=8"], 1),  # the second frame predicts from the fitted first pose
+    ],
+)
+def test_interrupted_runs_of_other_searches_and_optimizers_resume_to_the_same_poses(sequence_root, tmp_path, overrides, stop):
+    # The default (flat PSO, predicted starts) stopped after two frames is the test above.
     reference = tmp_path / "whole"
     run_track(_config(sequence_root, reference, *overrides), progress=False)
 
-    def stop_after_two(done, error, seconds):
-        if done == 2:
+    def stop_early(done, error, seconds):
+        if done == stop:
             raise KeyboardInterrupt
 
     resumed = tmp_path / "resumed"
     with pytest.raises(KeyboardInterrupt):
-        run_track(_config(sequence_root, resumed, *overrides), progress=False, on_frame=stop_after_two)
-    assert len(pd.read_csv(resumed / "poses.csv")) == 2
-    assert run_track(_config(sequence_root, resumed, *overrides), progress=False).resumed_from == 2
+        run_track(_config(sequence_root, resumed, *overrides), progress=False, on_frame=stop_early)
+    assert len(pd.read_csv(resumed / "poses.csv")) == stop
+    assert run_track(_config(sequence_root, resumed, *overrides), progress=False).resumed_from == stop
     pd.testing.assert_frame_equal(_poses(resumed), _poses(reference))
     assert (pd.read_csv(resumed / "poses.csv")["evaluations"] == 140).all()
 
