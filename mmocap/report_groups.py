@@ -22,7 +22,7 @@ from mmocap.report import Analysis, Runs, _fmt, _markdown, _safe_name, _test_lin
 
 GROUP_COLUMNS = ("tracker.search", "arm")
 """runs.csv columns (grid keys) whose values are reported apart, each in its own subfolder: the
-search and the arm (:data:`mmocap.sweep.ARM_KEY`), a set of keys the sweep file names."""
+search and the arm (:data:`mmocap.sweep_spec.ARM_KEY`), a set of keys the sweep file names."""
 
 
 @dataclass(frozen=True)

@@ -81,8 +81,8 @@ def plan_text(sweep) -> str:
 
     Parameters
     ----------
-    sweep : mmocap.sweep.Sweep
-        From :func:`mmocap.sweep.load_sweep`; nothing is run or written.
+    sweep : mmocap.sweep_spec.Sweep
+        From :func:`mmocap.sweep_spec.load_sweep`; nothing is run or written.
 
     Returns
     -------

@@ -237,7 +237,7 @@ def test_a_bad_option_on_the_command_line_is_one_line_and_exit_2(tmp_path):
 def test_yaml_options_and_the_sweep_file_of_the_comparison(tmp_path):
     from pathlib import Path
 
-    from mmocap.sweep import load_sweep
+    from mmocap.sweep_spec import load_sweep
 
     path = tmp_path / "track.yaml"
     path.write_text("tracker:\n  optimizer: apf\n  apf: {layers: 5, survival: 0.4}\n")
@@ -256,7 +256,8 @@ def test_yaml_options_and_the_sweep_file_of_the_comparison(tmp_path):
 def test_a_sweep_folder_from_before_the_optimizers_still_resumes(tmp_path):
     from test_sweep import fake_runner, write_sweep
 
-    from mmocap.sweep import load_sweep, run_sweep
+    from mmocap.sweep import run_sweep
+    from mmocap.sweep_spec import load_sweep
 
     path = write_sweep(tmp_path, {"tracker.seed": [0]})
     run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
@@ -275,7 +276,8 @@ def test_the_report_keeps_each_optimizer_apart(tmp_path):
     from test_sweep import fake_runner, write_sweep
 
     from mmocap.report import load_runs
-    from mmocap.sweep import load_sweep, run_sweep
+    from mmocap.sweep import run_sweep
+    from mmocap.sweep_spec import load_sweep
 
     path = write_sweep(tmp_path, {"tracker.optimizer": ["cmaes", "apf"], "tracker.evaluations": [100, 200]})
     run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)

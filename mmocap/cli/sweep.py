@@ -52,7 +52,8 @@ def sweep(
     A failed run is recorded (status failed, with its error) and the sweep
     goes on; the exit status is then 1. Next: mmocap report OUTPUT.
     """
-    from mmocap.sweep import load_sweep, run_sweep
+    from mmocap.sweep import run_sweep
+    from mmocap.sweep_spec import load_sweep
 
     spec = load_sweep(config, output=out)
     if plan:
