@@ -179,18 +179,20 @@ def test_interrupted_runs_of_other_searches_and_optimizers_resume_to_the_same_po
     assert (pd.read_csv(resumed / "poses.csv")["evaluations"] == 140).all()
 
 
-TWELVE_STEP = ["tracker.hierarchy=12-step", "tracker.evaluations=200", "tracker.stage_population=null"]
+HIERARCHICAL = ["tracker.search=hierarchical"]
+TWELVE_STEP = [*HIERARCHICAL, "tracker.hierarchy=12-step", "tracker.evaluations=200", "tracker.stage_population=null"]
 
 
 @pytest.mark.slow
 @pytest.mark.parametrize(
     "strategy,search",
-    [("naive", []), ("simd", []), ("threads", []), ("numpy", TWELVE_STEP), ("simd", ["tracker.search=flat"])],
+    [("naive", HIERARCHICAL), ("simd", HIERARCHICAL), ("threads", HIERARCHICAL), ("numpy", TWELVE_STEP), ("simd", [])],
     ids=["naive", "simd", "threads", "numpy-12-step", "simd-flat"],
 )
 def test_strategies_track_identically(sequence_root, tmp_path, strategy, search):
-    # The hierarchical search (the default): threads-simd and simd render sub-trees, naive and
-    # threads copy a base image, numpy ORs over one: the same counts, so the same poses.
+    # In the hierarchical search threads-simd and simd render sub-trees, naive and threads copy
+    # a base image, numpy ORs over one: the same counts, so the same poses; the default flat
+    # search renders whole bodies.
     last = ["sequence.last_frame=8", *search]
     run_track(_config(sequence_root, tmp_path / "ts", *last), progress=False)
     run_track(_config(sequence_root, tmp_path / strategy, f"tracker.strategy={strategy}", *last), progress=False)
