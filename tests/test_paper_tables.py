@@ -57,7 +57,8 @@ def test_the_script_fills_our_cells_and_leaves_the_papers_alone(tmp_path):
     # the two sequences, rank within the arm (both sequences agree), frame ms.
     assert "| 27393 | 500 | 70.3 | 9.50 | 332 | 42.0 | 2.00 | 120 | 21.0 | 1.00 | 80 |" in text
     assert "| 13695 | 500 | 70.6 | 10.50 | 226 | 51.0 | 3.00 | 90 | 32.0 | 3.00 | 60 |" in text
-    assert "| 20544 | 500 | 74.3 | 10.67 | 283 | – | – | – | – | – | – |" in text  # not in the fake sweep
+    untouched = next(line for line in PAGE.read_text().split("\n") if line.startswith("| 20544 | 500 | 74.3 |"))
+    assert untouched in text  # not in the fake sweep: the page's cells stay as they were
     # Table 1: frame and fitness ms per arm; the GPU column stays "not measured".
     assert "| 27393 | 1500 | 941 | 887 | 258 | 235 | 330 | 300 | 200 | 160 | not measured |" in text
     # Our Table 3 in the paper's column order; three treatments in full agreement over two blocks:
