@@ -49,8 +49,8 @@ class TrackSummary:
 
 def predicted_start(previous: np.ndarray, before: np.ndarray | None, share: float) -> np.ndarray:
     """The start of the next frame's search: ``previous`` (51,) with its root translation moved on
-    by ``share`` of its last step, from ``before`` (51,) to ``previous``; ``previous`` itself on the
-    first frame (``before`` None) or with ``share`` 0.
+    by ``share`` of its last step, from ``before`` (51,) to ``previous``; ``previous`` itself when
+    there is no last step (``before`` None) or with ``share`` 0.
 
     A walking subject moves ~2 cm a frame at 60 Hz, one translation step size: started at the
     previous pose, the search ends behind the body by about that much (docs/tracking.md).
@@ -160,11 +160,9 @@ def run_track(
             return _summary_from_dict(folder, finished)  # nothing to do: run.json stays as it is
         files, pose_rows, error_rows = run_folder.prepare_run_folder(folder, config, body.marker_names, sequence.name, overwrite)
         done = len(pose_rows)
-        previous = run_folder.row_pose(pose_rows[-1]) if done else start
-        # The pose before the previous: what an uninterrupted run would hold (the start after one frame).
-        before = run_folder.row_pose(pose_rows[-2]) if done >= 2 else (start if done == 1 else None)
+        tracked = [run_folder.row_pose(row) for row in pose_rows[-2:]]  # as an uninterrupted run holds them
         timings = _track_frames(config, sequence, indices[done:], body, evaluator, masks_source, optimizer,
-                                (previous, before), files, pose_rows, error_rows, progress, on_frame)  # fmt: skip
+                                start, tracked, files, pose_rows, error_rows, progress, on_frame)  # fmt: skip
         from mmocap.plots import track_figures
 
         track_figures(folder)
@@ -173,11 +171,11 @@ def run_track(
     return summary
 
 
-def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimizer, last_poses, files, pose_rows, error_rows,
-                  progress, on_frame) -> list[tuple[float, float, float, float]]:  # fmt: skip
-    """Track the frames ``todo`` (indices into ``sequence.frames``) from ``last_poses`` (the
-    previous frame's pose and the one before it, or None), appending to the CSVs and to
-    ``pose_rows``/``error_rows``; return each frame's (masks, fitness, optimiser, frame) seconds."""
+def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimizer, start, tracked, files, pose_rows,
+                  error_rows, progress, on_frame) -> list[tuple[float, float, float, float]]:  # fmt: skip
+    """Track the frames ``todo`` (indices into ``sequence.frames``), appending to the CSVs and to
+    ``pose_rows``/``error_rows``; return each frame's (masks, fitness, optimiser, frame) seconds.
+    ``tracked`` holds the last (up to two) tracked poses, ``start`` the first frame's."""
     from threadpoolctl import threadpool_limits
 
     masks_source.fill(sequence.frames[todo], progress=progress)  # the first user of a sequence's masks fills the cache
@@ -187,7 +185,6 @@ def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimiz
 
         bar = tqdm(total=len(pose_rows) + len(todo), initial=len(pose_rows), unit="frame", desc=sequence.name, dynamic_ncols=True)
     frame_index = {int(f): i for i, f in enumerate(sequence.frames)}
-    previous, before = last_poses
     n_markers = len(files.error_columns) - 2
     timings: list[tuple[float, float, float, float]] = []
     with threadpool_limits(limits=1, user_api="blas"), atomic.open_append(files.poses) as poses_out, atomic.open_append(
@@ -209,9 +206,15 @@ def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimiz
             else:
                 evaluator.set_masks(masks)
             masks_seconds = time.perf_counter() - t0
-            start = predicted_start(previous, before, config.tracker.prediction)
-            result = optimizer.optimize(start, seed=frame_seed(config.tracker.seed, int(frame_number)))
-            previous, before = result.pose, previous
+            # The second frame moves on from the first frame's start only when that start is the
+            # first frame's own pose (fitted to its ground truth; a step of about nothing); the
+            # rest pose is no pose of the sequence.
+            previous = tracked[-1] if tracked else start
+            fitted = config.tracker.init == "ground-truth"
+            before = tracked[-2] if len(tracked) >= 2 else (start if tracked and fitted else None)
+            frame_start = predicted_start(previous, before, config.tracker.prediction)
+            result = optimizer.optimize(frame_start, seed=frame_seed(config.tracker.seed, int(frame_number)))
+            tracked = [*tracked[-1:], result.pose]
             if sequence.valid[index]:
                 error, per_joint = marker_errors_mm(body.markers(result.pose[None])[0], sequence.joints[index])
                 error_fields = run_folder.error_row(frame_number, n_markers, error, per_joint)

@@ -95,6 +95,8 @@ MUTANTS: tuple[Mutant, ...] = (
        "Eq. 8: the error x100 (centimetres written as millimetres)", True),
     _m("resume-torn-row", TRACK, "done = min(len(pose_rows), len(error_rows))", "done = len(pose_rows)",
        T_TRACK, "resume: a poses row without its errors row (killed between the two writes) is kept", True),
+    _m("prediction-ignored", TRACK, "start[:3] += share * (previous[:3] - before[:3])", "start[:3] += 0.0 * previous[:3]",
+       T_TRACK, "the constant-velocity start: every frame starts at the previous pose", True),
     _m("knee-thigh-end-only", "mmocap/datasets/humaneva.py",
        'out[side + "knee"] = 0.5 * (point(xf[s + "thigh"], thigh) + point(xf[s + "tibia"], 0.0))',
        'out[side + "knee"] = point(xf[s + "thigh"], thigh)', T_HE,

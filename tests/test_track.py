@@ -158,7 +158,7 @@ def test_other_optimizers_track_inside_the_joint_limits(sequence_root, tmp_path,
     [
         (["tracker.search=hierarchical", "tracker.optimizer=cmaes", "tracker.prediction=0"], 2),  # the former default
         (["tracker.optimizer=cmaes", "sequence.last_frame=9"], 2),
-        (["sequence.last_frame=8"], 1),  # the second frame predicts from the fitted first pose
+        (["sequence.last_frame=8"], 1),  # one row: nothing to predict from yet
     ],
 )
 def test_interrupted_runs_of_other_searches_and_optimizers_resume_to_the_same_poses(sequence_root, tmp_path, overrides, stop):
@@ -269,3 +269,19 @@ def test_prediction_off_keeps_the_digest_of_runs_from_before_the_key():
     # Off, the key is left out of what the digest hashes, as in the runs written before it existed.
     assert "prediction" not in pose_relevant(config_to_dict(config("tracker.prediction=0")))["tracker"]
     assert config_digest(config("tracker.prediction=0")) != config_digest(config("tracker.prediction=0.5"))
+
+
+@pytest.mark.slow
+def test_prediction_moves_the_start_on_but_not_from_the_rest_pose(sequence_root, tmp_path):
+    def poses(*overrides):
+        folder = tmp_path / "_".join(overrides).replace("=", "-")
+        run_track(_config(sequence_root, folder, "sequence.last_frame=8", *overrides), progress=False)
+        return _poses(folder)
+
+    # From a start fitted to the first frame, the later frames start moved on.
+    off, on = poses("tracker.prediction=0"), poses("tracker.prediction=1")
+    pd.testing.assert_frame_equal(off.iloc[:1], on.iloc[:1])
+    assert not off.iloc[2].equals(on.iloc[2])
+    # The rest pose is no pose of the sequence: the second frame does not move on from it.
+    off, on = poses("tracker.init=rest", "tracker.prediction=0"), poses("tracker.init=rest", "tracker.prediction=1")
+    pd.testing.assert_frame_equal(off.iloc[:2], on.iloc[:2])
