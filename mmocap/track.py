@@ -186,6 +186,7 @@ def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimiz
         bar = tqdm(total=len(pose_rows) + len(todo), initial=len(pose_rows), unit="frame", desc=sequence.name, dynamic_ncols=True)
     frame_index = {int(f): i for i, f in enumerate(sequence.frames)}
     n_markers = len(files.error_columns) - 2
+    fitted = config.tracker.init == "ground-truth"  # the first frame's start is its own pose
     timings: list[tuple[float, float, float, float]] = []
     with threadpool_limits(limits=1, user_api="blas"), atomic.open_append(files.poses) as poses_out, atomic.open_append(
         files.errors
@@ -210,7 +211,6 @@ def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimiz
             # first frame's own pose (fitted to its ground truth; a step of about nothing); the
             # rest pose is no pose of the sequence.
             previous = tracked[-1] if tracked else start
-            fitted = config.tracker.init == "ground-truth"
             before = tracked[-2] if len(tracked) >= 2 else (start if tracked and fitted else None)
             frame_start = predicted_start(previous, before, config.tracker.prediction)
             result = optimizer.optimize(frame_start, seed=frame_seed(config.tracker.seed, int(frame_number)))

@@ -363,14 +363,18 @@ def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal
     assert table["status"].tolist() == ["pending", "pending"] and not (tmp_path / "out" / ".lock").exists()
 
 
+def _forget_in_record(folder, key):
+    """Make the sweep.json in ``folder`` what it was before ``tracker.<key>`` existed."""
+    record = json.loads((folder / "sweep.json").read_text())
+    del record["base"]["tracker"][key]
+    (folder / "sweep.json").write_text(json.dumps(record))
+
+
 def test_a_sweep_folder_from_before_a_config_key_existed_resumes_while_the_key_is_at_its_default(tmp_path):
     hierarchical = {"search": "hierarchical"}
     path = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": hierarchical})
     run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
-    record_path = tmp_path / "out" / "sweep.json"
-    record = json.loads(record_path.read_text())
-    del record["base"]["tracker"]["hierarchy_evaluations"]  # what sweep.json held before the key existed
-    record_path.write_text(json.dumps(record))
+    _forget_in_record(tmp_path / "out", "hierarchy_evaluations")
     assert run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None).skipped == 1
     changed = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": dict(hierarchical, hierarchy_evaluations=1000)},
                           name="cap.yaml")  # fmt: skip
@@ -383,10 +387,7 @@ def test_a_sweep_folder_from_before_the_prediction_existed_matches_only_predicti
     # not the default, so such a folder is not taken for a sweep with the default prediction.
     off = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": {"prediction": 0.0}}, name="off.yaml")
     run_sweep(load_sweep(off), progress=False, runner=fake_runner, prepare=None)
-    record_path = tmp_path / "out" / "sweep.json"
-    record = json.loads(record_path.read_text())
-    del record["base"]["tracker"]["prediction"]  # what sweep.json held before the key existed
-    record_path.write_text(json.dumps(record))
+    _forget_in_record(tmp_path / "out", "prediction")
     assert run_sweep(load_sweep(off), progress=False, runner=fake_runner, prepare=None).skipped == 1
     with pytest.raises(MmocapError, match="different base config"):
         run_sweep(load_sweep(write_sweep(tmp_path, {"tracker.seed": [0]})), progress=False, runner=fake_runner, prepare=None)
