@@ -74,6 +74,12 @@ class CmaEs:
         )
         t0 = time.perf_counter()
         es = cma.CMAEvolutionStrategy(x0, float(sigma.max()), options)
+        # pycma files every candidate it sends, keyed by a hash of its bytes, to find its genotype
+        # again in ``tell``. Ours are never transformed (no bounds, scaling or integer variables
+        # are given to pycma), so genotype and phenotype are one vector: its no-op archive and
+        # ``check_points=False`` (no repair of "unknown" candidates: none is) give the same search
+        # for ~10 % less of pycma's time (tests/test_search_cmaes.py checks the same candidates).
+        es.sent_solutions = cma.evolution_strategy.get_CMASolutionDict(False)()
         optimizer_seconds = time.perf_counter() - t0
         fitness_seconds = 0.0
         spent = 0
@@ -102,7 +108,7 @@ class CmaEs:
             optimizer_seconds += time.perf_counter() - t
             values = evaluate(candidates)
             t = time.perf_counter()
-            es.tell(candidates, values.tolist())
+            es.tell(candidates, values.tolist(), check_points=False)
             optimizer_seconds += time.perf_counter() - t
         remainder = problem.evaluations - spent
         if remainder:
