@@ -78,7 +78,8 @@ class CmaEs:
         # again in ``tell``. Ours are never transformed (no bounds, scaling or integer variables
         # are given to pycma), so genotype and phenotype are one vector: its no-op archive and
         # ``check_points=False`` (no repair of "unknown" candidates: none is) give the same search
-        # for ~10 % less of pycma's time (tests/test_search_cmaes.py checks the same candidates).
+        # for 16 % less of pycma's time in a flat frame (docs/tracking.md; tests/test_search_cmaes.py
+        # checks that the candidates are the same).
         es.sent_solutions = cma.evolution_strategy.get_CMASolutionDict(False)()
         optimizer_seconds = time.perf_counter() - t0
         fitness_seconds = 0.0
