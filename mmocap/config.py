@@ -159,7 +159,20 @@ class ApfConfig(_Strict):
     survival: float = Field(0.5, gt=0, lt=1, description="survival rate alpha of a layer; the diffusion shrinks by it per layer")
 
 
-OPTIMIZER_OPTIONS = {"pso": PsoConfig, "de": DeConfig, "apf": ApfConfig}
+class CmaesConfig(_Strict):
+    """``tracker.optimizer: cmaes``: pycma's CMA-ES (Hansen & Ostermeier 2001) and two of its variants."""
+
+    covariance: Literal["full", "diagonal"] = Field(
+        "full", description="full: pycma's default; diagonal: sep-CMA-ES (Ros & Hansen 2008, pycma's CMA_diagonal), a "
+        "diagonal covariance learnt with a larger rate, cheaper a generation (docs/tracking.md)"
+    )
+    active: bool | None = Field(
+        None, description="active CMA (pycma's CMA_active: negative weights for the worst candidates); null: on in the "
+        "flat search (pycma's default), off in the hierarchical search's stages"
+    )
+
+
+OPTIMIZER_OPTIONS = {"cmaes": CmaesConfig, "pso": PsoConfig, "de": DeConfig, "apf": ApfConfig}
 """The optimisers with options, each under ``tracker.<name>``."""
 
 ABSENT_MEANT = {"tracker": {"prediction": 0.0}}
@@ -170,14 +183,24 @@ than their default: every run then started at the previous frame's pose."""
 def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     """A config dict (:func:`config_to_dict`) without what cannot change the poses: the options of
     the optimisers ``tracker.optimizer`` does not name, the key itself when it is the default
-    CMA-ES, ``tracker.hierarchy_evaluations`` where it splits no budget and ``tracker.prediction``
-    at 0, so that the digests of those runs are those from before the keys existed."""
+    CMA-ES, ``tracker.cmaes`` when it asks for what the search does without it,
+    ``tracker.hierarchy_evaluations`` where it splits no budget and ``tracker.prediction`` at 0,
+    so that the digests of those runs are those from before the keys existed."""
     tracker = dict(data.get("tracker") or {})
     for name in OPTIMIZER_OPTIONS:
         if tracker.get("optimizer") != name:
             tracker.pop(name, None)
     if tracker.get("optimizer") == "cmaes":
         tracker.pop("optimizer")
+        # The section came after the runs of pycma's defaults; an ``active`` that says what the
+        # search does anyway (on when flat, off in the stages) leaves the poses as they were.
+        cmaes = dict(tracker.get("cmaes") or {})
+        if cmaes.get("active") == (tracker.get("search", "flat") == "flat"):
+            cmaes["active"] = None
+        if cmaes == CmaesConfig().model_dump():
+            tracker.pop("cmaes", None)
+        elif "cmaes" in tracker:
+            tracker["cmaes"] = cmaes
     if tracker.get("prediction") == 0:
         tracker.pop("prediction")
     # The hierarchy's cap changes a run only where it splits the budget (a hierarchical search
@@ -203,8 +226,9 @@ class TrackerConfig(_Strict):
                                                      "hierarchical: the body part by part (docs/tracking.md)")
     optimizer: Literal["cmaes", "pso", "de", "apf"] = Field(
         "pso", description="optimiser of either search: pso (constriction PSO), cmaes (pycma, the paper's), de or apf, "
-        "with options under tracker.pso, tracker.de, tracker.apf (docs/tracking.md)"
+        "with options under tracker.cmaes, tracker.pso, tracker.de, tracker.apf (docs/tracking.md)"
     )
+    cmaes: CmaesConfig = CmaesConfig()
     pso: PsoConfig = PsoConfig()
     de: DeConfig = DeConfig()
     apf: ApfConfig = ApfConfig()
@@ -268,6 +292,11 @@ class TrackerConfig(_Strict):
             population = self.stage_population or 2
         if self.evaluations < population:
             raise ValueError(f"evaluations: must be at least the population ({population}), got {self.evaluations}")
+        if self.search == "hierarchical" and self.optimizer == "cmaes" and self.cmaes.active:
+            # Its negative update can drive a variance below zero in a small stage whose
+            # candidates tie (a 3-D neck stage), and pycma then stops the run with an error.
+            raise ValueError("cmaes.active: active CMA is not available in the hierarchical search's stages; "
+                             "leave it null or false")
         if self.search == "hierarchical":
             from mmocap.search import make_plan
 

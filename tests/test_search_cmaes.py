@@ -32,11 +32,11 @@ def _stage(record: list[np.ndarray]) -> StageProblem:
     )
 
 
-def _stock_pycma_candidates(problem: StageProblem, seed: int) -> list[np.ndarray]:
+def _stock_pycma_candidates(problem: StageProblem, seed: int, extra: dict) -> list[np.ndarray]:
     """The candidates pycma sends with its sent-solutions archive on and its default ``tell``."""
     rng = np.random.default_rng(seed)
     options = dict(
-        _evaluated_options(DIMENSION, POPULATION, ()),
+        _evaluated_options(DIMENSION, POPULATION, tuple(sorted(extra.items()))),
         CMA_stds=problem.sigma / problem.sigma.max(),
         randn=lambda *shape: rng.standard_normal(shape),
     )
@@ -49,13 +49,15 @@ def _stock_pycma_candidates(problem: StageProblem, seed: int) -> list[np.ndarray
     return sent
 
 
+@pytest.mark.parametrize("extra", [{}, {"CMA_active": False}, {"CMA_diagonal": True}], ids=["full", "passive", "diagonal"])
 @pytest.mark.parametrize("seed", [0, 1])
-def test_cmaes_sends_the_candidates_of_pycmas_stock_loop(seed):
+def test_cmaes_sends_the_candidates_of_pycmas_stock_loop(seed, extra):
     # The stage optimiser drops pycma's sent-solutions archive for speed; the search must stay
-    # pycma's own, generation by generation, so that results match any pycma user's.
+    # pycma's own, generation by generation, so that results match any pycma user's, for each
+    # variant that tracker.cmaes can choose.
     ours: list[np.ndarray] = []
-    outcome = CmaEs().run(_stage(ours), np.random.default_rng(seed))
-    stock = _stock_pycma_candidates(_stage([]), seed)
+    outcome = CmaEs(extra).run(_stage(ours), np.random.default_rng(seed))
+    stock = _stock_pycma_candidates(_stage([]), seed, extra)
     assert outcome.evaluations == EVALUATIONS
     assert len(ours) == len(stock)
     for generation, (a, b) in enumerate(zip(ours, stock, strict=True)):

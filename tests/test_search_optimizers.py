@@ -178,13 +178,38 @@ def test_make_search_hands_the_chosen_optimizer_its_options(search, name):
     assert {key: getattr(built, key) for key in expected} == expected
 
 
-def test_cmaes_keeps_each_searches_own_options():
+@pytest.mark.parametrize(
+    "search,overrides,options",
+    [
+        ("flat", [], {}),
+        ("hierarchical", [], {"CMA_active": False}),
+        ("flat", ["tracker.cmaes.active=false"], {"CMA_active": False}),
+        ("flat", ["tracker.cmaes.covariance=diagonal"], {"CMA_diagonal": True}),
+        ("hierarchical", ["tracker.cmaes.covariance=diagonal"], {"CMA_active": False, "CMA_diagonal": True}),
+    ],
+)
+def test_cmaes_gets_tracker_cmaes_as_pycma_options(search, overrides, options):
     from mmocap.search.cmaes import CmaEs
 
-    for search, options in (("flat", {}), ("hierarchical", {"CMA_active": False})):
-        config = load_track_config(None, [f"tracker.search={search}", "tracker.optimizer=cmaes"])
-        built = make_search(config.tracker, _Evaluator(), LIMITS.lower, LIMITS.upper, MASK).optimizer
-        assert isinstance(built, CmaEs) and built.options == options
+    config = load_track_config(None, [f"tracker.search={search}", "tracker.optimizer=cmaes", *overrides])
+    built = make_search(config.tracker, _Evaluator(), LIMITS.lower, LIMITS.upper, MASK).optimizer
+    assert isinstance(built, CmaEs) and built.options == options
+
+
+def test_cmaes_options_that_change_nothing_leave_the_digest_of_pycmas_defaults():
+    # Run folders and sweeps of CMA-ES from before tracker.cmaes existed must resume.
+    def digest(*overrides):
+        return config_digest(load_track_config(None, ["tracker.optimizer=cmaes", *overrides]))
+
+    plain = digest()
+    assert digest("tracker.cmaes.active=true", "tracker.cmaes.covariance=full") == plain
+    assert digest("tracker.cmaes.active=false") != plain
+    assert digest("tracker.cmaes.covariance=diagonal") != plain
+    hierarchical = digest("tracker.search=hierarchical")
+    assert digest("tracker.search=hierarchical", "tracker.cmaes.active=false") == hierarchical
+    assert config_digest(load_track_config(None, ["tracker.cmaes.covariance=diagonal"])) == config_digest(
+        load_track_config(None, [])
+    )  # PSO, the default, ignores the section
 
 
 def test_only_the_chosen_optimizers_options_change_a_runs_digest():
@@ -209,6 +234,9 @@ def test_only_the_chosen_optimizers_options_change_a_runs_digest():
         (["tracker.de.np=50"], "tracker.de.np: unknown key"),
         (["tracker.apf.layers=0"], "tracker.apf.layers: Input should be greater than or equal to 1"),
         (["tracker.apf.survival=1"], "tracker.apf.survival: Input should be less than 1"),
+        (["tracker.cmaes.covariance=sparse"], "tracker.cmaes.covariance: Input should be 'full' or 'diagonal'"),
+        (["tracker.optimizer=cmaes", "tracker.search=hierarchical", "tracker.cmaes.active=true"],
+         "tracker.cmaes.active: active CMA is not available in the hierarchical search's stages; leave it null or false"),
         (["tracker.optimizer=de", "tracker.search=flat", "tracker.evaluations=12"],
          "tracker.evaluations: must be at least the population (20), got 12"),
         (["tracker.optimizer=apf", "tracker.search=hierarchical", "tracker.evaluations=20"],

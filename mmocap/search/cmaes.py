@@ -86,22 +86,26 @@ class CmaEs:
         spent = 0
         best_x, best_f = x0, np.inf
         poses = np.tile(start, (population, 1))
+        columns = np.flatnonzero(active)  # integer indices: a faster column write than the mask
 
         def evaluate(candidates: list[np.ndarray]) -> np.ndarray:
             """Fitness of the candidates' projections into the bounds, plus the bound penalty."""
             nonlocal fitness_seconds, spent, best_x, best_f
-            raw = np.asarray(candidates)
+            raw = np.array(candidates)
             inside = np.clip(raw, lower, upper)
             batch = poses[: len(candidates)]
-            batch[:, active] = inside
+            batch[:, columns] = inside
             t = time.perf_counter()
-            values = np.asarray(problem.fitness(batch), dtype=np.float64)
+            values = np.array(problem.fitness(batch), dtype=np.float64)
             fitness_seconds += time.perf_counter() - t
             spent += len(candidates)
-            i = int(np.argmin(values))
+            i = int(values.argmin())
             if values[i] < best_f:
                 best_f, best_x = float(values[i]), inside[i].copy()
-            return values + BOUND_PENALTY * (((raw - inside) / span) ** 2).sum(axis=1)
+            outside = raw - inside
+            if outside.any():  # most generations lie inside the joint limits: no penalty to add
+                values += BOUND_PENALTY * ((outside / span) ** 2).sum(axis=1)
+            return values
 
         while spent + population <= problem.evaluations:
             t = time.perf_counter()
