@@ -3,6 +3,7 @@
 Usage::
 
     python scripts/optimizer_overhead.py [--population 20] [--generations 30] [--repeats 21]
+    python scripts/optimizer_overhead.py --frame [--evaluations 1500] [--repeats 21]
 
 Every optimiser (CMA-ES as the hierarchical search runs it, PSO, DE, APF) solves one stage of
 ``population x generations`` evaluations over 7 parameters (the first seven free ones, a
@@ -12,6 +13,13 @@ over the generations is its time per generation; APF runs ``generations`` layers
 layer has ``population`` particles. The optimisers take turns in every repeat, so that load from
 other processes hits them alike; the table has the medians (µs per generation) and each one's
 ratio to CMA-ES at the same dimension.
+
+With ``--frame`` it times what pycma costs a frame of the flat search instead: one stage of
+``--evaluations`` over all 39 parameters for each ``tracker.cmaes`` variant (full, passive,
+diagonal) at populations 20, 40 and 60, in ms, with the ratio to full CMA-ES at population 20,
+BLAS held to one thread as ``mmocap track`` holds it.
+Inside the tracker pycma costs more (the kernels evict its working set from the caches), so this
+is the least a frame can spend in it.
 """
 
 from __future__ import annotations
@@ -55,12 +63,45 @@ def stage(active: np.ndarray, population: int, generations: int) -> StageProblem
                         sigma, population * generations, population)  # fmt: skip
 
 
+CMAES_VARIANTS = {"full": {}, "passive": {"CMA_active": False}, "diagonal": {"CMA_diagonal": True}}
+"""pycma's options of each ``tracker.cmaes`` variant in the flat search (``search.cmaes_options``)."""
+
+
+def frame_table(evaluations: int, repeats: int, populations=(20, 40, 60)) -> None:
+    """Print pycma's ms per flat frame for each variant and population (medians over the repeats)."""
+    times = {(name, population): [] for name in CMAES_VARIANTS for population in populations}
+    for repeat in range(repeats + 1):
+        for population in populations:
+            problem = stage(skeleton.DEFAULT_DOF_MASK, population, 1)
+            problem = StageProblem(problem.fitness, problem.start, problem.active, problem.lower, problem.upper,
+                                   problem.sigma, evaluations, population)  # fmt: skip
+            for name, options in CMAES_VARIANTS.items():
+                outcome = CmaEs(options).run(problem, np.random.default_rng(repeat))
+                if repeat:  # the first round warms caches
+                    times[(name, population)].append(outcome.optimizer_seconds * 1e3)
+    print(f"pycma's ms for {evaluations} evaluations over 39 parameters, median of {repeats}\n")
+    print("| variant | " + " | ".join(f"population {p}" for p in populations) + " |")
+    print("| --- |" + " ---: |" * len(populations))
+    base = np.median(times[("full", populations[0])])
+    for name in CMAES_VARIANTS:
+        cells = [f"{np.median(times[(name, p)]):.1f} ({np.median(times[(name, p)]) / base:.2f})" for p in populations]
+        print(f"| {name} | " + " | ".join(cells) + " |")
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("--population", type=int, default=20)
     parser.add_argument("--generations", type=int, default=30)
     parser.add_argument("--repeats", type=int, default=21)
+    parser.add_argument("--frame", action="store_true", help="pycma's ms per flat frame for each tracker.cmaes variant")
+    parser.add_argument("--evaluations", type=int, default=1500, help="with --frame: evaluations per frame")
     args = parser.parse_args()
+    if args.frame:
+        from threadpoolctl import threadpool_limits
+
+        with threadpool_limits(limits=1, user_api="blas"):  # as mmocap track runs pycma
+            frame_table(args.evaluations, args.repeats)
+        return
     first_seven = np.zeros(51, dtype=bool)
     first_seven[np.flatnonzero(skeleton.DEFAULT_DOF_MASK)[:7]] = True  # the root and a spine rotation: a stage's size
     masks = {7: first_seven, 39: skeleton.DEFAULT_DOF_MASK}
