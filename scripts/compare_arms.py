@@ -1,0 +1,105 @@
+"""A sweep's arms side by side against one of them: accuracy, paired runs, Friedman test, time split.
+
+Usage::
+
+    python scripts/compare_arms.py results/sweeps/cmaes_variants --against full
+
+For a sweep whose arms share one configuration (sequence × seed runs of each arm), it prints two
+markdown tables. Accuracy: each sequence's mean error over the seeds, then the mean, median and
+worst run, how many runs (same sequence and seed) are better than the reference arm's, the median
+of those paired differences, and the Friedman average rank of each arm over the sequences (the
+test itself below the table, as ``mmocap report`` computes it). Time: the medians over the runs of
+``run.json``'s split of a frame (fitness, optimiser, bookkeeping, frame, in ms) and of the share
+of the optimiser plus bookkeeping in the frame. Only complete runs count; an arm that misses a run
+of the reference is compared on the runs both have.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+from pathlib import Path
+
+import pandas as pd
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from mmocap.report import friedman_ranks  # noqa: E402
+
+
+def load_arm_runs(folder: Path) -> pd.DataFrame:
+    """One row per complete run of the sweep in ``folder``: arm, sequence, seed, error and time split."""
+    runs = pd.read_csv(folder / "runs.csv")
+    if "arm" not in runs.columns:
+        raise SystemExit(f"error: {folder / 'runs.csv'}: no arm column; this sweep has no arms")
+    rows = []
+    for run in runs[runs["status"] == "complete"].itertuples():
+        summary = json.loads((folder / run.run_folder / "run.json").read_text())["summary"]
+        rows.append({
+            "arm": run.arm, "sequence": run.sequence, "seed": run.seed, "error": run.mean_error_mm,
+            "fitness": summary["fitness_ms_per_frame"], "optimizer": summary["optimizer_ms_per_frame"],
+            "bookkeeping": summary["other_ms_per_frame"], "frame": summary["frame_ms_per_frame"],
+        })  # fmt: skip
+    table = pd.DataFrame(rows)
+    if table.empty:
+        raise SystemExit(f"error: {folder / 'runs.csv'}: no complete runs")
+    table["share"] = (table["optimizer"] + table["bookkeeping"]) / table["frame"] * 100
+    return table
+
+
+def accuracy_table(table: pd.DataFrame, reference: str) -> tuple[str, str]:
+    """The accuracy table and the Friedman test line, in markdown."""
+    arms = list(dict.fromkeys(table["arm"]))
+    per_sequence = table.pivot_table(index="sequence", columns="arm", values="error", aggfunc="mean")[arms]
+    ranks, statistic, pvalue = friedman_ranks(per_sequence.dropna())
+    base = table[table["arm"] == reference].set_index(["sequence", "seed"])["error"]
+    lines = ["| sequence | " + " | ".join(arms) + " |", "| --- |" + " ---: |" * len(arms)]
+    for sequence, row in per_sequence.iterrows():
+        lines.append(f"| {sequence} | " + " | ".join(f"{value:.1f}" for value in row) + " |")
+    summary_rows = {"**mean**": [], "median": [], "worst run": [], f"runs better than {reference}": [],
+                    f"median difference to {reference}": [], "Friedman rank": []}  # fmt: skip
+    for arm in arms:
+        errors = table[table["arm"] == arm].set_index(["sequence", "seed"])["error"]
+        paired = (errors - base).dropna()
+        summary_rows["**mean**"].append(f"**{errors.mean():.1f}**")
+        summary_rows["median"].append(f"{errors.median():.1f}")
+        summary_rows["worst run"].append(f"{errors.max():.1f}")
+        summary_rows[f"runs better than {reference}"].append("" if arm == reference else f"{(paired < 0).sum()} of {len(paired)}")
+        summary_rows[f"median difference to {reference}"].append("" if arm == reference else f"{paired.median():+.1f}")
+        summary_rows["Friedman rank"].append(f"{ranks[arm]:.2f}")
+    lines += [f"| {name} | " + " | ".join(cells) + " |" for name, cells in summary_rows.items()]
+    blocks = len(per_sequence.dropna())
+    test = f"Friedman test over the {len(arms)} arms ({blocks} sequences, each arm's mean over the seeds): "
+    test += f"chi-square = {statistic:.1f} (df {len(arms) - 1}), p = {pvalue:.2g}"
+    return "\n".join(lines), test
+
+
+def time_table(table: pd.DataFrame) -> str:
+    """Median time split per arm, in markdown."""
+    lines = ["| arm | runs | fitness | optimiser | bookkeeping | frame | optimiser + bookkeeping |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]  # fmt: skip
+    for arm, runs in table.groupby("arm", sort=False):
+        medians = runs[["fitness", "optimizer", "bookkeeping", "frame", "share"]].median()
+        lines.append(f"| {arm} | {len(runs)} | {medians['fitness']:.1f} | {medians['optimizer']:.1f} | "
+                     f"{medians['bookkeeping']:.1f} | {medians['frame']:.1f} | {medians['share']:.1f} % |")  # fmt: skip
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("folder", type=Path, help="the sweep folder (holds runs.csv)")
+    parser.add_argument("--against", required=True, help="the reference arm")
+    args = parser.parse_args()
+    if not (args.folder / "runs.csv").is_file():
+        raise SystemExit(f"error: {args.folder / 'runs.csv'}: no such file; is this a sweep folder?")
+    table = load_arm_runs(args.folder)
+    if args.against not in set(table["arm"]):
+        raise SystemExit(f"error: --against {args.against}: no such arm; the arms are {', '.join(dict.fromkeys(table['arm']))}")
+    accuracy, test = accuracy_table(table, args.against)
+    print(f"Mean error (mm) per sequence over the seeds, {args.folder / 'runs.csv'}\n\n{accuracy}\n\n{test}\n")
+    print(f"Median ms per frame over each arm's runs (run.json summaries)\n\n{time_table(table)}")
+
+
+if __name__ == "__main__":
+    main()
