@@ -171,6 +171,22 @@ class CmaesConfig(_Strict):
         "flat search (pycma's default), off in the hierarchical search's stages"
     )
 
+    def active_in(self, search: str) -> bool:
+        """Whether active CMA runs in ``search``: ``active``, or when null, on in the flat search
+        (pycma's default) and off in the hierarchical stages (its negative update can make a small
+        stage's variance negative, which pycma rejects)."""
+        return self.active if self.active is not None else search == "flat"
+
+    def pycma_options(self, search: str) -> dict[str, bool]:
+        """pycma's own options for this section in ``search`` (``flat`` or ``hierarchical``); none
+        for pycma's defaults."""
+        options = {}
+        if not self.active_in(search):
+            options["CMA_active"] = False
+        if self.covariance == "diagonal":
+            options["CMA_diagonal"] = True
+        return options
+
 
 OPTIMIZER_OPTIONS = {"cmaes": CmaesConfig, "pso": PsoConfig, "de": DeConfig, "apf": ApfConfig}
 """The optimisers with options, each under ``tracker.<name>``."""
@@ -194,13 +210,13 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
         tracker.pop("optimizer")
         # The section came after the runs of pycma's defaults; an ``active`` that says what the
         # search does anyway (on when flat, off in the stages) leaves the poses as they were.
-        cmaes = dict(tracker.get("cmaes") or {})
-        if cmaes.get("active") == (tracker.get("search", "flat") == "flat"):
-            cmaes["active"] = None
-        if cmaes == CmaesConfig().model_dump():
+        cmaes = CmaesConfig.model_validate(tracker.get("cmaes") or {})
+        if cmaes.active == CmaesConfig().active_in(tracker.get("search", "flat")):
+            cmaes = cmaes.model_copy(update={"active": None})
+        if cmaes == CmaesConfig():
             tracker.pop("cmaes", None)
-        elif "cmaes" in tracker:
-            tracker["cmaes"] = cmaes
+        else:
+            tracker["cmaes"] = cmaes.model_dump()
     if tracker.get("prediction") == 0:
         tracker.pop("prediction")
     # The hierarchy's cap changes a run only where it splits the budget (a hierarchical search

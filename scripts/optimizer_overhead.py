@@ -18,8 +18,8 @@ With ``--frame`` it times what pycma costs a frame of the flat search instead: o
 ``--evaluations`` over all 39 parameters for each ``tracker.cmaes`` variant (full, passive,
 diagonal) at populations 20, 40 and 60, in ms, with the ratio to full CMA-ES at population 20,
 BLAS held to one thread as ``mmocap track`` holds it.
-Inside the tracker pycma costs more (the kernels evict its working set from the caches), so this
-is the least a frame can spend in it.
+Inside the tracker pycma costs more (likely the kernels evicting its working set from the
+caches), so this is the least a frame can spend in it.
 """
 
 from __future__ import annotations
@@ -33,6 +33,7 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mmocap import skeleton  # noqa: E402
+from mmocap.config import CmaesConfig  # noqa: E402
 from mmocap.search.apf import Apf  # noqa: E402
 from mmocap.search.base import StageProblem  # noqa: E402
 from mmocap.search.cmaes import CmaEs  # noqa: E402
@@ -63,8 +64,11 @@ def stage(active: np.ndarray, population: int, generations: int) -> StageProblem
                         sigma, population * generations, population)  # fmt: skip
 
 
-CMAES_VARIANTS = {"full": {}, "passive": {"CMA_active": False}, "diagonal": {"CMA_diagonal": True}}
-"""pycma's options of each ``tracker.cmaes`` variant in the flat search (``search.cmaes_options``)."""
+CMAES_VARIANTS = {
+    name: CmaesConfig(**section).pycma_options("flat")
+    for name, section in {"full": {}, "passive": {"active": False}, "diagonal": {"covariance": "diagonal"}}.items()
+}
+"""pycma's options of each ``tracker.cmaes`` variant timed, in the flat search."""
 
 
 def frame_table(evaluations: int, repeats: int, populations=(20, 40, 60)) -> None:

@@ -58,7 +58,7 @@ def test_a_run_missing_from_an_arm_leaves_that_pair_out(tmp_path):
     assert "| runs better than full |  | 3 of 3 | 4 of 4 |" in accuracy
 
 
-def test_an_unknown_reference_arm_is_one_clear_error(tmp_path, monkeypatch, capsys):
+def test_an_unknown_reference_arm_is_one_clear_error(tmp_path, monkeypatch):
     _fake_sweep(tmp_path)
     monkeypatch.setattr("sys.argv", ["compare_arms.py", str(tmp_path), "--against", "paper"])
     with pytest.raises(SystemExit) as exit_info:

@@ -17,7 +17,7 @@ SEARCHES = ("flat", "hierarchical")
 OPTIMIZERS = ("cmaes", "pso", "de", "apf")
 
 __all__ = ["OPTIMIZERS", "SEARCHES", "FrameOptimizer", "FrameResult", "HierarchicalSearch", "StageOptimizer", "StageOutcome",
-           "StageProblem", "StageSpec", "cmaes_options", "make_optimizer", "make_plan", "make_search", "stage_specs"]  # fmt: skip
+           "StageProblem", "StageSpec", "make_optimizer", "make_plan", "make_search", "stage_specs"]  # fmt: skip
 
 
 def stage_specs(hierarchy) -> tuple[StageSpec, ...]:
@@ -54,20 +54,7 @@ def make_optimizer(tracker) -> StageOptimizer:
         return Apf(**tracker.apf.model_dump())
     from mmocap.search.cmaes import CmaEs  # imports pycma only when a search is built
 
-    return CmaEs(cmaes_options(tracker))
-
-
-def cmaes_options(tracker) -> dict:
-    """pycma's options for ``tracker.cmaes`` in ``tracker.search``: none for its defaults in the
-    flat search; the hierarchical search's stages are plain CMA unless told otherwise (active
-    CMA's negative update can make a small stage's variance negative, which pycma rejects)."""
-    options = {}
-    active = tracker.cmaes.active if tracker.cmaes.active is not None else tracker.search == "flat"
-    if not active:
-        options["CMA_active"] = False
-    if tracker.cmaes.covariance == "diagonal":
-        options["CMA_diagonal"] = True
-    return options
+    return CmaEs(tracker.cmaes.pycma_options(tracker.search))
 
 
 def make_plan(tracker, dof_mask: np.ndarray | None = None) -> list:
