@@ -29,7 +29,7 @@ tracker:
   population: 20           # flat search (and the full-body refinement); null = pycma's default, 14 at 39 DOF
   search: flat             # flat (one search over all 39 parameters) | hierarchical (the body part by part: docs/tracking.md)
   optimizer: pso           # pso | cmaes (pycma, the paper's) | de | apf, in either search (docs/tracking.md)
-  cmaes: {covariance: full, active: null}                 # full | diagonal (sep-CMA-ES); active null = on when flat
+  cmaes: {covariance: full, active: null, implementation: pycma}  # full | diagonal (sep-CMA-ES); active null = on when flat; numpy: diagonal's lean loop
   pso: {chi: 0.7298, c1: 2.05, c2: 2.05, velocity: 2.0}   # Clerc & Kennedy 2002; velocity limit in step sizes
   de: {f: 0.5, cr: 0.9}                                   # DE/rand/1/bin, Storn & Price 1997
   apf: {layers: 10, survival: 0.5}                        # annealed particle filter, Deutscher & Reid 2005

@@ -160,7 +160,8 @@ class ApfConfig(_Strict):
 
 
 class CmaesConfig(_Strict):
-    """``tracker.optimizer: cmaes``: pycma's CMA-ES (Hansen & Ostermeier 2001) and two of its variants."""
+    """``tracker.optimizer: cmaes``: pycma's CMA-ES (Hansen & Ostermeier 2001) and two of its variants,
+    run by pycma's own loop or, for sep-CMA-ES, by the same update in NumPy."""
 
     covariance: Literal["full", "diagonal"] = Field(
         "full", description="full: pycma's default; diagonal: sep-CMA-ES (Ros & Hansen 2008, pycma's CMA_diagonal), a "
@@ -169,6 +170,11 @@ class CmaesConfig(_Strict):
     active: bool | None = Field(
         None, description="active CMA (pycma's CMA_active: negative weights for the worst candidates); null: on in the "
         "flat search (pycma's default), off in the hierarchical search's stages"
+    )
+    implementation: Literal["pycma", "numpy"] = Field(
+        "pycma", description="pycma: pycma's own ask/tell loop; numpy (covariance: diagonal only): pycma's sep-CMA-ES "
+        "update with pycma's constants in a lean NumPy loop, the same candidates to the last bit, a fraction of "
+        "pycma's time (docs/tracking.md)"
     )
 
     def active_in(self, search: str) -> bool:
@@ -199,7 +205,8 @@ than their default: every run then started at the previous frame's pose."""
 def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     """A config dict (:func:`config_to_dict`) without what cannot change the poses: the options of
     the optimisers ``tracker.optimizer`` does not name, the key itself when it is the default
-    CMA-ES, ``tracker.cmaes`` when it asks for what the search does without it,
+    CMA-ES, ``tracker.cmaes`` when it asks for what the search does without it (its
+    ``implementation`` always: both send the same candidates),
     ``tracker.hierarchy_evaluations`` where it splits no budget and ``tracker.prediction`` at 0,
     so that the digests of those runs are those from before the keys existed."""
     tracker = dict(data.get("tracker") or {})
@@ -213,10 +220,12 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
         cmaes = CmaesConfig.model_validate(tracker.get("cmaes") or {})
         if cmaes.active == CmaesConfig().active_in(tracker.get("search", "flat")):
             cmaes = cmaes.model_copy(update={"active": None})
+        # Both implementations send the same candidates (tests/test_search_sep_cmaes.py).
+        cmaes = cmaes.model_copy(update={"implementation": CmaesConfig().implementation})
         if cmaes == CmaesConfig():
             tracker.pop("cmaes", None)
         else:
-            tracker["cmaes"] = cmaes.model_dump()
+            tracker["cmaes"] = cmaes.model_dump(exclude={"implementation"})
     if tracker.get("prediction") == 0:
         tracker.pop("prediction")
     # The hierarchy's cap changes a run only where it splits the budget (a hierarchical search
@@ -313,6 +322,9 @@ class TrackerConfig(_Strict):
             # candidates tie (a 3-D neck stage), and pycma then stops the run with an error.
             raise ValueError("cmaes.active: active CMA is not available in the hierarchical search's stages; "
                              "leave it null or false")
+        if self.cmaes.implementation == "numpy" and self.cmaes.covariance != "diagonal":
+            raise ValueError("cmaes.implementation: numpy runs sep-CMA-ES only; set tracker.cmaes.covariance: diagonal "
+                             "or leave the implementation pycma")
         if self.search == "hierarchical":
             from mmocap.search import make_plan
 

@@ -14,10 +14,10 @@ layer has ``population`` particles. The optimisers take turns in every repeat, s
 other processes hits them alike; the table has the medians (µs per generation) and each one's
 ratio to CMA-ES at the same dimension.
 
-With ``--frame`` it times what pycma costs a frame of the flat search instead: one stage of
+With ``--frame`` it times what CMA-ES costs a frame of the flat search instead: one stage of
 ``--evaluations`` over all 39 parameters for each ``tracker.cmaes`` variant (full, passive,
-diagonal) at populations 20, 40 and 60, in ms, with the ratio to full CMA-ES at population 20,
-BLAS held to one thread as ``mmocap track`` holds it.
+diagonal, and diagonal with ``implementation: numpy``) at populations 20, 40 and 60, in ms, with
+the ratio to full CMA-ES at population 20, BLAS held to one thread as ``mmocap track`` holds it.
 Inside the tracker pycma costs more (likely the kernels evicting its working set from the
 caches), so this is the least a frame can spend in it.
 """
@@ -34,6 +34,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mmocap import skeleton  # noqa: E402
 from mmocap.config import CmaesConfig  # noqa: E402
+from mmocap.search import cmaes_optimizer  # noqa: E402
 from mmocap.search.apf import Apf  # noqa: E402
 from mmocap.search.base import StageProblem  # noqa: E402
 from mmocap.search.cmaes import CmaEs  # noqa: E402
@@ -65,10 +66,12 @@ def stage(active: np.ndarray, population: int, generations: int) -> StageProblem
 
 
 CMAES_VARIANTS = {
-    name: CmaesConfig(**section).pycma_options("flat")
-    for name, section in {"full": {}, "passive": {"active": False}, "diagonal": {"covariance": "diagonal"}}.items()
+    "full": CmaesConfig(),
+    "passive": CmaesConfig(active=False),
+    "diagonal": CmaesConfig(covariance="diagonal"),
+    "diagonal, numpy": CmaesConfig(covariance="diagonal", implementation="numpy"),
 }
-"""pycma's options of each ``tracker.cmaes`` variant timed, in the flat search."""
+"""The ``tracker.cmaes`` sections timed, in the flat search."""
 
 
 def frame_table(evaluations: int, repeats: int, populations=(20, 40, 60)) -> None:
@@ -79,11 +82,11 @@ def frame_table(evaluations: int, repeats: int, populations=(20, 40, 60)) -> Non
             problem = stage(skeleton.DEFAULT_DOF_MASK, population, 1)
             problem = StageProblem(problem.fitness, problem.start, problem.active, problem.lower, problem.upper,
                                    problem.sigma, evaluations, population)  # fmt: skip
-            for name, options in CMAES_VARIANTS.items():
-                outcome = CmaEs(options).run(problem, np.random.default_rng(repeat))
+            for name, section in CMAES_VARIANTS.items():
+                outcome = cmaes_optimizer(section, "flat").run(problem, np.random.default_rng(repeat))
                 if repeat:  # the first round warms caches
                     times[(name, population)].append(outcome.optimizer_seconds * 1e3)
-    print(f"pycma's ms for {evaluations} evaluations over 39 parameters, median of {repeats}\n")
+    print(f"CMA-ES's own ms for {evaluations} evaluations over 39 parameters, median of {repeats}\n")
     print("| variant | " + " | ".join(f"population {p}" for p in populations) + " |")
     print("| --- |" + " ---: |" * len(populations))
     base = np.median(times[("full", populations[0])])

@@ -196,6 +196,26 @@ def test_cmaes_gets_tracker_cmaes_as_pycma_options(search, overrides, options):
     assert isinstance(built, CmaEs) and built.options == options
 
 
+@pytest.mark.parametrize("search,active", [("flat", True), ("hierarchical", False)])
+def test_cmaes_implementation_numpy_builds_the_lean_sep_cmaes_loop(search, active):
+    from mmocap.search.sep_cmaes import SepCmaEs
+
+    config = load_track_config(None, [f"tracker.search={search}", "tracker.optimizer=cmaes",
+                                      "tracker.cmaes.covariance=diagonal", "tracker.cmaes.implementation=numpy"])  # fmt: skip
+    built = make_search(config.tracker, _Evaluator(), LIMITS.lower, LIMITS.upper, MASK).optimizer
+    assert isinstance(built, SepCmaEs) and built.active == active
+
+
+def test_cmaes_implementation_keeps_the_runs_digest():
+    # Both loops send the same candidates, so a sweep run with either resumes with the other, and
+    # sep-CMA-ES runs from before the key keep their folders.
+    def digest(*overrides):
+        sep = ["tracker.optimizer=cmaes", "tracker.cmaes.covariance=diagonal"]
+        return config_digest(load_track_config(None, [*sep, *overrides]))
+
+    assert digest("tracker.cmaes.implementation=numpy") == digest("tracker.cmaes.implementation=pycma") == digest()
+
+
 def test_cmaes_options_that_change_nothing_leave_the_digest_of_pycmas_defaults():
     # Run folders and sweeps of CMA-ES from before tracker.cmaes existed must resume.
     def digest(*overrides):
@@ -235,6 +255,8 @@ def test_only_the_chosen_optimizers_options_change_a_runs_digest():
         (["tracker.apf.layers=0"], "tracker.apf.layers: Input should be greater than or equal to 1"),
         (["tracker.apf.survival=1"], "tracker.apf.survival: Input should be less than 1"),
         (["tracker.cmaes.covariance=sparse"], "tracker.cmaes.covariance: Input should be 'full' or 'diagonal'"),
+        (["tracker.cmaes.implementation=numpy"],
+         "tracker.cmaes.implementation: numpy runs sep-CMA-ES only; set tracker.cmaes.covariance: diagonal"),
         (["tracker.optimizer=cmaes", "tracker.search=hierarchical", "tracker.cmaes.active=true"],
          "tracker.cmaes.active: active CMA is not available in the hierarchical search's stages; leave it null or false"),
         (["tracker.optimizer=de", "tracker.search=flat", "tracker.evaluations=12"],

@@ -52,9 +52,19 @@ def make_optimizer(tracker) -> StageOptimizer:
         from mmocap.search.apf import Apf
 
         return Apf(**tracker.apf.model_dump())
+    return cmaes_optimizer(tracker.cmaes, tracker.search)
+
+
+def cmaes_optimizer(cmaes, search: str) -> StageOptimizer:
+    """The CMA-ES a ``tracker.cmaes`` section (a ``CmaesConfig``) asks for in ``search``: pycma's
+    own loop, or the NumPy sep-CMA-ES loop that sends the same candidates."""
+    if cmaes.implementation == "numpy":
+        from mmocap.search.sep_cmaes import SepCmaEs
+
+        return SepCmaEs(active=cmaes.active_in(search))
     from mmocap.search.cmaes import CmaEs  # imports pycma only when a search is built
 
-    return CmaEs(tracker.cmaes.pycma_options(tracker.search))
+    return CmaEs(cmaes.pycma_options(search))
 
 
 def make_plan(tracker, dof_mask: np.ndarray | None = None) -> list:

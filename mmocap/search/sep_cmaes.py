@@ -1,0 +1,173 @@
+"""pycma's sep-CMA-ES (``CMA_diagonal: True``) as a lean NumPy generation loop.
+
+In the flat search pycma spends most of its time in its own Python per generation and per
+candidate (argument checks, archives, genotype look-ups), which inside the tracker costs more than
+its arithmetic. For sep-CMA-ES, where the covariance is a diagonal, that arithmetic is a handful
+of vector operations, so this module runs them itself: pycma's algorithm, not a variant of it.
+
+Everything that is a choice comes from pycma: one ``CMAEvolutionStrategy`` per (dimension,
+population, active) gives the recombination weights (negative ones included), the evolution-path
+and learning-rate constants and the step-size damping, and each generation applies pycma 4.6's
+update in the same order and with the same floating-point expressions, for the options the
+tracker gives it (no bounds or transformation handed to pycma, no injected or mirrored samples,
+cumulative step-size adaptation, ``CMA_cmean: 1``). ``tests/test_search_sep_cmaes.py`` checks,
+generation by generation, that it sends exactly the candidates that pycma sends.
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass
+
+import numpy as np
+
+from mmocap.search.base import BOUND_PENALTY, StageOutcome, StageProblem
+
+
+@dataclass(frozen=True)
+class _Constants:
+    """pycma's sep-CMA-ES constants for one (dimension, population, active)."""
+
+    mu: int
+    positive_weights: np.ndarray  # (mu,) the mean's recombination weights
+    weights: tuple  # (population,) pycma's list of floats, the negative ones finalised
+    mueff: float
+    cc: float
+    c1: float
+    cmu: float
+    cs: float
+    damps: float
+    chi_n: float
+
+
+def _pycma_constants(dimension: int, population: int, active: bool) -> _Constants:
+    """Read the constants off a pycma run told once: pycma finalises its negative weights and
+    initialises its step-size adaptation in the first ``tell``."""
+    import cma
+    from cma.utilities.math import Mh
+
+    from mmocap.search.cmaes import _evaluated_options
+
+    options = dict(_evaluated_options(dimension, population, (("CMA_active", active), ("CMA_diagonal", True))))
+    rng = np.random.default_rng(0)
+    options["randn"] = lambda *shape: rng.standard_normal(shape)
+    es = cma.CMAEvolutionStrategy(np.zeros(dimension), 1.0, options)
+    es.tell(es.ask(), [float(i) for i in range(population)])
+    sp = es.sp
+    if sp.lam_mirr or sp.cmean != 1 or type(es.adapt_sigma).__name__ != "CMAAdaptSigmaCSA":
+        raise RuntimeError("this pycma's sep-CMA-ES is not the one mmocap.search.sep_cmaes reproduces")
+    return _Constants(
+        mu=int(sp.weights.mu),
+        positive_weights=np.asarray(sp.weights.positive_weights, dtype=np.float64),
+        weights=tuple(sp.weights(population)),
+        mueff=sp.weights.mueff,
+        cc=sp.cc_sep,
+        c1=sp.c1_sep,
+        cmu=sp.cmu_sep,
+        cs=es.adapt_sigma.cs,
+        damps=es.adapt_sigma.damps,
+        chi_n=Mh.chiN(dimension),
+    )
+
+
+_CONSTANTS: dict[tuple[int, int, bool], _Constants] = {}
+
+
+def constants(dimension: int, population: int, active: bool) -> _Constants:
+    """pycma's constants for a sep-CMA-ES run, computed once per (dimension, population, active)."""
+    key = (dimension, population, active)
+    if key not in _CONSTANTS:
+        _CONSTANTS[key] = _pycma_constants(*key)
+    return _CONSTANTS[key]
+
+
+class SepCmaEs:
+    """pycma's sep-CMA-ES on one stage, in NumPy: see :class:`mmocap.search.base.StageOptimizer`.
+
+    Parameters
+    ----------
+    active : bool
+        pycma's ``CMA_active``: negative recombination weights in the variance update.
+    """
+
+    def __init__(self, active: bool = True):
+        self.active = bool(active)
+
+    def run(self, problem: StageProblem, rng: np.random.Generator) -> StageOutcome:
+        t0 = time.perf_counter()
+        active = problem.active
+        start = problem.start
+        lower, upper = problem.lower[active], problem.upper[active]
+        span = upper - lower
+        population = problem.population
+        n = int(active.sum())
+        k = constants(n, population, self.active)
+        sigma0 = problem.sigma[active]
+        # pycma's state after CMAEvolutionStrategy(x0, max(sigma), {"CMA_stds": sigma / max(sigma)}).
+        mean = start[active].astype(np.float64)
+        sigma = float(sigma0.max())
+        scaling = np.array(sigma0 / sigma0.max(), dtype=float)
+        ps = np.zeros(n)
+        pc = np.zeros(n)
+        iteration = 0
+        cmu_weights = [k.cmu * w for w in k.weights]
+        sqrt_cs = np.sqrt(k.cs * (2 - k.cs))
+        columns = np.flatnonzero(active)
+        poses = np.tile(start, (population, 1))
+        optimizer_seconds = time.perf_counter() - t0
+        fitness_seconds = 0.0
+        spent = 0
+        best_x, best_f = mean.copy(), np.inf
+
+        def evaluate(raw: np.ndarray) -> np.ndarray:
+            """Fitness of the candidates' projections into the bounds, plus the bound penalty."""
+            nonlocal fitness_seconds, spent, best_x, best_f
+            inside = np.clip(raw, lower, upper)
+            batch = poses[: len(raw)]
+            batch[:, columns] = inside
+            t = time.perf_counter()
+            values = np.array(problem.fitness(batch), dtype=np.float64)
+            fitness_seconds += time.perf_counter() - t
+            spent += len(raw)
+            i = int(values.argmin())
+            if values[i] < best_f:
+                best_f, best_x = float(values[i]), inside[i].copy()
+            outside = raw - inside
+            if outside.any():
+                values += BOUND_PENALTY * ((outside / span) ** 2).sum(axis=1)
+            return values
+
+        while spent < problem.evaluations:
+            t = time.perf_counter()
+            # ask: pycma's GaussStandardConstant sample scaled by its DiagonalDecoding.
+            candidates = mean + sigma * (scaling * rng.standard_normal((population, n)))
+            optimizer_seconds += time.perf_counter() - t
+            if spent + population > problem.evaluations:
+                # The budget is exact: the last partial generation is evaluated but not told.
+                evaluate(candidates[: problem.evaluations - spent])
+                break
+            values = evaluate(candidates)
+            t = time.perf_counter()
+            # tell, as pycma 4.6's CMAEvolutionStrategy.tell for these options.
+            iteration += 1
+            order = np.argsort(values)
+            pop = candidates[order]
+            mean_old = mean
+            mean = np.dot(k.positive_weights, pop[: k.mu])
+            shift = (mean - mean_old) / scaling
+            shift *= k.mueff**0.5 / sigma / 1
+            ps *= 1 - k.cs
+            ps += sqrt_cs * shift
+            hsig = np.sum(ps**2) / (1 - (1 - k.cs) ** (2 * iteration)) / n - 1 < 1 + 4.0 / (n + 1)
+            c1a = k.c1 * (1 - (1 - hsig**2) * k.cc * (2 - k.cc))
+            pc = (1 - k.cc) * pc + hsig * ((k.cc * (2 - k.cc) * k.mueff) ** 0.5 / sigma / 1) * (mean - mean_old) / scaling
+            weights = np.log(2) * np.asarray([c1a, *cmu_weights])
+            z2 = np.asarray([pc, *((pop - mean_old) / (sigma * scaling))]) ** 2
+            scaling = scaling * np.exp((np.dot(weights, z2) - sum(weights)) / 2)
+            s = np.sqrt(np.sum(np.square(ps))) / k.chi_n - 1
+            s *= k.cs / k.damps
+            sigma *= np.exp(min(max(s, -1), 1))
+            optimizer_seconds += time.perf_counter() - t
+        pose = start.copy()
+        pose[active] = best_x
+        return StageOutcome(pose, best_f, spent, fitness_seconds, optimizer_seconds)
