@@ -1,4 +1,5 @@
-"""CMA-ES as a stage optimiser, with pycma's explicit ask/tell loop. The only module that imports ``cma``.
+"""CMA-ES as a stage optimiser, with pycma's explicit ask/tell loop. With ``sep_cmaes`` (pycma's
+constants for its NumPy loop), the only module that imports ``cma``.
 
 It searches the stage's active parameters inside their bounds with per-coordinate initial step
 sizes, and spends exactly the stage's budget. Randomness comes from the generator it is given:

@@ -19,9 +19,12 @@ from __future__ import annotations
 import time
 from dataclasses import dataclass
 
+import cma  # imported with the search, not in a frame's time: its import takes most of a second
 import numpy as np
+from cma.utilities.math import Mh
 
 from mmocap.search.base import BOUND_PENALTY, StageOutcome, StageProblem
+from mmocap.search.cmaes import _evaluated_options
 
 
 @dataclass(frozen=True)
@@ -43,11 +46,6 @@ class _Constants:
 def _pycma_constants(dimension: int, population: int, active: bool) -> _Constants:
     """Read the constants off a pycma run told once: pycma finalises its negative weights and
     initialises its step-size adaptation in the first ``tell``."""
-    import cma
-    from cma.utilities.math import Mh
-
-    from mmocap.search.cmaes import _evaluated_options
-
     options = dict(_evaluated_options(dimension, population, (("CMA_active", active), ("CMA_diagonal", True))))
     rng = np.random.default_rng(0)
     options["randn"] = lambda *shape: rng.standard_normal(shape)
