@@ -13,7 +13,8 @@ import time
 import cma
 import numpy as np
 
-from mmocap.search.base import BOUND_PENALTY, StageOutcome, StageProblem
+from mmocap.search.base import StageOutcome, StageProblem
+from mmocap.search.population import Subspace
 
 # pycma options that keep it silent and file-free: no outcmaes* logs, no signals file, no
 # display, and no seeding of the global NumPy state (a NaN seed skips it; see CMAOptions).
@@ -61,20 +62,16 @@ class CmaEs:
         self.options = dict(options or {})
 
     def run(self, problem: StageProblem, rng: np.random.Generator) -> StageOutcome:
-        active = problem.active
-        start = problem.start
-        lower, upper = problem.lower[active], problem.upper[active]
-        sigma = problem.sigma[active]
-        x0 = start[active]
-        span = upper - lower
+        stage = Subspace(problem)
+        sigma = stage.sigma
         population = problem.population
         options = dict(
-            _evaluated_options(len(x0), population, tuple(sorted(self.options.items()))),
+            _evaluated_options(len(stage.start), population, tuple(sorted(self.options.items()))),
             CMA_stds=sigma / sigma.max(),
             randn=lambda *shape: rng.standard_normal(shape),
         )
         t0 = time.perf_counter()
-        es = cma.CMAEvolutionStrategy(x0, float(sigma.max()), options)
+        es = cma.CMAEvolutionStrategy(stage.start, float(sigma.max()), options)
         # pycma files every candidate it sends, keyed by a hash of its bytes, to find its genotype
         # again in ``tell``. Ours are never transformed (no bounds, scaling or integer variables
         # are given to pycma), so genotype and phenotype are one vector: its no-op archive and
@@ -83,47 +80,19 @@ class CmaEs:
         # checks that the candidates are the same).
         es.sent_solutions = cma.evolution_strategy.get_CMASolutionDict(False)()
         optimizer_seconds = time.perf_counter() - t0
-        fitness_seconds = 0.0
-        spent = 0
-        best_x, best_f = x0, np.inf
-        poses = np.tile(start, (population, 1))
-        columns = np.flatnonzero(active)  # integer indices: a faster column write than the mask
-
-        def evaluate(candidates: list[np.ndarray]) -> np.ndarray:
-            """Fitness of the candidates' projections into the bounds, plus the bound penalty."""
-            nonlocal fitness_seconds, spent, best_x, best_f
-            raw = np.array(candidates)
-            inside = np.clip(raw, lower, upper)
-            batch = poses[: len(candidates)]
-            batch[:, columns] = inside
-            t = time.perf_counter()
-            values = np.array(problem.fitness(batch), dtype=np.float64)
-            fitness_seconds += time.perf_counter() - t
-            spent += len(candidates)
-            i = int(values.argmin())
-            if values[i] < best_f:
-                best_f, best_x = float(values[i]), inside[i].copy()
-            outside = raw - inside
-            if outside.any():  # most generations lie inside the joint limits: no penalty to add
-                values += BOUND_PENALTY * ((outside / span) ** 2).sum(axis=1)
-            return values
-
-        while spent + population <= problem.evaluations:
+        while stage.spent + population <= problem.evaluations:
             t = time.perf_counter()
             candidates = es.ask()
             optimizer_seconds += time.perf_counter() - t
-            values = evaluate(candidates)
+            values = stage.evaluate_clipped(np.array(candidates))
             t = time.perf_counter()
             es.tell(candidates, values.tolist(), check_points=False)
             optimizer_seconds += time.perf_counter() - t
-        remainder = problem.evaluations - spent
-        if remainder:
+        if stage.left:
             # The budget is exact: the last partial generation is sampled and evaluated but
             # not told, since CMA-ES updates need a full population.
             t = time.perf_counter()
-            candidates = es.ask()[:remainder]
+            candidates = es.ask()[: stage.left]
             optimizer_seconds += time.perf_counter() - t
-            evaluate(candidates)
-        pose = start.copy()
-        pose[active] = best_x
-        return StageOutcome(pose, best_f, spent, fitness_seconds, optimizer_seconds)
+            stage.evaluate_clipped(np.array(candidates))
+        return StageOutcome(stage.best_pose(), stage.best_f, stage.spent, stage.fitness_seconds, optimizer_seconds)

@@ -1,9 +1,11 @@
-"""What the NumPy stage optimisers (PSO, DE, APF) share: a stage's searched subspace, its
-exact-budget fitness calls with the best candidate so far, and their timing.
+"""What the stage optimisers share: a stage's searched subspace, its exact-budget fitness calls
+with the best candidate so far, and their timing.
 
 The optimisers work on the ``D`` active parameters only (``(n, D)`` arrays); :class:`Subspace`
 puts each candidate into a full pose that agrees with the start elsewhere, counts the
-evaluations and keeps the best. Every candidate it is given must already be inside the bounds.
+evaluations and keeps the best. PSO, DE and APF hand it candidates inside the bounds; CMA-ES
+(both loops) hands it its samples as they are, to be clipped and penalised
+(:meth:`Subspace.evaluate_clipped`).
 """
 
 from __future__ import annotations
@@ -12,7 +14,7 @@ import time
 
 import numpy as np
 
-from mmocap.search.base import StageOutcome, StageProblem
+from mmocap.search.base import BOUND_PENALTY, StageOutcome, StageProblem
 
 
 class Subspace:
@@ -39,6 +41,7 @@ class Subspace:
         self.lower = problem.lower[problem.active]
         self.upper = problem.upper[problem.active]
         self.sigma = problem.sigma[problem.active]
+        self._columns = np.flatnonzero(problem.active)  # integer indices: a faster column write than the mask
         self.spent = 0
         self.fitness_seconds = 0.0
         self.best_x, self.best_f = self.start, np.inf
@@ -62,7 +65,7 @@ class Subspace:
         if len(self._poses) < len(x):
             self._poses = np.tile(self.problem.start, (len(x), 1))
         batch = self._poses[: len(x)]
-        batch[:, self.active] = x
+        batch[:, self._columns] = x
         t = time.perf_counter()
         values = np.asarray(self.problem.fitness(batch), dtype=np.float64)
         self.fitness_seconds += time.perf_counter() - t
@@ -72,9 +75,24 @@ class Subspace:
             self.best_f, self.best_x = float(values[i]), x[i].copy()
         return values
 
-    def outcome(self) -> StageOutcome:
-        """The best candidate as a full pose; the optimiser's time is the run's wall time outside the fitness calls."""
+    def evaluate_clipped(self, raw: np.ndarray) -> np.ndarray:
+        """CMA-ES's bound handling: the fitness ``(n,) float64`` of the candidates ``raw (n, D)``
+        projected into the bounds (the projection is what is evaluated and kept as the best), plus
+        ``BOUND_PENALTY`` times the squared distance outside in units of each bound's span."""
+        inside = np.clip(raw, self.lower, self.upper)
+        values = self.evaluate(inside)
+        outside = raw - inside
+        if outside.any():  # most generations lie inside the joint limits: no penalty to add
+            values = values + BOUND_PENALTY * ((outside / (self.upper - self.lower)) ** 2).sum(axis=1)
+        return values
+
+    def best_pose(self) -> np.ndarray:
+        """The best candidate so far as a full pose ``(51,) float64``."""
         pose = self.problem.start.copy()
         pose[self.active] = self.best_x
+        return pose
+
+    def outcome(self) -> StageOutcome:
+        """The best candidate as a full pose; the optimiser's time is the run's wall time outside the fitness calls."""
         optimizer_seconds = time.perf_counter() - self._t0 - self.fitness_seconds
-        return StageOutcome(pose, self.best_f, self.spent, self.fitness_seconds, optimizer_seconds)
+        return StageOutcome(self.best_pose(), self.best_f, self.spent, self.fitness_seconds, optimizer_seconds)

@@ -23,8 +23,10 @@ import cma  # imported with the search, not in a frame's time: its import takes 
 import numpy as np
 from cma.utilities.math import Mh
 
-from mmocap.search.base import BOUND_PENALTY, StageOutcome, StageProblem
+from mmocap.errors import MmocapError
+from mmocap.search.base import StageOutcome, StageProblem
 from mmocap.search.cmaes import _evaluated_options
+from mmocap.search.population import Subspace
 
 
 @dataclass(frozen=True)
@@ -53,7 +55,8 @@ def _pycma_constants(dimension: int, population: int, active: bool) -> _Constant
     es.tell(es.ask(), [float(i) for i in range(population)])
     sp = es.sp
     if sp.lam_mirr or sp.cmean != 1 or type(es.adapt_sigma).__name__ != "CMAAdaptSigmaCSA":
-        raise RuntimeError("this pycma's sep-CMA-ES is not the one mmocap.search.sep_cmaes reproduces")
+        raise MmocapError(f"numpy reproduces pycma 4.6's sep-CMA-ES, not this pycma {cma.__version__}'s; use pycma",
+                          source="tracker.cmaes.implementation")  # fmt: skip
     return _Constants(
         mu=int(sp.weights.mu),
         positive_weights=np.asarray(sp.weights.positive_weights, dtype=np.float64),
@@ -93,79 +96,48 @@ class SepCmaEs:
 
     def run(self, problem: StageProblem, rng: np.random.Generator) -> StageOutcome:
         t0 = time.perf_counter()
-        active = problem.active
-        start = problem.start
-        lower, upper = problem.lower[active], problem.upper[active]
-        span = upper - lower
+        stage = Subspace(problem)
         population = problem.population
-        n = int(active.sum())
+        n = len(stage.start)
         k = constants(n, population, self.active)
-        sigma0 = problem.sigma[active]
-        # pycma's state after CMAEvolutionStrategy(x0, max(sigma), {"CMA_stds": sigma / max(sigma)}).
-        mean = start[active].astype(np.float64)
-        sigma = float(sigma0.max())
-        scaling = np.array(sigma0 / sigma0.max(), dtype=float)
+        # pycma's state after CMAEvolutionStrategy(start, max(sigma), {"CMA_stds": sigma / max(sigma)}).
+        mean = stage.start.astype(np.float64)
+        sigma = float(stage.sigma.max())
+        scaling = np.array(stage.sigma / stage.sigma.max(), dtype=float)
         ps = np.zeros(n)
         pc = np.zeros(n)
-        iteration = 0
         cmu_weights = [k.cmu * w for w in k.weights]
         sqrt_cs = np.sqrt(k.cs * (2 - k.cs))
-        columns = np.flatnonzero(active)
-        poses = np.tile(start, (population, 1))
+        iteration = 0
         optimizer_seconds = time.perf_counter() - t0
-        fitness_seconds = 0.0
-        spent = 0
-        best_x, best_f = mean.copy(), np.inf
-
-        def evaluate(raw: np.ndarray) -> np.ndarray:
-            """Fitness of the candidates' projections into the bounds, plus the bound penalty."""
-            nonlocal fitness_seconds, spent, best_x, best_f
-            inside = np.clip(raw, lower, upper)
-            batch = poses[: len(raw)]
-            batch[:, columns] = inside
-            t = time.perf_counter()
-            values = np.array(problem.fitness(batch), dtype=np.float64)
-            fitness_seconds += time.perf_counter() - t
-            spent += len(raw)
-            i = int(values.argmin())
-            if values[i] < best_f:
-                best_f, best_x = float(values[i]), inside[i].copy()
-            outside = raw - inside
-            if outside.any():
-                values += BOUND_PENALTY * ((outside / span) ** 2).sum(axis=1)
-            return values
-
-        while spent < problem.evaluations:
+        while stage.left:
             t = time.perf_counter()
             # ask: pycma's GaussStandardConstant sample scaled by its DiagonalDecoding.
             candidates = mean + sigma * (scaling * rng.standard_normal((population, n)))
             optimizer_seconds += time.perf_counter() - t
-            if spent + population > problem.evaluations:
+            if stage.left < population:
                 # The budget is exact: the last partial generation is evaluated but not told.
-                evaluate(candidates[: problem.evaluations - spent])
+                stage.evaluate_clipped(candidates[: stage.left])
                 break
-            values = evaluate(candidates)
+            values = stage.evaluate_clipped(candidates)
             t = time.perf_counter()
-            # tell, as pycma 4.6's CMAEvolutionStrategy.tell for these options.
+            # tell, as pycma 4.6's CMAEvolutionStrategy.tell for these options (its cmean of 1 left out).
             iteration += 1
-            order = np.argsort(values)
-            pop = candidates[order]
+            pop = candidates[np.argsort(values)]
             mean_old = mean
             mean = np.dot(k.positive_weights, pop[: k.mu])
-            shift = (mean - mean_old) / scaling
-            shift *= k.mueff**0.5 / sigma / 1
+            step = mean - mean_old
+            # cumulative step-size adaptation's path, and the stall of the rank-one update (hsig)
             ps *= 1 - k.cs
-            ps += sqrt_cs * shift
+            ps += sqrt_cs * (step / scaling * (k.mueff**0.5 / sigma))
             hsig = np.sum(ps**2) / (1 - (1 - k.cs) ** (2 * iteration)) / n - 1 < 1 + 4.0 / (n + 1)
             c1a = k.c1 * (1 - (1 - hsig**2) * k.cc * (2 - k.cc))
-            pc = (1 - k.cc) * pc + hsig * ((k.cc * (2 - k.cc) * k.mueff) ** 0.5 / sigma / 1) * (mean - mean_old) / scaling
+            pc = (1 - k.cc) * pc + hsig * ((k.cc * (2 - k.cc) * k.mueff) ** 0.5 / sigma) * step / scaling
+            # the diagonal's multiplicative update (pycma's DiagonalDecoding.update)
             weights = np.log(2) * np.asarray([c1a, *cmu_weights])
             z2 = np.asarray([pc, *((pop - mean_old) / (sigma * scaling))]) ** 2
             scaling = scaling * np.exp((np.dot(weights, z2) - sum(weights)) / 2)
-            s = np.sqrt(np.sum(np.square(ps))) / k.chi_n - 1
-            s *= k.cs / k.damps
+            s = (np.sqrt(np.sum(np.square(ps))) / k.chi_n - 1) * (k.cs / k.damps)
             sigma *= np.exp(min(max(s, -1), 1))
             optimizer_seconds += time.perf_counter() - t
-        pose = start.copy()
-        pose[active] = best_x
-        return StageOutcome(pose, best_f, spent, fitness_seconds, optimizer_seconds)
+        return StageOutcome(stage.best_pose(), stage.best_f, stage.spent, stage.fitness_seconds, optimizer_seconds)
