@@ -8,7 +8,8 @@ For a sweep whose arms share one configuration (sequence × seed runs of each ar
 markdown tables. Accuracy: each sequence's mean error over the seeds, then the mean, median and
 worst run, how many runs (same sequence and seed) are better than the reference arm's, the median
 of those paired differences, and the Friedman average rank of each arm over the sequences (the
-test itself below the table, as ``mmocap report`` computes it). Time: the medians over the runs of
+test itself below the table, as ``mmocap report`` computes it; with two arms, which that test
+cannot compare, the sign test over the paired runs instead). Time: the medians over the runs of
 ``run.json``'s split of a frame (fitness, optimiser, bookkeeping, frame, in ms) and of the share
 of the optimiser plus bookkeeping in the frame. Only complete runs count; an arm that misses a run
 of the reference is compared on the runs both have.
@@ -70,9 +71,26 @@ def accuracy_table(table: pd.DataFrame, reference: str) -> tuple[str, str]:
         summary_rows["Friedman rank"].append(f"{ranks[arm]:.2f}")
     lines += [f"| {name} | " + " | ".join(cells) + " |" for name, cells in summary_rows.items()]
     blocks = len(per_sequence.dropna())
-    test = f"Friedman test over the {len(arms)} arms ({blocks} sequences, each arm's mean over the seeds): "
-    test += f"chi-square = {statistic:.1f} (df {len(arms) - 1}), p = {pvalue:.2g}"
+    if len(arms) >= 3:
+        test = f"Friedman test over the {len(arms)} arms ({blocks} sequences, each arm's mean over the seeds): "
+        test += f"chi-square = {statistic:.1f} (df {len(arms) - 1}), p = {pvalue:.2g}"
+    else:  # Friedman's test needs three arms; two are compared run by run
+        test = "\n".join(sign_test(table[table["arm"] == arm].set_index(["sequence", "seed"])["error"] - base, arm, reference)
+                         for arm in arms if arm != reference)  # fmt: skip
     return "\n".join(lines), test
+
+
+def sign_test(paired: pd.Series, arm: str, reference: str) -> str:
+    """The two-sided sign test of ``arm`` against ``reference`` over their paired runs (ties left out)."""
+    from scipy.stats import binomtest
+
+    paired = paired.dropna()
+    better, worse = int((paired < 0).sum()), int((paired > 0).sum())
+    if better + worse == 0:
+        return f"Sign test of {arm} against {reference}: no run differs"
+    pvalue = binomtest(better, better + worse).pvalue
+    return (f"Sign test of {arm} against {reference} over the paired runs (Friedman's needs 3 arms): "
+            f"better in {better}, worse in {worse}, two-sided p = {pvalue:.2g}")
 
 
 def time_table(table: pd.DataFrame) -> str:

@@ -45,6 +45,15 @@ def test_arms_are_compared_run_by_run_with_the_reference(tmp_path):
     assert "Friedman test over the 3 arms (2 sequences" in test
 
 
+def test_two_arms_get_the_sign_test_over_their_paired_runs(tmp_path):
+    # Friedman's test cannot compare two arms; their paired runs can: lean beats full in 4 of 4,
+    # two-sided p = 2 / 2**4.
+    table = compare_arms.load_arm_runs(_fake_sweep(tmp_path))
+    _, test = compare_arms.accuracy_table(table[table["arm"] != "diagonal"], "full")
+    assert test == ("Sign test of lean against full over the paired runs (Friedman's needs 3 arms): "
+                    "better in 4, worse in 0, two-sided p = 0.12")  # fmt: skip
+
+
 def test_the_time_table_gives_each_arms_share_of_the_frame(tmp_path):
     table = compare_arms.load_arm_runs(_fake_sweep(tmp_path))
     rows = {line.split(" | ")[0].strip("| "): line for line in compare_arms.time_table(table).splitlines()}
