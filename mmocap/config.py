@@ -159,6 +159,11 @@ class ApfConfig(_Strict):
     survival: float = Field(0.5, gt=0, lt=1, description="survival rate alpha of a layer; the diffusion shrinks by it per layer")
 
 
+LEAN_CMAES_MIN_POPULATION = 6
+"""pycma mirrors samples below this population (its ``CMA_mirrors: popsize < 6``), which the
+NumPy sep-CMA-ES loop (``tracker.cmaes.implementation: numpy``) does not reproduce."""
+
+
 class CmaesConfig(_Strict):
     """``tracker.optimizer: cmaes``: pycma's CMA-ES (Hansen & Ostermeier 2001) and two of its variants,
     run by pycma's own loop or, for sep-CMA-ES, by the same update in NumPy."""
@@ -322,18 +327,24 @@ class TrackerConfig(_Strict):
             # candidates tie (a 3-D neck stage), and pycma then stops the run with an error.
             raise ValueError("cmaes.active: active CMA is not available in the hierarchical search's stages; "
                              "leave it null or false")
-        if self.cmaes.implementation == "numpy" and self.cmaes.covariance != "diagonal":
+        lean = self.optimizer == "cmaes" and self.cmaes.implementation == "numpy"
+        if lean and self.cmaes.covariance != "diagonal":
             raise ValueError("cmaes.implementation: numpy runs sep-CMA-ES only; set tracker.cmaes.covariance: diagonal "
                              "or leave the implementation pycma")
+        populations = [population]
         if self.search == "hierarchical":
             from mmocap.search import make_plan
 
             try:
-                make_plan(self)
+                populations = [stage.population for stage in make_plan(self)]
             except MmocapError as error:
                 message = str(error).removeprefix(f"{error.source}: ")
                 key = (error.source or "").removeprefix("tracker.")
                 raise ValueError(f"{key}: {message}" if key else message) from None
+        if lean and min(populations) < LEAN_CMAES_MIN_POPULATION:
+            raise ValueError(f"cmaes.implementation: numpy needs populations of at least {LEAN_CMAES_MIN_POPULATION} "
+                             "(pycma mirrors the samples of smaller ones, which the numpy loop does not); this search "
+                             f"has one of {min(populations)}: raise the population or leave the implementation pycma")
         return self
 
 
