@@ -3,7 +3,9 @@
 # 27,393-vertex body, seeds 0-2. The arms: full, pycma's default CMA-ES (the paper's search, as in
 # the paper grid's flat-cmaes arm); lean, sep-CMA-ES run by the NumPy loop
 # (tracker.cmaes: {covariance: diagonal, implementation: numpy}), which sends pycma's sep-CMA-ES
-# candidates. The report's time split shows CMA-ES's own share of each arm's frame.
+# candidates. hierarchical-full and hierarchical-lean are the same two in the hierarchical search
+# (its stages run passive CMA, as tracker.cmaes.active: null means there). The report's time
+# split shows CMA-ES's own share of each arm's frame.
 #   mmocap sweep configs/sweep_cmaes_lean.yaml && mmocap report results/sweeps/cmaes_lean
 #   python scripts/compare_arms.py results/sweeps/cmaes_lean --against full
 base_config: default.yaml          # relative to this file
@@ -20,9 +22,11 @@ base:
 arms:
   full: {}
   lean: {tracker.cmaes.covariance: diagonal, tracker.cmaes.implementation: numpy}
+  hierarchical-full: {tracker.search: hierarchical}
+  hierarchical-lean: {tracker.search: hierarchical, tracker.cmaes.covariance: diagonal, tracker.cmaes.implementation: numpy}
 grid:
   tracker.seed: [0, 1, 2]
   sequence.name: [S1_Gestures, S1_Walking, S2_Gestures, S2_Walking, S3_Gestures, S3_Walking]
   body.vertices: [27393]
-  arm: [full, lean]
+  arm: [full, lean, hierarchical-full, hierarchical-lean]
 output: results/sweeps/cmaes_lean
