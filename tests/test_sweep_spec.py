@@ -1,5 +1,7 @@
 """Sweep files: grid expansion, arms, run folder names and validation (mmocap.sweep_spec)."""
 
+from pathlib import Path
+
 import pytest
 from sweep_files import write_sweep
 
@@ -91,3 +93,27 @@ def test_bad_base_names_the_file_and_every_error(tmp_path):
     path = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": {"evaluations": 0}, "body": {"vertices": 3}})
     with pytest.raises(MmocapError, match=r"sweep.yaml \(base\): body.vertices: .*; tracker.evaluations: "):
         load_sweep(path)
+
+
+# Each sweep file shipped in configs/, with the runs its grid expands to (docs/sweeps.md).
+SHIPPED_SWEEPS = {
+    "sweep_quick.yaml": 12,
+    "sweep_paper.yaml": 432,
+    "sweep_accuracy.yaml": 72,
+    "sweep_optimizers.yaml": 96,
+    "sweep_cmaes_population.yaml": 54,
+    "sweep_cmaes_variants.yaml": 90,
+    "sweep_cmaes_lean.yaml": 72,
+}
+
+
+def test_every_shipped_sweep_file_loads_into_its_runs():
+    # A user runs these files as they are: each must pass the checks a sweep makes up front and
+    # expand into distinct run folders inside the project's results/.
+    configs = Path(__file__).resolve().parents[1] / "configs"
+    assert {path.name for path in configs.glob("sweep_*.yaml")} == set(SHIPPED_SWEEPS)
+    for name, runs in SHIPPED_SWEEPS.items():
+        sweep = load_sweep(configs / name)
+        assert len(sweep.runs) == runs, name
+        assert sweep.folder.is_relative_to(configs.parent / "results"), name
+        assert len({run.config.run_folder for run in sweep.runs}) == runs, name
