@@ -11,8 +11,8 @@ from mmocap.search.sep_cmaes import SepCmaEs
 
 
 def _stage(record: list[np.ndarray], dimension: int, population: int, evaluations: int, steps: bool) -> StageProblem:
-    """A seeded bowl over ``dimension`` of 9 parameters, its optimum near one bound so that some
-    candidates are clipped; ``steps`` rounds the fitness to whole numbers, so that candidates tie
+    """A seeded bowl over ``dimension`` of ``dimension + 3`` parameters, with bounds tight enough
+    that candidates are clipped (the penalty path); ``steps`` rounds the fitness to whole numbers, so that candidates tie
     as the silhouette fitness's pixel counts do."""
     rng = np.random.default_rng(dimension + population)
     size = dimension + 3

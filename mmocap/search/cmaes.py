@@ -80,7 +80,7 @@ class CmaEs:
         # checks that the candidates are the same).
         es.sent_solutions = cma.evolution_strategy.get_CMASolutionDict(False)()
         optimizer_seconds = time.perf_counter() - t0
-        while stage.spent + population <= problem.evaluations:
+        while stage.left >= population:
             t = time.perf_counter()
             candidates = es.ask()
             optimizer_seconds += time.perf_counter() - t

@@ -42,6 +42,7 @@ class Subspace:
         self.upper = problem.upper[problem.active]
         self.sigma = problem.sigma[problem.active]
         self._columns = np.flatnonzero(problem.active)  # integer indices: a faster column write than the mask
+        self._span = self.upper - self.lower
         self.spent = 0
         self.fitness_seconds = 0.0
         self.best_x, self.best_f = self.start, np.inf
@@ -83,7 +84,7 @@ class Subspace:
         values = self.evaluate(inside)
         outside = raw - inside
         if outside.any():  # most generations lie inside the joint limits: no penalty to add
-            values = values + BOUND_PENALTY * ((outside / (self.upper - self.lower)) ** 2).sum(axis=1)
+            values = values + BOUND_PENALTY * ((outside / self._span) ** 2).sum(axis=1)
         return values
 
     def best_pose(self) -> np.ndarray:

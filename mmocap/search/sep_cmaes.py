@@ -103,7 +103,7 @@ class SepCmaEs:
         # pycma's state after CMAEvolutionStrategy(start, max(sigma), {"CMA_stds": sigma / max(sigma)}).
         mean = stage.start.astype(np.float64)
         sigma = float(stage.sigma.max())
-        scaling = np.array(stage.sigma / stage.sigma.max(), dtype=float)
+        scaling = stage.sigma / stage.sigma.max()
         ps = np.zeros(n)
         pc = np.zeros(n)
         cmu_weights = [k.cmu * w for w in k.weights]
