@@ -632,7 +632,7 @@ def camera_extractor(sequence, camera: int, settings, *, undistort: bool = True)
 
     Parameters
     ----------
-    sequence : mmocap.datasets.humaneva.Sequence
+    sequence : mmocap.datasets.video.VideoSequence
     camera : int
         Index into ``sequence.cameras``.
     settings : mmocap.config.BackgroundConfig
@@ -659,22 +659,19 @@ def camera_extractor(sequence, camera: int, settings, *, undistort: bool = True)
         raise MmocapError(str(error).removeprefix("thresholds: "), source=f"background.per_camera.{cam.name}") from None
 
 
-def check_overrides(cameras, settings) -> None:
-    """MmocapError naming ``background.per_camera.<camera>[.<key>]`` unless every override names one
-    of ``cameras`` and is a number for a threshold that kind of camera has (a colour camera takes
-    the colour thresholds, a grey one ``diff``); checked before any model is fitted."""
-    by_name = {cam.name: cam for cam in cameras}
+def check_overrides(rig, settings) -> None:
+    """MmocapError naming ``background.per_camera.<camera>[.<key>]`` unless every override names a
+    camera of ``rig`` (a :class:`~mmocap.camera.CameraRig`) and is a number for a threshold that
+    kind of camera has (a colour camera takes the colour thresholds, a grey one ``diff``); checked
+    before any model is fitted."""
     for name, overrides in settings.per_camera.items():
-        if name not in by_name:
-            raise MmocapError(f"no camera {name!r} in this run; its cameras are {', '.join(by_name)}",
-                              source=f"background.per_camera.{name}")  # fmt: skip
-        cam = by_name[name]
+        cam = rig[rig.index(name, source=f"background.per_camera.{name}")]
         names = COLOR_THRESHOLDS if cam.is_color else GREY_THRESHOLDS
         for key, value in overrides.items():
             if key not in names:
                 kind = "colour" if cam.is_color else "grey"
                 raise MmocapError(f"unknown threshold {key!r} for the {kind} camera {name}; choose from {', '.join(names)}",
-                                  source=f"background.per_camera.{name}.{key}")  # fmt: skip
+                                  source=f"background.per_camera.{name}.{key}")
             if not isinstance(value, (int, float)) or math.isnan(value):
                 raise MmocapError(f"must be a number, got {value!r}", source=f"background.per_camera.{name}.{key}")
 

@@ -4,9 +4,9 @@ Conventions (docs/architecture.md): world metres, Z up; ``Xc = R @ X + t``;
 ``K = [[fx, skew, cx], [0, fy, cy], [0, 0, 1]]``; distortion ``(k1, k2, p1, p2, k3)`` in OpenCV's
 order; pixel ``(u, v)`` = (column, row) with the centre of pixel ``[r, c]`` at ``(c, r)``.
 
-Calibration files (HumanEva ``.cal``, OpenCV YAML, anipose, EasyMocap) are read and written by
-:mod:`mmocap.calib`; ``read_humaneva_cal``, ``write_humaneva_cal``, ``read_opencv_yaml`` and
-``write_opencv_yaml`` stay importable from here.
+Calibration files (HumanEva ``.cal``, OpenCV YAML, anipose, EasyMocap, Qualisys) are read and
+written by :mod:`mmocap.calib`. :class:`CameraRig` is the cameras of one run: one image size per
+camera, selection by name, the working resolution and the pinhole rig the kernels see.
 """
 
 
@@ -26,18 +26,6 @@ from mmocap.errors import MmocapError
 ROTATION_TOLERANCE = 1e-6
 #: HumanEva-I's cameras in their order: three colour, four grey.
 HUMANEVA_CAMERAS = ("C1", "C2", "C3", "BW1", "BW2", "BW3", "BW4")
-# Names of the file-format code that lives in mmocap.calib now (imported lazily: calib imports this module).
-_MOVED_TO_CALIB = ("read_humaneva_cal", "write_humaneva_cal", "read_opencv_yaml", "write_opencv_yaml", "CAL_FIELDS")
-
-
-def __getattr__(name: str):
-    if name in _MOVED_TO_CALIB:
-        from mmocap import calib
-
-        return getattr(calib, name)
-    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")
-
-
 def distort_normalized(x: np.ndarray, y: np.ndarray, dist: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     """Apply OpenCV's 5-coefficient lens model to normalised image coordinates.
 
@@ -270,9 +258,9 @@ class Camera:
 def humaneva_like_rig(
     center: Sequence[float] = (0.0, 0.0, 0.0),
     radius: float = 5.0,
-    height: float = 1.5,
+    camera_height: float = 1.5,
     width: int = 640,
-    height_px: int = 480,
+    height: int = 480,
     seed: int = 0,
     aim_height: float = 0.6,
 ) -> list[Camera]:
@@ -296,9 +284,9 @@ def humaneva_like_rig(
         Centre of the capture volume on the floor (world metres, Z up).
     radius : float
         Horizontal distance of the colour cameras from the centre, metres.
-    height : float
-        Camera height above the floor, metres.
-    width, height_px : int
+    camera_height : float
+        Height of the cameras above the floor, metres.
+    width, height : int
         Image size in pixels.
     seed : int
         Seed of the jitter; the rig is deterministic for a seed.
@@ -316,19 +304,117 @@ def humaneva_like_rig(
     azimuths = (0.0, 100.0, 200.0, 45.0, 135.0, 225.0, 315.0)  # the grey cameras in the corners, 10 % further out
     layout = [(name, azimuth, 1.0 if name.startswith("C") else 1.1, name.startswith("C"))
               for name, azimuth in zip(HUMANEVA_CAMERAS, azimuths)]  # fmt: skip
-    scale = min(width / 640.0, height_px / 480.0)
+    scale = min(width / 640.0, height / 480.0)
     cameras = []
     for name, azimuth, distance, is_color in layout:
         angle = math.radians(azimuth + rng.uniform(-3.0, 3.0))
         r = radius * distance * rng.uniform(0.98, 1.02)
-        position = center + [r * math.cos(angle), r * math.sin(angle), height + rng.uniform(-0.05, 0.05)]
+        position = center + [r * math.cos(angle), r * math.sin(angle), camera_height + rng.uniform(-0.05, 0.05)]
         R = look_at_rotation(position, target)
         fx = scale * rng.uniform(765.0, 795.0)
         fy = fx * rng.uniform(0.995, 1.005)
         cx = (width - 1) / 2.0 + scale * rng.uniform(-4.0, 4.0)
-        cy = (height_px - 1) / 2.0 + scale * rng.uniform(-4.0, 4.0)
+        cy = (height - 1) / 2.0 + scale * rng.uniform(-4.0, 4.0)
         K = np.array([[fx, 0.0, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
         k1 = rng.uniform(-0.3, -0.2) if is_color else rng.uniform(-0.1, -0.05)
         dist = np.array([k1, rng.uniform(0.0, 0.15) * abs(k1), *rng.uniform(-1e-3, 1e-3, size=2), 0.0])
-        cameras.append(Camera(name, K, dist, R, -R @ position, width, height_px, is_color))
+        cameras.append(Camera(name, K, dist, R, -R @ position, width, height, is_color))
     return cameras
+
+
+def resized_camera(camera: Camera, width: int, height: int) -> Camera:
+    """``camera`` seen in its image resized to ``width x height`` pixels.
+
+    Pixel centres keep their meaning (the centre of pixel ``[r, c]`` is ``(c, r)``), so a point at
+    ``u`` lands at ``u' = sx (u + 0.5) - 0.5`` with ``sx = width / camera.width`` (rows alike):
+    ``fx``, ``skew`` and ``cx`` scale with ``sx``, ``fy`` and ``cy`` with ``sy``; the distortion,
+    in normalised coordinates, and the pose stay. The same image resized by ``cv2.resize`` to that
+    size shows the scene where the returned camera projects it.
+    """
+    width, height = int(width), int(height)
+    if width == camera.width and height == camera.height:
+        return camera
+    sx, sy = width / camera.width, height / camera.height
+    K = np.array(camera.K, dtype=np.float64)
+    K[0, :] = [K[0, 0] * sx, K[0, 1] * sx, sx * (K[0, 2] + 0.5) - 0.5]
+    K[1, 1:] = [K[1, 1] * sy, sy * (K[1, 2] + 0.5) - 0.5]
+    return dataclasses.replace(camera, K=K, width=width, height=height)
+
+
+def scaled_size(width: int, height: int, scale: float) -> tuple[int, int]:
+    """An image size times ``scale``, rounded, at least 1 pixel a side."""
+    return max(1, round(width * scale)), max(1, round(height * scale))
+
+
+@dataclasses.dataclass(frozen=True, eq=False)
+class CameraRig:
+    """The cameras of one run, in the order used everywhere (masks, kernels, outputs).
+
+    Each camera keeps its own image size. The fitness kernels draw every camera on one canvas (the
+    largest width and height of the rig, :attr:`canvas`): a smaller camera's image sits in the
+    canvas's top-left corner and its masks are padded with background there (:meth:`on_canvas`).
+
+    Parameters
+    ----------
+    cameras : sequence of Camera
+        At least one, with distinct names.
+    """
+
+    cameras: tuple[Camera, ...]
+
+    def __post_init__(self):
+        cameras = tuple(self.cameras)
+        if not cameras:
+            raise MmocapError("at least one camera is needed", source="cameras")
+        names = [cam.name for cam in cameras]
+        twice = sorted({name for name in names if names.count(name) > 1})
+        if twice:
+            raise MmocapError(f"camera names must be distinct; {', '.join(twice)} appear more than once", source="cameras")
+        object.__setattr__(self, "cameras", cameras)
+
+    def __len__(self) -> int:
+        return len(self.cameras)
+
+    def __iter__(self):
+        return iter(self.cameras)
+
+    def __getitem__(self, index: int) -> Camera:
+        return self.cameras[index]
+
+    @property
+    def names(self) -> tuple[str, ...]:
+        return tuple(cam.name for cam in self.cameras)
+
+    def index(self, name: str, source: str = "cameras") -> int:
+        """Position of the camera ``name``; MmocapError naming ``source`` and the rig's cameras if it has none."""
+        if name not in self.names:
+            raise MmocapError(f"no camera {name!r}; the cameras are {', '.join(self.names)}", source=source)
+        return self.names.index(name)
+
+    def select(self, names: Sequence[str] | None, source: str = "cameras") -> CameraRig:
+        """The cameras ``names``, in that order (all of them when None)."""
+        if names is None:
+            return self
+        if len(names) == 0 or len(set(names)) != len(names):
+            raise MmocapError(f"needs distinct camera names, got {list(names)}", source=source)
+        return CameraRig(tuple(self.cameras[self.index(name, source)] for name in names))
+
+    def scaled(self, scale: float) -> CameraRig:
+        """Every camera in its image resized by ``scale`` (:func:`scaled_size`, :func:`resized_camera`)."""
+        if scale == 1.0:
+            return self
+        return CameraRig(tuple(resized_camera(cam, *scaled_size(cam.width, cam.height, scale)) for cam in self.cameras))
+
+    def pinhole(self) -> CameraRig:
+        """The cameras without distortion: the undistorted masks' geometry, which the kernels see."""
+        return CameraRig(tuple(dataclasses.replace(cam, dist=np.zeros(5)) for cam in self.cameras))
+
+    @property
+    def canvas(self) -> tuple[int, int]:
+        """``(height, width)`` of the image every camera is drawn in by the kernels: the largest of each."""
+        return max(cam.height for cam in self.cameras), max(cam.width for cam in self.cameras)
+
+    def on_canvas(self) -> CameraRig:
+        """The cameras with the canvas's image size (the same ``K``: their images padded right and below)."""
+        height, width = self.canvas
+        return CameraRig(tuple(dataclasses.replace(cam, width=width, height=height) for cam in self.cameras))

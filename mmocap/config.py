@@ -48,16 +48,26 @@ class _Strict(BaseModel):
 class SequenceConfig(_Strict):
     """Which recording to track."""
 
-    source: Literal["synthetic", "humaneva"] = "synthetic"
+    source: Literal["synthetic", "humaneva", "recording"] = Field(
+        "synthetic", description="synthetic: a built-in sequence; humaneva: a HumanEva-I-layout trial; recording: a "
+        "recording folder (videos/, calibration/, optional pose/ keypoints: docs/recordings.md)"
+    )
     name: str = Field("S1_Walking", description="built-in synthetic sequence (synthetic source)")
-    root: Path = Field(Path("data/sequences"), description="where synthetic sequences are generated, or the HumanEva-I root")
+    root: Path = Field(Path("data/sequences"), description="where synthetic sequences are generated, the HumanEva-I "
+                       "root, or the recording folder")
     subject: str | None = Field(None, description="HumanEva-I subject, e.g. S1 (humaneva source)")
     action: str | None = Field(None, description="HumanEva-I action, e.g. Walking (humaneva source)")
     trial: int = Field(1, ge=1)
     short: bool = Field(False, description="the ~30-frame variant of a synthetic sequence")
     cameras: list[str] | None = Field(None, description="camera names to use; all when omitted")
-    first_frame: int | None = Field(None, ge=1, description="first video frame to track (HumanEva numbering)")
+    first_frame: int | None = Field(None, ge=1, description="first video frame to track (HumanEva numbering; a "
+                                    "recording's frames count from 1)")
     last_frame: int | None = Field(None, ge=1, description="last video frame to track, inclusive")
+    image_scale: float = Field(1.0, gt=0, le=4, description="working resolution: cameras, images, masks and patch sides "
+                               "at this factor of the videos' size (e.g. 0.25)")
+    calibration: Path | None = Field(None, description="recording: the calibration file, when its calibration/ folder "
+                                     "holds more than one")
+    keypoints: bool = Field(True, description="recording: use its 2-D keypoints (pose/<camera>_json/) when it has them")
 
     @model_validator(mode="after")
     def _check(self):
@@ -83,7 +93,21 @@ class SequenceConfig(_Strict):
         """A short name for the sequence, used in output folders and tables."""
         if self.source == "synthetic":
             return self.name + ("_short" if self.short else "")
+        if self.source == "recording":
+            return Path(self.root).resolve().name or "recording"
         return f"{self.subject}_{self.action}_{self.trial}"
+
+
+#: Sequence keys added after runs were published, with the value that means what runs did before
+#: them: left out of the poses' digest at that value, so that those runs resume.
+SEQUENCE_KEYS_SINCE = {"image_scale": 1.0, "calibration": None, "keypoints": True}
+
+
+def sequence_relevant(sequence: dict[str, Any]) -> dict[str, Any]:
+    """The ``sequence`` section of a config dict without the keys of :data:`SEQUENCE_KEYS_SINCE`
+    at their old meaning."""
+    return {key: value for key, value in sequence.items()
+            if not (key in SEQUENCE_KEYS_SINCE and value == SEQUENCE_KEYS_SINCE[key])}
 
 
 class BodyConfig(_Strict):
@@ -240,7 +264,7 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
         tracker.get("search") == "flat" or cap is None or (evaluations is not None and evaluations - 1 <= cap)
     ):
         tracker.pop("hierarchy_evaluations")
-    return dict(data, tracker=tracker)
+    return dict(data, tracker=tracker, sequence=sequence_relevant(dict(data.get("sequence") or {})))
 
 
 class TrackerConfig(_Strict):
@@ -282,8 +306,10 @@ class TrackerConfig(_Strict):
     sigma_translation: float = Field(0.02, gt=0, description="initial step size of Tx, Ty, Tz (metres)")
     sigma_rotation: float = Field(0.06, gt=0, description="initial step size of the rotations (radians)")
     seed: int = Field(0, description="seed of the search")
-    init: Literal["ground-truth", "rest"] = Field(
-        "ground-truth", description="first-frame pose: fitted to the first frame's ground-truth joints, or the rest pose"
+    init: Literal["auto", "ground-truth", "rest"] | None = Field(
+        None, description="first-frame pose: auto (fitted to the triangulated 2-D keypoints, or found from the "
+        "silhouettes), ground-truth (fitted to the first frame's ground-truth joints) or rest; null: ground-truth for "
+        "synthetic and humaneva sequences, auto for recordings"
     )
 
     @field_validator("strategy")
@@ -368,6 +394,15 @@ class TrackConfig(_Strict):
     background: BackgroundConfig = BackgroundConfig()
     tracker: TrackerConfig = TrackerConfig()
     output: OutputConfig = OutputConfig()
+
+    @model_validator(mode="after")
+    def _resolve_init(self):
+        # The first pose's default depends on the source: resolved here, so run.json records it.
+        if self.tracker.init is not None:
+            return self
+        init = "auto" if self.sequence.source == "recording" else "ground-truth"
+        object.__setattr__(self, "tracker", self.tracker.model_copy(update={"init": init}))  # frozen: set once, here
+        return self
 
     @property
     def run_folder(self) -> Path:

@@ -30,7 +30,7 @@ from mmocap import atomic
 from mmocap.errors import MmocapError
 
 # The run-folder readers live with the format they read; they are part of this module's API too.
-from mmocap.run_folder import RunErrors, RunPoses, open_run, read_errors, read_poses, read_run_config  # noqa: F401
+from mmocap.run_folder import read_poses
 
 FORMATS: tuple[str, ...] = ("trc", "bvh", "c3d", "csv")
 #: File units per metre.
@@ -288,7 +288,9 @@ def export_run(folder: str | Path, fmt: str, output: str | Path | None = None, *
     folder = Path(folder)
     run = read_poses(folder)
     if body is None:
-        body = open_run(folder)[2]
+        from mmocap.inputs import open_run
+
+        body = open_run(folder).body
     output = folder / f"motion.{fmt}" if output is None else Path(output)
     if fmt == "bvh":
         write_bvh(output, body, run.frames, run.poses, rate, units, y_up)

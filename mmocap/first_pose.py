@@ -1,8 +1,10 @@
-"""First-frame initialisation: the pose whose markers best match given 3-D joint positions.
+"""First-frame initialisation: where the first frame's search starts (``tracker.init``).
 
 HumanEva-I trackers are started from a pose fitted to the first frame's motion-capture joints
-(the paper fitted its model by hand); this does it by bounded least squares over the active
-parameters, starting from the rest pose turned to the subject's heading.
+(the paper fitted its model by hand): :func:`fit_pose_to_joints` does it by bounded least squares
+over the active parameters, starting from the rest pose turned to the subject's heading.
+:func:`initial_poses` gives the start of a run: that fit (``ground-truth``), the rest pose
+(``rest``), or, without ground truth (``auto``), the fit to the triangulated 2-D keypoints.
 """
 
 from __future__ import annotations
@@ -59,3 +61,32 @@ def fit_pose_to_joints(body, joints: np.ndarray) -> np.ndarray:
     pose = start.copy()
     pose[active] = result.x
     return pose
+
+
+def initial_poses(inputs, evaluator=None) -> np.ndarray:
+    """The first frame's start hypotheses, ``(H, 51) float64``, for ``tracker.init``.
+
+    Parameters
+    ----------
+    inputs : mmocap.inputs.RunInputs
+    evaluator : FitnessEvaluator, optional
+        The run's fitness (unused by the starts that need no images).
+
+    Raises
+    ------
+    MmocapError
+        Naming ``tracker.init`` when the start it asks for cannot be made.
+    """
+    config, sequence, body = inputs.config, inputs.sequence, inputs.body
+    index = int(inputs.indices[0])
+    if config.tracker.init == "ground-truth":
+        if not sequence.valid[index]:
+            raise MmocapError(
+                f"frame {int(sequence.frames[index])} has no ground truth to fit the first pose to; "
+                "start at a frame with ground truth or set tracker.init=auto (or rest)",
+                source="tracker.init",
+            )
+        return fit_pose_to_joints(body, sequence.joints[index])[None]
+    if config.tracker.init == "rest":
+        return rest_pose(body.rest_pivots[0])[None]
+    raise MmocapError("auto needs a recording's 2-D keypoints", source="tracker.init")

@@ -47,29 +47,6 @@ from mmocap.errors import MmocapError
 CHUNK = 32
 MAGIC = b"MMOCAP-MASKS\n"
 CACHE_FORMAT = 1
-#: Bytes of the start and of the end of a video hashed into its key, besides its size and mtime:
-#: hashing whole videos (hundreds of MB) at every start would cost seconds.
-_SAMPLE = 1 << 16
-
-
-def _note_to_stderr(message: str) -> None:
-    print(message, file=sys.stderr, flush=True)
-
-
-def _file_signature(path: Path, whole: bool) -> dict:
-    """What identifies a file's content: size, mtime and either its whole digest or sampled bytes."""
-    stat = path.stat()
-    digest = hashlib.sha256()
-    with open(path, "rb") as f:
-        if whole or stat.st_size <= 2 * _SAMPLE:
-            digest.update(f.read())
-        else:
-            digest.update(f.read(_SAMPLE))
-            f.seek(-_SAMPLE, os.SEEK_END)
-            digest.update(f.read(_SAMPLE))
-    return {"name": path.name, "size": stat.st_size, "mtime_ns": stat.st_mtime_ns, "sha256": digest.hexdigest()}
-
-
 def _code_digest() -> str:
     """Digest of the code that makes the masks (a changed algorithm never reads old masks)."""
     from mmocap import background, camera
@@ -85,7 +62,9 @@ def camera_key(sequence, camera: int, settings, undistort: bool = True) -> str:
 
     Parameters
     ----------
-    sequence : mmocap.datasets.humaneva.Sequence
+    sequence : mmocap.datasets.video.VideoSequence
+        Its :meth:`~mmocap.datasets.video.VideoSequence.cache_record` names the camera's inputs
+        (videos, plates, calibration, keypoints: by content).
     camera : int
         Index into ``sequence.cameras``.
     settings : mmocap.config.BackgroundConfig
@@ -98,19 +77,17 @@ def camera_key(sequence, camera: int, settings, undistort: bool = True) -> str:
         24 hex digits.
     """
     cam = sequence.cameras[camera]
-    calibration = sequence.subject_dir / "Calibration_Data" / f"{cam.name}.cal"
     record = {
         "format": CACHE_FORMAT,
         "camera": cam.name,
-        "video": _file_signature(sequence.videos[camera], whole=False),
-        "background": _file_signature(sequence.backgrounds[camera], whole=False),
-        "calibration": _file_signature(calibration, whole=True) if calibration.is_file() else None,
+        "inputs": sequence.cache_record(camera),
         "image": [cam.width, cam.height, cam.is_color],
+        "canvas": list(sequence.rig.canvas),
         "settings": {"detection_rate": settings.detection_rate, "background_frames": settings.background_frames,
                      "erode": settings.erode, "grey_shadows": settings.grey_shadows,
                      "thresholds": settings.per_camera.get(cam.name, {}), "undistort": bool(undistort)},
         "code": _code_digest(),
-    }  # fmt: skip
+    }
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:24]
 
 
@@ -135,11 +112,11 @@ class SequenceMasks:
 
     Parameters
     ----------
-    sequence : mmocap.datasets.humaneva.Sequence
+    sequence : mmocap.datasets.video.VideoSequence
     settings : mmocap.config.BackgroundConfig
     folder : path or None
-        The cache folder (``output.mask_cache_folder``); None computes every frame's masks and
-        keeps nothing.
+        The cache folder (:func:`mmocap.inputs.mask_cache_folder`); None computes every frame's
+        masks and keeps nothing.
     undistort : bool
         Undistorted masks (the tracker's) or raw ones.
     note : callable
@@ -147,12 +124,14 @@ class SequenceMasks:
     """
 
     def __init__(self, sequence, settings, folder: str | Path | None, *, undistort: bool = True,
-                 note: Callable[[str], None] = _note_to_stderr):
+                 note: Callable[[str], None] | None = None):
         from mmocap.background import check_overrides
 
-        check_overrides(sequence.cameras, settings)
-        self.sequence, self.settings, self.undistort, self.note = sequence, settings, bool(undistort), note
-        self.height, self.width = sequence.cameras[0].height, sequence.cameras[0].width
+        check_overrides(sequence.rig, settings)
+        self.sequence, self.settings, self.undistort = sequence, settings, bool(undistort)
+        self.note = note or (lambda message: print(message, file=sys.stderr, flush=True))
+        # Every camera's masks on the kernels' canvas (mmocap.camera.CameraRig.canvas).
+        self.height, self.width = sequence.rig.canvas
         self.keys = None
         self.folders: list[Path] | None = None
         if folder is not None:
@@ -171,8 +150,7 @@ class SequenceMasks:
     # -- the chunk files ----------------------------------------------------------------------------
 
     def _chunk_count(self, camera: int, first: int) -> int:
-        total = self.sequence.frames[-1] + int(self.sequence.video_start[camera]) - 1
-        return int(min(CHUNK, total - first))
+        return int(min(CHUNK, self.sequence.video_length(camera) - first))
 
     def _chunk_path(self, camera: int, first: int) -> Path:
         return self.folders[camera] / f"{first:06d}.masks"
@@ -183,8 +161,10 @@ class SequenceMasks:
             data = self._chunk_path(camera, first).read_bytes()
         except OSError:
             return None
+        from mmocap.kernels.base import packed_row_bytes
+
         count = self._chunk_count(camera, first)
-        row_bytes = -(-self.width // 64) * 8
+        row_bytes = packed_row_bytes(self.width)
         try:
             if not data.startswith(MAGIC):
                 return None
@@ -225,7 +205,7 @@ class SequenceMasks:
         """``(camera, first video index)`` of every chunk holding one of ``frames`` (frame numbers)."""
         chunks = []
         for c in range(len(self.sequence.cameras)):
-            indices = np.asarray(frames, dtype=np.int64) + int(self.sequence.video_start[c]) - 2
+            indices = np.array([self.sequence.video_index(c, int(frame)) for frame in frames], dtype=np.int64)
             chunks += [(c, int(k) * CHUNK) for k in np.unique(indices // CHUNK)]
         return chunks
 
@@ -248,27 +228,19 @@ class SequenceMasks:
 
     def _compute_chunks(self, camera: int, firsts: list[int]) -> Iterator[tuple[int, np.ndarray]]:
         """Decode and mask consecutive chunks of one camera's video, yielding ``(first, (count, H,
-        row_bytes) uint8 rows)`` one chunk at a time. The video is read straight through: OpenCV
-        seeks by decoding from a frame well before the target, which costs most in slow-to-decode
-        codecs."""
-        from mmocap.datasets.humaneva import _as_camera_image
-
-        extractor, cam = self.extractor(camera), self.sequence.cameras[camera]
-        path = self.sequence.videos[camera]
-        capture = cv2.VideoCapture(str(path))
+        row_bytes) uint8 rows)`` one chunk at a time, the video read straight through."""
+        extractor = self.extractor(camera)
+        images = self.sequence.read_video(camera, firsts[0])
         try:
-            capture.set(cv2.CAP_PROP_POS_FRAMES, firsts[0])
             for first in firsts:
                 count = self._chunk_count(camera, first)
-                masks = np.empty((count, self.height, self.width), dtype=bool)
+                masks = np.zeros((count, self.height, self.width), dtype=bool)
                 for i in range(count):
-                    ok, image = capture.read()
-                    if not ok:
-                        raise MmocapError(f"cannot decode video frame {first + i + 1}", source=path)
-                    masks[i] = extractor(_as_camera_image(image, cam))
+                    mask = extractor(next(images))
+                    masks[i, : mask.shape[0], : mask.shape[1]] = mask
                 yield first, pack_rows(masks)
         finally:
-            capture.release()
+            images.close()
 
     def _runs(self, todo: list[tuple[int, int]], workers: int) -> list[tuple[int, list[int]]]:
         """Missing chunks as ``(camera, consecutive firsts)`` tasks: one straight read per run, split
@@ -332,7 +304,7 @@ class SequenceMasks:
         """The frame's ``(C, H, row_bytes) uint8`` rows, from the chunks read last or read now."""
         rows = []
         for c in range(len(self.sequence.cameras)):
-            index = frame + int(self.sequence.video_start[c]) - 2
+            index = self.sequence.video_index(c, frame)
             first = index // CHUNK * CHUNK
             held = self._chunks.get(c)
             if held is None or held[0] != first:
@@ -355,7 +327,11 @@ class SequenceMasks:
             return
         extractors = [self.extractor(c) for c in range(len(self.sequence.cameras))]
         for frame, images in self.sequence.iter_images(first, last):
-            yield frame, np.stack([extractor(image) for extractor, image in zip(extractors, images)])
+            masks = np.zeros((len(extractors), self.height, self.width), dtype=bool)
+            for c, (extractor, image) in enumerate(zip(extractors, images)):
+                mask = extractor(image)
+                masks[c, : mask.shape[0], : mask.shape[1]] = mask
+            yield frame, masks
 
     def iter_packed(self, first: int, last: int) -> Iterator[tuple[int, np.ndarray]]:
         """Yield ``(frame number, (C, H, row_bytes) uint8 rows)`` for frames ``first..last`` (inclusive).
@@ -371,43 +347,6 @@ class SequenceMasks:
             yield frame, pack_rows(masks)
 
 
-def cache_folder(config) -> Path:
-    """A track config's mask cache folder: ``output.mask_cache_folder``, or ``mask-cache`` in the
-    sequence root when that is null."""
-    folder = config.output.mask_cache_folder
-    return Path(config.sequence.root) / "mask-cache" if folder is None else Path(folder)
-
-
-def open_masks(sequence, config, *, undistort: bool = True, note: Callable[[str], None] = _note_to_stderr) -> SequenceMasks:
-    """The configured masks of ``sequence``: a track config's ``background`` settings, cached in
-    ``output.mask_cache_folder`` when ``output.mask_cache`` is on (nothing is computed yet).
-
-    A cache folder that cannot be made or written turns the cache off with one note; the masks
-    are then computed frame by frame.
-    """
-    folder = None
-    if config.output.mask_cache:
-        folder = cache_folder(config)
-        with contextlib.suppress(OSError):
-            folder.mkdir(parents=True, exist_ok=True)
-        if not (folder.is_dir() and os.access(folder, os.W_OK | os.X_OK)):
-            note(f"mask cache: cannot write {folder} (not a writable folder); going on without a cache")
-            folder = None
-    return SequenceMasks(sequence, config.background, folder, undistort=undistort, note=note)
-
-
-def fill_for_run(config, progress: bool = False) -> None:
-    """Fill the mask cache for the frames a track config runs on (a sweep does it once per
-    sequence, before its runs); nothing when the config's cache is off."""
-    from mmocap.track import open_configured_sequence, select_frames
-
-    if not config.output.mask_cache:
-        return
-    sequence = open_configured_sequence(config, progress=progress)
-    indices = select_frames(sequence, config.sequence.first_frame, config.sequence.last_frame)
-    open_masks(sequence, config).fill(sequence.frames[indices], progress=progress)
-
-
 def write_mask_files(masks: SequenceMasks, out: str | Path, frames: list[int], png: bool = True,
                      progress: bool = True) -> int:
     """Write a sequence's masks (white = foreground) for a look: what ``mmocap masks`` does.
@@ -415,7 +354,7 @@ def write_mask_files(masks: SequenceMasks, out: str | Path, frames: list[int], p
     Parameters
     ----------
     masks : SequenceMasks
-        From :func:`open_masks`; its cache (if on) is filled for ``frames`` first.
+        From :func:`mmocap.inputs.open_masks`; its cache (if on) is filled for ``frames`` first.
     out : path
         Folder for ``<Action>_<trial>_(<camera>)_<frame>.png`` files, or one
         ``<Action>_<trial>_(<camera>)_mask.avi`` video per camera (lossless ``MPNG``).
@@ -457,7 +396,7 @@ def write_mask_files(masks: SequenceMasks, out: str | Path, frames: list[int], p
             if number not in wanted:
                 continue
             for c, cam in enumerate(sequence.cameras):
-                image = frame_masks[c].view(np.uint8) * np.uint8(255)
+                image = frame_masks[c, : cam.height, : cam.width].view(np.uint8) * np.uint8(255)
                 if png:
                     target = out / f"{stem}_({cam.name})_{number:05d}.png"
                     ok, encoded = cv2.imencode(".png", image)  # imwrite would not report a short write

@@ -47,18 +47,22 @@ def silhouettes(body, cameras, pose: np.ndarray, scene=None) -> np.ndarray:
     ----------
     body : BodyModel
     cameras : list of Camera
-        All of one image size.
+        Their own image sizes.
     pose : (51,) float64
     scene : kernels.base.Scene, optional
-        ``Scene.from_body(body, cameras)``, if already built (it is per body and rig, not per frame).
+        The kernels' scene of the body and these cameras on their canvas, if already built (it is
+        per body and rig, not per frame).
 
     Returns
     -------
     (C, H, W) bool
+        On the cameras' canvas (:attr:`mmocap.camera.CameraRig.canvas`): camera ``c``'s image is
+        the top-left ``cameras[c].height x cameras[c].width`` of it.
     """
+    from mmocap.camera import CameraRig
     from mmocap.kernels.base import MARGIN, Scene, projection_parameters
 
-    scene = Scene.from_body(body, cameras) if scene is None else scene
+    scene = Scene.from_body(body, list(CameraRig(tuple(cameras)).on_canvas())) if scene is None else scene
     params = projection_parameters(pose[None], scene)
     world = body.vertices_world(pose)
     masks = np.zeros((len(cameras), scene.height, scene.width), dtype=bool)
@@ -172,14 +176,15 @@ def caption(frame: int, error_mm: float | None) -> str:
 
 
 def tile(images: list[np.ndarray], columns: int | None = None) -> np.ndarray:
-    """A grid of equally sized BGR images (``ceil(sqrt(n))`` columns by default), black where empty."""
+    """A grid of BGR images (``ceil(sqrt(n))`` columns by default), each in the top-left corner of a
+    cell as large as the largest image, black where empty."""
     columns = math.ceil(math.sqrt(len(images))) if columns is None else columns
     rows = math.ceil(len(images) / columns)
-    height, width = images[0].shape[:2]
+    height, width = max(image.shape[0] for image in images), max(image.shape[1] for image in images)
     grid = np.zeros((rows * height, columns * width, 3), dtype=np.uint8)
     for i, image in enumerate(images):
         r, c = divmod(i, columns)
-        grid[r * height : (r + 1) * height, c * width : (c + 1) * width] = image
+        grid[r * height : r * height + image.shape[0], c * width : c * width + image.shape[1]] = image
     return grid
 
 
@@ -191,7 +196,7 @@ def compose(images, cameras, body, pose, truth, text: str, scale: float, mosaic:
     tiles = []
     masks = silhouettes(body, cameras, pose, scene)
     for image, camera, mask in zip(images, cameras, masks):
-        drawn = draw_body(image, body, camera, pose, mask, truth)
+        drawn = draw_body(image, body, camera, pose, mask[: camera.height, : camera.width], truth)
         if scale != 1.0:
             drawn = cv2.resize(drawn, (round(camera.width * scale), round(camera.height * scale)), interpolation=cv2.INTER_AREA)
         put_label(drawn, camera.name, "right")
@@ -200,18 +205,6 @@ def compose(images, cameras, body, pose, truth, text: str, scale: float, mosaic:
     for output in outputs:
         put_label(output, text, "left")
     return outputs
-
-
-def _select_cameras(sequence_cameras, names):
-    if names is None:
-        return list(range(len(sequence_cameras)))
-    available = [cam.name for cam in sequence_cameras]
-    unknown = [name for name in names if name not in available]
-    if unknown:
-        raise MmocapError(
-            f"unknown camera(s) {', '.join(unknown)}; the run's cameras are {', '.join(available)}", source="--cameras"
-        )
-    return [available.index(name) for name in names]
 
 
 def _video_writer(path: Path, container: str, fps: float, size: tuple[int, int]):
@@ -261,8 +254,9 @@ def render_run(folder: str | Path, out: str | Path | None = None, *, frames: lis
     list of Path
         Files written, each whole (temporary name, then renamed) or not at all.
     """
-    from mmocap.export import open_run, read_errors, read_poses
+    from mmocap.inputs import open_run
     from mmocap.kernels.base import Scene
+    from mmocap.run_folder import read_errors, read_poses
 
     if container not in CONTAINERS:
         raise MmocapError(f"unknown video format {container!r}; choose one of {', '.join(CONTAINERS)}", source="--format")
@@ -285,13 +279,15 @@ def render_run(folder: str | Path, out: str | Path | None = None, *, frames: lis
     if not video and not png_frames:
         raise MmocapError("nothing to render: give --frames, or allow the video", source="render")
     if sequence is None or body is None:
-        _, sequence, body = open_run(folder, progress=progress)
+        inputs = open_run(folder, progress=progress)
+        sequence, body = inputs.sequence, inputs.body
     errors = read_errors(folder)
     error_of = {} if errors is None else dict(zip(errors.frames.tolist(), errors.error_mm))
     index_of = {int(f): i for i, f in enumerate(sequence.frames)}
-    chosen = _select_cameras(sequence.cameras, cameras)
-    views = [sequence.cameras[i] for i in chosen]
-    scene = Scene.from_body(body, views)
+    views_rig = sequence.rig.select(cameras, source="--cameras")
+    chosen = [sequence.rig.index(name) for name in views_rig.names]
+    views = list(views_rig)
+    scene = Scene.from_body(body, list(views_rig.on_canvas()))
     out = folder / "render" if out is None else Path(out)
     labels = ["mosaic"] if mosaic else [cam.name for cam in views]
     first, last = (int(run.frames[0]), int(run.frames[-1])) if video else (png_frames[0], png_frames[-1])
@@ -303,7 +299,8 @@ def render_run(folder: str | Path, out: str | Path | None = None, *, frames: lis
             sizes = [(round(cam.width * scale), round(cam.height * scale)) for cam in views]
             if mosaic:
                 columns = math.ceil(math.sqrt(len(views)))
-                sizes = [(columns * sizes[0][0], math.ceil(len(views) / columns) * sizes[0][1])]
+                cell = max(width for width, _ in sizes), max(height for _, height in sizes)
+                sizes = [(columns * cell[0], math.ceil(len(views) / columns) * cell[1])]
             paths = [out / f"{label}.{container}" for label in labels]
             temps = [stack.enter_context(atomic.atomic_path(path)) for path in paths]
             writers = [_video_writer(tmp, container, fps, size) for tmp, size in zip(temps, sizes)]

@@ -13,7 +13,8 @@ A run folder (written by :func:`mmocap.track.run_track`) holds
 Each frame appends its poses row, then its errors row, each one ``write`` of a whole line, so a
 kill leaves at most a partial last line in either file, or a poses row without its errors row.
 :func:`prepare_run_folder` keeps the frames complete in both and rewrites the files to them.
-This module is the only one that reads or writes these files.
+This module is the only one that reads or writes these files; :func:`mmocap.inputs.open_run`
+reopens a run's inputs from its ``run.json``.
 """
 
 from __future__ import annotations
@@ -435,51 +436,3 @@ def prepare_run_folder(
     atomic.write_text(files.poses, format_rows(POSE_COLUMNS, pose_rows))
     atomic.write_text(files.errors, format_rows(files.error_columns, error_rows))
     return files, pose_rows, error_rows
-
-
-# -- reopening a run ------------------------------------------------------------------------------------
-
-
-def open_configured_sequence(config: TrackConfig, progress: bool = True, generate: bool = True):
-    """Open the configured sequence; a missing built-in synthetic one is generated first, or,
-    with ``generate=False``, an MmocapError says how to generate it."""
-    from mmocap.datasets import humaneva, synthetic
-
-    spec = config.sequence
-    if spec.source == "synthetic":
-        if generate:
-            root = synthetic.ensure_sequence(spec.name, spec.root, short=spec.short, progress=progress)
-        else:
-            root = spec.root / "short" if spec.short else spec.root
-            subject, action = spec.name.split("_", 1)
-            if not synthetic.complete_marker(root / subject, action, 1).exists():
-                raise MmocapError(
-                    f"the run's synthetic sequence {spec.name} is not (or not completely) there; generate it again with "
-                    f"`mmocap synth {spec.name} --root {spec.root}{' --short' if spec.short else ''}`",
-                    source=root / subject,
-                )
-        subject, action = spec.name.split("_", 1)
-    else:
-        root, subject, action = spec.root, spec.subject, spec.action
-    return humaneva.open_sequence(root, subject, action, spec.trial, cameras=spec.cameras)
-
-
-def open_run(folder: str | Path, progress: bool = False):
-    """Reopen a run's sequence and rebuild its body exactly as ``mmocap track`` did.
-
-    A synthetic sequence that is no longer there is not generated again behind the user's back
-    (it takes minutes): the MmocapError gives the ``mmocap synth`` command that does it.
-
-    Returns
-    -------
-    config : TrackConfig
-    sequence : the dataset sequence (``mmocap.datasets.humaneva``)
-    body : BodyModel
-        Same vertex count, subject measurements and sampling seed as the run.
-    """
-    from mmocap.body import load_body
-
-    config = read_run_config(folder)
-    sequence = open_configured_sequence(config, progress=progress, generate=False)
-    body = load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
-    return config, sequence, body

@@ -137,7 +137,7 @@ def prepare_sequences(configs: Iterable[TrackConfig], progress: bool = True) -> 
     """Generate the built-in synthetic sequences the runs need and fill their mask caches, once,
     before workers start (parallel workers would otherwise all make the same missing files at once)."""
     from mmocap.datasets import synthetic
-    from mmocap.mask_cache import cache_folder, fill_for_run
+    from mmocap.inputs import fill_masks, mask_cache_folder
 
     seen, filled = set(), set()
     for config in configs:
@@ -148,10 +148,11 @@ def prepare_sequences(configs: Iterable[TrackConfig], progress: bool = True) -> 
             synthetic.ensure_sequence(spec.name, spec.root, short=spec.short, progress=progress)
         # Each sequence's masks once, before the runs, which then only read them.
         data = config_to_dict(config)
-        masks_key = json.dumps([data["sequence"], data["background"], str(cache_folder(config).resolve())])
-        if config.output.mask_cache and masks_key not in filled:
+        folder = mask_cache_folder(config)
+        masks_key = json.dumps([data["sequence"], data["background"], str(folder.resolve()) if folder else None])
+        if folder is not None and masks_key not in filled:
             filled.add(masks_key)
-            fill_for_run(config, progress=progress)
+            fill_masks(config, progress=progress)
 
 
 # -- the sweep folder -------------------------------------------------------------------------------

@@ -22,9 +22,7 @@ import numpy as np
 
 from mmocap import atomic, run_folder
 from mmocap.config import TrackConfig
-from mmocap.errors import MmocapError
-from mmocap.run_folder import POSE_COLUMNS, config_digest, open_configured_sequence  # noqa: F401 - re-exported
-from mmocap.skeleton import DEFAULT_DOF_MASK, load_joint_limits, rest_pose
+from mmocap.skeleton import DEFAULT_DOF_MASK
 
 
 @dataclass(frozen=True)
@@ -67,31 +65,6 @@ def frame_seed(seed: int, frame: int) -> int:
     return int(np.random.SeedSequence([seed, frame]).generate_state(1)[0])
 
 
-# -- the sequence and its masks ------------------------------------------------------------------
-
-
-def select_frames(sequence, first: int | None, last: int | None) -> np.ndarray:
-    """Indices into ``sequence.frames`` of the configured range; MmocapError if it is outside."""
-    frames = sequence.frames
-    lo, hi = int(frames[0]), int(frames[-1])
-    first = lo if first is None else first
-    last = hi if last is None else last
-    if first < lo or last > hi or first > hi or last < lo:
-        raise MmocapError(
-            f"frames {first}..{last} are outside the sequence's usable frames {lo}..{hi}",
-            source="sequence.first_frame/last_frame",
-        )
-    indices = np.flatnonzero((frames >= first) & (frames <= last))
-    if len(indices) == 0:
-        raise MmocapError(f"no usable frame in {first}..{last}", source="sequence.first_frame/last_frame")
-    return indices
-
-
-def pinhole(cameras):
-    """The cameras without distortion: the kernels see masks already undistorted to these."""
-    return [dataclasses.replace(cam, dist=np.zeros(5)) for cam in cameras]
-
-
 # -- the loop -----------------------------------------------------------------------------------------
 
 
@@ -99,21 +72,6 @@ def marker_errors_mm(estimated: np.ndarray, truth: np.ndarray) -> tuple[float, n
     """Eq. 8: mean distance over the known joints, and the per-joint distances, in millimetres."""
     distances = np.linalg.norm(estimated - truth, axis=1) * 1000.0
     return float(np.nanmean(distances)), distances
-
-
-def initial_pose(config: TrackConfig, body, sequence, index: int) -> np.ndarray:
-    """The first frame's start: fitted to its ground-truth joints, or the rest pose there."""
-    from mmocap.first_pose import fit_pose_to_joints
-
-    if config.tracker.init == "ground-truth":
-        if not sequence.valid[index]:
-            raise MmocapError(
-                f"frame {int(sequence.frames[index])} has no ground truth to fit the first pose to; "
-                "start at a frame with ground truth or set tracker.init=rest",
-                source="tracker.init",
-            )
-        return fit_pose_to_joints(body, sequence.joints[index])
-    return rest_pose(body.rest_pivots[0])
 
 
 def run_track(
@@ -139,20 +97,16 @@ def run_track(
     -------
     TrackSummary
     """
-    from mmocap.body import load_body
+    from mmocap.inputs import open_inputs
     from mmocap.kernels import make_evaluator
-    from mmocap.mask_cache import open_masks
     from mmocap.search import make_search
 
     folder = config.run_folder
-    sequence = open_configured_sequence(config, progress=progress)
-    indices = select_frames(sequence, config.sequence.first_frame, config.sequence.last_frame)
-    body = load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
-    evaluator = make_evaluator(config.tracker.strategy, body, pinhole(sequence.cameras))
-    masks_source = open_masks(sequence, config)  # checks background.per_camera against the cameras
-    limits = load_joint_limits()
-    optimizer = make_search(config.tracker, evaluator, limits.lower, limits.upper, DEFAULT_DOF_MASK)
-    start = initial_pose(config, body, sequence, int(indices[0]))
+    inputs = open_inputs(config, progress=progress)  # checks background.per_camera against the cameras too
+    sequence, indices, body = inputs.sequence, inputs.indices, inputs.body
+    evaluator = make_evaluator(config.tracker.strategy, body, list(inputs.rig))
+    optimizer = make_search(config.tracker, evaluator, inputs.limits.lower, inputs.limits.upper, DEFAULT_DOF_MASK)
+    start = inputs.first_poses(evaluator)[0]
     # Only now, with every input checked, does the run folder get touched, by one process at a time.
     with run_folder.folder_lock(folder, "output.folder"):
         finished = None if overwrite else run_folder.finished_summary(config)
@@ -161,8 +115,8 @@ def run_track(
         files, pose_rows, error_rows = run_folder.prepare_run_folder(folder, config, body.marker_names, sequence.name, overwrite)
         done = len(pose_rows)
         tracked = [run_folder.row_pose(row) for row in pose_rows[-2:]]  # as an uninterrupted run holds them
-        timings = _track_frames(config, sequence, indices[done:], body, evaluator, masks_source, optimizer,
-                                start, tracked, files, pose_rows, error_rows, progress, on_frame)  # fmt: skip
+        timings = _track_frames(config, sequence, indices[done:], body, evaluator, inputs.masks, optimizer,
+                                start, tracked, files, pose_rows, error_rows, progress, on_frame)
         from mmocap.plots import track_figures
 
         track_figures(folder)

@@ -21,14 +21,16 @@ import numpy as np
 
 from mmocap.background import sequence_extractors
 from mmocap.config import load_track_config
-from mmocap.datasets import humaneva, synthetic
+from mmocap.datasets import synthetic
+from mmocap.inputs import open_inputs
 
 
-def sequence_iou(root: Path, name: str, step: int) -> dict[str, float]:
+def sequence_iou(root: Path, name: str, short: bool, step: int) -> dict[str, float]:
     """Mean IoU per camera of one built-in sequence (trial 1) under ``root``."""
-    subject, action = name.split("_")
-    sequence = humaneva.open_sequence(root, subject, action, 1)
-    extractors = sequence_extractors(sequence, load_track_config().background, undistort=False)
+    config = load_track_config(None, [f"sequence.name={name}", f"sequence.short={str(short).lower()}"],
+                               {"sequence.root": (root, "--root")})
+    sequence = open_inputs(config, progress=True, masks=False).sequence
+    extractors = sequence_extractors(sequence, config.background, undistort=False)
     truth = [sequence.true_masks(cam.name) for cam in sequence.cameras]
     scores: list[list[float]] = [[] for _ in sequence.cameras]
     index = {int(f): i for i, f in enumerate(sequence.frames)}
@@ -67,9 +69,9 @@ def main() -> None:
     results = {}
     for name in args.names:
         started = time.perf_counter()
-        root = synthetic.ensure_sequence(name, args.root, short=args.short, progress=True)
+        synthetic.ensure_sequence(name, args.root, short=args.short, progress=True)
         generated = time.perf_counter() - started
-        results[name] = sequence_iou(root, name, max(1, args.step))
+        results[name] = sequence_iou(args.root, name, args.short, max(1, args.step))
         print(f"{name}: ready in {generated:.0f} s, scored in {time.perf_counter() - started - generated:.0f} s", file=sys.stderr)
     print(markdown(results))
 

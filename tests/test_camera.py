@@ -318,15 +318,6 @@ def test_yaml_bad_files(tmp_path):
         calib.read_opencv_yaml(path)
 
 
-def test_file_formats_are_still_importable_from_camera():
-    from mmocap.camera import read_humaneva_cal, read_opencv_yaml, write_humaneva_cal, write_opencv_yaml
-
-    assert (read_humaneva_cal, write_humaneva_cal) == (calib.read_humaneva_cal, calib.write_humaneva_cal)
-    assert (read_opencv_yaml, write_opencv_yaml) == (calib.read_opencv_yaml, calib.write_opencv_yaml)
-    with pytest.raises(AttributeError):
-        getattr(cm, "read_vicon_xcp")  # noqa: B009 - an attribute that must not exist
-
-
 # --- the synthetic HumanEva-like rig ----------------------------------------------------------
 
 
@@ -372,3 +363,45 @@ def test_person_anywhere_in_the_volume_is_in_every_image(seed):
                 cam.name,
                 distort,
             )
+
+
+# --- the camera rig ---------------------------------------------------------------------------------
+
+
+def test_a_resized_camera_projects_where_the_resized_image_shows_the_point():
+    camera = cm.humaneva_like_rig()[0]
+    points = np.array([[0.3, -0.2, 1.1], [-0.5, 0.4, 0.2], [0.0, 0.0, 1.7]])
+    half = cm.resized_camera(camera, 320, 240)
+    # A 2x2 block of the full image becomes one pixel: centres (0.5, 0.5) -> 0, (2.5, 2.5) -> 1, ...
+    np.testing.assert_allclose(half.project(points), (camera.project(points) + 0.5) / 2 - 0.5, atol=1e-9)
+    stretched = cm.resized_camera(camera, 1088 // 2, 480)  # non-uniform: only the columns change
+    full = camera.project(points)
+    expected = np.stack([(full[:, 0] + 0.5) * 544 / 640 - 0.5, full[:, 1]], axis=1)
+    np.testing.assert_allclose(stretched.project(points), expected, atol=1e-9)
+    assert cm.resized_camera(camera, 640, 480) is camera
+
+
+def test_the_rig_selects_cameras_by_name_and_refuses_unknown_or_repeated_names():
+    rig = cm.CameraRig(cm.humaneva_like_rig())
+    assert rig.select(["BW2", "C1"]).names == ("BW2", "C1")
+    assert rig.select(None) is rig
+    with pytest.raises(MmocapError, match="no camera 'C9'; the cameras are C1, C2, C3, BW1"):
+        rig.select(["C9"])
+    with pytest.raises(MmocapError, match="distinct"):
+        rig.select(["C1", "C1"])
+    with pytest.raises(MmocapError, match="C1 appear more than once"):
+        cm.CameraRig((rig[0], rig[0]))
+
+
+def test_the_canvas_holds_the_largest_camera_and_keeps_each_cameras_projection():
+    cameras = cm.humaneva_like_rig()
+    portrait = cm.resized_camera(cameras[1], 240, 500)
+    rig = cm.CameraRig((cameras[0], portrait))
+    assert rig.canvas == (500, 640)
+    placed = rig.on_canvas()
+    assert [(cam.width, cam.height) for cam in placed] == [(640, 500), (640, 500)]
+    point = np.array([[0.1, 0.2, 1.0]])
+    np.testing.assert_array_equal(placed[1].project(point), portrait.project(point))
+    scaled = rig.scaled(0.5)
+    assert [(cam.width, cam.height) for cam in scaled] == [(320, 240), (120, 250)]
+    assert np.all(rig.pinhole()[0].dist == 0) and np.any(rig[0].dist != 0)

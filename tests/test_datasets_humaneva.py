@@ -13,7 +13,7 @@ import scipy.io
 from mmocap.body import MARKER_NAMES
 from mmocap.calib import write_humaneva_cal
 from mmocap.camera import humaneva_like_rig
-from mmocap.datasets import humaneva
+from mmocap.datasets import humaneva, mocap
 from mmocap.errors import MmocapError
 
 W, H = 32, 24
@@ -55,7 +55,7 @@ def make_sequence(root: Path, cameras=("C1", "BW1"), n_frames: int = 12, ofs=(1,
                   background_frames: int = 12, markers: np.ndarray | None = None) -> Path:  # fmt: skip
     """A tiny S1 Walking_1 in the HumanEva-I layout with directly stored joints."""
     subject = root / "S1"
-    rig = {cam.name: cam for cam in humaneva_like_rig(width=W, height_px=H)}
+    rig = {cam.name: cam for cam in humaneva_like_rig(width=W, height=H)}
     for name in cameras:
         color = not name.startswith("BW")
         write_avi(subject / "Image_Data" / f"Walking_1_({name}).avi", n_frames, color)
@@ -111,16 +111,16 @@ def test_frames_past_the_end_of_the_mocap_are_invalid(tmp_path):
 
 
 def test_synchronise_follows_the_toolkit():
-    start, mocap_start, scale = humaneva.synchronise([(1, 3, 2.0)])
+    start, mocap_start, scale = mocap.synchronise([(1, 3, 2.0)])
     assert start.tolist() == [1] and mocap_start == 3 and scale == 2
     # The second camera shows mocap sample 3 at its image 3: synchronised frame 1 is its image 3.
-    start, mocap_start, scale = humaneva.synchronise([(1, 3, 2.0), (3, 3, 2.0)])
+    start, mocap_start, scale = mocap.synchronise([(1, 3, 2.0), (3, 3, 2.0)])
     assert start.tolist() == [1, 3] and mocap_start == 3 and scale == 2
     # The first camera starting later instead shifts the common mocap start back.
-    start, mocap_start, scale = humaneva.synchronise([(3, 3, 2.0), (1, 3, 2.0)])
+    start, mocap_start, scale = mocap.synchronise([(3, 3, 2.0), (1, 3, 2.0)])
     assert start.tolist() == [3, 1] and mocap_start == 3 and scale == 2
     # A mocap start before sample 1 moves the images instead.
-    start, mocap_start, _ = humaneva.synchronise([(5, 1, 2.0)])
+    start, mocap_start, _ = mocap.synchronise([(5, 1, 2.0)])
     assert start.tolist() == [5] and mocap_start == 1
 
 
@@ -149,13 +149,13 @@ def _standing_virtual_markers() -> tuple[list[str], np.ndarray, dict[str, np.nda
     for name, p in extra.items():
         labels.append(name)
         points.append(np.array(p, float))
-    for name in humaneva._REQUIRED:  # the other real markers, anywhere non-zero
-        if humaneva._label_index(labels, name) is None:
+    for name in mocap.REQUIRED_MARKERS:  # the other real markers, anywhere non-zero
+        if mocap.label_index(labels, name) is None:
             labels.append(name.split("|")[0])
             points.append(np.array([1.0, 2.0, 3.0]))
     o = {k: np.array(v, float) for k, v in origins.items()}
     expected = {
-        "pelvis": o["PEL"] + [-50, 0, 0], "head": o["TRX"] + [0, 0, humaneva.HEAD_LENGTH_MM],
+        "pelvis": o["PEL"] + [-50, 0, 0], "head": o["TRX"] + [0, 0, mocap.HEAD_LENGTH_MM],
         "lshoulder": o["LCL"], "lelbow": o["LHU"], "lwrist": o["LRA"],
         "rshoulder": o["RCL"], "relbow": o["RHU"], "rwrist": o["RRA"],
         "lhip": o["LFE"] + [0, 0, 400], "lknee": o["LFE"], "lankle": o["LTI"],
@@ -201,9 +201,9 @@ def test_joints_from_virtual_markers_follow_the_toolkit(tmp_path, fmt):
 
 def test_read_mp_and_ofs(tmp_path):
     (tmp_path / "S1.mp").write_text("$Bodymass = 70.5\n$LShoulderOffset = 45\n$RKneeWidth = 105.0\n")
-    assert humaneva.read_mp(tmp_path / "S1.mp") == {"Bodymass": 70.5, "LShoulderOffset": 45.0, "RKneeWidth": 105.0}
+    assert mocap.read_mp(tmp_path / "S1.mp") == {"Bodymass": 70.5, "LShoulderOffset": 45.0, "RKneeWidth": 105.0}
     (tmp_path / "a.ofs").write_text("5\n  1.0\n2.0000\n")
-    assert humaneva.read_ofs(tmp_path / "a.ofs") == (5.0, 1.0, 2.0)
+    assert mocap.read_ofs(tmp_path / "a.ofs") == (5.0, 1.0, 2.0)
 
 
 # -- bad input: one MmocapError naming the file -------------------------------------------------
@@ -268,7 +268,7 @@ def test_truncated_avi(tmp_path):
 @pytest.mark.parametrize("factor", [2.0, 0.5])
 def test_calibration_for_another_image_size(tmp_path, factor):
     make_sequence(tmp_path)
-    other = humaneva_like_rig(width=round(W * factor), height_px=round(H * factor))[3]
+    other = humaneva_like_rig(width=round(W * factor), height=round(H * factor))[3]
     write_humaneva_cal(other, tmp_path / "S1" / "Calibration_Data" / "BW1.cal")
     message = _expect_error(tmp_path, "BW1.cal")
     assert f"{W}x{H} video Walking_1_(BW1).avi: the calibration was made for another image size" in message
@@ -396,7 +396,7 @@ def _moving_markers(n_samples):
     for segment in ("PEL", "TRX", "HED", "LFE", "LTI", "RFE", "RTI", "LCL", "LHU", "LRA", "RCL", "RHU", "RRA"):
         labels += [segment + suffix for suffix in "OPAL"]
     labels += ["LSHO", "RSHO"]
-    labels += [n.split("|")[0] for n in humaneva._REQUIRED if humaneva._label_index(labels, n) is None]
+    labels += [n.split("|")[0] for n in mocap.REQUIRED_MARKERS if mocap.label_index(labels, n) is None]
     markers = np.zeros((n_samples, len(labels), 3))
     for k in range(1, n_samples + 1):
         o = _origins(k)

@@ -16,13 +16,13 @@ import warnings
 import numpy as np
 import pytest
 
-from mmocap import export
+from mmocap import export, run_folder
 from mmocap.body import load_body
 from mmocap.camera import humaneva_like_rig
 from mmocap.config import TrackConfig, config_to_dict
 from mmocap.errors import MmocapError
+from mmocap.run_folder import POSE_COLUMNS
 from mmocap.skeleton import JOINTS, PARENTS, forward_kinematics, rest_pose
-from mmocap.track import POSE_COLUMNS
 
 N_VERTICES = 2000
 FIRST_FRAME = 6
@@ -81,6 +81,12 @@ class FakeSequence:
     subject: dict | None = None
     name: str = "fake"
 
+    @property
+    def rig(self):
+        from mmocap.camera import CameraRig
+
+        return CameraRig(tuple(self.cameras))
+
     def iter_images(self, start=None, stop=None):
         for frame in self.frames:
             if (start is None or frame >= start) and (stop is None or frame <= stop):
@@ -116,7 +122,7 @@ def run(tmp_path, monkeypatch):
     folder = tmp_path / "run"
     body, frames, poses = write_run_folder(folder)
     sequence = fake_sequence(body, poses)
-    monkeypatch.setattr("mmocap.run_folder.open_configured_sequence", lambda config, **options: sequence)
+    monkeypatch.setattr("mmocap.inputs.open_sequence", lambda config, **options: sequence)
     return folder, body, frames, poses
 
 
@@ -294,10 +300,10 @@ def test_partial_last_row_is_ignored(tmp_path):
     body, frames, poses = write_run_folder(tmp_path / "run")
     path = tmp_path / "run" / "poses.csv"
     path.write_text(path.read_text() + "99,0.5,300,4.0")  # a killed run's half-written row
-    read = export.read_poses(tmp_path / "run")
+    read = run_folder.read_poses(tmp_path / "run")
     np.testing.assert_array_equal(read.frames, frames)
     np.testing.assert_array_equal(read.poses, poses)
-    errors = export.read_errors(tmp_path / "run")
+    errors = run_folder.read_errors(tmp_path / "run")
     assert errors.joint_names == body.marker_names and np.isnan(errors.error_mm[2])
 
 
@@ -386,4 +392,4 @@ def test_a_damaged_row_in_the_middle_is_named_not_skipped(tmp_path):
     lines[3] = "8,0.21,300"
     path.write_text("\n".join(lines))
     with pytest.raises(MmocapError, match=r"poses\.csv: line 4 has 3 fields, the header 56"):
-        export.read_poses(tmp_path / "run")
+        run_folder.read_poses(tmp_path / "run")

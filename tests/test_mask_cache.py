@@ -14,6 +14,7 @@ from mmocap.background import camera_extractor
 from mmocap.config import load_track_config
 from mmocap.datasets import humaneva, synthetic
 from mmocap.errors import MmocapError
+from mmocap.inputs import open_masks
 from mmocap.kernels.base import pack_bits
 
 
@@ -66,7 +67,7 @@ def test_cached_masks_are_the_tracker_masks_and_later_users_only_read(root, tmp_
     sequence, config = _sequence(root), _config(root, tmp_path / "cache")
     truth = _computed(sequence, config)
     assert any(m.any() for m in truth.values())  # the person is there
-    first = mask_cache.open_masks(sequence, config)
+    first = open_masks(config, sequence)
     assert first.fill(sequence.frames)
     # 5 usable frames (video indices 5-9) in chunks of 2: 3 files per camera.
     assert len(_chunk_files(tmp_path / "cache")) == 6
@@ -78,19 +79,19 @@ def test_cached_masks_are_the_tracker_masks_and_later_users_only_read(root, tmp_
 
     monkeypatch.setattr(mask_cache.SequenceMasks, "_compute_chunks", refuse)
     monkeypatch.setattr(mask_cache.SequenceMasks, "extractor", refuse)
-    second = mask_cache.open_masks(_sequence(root), config)
+    second = open_masks(config, _sequence(root))
     assert second.fill(sequence.frames)
     _assert_same(_read_all(second), truth)
 
 
 def test_chunks_hold_rows_in_the_cpu_kernels_bit_layout(root, tmp_path):
     sequence, config = _sequence(root), _config(root, tmp_path / "cache")
-    masks = mask_cache.open_masks(sequence, config)
+    masks = open_masks(config, sequence)
     masks.fill(sequence.frames)
     frame = int(sequence.frames[2])
     expected = pack_bits(_computed(sequence, config)[frame].astype(np.uint8)).view(np.uint8)
     for c in range(len(sequence.cameras)):
-        index = frame + int(sequence.video_start[c]) - 2
+        index = sequence.video_index(c, frame)
         rows = masks._read_chunk(c, index // mask_cache.CHUNK * mask_cache.CHUNK)
         np.testing.assert_array_equal(rows[index % mask_cache.CHUNK], expected[c])
 
@@ -99,7 +100,7 @@ def test_chunks_hold_rows_in_the_cpu_kernels_bit_layout(root, tmp_path):
 def test_packed_frames_are_the_frames_masks_packed(root, tmp_path, cache):
     sequence = _sequence(root)
     config = _config(root, tmp_path / "cache", f"output.mask_cache={str(cache).lower()}")
-    masks = mask_cache.open_masks(sequence, config)
+    masks = open_masks(config, sequence)
     masks.fill(sequence.frames)
     assert masks.cached == cache
     truth = _computed(sequence, config)
@@ -113,7 +114,7 @@ def test_packed_frames_are_the_frames_masks_packed(root, tmp_path, cache):
 def test_a_killed_fill_is_completed_and_a_spoilt_file_recomputed(root, tmp_path, small_chunks, monkeypatch):
     sequence, config = _sequence(root), _config(root, tmp_path / "cache")
     truth = _computed(sequence, config)
-    mask_cache.open_masks(sequence, config).fill(sequence.frames)
+    open_masks(config, sequence).fill(sequence.frames)
     files = _chunk_files(tmp_path / "cache")
     killed, corrupt, foreign = files[0], files[1], files[4]
     killed.unlink()
@@ -122,7 +123,7 @@ def test_a_killed_fill_is_completed_and_a_spoilt_file_recomputed(root, tmp_path,
     data[-3] ^= 0xFF
     corrupt.write_bytes(bytes(data))
     foreign.write_bytes(files[2].read_bytes())  # a whole, valid chunk of another camera
-    masks = mask_cache.open_masks(sequence, config)
+    masks = open_masks(config, sequence)
     assert len(masks.missing(sequence.frames)) == 3
     computed = []
     original = mask_cache.SequenceMasks._compute_chunks
@@ -155,7 +156,7 @@ def test_an_unwritable_cache_folder_leaves_the_masks_right_with_one_note(root, t
     sequence, blocker = _sequence(root), tmp_path / "file"
     blocker.write_text("not a folder")
     notes = []
-    masks = mask_cache.open_masks(sequence, _config(root, blocker / "cache"), note=notes.append)
+    masks = open_masks(_config(root, blocker / "cache"), sequence, note=notes.append)
     assert not masks.cached
     assert len(notes) == 1 and str(blocker / "cache") in notes[0] and "without a cache" in notes[0]
     _assert_same(_read_all(masks), _computed(sequence, _config(root, tmp_path)))
@@ -171,7 +172,7 @@ def test_a_full_disk_leaves_nothing_half_written(root, tmp_path, monkeypatch):
 
     monkeypatch.setattr(Path, "write_bytes", full)
     notes = []
-    masks = mask_cache.open_masks(sequence, config, note=notes.append)
+    masks = open_masks(config, sequence, note=notes.append)
     assert not masks.fill(sequence.frames)
     monkeypatch.undo()
     assert len(notes) == 1 and "disk is full" in notes[0] and str(cache / sequence.name) in notes[0]
@@ -181,7 +182,7 @@ def test_a_full_disk_leaves_nothing_half_written(root, tmp_path, monkeypatch):
 
 def test_bad_threshold_overrides_are_refused_before_any_work(root, tmp_path):
     with pytest.raises(MmocapError, match=r"background\.per_camera\.BW4\.cd: unknown threshold 'cd'"):
-        mask_cache.open_masks(_sequence(root), _config(root, tmp_path, "background.per_camera={BW4: {cd: 3.0}}"))
+        open_masks(_config(root, tmp_path, "background.per_camera={BW4: {cd: 3.0}}"), _sequence(root))
 
 
 def test_track_with_and_without_the_cache_writes_the_same_poses(root, tmp_path):

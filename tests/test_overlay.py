@@ -100,7 +100,7 @@ def test_bad_requests(run, tmp_path):
     folder, body, _, _, sequence = run
     with pytest.raises(MmocapError, match=r"--frames: frame\(s\) 99 not tracked; the run has frames 6\.\.13"):
         overlay.render_run(folder, frames=[99], sequence=sequence, body=body)
-    with pytest.raises(MmocapError, match="unknown camera"):
+    with pytest.raises(MmocapError, match="--cameras: no camera 'C9'; the cameras are C1, C2, C3, BW1"):
         overlay.render_run(folder, cameras=["C9"], sequence=sequence, body=body)
     with pytest.raises(MmocapError, match="unknown video format 'gif'"):
         overlay.render_run(folder, container="gif", sequence=sequence, body=body)
@@ -115,7 +115,7 @@ def test_render_command(run, tmp_path, monkeypatch):
     from typer.testing import CliRunner
 
     folder, _, _, _, sequence = run
-    monkeypatch.setattr("mmocap.run_folder.open_configured_sequence", lambda config, **options: sequence)
+    monkeypatch.setattr("mmocap.inputs.open_sequence", lambda config, **options: sequence)
     result = CliRunner().invoke(_cli_app(), ["render", str(folder), "--frames", "7,9", "--mosaic", "-q"])
     assert result.exit_code == 0, result.output
     assert sorted(p.name for p in (folder / "render").iterdir()) == ["frame_000007_mosaic.png", "frame_000009_mosaic.png"]

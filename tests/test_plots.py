@@ -8,7 +8,7 @@ from test_export import write_run_folder
 
 from mmocap.errors import MmocapError
 from mmocap.plots import ERROR_FIGURE, FITNESS_FIGURE, track_figures
-from mmocap.track import POSE_COLUMNS
+from mmocap.run_folder import POSE_COLUMNS
 
 
 def _is_png(path) -> bool:

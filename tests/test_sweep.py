@@ -36,7 +36,7 @@ def test_a_grid_may_give_what_the_base_lacks(tmp_path):
 def fake_runner(config_dict, threads):
     """Writes a complete run.json as run_track does, fails for seed 13; picklable for the pool."""
     from mmocap.config import TrackConfig
-    from mmocap.track import config_digest
+    from mmocap.run_folder import config_digest
 
     config = TrackConfig.model_validate(config_dict)
     if config.tracker.seed == 13:

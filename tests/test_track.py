@@ -80,10 +80,11 @@ def test_eq8_with_hand_computed_values():
 
 @pytest.mark.slow
 def test_errors_csv_is_eq8_of_poses_csv_against_the_ground_truth(whole_run):
-    from mmocap.export import open_run
+    from mmocap.inputs import open_run
 
     folder, _ = whole_run
-    _, sequence, body = open_run(folder)
+    inputs = open_run(folder)
+    sequence, body = inputs.sequence, inputs.body
     poses = pd.read_csv(folder / "poses.csv")
     errors = pd.read_csv(folder / "errors.csv")
     markers = body.markers(poses[list(PARAM_NAMES)].to_numpy())  # (F, 15, 3) metres
@@ -239,14 +240,14 @@ def test_missing_sequence_is_named(tmp_path):
 @pytest.mark.slow
 def test_per_camera_overrides_name_the_camera_and_key(sequence_root, tmp_path):
     from mmocap.background import check_overrides
-    from mmocap.camera import humaneva_like_rig
+    from mmocap.camera import CameraRig, humaneva_like_rig
 
-    with pytest.raises(MmocapError, match=r"^background.per_camera.C9: no camera 'C9' in this run; its cameras are C1, C2, C3$"):
+    with pytest.raises(MmocapError, match=r"^background.per_camera.C9: no camera 'C9'; the cameras are C1, C2, C3$"):
         run_track(_config(sequence_root, tmp_path / "r", "background.per_camera={C9: {cd: 3.0}}"), progress=False)
     assert not (tmp_path / "r").exists()
     config = load_track_config(None, ["background.per_camera={BW1: {cd: 3.0}}"])
     with pytest.raises(MmocapError, match=r"^background.per_camera.BW1.cd: unknown threshold 'cd' for the grey camera BW1"):
-        check_overrides(humaneva_like_rig(), config.background)
+        check_overrides(CameraRig(tuple(humaneva_like_rig())), config.background)
 
 
 def test_the_predicted_start_moves_only_the_root_translation_on():

@@ -78,9 +78,12 @@ def _frame_numbers(text: str | None, usable) -> list[int]:
 
 
 def masks(
-    root: Annotated[Path, typer.Argument(help="Dataset root holding the subject folder.")],
-    subject: Annotated[str, typer.Argument(help="Subject, e.g. S1.")],
-    action: Annotated[str, typer.Argument(help="Action, e.g. Walking.")],
+    root: Annotated[Path | None, typer.Argument(
+        help="HumanEva-I-layout root holding the subject folder (default: the config's sequence, e.g. a recording "
+        "with --set sequence.source=recording)."
+    )] = None,
+    subject: Annotated[str | None, typer.Argument(help="Subject, e.g. S1 (with ROOT).")] = None,
+    action: Annotated[str | None, typer.Argument(help="Action, e.g. Walking (with ROOT).")] = None,
     trial: Annotated[int, typer.Argument(min=1, help="Trial number.")] = 1,
     out: Annotated[Path, typer.Option(help="Output folder.")] = Path("masks"),
     frames: Annotated[str | None, typer.Option(help="Frames, e.g. 6,50,100 or 6-100 (default: every usable frame).")] = None,
@@ -91,25 +94,35 @@ def masks(
     undistort: Annotated[bool, typer.Option(help="Undistort the masks into the pinhole image the tracker uses.")] = True,
     config: Annotated[
         Path | None,
-        typer.Option(help="Track config whose background and mask-cache settings to use (default: the built-in one)."),
+        typer.Option(help="Track config whose sequence, background and mask-cache settings to use (default: the built-in one)."),
     ] = None,
     set_: Annotated[list[str], typer.Option("--set", help="Override a config key, e.g. --set background.erode=1.")] = [],
     detection_rate: Annotated[float | None, typer.Option(help="Shortcut for --set background.detection_rate=R.")] = None,
 ) -> None:
-    """Write the Horprasert foreground masks of a sequence (white = foreground) for a look: the
-    masks the tracker sees with the same config, read from (or added to) the same mask cache."""
+    """Write the foreground masks of a sequence (white = foreground) for a look: the masks the
+    tracker sees with the same config, read from (or added to) the same mask cache.
+
+    With ROOT SUBJECT ACTION [TRIAL] the sequence is that HumanEva-I-layout trial; without them it
+    is the config's sequence (the built-in default, or whatever --set sequence.* names).
+    """
     from mmocap import atomic
     from mmocap.config import load_track_config
-    from mmocap.datasets.humaneva import open_sequence
-    from mmocap.mask_cache import open_masks, write_mask_files
+    from mmocap.inputs import open_inputs
+    from mmocap.mask_cache import write_mask_files
 
+    if root is not None and (subject is None or action is None):
+        raise MmocapError("give ROOT with SUBJECT and ACTION (and optionally TRIAL), or none of them", source="masks")
     overrides = list(set_) + ([] if detection_rate is None else [f"background.detection_rate={detection_rate}"])
-    settings = load_track_config(config, overrides)
-    # The mask cache's default place follows the sequence root given here.
-    settings = settings.model_copy(update={"sequence": settings.sequence.model_copy(update={"root": root})})
-    names = None if cameras is None else [c.strip() for c in cameras.split(",") if c.strip()]
-    sequence = open_sequence(root, subject, action, trial, cameras=names)
+    values = {}
+    if root is not None:
+        for key, value in (("source", "humaneva"), ("root", root), ("subject", subject), ("action", action), ("trial", trial)):
+            values[f"sequence.{key}"] = (value, key.upper() if key != "source" else "ROOT")
+    if cameras is not None:
+        values["sequence.cameras"] = ([c.strip() for c in cameras.split(",") if c.strip()], "--cameras")
+    settings = load_track_config(config, overrides, values)
+    inputs = open_inputs(settings, masks=True, undistort=undistort)
+    sequence = inputs.sequence
     wanted = _frame_numbers(frames, sequence.frames)
     atomic.make_folder(out, source=f"--out ({out})")
-    written = write_mask_files(open_masks(sequence, settings, undistort=undistort), out, wanted, png=png)
+    written = write_mask_files(inputs.masks, out, wanted, png=png)
     typer.echo(f"wrote {len(wanted)} frame(s) x {len(sequence.cameras)} camera(s) of masks to {out} ({written} files)")

@@ -61,7 +61,7 @@ def list_trials(root: str | Path) -> list[TrialListing]:
         If ``root`` is not a folder.
     """
     from mmocap.calib import camera_order
-    from mmocap.datasets.humaneva import video_frames
+    from mmocap.datasets.video import video_frames
 
     root = Path(root)
     if not root.is_dir():

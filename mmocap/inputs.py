@@ -1,0 +1,184 @@
+"""A run's inputs: from a track config to everything the tracker, overlays and exports need, in one place.
+
+:func:`open_inputs` is the one way from a config to its :class:`RunInputs` (the sequence, the
+frames to track, the body, the kernels' camera rig, the masks, the joint limits, the first pose).
+``mmocap track``, a sweep's preparation, ``mmocap render``/``export`` (through :func:`open_run`),
+``mmocap masks`` and ``scripts/mask_quality.py`` all go through it, so a new kind of sequence
+(a class in :mod:`mmocap.sources`) reaches every one of them at once.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import sys
+from collections.abc import Callable
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+
+from mmocap.config import TrackConfig
+from mmocap.errors import MmocapError
+
+
+def note_to_stderr(message: str) -> None:
+    """Print a one-line note (not an error) for the user."""
+    print(message, file=sys.stderr, flush=True)
+
+
+@dataclass(frozen=True)
+class RunInputs:
+    """What one run reads, checked and opened (nothing is written yet).
+
+    Attributes
+    ----------
+    config : TrackConfig
+    sequence : mmocap.datasets.video.VideoSequence
+        Cameras at the working resolution, usable frames, ground truth where there is some.
+    indices : (T,) int64
+        Indices into ``sequence.frames`` of the frames to track.
+    body : mmocap.body.BodyModel
+        The configured vertex count and sampling seed, with ``body.measurements`` or else the
+        sequence's own measurements.
+    rig : CameraRig
+        The kernels' cameras: pinhole (masks are undistorted) and all on one canvas.
+    masks : mmocap.mask_cache.SequenceMasks or None
+        The masks of the sequence (None when not asked for).
+    limits : mmocap.skeleton.JointLimits
+    """
+
+    config: TrackConfig
+    sequence: object
+    indices: np.ndarray
+    body: object
+    rig: object
+    masks: object | None
+    limits: object
+
+    @property
+    def frame_numbers(self) -> np.ndarray:
+        """``(T,) int64`` frame numbers to track."""
+        return self.sequence.frames[self.indices]
+
+    def first_poses(self, evaluator=None) -> np.ndarray:
+        """``(H, 51) float64`` start hypotheses of the first frame (:func:`mmocap.first_pose.initial_poses`)."""
+        from mmocap.first_pose import initial_poses
+
+        return initial_poses(self, evaluator)
+
+
+def open_sequence(config: TrackConfig, *, progress: bool = True, generate: bool = True):
+    """The configured sequence, from its source (:data:`mmocap.sources.SOURCES`)."""
+    from mmocap.sources import SOURCES
+
+    return SOURCES[config.sequence.source].open(config.sequence, progress=progress, generate=generate)
+
+
+def select_frames(sequence, first: int | None, last: int | None) -> np.ndarray:
+    """Indices into ``sequence.frames`` of the configured range; MmocapError if it is outside."""
+    frames = sequence.frames
+    lo, hi = int(frames[0]), int(frames[-1])
+    first = lo if first is None else first
+    last = hi if last is None else last
+    if first < lo or last > hi or first > hi or last < lo:
+        raise MmocapError(
+            f"frames {first}..{last} are outside the sequence's usable frames {lo}..{hi}",
+            source="sequence.first_frame/last_frame",
+        )
+    indices = np.flatnonzero((frames >= first) & (frames <= last))
+    if len(indices) == 0:
+        raise MmocapError(f"no usable frame in {first}..{last}", source="sequence.first_frame/last_frame")
+    return indices
+
+
+def build_body(config: TrackConfig, sequence):
+    """The run's body: ``body.vertices`` and ``body.seed``, measured as ``body.measurements`` or,
+    when null, as the sequence's subject."""
+    from mmocap.body import load_body
+
+    return load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
+
+
+def mask_cache_folder(config: TrackConfig) -> Path | None:
+    """Where the config's masks are cached: ``output.mask_cache_folder``, or its source's default
+    when null; None when ``output.mask_cache`` is off. The one rule every user of the cache follows."""
+    from mmocap.sources import SOURCES
+
+    if not config.output.mask_cache:
+        return None
+    folder = config.output.mask_cache_folder
+    return SOURCES[config.sequence.source].default_mask_cache(config.sequence) if folder is None else Path(folder)
+
+
+def open_masks(config: TrackConfig, sequence, *, undistort: bool = True,
+               note: Callable[[str], None] = note_to_stderr):
+    """The masks of ``sequence`` with the config's ``background`` settings, in the config's mask
+    cache (nothing is computed yet). A cache folder that cannot be made or written turns the
+    cache off with one note; the masks are then computed frame by frame."""
+    from mmocap.mask_cache import SequenceMasks
+
+    folder = mask_cache_folder(config)
+    if folder is not None:
+        with contextlib.suppress(OSError):
+            folder.mkdir(parents=True, exist_ok=True)
+        if not (folder.is_dir() and os.access(folder, os.W_OK | os.X_OK)):
+            note(f"mask cache: cannot write {folder} (not a writable folder); going on without a cache")
+            folder = None
+    return SequenceMasks(sequence, config.background, folder, undistort=undistort, note=note)
+
+
+def open_inputs(config: TrackConfig, *, progress: bool = True, generate: bool = True, masks: bool = True,
+                undistort: bool = True, note: Callable[[str], None] = note_to_stderr) -> RunInputs:
+    """Open and check everything a run of ``config`` reads, before anything is written.
+
+    Parameters
+    ----------
+    config : TrackConfig
+    progress : bool
+        Progress bars (a synthetic sequence generated on first use).
+    generate : bool
+        Generate a missing built-in synthetic sequence; False refuses with the command that does it.
+    masks : bool
+        Open the masks (checks ``background.per_camera`` against the cameras).
+    undistort : bool
+        Masks undistorted into the pinhole image (the tracker's) or raw.
+    note : callable
+        Takes one-line notes (a mask cache that cannot be written).
+
+    Returns
+    -------
+    RunInputs
+
+    Raises
+    ------
+    MmocapError
+        Naming the file or key at fault.
+    """
+    from mmocap.skeleton import load_joint_limits
+
+    sequence = open_sequence(config, progress=progress, generate=generate)
+    indices = select_frames(sequence, config.sequence.first_frame, config.sequence.last_frame)
+    body = build_body(config, sequence)
+    mask_source = open_masks(config, sequence, undistort=undistort, note=note) if masks else None
+    return RunInputs(config, sequence, indices, body, sequence.rig.pinhole().on_canvas(), mask_source, load_joint_limits())
+
+
+def open_run(folder: str | Path, progress: bool = False) -> RunInputs:
+    """Reopen a run folder's inputs exactly as ``mmocap track`` opened them (without masks).
+
+    A synthetic sequence that is no longer there is not generated again behind the user's back
+    (it takes minutes): the MmocapError gives the ``mmocap synth`` command that does it.
+    """
+    from mmocap.run_folder import read_run_config
+
+    return open_inputs(read_run_config(folder), progress=progress, generate=False, masks=False)
+
+
+def fill_masks(config: TrackConfig, progress: bool = False) -> None:
+    """Fill the mask cache for the frames a config runs on (a sweep does it once per sequence,
+    before its runs); nothing when the config's cache is off."""
+    if mask_cache_folder(config) is None:
+        return
+    inputs = open_inputs(config, progress=progress)
+    inputs.masks.fill(inputs.frame_numbers, progress=progress)
