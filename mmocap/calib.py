@@ -1,4 +1,5 @@
-"""Calibration converters: anipose/Pose2Sim TOML, EasyMocap YAML, HumanEva ``.cal`` and OpenCV YAML.
+"""Calibration converters: anipose/Pose2Sim TOML, EasyMocap YAML, HumanEva ``.cal``, OpenCV YAML and
+Qualisys ``.qca.txt`` (read only).
 
 Every reader returns a list of :class:`mmocap.camera.Camera` (``Xc = R @ X + t``, ``t`` in metres,
 OpenCV's ``k1 k2 p1 p2 k3``) and every writer takes one; :func:`convert` chains the two.
@@ -36,6 +37,9 @@ Formats
     (default 640 x 480, or ``size``).
 ``opencv``
     The project's own OpenCV YAML (:func:`read_opencv_yaml`), ``t`` in metres.
+``qualisys``
+    A Qualisys Track Manager export ``*.qca.txt`` (XML), read as Pose2Sim reads it
+    (:mod:`mmocap.qualisys`: sub-pixel units, the camera-axis convention); not written.
 
 OpenCV YAML files are composed in memory and written by :mod:`mmocap.atomic`, because
 ``cv2.FileStorage`` does not report a failed write (a full disk would leave an empty file).
@@ -56,7 +60,9 @@ from mmocap import atomic
 from mmocap.camera import HUMANEVA_CAMERAS, Camera
 from mmocap.errors import MmocapError
 
-FORMATS: tuple[str, ...] = ("anipose", "easymocap", "humaneva", "opencv")
+FORMATS: tuple[str, ...] = ("anipose", "easymocap", "humaneva", "opencv", "qualisys")
+#: The formats :func:`write_cameras` writes.
+WRITE_FORMATS: tuple[str, ...] = ("anipose", "easymocap", "humaneva", "opencv")
 UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 #: ``units="auto"`` reads translations as millimetres when a camera centre is further than this
 #: from the world origin (in the file's units).
@@ -75,7 +81,8 @@ def infer_format(path: str | Path) -> str:
     """The calibration format a path names, from its file name (or, for a folder, its contents).
 
     ``*.toml`` -> anipose; ``intri.yml``/``extri.yml``, or a folder holding them -> easymocap;
-    ``*.cal``, or a folder holding ``.cal`` files -> humaneva; other ``*.yml``/``*.yaml`` -> opencv.
+    ``*.cal``, or a folder holding ``.cal`` files -> humaneva; other ``*.yml``/``*.yaml`` -> opencv;
+    ``*.qca.txt`` -> qualisys.
 
     Raises
     ------
@@ -84,6 +91,8 @@ def infer_format(path: str | Path) -> str:
     """
     path = Path(path)
     suffix = path.suffix.lower()
+    if path.name.lower().endswith(".qca.txt"):
+        return "qualisys"
     if suffix == ".toml":
         return "anipose"
     if path.name.lower() in ("intri.yml", "extri.yml", "intri.yaml", "extri.yaml"):
@@ -134,6 +143,10 @@ def read_cameras(path: str | Path, fmt: str | None = None, *, units: str = "auto
         return read_easymocap(path, units=units, size=size)
     if fmt == "humaneva":
         return read_humaneva_folder(path, size=size)
+    if fmt == "qualisys":
+        from mmocap.qualisys import read_qualisys
+
+        return read_qualisys(path)
     return read_opencv_yaml(path)
 
 
@@ -159,6 +172,8 @@ def write_cameras(cameras: Sequence[Camera], path: str | Path, fmt: str | None =
     if len(cameras) == 0:
         raise MmocapError("no cameras to write", source=path)
     fmt = infer_format(path) if fmt is None else check_format(fmt)
+    if fmt not in WRITE_FORMATS:
+        raise MmocapError(f"{fmt} calibrations are read, not written; write one of {', '.join(WRITE_FORMATS)}", source=path)
     path = Path(path)
     if fmt == "anipose":
         write_anipose_toml(cameras, path, units=units)

@@ -20,3 +20,16 @@ def short_sequence_root(tmp_path_factory) -> Path:
     cache = os.environ.get("MMOCAP_TEST_SEQUENCES")
     root = Path(cache) if cache else tmp_path_factory.mktemp("sequences")
     return ensure_sequence("S1_Walking", root, short=True)
+
+
+@pytest.fixture(scope="session", autouse=True)
+def user_cache_in_tmp(tmp_path_factory):
+    """The user cache (where recordings' and HumanEva sequences' masks go by default) inside
+    pytest's temporary folders, so that no test writes into the home folder."""
+    saved = os.environ.get("XDG_CACHE_HOME")
+    os.environ["XDG_CACHE_HOME"] = str(tmp_path_factory.mktemp("user-cache"))
+    yield
+    if saved is None:
+        os.environ.pop("XDG_CACHE_HOME", None)
+    else:
+        os.environ["XDG_CACHE_HOME"] = saved

@@ -107,7 +107,7 @@ def export(
 
 
 calib_app = typer.Typer(
-    help="Camera calibration files: convert between anipose/Pose2Sim, EasyMocap, HumanEva and OpenCV YAML.",
+    help="Camera calibration files: convert between anipose/Pose2Sim, EasyMocap, HumanEva and OpenCV YAML, and from Qualisys.",
     no_args_is_help=True,
 )
 
@@ -115,11 +115,12 @@ calib_app = typer.Typer(
 @calib_app.command("convert")
 def convert(
     source: Annotated[
-        Path, typer.Argument(help="Calibration to read: calibration.toml, an EasyMocap folder, a .cal folder, a .yml.")
+        Path, typer.Argument(help="Calibration to read: calibration.toml, an EasyMocap folder, a .cal folder, a .yml, "
+                             "a Qualisys .qca.txt.")
     ],
     target: Annotated[Path, typer.Argument(help="Where to write it (a file, or a folder for easymocap and humaneva).")],
     from_: Annotated[
-        str | None, typer.Option("--from", help="anipose, easymocap, humaneva or opencv (default: from SOURCE's name).")
+        str | None, typer.Option("--from", help="anipose, easymocap, humaneva, opencv or qualisys (default: from SOURCE's name).")
     ] = None,
     to: Annotated[str | None, typer.Option(help="anipose, easymocap, humaneva or opencv (default: from TARGET's name).")] = None,
     units: Annotated[
