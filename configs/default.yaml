@@ -3,7 +3,7 @@
 # evaluations per frame, searched with PSO over all 39 parameters from a constant-velocity start.
 # Every key can be overridden: mmocap track --set tracker.evaluations=500
 sequence:
-  source: synthetic        # synthetic | humaneva
+  source: synthetic        # synthetic | humaneva | recording (a folder: docs/recordings.md)
   name: S1_Walking         # S1|S2|S3 _ Walking|Gestures (synthetic source)
   root: data/sequences     # synthetic cache folder, or the HumanEva-I root
   subject: null            # HumanEva-I only: S1, S2, S3
@@ -42,7 +42,7 @@ tracker:
   sigma_translation: 0.02  # metres
   sigma_rotation: 0.06     # radians
   seed: 0
-  init: ground-truth       # ground-truth | rest
+  init: null               # auto | ground-truth | rest; null = ground-truth for synthetic and humaneva, auto for recordings
 output:
   folder: results/track/{sequence}
   mask_cache: true         # masks computed once per sequence and background settings, then read

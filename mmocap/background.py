@@ -39,8 +39,10 @@ less than half of the image):
 
 The fitted arrays are float32 and the per-frame work is one numba pass over the pixels plus the
 gain's median (a few ms per 640 x 480 frame on one core); the kernels release the GIL, so threads
-extract masks of several frames or cameras at once. :func:`camera_extractor` is the one recipe
-that turns a sequence and its ``background`` settings into the tracker's extractors.
+extract masks of several frames or cameras at once. :func:`fit_masked` fits the same model where
+the background frames show a person who never leaves (recordings without an empty-scene plate).
+The silhouettes the tracker sees (clean-up, shadows, undistortion, the recipe per camera) are
+:mod:`mmocap.silhouette`'s.
 """
 
 from __future__ import annotations
@@ -54,7 +56,6 @@ import numba
 import numpy as np
 
 from mmocap import atomic
-from mmocap.camera import Camera, remap_mask
 from mmocap.errors import MmocapError
 
 BACKGROUND, SHADOW, HIGHLIGHT, FOREGROUND = 0, 1, 2, 3
@@ -202,98 +203,6 @@ def _as_frames(frames: np.ndarray, source: str) -> np.ndarray:
     return np.ascontiguousarray(frames)
 
 
-def clean_mask(mask: np.ndarray, kernel_size: int = 3, min_area: int = 0, fill_holes: bool = False,
-               erode: int = 0) -> np.ndarray:
-    """Morphological clean-up of a foreground mask.
-
-    Parameters
-    ----------
-    mask : (H, W) bool or uint8
-        Raw foreground.
-    kernel_size : int
-        Side of the elliptical kernel of an opening (removes specks) then a closing (bridges
-        cracks); 1 or less skips both.
-    min_area : int
-        Connected components (8-connected) with fewer pixels are removed.
-    fill_holes : bool
-        Fill background regions that do not touch the image border.
-    erode : int
-        Pixels peeled off the silhouette's border last (3x3 cross per pixel): optical blur and
-        demosaicing leave a halo about one pixel wide around the person that the per-pixel test
-        counts as foreground.
-
-    Returns
-    -------
-    (H, W) bool
-    """
-    mask = np.asarray(mask)
-    if mask.ndim != 2:
-        raise MmocapError(f"must be a (H, W) mask, got shape {mask.shape}", source="mask")
-    out = (mask != 0).view(np.uint8)
-    if kernel_size > 1:
-        kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (kernel_size, kernel_size))
-        out = cv2.morphologyEx(out, cv2.MORPH_OPEN, kernel)
-        out = cv2.morphologyEx(out, cv2.MORPH_CLOSE, kernel)
-    if min_area > 0:
-        _, labels, stats, _ = cv2.connectedComponentsWithStats(out, connectivity=8)
-        keep = stats[:, cv2.CC_STAT_AREA] >= min_area
-        keep[0] = False
-        if not keep[1:].all():
-            out = np.take(keep, labels).view(np.uint8)
-    if fill_holes:
-        _, labels = cv2.connectedComponents(1 - out, connectivity=4)
-        outside = np.unique(np.concatenate([labels[0], labels[-1], labels[:, 0], labels[:, -1]]))
-        out = (out | ((labels > 0) & ~np.isin(labels, outside))).astype(np.uint8)
-    if erode > 0:
-        out = cv2.erode(out, cv2.getStructuringElement(cv2.MORPH_CROSS, (3, 3)), iterations=int(erode))
-    return out.astype(bool)
-
-
-def textured_shadows(frame: np.ndarray, background: np.ndarray, candidates: np.ndarray, window: int = 7,
-                     min_ratio: float = 0.35, max_ratio: float = 0.92, min_correlation: float = 0.6,
-                     min_texture: float = 3.0) -> np.ndarray:
-    """Cast shadows among the foreground pixels of a grey camera, by their texture.
-
-    A grey pixel has no chromaticity to tell a shadow from a dark garment, but a cast shadow only
-    scales the light falling on the floor: it is darker by a ratio below 1, and it keeps the
-    background's local pattern. The normalised cross-correlation of a window of the frame with
-    the same window of the background mean measures that (Jacques, Jung & Musse 2005), where the
-    background has enough texture for the correlation to mean anything.
-
-    Parameters
-    ----------
-    frame : (H, W) uint8
-    background : (H, W) float32
-        The model's per-pixel mean.
-    candidates : (H, W) bool
-        Pixels classified as foreground.
-    window : int
-        Side of the correlation window.
-    min_ratio, max_ratio : float
-        Darkening ``frame / background`` a shadow may have.
-    min_correlation : float
-        Least correlation of the window with the background.
-    min_texture : float
-        Least standard deviation (grey levels) of the background window.
-
-    Returns
-    -------
-    (H, W) bool
-        The candidates that are shadows.
-    """
-    image = frame.astype(np.float32)
-    size = (window, window)
-    mean_i = cv2.boxFilter(image, -1, size)
-    mean_b = cv2.boxFilter(background, -1, size)
-    var_i = cv2.boxFilter(image * image, -1, size) - mean_i * mean_i
-    var_b = cv2.boxFilter(background * background, -1, size) - mean_b * mean_b
-    cov = cv2.boxFilter(image * background, -1, size) - mean_i * mean_b
-    correlation = cov / np.sqrt(np.maximum(var_i * var_b, 1e-6))
-    ratio = image / np.maximum(background, 1.0)
-    return (candidates & (ratio >= min_ratio) & (ratio <= max_ratio) & (correlation >= min_correlation)
-            & (var_b >= min_texture * min_texture))
-
-
 class HorprasertModel:
     """A fitted per-pixel background model of one camera; build it with :meth:`fit` or :meth:`load`.
 
@@ -349,7 +258,7 @@ class HorprasertModel:
 
     @classmethod
     def fit(cls, frames: np.ndarray, detection_rate: float = 0.999, *, thresholds: Mapping[str, float] | None = None,
-            dark_level: float = 20.0, min_std: float = 1.0) -> HorprasertModel:
+            dark_level: float = 20.0, min_std: float = 1.0, exclude: np.ndarray | None = None) -> HorprasertModel:
         """Fit the model to background frames.
 
         Parameters
@@ -368,11 +277,17 @@ class HorprasertModel:
             the colour-difference test.
         min_std : float
             Floor of ``s`` in grey levels (a pixel that never changed still has sensor noise).
+        exclude : (N, H, W) bool, optional
+            Pixels of the frames that are not background (a person who never leaves the scene):
+            left out of every statistic (:func:`fit_masked`).
 
         Returns
         -------
         HorprasertModel
         """
+        if exclude is not None:
+            return fit_masked(cls, frames, exclude, detection_rate, thresholds=thresholds, dark_level=dark_level,
+                              min_std=min_std)
         frames = _as_frames(frames, "frames")
         n = frames.shape[0]
         if n < 2:
@@ -546,136 +461,85 @@ class HorprasertModel:
             raise MmocapError(f"corrupt background model: {exc}", source=path) from None
 
 
-class MaskExtractor:
-    """Raw frame -> final silhouette of one camera: classify, clean up, undistort.
+#: A pixel uncovered in fewer background frames than this is filled from its surroundings.
+MIN_UNCOVERED = 3
+#: Every SAMPLE_STEP-th row and column gives the quantiles of a masked fit.
+SAMPLE_STEP = 2
+
+
+def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: float, *,
+               thresholds: Mapping[str, float] | None, dark_level: float, min_std: float) -> HorprasertModel:
+    """:meth:`HorprasertModel.fit` on frames of which ``exclude`` pixels are not background.
+
+    Each statistic (mean, standard deviation, the normalisers ``a``, ``b``, ``c`` and the
+    thresholds' quantiles) is taken over the frames where a pixel is not excluded. Pixels uncovered
+    in fewer than :data:`MIN_UNCOVERED` frames (where the person always was) get their mean from
+    their surroundings (OpenCV's Telea inpainting) and their noise (``s``, ``a``, ``b``, ``c``) as
+    the median of the uncovered pixels': the noise model is fitted away from the person.
 
     Parameters
     ----------
-    model : HorprasertModel
-        Fitted on this camera's raw background frames.
-    kernel_size, min_area, fill_holes, erode
-        Clean-up settings, see :func:`clean_mask`.
-    grey_shadows : bool
-        In grey cameras, drop foreground pixels that :func:`textured_shadows` calls cast shadows
-        (colour cameras tell shadows by their chromaticity already).
-    undistort : Camera or (map_x, map_y), optional
-        Undistortion applied last (nearest neighbour): a camera (its
-        :meth:`~mmocap.camera.Camera.undistort_maps`) or ``(H, W) float32`` maps for ``cv2.remap``.
-        None keeps the raw geometry.
+    cls : type
+        :class:`HorprasertModel`.
+    frames : (N, H, W, 3) or (N, H, W) uint8
+    exclude : (N, H, W) bool
     """
-
-    def __init__(self, model: HorprasertModel, *, kernel_size: int = 3, min_area: int = 50, fill_holes: bool = False,
-                 erode: int = 0, grey_shadows: bool = True,
-                 undistort: Camera | tuple[np.ndarray, np.ndarray] | None = None):
-        self.model = model
-        self.kernel_size, self.min_area, self.fill_holes = int(kernel_size), int(min_area), bool(fill_holes)
-        self.erode = int(erode)
-        self.grey_shadows = bool(grey_shadows) and not model.is_color
-        self._background = np.ascontiguousarray(model.mean[..., 0]) if self.grey_shadows else None
-        h, w = model.shape
-        if isinstance(undistort, Camera):
-            if (undistort.height, undistort.width) != (h, w):
-                raise MmocapError(f"camera {undistort.name} is {undistort.width}x{undistort.height}, the model {w}x{h}",
-                                  source="undistort")
-            undistort = undistort.undistort_maps()
-        if undistort is not None:
-            if len(undistort) != 2:
-                raise MmocapError("must be a Camera or a (map_x, map_y) pair", source="undistort")
-            undistort = tuple(np.asarray(m) for m in undistort)
-            if any(m.shape != (h, w) or m.dtype != np.float32 for m in undistort):
-                got = [(m.shape, str(m.dtype)) for m in undistort]
-                raise MmocapError(f"maps must be ({h}, {w}) float32, got {got}",
-                                  source="undistort")
-        self.maps = undistort
-
-    @classmethod
-    def fit(cls, frames: np.ndarray, camera: Camera | None = None, detection_rate: float = 0.999, *,
-            kernel_size: int = 3, min_area: int = 50, fill_holes: bool = False, erode: int = 0, grey_shadows: bool = True,
-            **thresholds: float) -> MaskExtractor:
-        """Fit a :class:`HorprasertModel` on ``frames`` and wrap it.
-
-        Parameters
-        ----------
-        frames : (N, H, W, 3) or (N, H, W) uint8
-            The camera's raw background frames.
-        camera : Camera, optional
-            Undistort the masks into this camera's pinhole image.
-        detection_rate : float
-            See :meth:`HorprasertModel.fit`.
-        kernel_size, min_area, fill_holes, erode, grey_shadows
-            Clean-up settings, see :class:`MaskExtractor`.
-        **thresholds : float
-            Threshold overrides (``cd=4.0``...), see :meth:`HorprasertModel.fit`.
-        """
-        model = HorprasertModel.fit(frames, detection_rate, thresholds=thresholds)
-        return cls(model, kernel_size=kernel_size, min_area=min_area, fill_holes=fill_holes, erode=erode,
-                   grey_shadows=grey_shadows, undistort=camera)
-
-    def __call__(self, frame: np.ndarray) -> np.ndarray:
-        """Same as :meth:`extract`."""
-        return self.extract(frame)
-
-    def extract(self, frame: np.ndarray) -> np.ndarray:
-        """The cleaned (and undistorted, if maps were given) ``(H, W) bool`` silhouette of ``frame``."""
-        mask = self.model.classify(frame)
-        if self.grey_shadows:
-            mask &= ~textured_shadows(np.asarray(frame).reshape(self._background.shape), self._background, mask)
-        mask = clean_mask(mask, self.kernel_size, self.min_area, self.fill_holes, self.erode)
-        if self.maps is None:
-            return mask
-        return remap_mask(mask, *self.maps)
-
-
-def camera_extractor(sequence, camera: int, settings, *, undistort: bool = True) -> MaskExtractor:
-    """The tracker's mask extractor of one camera of a sequence: the one recipe track, ``mmocap masks``,
-    the mask cache and ``scripts/mask_quality.py`` share.
-
-    Parameters
-    ----------
-    sequence : mmocap.datasets.video.VideoSequence
-    camera : int
-        Index into ``sequence.cameras``.
-    settings : mmocap.config.BackgroundConfig
-        Its first ``background_frames`` background frames fit the model with ``detection_rate``
-        and the camera's ``per_camera`` threshold overrides; ``erode`` and ``grey_shadows`` set the
-        clean-up.
-    undistort : bool
-        Undistort into the camera's pinhole image (what the tracker sees); False keeps the raw
-        geometry (where the synthetic true silhouettes are).
-
-    Returns
-    -------
-    MaskExtractor
-    """
-    cam = sequence.cameras[camera]
-    frames = sequence.background_images(cam.name)[: settings.background_frames]
-    overrides = settings.per_camera.get(cam.name, {})
-    try:
-        return MaskExtractor.fit(frames, camera=cam if undistort else None, detection_rate=settings.detection_rate,
-                                 erode=settings.erode, grey_shadows=settings.grey_shadows, **overrides)
-    except MmocapError as error:
-        if error.source != "thresholds":
-            raise
-        raise MmocapError(str(error).removeprefix("thresholds: "), source=f"background.per_camera.{cam.name}") from None
-
-
-def check_overrides(rig, settings) -> None:
-    """MmocapError naming ``background.per_camera.<camera>[.<key>]`` unless every override names a
-    camera of ``rig`` (a :class:`~mmocap.camera.CameraRig`) and is a number for a threshold that
-    kind of camera has (a colour camera takes the colour thresholds, a grey one ``diff``); checked
-    before any model is fitted."""
-    for name, overrides in settings.per_camera.items():
-        cam = rig[rig.index(name, source=f"background.per_camera.{name}")]
-        names = COLOR_THRESHOLDS if cam.is_color else GREY_THRESHOLDS
-        for key, value in overrides.items():
-            if key not in names:
-                kind = "colour" if cam.is_color else "grey"
-                raise MmocapError(f"unknown threshold {key!r} for the {kind} camera {name}; choose from {', '.join(names)}",
-                                  source=f"background.per_camera.{name}.{key}")
-            if not isinstance(value, (int, float)) or math.isnan(value):
-                raise MmocapError(f"must be a number, got {value!r}", source=f"background.per_camera.{name}.{key}")
-
-
-def sequence_extractors(sequence, settings, *, undistort: bool = True) -> list[MaskExtractor]:
-    """:func:`camera_extractor` of every camera of ``sequence``, in its camera order."""
-    return [camera_extractor(sequence, c, settings, undistort=undistort) for c in range(len(sequence.cameras))]
+    frames = _as_frames(frames, "frames")
+    n, h, w, channels = frames.shape
+    exclude = np.asarray(exclude, dtype=bool)
+    if exclude.shape != (n, h, w):
+        raise MmocapError(f"must have shape {(n, h, w)}, got {exclude.shape}", source="exclude")
+    keep = ~exclude
+    count = keep.sum(axis=0)
+    known = count >= MIN_UNCOVERED
+    if known.mean() < 0.05:
+        raise MmocapError("the background is hidden in almost every pixel of every frame", source="exclude")
+    weights = keep[..., None].astype(np.float64)
+    values = frames.astype(np.float64)
+    total = np.maximum(count, 1)[..., None]
+    mean = (weights * values).sum(axis=0) / total
+    var = (weights * (values - mean) ** 2).sum(axis=0) / np.maximum(count - 1, 1)[..., None]
+    hidden = (~known).astype(np.uint8)
+    if hidden.any():
+        filled = cv2.inpaint(np.clip(np.round(mean), 0, 255).astype(np.uint8).reshape(h, w, channels), hidden, 5,
+                             cv2.INPAINT_TELEA)
+        mean[~known] = filled.reshape(h, w, channels)[~known]
+        var[~known] = np.median(var[known], axis=0)
+    std = np.maximum(np.sqrt(var), min_std)
+    bright = mean.mean(axis=2) >= dark_level
+    ones = np.ones((h, w), np.float32)
+    names = COLOR_THRESHOLDS if channels == 3 else GREY_THRESHOLDS
+    model = cls(mean, std, ones, ones, ones, bright, dict.fromkeys(names, 1.0), detection_rate=detection_rate,
+                dark_level=dark_level, min_std=min_std)
+    alpha, cd2, d2 = (np.empty((h, w), np.float32) for _ in range(3))
+    sums = np.zeros((3, h, w))
+    for k in range(n):
+        model._distortions(frames[k], alpha, cd2, d2)
+        sums += keep[k] * np.stack([(alpha - 1.0) ** 2, cd2, d2])
+    rms = np.sqrt(sums / np.maximum(count, 1))
+    for stat in rms:
+        stat[~known] = np.median(stat[known])
+    use_alpha = model._use_alpha
+    a = _floored(rms[0], use_alpha, MIN_ALPHA_NORMALISER)
+    b = _floored(rms[1], use_alpha, MIN_CD_NORMALISER)
+    c = _floored(rms[2], np.ones((h, w), bool), MIN_CD_NORMALISER)
+    grid = (slice(None, None, SAMPLE_STEP), slice(None, None, SAMPLE_STEP))
+    samples: dict[str, list[np.ndarray]] = {"diff": [], "cd": [], "alpha": []}
+    for k in range(n):
+        model._distortions(frames[k], alpha, cd2, d2)
+        chosen = (keep[k] & known)[grid]
+        samples["diff"].append((np.sqrt(d2) / c)[grid][chosen])
+        colour = chosen & use_alpha[grid]
+        samples["cd"].append((np.sqrt(cd2) / b)[grid][colour])
+        samples["alpha"].append(((alpha - 1.0) / a)[grid][colour])
+    stats = {key: np.concatenate(parts) for key, parts in samples.items()}
+    r = detection_rate
+    auto = {"diff": float(np.quantile(stats["diff"], r))}
+    if channels == 3:
+        auto["cd"] = float(np.quantile(stats["cd"], r)) if len(stats["cd"]) else math.inf
+        auto["alpha_lo"] = float(np.quantile(stats["alpha"], 1.0 - r)) if len(stats["alpha"]) else -math.inf
+        auto["alpha_hi"] = float(np.quantile(stats["alpha"], r)) if len(stats["alpha"]) else math.inf
+        auto["min_brightness"] = DEFAULT_MIN_BRIGHTNESS
+        auto["max_brightness"] = DEFAULT_MAX_BRIGHTNESS
+    fitted = cls(mean, std, a, b, c, bright, auto, detection_rate=detection_rate, dark_level=dark_level, min_std=min_std)
+    return fitted.with_thresholds(**(thresholds or {}))

@@ -257,6 +257,8 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
             tracker["cmaes"] = cmaes.model_dump(exclude={"implementation"})
     if tracker.get("prediction") == 0:
         tracker.pop("prediction")
+    if tracker.get("keypoint_weight") is None:  # the key came after runs without keypoints
+        tracker.pop("keypoint_weight", None)
     # The hierarchy's cap changes a run only where it splits the budget (a hierarchical search
     # with more than cap + 1 evaluations); elsewhere the runs are those from before the cap.
     cap, evaluations = tracker.get("hierarchy_evaluations"), tracker.get("evaluations")
@@ -306,6 +308,10 @@ class TrackerConfig(_Strict):
     sigma_translation: float = Field(0.02, gt=0, description="initial step size of Tx, Ty, Tz (metres)")
     sigma_rotation: float = Field(0.06, gt=0, description="initial step size of the rotations (radians)")
     seed: int = Field(0, description="seed of the search")
+    keypoint_weight: float | None = Field(
+        None, ge=0, le=10, description="weight of the 2-D keypoint term added to the silhouette fitness when the "
+        "recording has keypoints (0: silhouettes only); null: 0.3 with keypoints, 0 without (docs/recordings.md)"
+    )
     init: Literal["auto", "ground-truth", "rest"] | None = Field(
         None, description="first-frame pose: auto (fitted to the triangulated 2-D keypoints, or found from the "
         "silhouettes), ground-truth (fitted to the first frame's ground-truth joints) or rest; null: ground-truth for "

@@ -4,7 +4,10 @@ HumanEva-I trackers are started from a pose fitted to the first frame's motion-c
 (the paper fitted its model by hand): :func:`fit_pose_to_joints` does it by bounded least squares
 over the active parameters, starting from the rest pose turned to the subject's heading.
 :func:`initial_poses` gives the start of a run: that fit (``ground-truth``), the rest pose
-(``rest``), or, without ground truth (``auto``), the fit to the triangulated 2-D keypoints.
+(``rest``), or, without ground truth (``auto``), the fit to the triangulated 2-D keypoints, or,
+without keypoints either, the rest pose at the silhouettes' visual hull in :data:`HEADINGS`
+headings, which the tracker keeps for a few frames before it chooses one (front and back look
+alike in silhouettes).
 """
 
 from __future__ import annotations
@@ -89,4 +92,69 @@ def initial_poses(inputs, evaluator=None) -> np.ndarray:
         return fit_pose_to_joints(body, sequence.joints[index])[None]
     if config.tracker.init == "rest":
         return rest_pose(body.rest_pivots[0])[None]
-    raise MmocapError("auto needs a recording's 2-D keypoints", source="tracker.init")
+    triangulated = sequence.triangulated() if hasattr(sequence, "triangulated") else None
+    if triangulated is not None:
+        return keypoint_start(body, sequence, triangulated[0], index)[None]
+    return hull_starts(inputs)
+
+
+#: Headings (radians about Z) of the keypoint-free start's hypotheses.
+HEADINGS = np.radians(np.arange(0.0, 360.0, 45.0))
+#: Grid step (metres) of the visual hull.
+HULL_STEP = 0.04
+#: A hull point must fall in the silhouette of all cameras but this many.
+HULL_MISSES = 1
+
+
+def keypoint_start(body, sequence, points: np.ndarray, index: int) -> np.ndarray:
+    """The first pose fitted to the triangulated limb keypoints of frame ``index`` (or of the nearest
+    frame with at least 8 of the 12), ``(51,) float64``."""
+    from mmocap.keypoints import humaneva_joints
+
+    joints = humaneva_joints(points, sequence.keypoints.model)
+    counts = np.isfinite(joints[:, :, 0]).sum(axis=1)
+    usable = np.flatnonzero(counts >= 8)
+    if len(usable) == 0:
+        raise MmocapError("no frame has 8 of the 12 limb joints triangulated from the keypoints; set tracker.init=rest "
+                          "or check the keypoints", source="tracker.init")
+    nearest = usable[np.argmin(np.abs(usable - index))]
+    return fit_pose_to_joints(body, joints[nearest])
+
+
+def visual_hull(masks: np.ndarray, cameras, step: float = HULL_STEP, misses: int = HULL_MISSES) -> np.ndarray:
+    """``(N, 3)`` grid points (metres) that fall inside the silhouette of all but ``misses`` cameras.
+
+    The grid spans the cameras' footprint on the floor (their centres' bounding box) from the floor
+    to 2.2 m; ``masks (C, H, W) bool`` are undistorted (the pinhole ``cameras``).
+    """
+    centres = np.array([cam.center for cam in cameras])
+    lo, hi = centres[:, :2].min(axis=0), centres[:, :2].max(axis=0)
+    xs, ys, zs = (np.arange(a, b + step / 2, step) for a, b in ((lo[0], hi[0]), (lo[1], hi[1]), (0.0, 2.2)))
+    grid = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1).reshape(-1, 3)
+    inside = np.zeros(len(grid), dtype=np.int64)
+    for mask, cam in zip(masks, cameras):
+        uv = cam.project(grid, distort=False)
+        with np.errstate(invalid="ignore"):
+            cols, rows = np.floor(uv[:, 0] + 0.5), np.floor(uv[:, 1] + 0.5)
+            seen = (cols >= 0) & (cols < cam.width) & (rows >= 0) & (rows < cam.height)
+        hit = np.zeros(len(grid), dtype=bool)
+        hit[seen] = mask[rows[seen].astype(np.int64), cols[seen].astype(np.int64)]
+        inside += hit
+    return grid[inside >= len(cameras) - misses]
+
+
+def hull_starts(inputs) -> np.ndarray:
+    """The keypoint-free start: the rest pose standing at the first frame's visual hull, one per
+    heading of :data:`HEADINGS`, ``(H, 51) float64``."""
+    frame = int(inputs.frame_numbers[0])
+    _, masks = next(inputs.masks.iter_masks(frame, frame))
+    points = visual_hull(masks, list(inputs.rig))
+    if len(points) < 10:
+        raise MmocapError(f"the silhouettes of frame {frame} meet nowhere in the capture volume (no visual hull); "
+                          "check the calibration and the masks (mmocap masks), or set tracker.init=rest",
+                          source="tracker.init")
+    # The hull's horizontal centre; the Root at its rest height above the floor (feet on z = 0).
+    root = np.array([*np.median(points[:, :2], axis=0), inputs.body.rest_pivots[0, 2]])
+    starts = np.repeat(rest_pose(root)[None], len(HEADINGS), axis=0)
+    starts[:, 5] = HEADINGS
+    return starts

@@ -49,10 +49,10 @@ MAGIC = b"MMOCAP-MASKS\n"
 CACHE_FORMAT = 1
 def _code_digest() -> str:
     """Digest of the code that makes the masks (a changed algorithm never reads old masks)."""
-    from mmocap import background, camera
+    from mmocap import background, camera, keypoints, plate, silhouette
 
     digest = hashlib.sha256(cv2.__version__.encode())
-    for module in (background, camera):
+    for module in (background, camera, keypoints, plate, silhouette):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()
 
@@ -125,7 +125,7 @@ class SequenceMasks:
 
     def __init__(self, sequence, settings, folder: str | Path | None, *, undistort: bool = True,
                  note: Callable[[str], None] | None = None):
-        from mmocap.background import check_overrides
+        from mmocap.silhouette import check_overrides
 
         check_overrides(sequence.rig, settings)
         self.sequence, self.settings, self.undistort = sequence, settings, bool(undistort)
@@ -218,8 +218,8 @@ class SequenceMasks:
     # -- computing masks ----------------------------------------------------------------------------
 
     def extractor(self, camera: int):
-        """The camera's :func:`mmocap.background.camera_extractor`, fitted once (thread-safe)."""
-        from mmocap.background import camera_extractor
+        """The camera's :func:`mmocap.silhouette.camera_extractor`, fitted once (thread-safe)."""
+        from mmocap.silhouette import camera_extractor
 
         with self._locks[camera]:
             if camera not in self._extractors:
@@ -236,7 +236,8 @@ class SequenceMasks:
                 count = self._chunk_count(camera, first)
                 masks = np.zeros((count, self.height, self.width), dtype=bool)
                 for i in range(count):
-                    mask = extractor(next(images))
+                    frame = self.sequence.frame_number(camera, first + i)
+                    mask = extractor(next(images), self.sequence.subject_region(camera, frame))
                     masks[i, : mask.shape[0], : mask.shape[1]] = mask
                 yield first, pack_rows(masks)
         finally:
@@ -329,7 +330,7 @@ class SequenceMasks:
         for frame, images in self.sequence.iter_images(first, last):
             masks = np.zeros((len(extractors), self.height, self.width), dtype=bool)
             for c, (extractor, image) in enumerate(zip(extractors, images)):
-                mask = extractor(image)
+                mask = extractor(image, self.sequence.subject_region(c, frame))
                 masks[c, : mask.shape[0], : mask.shape[1]] = mask
             yield frame, masks
 
@@ -356,8 +357,9 @@ def write_mask_files(masks: SequenceMasks, out: str | Path, frames: list[int], p
     masks : SequenceMasks
         From :func:`mmocap.inputs.open_masks`; its cache (if on) is filled for ``frames`` first.
     out : path
-        Folder for ``<Action>_<trial>_(<camera>)_<frame>.png`` files, or one
-        ``<Action>_<trial>_(<camera>)_mask.avi`` video per camera (lossless ``MPNG``).
+        Folder for ``<stem>_(<camera>)_<frame>.png`` files, or one ``<stem>_(<camera>)_mask.avi``
+        video per camera (lossless ``MPNG``); ``<stem>`` is the sequence's ``file_stem``
+        (``<Action>_<trial>`` in the HumanEva layout, a recording's name).
     frames : list of int
         Sorted usable frame numbers.
     png : bool
@@ -370,7 +372,7 @@ def write_mask_files(masks: SequenceMasks, out: str | Path, frames: list[int], p
     """
     out = Path(out)
     sequence = masks.sequence
-    stem = sequence.name.split("_", 1)[1]  # <Action>_<trial>
+    stem = sequence.file_stem
     masks.fill(np.asarray(frames), progress=progress)
     wanted = set(frames)
     written = 0

@@ -6,6 +6,10 @@ A run folder (written by :func:`mmocap.track.run_track`) holds
   full precision, so that a resumed run continues from exactly the pose it wrote);
 - ``errors.csv``: one row per tracked frame, ``frame, error_mm, <marker>_mm ...`` (Eq. 8,
   empty fields where a frame has no ground truth);
+- ``quality.csv``: one row per tracked frame, :func:`quality_columns`: how well the fitted body
+  explains the masks (IoU, precision, recall, per camera IoU), the distance of its limb joints to
+  the 2-D keypoints where the recording has them, and whether the frame counts as lost; measured
+  without ground truth;
 - ``run.json``: the resolved config, its digest, the status (``running`` or ``complete``) and,
   once complete, the summary; never NaN (JSON has none: a missing figure is ``null``);
 - ``.lock`` while a process writes the folder (:func:`folder_lock`).
@@ -42,6 +46,7 @@ POSE_COLUMNS = ("frame", "fitness", "evaluations", "eval_ms", "frame_ms") + PARA
 RUN_FORMAT = 1
 POSES_CSV = "poses.csv"
 ERRORS_CSV = "errors.csv"
+QUALITY_CSV = "quality.csv"
 RUN_JSON = "run.json"
 LOCK_FILE = ".lock"
 
@@ -49,6 +54,27 @@ LOCK_FILE = ".lock"
 def error_columns(marker_names: Sequence[str]) -> tuple[str, ...]:
     """The header of ``errors.csv`` for these markers."""
     return ("frame", "error_mm") + tuple(f"{name}_mm" for name in marker_names)
+
+
+def quality_columns(camera_names: Sequence[str]) -> tuple[str, ...]:
+    """The header of ``quality.csv`` for these cameras."""
+    return ("frame", "iou", "precision", "recall", "keypoint_px", "lost") + tuple(f"iou_{name}" for name in camera_names)
+
+
+def quality_row(frame: int, model: np.ndarray, overlap: np.ndarray, foreground: np.ndarray, keypoint_px: float | None,
+                lost: bool) -> list[str]:
+    """One ``quality.csv`` row from the fitted pose's per-camera counts ``model (C,)`` (|M|),
+    ``overlap (C,)`` (|M∩F|) and ``foreground (C,)`` (|F|): the means over cameras of IoU
+    ``|M∩F| / |M∪F|``, precision ``|M∩F| / |M|`` and recall ``|M∩F| / |F|`` (an empty
+    denominator counts 0), then each camera's IoU."""
+    model, overlap, foreground = (np.asarray(x, dtype=np.float64) for x in (model, overlap, foreground))
+    with np.errstate(invalid="ignore", divide="ignore"):
+        iou = np.nan_to_num(overlap / (model + foreground - overlap))
+        precision = np.nan_to_num(overlap / model)
+        recall = np.nan_to_num(overlap / foreground)
+    kp = "" if keypoint_px is None or not np.isfinite(keypoint_px) else repr(float(keypoint_px))
+    return ([str(int(frame)), repr(float(iou.mean())), repr(float(precision.mean())), repr(float(recall.mean())), kp,
+             str(int(bool(lost)))] + [repr(float(v)) for v in iou])
 
 
 def config_digest(config: TrackConfig) -> str:
@@ -363,10 +389,12 @@ def folder_lock(folder: Path, key: str) -> Iterator[None]:
 
 @dataclass(frozen=True)
 class RunFiles:
-    """The files of one run folder and the errors.csv header of its body's markers."""
+    """The files of one run folder, the errors.csv header of its body's markers and the
+    quality.csv header of its cameras."""
 
     folder: Path
     error_columns: tuple[str, ...]
+    quality_columns: tuple[str, ...] = ()
 
     @property
     def poses(self) -> Path:
@@ -375,6 +403,10 @@ class RunFiles:
     @property
     def errors(self) -> Path:
         return self.folder / ERRORS_CSV
+
+    @property
+    def quality(self) -> Path:
+        return self.folder / QUALITY_CSV
 
     @property
     def run_json(self) -> Path:
@@ -391,19 +423,23 @@ def _resumable_rows(path: Path, header: tuple[str, ...]) -> list[list[str]]:
 
 
 def prepare_run_folder(
-    folder: Path, config: TrackConfig, marker_names: Sequence[str], sequence: str, overwrite: bool
-) -> tuple[RunFiles, list[list[str]], list[list[str]]]:
+    folder: Path, config: TrackConfig, marker_names: Sequence[str], sequence: str, overwrite: bool,
+    camera_names: Sequence[str] = (),
+) -> tuple[RunFiles, list[list[str]], list[list[str]], list[list[str]]]:
     """Create or reopen a run folder (the caller holds its :func:`folder_lock`).
 
     Marks the run ``running`` in run.json, keeps the frames complete in both CSVs (a partial
     last line in either, or a poses row without its errors row, is dropped) and rewrites the
-    CSVs to them, so that rows are appended to whole lines.
+    CSVs to them, so that rows are appended to whole lines. ``quality.csv`` keeps its rows of
+    those frames; the caller measures the frames it lacks again (a run from before the file).
 
     Returns
     -------
     files : RunFiles
     pose_rows, error_rows : list of list of str
         The complete rows already there, frame for frame.
+    quality_rows : list of list of str
+        The quality rows of the first of those frames (as many as ``quality.csv`` holds).
 
     Raises
     ------
@@ -411,9 +447,9 @@ def prepare_run_folder(
         The folder holds another config's run, an unreadable run.json, rows but no run.json,
         damaged CSVs, or the two CSVs disagree on their frames; nothing is changed then.
     """
-    files = RunFiles(folder, error_columns(marker_names))
+    files = RunFiles(folder, error_columns(marker_names), quality_columns(camera_names))
     if overwrite:
-        pose_rows, error_rows = [], []
+        pose_rows, error_rows, quality_rows = [], [], []
     else:
         record = read_run_json(folder)
         if record is not None and record.get("config_digest") != config_digest(config):
@@ -432,7 +468,16 @@ def prepare_run_folder(
                     f"line {number} is frame {error[0]}, poses.csv's is frame {pose[0]}; use --overwrite to start again",
                     source=files.errors,
                 )
+        try:
+            quality_rows = _resumable_rows(files.quality, files.quality_columns)
+        except MmocapError:
+            quality_rows = []  # measured again from the poses: nothing of the run is lost
+        kept = 0
+        while kept < min(len(quality_rows), done) and quality_rows[kept][0] == pose_rows[kept][0]:
+            kept += 1
+        quality_rows = quality_rows[:kept]
     write_json(files.run_json, run_record(config, "running", sequence, None))
     atomic.write_text(files.poses, format_rows(POSE_COLUMNS, pose_rows))
     atomic.write_text(files.errors, format_rows(files.error_columns, error_rows))
-    return files, pose_rows, error_rows
+    atomic.write_text(files.quality, format_rows(files.quality_columns, quality_rows))
+    return files, pose_rows, error_rows, quality_rows

@@ -39,6 +39,11 @@ class TrackSummary:
     other_ms_per_frame: float
     frame_ms_per_frame: float
     resumed_from: int
+    ground_truth_frames: int = 0
+    iou_mean: float = float("nan")
+    iou_min: float = float("nan")
+    keypoint_px_mean: float = float("nan")
+    lost_frames: int = 0
 
     @property
     def fps(self) -> float:
@@ -74,14 +79,33 @@ def marker_errors_mm(estimated: np.ndarray, truth: np.ndarray) -> tuple[float, n
     return float(np.nanmean(distances)), distances
 
 
+#: ``tracker.keypoint_weight`` when null and the recording has keypoints.
+DEFAULT_KEYPOINT_WEIGHT = 0.3
+
+
+def keypoint_weight(config: TrackConfig, sequence) -> float:
+    """The weight of the keypoint term (:mod:`mmocap.keypoint_fitness`) of a run: 0 without keypoints."""
+    if sequence.keypoints is None:
+        return 0.0
+    weight = config.tracker.keypoint_weight
+    return DEFAULT_KEYPOINT_WEIGHT if weight is None else float(weight)
+
+
+#: Frames over which the keypoint-free start keeps its heading hypotheses before it chooses one.
+HYPOTHESIS_FRAMES = 6
+#: Hypotheses kept after the first frame.
+HYPOTHESES_KEPT = 2
+
+
 def run_track(
     config: TrackConfig,
     *,
     overwrite: bool = False,
     progress: bool = True,
     on_frame: Callable[[int, float, float], None] | None = None,
+    note: Callable[[str], None] | None = None,
 ) -> TrackSummary:
-    """Track the configured sequence and write ``poses.csv``, ``errors.csv`` and ``run.json``.
+    """Track the configured sequence and write ``poses.csv``, ``errors.csv``, ``quality.csv`` and ``run.json``.
 
     Parameters
     ----------
@@ -92,116 +116,230 @@ def run_track(
         Show progress bars (sequence generation and tracking).
     on_frame : callable, optional
         Called after each frame with (frames done, error in mm or NaN, seconds of the frame).
+    note : callable, optional
+        Takes one-line notes for the user (a calibration that looks off); default: stderr.
 
     Returns
     -------
     TrackSummary
     """
-    from mmocap.inputs import open_inputs
+    from mmocap.inputs import note_to_stderr, open_inputs
     from mmocap.kernels import make_evaluator
+    from mmocap.quality import calibration_check, calibration_warnings
     from mmocap.search import make_search
 
+    note = note or note_to_stderr
     folder = config.run_folder
-    inputs = open_inputs(config, progress=progress)  # checks background.per_camera against the cameras too
+    inputs = open_inputs(config, progress=progress, note=note)  # checks background.per_camera against the cameras too
     sequence, indices, body = inputs.sequence, inputs.indices, inputs.body
     evaluator = make_evaluator(config.tracker.strategy, body, list(inputs.rig))
+    weight = keypoint_weight(config, sequence)
+    if weight > 0:
+        from mmocap.keypoint_fitness import KeypointFitness
+
+        evaluator = KeypointFitness(evaluator, body, sequence.cameras, sequence.keypoints.model, weight)
     optimizer = make_search(config.tracker, evaluator, inputs.limits.lower, inputs.limits.upper, DEFAULT_DOF_MASK)
-    start = inputs.first_poses(evaluator)[0]
+    # A resumed run uses the start only where it is the first frame's own pose (the second frame's
+    # prediction moves on from it); made here all the same, since it may refuse the run.
+    starts = inputs.first_poses(evaluator)
     # Only now, with every input checked, does the run folder get touched, by one process at a time.
     with run_folder.folder_lock(folder, "output.folder"):
         finished = None if overwrite else run_folder.finished_summary(config)
         if finished is not None and finished.get("frames") == len(indices):
             return _summary_from_dict(folder, finished)  # nothing to do: run.json stays as it is
-        files, pose_rows, error_rows = run_folder.prepare_run_folder(folder, config, body.marker_names, sequence.name, overwrite)
+        files, pose_rows, error_rows, quality_rows = run_folder.prepare_run_folder(
+            folder, config, body.marker_names, sequence.name, overwrite, sequence.rig.names)
         done = len(pose_rows)
-        tracked = [run_folder.row_pose(row) for row in pose_rows[-2:]]  # as an uninterrupted run holds them
-        timings = _track_frames(config, sequence, indices[done:], body, evaluator, inputs.masks, optimizer,
-                                start, tracked, files, pose_rows, error_rows, progress, on_frame)
+        checked = calibration_check(sequence)
+        for line in calibration_warnings(checked, sequence):
+            note(line)
+        loop = _Loop(config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows)
+        loop.measure_kept(progress)
+        timings = loop.track(indices[done:], starts, progress, on_frame)
         from mmocap.plots import track_figures
 
         track_figures(folder)
-        summary = _summarise(folder, pose_rows, error_rows, timings, resumed_from=done)
-        run_folder.write_json(files.run_json, run_folder.run_record(config, "complete", sequence.name, _summary_dict(summary)))
+        summary = _summarise(folder, pose_rows, error_rows, quality_rows, timings, resumed_from=done)
+        record = run_folder.run_record(config, "complete", sequence.name, _summary_dict(summary))
+        record["subject"] = {"measurements": dict(config.body.measurements or sequence.subject or {}),
+                             "from": "body.measurements" if config.body.measurements else "the sequence"}
+        record["calibration_check_px"] = checked
+        run_folder.write_json(files.run_json, record)
     return summary
 
 
-def _track_frames(config, sequence, todo, body, evaluator, masks_source, optimizer, start, tracked, files, pose_rows,
-                  error_rows, progress, on_frame) -> list[tuple[float, float, float, float]]:  # fmt: skip
-    """Track the frames ``todo`` (indices into ``sequence.frames``), appending to the CSVs and to
-    ``pose_rows``/``error_rows``; return each frame's (masks, fitness, optimiser, frame) seconds.
-    ``tracked`` holds the last (up to two) tracked poses, ``start`` the first frame's."""
-    from threadpoolctl import threadpool_limits
+class _Loop:
+    """One run's frame loop: the search per frame, and each frame's rows in the three CSVs."""
 
-    masks_source.fill(sequence.frames[todo], progress=progress)  # the first user of a sequence's masks fills the cache
-    bar = None
-    if progress and len(todo):
-        from tqdm import tqdm
+    def __init__(self, config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows):
+        self.config, self.inputs, self.evaluator, self.optimizer, self.files = config, inputs, evaluator, optimizer, files
+        self.pose_rows, self.error_rows, self.quality_rows = pose_rows, error_rows, quality_rows
+        self.sequence, self.body = inputs.sequence, inputs.body
+        self.frame_index = {int(f): i for i, f in enumerate(self.sequence.frames)}
+        self.n_markers = len(files.error_columns) - 2
+        triangulated = self.sequence.triangulated() if hasattr(self.sequence, "triangulated") else None
+        self.observed = None if triangulated is None else triangulated[1]
+        sizes = getattr(self.sequence, "calibrated_sizes", None) or [(cam.width, cam.height) for cam in self.sequence.rig]
+        self.scales = np.array([size[0] / cam.width for size, cam in zip(sizes, self.sequence.rig)])
 
-        bar = tqdm(total=len(pose_rows) + len(todo), initial=len(pose_rows), unit="frame", desc=sequence.name, dynamic_ncols=True)
-    frame_index = {int(f): i for i, f in enumerate(sequence.frames)}
-    n_markers = len(files.error_columns) - 2
-    fitted = config.tracker.init == "ground-truth"  # the first frame's start is its own pose
-    timings: list[tuple[float, float, float, float]] = []
-    with threadpool_limits(limits=1, user_api="blas"), atomic.open_append(files.poses) as poses_out, atomic.open_append(
-        files.errors
-    ) as errors_out:
-        # The cache's bit-packed rows go to the evaluator as they are (no unpacking and repacking);
-        # decided after the fill, which turns the cache off when it cannot be written.
-        packed = masks_source.cached
-        frames = ()
-        if len(todo):
-            span = int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])
-            frames = masks_source.iter_packed(*span) if packed else masks_source.iter_masks(*span)
-        # A frame's time runs from the end of the previous frame, so it includes its masks.
-        t0 = time.perf_counter()
-        for frame_number, masks in frames:
-            index = frame_index[int(frame_number)]
-            if packed:
-                evaluator.set_packed_masks(masks, masks_source.width)
-            else:
-                evaluator.set_masks(masks)
-            masks_seconds = time.perf_counter() - t0
-            # The second frame moves on from the first frame's start only when that start is the
-            # first frame's own pose (fitted to its ground truth; a step of about nothing); the
-            # rest pose is no pose of the sequence.
-            previous = tracked[-1] if tracked else start
-            before = tracked[-2] if len(tracked) >= 2 else (start if tracked and fitted else None)
-            frame_start = predicted_start(previous, before, config.tracker.prediction)
-            result = optimizer.optimize(frame_start, seed=frame_seed(config.tracker.seed, int(frame_number)))
-            tracked = [*tracked[-1:], result.pose]
-            if sequence.valid[index]:
-                error, per_joint = marker_errors_mm(body.markers(result.pose[None])[0], sequence.joints[index])
-                error_fields = run_folder.error_row(frame_number, n_markers, error, per_joint)
-            else:
-                error = float("nan")
-                error_fields = run_folder.error_row(frame_number, n_markers)
-            frame_seconds = time.perf_counter() - t0
-            timings.append((masks_seconds, result.fitness_seconds, result.optimizer_seconds, frame_seconds))
-            pose_fields = run_folder.pose_row(
-                frame_number, result.fitness, result.evaluations, result.fitness_seconds * 1e3, frame_seconds * 1e3, result.pose
-            )
-            # One write and flush per line, poses first: a kill leaves a partial last line or a
-            # poses row without its errors row, both dropped on resume (run_folder.prepare_run_folder).
-            poses_out.write(",".join(pose_fields) + "\n")  # each write is flushed
-            errors_out.write(",".join(error_fields) + "\n")
-            pose_rows.append(pose_fields)
-            error_rows.append(error_fields)
-            if bar is not None:
-                finished = [float(r[1]) for r in error_rows if r[1]]
-                bar.set_postfix(err=f"{np.mean(finished):.1f}mm" if finished else "n/a", fps=f"{1.0 / frame_seconds:.2f}")
-                bar.update(1)
-            if on_frame is not None:
-                on_frame(len(pose_rows), error, frame_seconds)
+    # -- per frame ------------------------------------------------------------------------------
+
+    def _load(self, frame_number: int, masks, packed: bool) -> None:
+        if packed:
+            self.evaluator.set_packed_masks(masks, self.inputs.masks.width)
+        else:
+            self.evaluator.set_masks(masks)
+        if hasattr(self.evaluator, "set_keypoints"):
+            self.evaluator.set_keypoints(self.observed[self.frame_index[frame_number]])
+
+    def _quality(self, frame_number: int, pose: np.ndarray) -> list[str]:
+        from mmocap.quality import is_lost, keypoint_distance
+
+        model, overlap = self.evaluator.counts(pose[None])
+        keypoint_px = subject_px = float("nan")
+        if self.observed is not None:
+            observed = self.observed[self.frame_index[frame_number]]
+            keypoint_px, subject_px = keypoint_distance(self.body, self.sequence.cameras, pose, observed,
+                                                        self.sequence.keypoints.model, self.scales)
+        foreground = self.evaluator.foreground
+        union = model[0] + foreground - overlap[0]
+        iou = float(np.mean(np.where(union > 0, overlap[0] / np.maximum(union, 1), 0.0)))
+        return run_folder.quality_row(frame_number, model[0], overlap[0], foreground, keypoint_px,
+                                      is_lost(iou, keypoint_px, subject_px))
+
+    def _errors(self, frame_number: int, pose: np.ndarray) -> tuple[float, list[str]]:
+        index = self.frame_index[frame_number]
+        if self.sequence.valid[index]:
+            error, per_joint = marker_errors_mm(self.body.markers(pose[None])[0], self.sequence.joints[index])
+            return error, run_folder.error_row(frame_number, self.n_markers, error, per_joint)
+        return float("nan"), run_folder.error_row(frame_number, self.n_markers)
+
+    def _search(self, frame_number: int, history: list[np.ndarray], start: np.ndarray, fitted: bool):
+        """The frame's search from ``history`` (the last tracked poses), or from ``start`` at the first frame."""
+        previous = history[-1] if history else start
+        before = history[-2] if len(history) >= 2 else (start if history and fitted else None)
+        frame_start = predicted_start(previous, before, self.config.tracker.prediction)
+        return self.optimizer.optimize(frame_start, seed=frame_seed(self.config.tracker.seed, frame_number))
+
+    # -- the run --------------------------------------------------------------------------------
+
+    def measure_kept(self, progress: bool) -> None:
+        """Quality rows for kept frames that have none (a run resumed from before quality.csv)."""
+        kept = self.pose_rows[len(self.quality_rows):]
+        if not kept:
+            return
+        self.inputs.masks.fill(np.array([int(row[0]) for row in kept]), progress=progress)
+        poses = {int(row[0]): run_folder.row_pose(row) for row in kept}
+        with atomic.open_append(self.files.quality) as out:
+            for frame_number, masks in self.inputs.masks.iter_masks(min(poses), max(poses)):
+                if frame_number in poses:
+                    self.evaluator.set_masks(masks)
+                    row = self._quality(frame_number, poses[frame_number])
+                    out.write(",".join(row) + "\n")
+                    self.quality_rows.append(row)
+
+    def track(self, todo: np.ndarray, starts: np.ndarray | None, progress: bool, on_frame) -> list:
+        """Track the frames ``todo`` (indices into ``sequence.frames``), appending their rows; return each
+        frame's (masks, fitness, optimiser, frame) seconds. ``starts`` are the first frame's start
+        hypotheses (None when resuming): with several, each is tracked for :data:`HYPOTHESIS_FRAMES`
+        frames and the one of least mean fitness kept."""
+        from threadpoolctl import threadpool_limits
+
+        sequence, masks_source = self.sequence, self.inputs.masks
+        masks_source.fill(sequence.frames[todo], progress=progress)  # the first user of a sequence's masks fills the cache
+        bar = None
+        if progress and len(todo):
+            from tqdm import tqdm
+
+            bar = tqdm(total=len(self.pose_rows) + len(todo), initial=len(self.pose_rows), unit="frame", desc=sequence.name,
+                       dynamic_ncols=True)
+        fitted = self.config.tracker.init == "ground-truth"  # the first frame's start is its own pose
+        # As an uninterrupted run holds them: the last two rows written.
+        chosen = {"history": [run_folder.row_pose(row) for row in self.pose_rows[-2:]],
+                  "start": starts[0] if starts is not None and len(starts) == 1 else None}
+        hypotheses = None
+        if starts is not None and len(starts) > 1 and not self.pose_rows:
+            hypotheses = [{"history": [], "start": start, "fitness": 0.0, "rows": []} for start in starts]
+        timings: list[tuple[float, float, float, float]] = []
+        with threadpool_limits(limits=1, user_api="blas"), atomic.open_append(self.files.poses) as poses_out, \
+                atomic.open_append(self.files.errors) as errors_out, atomic.open_append(self.files.quality) as quality_out:
+            # The cache's bit-packed rows go to the evaluator as they are (no unpacking and repacking);
+            # decided after the fill, which turns the cache off when it cannot be written.
+            packed = masks_source.cached
+            frames = ()
+            if len(todo):
+                span = int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])
+                frames = masks_source.iter_packed(*span) if packed else masks_source.iter_masks(*span)
+            outputs = (poses_out, errors_out, quality_out)
+            # A frame's time runs from the end of the previous frame, so it includes its masks.
             t0 = time.perf_counter()
-    if bar is not None:
-        bar.close()
-    return timings
+            for step, (frame_number, masks) in enumerate(frames):
+                frame_number = int(frame_number)
+                self._load(frame_number, masks, packed)
+                masks_seconds = time.perf_counter() - t0
+                if hypotheses is not None:
+                    fitness_s = optimizer_s = 0.0
+                    for hypothesis in hypotheses:
+                        result = self._search(frame_number, hypothesis["history"], hypothesis["start"], fitted)
+                        hypothesis["history"].append(result.pose)
+                        hypothesis["fitness"] += result.fitness
+                        fitness_s += result.fitness_seconds
+                        optimizer_s += result.optimizer_seconds
+                        hypothesis["rows"].append((frame_number, result, self._errors(frame_number, result.pose),
+                                                   self._quality(frame_number, result.pose)))
+                    hypotheses.sort(key=lambda h: h["fitness"])
+                    del hypotheses[HYPOTHESES_KEPT if step == 0 else len(hypotheses):]
+                    frame_seconds = time.perf_counter() - t0
+                    timings.append((masks_seconds, fitness_s, optimizer_s, frame_seconds))
+                    if step + 1 == HYPOTHESIS_FRAMES or step + 1 == len(todo):
+                        chosen, hypotheses = hypotheses[0], None
+                        for number, result, (error, error_fields), quality_fields in chosen["rows"]:
+                            self._write(outputs, number, result, error_fields, quality_fields, frame_seconds, bar)
+                            if on_frame is not None:
+                                on_frame(len(self.pose_rows), error, frame_seconds)
+                        chosen["history"] = chosen["history"][-2:]
+                    t0 = time.perf_counter()
+                    continue
+                result = self._search(frame_number, chosen["history"], chosen["start"], fitted)
+                chosen["history"] = [*chosen["history"][-1:], result.pose]
+                error, error_fields = self._errors(frame_number, result.pose)
+                quality_fields = self._quality(frame_number, result.pose)
+                frame_seconds = time.perf_counter() - t0
+                timings.append((masks_seconds, result.fitness_seconds, result.optimizer_seconds, frame_seconds))
+                self._write(outputs, frame_number, result, error_fields, quality_fields, frame_seconds, bar)
+                if on_frame is not None:
+                    on_frame(len(self.pose_rows), error, frame_seconds)
+                t0 = time.perf_counter()
+        if bar is not None:
+            bar.close()
+        return timings
+
+    def _write(self, outputs, frame_number: int, result, error_fields, quality_fields, frame_seconds: float, bar) -> None:
+        """Append one frame's rows. One write and flush per line, poses first: a kill leaves a partial
+        last line or a poses row without its errors row, both dropped on resume
+        (:func:`mmocap.run_folder.prepare_run_folder`); a missing quality row is measured again."""
+        poses_out, errors_out, quality_out = outputs
+        pose_fields = run_folder.pose_row(frame_number, result.fitness, result.evaluations, result.fitness_seconds * 1e3,
+                                          frame_seconds * 1e3, result.pose)
+        poses_out.write(",".join(pose_fields) + "\n")  # each write is flushed
+        errors_out.write(",".join(error_fields) + "\n")
+        quality_out.write(",".join(quality_fields) + "\n")
+        self.pose_rows.append(pose_fields)
+        self.error_rows.append(error_fields)
+        self.quality_rows.append(quality_fields)
+        if bar is not None:
+            finished = [float(r[1]) for r in self.error_rows if r[1]]
+            shown = f"{np.mean(finished):.1f}mm" if finished else f"iou {float(quality_fields[1]):.2f}"
+            bar.set_postfix(err=shown, fps=f"{1.0 / frame_seconds:.2f}")
+            bar.update(1)
 
 
-def _summarise(folder: Path, pose_rows, error_rows, timings, resumed_from: int) -> TrackSummary:
-    """Errors over every frame of the run; the time split (video decoding and masks, fitness,
-    optimiser, the rest: errors, CSV rows, progress) over the frames run by this call, since
-    poses.csv keeps only the fitness and frame times, or over the CSV's frames if it ran none."""
+def _summarise(folder: Path, pose_rows, error_rows, quality_rows, timings, resumed_from: int) -> TrackSummary:
+    """Errors and quality over every frame of the run; the time split (video decoding and masks,
+    fitness, optimiser, the rest: errors, CSV rows, progress) over the frames run by this call,
+    since poses.csv keeps only the fitness and frame times, or over the CSV's frames if it ran none."""
+    from mmocap.quality import summarise
+
     errors = np.array([float(r[1]) for r in error_rows if r[1]])
     if timings:
         masks_s, fitness_s, optimizer_s, frame_s = np.array(timings).mean(axis=0)
@@ -209,6 +347,7 @@ def _summarise(folder: Path, pose_rows, error_rows, timings, resumed_from: int) 
         fitness_s = np.mean([float(r[3]) for r in pose_rows]) / 1e3 if pose_rows else 0.0
         frame_s = np.mean([float(r[4]) for r in pose_rows]) / 1e3 if pose_rows else 0.0
         masks_s = optimizer_s = float("nan")
+    quality = summarise(quality_rows)
     return TrackSummary(
         folder=folder,
         frames=len(pose_rows),
@@ -220,6 +359,11 @@ def _summarise(folder: Path, pose_rows, error_rows, timings, resumed_from: int) 
         other_ms_per_frame=float((frame_s - masks_s - fitness_s - optimizer_s) * 1e3),
         frame_ms_per_frame=float(frame_s * 1e3),
         resumed_from=resumed_from,
+        ground_truth_frames=len(errors),
+        iou_mean=quality["iou_mean"],
+        iou_min=quality["iou_min"],
+        keypoint_px_mean=float("nan") if quality["keypoint_px_mean"] is None else quality["keypoint_px_mean"],
+        lost_frames=quality["lost_frames"],
     )
 
 
@@ -233,6 +377,8 @@ def _summary_dict(summary: TrackSummary) -> dict:
 def _summary_from_dict(folder: Path, data: dict) -> TrackSummary:
     """A :class:`TrackSummary` from run.json's summary (``null`` figures read as NaN)."""
     fields = {f.name for f in dataclasses.fields(TrackSummary)} - {"folder"}
-    values = {name: float("nan") if data.get(name) is None else data[name] for name in fields}
+    defaults = {f.name: f.default for f in dataclasses.fields(TrackSummary) if f.default is not dataclasses.MISSING}
+    values = {name: defaults.get(name, float("nan")) if data.get(name) is None else data[name] for name in fields}
     values.update(frames=int(values["frames"]), resumed_from=int(values["frames"]))  # every frame was there already
+    values.update(ground_truth_frames=int(values["ground_truth_frames"]), lost_frames=int(values["lost_frames"]))
     return TrackSummary(folder=folder, **values)

@@ -5,7 +5,7 @@ Usage::
     python scripts/mask_quality.py [--root data/sequences] [--short] [--step 1] [NAME ...]
 
 Generates (or reuses) the built-in sequences, fits the tracker's extractors
-(:func:`mmocap.background.sequence_extractors` with the default config's ``background`` settings, no
+(:func:`mmocap.silhouette.sequence_extractors` with the default config's ``background`` settings, no
 undistortion: the masks are compared in the raw image, where the true silhouettes are), and prints a
 Markdown table of the mean IoU over the usable frames (every ``--step``-th) of mask vs true silhouette, per camera and sequence.
 """
@@ -19,10 +19,10 @@ from pathlib import Path
 
 import numpy as np
 
-from mmocap.background import sequence_extractors
 from mmocap.config import load_track_config
 from mmocap.datasets import synthetic
 from mmocap.inputs import open_inputs
+from mmocap.silhouette import sequence_extractors
 
 
 def sequence_iou(root: Path, name: str, short: bool, step: int) -> dict[str, float]:

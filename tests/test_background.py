@@ -9,6 +9,7 @@ import numpy as np
 import pytest
 
 from mmocap import background as bg
+from mmocap import silhouette as sil
 from mmocap.camera import humaneva_like_rig
 from mmocap.errors import MmocapError
 
@@ -92,7 +93,7 @@ def test_coloured_square_is_found(scene, model):
     image[SQUARE] = [40, 170, 60]
     raw = model.classify(shoot(image, rng))
     assert raw.dtype == np.bool_ and raw.shape == (H, W)
-    mask = bg.MaskExtractor(model, min_area=10).extract(shoot(image, rng))
+    mask = sil.MaskExtractor(model, min_area=10).extract(shoot(image, rng))
     assert iou(mask, square_mask()) >= 0.95
 
 
@@ -101,7 +102,7 @@ def test_dark_object_and_dark_background(scene, model):
     rng = np.random.default_rng(6)
     image = scene.copy()
     image[SQUARE] = 0.15 * image[SQUARE]
-    assert iou(bg.clean_mask(model.classify(shoot(image, rng)), 3, 10), square_mask()) >= 0.95
+    assert iou(sil.clean_mask(model.classify(shoot(image, rng)), 3, 10), square_mask()) >= 0.95
     dark = scene.copy()
     dark[:, :40] = 8.0
     dark_model = bg.HorprasertModel.fit(background_frames(dark))
@@ -110,7 +111,7 @@ def test_dark_object_and_dark_background(scene, model):
     on_dark = np.zeros((H, W), bool)
     on_dark[20:44, 6:34] = True
     image[on_dark] = 60.0  # grey: the near-black wall's chromaticity, a "highlight" to alpha
-    mask = bg.clean_mask(dark_model.classify(shoot(image, rng)), 3, 10)
+    mask = sil.clean_mask(dark_model.classify(shoot(image, rng)), 3, 10)
     assert iou(mask, on_dark) >= 0.95
 
 
@@ -122,7 +123,7 @@ def test_bright_object_of_the_same_hue_needs_max_brightness(scene):
     image = dim.copy()
     image[SQUARE] = 1.8 * image[SQUARE]
     frame = shoot(image, rng)
-    assert iou(bg.clean_mask(model.classify(frame), 3, 10), square_mask()) >= 0.95
+    assert iou(sil.clean_mask(model.classify(frame), 3, 10), square_mask()) >= 0.95
     paper = model.with_thresholds(max_brightness=float("inf"))
     assert paper.classify(frame)[SQUARE].mean() < 0.05
     assert (paper.label(frame)[SQUARE] == bg.HIGHLIGHT).mean() > 0.95
@@ -158,7 +159,7 @@ def test_grey_camera(grey_scene, grey_model):
     image = grey_scene.copy()
     image[SQUARE] = np.where(image[SQUARE] > 125, image[SQUARE] - 70, image[SQUARE] + 70)
     frame = shoot(image, rng)
-    mask = bg.MaskExtractor(grey_model, min_area=10).extract(frame)
+    mask = sil.MaskExtractor(grey_model, min_area=10).extract(frame)
     assert iou(mask, square_mask()) >= 0.95
     np.testing.assert_array_equal(grey_model.classify(frame[..., None]), grey_model.classify(frame))
     labels = grey_model.label(frame)
@@ -237,11 +238,11 @@ def test_bad_inputs(scene, model, grey_model):
     with pytest.raises(MmocapError, match=r"frame: expected a \(60, 80\) uint8 frame"):
         grey_model.classify(frames[0])
     with pytest.raises(MmocapError, match="undistort"):
-        bg.MaskExtractor(model, undistort=(np.zeros((H, W), np.float32), np.zeros((H, W + 1), np.float32)))
+        sil.MaskExtractor(model, undistort=(np.zeros((H, W), np.float32), np.zeros((H, W + 1), np.float32)))
     with pytest.raises(MmocapError, match="undistort: camera C1 is 640x480"):
-        bg.MaskExtractor(model, undistort=humaneva_like_rig()[0])
+        sil.MaskExtractor(model, undistort=humaneva_like_rig()[0])
     with pytest.raises(MmocapError, match="mask"):
-        bg.clean_mask(np.zeros((2, 3, 4), bool))
+        sil.clean_mask(np.zeros((2, 3, 4), bool))
 
 
 def test_clean_mask():
@@ -250,16 +251,16 @@ def test_clean_mask():
     mask[15:25, 15:25] = False  # a hole
     mask[50, 70] = True  # a speck
     mask[40:44, 60:64] = True  # a small blob (16 px)
-    cleaned = bg.clean_mask(mask, kernel_size=3, min_area=20)
+    cleaned = sil.clean_mask(mask, kernel_size=3, min_area=20)
     assert not cleaned[50, 70] and not cleaned[40:44, 60:64].any() and not cleaned[20, 20]
     assert cleaned[11:29, 10:12].all()  # the opening only rounds the corners
-    filled = bg.clean_mask(mask, kernel_size=1, min_area=0, fill_holes=True)
+    filled = sil.clean_mask(mask, kernel_size=1, min_area=0, fill_holes=True)
     assert filled[10:30, 10:30].all() and filled[50, 70]
     edge = np.zeros((H, W), bool)
     edge[:20, :20] = True
     edge[:10, :10] = False  # a notch open to the border is not a hole
-    assert not bg.clean_mask(edge, 1, 0, fill_holes=True)[:10, :10].any()
-    np.testing.assert_array_equal(bg.clean_mask(mask.astype(np.uint8) * 255, 1, 0), mask)
+    assert not sil.clean_mask(edge, 1, 0, fill_holes=True)[:10, :10].any()
+    np.testing.assert_array_equal(sil.clean_mask(mask.astype(np.uint8) * 255, 1, 0), mask)
 
 
 def test_mask_extractor_undistorts(scene, model):
@@ -270,12 +271,12 @@ def test_mask_extractor_undistorts(scene, model):
     image = scene.copy()
     image[SQUARE] = [40, 170, 60]
     frame = shoot(image, np.random.default_rng(12))
-    expected = camera.undistort_mask(bg.clean_mask(model.classify(frame), 3, 10))
-    by_camera = bg.MaskExtractor(model, min_area=10, undistort=camera).extract(frame)
-    by_maps = bg.MaskExtractor(model, min_area=10, undistort=camera.undistort_maps()).extract(frame)
+    expected = camera.undistort_mask(sil.clean_mask(model.classify(frame), 3, 10))
+    by_camera = sil.MaskExtractor(model, min_area=10, undistort=camera).extract(frame)
+    by_maps = sil.MaskExtractor(model, min_area=10, undistort=camera.undistort_maps()).extract(frame)
     np.testing.assert_array_equal(by_camera, expected)
     np.testing.assert_array_equal(by_maps, expected)
-    assert by_camera.dtype == np.bool_ and not np.array_equal(by_camera, bg.clean_mask(model.classify(frame), 3, 10))
+    assert by_camera.dtype == np.bool_ and not np.array_equal(by_camera, sil.clean_mask(model.classify(frame), 3, 10))
 
 
 def test_mask_extractor_fit_shortcut(scene):
@@ -283,7 +284,7 @@ def test_mask_extractor_fit_shortcut(scene):
         humaneva_like_rig()[0], K=np.array([[80.0, 0, 39.5], [0, 80.0, 29.5], [0, 0, 1]]), width=W, height=H
     )
     frames = background_frames(scene)
-    extractor = bg.MaskExtractor.fit(frames, camera=camera, detection_rate=0.995, min_area=10, cd=4.0)
+    extractor = sil.MaskExtractor.fit(frames, camera=camera, detection_rate=0.995, min_area=10, cd=4.0)
     assert extractor.model.thresholds["cd"] == 4.0 and extractor.model.detection_rate == 0.995
     image = scene.copy()
     image[SQUARE] = [40, 170, 60]
@@ -291,11 +292,11 @@ def test_mask_extractor_fit_shortcut(scene):
     np.testing.assert_array_equal(extractor(frame), extractor.extract(frame))
     assert iou(extractor(frame), camera.undistort_mask(square_mask())) >= 0.95
     with pytest.raises(MmocapError, match="unknown threshold"):
-        bg.MaskExtractor.fit(frames, chromaticity=9.0)
+        sil.MaskExtractor.fit(frames, chromaticity=9.0)
 
 
 def test_grey_cast_shadow_on_texture_is_removed_but_a_dark_object_stays():
-    from mmocap.background import textured_shadows
+    from mmocap.silhouette import textured_shadows
 
     rng = np.random.default_rng(3)
     floor = (110 + 40 * (rng.random((60, 80)) > 0.5)).astype(np.float32)  # a textured floor
@@ -314,7 +315,7 @@ def test_grey_cast_shadow_on_texture_is_removed_but_a_dark_object_stays():
 
 
 def test_erode_peels_the_border():
-    from mmocap.background import clean_mask
+    from mmocap.silhouette import clean_mask
 
     mask = np.zeros((20, 20), bool)
     mask[5:15, 5:15] = True

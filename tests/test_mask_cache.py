@@ -10,12 +10,12 @@ import pandas as pd
 import pytest
 
 from mmocap import mask_cache
-from mmocap.background import camera_extractor
 from mmocap.config import load_track_config
 from mmocap.datasets import humaneva, synthetic
 from mmocap.errors import MmocapError
 from mmocap.inputs import open_masks
 from mmocap.kernels.base import pack_bits
+from mmocap.silhouette import camera_extractor
 
 
 @pytest.fixture(scope="module")

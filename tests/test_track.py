@@ -239,8 +239,8 @@ def test_missing_sequence_is_named(tmp_path):
 
 @pytest.mark.slow
 def test_per_camera_overrides_name_the_camera_and_key(sequence_root, tmp_path):
-    from mmocap.background import check_overrides
     from mmocap.camera import CameraRig, humaneva_like_rig
+    from mmocap.silhouette import check_overrides
 
     with pytest.raises(MmocapError, match=r"^background.per_camera.C9: no camera 'C9'; the cameras are C1, C2, C3$"):
         run_track(_config(sequence_root, tmp_path / "r", "background.per_camera={C9: {cd: 3.0}}"), progress=False)

@@ -73,6 +73,10 @@ class Sequence(VideoSequence):
     backgrounds: list[Path] = field(default_factory=list)
     silhouettes: list[Path] = field(default_factory=list)
 
+    @property
+    def file_stem(self) -> str:
+        return self.name.split("_", 1)[1]  # <Action>_<trial>, as the layout names its videos
+
     def cache_record(self, camera: int) -> dict:
         cam = self.rig[camera]
         calibration = self.subject_dir / "Calibration_Data" / f"{cam.name}.cal"

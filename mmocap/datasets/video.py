@@ -154,6 +154,11 @@ class VideoSequence:
         return list(self.rig.cameras)
 
     @property
+    def file_stem(self) -> str:
+        """The start of the names of files made per camera for the sequence (``mmocap masks``)."""
+        return self.name
+
+    @property
     def has_ground_truth(self) -> bool:
         return bool(np.any(self.valid))
 
@@ -181,6 +186,15 @@ class VideoSequence:
     def video_index(self, camera: int, frame_number: int) -> int:
         """0-based index in camera ``camera``'s video of frame ``frame_number``."""
         return int(self.video_start[camera]) + int(frame_number) - 2
+
+    def frame_number(self, camera: int, index: int) -> int:
+        """The frame number of camera ``camera``'s video index ``index`` (0-based): :meth:`video_index`'s inverse."""
+        return int(index) - int(self.video_start[camera]) + 2
+
+    def subject_region(self, camera: int, frame_number: int) -> np.ndarray | None:
+        """Where the subject may be in a camera's raw image at a frame, ``(H, W) bool``, when the
+        sequence knows (from 2-D keypoints); masks keep only the foreground inside it."""
+        return None
 
     def video_length(self, camera: int) -> int:
         """Video frames of camera ``camera`` up to the last usable frame."""

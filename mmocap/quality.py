@@ -1,0 +1,121 @@
+"""How good a run is without ground truth: the fitted silhouettes against the masks, the fitted
+joints against the 2-D keypoints, a check of each camera's calibration, and lost frames.
+
+Per frame and camera, the fitted body's silhouette ``M`` and the mask ``F`` (the fitness
+kernels' own counts) give the IoU ``|M∩F| / |M∪F|``, the precision ``|M∩F| / |M|`` (how much of
+the body lies on foreground) and the recall ``|M∩F| / |F|`` (how much of the foreground the body
+explains). Where the recording has keypoints, the 12 limb joints of the fitted body, projected
+through each camera's lens, are compared with the subject's detected keypoints (pixels of the
+calibrated image). A frame is **lost** when its mean IoU falls below :data:`LOST_IOU`, or its
+keypoint distance above :data:`LOST_KEYPOINT_SHARE` of the subject's size in the image.
+
+The calibration check triangulates the subject's keypoints from every camera but one and
+reprojects them into that one: the median distance to its own detections is its offset, in
+pixels of its calibrated image (a few pixels for a good calibration; tens for a camera that moved
+or was calibrated with the wrong image size).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from mmocap.errors import MmocapError
+
+#: A frame whose mean silhouette IoU is below this is lost.
+LOST_IOU = 0.4
+#: ... or whose mean keypoint distance exceeds this share of the subject's height in the image.
+LOST_KEYPOINT_SHARE = 0.15
+#: A camera whose calibration offset exceeds this many pixels per 1000 pixels of its image
+#: diagonal gets a warning (~22 px in a 1088 x 1920 image).
+CALIBRATION_WARNING_PER_KILOPIXEL = 10.0
+
+
+def limb_keypoints(observed: np.ndarray, model: str) -> np.ndarray:
+    """``(C, 12, 3)`` the 12 limb joints' keypoints (``mmocap.keypoints.LIMB_JOINTS`` order) of ``observed (C, K, 3)``."""
+    from mmocap.keypoints import LIMB_JOINTS, MODELS
+
+    names = MODELS[model]
+    return observed[:, [names.index(k) for k in LIMB_JOINTS.values()]]
+
+
+def keypoint_distance(body, cameras, pose: np.ndarray, observed: np.ndarray, model: str,
+                      scales: np.ndarray) -> tuple[float, float]:
+    """Mean distance of the pose's 12 limb joints, projected through the lenses of ``cameras`` (the
+    working images), to the detected keypoints ``observed (C, K, 3)``, and the subject's mean
+    height in the images; both in pixels of the calibrated images (``scales (C,)``: calibrated
+    pixels per working pixel); NaN where nothing was detected."""
+    from mmocap.keypoints import LIMB_JOINTS
+
+    markers = body.markers(pose[None])[0]
+    limbs = markers[[body.marker_names.index(name) for name in LIMB_JOINTS]]
+    detected = limb_keypoints(observed, model)
+    distances, heights = [], []
+    for cam, points, scale in zip(cameras, detected, scales):
+        seen = np.isfinite(points[:, 0])
+        if seen.sum() < 3:
+            continue
+        distances.append(scale * np.linalg.norm(cam.project(limbs[seen]) - points[seen, :2], axis=1))
+        heights.append(scale * (points[seen, 1].max() - points[seen, 1].min()))
+    if not distances:
+        return float("nan"), float("nan")
+    return float(np.mean(np.concatenate(distances))), float(np.mean(heights))
+
+
+def is_lost(iou: float, keypoint_px: float, subject_px: float) -> bool:
+    """The lost-frame rule of the module docstring."""
+    far = np.isfinite(keypoint_px) and np.isfinite(subject_px) and keypoint_px > LOST_KEYPOINT_SHARE * subject_px
+    return bool(iou < LOST_IOU or far)
+
+
+def calibration_check(sequence) -> dict[str, float] | None:
+    """Each camera's calibration offset (pixels of its calibrated image, the module docstring), from
+    the sequence's keypoints; None without keypoints or with fewer than three cameras."""
+    from mmocap.keypoints import max_error_px, reprojection_errors, robust_triangulate
+
+    triangulated = sequence.triangulated() if hasattr(sequence, "triangulated") else None
+    if triangulated is None or len(sequence.rig) < 3:
+        return None
+    observed = triangulated[1]
+    cameras = list(sequence.rig)
+    limit = max_error_px(sequence.rig)
+    offsets = {}
+    for c, cam in enumerate(cameras):
+        others = [k for k in range(len(cameras)) if k != c]
+        distances = []
+        for frame in observed:
+            points, _ = robust_triangulate(frame[others], [cameras[k] for k in others], limit)
+            errors = reprojection_errors(points, frame[[c], :, :2], [cam])[0]
+            distances.append(errors[np.isfinite(errors)])
+        values = np.concatenate(distances)
+        scale = sequence.calibrated_sizes[c][0] / cam.width
+        offsets[cam.name] = float(np.median(values)) * scale if len(values) else float("nan")
+    return offsets
+
+
+def calibration_warnings(offsets: dict[str, float] | None, sequence) -> list[str]:
+    """One line per camera whose offset exceeds :data:`CALIBRATION_WARNING_PER_KILOPIXEL`."""
+    lines = []
+    for c, (name, offset) in enumerate((offsets or {}).items()):
+        width, height = sequence.calibrated_sizes[c]
+        limit = CALIBRATION_WARNING_PER_KILOPIXEL * float(np.hypot(width, height)) / 1000.0
+        if np.isfinite(offset) and offset > limit:
+            lines.append(f"calibration check: camera {name}'s keypoints are {offset:.0f} px from where the other cameras "
+                         f"put them (over {limit:.0f} px); its calibration may be off")
+    return lines
+
+
+def summarise(rows: list[list[str]]) -> dict[str, float | int | None]:
+    """The quality figures of a run from its ``quality.csv`` rows: mean and least IoU, mean
+    precision and recall, mean keypoint distance, lost frames."""
+    if not rows:
+        raise MmocapError("no quality rows to summarise", source="quality.csv")
+    table = np.array([[float(v) if v != "" else np.nan for v in row[1:6]] for row in rows])
+    kp = table[:, 3][np.isfinite(table[:, 3])]
+    return {
+        "iou_mean": float(table[:, 0].mean()),
+        "iou_min": float(table[:, 0].min()),
+        "precision_mean": float(table[:, 1].mean()),
+        "recall_mean": float(table[:, 2].mean()),
+        "keypoint_px_mean": float(kp.mean()) if len(kp) else None,
+        "lost_frames": int(table[:, 4].sum()),
+    }
