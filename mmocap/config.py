@@ -22,15 +22,17 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from mmocap.body import MAX_VERTICES, MIN_VERTICES, VERTEX_PRESETS, Measurements
 from mmocap.datasets import BUILTIN_SEQUENCES
 from mmocap.errors import MmocapError
+from mmocap.skeleton import DEFAULT_DOF_MASK
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
-# skeleton.DEFAULT_DOF_MASK.sum() (tests check it); importing the skeleton here would load numba.
-ACTIVE_DOF = 39
+ACTIVE_DOF = int(DEFAULT_DOF_MASK.sum())
+"""The tracked degrees of freedom (39)."""
 
 
-def default_population() -> int:
-    """pycma's default CMA-ES population for the tracked degrees of freedom, 4 + floor(3 ln 39) = 14."""
-    return 4 + int(3 * math.log(ACTIVE_DOF))
+def default_population(dimension: int = ACTIVE_DOF) -> int:
+    """pycma's default CMA-ES population ``4 + floor(3 ln D)`` for ``D`` searched parameters: 14 for
+    the tracked 39, the population of every search or stage given none."""
+    return 4 + int(3 * math.log(dimension))
 
 
 def check_path_name(value: str, key: str) -> str:
@@ -233,13 +235,13 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
             tracker["cmaes"] = cmaes.model_dump(exclude={"implementation"})
     if tracker.get("prediction") == 0:
         tracker.pop("prediction")
-    # The hierarchy's cap changes a run only where it splits the budget (a hierarchical search
-    # with more than cap + 1 evaluations); elsewhere the runs are those from before the cap.
-    cap, evaluations = tracker.get("hierarchy_evaluations"), tracker.get("evaluations")
-    if "hierarchy_evaluations" in tracker and (
-        tracker.get("search") == "flat" or cap is None or (evaluations is not None and evaluations - 1 <= cap)
-    ):
-        tracker.pop("hierarchy_evaluations")
+    # The hierarchy's cap changes a run only where it splits the budget of a hierarchical search;
+    # elsewhere the runs are those from before the cap (an absent key meaning its default).
+    if "hierarchy_evaluations" in tracker:
+        evaluations = tracker.get("evaluations", TrackerConfig.model_fields["evaluations"].default)
+        capped = TrackerConfig.hierarchy_capped(evaluations, tracker["hierarchy_evaluations"])
+        if tracker.get("search", "flat") == "flat" or not capped:
+            tracker.pop("hierarchy_evaluations")
     return dict(data, tracker=tracker)
 
 
@@ -312,12 +314,33 @@ class TrackerConfig(_Strict):
                 raise ValueError(f"stage {number}: {details}") from None
         return tuple(stages)
 
+    def flat_population(self, free: int = ACTIVE_DOF) -> int:
+        """The flat search's population over ``free`` searched parameters: ``population``, or
+        pycma's default for them (:func:`default_population`) when null."""
+        return default_population(free) if self.population is None else self.population
+
+    @staticmethod
+    def hierarchy_capped(evaluations: int, cap: int | None) -> bool:
+        """Whether ``hierarchy_evaluations`` (``cap``; None: no cap) splits a hierarchical frame's
+        budget of ``evaluations``: one goes to the start pose, and the ``evaluations - 1`` of the
+        stages are more than the hierarchy may spend, the rest going to a full-body refinement."""
+        return cap is not None and evaluations - 1 > cap
+
+    @staticmethod
+    def refinement_share(evaluations: int, refine: float, cap: int | None) -> float:
+        """The full-body refinement's share of a hierarchical frame's stages (``evaluations - 1``):
+        ``refine``, or where the cap splits the budget (:meth:`hierarchy_capped`) at least what the
+        hierarchy's stages may not spend, ``1 - cap / (evaluations - 1)``."""
+        if not TrackerConfig.hierarchy_capped(evaluations, cap):
+            return refine
+        return max(refine, 1.0 - cap / (evaluations - 1))
+
     @model_validator(mode="after")
     def _budget_and_seed(self):
         if self.seed < 0:
             raise ValueError(f"seed: must be >= 0, got {self.seed}")
         if self.search == "flat":
-            population = default_population() if self.population is None else self.population
+            population = self.flat_population()
         else:
             population = self.stage_population or 2
         if self.evaluations < population:

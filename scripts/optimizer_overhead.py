@@ -33,11 +33,10 @@ import numpy as np
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 
 from mmocap import skeleton  # noqa: E402
-from mmocap.config import CmaesConfig  # noqa: E402
-from mmocap.search import cmaes_optimizer  # noqa: E402
+from mmocap.config import ApfConfig, CmaesConfig, DeConfig, PsoConfig  # noqa: E402
+from mmocap.search import cmaes_optimizer, run_stage  # noqa: E402
 from mmocap.search.apf import Apf  # noqa: E402
 from mmocap.search.base import StageProblem  # noqa: E402
-from mmocap.search.cmaes import CmaEs  # noqa: E402
 from mmocap.search.de import De  # noqa: E402
 from mmocap.search.pso import Pso  # noqa: E402
 
@@ -47,10 +46,10 @@ def optimizers(generations: int) -> dict:
     return {
         # Plain CMA, as the hierarchical search runs it: active CMA (the flat search's) costs about
         # the same per generation but, near a noiseless bowl's optimum, drives a variance below zero.
-        "cmaes": CmaEs({"CMA_active": False}),
-        "pso": Pso(),
-        "de": De(),
-        "apf": Apf(layers=generations),
+        "cmaes": cmaes_optimizer(CmaesConfig(), "hierarchical"),
+        "pso": Pso(PsoConfig()),
+        "de": De(DeConfig()),
+        "apf": Apf(ApfConfig(layers=generations)),
     }
 
 
@@ -83,7 +82,7 @@ def frame_table(evaluations: int, repeats: int, populations=(20, 40, 60)) -> Non
             problem = StageProblem(problem.fitness, problem.start, problem.active, problem.lower, problem.upper,
                                    problem.sigma, evaluations, population)  # fmt: skip
             for name, section in CMAES_VARIANTS.items():
-                outcome = cmaes_optimizer(section, "flat").run(problem, np.random.default_rng(repeat))
+                outcome = run_stage(cmaes_optimizer(section, "flat"), problem, np.random.default_rng(repeat))
                 if repeat:  # the first round warms caches
                     times[(name, population)].append(outcome.optimizer_seconds * 1e3)
     print(f"CMA-ES's own ms for {evaluations} evaluations over 39 parameters, median of {repeats}\n")
@@ -118,7 +117,7 @@ def main() -> None:
         for d, mask in masks.items():
             problem = stage(mask, args.population, args.generations)
             for name, optimizer in named.items():
-                outcome = optimizer.run(problem, np.random.default_rng(repeat))
+                outcome = run_stage(optimizer, problem, np.random.default_rng(repeat))
                 if repeat:  # the first round warms caches (pycma's option defaults, NumPy's dispatch)
                     times[(name, d)].append(outcome.optimizer_seconds / args.generations * 1e6)
     print(f"population {args.population}, {args.generations} generations, median of {args.repeats} (µs per generation)\n")

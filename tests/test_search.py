@@ -1,194 +1,234 @@
-"""The hierarchical search: stage plans and their errors, exact budgets, sub-tree rendering in the loop."""
+"""The search package: ``make_search`` and ``make_optimizer`` build what ``tracker`` asks for, with
+the config's options; the optimisers' config, its errors and what it does to a run's digest."""
 
 from __future__ import annotations
 
+import json
+
 import numpy as np
 import pytest
-from scenes import tiny_scene
+import yaml
+from helpers.search import LIMITS, MASK
 
-from mmocap import skeleton
-from mmocap.config import load_track_config
+from mmocap.config import ApfConfig, DeConfig, PsoConfig, TrackerConfig, load_track_config
 from mmocap.errors import MmocapError
-from mmocap.kernels import make_evaluator
-from mmocap.search import HierarchicalSearch, StageSpec, make_plan, make_search, plan_stages
-from mmocap.search.hierarchy import builtin_stages, joint_parameters
+from mmocap.run_folder import config_digest
+from mmocap.search import OPTIMIZERS, SEARCHES, FlatSearch, HierarchicalSearch, make_optimizer, make_search
+from mmocap.search.apf import Apf
+from mmocap.search.de import De
+from mmocap.search.pso import Pso
 
-MASK = skeleton.DEFAULT_DOF_MASK
-
-
-def _quadratic(target):
-    calls = []
-
-    def fitness(poses):
-        calls.append(poses.copy())
-        return ((poses - target) ** 2).sum(axis=1)
-
-    return fitness, calls
+NUMPY_OPTIMIZERS = {"pso": Pso, "de": De, "apf": Apf}
 
 
-def _target(seed=0):
-    limits = skeleton.load_joint_limits()
-    target = skeleton.rest_pose([0.5, 0.2, 1.0])
-    target[MASK] += np.random.default_rng(seed).normal(scale=0.05, size=39)
-    return limits, limits.clip(target)
+class _Evaluator:
+    def evaluate(self, poses):
+        return poses[:, 0]
 
 
-@pytest.mark.parametrize("name,passes,refine", [("6-step", 1, 0.0), ("6-step", 2, 0.2), ("12-step", 1, 0.1)])
-def test_builtin_plans_cover_every_free_parameter_and_spend_exactly_the_budget(name, passes, refine):
-    stages = plan_stages(builtin_stages(name), 1500, MASK, passes, refine, 20)
-    assert 1 + sum(stage.evaluations for stage in stages) == 1500
-    assert len(stages) == passes * int(name.split("-")[0]) + (refine > 0)
-    one_pass = stages[: int(name.split("-")[0])]
-    np.testing.assert_array_equal(np.logical_or.reduce([s.active for s in one_pass]), MASK)
-    assert sum(int(s.active.sum()) for s in one_pass) == 39  # no parameter in two stages of a pass
-    # Shares by free parameters: the 12-DOF torso of 6-step gets twice an arm's 6-DOF budget.
-    if name == "6-step" and passes == 1:
-        assert [s.evaluations for s in stages] == [461, 115, 231, 231, 231, 230]
+# -- the config --------------------------------------------------------------------------------------
 
 
-def test_stage_parameters_are_the_joints_rotations_and_the_translation_with_the_root():
-    assert np.flatnonzero(joint_parameters([skeleton.JOINTS.index("LElbow")])).tolist() == [18, 19, 20]
-    assert np.flatnonzero(joint_parameters([0])).tolist() == [0, 1, 2, 3, 4, 5]
+def test_the_searches_and_optimizers_are_the_configs_choices():
+    from mmocap.search.cmaes import CmaEs
+
+    assert SEARCHES == ("flat", "hierarchical") and OPTIMIZERS == ("cmaes", "pso", "de", "apf")
+    kinds = dict(NUMPY_OPTIMIZERS, cmaes=CmaEs)
+    for search in SEARCHES:
+        for name in OPTIMIZERS:
+            assert isinstance(make_optimizer(TrackerConfig(search=search, optimizer=name)), kinds[name])
+
+
+@pytest.mark.parametrize("search,kind", [("flat", FlatSearch), ("hierarchical", HierarchicalSearch)])
+def test_make_search_builds_the_search_the_config_names(search, kind):
+    config = load_track_config(None, [f"tracker.search={search}"])
+    built = make_search(config.tracker, _Evaluator(), LIMITS.lower, LIMITS.upper, MASK)
+    assert isinstance(built, kind) and isinstance(built.optimizer, Pso)  # PSO, the config's default
+    assert built.evaluations == 1500
+
+
+@pytest.mark.parametrize("population,expected", [(20, 20), (None, 14)])
+def test_the_flat_population_is_the_configs_or_pycmas_default(population, expected):
+    config = TrackerConfig(population=population)
+    assert make_search(config, _Evaluator(), LIMITS.lower, LIMITS.upper, MASK).population == expected
+    fewer = MASK.copy()
+    fewer[np.flatnonzero(MASK)[:19]] = False  # 20 free parameters: 4 + floor(3 ln 20) = 12
+    assert make_search(config, _Evaluator(), LIMITS.lower, LIMITS.upper, fewer).population == (20 if population else 12)
+
+
+def test_the_numpy_optimizers_take_the_configs_defaults():
+    assert (Pso(PsoConfig()).chi, Pso(PsoConfig()).velocity) == (0.7298, 2.0)
+    assert (De(DeConfig()).f, De(DeConfig()).cr) == (0.5, 0.9)
+    assert (Apf(ApfConfig()).layers, Apf(ApfConfig()).survival) == (10, 0.5)
+
+
+@pytest.mark.parametrize("search", ["flat", "hierarchical"])
+@pytest.mark.parametrize("name", NUMPY_OPTIMIZERS)
+def test_make_search_hands_the_chosen_optimizer_its_options(search, name):
+    options = {"pso": "tracker.pso={chi: 0.6, velocity: 1.0}", "de": "tracker.de.cr=0.3", "apf": "tracker.apf.layers=4"}
+    config = load_track_config(None, [f"tracker.search={search}", f"tracker.optimizer={name}", options[name]])
+    built = make_search(config.tracker, _Evaluator(), LIMITS.lower, LIMITS.upper, MASK).optimizer
+    assert isinstance(built, NUMPY_OPTIMIZERS[name])
+    expected = {"pso": {"chi": 0.6, "velocity": 1.0}, "de": {"cr": 0.3}, "apf": {"layers": 4}}[name]
+    assert {key: getattr(built, key) for key in expected} == expected
 
 
 @pytest.mark.parametrize(
-    "stages,message",
+    "search,overrides,options",
     [
-        ((StageSpec(("Root",)), StageSpec(("LHand",))), "stage 2: unknown joint 'LHand'"),
-        ((StageSpec(("Root", "Neck")), StageSpec(("Neck",))), "Neck is in stages 1 and 2"),
-        ((StageSpec(("Root",), share=0.5), StageSpec(("Neck",), share=0.3)), "add up to 1"),
-        ((StageSpec(("Root",), share=0.5), StageSpec(("Neck",))), "every stage or to none"),
-        ((), "at least one stage"),
+        ("flat", [], {}),
+        ("hierarchical", [], {"CMA_active": False}),
+        ("flat", ["tracker.cmaes.active=false"], {"CMA_active": False}),
+        ("flat", ["tracker.cmaes.covariance=diagonal"], {"CMA_diagonal": True}),
+        ("hierarchical", ["tracker.cmaes.covariance=diagonal"], {"CMA_active": False, "CMA_diagonal": True}),
     ],
 )
-def test_bad_stage_lists_are_named(stages, message):
-    with pytest.raises(MmocapError, match="tracker.hierarchy") as error:
-        plan_stages(stages, 1500, MASK)
-    assert message in str(error.value)
+def test_cmaes_gets_tracker_cmaes_as_pycma_options(search, overrides, options):
+    from mmocap.search.cmaes import CmaEs
+
+    config = load_track_config(None, [f"tracker.search={search}", "tracker.optimizer=cmaes", *overrides])
+    built = make_search(config.tracker, _Evaluator(), LIMITS.lower, LIMITS.upper, MASK).optimizer
+    assert isinstance(built, CmaEs) and built.options == options
 
 
-def test_a_stage_below_its_population_names_the_budget():
-    # pycma's default population (7 at the neck's 3 parameters) does not give way to the budget...
-    with pytest.raises(MmocapError, match="tracker.evaluations.*stage 2 \\(Neck\\).*population 7"):
-        plan_stages(builtin_stages("6-step"), 60, MASK)
-    # ... tracker.stage_population does, down to 2: 60 evaluations run, 25 do not.
-    assert [s.population for s in plan_stages(builtin_stages("6-step"), 60, MASK, stage_population=20)] == [18, 5, 9, 9, 9, 9]
-    with pytest.raises(MmocapError, match="stage 2 \\(Neck\\) gets 1 evaluations, fewer than its population 2"):
-        plan_stages(builtin_stages("6-step"), 20, MASK, stage_population=20)
+@pytest.mark.parametrize("search,active", [("flat", True), ("hierarchical", False)])
+def test_cmaes_implementation_numpy_builds_the_lean_sep_cmaes_loop(search, active):
+    from mmocap.search.sep_cmaes import SepCmaEs
+
+    config = load_track_config(None, [f"tracker.search={search}", "tracker.optimizer=cmaes",
+                                      "tracker.cmaes.covariance=diagonal", "tracker.cmaes.implementation=numpy"])  # fmt: skip
+    built = make_search(config.tracker, _Evaluator(), LIMITS.lower, LIMITS.upper, MASK).optimizer
+    assert isinstance(built, SepCmaEs) and built.active == active
+
+
+def test_cmaes_implementation_keeps_the_runs_digest():
+    # Both loops send the same candidates, so a sweep run with either resumes with the other, and
+    # sep-CMA-ES runs from before the key keep their folders.
+    def digest(*overrides):
+        sep = ["tracker.optimizer=cmaes", "tracker.cmaes.covariance=diagonal"]
+        return config_digest(load_track_config(None, [*sep, *overrides]))
+
+    assert digest("tracker.cmaes.implementation=numpy") == digest("tracker.cmaes.implementation=pycma") == digest()
+
+
+def test_cmaes_options_that_change_nothing_leave_the_digest_of_pycmas_defaults():
+    # Run folders and sweeps of CMA-ES from before tracker.cmaes existed must resume.
+    def digest(*overrides):
+        return config_digest(load_track_config(None, ["tracker.optimizer=cmaes", *overrides]))
+
+    plain = digest()
+    assert digest("tracker.cmaes.active=true", "tracker.cmaes.covariance=full") == plain
+    assert digest("tracker.cmaes.active=false") != plain
+    assert digest("tracker.cmaes.covariance=diagonal") != plain
+    hierarchical = digest("tracker.search=hierarchical")
+    assert digest("tracker.search=hierarchical", "tracker.cmaes.active=false") == hierarchical
+    assert config_digest(load_track_config(None, ["tracker.cmaes.covariance=diagonal"])) == config_digest(
+        load_track_config(None, [])
+    )  # PSO, the default, ignores the section
+
+
+def test_only_the_chosen_optimizers_options_change_a_runs_digest():
+    def digest(*overrides):
+        return config_digest(load_track_config(None, list(overrides)))
+
+    cmaes = digest("tracker.optimizer=cmaes")
+    assert digest("tracker.optimizer=cmaes", "tracker.de.f=0.9", "tracker.pso.c1=1.0", "tracker.apf.layers=3") == cmaes
+    pso = digest()  # the default
+    assert pso != cmaes
+    assert digest("tracker.de.f=0.9") == pso
+    assert digest("tracker.pso.c1=1.0") != pso
 
 
 @pytest.mark.parametrize(
     "overrides,message",
     [
-        (["tracker.search=greedy"], "tracker.search"),
-        (["tracker.search=hierarchical", "tracker.hierarchy=7-step"], "unknown hierarchy '7-step'"),
-        (["tracker.search=hierarchical", "tracker.hierarchy=[{joints: [Root]}, {joints: [Neck, Toe]}]"],
-         "stage 2: unknown joint 'Toe'"),
-        (["tracker.search=hierarchical", "tracker.hierarchy=[{joints: [Root], weight: 1}]"], "stage 1: weight: unknown key"),
-        (["tracker.search=hierarchical", "tracker.evaluations=19"], "must be at least the population (20), got 19"),
-        (["tracker.search=hierarchical", "tracker.evaluations=20"],
-         "stage 2 (Neck) gets 1 evaluations, fewer than its population 2"),
-        (["tracker.search=hierarchical", "tracker.refine=1.5"], "tracker.refine"),
-        (["tracker.search=hierarchical", "tracker.hierarchy_evaluations=0"], "tracker.hierarchy_evaluations"),
+        (["tracker.optimizer=nelder-mead"], "tracker.optimizer: Input should be 'cmaes', 'pso', 'de' or 'apf'"),
+        (["tracker.pso.chi=1.5"], "tracker.pso.chi: Input should be less than or equal to 1"),
+        (["tracker.pso={c1: -1}"], "tracker.pso.c1: Input should be greater than or equal to 0"),
+        (["tracker.de.cr=2"], "tracker.de.cr: Input should be less than or equal to 1"),
+        (["tracker.de.np=50"], "tracker.de.np: unknown key"),
+        (["tracker.apf.layers=0"], "tracker.apf.layers: Input should be greater than or equal to 1"),
+        (["tracker.apf.survival=1"], "tracker.apf.survival: Input should be less than 1"),
+        (["tracker.cmaes.covariance=sparse"], "tracker.cmaes.covariance: Input should be 'full' or 'diagonal'"),
+        (["tracker.optimizer=cmaes", "tracker.cmaes.implementation=numpy"],
+         "tracker.cmaes.implementation: numpy runs sep-CMA-ES only; set tracker.cmaes.covariance: diagonal"),
+        (["tracker.optimizer=cmaes", "tracker.cmaes={covariance: diagonal, implementation: numpy}", "tracker.population=5"],
+         "tracker.cmaes.implementation: numpy needs populations of at least 6 (pycma mirrors the samples of smaller ones"),
+        (["tracker.optimizer=cmaes", "tracker.search=hierarchical", "tracker.cmaes.active=true"],
+         "tracker.cmaes.active: active CMA is not available in the hierarchical search's stages; leave it null or false"),
+        (["tracker.optimizer=de", "tracker.search=flat", "tracker.evaluations=12"],
+         "tracker.evaluations: must be at least the population (20), got 12"),
+        (["tracker.optimizer=apf", "tracker.search=hierarchical", "tracker.evaluations=20"],
+         "tracker.evaluations: must be at least the population of every stage: stage 2 (Neck) gets 1 evaluations"),
     ],
 )
-def test_config_errors_name_the_key(overrides, message):
-    with pytest.raises(MmocapError, match="tracker") as error:
+def test_bad_optimizer_options_name_the_key(overrides, message):
+    with pytest.raises(MmocapError) as error:
         load_track_config(None, overrides)
     assert message in str(error.value)
 
 
-@pytest.mark.parametrize("evaluations,cap,hierarchy,refinement", [
-    (1500, 1500, 1499, 0),  # within the cap: the default run has no refinement
-    (5000, 1500, 1500, 3499),  # the budget beyond the cap goes to the full-body stage
-    (5000, None, 4999, 0),
-    (3000, 1000, 1000, 1999),
-])  # fmt: skip
-def test_the_hierarchy_spends_at_most_its_cap_and_the_rest_refines_the_whole_body(evaluations, cap, hierarchy, refinement):
-    stages = plan_stages(builtin_stages("6-step"), evaluations, MASK, refine_population=20, stage_population=20,
-                         hierarchy_evaluations=cap)  # fmt: skip
-    assert sum(s.evaluations for s in stages[:6]) == hierarchy
-    assert sum(s.evaluations for s in stages[6:]) == refinement
-    if refinement:
-        assert len(stages) == 7 and stages[-1].active.sum() == 39  # one last stage over every free parameter
+def test_a_bad_option_on_the_command_line_is_one_line_and_exit_2(tmp_path):
+    import subprocess
+    import sys
+    from pathlib import Path
+
+    root = Path(__file__).resolve().parents[1]  # this checkout's mmocap
+    result = subprocess.run([sys.executable, "-m", "mmocap", "track", "--set", "tracker.de.f=0", "--out", str(tmp_path / "run")],
+                            capture_output=True, text=True, timeout=120, cwd=root)  # fmt: skip
+    assert result.returncode == 2
+    assert result.stderr.strip() == "error: --set tracker.de.f=0: tracker.de.f: Input should be greater than 0"
+    assert not (tmp_path / "run").exists()
 
 
-def test_a_larger_refinement_share_than_the_caps_wins():
-    wider = plan_stages(builtin_stages("6-step"), 5000, MASK, refine=0.8, refine_population=20, hierarchy_evaluations=1500)
-    assert wider[-1].evaluations == 3999
+def test_yaml_options_and_the_sweep_file_of_the_comparison(tmp_path):
+    from pathlib import Path
 
+    from mmocap.sweep_spec import load_sweep
 
-def test_yaml_stages_with_shares_steps_and_populations(tmp_path):
     path = tmp_path / "track.yaml"
-    path.write_text(
-        "tracker:\n  search: hierarchical\n  evaluations: 400\n  passes: 2\n  hierarchy:\n"
-        "    - {joints: [Root, BottomSpine, UpperSpine, Neck], share: 0.5, population: 12}\n"
-        "    - {joints: [LShoulder, LElbow, LWrist, RShoulder, RElbow, RWrist], share: 0.3, sigma_scale: 2.0}\n"
-        "    - {joints: [LHip, LKnee, LAnkle, RHip, RKnee, RAnkle], share: 0.2}\n"
-    )
-    stages = make_plan(load_track_config(path).tracker)
-    # 399 split 0.25 / 0.15 / 0.1 per pass: 99.75, 59.85, 39.9; the five left go to the largest remainders.
-    assert [s.evaluations for s in stages] == [100, 60, 40, 99, 60, 40]
-    assert [s.population for s in stages[:3]] == [12, 20, 20]  # tracker.stage_population for the others
-    assert stages[1].sigma_scale == 2.0
+    path.write_text("tracker:\n  optimizer: apf\n  apf: {layers: 5, survival: 0.4}\n")
+    tracker = load_track_config(path).tracker
+    assert (tracker.optimizer, tracker.apf.layers, tracker.apf.survival) == ("apf", 5, 0.4)
+    sweep_file = Path(__file__).resolve().parents[1] / "configs" / "sweep_optimizers.yaml"
+    sweep = load_sweep(sweep_file, output=tmp_path / "out")
+    assert len(sweep.runs) == 6 * 2 * 2 * 4
+    assert {run.config.tracker.optimizer for run in sweep.runs} == {"cmaes", "pso", "de", "apf"}
+    assert {run.config.tracker.evaluations for run in sweep.runs} == {500, 1500}
+    spans = {(run.config.sequence.first_frame, run.config.sequence.last_frame, run.config.body.vertices) for run in sweep.runs}
+    assert spans == {(6, 65, 27393)}
+    assert yaml.safe_load(sweep_file.read_text())["output"] == "results/sweeps/optimizers"
 
 
-def test_hierarchical_search_spends_exactly_the_budget_and_moves_one_stage_at_a_time():
-    limits, target = _target()
-    fitness, calls = _quadratic(target)
-    stages = plan_stages(builtin_stages("6-step"), 3000, MASK, passes=2, refine=0.1, refine_population=14)
-    search = HierarchicalSearch(fitness, limits.lower, limits.upper, np.where(np.arange(51) < 3, 0.05, 0.1), stages)
-    start = target.copy()
-    start[MASK] += 0.05
-    result = search.optimize(start, seed=3)
-    assert result.evaluations == 3000 == sum(len(c) for c in calls)
-    assert result.fitness < 0.5 * fitness(start[None])[0]
-    assert result.fitness == pytest.approx(((result.pose - target) ** 2).sum())
-    every = np.concatenate(calls)
-    assert np.all(every >= limits.lower) and np.all(every <= limits.upper)
-    # The first call is the start; then each stage's calls vary only that stage's parameters.
-    at = 1
-    for stage in stages:
-        batch = np.concatenate(calls)[at : at + stage.evaluations]
-        varying = np.flatnonzero((batch != batch[0]).any(axis=0))
-        assert set(varying) <= set(np.flatnonzero(stage.active))
-        at += stage.evaluations
-    again = HierarchicalSearch(_quadratic(target)[0], limits.lower, limits.upper, np.full(51, 0.1), stages).optimize(start, 3)
-    np.testing.assert_array_equal(
-        HierarchicalSearch(_quadratic(target)[0], limits.lower, limits.upper, np.full(51, 0.1), stages).optimize(start, 3).pose,
-        again.pose,
-    )
+def test_a_sweep_folder_from_before_the_optimizers_still_resumes(tmp_path):
+    from test_sweep import fake_runner, write_sweep
+
+    from mmocap.sweep import run_sweep
+    from mmocap.sweep_spec import load_sweep
+
+    path = write_sweep(tmp_path, {"tracker.seed": [0]})
+    run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
+    record_path = tmp_path / "out" / "sweep.json"
+    record = json.loads(record_path.read_text())
+    for key in ("optimizer", "pso", "de", "apf"):
+        del record["base"]["tracker"][key]  # what sweep.json held before tracker.optimizer existed
+    record_path.write_text(json.dumps(record))
+    assert run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None).skipped == 1
+    changed = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": {"optimizer": "de"}}, name="de.yaml")
+    with pytest.raises(MmocapError, match="different base config"):
+        run_sweep(load_sweep(changed), progress=False, runner=fake_runner, prepare=None)
 
 
-@pytest.mark.parametrize("strategy", ["numpy", "simd"])
-def test_hierarchical_search_on_a_real_evaluator_renders_sub_trees_with_full_render_fitness(strategy):
-    body, cameras, masks, poses = tiny_scene(n_poses=1, seed=20)
-    evaluator = make_evaluator(strategy, body, cameras)
-    evaluator.set_masks(masks)
-    config = load_track_config(None, ["tracker.search=hierarchical", "tracker.hierarchy=12-step", "tracker.evaluations=200",
-                                      "tracker.refine=0.1", "tracker.stage_population=null"])  # fmt: skip
-    limits = skeleton.load_joint_limits()
-    search = make_search(config.tracker, evaluator, limits.lower, limits.upper, MASK)
-    result = search.optimize(limits.clip(poses[0]), seed=1)
-    assert result.evaluations == 200
-    assert evaluator.static is None  # cleared after the frame
-    full = make_evaluator("numpy", body, cameras)
-    full.set_masks(masks)
-    assert full.evaluate(result.pose[None])[0] == result.fitness
-    assert result.fitness <= full.evaluate(limits.clip(poses[0])[None])[0]
+def test_the_report_keeps_each_optimizer_apart(tmp_path):
+    from test_sweep import fake_runner, write_sweep
 
+    from mmocap.report import load_runs
+    from mmocap.sweep import run_sweep
+    from mmocap.sweep_spec import load_sweep
 
-def test_the_hierarchys_cap_changes_a_runs_digest_only_where_it_splits_the_budget():
-    from mmocap.run_folder import config_digest
-
-    def digest(*overrides):
-        return config_digest(load_track_config(None, ["tracker.search=hierarchical", *overrides]))
-
-    # Within the cap (the default 1500) and for the flat search the cap changes nothing, so those
-    # runs keep the digests they had before it existed and resume.
-    assert digest("tracker.hierarchy_evaluations=1000", "tracker.evaluations=900") == digest("tracker.evaluations=900")
-    assert digest("tracker.hierarchy_evaluations=null") == digest()
-    assert digest("tracker.search=flat", "tracker.hierarchy_evaluations=100") == digest("tracker.search=flat")
-    # Where it splits the budget it is part of the run.
-    assert digest("tracker.evaluations=5000") != digest("tracker.evaluations=5000", "tracker.hierarchy_evaluations=null")
-    assert digest("tracker.evaluations=5000") != digest("tracker.evaluations=5000", "tracker.hierarchy_evaluations=2000")
+    path = write_sweep(tmp_path, {"tracker.optimizer": ["cmaes", "apf"], "tracker.evaluations": [100, 200]})
+    run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
+    assert load_runs(tmp_path / "out").configurations == [
+        "ev100 v27393 tracker.optimizer=cmaes", "ev100 v27393 tracker.optimizer=apf",
+        "ev200 v27393 tracker.optimizer=cmaes", "ev200 v27393 tracker.optimizer=apf",
+    ]  # fmt: skip

@@ -7,7 +7,8 @@ import numpy as np
 import pytest
 
 from mmocap.search.base import StageProblem
-from mmocap.search.cmaes import CmaEs, _evaluated_options
+from mmocap.search.cmaes import CmaEs, evaluated_options
+from mmocap.search.stage import run_stage
 
 DIMENSION, POPULATION, EVALUATIONS = 6, 8, 80
 
@@ -36,7 +37,7 @@ def _stock_pycma_candidates(problem: StageProblem, seed: int, extra: dict) -> li
     """The candidates pycma sends with its sent-solutions archive on and its default ``tell``."""
     rng = np.random.default_rng(seed)
     options = dict(
-        _evaluated_options(DIMENSION, POPULATION, tuple(sorted(extra.items()))),
+        evaluated_options(DIMENSION, POPULATION, tuple(sorted(extra.items()))),
         CMA_stds=problem.sigma / problem.sigma.max(),
         randn=lambda *shape: rng.standard_normal(shape),
     )
@@ -56,7 +57,7 @@ def test_cmaes_sends_the_candidates_of_pycmas_stock_loop(seed, extra):
     # pycma's own, generation by generation, so that results match any pycma user's, for each
     # variant that tracker.cmaes can choose.
     ours: list[np.ndarray] = []
-    outcome = CmaEs(extra).run(_stage(ours), np.random.default_rng(seed))
+    outcome = run_stage(CmaEs(extra), _stage(ours), np.random.default_rng(seed))
     stock = _stock_pycma_candidates(_stage([]), seed, extra)
     assert outcome.evaluations == EVALUATIONS
     assert len(ours) == len(stock)

@@ -8,6 +8,7 @@ import pytest
 from mmocap.search.base import StageProblem
 from mmocap.search.cmaes import CmaEs
 from mmocap.search.sep_cmaes import SepCmaEs
+from mmocap.search.stage import run_stage
 
 
 def _stage(record: list[np.ndarray], dimension: int, population: int, evaluations: int, steps: bool) -> StageProblem:
@@ -46,10 +47,9 @@ def test_sep_cmaes_sends_pycmas_candidates(dimension, population, evaluations, a
     # clipped ones included, and the outcome must be pycma's, to the last bit.
     ours: list[np.ndarray] = []
     pycmas: list[np.ndarray] = []
-    lean = SepCmaEs(active=active).run(_stage(ours, dimension, population, evaluations, steps), np.random.default_rng(5))
-    stock = CmaEs({"CMA_diagonal": True, "CMA_active": active}).run(
-        _stage(pycmas, dimension, population, evaluations, steps), np.random.default_rng(5)
-    )
+    lean = run_stage(SepCmaEs(active=active), _stage(ours, dimension, population, evaluations, steps), np.random.default_rng(5))
+    stock = run_stage(CmaEs({"CMA_diagonal": True, "CMA_active": active}),
+                      _stage(pycmas, dimension, population, evaluations, steps), np.random.default_rng(5))  # fmt: skip
     assert len(ours) == len(pycmas) == -(-evaluations // population)
     for generation, (a, b) in enumerate(zip(ours, pycmas, strict=True)):
         np.testing.assert_array_equal(a, b, err_msg=f"generation {generation}")

@@ -2,22 +2,28 @@
 ``hierarchical`` (the body part by part, :mod:`mmocap.search.hierarchy`), behind one interface:
 ``search.optimize(start (51,), seed) -> FrameResult``, exactly ``tracker.evaluations`` fitness
 evaluations per frame, all randomness from the seed. Either runs its stages with the stage
-optimiser ``tracker.optimizer`` names (:data:`OPTIMIZERS`).
+optimiser ``tracker.optimizer`` names (:data:`OPTIMIZERS`), every one of them driven by
+:func:`mmocap.search.stage.run_stage`.
 """
 
 from __future__ import annotations
 
+from typing import get_args
+
 import numpy as np
 
-from mmocap.search.base import FrameResult, StageOptimizer, StageOutcome, StageProblem
-from mmocap.search.flat import FrameOptimizer
+from mmocap.config import TrackerConfig
+from mmocap.search.base import AskTell, FrameResult, StageOptimizer, StageOutcome, StageProblem
+from mmocap.search.flat import FlatSearch
 from mmocap.search.hierarchy import HierarchicalSearch, StageSpec, builtin_stages, plan_stages
+from mmocap.search.stage import Subspace, run_stage
 
-SEARCHES = ("flat", "hierarchical")
-OPTIMIZERS = ("cmaes", "pso", "de", "apf")
+SEARCHES: tuple[str, ...] = get_args(TrackerConfig.model_fields["search"].annotation)
+OPTIMIZERS: tuple[str, ...] = get_args(TrackerConfig.model_fields["optimizer"].annotation)
 
-__all__ = ["OPTIMIZERS", "SEARCHES", "FrameOptimizer", "FrameResult", "HierarchicalSearch", "StageOptimizer", "StageOutcome",
-           "StageProblem", "StageSpec", "make_optimizer", "make_plan", "make_search", "stage_specs"]  # fmt: skip
+__all__ = ["OPTIMIZERS", "SEARCHES", "AskTell", "FlatSearch", "FrameResult", "HierarchicalSearch", "StageOptimizer",
+           "StageOutcome", "StageProblem", "StageSpec", "Subspace", "cmaes_optimizer", "make_optimizer", "make_plan",
+           "make_search", "run_stage", "stage_specs"]  # fmt: skip
 
 
 def stage_specs(hierarchy) -> tuple[StageSpec, ...]:
@@ -27,31 +33,31 @@ def stage_specs(hierarchy) -> tuple[StageSpec, ...]:
     return tuple(StageSpec(tuple(s.joints), s.share, s.sigma_scale, s.population) for s in hierarchy)
 
 
-def make_search(tracker, evaluator, lower: np.ndarray, upper: np.ndarray, dof_mask: np.ndarray):
-    """The search ``tracker`` (a ``TrackerConfig``) asks for, over ``evaluator``'s fitness."""
+def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.ndarray, dof_mask: np.ndarray):
+    """The search ``tracker`` asks for, over ``evaluator``'s fitness."""
     sigma = np.full(len(lower), tracker.sigma_rotation)
     sigma[:3] = tracker.sigma_translation
     optimizer = make_optimizer(tracker)
     if tracker.search == "flat":
-        return FrameOptimizer(evaluator.evaluate, lower, upper, dof_mask, sigma, tracker.evaluations, tracker.population,
-                              optimizer)  # fmt: skip
+        return FlatSearch(evaluator.evaluate, lower, upper, dof_mask, sigma, tracker.evaluations,
+                          tracker.flat_population(int(np.count_nonzero(dof_mask))), optimizer)  # fmt: skip
     return HierarchicalSearch(evaluator, lower, upper, sigma, make_plan(tracker, dof_mask), optimizer)
 
 
-def make_optimizer(tracker) -> StageOptimizer:
-    """The stage optimiser ``tracker.optimizer`` names, with its options (``tracker.cmaes`` ...)."""
+def make_optimizer(tracker: TrackerConfig) -> StageOptimizer:
+    """The stage optimiser ``tracker.optimizer`` names, with its options (``tracker.pso`` ...)."""
     if tracker.optimizer == "pso":
         from mmocap.search.pso import Pso
 
-        return Pso(**tracker.pso.model_dump())
+        return Pso(tracker.pso)
     if tracker.optimizer == "de":
         from mmocap.search.de import De
 
-        return De(**tracker.de.model_dump())
+        return De(tracker.de)
     if tracker.optimizer == "apf":
         from mmocap.search.apf import Apf
 
-        return Apf(**tracker.apf.model_dump())
+        return Apf(tracker.apf)
     return cmaes_optimizer(tracker.cmaes, tracker.search)
 
 
@@ -67,7 +73,7 @@ def cmaes_optimizer(cmaes, search: str) -> StageOptimizer:
     return CmaEs(cmaes.pycma_options(search))
 
 
-def make_plan(tracker, dof_mask: np.ndarray | None = None) -> list:
+def make_plan(tracker: TrackerConfig, dof_mask: np.ndarray | None = None) -> list:
     """The planned stages of a hierarchical ``tracker`` config (MmocapError naming the key if bad)."""
     from mmocap.skeleton import DEFAULT_DOF_MASK
 

@@ -14,8 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from mmocap.search.base import StageOutcome, StageProblem
-from mmocap.search.population import Subspace
+from mmocap.config import ApfConfig
+from mmocap.search.stage import Subspace
 
 # log10 of the candidate values of beta * (fitness range): one vectorised pass over this grid,
 # then interpolation between its two points around the survival rate, instead of a bisection
@@ -60,32 +60,47 @@ def annealing_weights(values: np.ndarray, survival: float) -> np.ndarray:
 
 
 class Apf:
-    """The annealed particle filter on one stage: see :class:`mmocap.search.base.StageOptimizer`.
+    """The annealed particle filter: see :class:`mmocap.search.base.StageOptimizer`.
 
     Parameters
     ----------
-    layers : int
-        Annealing layers (10); fewer where the budget holds fewer than ``layers`` populations,
-        so that every layer has at least ``problem.population`` particles (:func:`layer_sizes`).
-    survival : float
-        The survival rate alpha of every layer (0.5), and the factor by which the diffusion's
-        covariance shrinks from one layer to the next.
+    options : ApfConfig
+        ``tracker.apf``: ``layers``, the annealing layers (fewer where the budget holds fewer
+        than ``layers`` populations, so that every layer has at least ``problem.population``
+        particles: :func:`layer_sizes`), and ``survival``, the survival rate alpha of every layer
+        and the factor by which the diffusion's covariance shrinks from one layer to the next.
     """
 
-    def __init__(self, layers: int = 10, survival: float = 0.5):
-        self.layers, self.survival = int(layers), float(survival)
+    def __init__(self, options: ApfConfig):
+        self.layers, self.survival = options.layers, options.survival
 
-    def run(self, problem: StageProblem, rng: np.random.Generator) -> StageOutcome:
-        space = Subspace(problem)
-        sizes = layer_sizes(problem.evaluations, problem.population, self.layers)
-        x = space.around_start(sizes[0], rng)
-        for m, following in enumerate(sizes[1:]):
-            weights = annealing_weights(space.evaluate(x), self.survival)
-            cumulative = np.cumsum(weights)
-            cumulative[-1] = 1.0  # rounding must not leave the last particle unreachable
-            picks = np.searchsorted(cumulative, (rng.random() + np.arange(following)) / following)
-            scale = self.survival ** ((m + 1) / 2)  # covariance sigma^2 * survival^(m + 1)
-            x = x[picks] + scale * space.sigma * rng.standard_normal((following, x.shape[1]))
-            np.clip(x, space.lower, space.upper, out=x)
-        space.evaluate(x)  # the last layer
-        return space.outcome()
+    def start(self, space: Subspace, rng: np.random.Generator) -> AnnealingLayers:
+        return AnnealingLayers(self, space, rng)
+
+
+class AnnealingLayers:
+    """One stage's layers (:func:`layer_sizes` of its budget): each ``ask`` after the first
+    proposes the next layer, resampled by the weights of the layer told last and diffused."""
+
+    def __init__(self, apf: Apf, space: Subspace, rng: np.random.Generator):
+        self.apf, self.space, self.rng = apf, space, rng
+        self.sizes = layer_sizes(space.problem.evaluations, space.problem.population, apf.layers)
+        self.layer = -1  # the layer last asked for
+        self.x = space.around_start(self.sizes[0], rng)
+        self.weights: np.ndarray | None = None  # of the layer told last
+
+    def ask(self) -> np.ndarray:
+        self.layer += 1
+        if self.layer == 0:
+            return self.x
+        following = self.sizes[self.layer]
+        cumulative = np.cumsum(self.weights)
+        cumulative[-1] = 1.0  # rounding must not leave the last particle unreachable
+        picks = np.searchsorted(cumulative, (self.rng.random() + np.arange(following)) / following)
+        scale = self.apf.survival ** (self.layer / 2)  # covariance sigma^2 * survival^layer
+        self.x = self.x[picks] + scale * self.space.sigma * self.rng.standard_normal((following, self.x.shape[1]))
+        np.clip(self.x, self.space.lower, self.space.upper, out=self.x)
+        return self.x
+
+    def tell(self, values: np.ndarray) -> None:
+        self.weights = annealing_weights(values, self.apf.survival)

@@ -4,7 +4,9 @@ A frame's search is a sequence of *stages*: each searches some of the pose param
 ``active`` mask) from a start pose, with the others held, for an exact number of fitness
 evaluations. The flat search is one stage over every free parameter; the hierarchical search
 runs one stage per body part. A stage optimiser (:class:`StageOptimizer`: CMA-ES, PSO, DE or the
-annealed particle filter, ``tracker.optimizer``) sees only a :class:`StageProblem` and returns a
+annealed particle filter, ``tracker.optimizer``) is ask/tell, as pycma's: it proposes generations
+of candidates and is told their fitness, and one driver (:func:`mmocap.search.stage.run_stage`)
+runs every optimiser on a :class:`StageProblem`, spends its budget and returns a
 :class:`StageOutcome`.
 """
 
@@ -12,15 +14,12 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from dataclasses import dataclass
-from typing import Protocol
+from typing import TYPE_CHECKING, Protocol
 
 import numpy as np
 
-# Bounds are enforced by the stage optimisers, not by pycma's BoundTransform (~0.3 ms per
-# generation): a candidate is evaluated at its projection onto the box and told a quadratic
-# penalty for the distance it lies outside (in units of each parameter's range), so the search
-# is steered back inside.
-BOUND_PENALTY = 1.0
+if TYPE_CHECKING:
+    from mmocap.search.stage import Subspace
 
 
 @dataclass(frozen=True)
@@ -58,7 +57,7 @@ class StageProblem:
 @dataclass(frozen=True)
 class StageOutcome:
     """The best candidate a stage evaluated (``pose`` (51,) float64, ``fitness``), the evaluations it
-    spent and the wall time inside the fitness calls and inside the optimiser itself."""
+    spent and the wall time inside the fitness calls and outside them (the optimiser's)."""
 
     pose: np.ndarray
     fitness: float
@@ -67,15 +66,28 @@ class StageOutcome:
     optimizer_seconds: float
 
 
-class StageOptimizer(Protocol):
-    """A population method that solves one :class:`StageProblem` with exactly its budget.
+class AskTell(Protocol):
+    """One stage's search in progress, as pycma's ``CMAEvolutionStrategy``.
 
-    ``run`` must draw its randomness only from ``rng`` (resumed runs repeat it) and must call
-    ``problem.fitness`` only on poses inside the bounds that agree with ``problem.start`` outside
-    ``problem.active``.
+    ``ask`` proposes the next generation, ``(n, D) float64`` over the stage's ``D`` active
+    parameters (``n >= 1``; the driver may evaluate only its first ones, when the budget has fewer
+    evaluations left, and then tells nothing more); ``tell`` gives the fitness ``(n,) float64`` of
+    every candidate of the last ``ask``, in order.
     """
 
-    def run(self, problem: StageProblem, rng: np.random.Generator) -> StageOutcome: ...
+    def ask(self) -> np.ndarray: ...
+
+    def tell(self, values: np.ndarray) -> None: ...
+
+
+class StageOptimizer(Protocol):
+    """A population method with its options: ``start`` begins one stage's search (:class:`AskTell`).
+
+    It must draw its randomness only from ``rng`` (resumed runs repeat it) and reads the stage
+    from ``space`` (its start, bounds, step sizes, population and budget).
+    """
+
+    def start(self, space: Subspace, rng: np.random.Generator) -> AskTell: ...
 
 
 @dataclass(frozen=True)
@@ -99,8 +111,3 @@ class FrameResult:
     evaluations: int
     fitness_seconds: float
     optimizer_seconds: float
-
-
-def default_population(n_active: int) -> int:
-    """pycma's default population ``4 + floor(3 ln D)`` for ``D`` searched parameters."""
-    return 4 + int(3 * np.log(n_active))

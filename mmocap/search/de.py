@@ -13,51 +13,62 @@ from __future__ import annotations
 
 import numpy as np
 
-from mmocap.search.base import StageOutcome, StageProblem
-from mmocap.search.population import Subspace
+from mmocap.config import DeConfig
+from mmocap.search.stage import Subspace
 
 
 class De:
-    """DE/rand/1/bin on one stage: see :class:`mmocap.search.base.StageOptimizer`.
-
-    The population is ``problem.population`` members: the start pose and the others drawn around
-    it with the step sizes (:meth:`mmocap.search.population.Subspace.around_start`); the last generation makes only as many
-    trials as the budget has evaluations left.
+    """DE/rand/1/bin: see :class:`mmocap.search.base.StageOptimizer`.
 
     Parameters
     ----------
-    f : float
-        The differential weight F (0.5).
-    cr : float
-        The crossover probability CR (0.9).
+    options : DeConfig
+        ``tracker.de``: ``f``, the differential weight F, and ``cr``, the crossover probability CR.
     """
 
-    def __init__(self, f: float = 0.5, cr: float = 0.9):
-        self.f, self.cr = float(f), float(cr)
+    def __init__(self, options: DeConfig):
+        self.f, self.cr = options.f, options.cr
 
-    def run(self, problem: StageProblem, rng: np.random.Generator) -> StageOutcome:
-        space = Subspace(problem)
-        n = problem.population
-        x = space.around_start(n, rng)
-        values = space.evaluate(x)
-        dimension = x.shape[1]
+    def start(self, space: Subspace, rng: np.random.Generator) -> DePopulation:
+        return DePopulation(self, space, rng)
+
+
+class DePopulation:
+    """One stage's members: ``problem.population`` of them, the start pose and the others drawn
+    around it with the step sizes (:meth:`mmocap.search.stage.Subspace.around_start`); each ``ask``
+    after the first proposes one trial per member."""
+
+    def __init__(self, de: De, space: Subspace, rng: np.random.Generator):
+        self.de, self.space, self.rng = de, space, rng
+        n = space.problem.population
+        self.x = space.around_start(n, rng)
+        self.values: np.ndarray | None = None
+        self.trial = self.x
         # Below four members the three donors cannot all differ from each other and from the
         # member; they then repeat (n = 2: the mutant is the other member), so any population runs.
-        donor_columns = np.arange(3) % max(n - 1, 1)
-        rows = np.arange(n)
-        while space.left > 0:
-            keys = rng.random((n, n))
-            keys[rows, rows] = np.inf  # a member is never its own donor
-            donors = np.argsort(keys, axis=1)[:, donor_columns]
-            mutant = x[donors[:, 0]] + self.f * (x[donors[:, 1]] - x[donors[:, 2]])
-            mutant = np.where(mutant < space.lower, (x + space.lower) / 2, mutant)
-            mutant = np.where(mutant > space.upper, (x + space.upper) / 2, mutant)
-            cross = rng.random((n, dimension)) < self.cr
-            cross[rows, rng.integers(dimension, size=n)] = True
-            trial = np.where(cross, mutant, x)
-            m = min(n, space.left)
-            trial_values = space.evaluate(trial[:m])
-            better = trial_values <= values[:m]
-            x[:m][better] = trial[:m][better]
-            values[:m][better] = trial_values[better]
-        return space.outcome()
+        self.donor_columns = np.arange(3) % max(n - 1, 1)
+        self.rows = np.arange(n)
+
+    def ask(self) -> np.ndarray:
+        if self.values is None:
+            return self.x  # the first generation: the members themselves
+        x, rows, rng, space = self.x, self.rows, self.rng, self.space
+        n, dimension = x.shape
+        keys = rng.random((n, n))
+        keys[rows, rows] = np.inf  # a member is never its own donor
+        donors = np.argsort(keys, axis=1)[:, self.donor_columns]
+        mutant = x[donors[:, 0]] + self.de.f * (x[donors[:, 1]] - x[donors[:, 2]])
+        mutant = np.where(mutant < space.lower, (x + space.lower) / 2, mutant)
+        mutant = np.where(mutant > space.upper, (x + space.upper) / 2, mutant)
+        cross = rng.random((n, dimension)) < self.de.cr
+        cross[rows, rng.integers(dimension, size=n)] = True
+        self.trial = np.where(cross, mutant, x)
+        return self.trial
+
+    def tell(self, values: np.ndarray) -> None:
+        if self.values is None:
+            self.values = values.copy()
+            return
+        better = values <= self.values
+        self.x[better] = self.trial[better]
+        self.values[better] = values[better]

@@ -1,4 +1,4 @@
-"""The flat search: one CMA-ES run over every free parameter per frame (the paper's tracker)."""
+"""The flat search: one stage optimiser run over every free parameter per frame (the paper's tracker)."""
 
 from __future__ import annotations
 
@@ -7,10 +7,11 @@ from collections.abc import Callable
 import numpy as np
 
 from mmocap.errors import MmocapError
-from mmocap.search.base import FrameResult, StageOptimizer, StageProblem, default_population
+from mmocap.search.base import FrameResult, StageOptimizer, StageProblem
+from mmocap.search.stage import run_stage
 
 
-class FrameOptimizer:
+class FlatSearch:
     """One stage over the active pose parameters, one independent run per frame.
 
     Parameters
@@ -25,10 +26,10 @@ class FrameOptimizer:
         Initial step size per parameter.
     evaluations : int
         Exact budget of fitness evaluations per frame.
-    population : int, optional
-        Population size; pycma's default ``4 + 3 ln(D)`` when omitted.
-    optimizer : StageOptimizer, optional
-        The population method (CMA-ES by default).
+    population : int
+        Candidates per generation (:meth:`mmocap.config.TrackerConfig.flat_population`).
+    optimizer : StageOptimizer
+        The population method (``tracker.optimizer``: :func:`mmocap.search.make_optimizer`).
     """
 
     def __init__(
@@ -39,26 +40,21 @@ class FrameOptimizer:
         active: np.ndarray,
         sigma: np.ndarray,
         evaluations: int,
-        population: int | None = None,
-        optimizer: StageOptimizer | None = None,
+        population: int,
+        optimizer: StageOptimizer,
     ):
         self.fitness = fitness
         self.active = np.asarray(active, dtype=bool)
         self.lower = np.asarray(lower, dtype=np.float64)
         self.upper = np.asarray(upper, dtype=np.float64)
         self.sigma = np.asarray(sigma, dtype=np.float64)
-        self.population = population if population is not None else default_population(int(self.active.sum()))
-        if evaluations < self.population:
-            raise MmocapError(
-                f"must be at least the population size ({self.population}), got {evaluations}", source="tracker.evaluations"
-            )
-        if self.population < 2:
-            raise MmocapError(f"must be at least 2, got {self.population}", source="tracker.population")
+        if evaluations < population:
+            raise MmocapError(f"must be at least the population size ({population}), got {evaluations}",
+                              source="tracker.evaluations")  # fmt: skip
+        if population < 2:
+            raise MmocapError(f"must be at least 2, got {population}", source="tracker.population")
+        self.population = int(population)
         self.evaluations = int(evaluations)
-        if optimizer is None:
-            from mmocap.search.cmaes import CmaEs  # imports pycma only when a search is built
-
-            optimizer = CmaEs()
         self.optimizer = optimizer
 
     def optimize(self, start: np.ndarray, seed: int) -> FrameResult:
@@ -67,5 +63,5 @@ class FrameOptimizer:
         start = np.clip(np.asarray(start, dtype=np.float64), self.lower, self.upper)
         problem = StageProblem(self.fitness, start, self.active, self.lower, self.upper, self.sigma, self.evaluations,
                                self.population)  # fmt: skip
-        outcome = self.optimizer.run(problem, rng)
+        outcome = run_stage(self.optimizer, problem, rng)
         return FrameResult(outcome.pose, outcome.fitness, outcome.evaluations, outcome.fitness_seconds, outcome.optimizer_seconds)

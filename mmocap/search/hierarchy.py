@@ -1,7 +1,7 @@
 """The hierarchical search: the body searched part by part, each part a small stage with the rest held.
 
 A *hierarchy* is an ordered list of stages, each a set of joints whose free parameters one stage
-optimiser (CMA-ES by default) searches while every other parameter stays at the best pose so far; its
+optimiser (``tracker.optimizer``) searches while every other parameter stays at the best pose so far; its
 descendants move with it, so only they are rasterised per candidate (``set_static`` of the
 evaluator). The hierarchy can be run in several passes and be followed by a full-body
 refinement; it spends at most ``hierarchy_evaluations`` a frame, the rest of a larger budget
@@ -19,20 +19,30 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from mmocap.config import TrackerConfig, default_population
 from mmocap.errors import MmocapError
-from mmocap.search.base import FrameResult, StageOptimizer, StageProblem, default_population
+from mmocap.search.base import FrameResult, StageOptimizer, StageProblem
+from mmocap.search.stage import run_stage
 from mmocap.skeleton import JOINTS, N_PARAMS
 
-_LEFT_ARM, _RIGHT_ARM = ("LShoulder", "LElbow", "LWrist"), ("RShoulder", "RElbow", "RWrist")
-_LEFT_LEG, _RIGHT_LEG = ("LHip", "LKnee", "LAnkle"), ("RHip", "RKnee", "RAnkle")
+BODY_PARTS: dict[str, tuple[str, ...]] = {
+    "left-arm": ("LShoulder", "LElbow", "LWrist"),
+    "right-arm": ("RShoulder", "RElbow", "RWrist"),
+    "left-leg": ("LHip", "LKnee", "LAnkle"),
+    "right-leg": ("RHip", "RKnee", "RAnkle"),
+    "head": ("Neck",),
+    "left-forearm": ("LElbow", "LWrist"),
+}
+"""Named stages of the built-in hierarchies (and the moving sets ``mmocap bench --moving`` times)."""
 
 BUILTIN_HIERARCHIES: dict[str, tuple[tuple[str, ...], ...]] = {
     # Root and spine; neck; left arm; right arm; left leg; right leg.
-    "6-step": (("Root", "BottomSpine", "UpperSpine"), ("Neck",), _LEFT_ARM, _RIGHT_ARM, _LEFT_LEG, _RIGHT_LEG),
+    "6-step": (("Root", "BottomSpine", "UpperSpine"), BODY_PARTS["head"], BODY_PARTS["left-arm"], BODY_PARTS["right-arm"],
+               BODY_PARTS["left-leg"], BODY_PARTS["right-leg"]),  # fmt: skip
     # The same with the torso in three and each limb's upper and lower part apart.
     "12-step": (
-        ("Root",), ("BottomSpine",), ("UpperSpine",), ("Neck",),
-        ("LShoulder",), ("LElbow", "LWrist"), ("RShoulder",), ("RElbow", "RWrist"),
+        ("Root",), ("BottomSpine",), ("UpperSpine",), BODY_PARTS["head"],
+        ("LShoulder",), BODY_PARTS["left-forearm"], ("RShoulder",), ("RElbow", "RWrist"),
         ("LHip",), ("LKnee", "LAnkle"), ("RHip",), ("RKnee", "RAnkle"),
     ),  # fmt: skip
 }
@@ -112,8 +122,8 @@ def plan_stages(
         spend fewer, larger generations (each costs pycma ~0.5 ms whatever its size).
     hierarchy_evaluations : int, optional
         Most evaluations the hierarchy's stages spend (all passes together); what the budget has
-        beyond it goes to the full-body refinement, whose share becomes at least
-        ``1 - hierarchy_evaluations / (evaluations - 1)``. None: no cap.
+        beyond it goes to the full-body refinement
+        (:meth:`mmocap.config.TrackerConfig.refinement_share`). None: no cap.
 
     Returns
     -------
@@ -158,11 +168,9 @@ def plan_stages(
         shares /= shares.sum()
     if not 0.0 <= refine < 1.0:
         raise MmocapError(f"must be within [0, 1), got {refine}", source="tracker.refine")
-    if hierarchy_evaluations is not None:
-        if hierarchy_evaluations < 1:
-            raise MmocapError(f"must be at least 1, got {hierarchy_evaluations}", source="tracker.hierarchy_evaluations")
-        if evaluations - 1 > hierarchy_evaluations:
-            refine = max(refine, 1.0 - hierarchy_evaluations / (evaluations - 1))
+    if hierarchy_evaluations is not None and hierarchy_evaluations < 1:
+        raise MmocapError(f"must be at least 1, got {hierarchy_evaluations}", source="tracker.hierarchy_evaluations")
+    refine = TrackerConfig.refinement_share(evaluations, refine, hierarchy_evaluations)
     weights = [share * (1.0 - refine) / passes for _ in range(passes) for share in shares]
     if refine > 0:
         weights.append(refine)
@@ -220,11 +228,11 @@ class HierarchicalSearch:
         Initial step size per parameter (times each stage's ``sigma_scale``).
     stages : list of PlannedStage
         From :func:`plan_stages`.
-    optimizer : StageOptimizer, optional
-        CMA-ES by default.
+    optimizer : StageOptimizer
+        The population method of every stage (``tracker.optimizer``: :func:`mmocap.search.make_optimizer`).
     """
 
-    def __init__(self, evaluator, lower, upper, sigma, stages: list[PlannedStage], optimizer: StageOptimizer | None = None):
+    def __init__(self, evaluator, lower, upper, sigma, stages: list[PlannedStage], optimizer: StageOptimizer):
         self.fitness = evaluator.evaluate if hasattr(evaluator, "evaluate") else evaluator
         self._set_static = getattr(evaluator, "set_static", None)
         self._clear_static = getattr(evaluator, "clear_static", None)
@@ -233,12 +241,6 @@ class HierarchicalSearch:
         self.sigma = np.asarray(sigma, dtype=np.float64)
         self.stages = list(stages)
         self.evaluations = 1 + sum(stage.evaluations for stage in self.stages)
-        if optimizer is None:
-            from mmocap.search.cmaes import CmaEs  # imports pycma only when a search is built
-
-            # Active CMA's negative update can drive a variance below zero in the small, flat
-            # stages (a 3-D neck stage whose candidates tie): pycma raises. Plain CMA cannot.
-            optimizer = CmaEs({"CMA_active": False})
         self.optimizer = optimizer
 
     def optimize(self, start: np.ndarray, seed: int) -> FrameResult:
@@ -256,7 +258,7 @@ class HierarchicalSearch:
                 fitness_seconds += time.perf_counter() - t
                 problem = StageProblem(self.fitness, best, stage.active, self.lower, self.upper,
                                        self.sigma * stage.sigma_scale, stage.evaluations, stage.population)  # fmt: skip
-                outcome = self.optimizer.run(problem, rng)
+                outcome = run_stage(self.optimizer, problem, rng)
                 fitness_seconds += outcome.fitness_seconds
                 optimizer_seconds += outcome.optimizer_seconds
                 spent += outcome.evaluations

@@ -12,47 +12,59 @@ from __future__ import annotations
 
 import numpy as np
 
-from mmocap.search.base import StageOutcome, StageProblem
-from mmocap.search.population import Subspace
+from mmocap.config import PsoConfig
+from mmocap.search.stage import Subspace
 
 
 class Pso:
-    """Constriction PSO on one stage: see :class:`mmocap.search.base.StageOptimizer`.
-
-    The swarm is ``problem.population`` particles at rest: the start and the others drawn around
-    it with the step sizes (:meth:`mmocap.search.population.Subspace.around_start`); the last
-    generation moves only as many particles as the budget has evaluations left.
+    """Constriction PSO: see :class:`mmocap.search.base.StageOptimizer`.
 
     Parameters
     ----------
-    chi, c1, c2 : float
-        Constriction factor and the cognitive and social coefficients (0.7298, 2.05, 2.05).
-    velocity : float
-        The velocity limit of each coordinate, in units of its step size.
+    options : PsoConfig
+        ``tracker.pso``: ``chi``, ``c1``, ``c2`` (the constriction factor and the cognitive and
+        social coefficients) and ``velocity`` (each coordinate's velocity limit, in step sizes).
     """
 
-    def __init__(self, chi: float = 0.7298, c1: float = 2.05, c2: float = 2.05, velocity: float = 2.0):
-        self.chi, self.c1, self.c2, self.velocity = float(chi), float(c1), float(c2), float(velocity)
+    def __init__(self, options: PsoConfig):
+        self.chi, self.c1, self.c2, self.velocity = options.chi, options.c1, options.c2, options.velocity
 
-    def run(self, problem: StageProblem, rng: np.random.Generator) -> StageOutcome:
-        space = Subspace(problem)
-        n = problem.population
-        x = space.around_start(n, rng)
-        v = np.zeros_like(x)
-        v_max = self.velocity * space.sigma
-        own_best_x, own_best_f = x.copy(), space.evaluate(x)
-        while space.left > 0:
-            g = own_best_x[np.argmin(own_best_f)]
-            r1, r2 = rng.random((2, n, x.shape[1]))
-            v = self.chi * (v + self.c1 * r1 * (own_best_x - x) + self.c2 * r2 * (g - x))
-            np.clip(v, -v_max, v_max, out=v)
-            x = x + v
-            outside = (x < space.lower) | (x > space.upper)
-            np.clip(x, space.lower, space.upper, out=x)
-            v[outside] = 0.0
-            m = min(n, space.left)
-            values = space.evaluate(x[:m])
-            better = values < own_best_f[:m]
-            own_best_x[:m][better] = x[:m][better]
-            own_best_f[:m][better] = values[better]
-        return space.outcome()
+    def start(self, space: Subspace, rng: np.random.Generator) -> Swarm:
+        return Swarm(self, space, rng)
+
+
+class Swarm:
+    """One stage's swarm: ``problem.population`` particles at rest, the start and the others drawn
+    around it with the step sizes (:meth:`mmocap.search.stage.Subspace.around_start`), which
+    ``ask`` moves a generation at a time."""
+
+    def __init__(self, pso: Pso, space: Subspace, rng: np.random.Generator):
+        self.pso, self.space, self.rng = pso, space, rng
+        self.x = space.around_start(space.problem.population, rng)
+        self.v = np.zeros_like(self.x)
+        self.v_max = pso.velocity * space.sigma
+        self.own_best_x: np.ndarray | None = None
+        self.own_best_f: np.ndarray | None = None
+
+    def ask(self) -> np.ndarray:
+        if self.own_best_f is None:
+            return self.x  # the first generation, not moved yet
+        pso, x = self.pso, self.x
+        g = self.own_best_x[np.argmin(self.own_best_f)]
+        r1, r2 = self.rng.random((2, *x.shape))
+        v = pso.chi * (self.v + pso.c1 * r1 * (self.own_best_x - x) + pso.c2 * r2 * (g - x))
+        np.clip(v, -self.v_max, self.v_max, out=v)
+        x = x + v
+        outside = (x < self.space.lower) | (x > self.space.upper)
+        np.clip(x, self.space.lower, self.space.upper, out=x)
+        v[outside] = 0.0
+        self.x, self.v = x, v
+        return x
+
+    def tell(self, values: np.ndarray) -> None:
+        if self.own_best_f is None:
+            self.own_best_x, self.own_best_f = self.x.copy(), values.copy()
+            return
+        better = values < self.own_best_f
+        self.own_best_x[better] = self.x[better]
+        self.own_best_f[better] = values[better]

@@ -16,7 +16,6 @@ generation by generation, that it sends exactly the candidates that pycma sends.
 
 from __future__ import annotations
 
-import time
 from dataclasses import dataclass
 
 import cma  # imported with the search, not in a frame's time: its import takes most of a second
@@ -24,9 +23,8 @@ import numpy as np
 from cma.utilities.math import Mh
 
 from mmocap.errors import MmocapError
-from mmocap.search.base import StageOutcome, StageProblem
-from mmocap.search.cmaes import _evaluated_options
-from mmocap.search.population import Subspace
+from mmocap.search.cmaes import evaluated_options
+from mmocap.search.stage import Subspace
 
 
 @dataclass(frozen=True)
@@ -48,7 +46,7 @@ class _Constants:
 def _pycma_constants(dimension: int, population: int, active: bool) -> _Constants:
     """Read the constants off a pycma run told once: pycma finalises its negative weights and
     initialises its step-size adaptation in the first ``tell``."""
-    options = dict(_evaluated_options(dimension, population, (("CMA_active", active), ("CMA_diagonal", True))))
+    options = dict(evaluated_options(dimension, population, (("CMA_active", active), ("CMA_diagonal", True))))
     rng = np.random.default_rng(0)
     options["randn"] = lambda *shape: rng.standard_normal(shape)
     es = cma.CMAEvolutionStrategy(np.zeros(dimension), 1.0, options)
@@ -83,61 +81,63 @@ def constants(dimension: int, population: int, active: bool) -> _Constants:
 
 
 class SepCmaEs:
-    """pycma's sep-CMA-ES on one stage, in NumPy: see :class:`mmocap.search.base.StageOptimizer`.
+    """pycma's sep-CMA-ES in NumPy: see :class:`mmocap.search.base.StageOptimizer`.
 
     Parameters
     ----------
     active : bool
-        pycma's ``CMA_active``: negative recombination weights in the variance update.
+        pycma's ``CMA_active``: negative recombination weights in the variance update
+        (:meth:`mmocap.config.CmaesConfig.active_in`).
     """
 
-    def __init__(self, active: bool = True):
+    def __init__(self, active: bool):
         self.active = bool(active)
 
-    def run(self, problem: StageProblem, rng: np.random.Generator) -> StageOutcome:
-        t0 = time.perf_counter()
-        stage = Subspace(problem)
-        population = problem.population
-        n = len(stage.start)
-        k = constants(n, population, self.active)
-        # pycma's state after CMAEvolutionStrategy(start, max(sigma), {"CMA_stds": sigma / max(sigma)}).
-        mean = stage.start.astype(np.float64)
-        sigma = float(stage.sigma.max())
-        scaling = stage.sigma / stage.sigma.max()
-        ps = np.zeros(n)
-        pc = np.zeros(n)
-        cmu_weights = [k.cmu * w for w in k.weights]
-        sqrt_cs = np.sqrt(k.cs * (2 - k.cs))
-        iteration = 0
-        optimizer_seconds = time.perf_counter() - t0
-        while stage.left:
-            t = time.perf_counter()
-            # ask: pycma's GaussStandardConstant sample scaled by its DiagonalDecoding.
-            candidates = mean + sigma * (scaling * rng.standard_normal((population, n)))
-            optimizer_seconds += time.perf_counter() - t
-            if stage.left < population:
-                # The budget is exact: the last partial generation is evaluated but not told.
-                stage.evaluate_clipped(candidates[: stage.left])
-                break
-            values = stage.evaluate_clipped(candidates)
-            t = time.perf_counter()
-            # tell, as pycma 4.6's CMAEvolutionStrategy.tell for these options (its cmean of 1 left out).
-            iteration += 1
-            pop = candidates[np.argsort(values)]
-            mean_old = mean
-            mean = np.dot(k.positive_weights, pop[: k.mu])
-            step = mean - mean_old
-            # cumulative step-size adaptation's path, and the stall of the rank-one update (hsig)
-            ps *= 1 - k.cs
-            ps += sqrt_cs * (step / scaling * (k.mueff**0.5 / sigma))
-            hsig = np.sum(ps**2) / (1 - (1 - k.cs) ** (2 * iteration)) / n - 1 < 1 + 4.0 / (n + 1)
-            c1a = k.c1 * (1 - (1 - hsig**2) * k.cc * (2 - k.cc))
-            pc = (1 - k.cc) * pc + hsig * ((k.cc * (2 - k.cc) * k.mueff) ** 0.5 / sigma) * step / scaling
-            # the diagonal's multiplicative update (pycma's DiagonalDecoding.update)
-            weights = np.log(2) * np.asarray([c1a, *cmu_weights])
-            z2 = np.asarray([pc, *((pop - mean_old) / (sigma * scaling))]) ** 2
-            scaling = scaling * np.exp((np.dot(weights, z2) - sum(weights)) / 2)
-            s = (np.sqrt(np.sum(np.square(ps))) / k.chi_n - 1) * (k.cs / k.damps)
-            sigma *= np.exp(min(max(s, -1), 1))
-            optimizer_seconds += time.perf_counter() - t
-        return StageOutcome(stage.best_pose(), stage.best_f, stage.spent, stage.fitness_seconds, optimizer_seconds)
+    def start(self, space: Subspace, rng: np.random.Generator) -> SepCmaEsState:
+        return SepCmaEsState(self.active, space, rng)
+
+
+class SepCmaEsState:
+    """One stage's sep-CMA-ES: pycma's state after
+    ``CMAEvolutionStrategy(start, max(sigma), {"CMA_stds": sigma / max(sigma), "CMA_diagonal": True})``,
+    with its ask and its tell."""
+
+    def __init__(self, active: bool, space: Subspace, rng: np.random.Generator):
+        self.rng = rng
+        self.population = space.problem.population
+        self.n = n = len(space.start)
+        self.k = k = constants(n, self.population, active)
+        self.mean = space.start.astype(np.float64)
+        self.sigma = float(space.sigma.max())
+        self.scaling = space.sigma / space.sigma.max()
+        self.ps = np.zeros(n)
+        self.pc = np.zeros(n)
+        self.cmu_weights = [k.cmu * w for w in k.weights]
+        self.sqrt_cs = np.sqrt(k.cs * (2 - k.cs))
+        self.iteration = 0
+
+    def ask(self) -> np.ndarray:
+        # pycma's GaussStandardConstant sample scaled by its DiagonalDecoding.
+        self.candidates = self.mean + self.sigma * (self.scaling * self.rng.standard_normal((self.population, self.n)))
+        return self.candidates
+
+    def tell(self, values: np.ndarray) -> None:
+        # As pycma 4.6's CMAEvolutionStrategy.tell for these options (its cmean of 1 left out).
+        k, n, sigma, scaling = self.k, self.n, self.sigma, self.scaling
+        self.iteration += 1
+        pop = self.candidates[np.argsort(values)]
+        mean_old = self.mean
+        self.mean = np.dot(k.positive_weights, pop[: k.mu])
+        step = self.mean - mean_old
+        # cumulative step-size adaptation's path, and the stall of the rank-one update (hsig)
+        self.ps *= 1 - k.cs
+        self.ps += self.sqrt_cs * (step / scaling * (k.mueff**0.5 / sigma))
+        hsig = np.sum(self.ps**2) / (1 - (1 - k.cs) ** (2 * self.iteration)) / n - 1 < 1 + 4.0 / (n + 1)
+        c1a = k.c1 * (1 - (1 - hsig**2) * k.cc * (2 - k.cc))
+        self.pc = (1 - k.cc) * self.pc + hsig * ((k.cc * (2 - k.cc) * k.mueff) ** 0.5 / sigma) * step / scaling
+        # the diagonal's multiplicative update (pycma's DiagonalDecoding.update)
+        weights = np.log(2) * np.asarray([c1a, *self.cmu_weights])
+        z2 = np.asarray([self.pc, *((pop - mean_old) / (sigma * scaling))]) ** 2
+        self.scaling = scaling * np.exp((np.dot(weights, z2) - sum(weights)) / 2)
+        s = (np.sqrt(np.sum(np.square(self.ps))) / k.chi_n - 1) * (k.cs / k.damps)
+        self.sigma = sigma * np.exp(min(max(s, -1), 1))
