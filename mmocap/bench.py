@@ -24,16 +24,6 @@ import numpy as np
 
 from mmocap.errors import MmocapError
 
-PRESETS = (27393, 20544, 13695)
-# Named moving sets for ``--moving``: what one stage of the hierarchical search moves.
-BODY_PARTS = {
-    "left-arm": ("LShoulder", "LElbow", "LWrist"),
-    "right-arm": ("RShoulder", "RElbow", "RWrist"),
-    "left-leg": ("LHip", "LKnee", "LAnkle"),
-    "right-leg": ("RHip", "RKnee", "RAnkle"),
-    "head": ("Neck",),
-    "left-forearm": ("LElbow", "LWrist"),
-}
 # Wall-clock seconds of timed calls per (strategy, body size) beyond which repeats are cut.
 TIME_BUDGET_S = 3.0
 
@@ -81,7 +71,9 @@ class BenchResult:
 
 
 def moving_joints(moving: str) -> tuple[str, ...]:
-    """The joints of a ``--moving`` value: a name of :data:`BODY_PARTS` or comma-separated joint names."""
+    """The joints of a ``--moving`` value: a body part (one stage of the hierarchical search,
+    :data:`mmocap.search.hierarchy.BODY_PARTS`) or comma-separated joint names."""
+    from mmocap.search.hierarchy import BODY_PARTS
     from mmocap.skeleton import JOINTS
 
     if moving in BODY_PARTS:
@@ -195,7 +187,7 @@ def _time_rounds(evaluators: dict, inputs: dict, repeats: int, budget_s: float) 
 
 def run_bench(
     strategies: Sequence[str],
-    vertices: Sequence[int] = PRESETS,
+    vertices: Sequence[int] | None = None,
     width: int = 640,
     height: int = 480,
     n_cameras: int = 7,
@@ -212,8 +204,8 @@ def run_bench(
     ----------
     strategies : sequence of str
         Names from ``mmocap.kernels.BENCH_STRATEGIES``.
-    vertices : sequence of int
-        Body sizes (the paper's 27,393, 20,544 and 13,695 by default).
+    vertices : sequence of int, optional
+        Body sizes; the paper's three (:data:`mmocap.body.VERTEX_PRESETS`) when omitted.
     width, height, n_cameras, population : int
         Image size, cameras (of the HumanEva-like rig) and poses per ``evaluate`` call.
     repeats : int
@@ -233,7 +225,10 @@ def run_bench(
     """
     from threadpoolctl import threadpool_limits
 
+    from mmocap.body import VERTEX_PRESETS
     from mmocap.kernels import BENCH_STRATEGIES, GPU_STRATEGIES, check_strategy, make_evaluator
+
+    vertices = tuple(VERTEX_PRESETS.values()) if vertices is None else vertices
 
     strategies = [check_strategy(name, BENCH_STRATEGIES) for name in strategies]
     if not strategies:

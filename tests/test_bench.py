@@ -199,3 +199,52 @@ def test_bench_json_on_a_full_disk_is_one_error_and_no_file(tmp_path):
         run = CliRunner().invoke(app, args)
     assert isinstance(run.exception, MmocapError) and str(run.exception) == f"{out}: cannot write: File too large"
     assert sorted(p.name for p in tmp_path.iterdir()) == ["warm.json"]
+
+
+def test_moving_sets_are_the_hierarchys_body_parts_or_joint_names():
+    from mmocap.bench import moving_joints
+    from mmocap.search.hierarchy import BODY_PARTS
+
+    assert {part: moving_joints(part) for part in BODY_PARTS} == BODY_PARTS
+    assert moving_joints("left-arm") == ("LShoulder", "LElbow", "LWrist")
+    assert moving_joints(" RKnee, RAnkle ") == ("RKnee", "RAnkle")
+    with pytest.raises(MmocapError, match="unknown body part or joint LToe; parts are left-arm, ") as error:
+        moving_joints("LKnee,LToe")
+    assert error.value.source == "--moving"
+
+
+def test_the_paper_presets_are_timed_when_no_size_is_given(monkeypatch):
+    from mmocap import bench as bench_module
+
+    _fake_strategies(monkeypatch, {"numpy": [0.01]})
+    built = []
+
+    def tiny(n_vertices, width, height, n_cameras, population, seed):
+        built.append(n_vertices)
+        body, cameras, masks, poses = tiny_scene(width=width, height=height, n_poses=population, seed=seed)
+        return body, cameras[:n_cameras], masks[:n_cameras], poses
+
+    monkeypatch.setattr(bench_module, "bench_scene", tiny)
+    result = run_bench(["numpy"], width=64, height=48, n_cameras=1, population=2, repeats=1)
+    assert built == [27393, 20544, 13695] == result.settings["vertices"]
+    monkeypatch.setattr(bench_module, "run_bench", lambda names, sizes, **options: built.append(sizes) or result)
+    app = typer.Typer()
+    app.command()(bench)
+    run = CliRunner().invoke(app, ["-s", "numpy", "--vertices", "13k"])
+    assert run.exit_code == 0, run.output
+    run = CliRunner().invoke(app, ["-s", "numpy"])
+    assert run.exit_code == 0, run.output
+    assert built[-2:] == [[13695], [27393, 20544, 13695]]
+
+
+def test_a_moving_body_part_gets_its_rows_over_a_static_rest_of_the_body():
+    tiny = dict(TINY, vertices=(600,))
+    result = run_bench(["numpy", "simd"], moving=["left-arm"], **tiny)
+    assert [(row.strategy, row.moving) for row in result.rows] == [
+        ("numpy", None), ("simd", None), ("numpy", "left-arm"), ("simd", "left-arm")
+    ]  # fmt: skip
+    assert result.settings["moving"] == {"left-arm": ["LShoulder", "LElbow", "LWrist"]}
+    assert result.row("numpy", 600, "left-arm").speedup_vs_numpy == 1.0
+    assert "| simd, left-arm moving |" in to_table(result)
+    with pytest.raises(MmocapError, match="opencv-triangles has no static part"):
+        run_bench(["numpy", "opencv-triangles"], moving=["head"], **tiny)

@@ -37,8 +37,8 @@ def bench(
     import json as json_module
 
     from mmocap import atomic
-    from mmocap.bench import PRESETS, moving_joints, run_bench, to_json, to_table
-    from mmocap.body import resolve_vertex_count
+    from mmocap.bench import moving_joints, run_bench, to_json, to_table
+    from mmocap.body import VERTEX_PRESETS, resolve_vertex_count
     from mmocap.kernels import BENCH_STRATEGIES, GPU_STRATEGIES, STRATEGIES, check_strategy
 
     if json is not None:  # refuse an unusable path before the timings, not after
@@ -49,7 +49,7 @@ def bench(
         names = [name for name in BENCH_STRATEGIES if name not in GPU_STRATEGIES]
         if _gpu_present():
             names += list(GPU_STRATEGIES)
-    sizes = [resolve_vertex_count(int(v) if v.strip().isdigit() else v.strip()) for v in vertices] or list(PRESETS)
+    sizes = [resolve_vertex_count(int(v) if v.strip().isdigit() else v.strip()) for v in vertices] or [*VERTEX_PRESETS.values()]
     parts = [moving_joints(part) and part for part in moving]  # checked before any timing
     if parts and not strategy:
         names = [name for name in names if name in STRATEGIES]  # the peer has no static part to hold
