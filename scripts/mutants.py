@@ -50,7 +50,9 @@ class Mutant:
     ``path`` may list files the code may have moved between, ``"a.py|b.py"``: the one holding
     ``old`` is mutated.
     ``tests`` are pytest arguments (files, node ids, ``-k`` expressions); ``must_kill`` marks the
-    bugs of issue 16's table, which the suite must catch (a survivor makes the exit status 1).
+    bugs the suite must catch (a survivor makes the exit status 1): the fitness (Eq. 6) and error
+    (Eq. 8) arithmetic, the SIMD count box, a torn resume, the constant-velocity start, the HumanEva
+    knee, the joint rotation, CMA-ES's step sizes and the recommendation's tie-break.
     """
 
     name: str
@@ -77,7 +79,7 @@ TRACK = "mmocap/track.py|mmocap/run_folder.py"
 T_HE = ["tests/test_datasets_humaneva.py"]
 
 MUTANTS: tuple[Mutant, ...] = (
-    # -- issue 16's table: all must be killed ------------------------------------------------
+    # -- the bugs the suite must catch: all must be killed ------------------------------------
     _m("eq6-model-empty-zero", KB, "(model - overlap) / (2 * model), 0.5)", "(model - overlap) / (2 * model), 0.0)",
        T_BASE, "Eq. 6: a model out of view (|M| = 0) costs 0 instead of 0.5", True),
     _m("eq6-mask-empty-zero", KB, "(foreground - overlap) / (2 * foreground), 0.5)",
@@ -104,7 +106,7 @@ MUTANTS: tuple[Mutant, ...] = (
     _m("frame-F-R-F", "mmocap/skeleton.py", "_matmul3(tmp, frame.T, rot)", "_matmul3(tmp, frame, rot)",
        ["tests/test_skeleton.py"], "joint rotation F R F instead of F R F^T", True),
     _m("one-step-size", "mmocap/search/cmaes.py", "CMA_stds=sigma / sigma.max(),", "CMA_stds=None,",
-       ["tests/test_optimize.py", "tests/test_search.py"], "CMA-ES: one step size for metres and radians", True),
+       ["tests/test_search_stage.py", "-k", "cmaes"], "CMA-ES: one step size for metres and radians", True),
     _m("tie-to-slower", "mmocap/report.py", "(float(np.hypot(*scaled[i])), points[i, 0])",
        "(float(np.hypot(*scaled[i])), -points[i, 0])", ["tests/test_report.py"],
        "recommendation: a tie goes to the slower configuration", True),
@@ -145,13 +147,14 @@ MUTANTS: tuple[Mutant, ...] = (
        "g[r, 3] = gp[r, 3] + offsets[j, r]", ["tests/test_skeleton.py"], "forward kinematics: offsets not rotated by the parent"),
     _m("limits-in-degrees", "mmocap/skeleton.py", "np.radians(lo), np.radians(hi)", "lo, hi", ["tests/test_skeleton.py"],
        "joint limits read as radians (the YAML holds degrees)"),
-    _m("bounds-not-clipped", "mmocap/search/cmaes.py", "inside = np.clip(raw, lower, upper)", "inside = raw",
-       ["tests/test_optimize.py"], "CMA-ES candidates evaluated outside the joint limits"),
-    _m("best-unclipped", "mmocap/search/cmaes.py", "best_f, best_x = float(values[i]), inside[i].copy()",
-       "best_f, best_x = float(values[i]), raw[i].copy()", ["tests/test_optimize.py"],
-       "the frame's best pose is the candidate before clipping into the limits"),
-    _m("budget-remainder-skipped", "mmocap/search/cmaes.py", "        if remainder:\n", "        if False:\n",
-       ["tests/test_optimize.py"], "the last partial generation is not evaluated (budget not spent exactly)"),
+    _m("bounds-not-clipped", "mmocap/search/stage.py", "inside = np.clip(raw, self.lower, self.upper)", "inside = raw",
+       ["tests/test_search_stage.py"], "candidates (CMA-ES's samples) evaluated outside the joint limits"),
+    _m("best-unclipped", "mmocap/search/stage.py", "self.best_x = float(values[i]), inside[i].copy()",
+       "self.best_x = float(values[i]), raw[i].copy()", ["tests/test_search_stage.py"],
+       "a stage's best pose is the candidate before clipping into the limits"),
+    _m("budget-remainder-skipped", "mmocap/search/stage.py", "        values = space.evaluate(candidates[: space.left])\n",
+       "        if len(candidates) > space.left:\n            break\n        values = space.evaluate(candidates)\n",
+       ["tests/test_search_stage.py"], "the last partial generation is not evaluated (budget not spent exactly)"),
     _m("friedman-ranks-reversed", "mmocap/report.py", "rankdata(values, axis=1)", "rankdata(-values, axis=1)",
        ["tests/test_report.py"], "Friedman: the highest error ranks first"),
     _m("pareto-equal-dominates", "mmocap/report.py", "np.all(q <= p) and np.any(q < p)", "np.all(q <= p)",
