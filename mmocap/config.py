@@ -135,7 +135,10 @@ class StageConfig(_Strict):
         None, gt=0, le=1, description="share of each pass's budget; null for all stages: by free parameters"
     )
     sigma_scale: float = Field(1.0, gt=0, description="factor on the initial step sizes")
-    population: int | None = Field(None, ge=2, description="CMA-ES population; null: pycma's default for its dimension")
+    population: int | None = Field(
+        None, ge=2, description="the stage's population; null: tracker.stage_population (pycma's default for the stage's "
+        "dimension when that is null too)"
+    )
 
 
 class PsoConfig(_Strict):
@@ -269,7 +272,7 @@ class TrackerConfig(_Strict):
     )
     stage_population: int | None = Field(
         20, ge=2, description="hierarchical search: population of stages that give none, cut to a small stage's "
-        "budget but not below pycma's default; null: pycma's default for each stage's dimension (docs/tracking.md)"
+        "budget (not below 2); null: pycma's default for each stage's dimension (docs/tracking.md)"
     )
     passes: int = Field(1, ge=1, le=10, description="hierarchical search: times the hierarchy is run per frame")
     refine: float = Field(0.0, ge=0, lt=1, description="hierarchical search: budget share of a last full-body stage")

@@ -9,10 +9,10 @@ from helpers.search import LIMITS, OPTIMIZER_CONFIGS, counting, optimizer
 from scenes import tiny_scene
 
 from mmocap import skeleton
-from mmocap.config import TrackerConfig, load_track_config
+from mmocap.config import StageConfig, TrackerConfig, load_track_config
 from mmocap.errors import MmocapError
 from mmocap.kernels import make_evaluator
-from mmocap.search import HierarchicalSearch, StageSpec, make_plan, make_search, plan_stages
+from mmocap.search import HierarchicalSearch, make_plan, make_search, plan_stages
 from mmocap.search.hierarchy import BODY_PARTS, BUILTIN_HIERARCHIES, builtin_stages, joint_parameters
 
 MASK = skeleton.DEFAULT_DOF_MASK
@@ -45,10 +45,10 @@ def test_stage_parameters_are_the_joints_rotations_and_the_translation_with_the_
 @pytest.mark.parametrize(
     "stages,message",
     [
-        ((StageSpec(("Root",)), StageSpec(("LHand",))), "stage 2: unknown joint 'LHand'"),
-        ((StageSpec(("Root", "Neck")), StageSpec(("Neck",))), "Neck is in stages 1 and 2"),
-        ((StageSpec(("Root",), share=0.5), StageSpec(("Neck",), share=0.3)), "add up to 1"),
-        ((StageSpec(("Root",), share=0.5), StageSpec(("Neck",))), "every stage or to none"),
+        ((StageConfig(joints=["Root"]), StageConfig(joints=["LHand"])), "stage 2: unknown joint 'LHand'"),
+        ((StageConfig(joints=["Root", "Neck"]), StageConfig(joints=["Neck"])), "Neck is in stages 1 and 2"),
+        ((StageConfig(joints=["Root"], share=0.5), StageConfig(joints=["Neck"], share=0.3)), "add up to 1"),
+        ((StageConfig(joints=["Root"], share=0.5), StageConfig(joints=["Neck"])), "every stage or to none"),
         ((), "at least one stage"),
     ],
 )

@@ -12,25 +12,23 @@ from typing import get_args
 
 import numpy as np
 
-from mmocap.config import TrackerConfig
+from mmocap.config import StageConfig, TrackerConfig
 from mmocap.search.base import AskTell, FrameResult, StageOptimizer, StageOutcome, StageProblem
 from mmocap.search.flat import FlatSearch
-from mmocap.search.hierarchy import HierarchicalSearch, StageSpec, builtin_stages, plan_stages
+from mmocap.search.hierarchy import HierarchicalSearch, builtin_stages, plan_stages
 from mmocap.search.stage import Subspace, run_stage
 
 SEARCHES: tuple[str, ...] = get_args(TrackerConfig.model_fields["search"].annotation)
 OPTIMIZERS: tuple[str, ...] = get_args(TrackerConfig.model_fields["optimizer"].annotation)
 
 __all__ = ["OPTIMIZERS", "SEARCHES", "AskTell", "FlatSearch", "FrameResult", "HierarchicalSearch", "StageOptimizer",
-           "StageOutcome", "StageProblem", "StageSpec", "Subspace", "cmaes_optimizer", "make_optimizer", "make_plan",
-           "make_search", "run_stage", "stage_specs"]  # fmt: skip
+           "StageOutcome", "StageProblem", "Subspace", "cmaes_optimizer", "hierarchy_stages", "make_optimizer", "make_plan",
+           "make_search", "plan_stages", "run_stage"]  # fmt: skip
 
 
-def stage_specs(hierarchy) -> tuple[StageSpec, ...]:
-    """``tracker.hierarchy`` (a built-in name or a sequence of stage configs) as StageSpecs."""
-    if isinstance(hierarchy, str):
-        return builtin_stages(hierarchy)
-    return tuple(StageSpec(tuple(s.joints), s.share, s.sigma_scale, s.population) for s in hierarchy)
+def hierarchy_stages(hierarchy: str | tuple[StageConfig, ...]) -> tuple[StageConfig, ...]:
+    """The stages of ``tracker.hierarchy``: a built-in hierarchy's by its name, or the stages given."""
+    return builtin_stages(hierarchy) if isinstance(hierarchy, str) else tuple(hierarchy)
 
 
 def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.ndarray, dof_mask: np.ndarray):
@@ -78,5 +76,5 @@ def make_plan(tracker: TrackerConfig, dof_mask: np.ndarray | None = None) -> lis
     from mmocap.skeleton import DEFAULT_DOF_MASK
 
     mask = DEFAULT_DOF_MASK if dof_mask is None else dof_mask
-    return plan_stages(stage_specs(tracker.hierarchy), tracker.evaluations, mask, tracker.passes, tracker.refine,
+    return plan_stages(hierarchy_stages(tracker.hierarchy), tracker.evaluations, mask, tracker.passes, tracker.refine,
                        tracker.population, tracker.stage_population, tracker.hierarchy_evaluations)  # fmt: skip

@@ -19,7 +19,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from mmocap.config import TrackerConfig, default_population
+from mmocap.config import StageConfig, TrackerConfig, default_population
 from mmocap.errors import MmocapError
 from mmocap.search.base import FrameResult, StageOptimizer, StageProblem
 from mmocap.search.stage import run_stage
@@ -49,17 +49,6 @@ BUILTIN_HIERARCHIES: dict[str, tuple[tuple[str, ...], ...]] = {
 
 
 @dataclass(frozen=True)
-class StageSpec:
-    """One stage as configured: joint names, share of a pass (None: by free parameters),
-    step-size factor and population (None: pycma's default for its dimension)."""
-
-    joints: tuple[str, ...]
-    share: float | None = None
-    sigma_scale: float = 1.0
-    population: int | None = None
-
-
-@dataclass(frozen=True)
 class PlannedStage:
     """A stage ready to run: joint indices, searched parameters (51,) bool, budget, population, step factor."""
 
@@ -81,16 +70,18 @@ def joint_parameters(joints) -> np.ndarray:
     return mask
 
 
-def builtin_stages(name: str) -> tuple[StageSpec, ...]:
-    """The stages of a built-in hierarchy; MmocapError naming ``tracker.hierarchy`` if unknown."""
+def builtin_stages(name: str) -> tuple[StageConfig, ...]:
+    """The stages of a built-in hierarchy, each with the config's defaults (a share by free
+    parameters, the step sizes as they are, ``tracker.stage_population``); MmocapError naming
+    ``tracker.hierarchy`` if unknown."""
     if name not in BUILTIN_HIERARCHIES:
         raise MmocapError(f"unknown hierarchy {name!r}; built-ins are {', '.join(BUILTIN_HIERARCHIES)}, or give a list of stages",
                           source="tracker.hierarchy")  # fmt: skip
-    return tuple(StageSpec(joints) for joints in BUILTIN_HIERARCHIES[name])
+    return tuple(StageConfig(joints=list(joints)) for joints in BUILTIN_HIERARCHIES[name])
 
 
 def plan_stages(
-    stages: tuple[StageSpec, ...],
+    stages: tuple[StageConfig, ...],
     evaluations: int,
     dof_mask: np.ndarray,
     passes: int = 1,
@@ -103,8 +94,8 @@ def plan_stages(
 
     Parameters
     ----------
-    stages : tuple of StageSpec
-        One pass, in order.
+    stages : tuple of StageConfig
+        One pass, in order (``tracker.hierarchy``'s stages, or :func:`builtin_stages`).
     evaluations : int
         The frame's budget; one evaluation goes to the start pose.
     dof_mask : (51,) bool

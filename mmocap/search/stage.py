@@ -107,6 +107,15 @@ def run_stage(optimizer: StageOptimizer, problem: StageProblem, rng: np.random.G
     what is left is cut to its first candidates, and the last generation, cut or not, is not told
     (nothing would use what it teaches; CMA-ES could not learn from a cut one).
 
+    Parameters
+    ----------
+    optimizer : StageOptimizer
+        The population method, e.g. :func:`mmocap.search.make_optimizer` of a tracker config.
+    problem : StageProblem
+        The stage: fitness, start, active parameters, bounds, step sizes, budget and population.
+    rng : numpy.random.Generator
+        The only source of randomness.
+
     Returns
     -------
     StageOutcome
