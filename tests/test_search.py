@@ -10,7 +10,7 @@ import pytest
 import yaml
 from helpers.search import LIMITS, MASK
 
-from mmocap.config import ApfConfig, DeConfig, PsoConfig, TrackerConfig, load_track_config
+from mmocap.config import TrackerConfig, load_track_config
 from mmocap.errors import MmocapError
 from mmocap.run_folder import config_digest
 from mmocap.search import OPTIMIZERS, SEARCHES, FlatSearch, HierarchicalSearch, make_optimizer, make_search
@@ -56,10 +56,13 @@ def test_the_flat_population_is_the_configs_or_pycmas_default(population, expect
     assert make_search(config, _Evaluator(), LIMITS.lower, LIMITS.upper, fewer).population == (20 if population else 12)
 
 
-def test_the_numpy_optimizers_take_the_configs_defaults():
-    assert (Pso(PsoConfig()).chi, Pso(PsoConfig()).velocity) == (0.7298, 2.0)
-    assert (De(DeConfig()).f, De(DeConfig()).cr) == (0.5, 0.9)
-    assert (Apf(ApfConfig()).layers, Apf(ApfConfig()).survival) == (10, 0.5)
+def test_the_numpy_optimizers_get_the_published_constants_from_the_configs_defaults():
+    def built(name):
+        return make_optimizer(TrackerConfig(optimizer=name))
+
+    assert (built("pso").chi, built("pso").c1, built("pso").c2) == (0.7298, 2.05, 2.05)  # Clerc & Kennedy 2002
+    assert (built("de").f, built("de").cr) == (0.5, 0.9)  # Storn & Price 1997
+    assert (built("apf").layers, built("apf").survival) == (10, 0.5)  # Deutscher & Reid 2005
 
 
 @pytest.mark.parametrize("search", ["flat", "hierarchical"])
