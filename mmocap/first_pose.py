@@ -121,11 +121,13 @@ def keypoint_start(body, sequence, points: np.ndarray, index: int) -> np.ndarray
     return fit_pose_to_joints(body, joints[nearest])
 
 
-def visual_hull(masks: np.ndarray, cameras, step: float = HULL_STEP, misses: int = HULL_MISSES) -> np.ndarray:
+def visual_hull(masks: np.ndarray, cameras, step: float = HULL_STEP, misses: int = HULL_MISSES,
+                distort: bool = False) -> np.ndarray:
     """``(N, 3)`` grid points (metres) that fall inside the silhouette of all but ``misses`` cameras.
 
     The grid spans the cameras' footprint on the floor (their centres' bounding box) from the floor
-    to 2.2 m; ``masks (C, H, W) bool`` are undistorted (the pinhole ``cameras``).
+    to 2.2 m; ``masks (C, H, W) bool`` are undistorted (the pinhole ``cameras``), or raw with
+    ``distort`` (the points then projected through the lenses).
     """
     centres = np.array([cam.center for cam in cameras])
     lo, hi = centres[:, :2].min(axis=0), centres[:, :2].max(axis=0)
@@ -133,7 +135,7 @@ def visual_hull(masks: np.ndarray, cameras, step: float = HULL_STEP, misses: int
     grid = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1).reshape(-1, 3)
     inside = np.zeros(len(grid), dtype=np.int64)
     for mask, cam in zip(masks, cameras):
-        uv = cam.project(grid, distort=False)
+        uv = cam.project(grid, distort=distort)
         with np.errstate(invalid="ignore"):
             cols, rows = np.floor(uv[:, 0] + 0.5), np.floor(uv[:, 1] + 0.5)
             seen = (cols >= 0) & (cols < cam.width) & (rows >= 0) & (rows < cam.height)

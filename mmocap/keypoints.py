@@ -290,7 +290,7 @@ def max_error_px(rig) -> float:
 # -- the subject -----------------------------------------------------------------------------------
 
 
-def _swap_table(names: tuple[str, ...]) -> np.ndarray:
+def swap_table(names: tuple[str, ...]) -> np.ndarray:
     """Index permutation that swaps every left keypoint with its right one."""
     order = np.arange(len(names))
     for i, name in enumerate(names):
@@ -353,7 +353,7 @@ def triangulate_subject(keypoints: Keypoints, rig) -> tuple[np.ndarray, np.ndarr
     cameras = list(rig)
     names = keypoints.names
     anchors = np.array([names.index(n) for n in _ANCHORS if n in names])
-    swap = _swap_table(names)
+    swap = swap_table(names)
     limit = max_error_px(rig)
     n_frames, n_keys = len(keypoints.people), len(names)
     points = np.full((n_frames, n_keys, 3), np.nan)

@@ -13,15 +13,21 @@ their surroundings. The prior:
   filled, a disc at the head), drawn as thick as a limb and dilated by a tenth of the person's
   height for clothing, hair and blur. Bystanders are detected people too, so they are left out of
   the background as well;
-- without keypoints: a first model fitted to all sampled frames finds what moves; each frame's
-  foreground components, their convex hull filled (a standing trunk lies between moving arms and
-  legs) and dilated, are the prior of a second fit; :data:`HULL_PASSES` such rounds.
+- without keypoints: a first model fitted to all sampled frames finds what moves (a person who
+  stays is in that model's background, but their arms or steps are not); the visual hull of each
+  frame's foreground (:func:`mmocap.first_pose.visual_hull`) places the person on the floor, and a
+  standing cylinder there (:data:`CYLINDER_RADIUS`, up to :data:`CYLINDER_HEIGHT`), seen by each
+  camera, is the prior of a second fit; :data:`HULL_PASSES` such rounds. A frame whose hull is
+  empty takes the place of the nearest frame that has one; a recording where the person never
+  moves at all leaves no cue, and is then fitted as if the person were background.
 
 An empty-scene image (``background/<camera>.png`` in a recording) replaces the estimate of the
 mean but not of the noise, which comes from the recording the same way.
 """
 
 from __future__ import annotations
+
+import threading
 
 import cv2
 import numpy as np
@@ -42,8 +48,10 @@ _HEAD = ("Head", "Nose", "LEar", "REar", "LEye", "REye")
 LIMB_WIDTH, MARGIN = 0.09, 0.10
 #: Rounds of the keypoint-free prior.
 HULL_PASSES = 2
-#: Foreground components smaller than this share of the image are noise, not a person.
-MIN_PERSON_AREA = 0.002
+#: The keypoint-free prior's standing cylinder: radius and height (metres).
+CYLINDER_RADIUS, CYLINDER_HEIGHT = 0.55, 2.2
+#: Grid step (metres) of the keypoint-free prior's visual hull: coarse, it only places the person.
+LOCATION_STEP = 0.1
 
 
 def person_prior(people: np.ndarray, names: tuple[str, ...], shape: tuple[int, int], margin: float = MARGIN) -> np.ndarray:
@@ -80,16 +88,38 @@ def person_prior(people: np.ndarray, names: tuple[str, ...], shape: tuple[int, i
     return cv2.dilate(prior, kernel).astype(bool)
 
 
-def hull_prior(mask: np.ndarray, margin: int) -> np.ndarray:
-    """``(H, W) bool``: the filled convex hull of each large foreground component of ``mask``, dilated by ``margin``."""
-    count, labels, stats, _ = cv2.connectedComponentsWithStats(mask.astype(np.uint8), connectivity=8)
-    prior = np.zeros(mask.shape, np.uint8)
-    large = [k for k in range(1, count) if stats[k, cv2.CC_STAT_AREA] >= MIN_PERSON_AREA * mask.size]
-    if large:
-        points = np.argwhere(np.isin(labels, large))[:, ::-1].astype(np.int32)
-        cv2.fillConvexPoly(prior, cv2.convexHull(points), 1)
-    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * margin + 1, 2 * margin + 1))
-    return cv2.dilate(prior, kernel).astype(bool)
+def cylinder_prior(centre: np.ndarray, camera, shape: tuple[int, int]) -> np.ndarray:
+    """``(H, W) bool``: a standing cylinder at ``centre (2,)`` on the floor (metres), as ``camera`` sees
+    it through its lens (the convex hull of points on its surface)."""
+    angles = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
+    heights = np.linspace(0.0, CYLINDER_HEIGHT, 8)
+    ring = np.stack([centre[0] + CYLINDER_RADIUS * np.cos(angles), centre[1] + CYLINDER_RADIUS * np.sin(angles)], axis=1)
+    points = np.concatenate([np.column_stack([ring, np.full(len(ring), z)]) for z in heights])
+    uv = camera.project(points)
+    uv = uv[np.all(np.isfinite(uv), axis=1)]
+    prior = np.zeros(shape, np.uint8)
+    if len(uv) >= 3:
+        clipped = np.clip(np.round(uv), -4 * max(shape), 4 * max(shape)).astype(np.int32)
+        cv2.fillConvexPoly(prior, cv2.convexHull(clipped), 1)
+    return prior.astype(bool)
+
+
+def person_locations(masks: np.ndarray, cameras) -> np.ndarray | None:
+    """``(N, 2)`` the person's place on the floor (metres) in each of N frames, from the raw-image
+    masks ``(N, C, H, W)`` of every camera: the centre of their visual hull, or that of the nearest
+    frame that has one; None when no frame has one."""
+    from mmocap.first_pose import visual_hull
+
+    centres = np.full((len(masks), 2), np.nan)
+    for n, frame_masks in enumerate(masks):
+        points = visual_hull(frame_masks, cameras, step=LOCATION_STEP, misses=max(1, len(cameras) // 3), distort=True)
+        if len(points):
+            centres[n] = np.median(points[:, :2], axis=0)
+    known = np.flatnonzero(np.isfinite(centres[:, 0]))
+    if len(known) == 0:
+        return None
+    nearest = known[np.argmin(np.abs(np.arange(len(masks))[:, None] - known[None]), axis=1)]
+    return centres[nearest]
 
 
 def sample_frames(sequence, camera: int, count: int) -> tuple[np.ndarray, np.ndarray]:
@@ -131,7 +161,6 @@ def background_frames(sequence, camera: int, settings) -> tuple[np.ndarray, np.n
     frames : (N, H, W[, 3]) uint8
     exclude : (N, H, W) bool
     """
-    from mmocap.background import HorprasertModel
 
     numbers, frames = sample_frames(sequence, camera, settings.background_frames)
     if len(frames) < 5:
@@ -146,12 +175,40 @@ def background_frames(sequence, camera: int, settings) -> tuple[np.ndarray, np.n
         exclude = np.stack([person_prior(keypoints.people[int(n) - int(sequence.frames[0])][camera], keypoints.names, shape)
                             for n in numbers])
     else:
-        exclude = np.zeros((len(numbers),) + shape, dtype=bool)
-        margin = max(2, int(round(0.03 * max(shape))))
-        for _ in range(HULL_PASSES):
-            model = HorprasertModel.fit(frames, settings.detection_rate, exclude=_padded(exclude, len(frames)))
-            exclude = np.stack([hull_prior(_opened(model.classify(frame)), margin) for frame in frames[: len(numbers)]])
+        exclude = _cylinder_exclusion(sequence, camera, numbers, settings)
     return frames, _padded(exclude, len(frames))
+
+
+def _cylinder_exclusion(sequence, camera: int, numbers: np.ndarray, settings) -> np.ndarray:
+    """The keypoint-free prior of one camera's sampled frames (the module docstring): every camera's
+    frames are needed, since the person is placed by the visual hull of all of them; computed once
+    per sequence and settings (the cameras' extractors are fitted on threads at once)."""
+    key = ("cylinder prior", settings.background_frames, settings.detection_rate)
+    lock = sequence.__dict__.setdefault("_plate_lock", threading.Lock())
+    with lock:
+        known = sequence.__dict__.setdefault("_plate_priors", {})
+        if key not in known:
+            known[key] = _all_cylinder_exclusions(sequence, settings)
+    return known[key][camera]
+
+
+def _all_cylinder_exclusions(sequence, settings) -> list[np.ndarray]:
+    from mmocap.background import HorprasertModel
+
+    cameras = list(sequence.rig)
+    samples = [sample_frames(sequence, c, settings.background_frames)[1] for c in range(len(cameras))]
+    excludes = [np.zeros(frames.shape[:3], dtype=bool) for frames in samples]
+    for _ in range(HULL_PASSES):
+        masks = []
+        for frames, exclude in zip(samples, excludes):
+            model = HorprasertModel.fit(frames, settings.detection_rate, exclude=exclude)
+            masks.append([_opened(model.classify(frame)) for frame in frames])
+        centres = person_locations(np.array(masks).transpose(1, 0, 2, 3), cameras)
+        if centres is None:
+            break
+        excludes = [np.stack([cylinder_prior(centre, cam, frames.shape[1:3]) for centre in centres])
+                    for cam, frames in zip(cameras, samples)]
+    return excludes
 
 
 def _padded(exclude: np.ndarray, count: int) -> np.ndarray:

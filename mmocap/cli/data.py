@@ -28,6 +28,11 @@ def synth(
     bvh: Annotated[Path | None, typer.Option(help="Play this BVH file instead of the built-in motion.")] = None,
     force: Annotated[bool, typer.Option(help="Regenerate complete sequences too (wipes a subject folder synth made with "
                                         "another seed; never one holding other files).")] = False,
+    recording: Annotated[bool, typer.Option(
+        help="Also write each sequence as a recording folder, ROOT/recordings/NAME: videos, calibration, no plate, "
+        "ground truth kept aside for scoring (track it with --set sequence.source=recording).")] = False,
+    keypoints: Annotated[bool, typer.Option(help="With --recording: simulated 2-D keypoints in pose/.")] = True,
+    keypoint_noise: Annotated[float, typer.Option(min=0.0, help="With --recording: keypoint noise, pixels.")] = 2.0,
 ) -> None:
     """Render synthetic HumanEva-I-like sequences with ground truth (skips the complete ones)."""
     names = list(name) if name else list(BUILTIN_SEQUENCES)
@@ -42,6 +47,14 @@ def synth(
     for sequence in names:
         out = synthetic.ensure_sequence(sequence, root, short, frames=frames, seed=seed, bvh=bvh, force=force, progress=True)
         typer.echo(f"{sequence}: {out / sequence.split('_')[0]}")
+        if recording:
+            from mmocap.datasets.humaneva import open_sequence
+            from mmocap.datasets.synthetic_recording import write_recording
+
+            subject, action = sequence.split("_")
+            folder = write_recording(open_sequence(out, subject, action, 1), out / "recordings" / sequence,
+                                     keypoints=keypoints, noise_px=keypoint_noise, seed=seed)
+            typer.echo(f"{sequence} as a recording: {folder}")
 
 
 def data_list(
