@@ -39,17 +39,12 @@ from mmocap.config import (
     pose_relevant,
 )
 from mmocap.errors import MmocapError
+from mmocap.runs_columns import RUNS_COLUMNS
 from mmocap.sweep_progress import TimeLeft, progress_bar, run_cost
 from mmocap.sweep_spec import SWEEP_FORMAT, Sweep, SweepRun, extra_columns, merge_sections, pop_dotted, varied_keys
 
 SCHEDULER_TIMEOUT = "20s"
 """How long ``--scheduler`` tries to connect before the sweep gives up (and writes nothing)."""
-RUNS_COLUMNS = (
-    "sequence", "vertices", "evaluations", "strategy", "seed", "frames", "mean_error_mm",
-    "eval_ms_per_frame", "frame_ms_per_frame", "fps", "status", "run_folder", "message",
-)  # fmt: skip
-"""runs.csv columns: the standard ones (docs/architecture.md, "Run outputs"), then the run folder
-(relative to the sweep folder) and, for a failed run, its error's one line."""
 TIMING_COLUMNS = ("eval_ms_per_frame", "frame_ms_per_frame", "fps")
 """The runs.csv columns that differ between two executions of the same sweep."""
 @dataclass(frozen=True)

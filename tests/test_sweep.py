@@ -149,8 +149,7 @@ def test_other_grid_keys_get_columns_and_separate_report_configurations(tmp_path
 
 def test_arms_set_several_keys_at_once_and_are_reported_apart(tmp_path):
     from mmocap.config import TrackerConfig
-    from mmocap.report import load_runs
-    from mmocap.report_groups import split_runs
+    from mmocap.report import load_runs, split_runs
 
     arms = {"paper": {"tracker.optimizer": "cmaes", "tracker.search": "flat"}, "ours": {}}
     path = write_sweep(tmp_path, {"tracker.evaluations": [100, 200], "arm": ["paper", "ours"]},
