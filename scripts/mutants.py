@@ -75,6 +75,8 @@ T_TRACK = ["tests/test_track.py", "tests/test_run_folder.py"]
 # The run-folder code (CSV writing, resume) may move from track.py into run_folder.py.
 TRACK = "mmocap/track.py|mmocap/run_folder.py"
 T_HE = ["tests/test_datasets_humaneva.py"]
+T_PAPER = ["tests/test_paper_tables.py", "-k", "published_page_runs_csv"]
+PAPER_RUN = "S1_Gestures__ev1500__v13695__s0__threads-simd__arm-default"
 
 MUTANTS: tuple[Mutant, ...] = (
     # -- issue 16's table: all must be killed ------------------------------------------------
@@ -178,9 +180,18 @@ MUTANTS: tuple[Mutant, ...] = (
        ["tests/test_report_runs.py", "-k", "cut"], "runs.csv: a file cut in its last row read as a run not complete"),
     _m("report-group-folders-collide", "mmocap/report/groups.py", "    _check_folder_names(values, keys, runs.source)\n", "",
        ["tests/test_report_groups.py", "-k", "folder or empty"], "report: groups x.y and x_y written into one folder"),
-    _m("paper-cells-wrong-search", "scripts/paper_tables.py", 'values.setdefault(key, {})[f"{search} {suffix}"]',
-       'values.setdefault(key, {})[f"{SEARCHES[0]} {suffix}"]', ["tests/test_paper_tables.py"],
-       "paper page: every search's figures written into the flat columns"),
+    _m("paper-cells-wrong-search", "scripts/paper_tables.py", '"table3_flat": _arm_table3(tables["flat-cmaes"], numbers)',
+       '"table3_flat": _arm_table3(tables["default"], numbers)', ["tests/test_paper_tables.py", "-k", "published_page"],
+       "paper page: the default arm's Table 3 written under the flat-cmaes heading"),
+    # The published page cannot drift from what it is made of: each edit below must fail the drift test.
+    _m("paper-page-number", "docs/paper.md", "| 27393 | 1500 | 49.9 | 4.83 | 941 | 29.9 |",
+       "| 27393 | 1500 | 49.9 | 4.83 | 941 | 28.9 |", T_PAPER, "paper page: one of our numbers typed over"),
+    _m("paper-typed-in-number", "results/paper/paper_numbers.yaml", "S1 walking: [0.0830, 0.0486,",
+       "S1 walking: [0.0830, 0.0468,", T_PAPER, "paper's numbers: one Table 3 value edited, the page not regenerated"),
+    _m("paper-run-json", f"results/paper/runs/{PAPER_RUN}/run.json", '"frame_ms_per_frame": 239.90721441641654',
+       '"frame_ms_per_frame": 229.90721441641654', T_PAPER, "paper sweep: one run.json's frame time edited"),
+    _m("paper-errors-row", f"results/paper/runs/{PAPER_RUN}/errors.csv", "\n6,3.37608168066491,", "\n6,3.47608168066491,",
+       T_PAPER, "paper sweep: one errors.csv row's error edited"),
     _m("plot-band-mean", "mmocap/plots.py", "low[known] = np.nanmin(per_joint_mm[known], axis=1)",
        "low[known] = np.nanmean(per_joint_mm[known], axis=1)", ["tests/test_plots.py"],
        "error figure: the band's lower edge is the mean joint, not the best"),
