@@ -252,9 +252,9 @@ def _markdown(header: list[str], rows: list[list[str]], right_from: int = 1) -> 
     return "\n".join(["| " + " | ".join(header) + " |", rule] + ["| " + " | ".join(row) + " |" for row in rows])
 
 
-def _friedman_over(details: pd.DataFrame, treatment: str) -> tuple[pd.Series, float, int]:
-    """Mean error per ``treatment`` value and the Friedman p-value over the sequence × seed blocks."""
-    table = details.pivot_table(index=["sequence", "seed"], columns=treatment, values="error")
+def _friedman_over(details: pd.DataFrame, treatment: str, column: str = "error") -> tuple[pd.Series, float, int]:
+    """Mean ``column`` per ``treatment`` value and the Friedman p-value over the sequence × seed blocks."""
+    table = details.pivot_table(index=["sequence", "seed"], columns=treatment, values=column)
     _, _, pvalue = friedman_ranks(table)
     return table.mean(), pvalue, len(table)
 
@@ -372,14 +372,12 @@ def _vertex_effect(details: pd.DataFrame, numbers: dict) -> tuple[str, str]:
     return _markdown(header, rows), f"{verdict}, in {len(significant)} of the {len(rows)} arm × budget cells"
 
 
-def _budget_effect(details: pd.DataFrame, numbers: dict) -> str:
-    """The largest Friedman p-value of the budget's effect over every arm and vertex count."""
-    worst = 0.0
-    for arm in ARMS:
-        for vertices in numbers["vertices"]:
-            part = details[(details["arm"] == arm) & (details["vertices"] == vertices)]
-            worst = max(worst, _friedman_over(part, "evaluations")[1])
-    return _p(worst)
+def _worst_p(details: pd.DataFrame, numbers: dict, treatment: str, column: str) -> str:
+    """The largest Friedman p-value of ``treatment``'s effect on ``column`` over every arm and value of the other key."""
+    other = "vertices" if treatment == "evaluations" else "evaluations"
+    worst = max(_friedman_over(details[(details["arm"] == arm) & (details[other] == value)], treatment, column)[1]
+                for arm in ARMS for value in numbers[other])  # fmt: skip
+    return _p(worst) + ("" if worst < SIGNIFICANT else f", not significant everywhere (p ≥ {SIGNIFICANT} somewhere)")
 
 
 def _paired(details: pd.DataFrame, column: str, vertices: int, evaluations: int) -> pd.Series:
@@ -496,7 +494,9 @@ def sweep_values(numbers: dict, runs: pd.DataFrame, details: pd.DataFrame, repor
         "friedman_flat": _arm_friedman(tables["flat-cmaes"]),
         "friedman_default": _arm_friedman(tables["default"]),
         "friedman_p": " and ".join(_p(p) for p in error_tests),
-        "budget_worst_p": _budget_effect(details, numbers),
+        "budget_worst_p": _worst_p(details, numbers, "evaluations", "error"),
+        "time_budget_p": _worst_p(details, numbers, "evaluations", "frame"),
+        "time_vertices_p": _worst_p(details, numbers, "vertices", "frame"),
         "blocks": str(len(details[(details["arm"] == ARMS[0]) & (details["vertices"] == recommended[0])
                                   & (details["evaluations"] == recommended[1])])),  # fmt: skip
         "vertex_table": vertex_table,
