@@ -13,6 +13,9 @@ sequence:
   cameras: null            # null = all; e.g. [C1, C2, C3]
   first_frame: null        # video frame numbers, inclusive; null = the whole sequence
   last_frame: null
+  image_scale: null        # working resolution; null = 1, or for recordings the factor to 480 px on the longest side
+  calibration: null        # recording: the calibration file, when calibration/ holds several
+  keypoints: true          # recording: use pose/<camera>_json/ keypoints when there are some
 body:
   vertices: 27393          # or 27k / 20k / 13k
   measurements: null       # null = the sequence's subject.yaml; e.g. {height: 1.75, thigh: 0.44}
@@ -42,6 +45,7 @@ tracker:
   sigma_translation: 0.02  # metres
   sigma_rotation: 0.06     # radians
   seed: 0
+  keypoint_weight: null    # weight of the 2-D keypoint term (recordings with keypoints); null = 0.3 with keypoints
   init: null               # auto | ground-truth | rest; null = ground-truth for synthetic and humaneva, auto for recordings
 output:
   folder: results/track/{sequence}

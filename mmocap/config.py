@@ -65,8 +65,10 @@ class SequenceConfig(_Strict):
     first_frame: int | None = Field(None, ge=1, description="first video frame to track (HumanEva numbering; a "
                                     "recording's frames count from 1)")
     last_frame: int | None = Field(None, ge=1, description="last video frame to track, inclusive")
-    image_scale: float = Field(1.0, gt=0, le=4, description="working resolution: cameras, images, masks and patch sides "
-                               "at this factor of the videos' size (e.g. 0.25)")
+    image_scale: float | None = Field(None, gt=0, le=4, description="working resolution: cameras, images, masks and "
+                                      "patch sides at this factor of the videos' size (e.g. 0.25); null: 1 for synthetic and "
+                                      "humaneva sequences, and for recordings the factor that brings the largest image's "
+                                      "longest side to 480 pixels")
     calibration: Path | None = Field(None, description="recording: the calibration file, when its calibration/ folder "
                                      "holds more than one")
     keypoints: bool = Field(True, description="recording: use its 2-D keypoints (pose/<camera>_json/) when it has them")
@@ -428,12 +430,15 @@ class TrackConfig(_Strict):
     output: OutputConfig = OutputConfig()
 
     @model_validator(mode="after")
-    def _resolve_init(self):
-        # The first pose's default depends on the source: resolved here, so run.json records it.
-        if self.tracker.init is not None:
-            return self
-        init = "auto" if self.sequence.source == "recording" else "ground-truth"
-        object.__setattr__(self, "tracker", self.tracker.model_copy(update={"init": init}))  # frozen: set once, here
+    def _resolve_defaults(self):
+        # The first pose's and the working resolution's defaults depend on the source: resolved
+        # here, so that run.json records them.
+        # Frozen models: each default is set once, here.
+        recording = self.sequence.source == "recording"
+        if self.tracker.init is None:
+            object.__setattr__(self, "tracker", self.tracker.model_copy(update={"init": "auto" if recording else "ground-truth"}))
+        if self.sequence.image_scale is None and not recording:  # a recording's depends on its videos
+            object.__setattr__(self, "sequence", self.sequence.model_copy(update={"image_scale": 1.0}))
         return self
 
     @property

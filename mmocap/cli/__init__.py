@@ -15,7 +15,7 @@ import sys
 import typer
 
 from mmocap.cli.bench import bench
-from mmocap.cli.data import data_list, masks, synth
+from mmocap.cli.data import data_fetch, data_list, masks, synth
 from mmocap.cli.results import calib_app, export, render
 from mmocap.cli.sweep import report, sweep
 from mmocap.cli.track import track
@@ -31,8 +31,9 @@ app = typer.Typer(
     pretty_exceptions_enable=False,
 )
 
-data_app = typer.Typer(help="Inspect HumanEva-I-layout datasets.", no_args_is_help=True)
+data_app = typer.Typer(help="Inspect HumanEva-I-layout datasets; fetch public recordings.", no_args_is_help=True)
 data_app.command("list")(data_list)
+data_app.command("fetch")(data_fetch)
 
 app.command("track")(track)
 app.command("sweep")(sweep)

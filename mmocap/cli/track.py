@@ -19,19 +19,24 @@ def track(
     strategy: Annotated[Optional[str], typer.Option(help="Shortcut for --set tracker.strategy=NAME.")] = None,
     evaluations: Annotated[Optional[int], typer.Option(help="Shortcut for --set tracker.evaluations=N.")] = None,
     out: Annotated[Optional[Path], typer.Option(help="Shortcut for --set output.folder=PATH.")] = None,
+    recording: Annotated[Optional[Path], typer.Option(
+        help="Track this recording folder (videos/, calibration/, optional pose/ keypoints): shortcut for "
+        "--set sequence.source=recording --set sequence.root=PATH.")] = None,
     overwrite: Annotated[bool, typer.Option(help="Start again even if the folder holds a finished or different run.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar and no summary (for batch use).")] = False,
 ) -> None:
-    """Track one sequence and write poses.csv, errors.csv and run.json into the run folder.
+    """Track one sequence and write poses.csv, errors.csv, quality.csv and run.json into the run folder.
 
-    Built-in synthetic sequences are generated on first use (cached under data/sequences/).
+    Built-in synthetic sequences are generated on first use (cached under data/sequences/); a
+    recording folder (--recording) is tracked without a background plate or ground truth.
     Rerunning the same command resumes after the last complete frame.
     """
     from mmocap.config import load_track_config
 
     # The shortcuts are typed values, applied after the --set items, each blamed on its option.
     shortcuts = {"tracker.strategy": (strategy, "--strategy"), "tracker.evaluations": (evaluations, "--evaluations"),
-                 "output.folder": (out, "--out")}  # fmt: skip
+                 "output.folder": (out, "--out"), "sequence.source": ("recording" if recording else None, "--recording"),
+                 "sequence.root": (recording, "--recording")}
     resolved = load_track_config(config, list(set_), {key: item for key, item in shortcuts.items() if item[0] is not None})
 
     from mmocap.track import run_track
@@ -44,13 +49,23 @@ def track(
     def ms(value: float) -> str:  # a resumed run that tracked no frame has no time split
         return "n/a" if math.isnan(value) else f"{value:.1f}"
 
+    if summary.ground_truth_frames:
+        accuracy = f"mean error {summary.mean_error_mm:.1f} mm (median {summary.median_error_mm:.1f} mm)"
+        if summary.ground_truth_frames < summary.frames:
+            accuracy += f" over the {summary.ground_truth_frames} frames with ground truth"
+    else:
+        accuracy = "no ground truth, so no error figure"
+    keypoints = "" if math.isnan(summary.keypoint_px_mean) else f", keypoints {summary.keypoint_px_mean:.1f} px away"
+    quality = (f"silhouette IoU {summary.iou_mean:.2f} (least {summary.iou_min:.2f}){keypoints}, "
+               f"{summary.lost_frames} frame(s) lost (quality.csv)")
     typer.echo(
         f"\n{summary.frames} frames tracked ({summary.resumed_from} resumed) with {resolved.tracker.strategy}, "
         f"{resolved.tracker.evaluations} evaluations per frame, {resolved.body.vertices} vertices\n"
-        f"mean error {summary.mean_error_mm:.1f} mm (median {summary.median_error_mm:.1f} mm)\n"
+        f"{accuracy}\n{quality}\n"
         f"per frame {ms(summary.frame_ms_per_frame)} ms = video and masks {ms(summary.masks_ms_per_frame)} "
         f"+ fitness {ms(summary.fitness_ms_per_frame)} + optimizer {ms(summary.optimizer_ms_per_frame)} "
         f"+ bookkeeping {ms(summary.other_ms_per_frame)} "
         f"({summary.fps:.2f} fps)\n"
-        f"outputs: {summary.folder / 'poses.csv'}, {summary.folder / 'errors.csv'}, {summary.folder / 'run.json'}"
+        f"outputs: {summary.folder / 'poses.csv'}, {summary.folder / 'errors.csv'}, {summary.folder / 'quality.csv'}, "
+        f"{summary.folder / 'run.json'}"
     )

@@ -33,6 +33,8 @@ from mmocap.camera import CameraRig
 from mmocap.datasets.video import VideoSequence, video_info
 from mmocap.errors import MmocapError
 
+#: ``image_scale`` None: the factor that brings the largest calibrated image's longest side to this.
+WORKING_SIDE = 480
 #: Largest relative difference of a video's aspect ratio from its calibration's image for the
 #: video to be taken as that image resized.
 ASPECT_TOLERANCE = 0.02
@@ -248,7 +250,7 @@ def _measurements(settings: dict, source: Path) -> dict:
     return {"height": float(height)}
 
 
-def open_recording(folder: str | Path, *, cameras: list[str] | None = None, image_scale: float = 1.0,
+def open_recording(folder: str | Path, *, cameras: list[str] | None = None, image_scale: float | None = None,
                    calibration: Path | None = None, keypoints: bool = True) -> Recording:
     """Open a recording folder (layout: the module docstring).
 
@@ -257,8 +259,9 @@ def open_recording(folder: str | Path, *, cameras: list[str] | None = None, imag
     folder : path
     cameras : list of str, optional
         Camera names to use, in that order (matched as :func:`camera_key` does); default all.
-    image_scale : float
-        Working resolution: cameras, images, masks and keypoints at this factor of the calibrated images.
+    image_scale : float, optional
+        Working resolution: cameras, images, masks and keypoints at this factor of the calibrated
+        images; by default the factor that brings the largest one's longest side to :data:`WORKING_SIDE`.
     calibration : path, optional
         The calibration file, when ``calibration/`` holds several.
     keypoints : bool
@@ -341,6 +344,8 @@ def open_recording(folder: str | Path, *, cameras: list[str] | None = None, imag
         if lacking:
             raise MmocapError(f"no keypoints for camera(s) {', '.join(lacking)} (pose/<camera>_json/)", source=pose)
         keypoint_folders = [folders[key] for key in chosen]
+    if image_scale is None:
+        image_scale = min(1.0, WORKING_SIDE / max(max(cam.width, cam.height) for cam in native))
     rig = CameraRig(tuple(native)).scaled(image_scale)
     recording = Recording(folder.resolve().name, rig, frames, joints, valid, _measurements(settings, folder / "Config.toml"),
                           [videos[key] for key in chosen], offsets + 1, folder=folder, calibration_file=calibration_file,
@@ -348,8 +353,30 @@ def open_recording(folder: str | Path, *, cameras: list[str] | None = None, imag
                           calibrated_sizes=[(cam.width, cam.height) for cam in native],
                           keypoint_folders=keypoint_folders, settings=settings)
     if recording.keypoints is not None:  # read now: a bad keypoint file is an error before anything runs
-        from mmocap.keypoints import humaneva_joints, segment_lengths
+        from mmocap.keypoints import humaneva_joints, segment_lengths, triangulate_subject
 
         points = recording.triangulated()[0]
+        static = _static_keypoints(folder, chosen, calibrated, recording)
+        if static is not None:  # a static trial shows every segment straight
+            points = triangulate_subject(static, rig)[0]
         recording.subject = {**segment_lengths(humaneva_joints(points, recording.keypoints.model)), **recording.subject}
     return recording
+
+
+def _static_keypoints(folder: Path, chosen: list[str], calibrated: dict, recording: Recording):
+    """The keypoints of the recording's static trial (``static/pose/``), in its cameras' working
+    images; None without one."""
+    from mmocap.keypoints import frame_files, load_keypoints
+
+    pose = folder / "static" / "pose"
+    if not pose.is_dir():
+        return None
+    folders = _by_camera(sorted(p for p in pose.glob("*_json") if p.is_dir()), strip="_json")
+    lacking = [calibrated[key].name for key in chosen if key not in folders]
+    if lacking:
+        raise MmocapError(f"no static-trial keypoints for camera(s) {', '.join(lacking)}", source=pose)
+    videos = _by_camera(sorted(p for p in (folder / "static" / "videos").glob("*") if p.is_file()))
+    sizes = [video_info(videos[key])[1:] if key in videos else size for key, size in zip(chosen, recording.video_sizes)]
+    n_frames = max(len(frame_files(folders[key])[0]) for key in chosen)
+    model = recording.keypoints.model
+    return load_keypoints([folders[key] for key in chosen], sizes, recording.rig, n_frames, model=model)
