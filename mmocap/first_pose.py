@@ -121,16 +121,30 @@ def keypoint_start(body, sequence, points: np.ndarray, index: int) -> np.ndarray
     return fit_pose_to_joints(body, joints[nearest])
 
 
+def capture_area(cameras, margin: float = 1.0) -> tuple[np.ndarray, np.ndarray]:
+    """The floor area (``lo, hi``, (2,) metres) a person can be in: the bounding box of the cameras'
+    centres and of where their optical axes pass 1 m above the floor, grown by ``margin``."""
+    points = []
+    for cam in cameras:
+        centre, axis = cam.center, cam.R[2]  # the optical axis, world frame
+        points.append(centre[:2])
+        if abs(axis[2]) > 1e-6:
+            along = (1.0 - centre[2]) / axis[2]
+            if along > 0:
+                points.append((centre + along * axis)[:2])
+    points = np.array(points)
+    return points.min(axis=0) - margin, points.max(axis=0) + margin
+
+
 def visual_hull(masks: np.ndarray, cameras, step: float = HULL_STEP, misses: int = HULL_MISSES,
                 distort: bool = False) -> np.ndarray:
     """``(N, 3)`` grid points (metres) that fall inside the silhouette of all but ``misses`` cameras.
 
-    The grid spans the cameras' footprint on the floor (their centres' bounding box) from the floor
-    to 2.2 m; ``masks (C, H, W) bool`` are undistorted (the pinhole ``cameras``), or raw with
-    ``distort`` (the points then projected through the lenses).
+    The grid spans :func:`capture_area` from the floor to 2.2 m; ``masks (C, H, W) bool`` are
+    undistorted (the pinhole ``cameras``), or raw with ``distort`` (the points then projected
+    through the lenses).
     """
-    centres = np.array([cam.center for cam in cameras])
-    lo, hi = centres[:, :2].min(axis=0), centres[:, :2].max(axis=0)
+    lo, hi = capture_area(cameras)
     xs, ys, zs = (np.arange(a, b + step / 2, step) for a, b in ((lo[0], hi[0]), (lo[1], hi[1]), (0.0, 2.2)))
     grid = np.stack(np.meshgrid(xs, ys, zs, indexing="ij"), axis=-1).reshape(-1, 3)
     inside = np.zeros(len(grid), dtype=np.int64)

@@ -16,8 +16,8 @@ The pipeline (:func:`triangulate_subject`):
 2. **Left/right swaps.** A detector sometimes swaps the sides of a person seen from behind: a
    camera whose detection agrees better with the others' triangulation once swapped is swapped.
 3. **Robust triangulation** per keypoint (DLT on undistorted points, weighted by confidence): the
-   camera with the largest reprojection error is dropped while that error is above
-   ``max_error`` pixels and more than two cameras remain.
+   pair of cameras whose point most other cameras agree with (within ``max_error`` pixels) picks
+   the cameras the point is triangulated from (:func:`robust_triangulate`).
 
 Points here are in the cameras' working images (:class:`mmocap.camera.CameraRig`): the reader
 rescales each video's pixels to its camera's.
@@ -165,7 +165,8 @@ class Keypoints:
 
 
 def load_keypoints(folders: list[Path], video_sizes: list[tuple[int, int]], rig, n_frames: int,
-                   model: str | None = None) -> Keypoints:
+                   model: str | None = None, first_files: list[int] | None = None,
+                   video_lengths: list[int] | None = None) -> Keypoints:
     """Read every camera's OpenPose folder and rescale the points to the cameras' working images.
 
     Parameters
@@ -176,10 +177,19 @@ def load_keypoints(folders: list[Path], video_sizes: list[tuple[int, int]], rig,
         The videos' own sizes, whose pixels the files give.
     rig : CameraRig
     n_frames : int
+        Frames of the sequence.
     model : str, optional
         A key of :data:`MODELS`; by default the layout with the files' keypoint count.
+    first_files : list of int, optional
+        Per camera, the file (0-based) of the sequence's first frame: the files follow the video,
+        whose first frames a sync offset skips. Default 0.
+    video_lengths : list of int, optional
+        Per camera, the video's frame count, the most files its folder may hold (default ``n_frames``).
     """
-    per_camera = [read_openpose_folder(folder, n_frames) for folder in folders]
+    first_files = first_files or [0] * len(folders)
+    video_lengths = video_lengths or [n_frames] * len(folders)
+    per_camera = [read_openpose_folder(folder, length)[first : first + n_frames]
+                  for folder, first, length in zip(folders, first_files, video_lengths)]
     counts = {frames[0].shape[1] for frames in per_camera}
     if len(counts) != 1:
         raise MmocapError(f"cameras have different keypoint counts ({', '.join(map(str, sorted(counts)))})",
@@ -258,26 +268,33 @@ def reprojection_errors(points: np.ndarray, observed: np.ndarray, cameras) -> np
 
 
 def robust_triangulate(observed: np.ndarray, cameras, max_error: float) -> tuple[np.ndarray, np.ndarray]:
-    """Triangulate ``observed (C, N, 3)`` (u, v, confidence; NaN where unseen), dropping per point the
-    worst camera while its reprojection error exceeds ``max_error`` and more than two remain.
+    """Triangulate ``observed (C, N, 3)`` (u, v, confidence; NaN where unseen) robustly, per point:
+    every pair of cameras that sees it is triangulated, the pair with the most cameras within
+    ``max_error`` pixels of its point (then the least mean error) wins, and the point is
+    triangulated again from those cameras (its inliers). With only two cameras they must agree.
 
     Returns the ``(N, 3)`` points (NaN where no two cameras agree) and the ``(C, N) bool`` cameras used.
     """
     normalised = np.stack([_normalised(observed[c, :, :2], cam) for c, cam in enumerate(cameras)])
     weights = np.where(np.isfinite(observed[..., 2]), np.nan_to_num(observed[..., 2]), 0.0)
-    used = weights > 0
-    while True:
-        points = triangulate(normalised, np.where(used, weights, 0.0), cameras)
-        errors = np.where(used, reprojection_errors(points, observed[..., :2], cameras), np.nan)
-        worst = np.nanargmax(np.nan_to_num(errors, nan=-1.0), axis=0)
-        worst_error = errors[worst, np.arange(errors.shape[1])]
-        drop = (worst_error > max_error) & (used.sum(axis=0) > 2)
-        if not drop.any():
-            break
-        used[worst[drop], np.flatnonzero(drop)] = False
-    bad = worst_error > max_error  # two cameras that disagree
-    points[bad] = np.nan
-    used[:, bad] = False
+    seen = weights > 0
+    n_points = observed.shape[1]
+    best_count = np.zeros(n_points, dtype=np.int64)
+    best_error = np.full(n_points, np.inf)
+    used = np.zeros(seen.shape, dtype=bool)
+    for a, b in itertools.combinations(range(len(cameras)), 2):
+        pair = np.zeros_like(weights)
+        pair[[a, b]] = weights[[a, b]]
+        points = triangulate(normalised, pair, cameras)
+        errors = np.where(seen, reprojection_errors(points, observed[..., :2], cameras), np.inf)
+        inliers = np.nan_to_num(errors, nan=np.inf) <= max_error
+        count = inliers.sum(axis=0)
+        mean = np.where(count > 0, np.where(inliers, errors, 0.0).sum(axis=0) / np.maximum(count, 1), np.inf)
+        better = (count >= 2) & ((count > best_count) | ((count == best_count) & (mean < best_error)))
+        best_count[better], best_error[better] = count[better], mean[better]
+        used[:, better] = inliers[:, better]
+    points = triangulate(normalised, np.where(used, weights, 0.0), cameras)
+    points[best_count < 2] = np.nan
     return points, used
 
 

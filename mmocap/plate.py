@@ -13,11 +13,13 @@ their surroundings. The prior:
   filled, a disc at the head), drawn as thick as a limb and dilated by a tenth of the person's
   height for clothing, hair and blur. Bystanders are detected people too, so they are left out of
   the background as well;
-- without keypoints: a first model fitted to all sampled frames finds what moves (a person who
-  stays is in that model's background, but their arms or steps are not); the visual hull of each
-  frame's foreground (:func:`mmocap.first_pose.visual_hull`) places the person on the floor, and a
-  standing cylinder there (:data:`CYLINDER_RADIUS`, up to :data:`CYLINDER_HEIGHT`), seen by each
-  camera, is the prior of a second fit; :data:`HULL_PASSES` such rounds. A frame whose hull is
+- without keypoints: what differs from the per-pixel median of the sampled frames by more than
+  :data:`MOTION_SIGMAS` times the image's robust noise level is what moves (a person who stays
+  is in the median, but their arms or steps are not); the visual hull of each frame's moving
+  parts (:func:`mmocap.first_pose.visual_hull`) places the person on the floor, and a standing
+  cylinder there (:data:`CYLINDER_RADIUS`, up to :data:`CYLINDER_HEIGHT`), seen by each camera,
+  is the prior of a Horprasert fit, whose foreground places the person again; :data:`HULL_PASSES`
+  such rounds. A frame whose hull is
   empty takes the place of the nearest frame that has one; a recording where the person never
   moves at all leaves no cue, and is then fitted as if the person were background.
 
@@ -52,6 +54,9 @@ HULL_PASSES = 2
 CYLINDER_RADIUS, CYLINDER_HEIGHT = 0.55, 2.2
 #: Grid step (metres) of the keypoint-free prior's visual hull: coarse, it only places the person.
 LOCATION_STEP = 0.1
+#: A pixel moves when it differs from the frames' median by this many robust noise deviations
+#: (and by at least MOTION_FLOOR grey levels).
+MOTION_SIGMAS, MOTION_FLOOR = 6.0, 12.0
 
 
 def person_prior(people: np.ndarray, names: tuple[str, ...], shape: tuple[int, int], margin: float = MARGIN) -> np.ndarray:
@@ -198,17 +203,29 @@ def _all_cylinder_exclusions(sequence, settings) -> list[np.ndarray]:
     cameras = list(sequence.rig)
     samples = [sample_frames(sequence, c, settings.background_frames)[1] for c in range(len(cameras))]
     excludes = [np.zeros(frames.shape[:3], dtype=bool) for frames in samples]
+    masks = [motion_masks(frames) for frames in samples]
     for _ in range(HULL_PASSES):
-        masks = []
-        for frames, exclude in zip(samples, excludes):
-            model = HorprasertModel.fit(frames, settings.detection_rate, exclude=exclude)
-            masks.append([_opened(model.classify(frame)) for frame in frames])
         centres = person_locations(np.array(masks).transpose(1, 0, 2, 3), cameras)
         if centres is None:
             break
         excludes = [np.stack([cylinder_prior(centre, cam, frames.shape[1:3]) for centre in centres])
                     for cam, frames in zip(cameras, samples)]
+        masks = []
+        for frames, exclude in zip(samples, excludes):
+            model = HorprasertModel.fit(frames, settings.detection_rate, exclude=exclude)
+            masks.append(np.stack([_opened(model.classify(frame)) for frame in frames]))
     return excludes
+
+
+def motion_masks(frames: np.ndarray) -> np.ndarray:
+    """``(N, H, W) bool``: the pixels of each of ``frames (N, H, W[, 3]) uint8`` that differ from
+    the frames' per-pixel median by more than :data:`MOTION_SIGMAS` robust noise deviations."""
+    values = frames.astype(np.int16).reshape(frames.shape[:3] + (-1,))
+    median = np.median(values, axis=0)
+    difference = np.abs(values - median).max(axis=3)
+    sigma = 1.4826 * float(np.median(difference))
+    moving = difference > max(MOTION_SIGMAS * sigma, MOTION_FLOOR)
+    return np.stack([_opened(mask) for mask in moving])
 
 
 def _padded(exclude: np.ndarray, count: int) -> np.ndarray:

@@ -69,11 +69,12 @@ def is_lost(iou: float, keypoint_px: float, subject_px: float) -> bool:
 
 def calibration_check(sequence) -> dict[str, float] | None:
     """Each camera's calibration offset (pixels of its calibrated image, the module docstring), from
-    the sequence's keypoints; None without keypoints or with fewer than three cameras."""
+    the sequence's keypoints; None without keypoints or with fewer than four cameras (with three,
+    a camera that is off moves the points the other two triangulate as much as its own)."""
     from mmocap.keypoints import max_error_px, reprojection_errors, robust_triangulate
 
     triangulated = sequence.triangulated() if hasattr(sequence, "triangulated") else None
-    if triangulated is None or len(sequence.rig) < 3:
+    if triangulated is None or len(sequence.rig) < 4:
         return None
     observed = triangulated[1]
     cameras = list(sequence.rig)
@@ -95,8 +96,8 @@ def calibration_check(sequence) -> dict[str, float] | None:
 def calibration_warnings(offsets: dict[str, float] | None, sequence) -> list[str]:
     """One line per camera whose offset exceeds :data:`CALIBRATION_WARNING_PER_KILOPIXEL`."""
     lines = []
-    for c, (name, offset) in enumerate((offsets or {}).items()):
-        width, height = sequence.calibrated_sizes[c]
+    for name, offset in (offsets or {}).items():
+        width, height = sequence.calibrated_sizes[sequence.rig.index(name)]
         limit = CALIBRATION_WARNING_PER_KILOPIXEL * float(np.hypot(width, height)) / 1000.0
         if np.isfinite(offset) and offset > limit:
             lines.append(f"calibration check: camera {name}'s keypoints are {offset:.0f} px from where the other cameras "

@@ -22,6 +22,15 @@ def short_sequence_root(tmp_path_factory) -> Path:
     return ensure_sequence("S1_Walking", root, short=True)
 
 
+@pytest.fixture(scope="session")
+def tiny_recording(tmp_path_factory) -> Path:
+    """A recording folder (videos, calibration, simulated keypoints, ground truth aside) of a tiny
+    synthetic sequence, made once per session: read it, or copy it (``helpers.recordings.editable_copy``)."""
+    from helpers.recordings import make_tiny_recording
+
+    return make_tiny_recording(tmp_path_factory.mktemp("tiny-recording"))
+
+
 @pytest.fixture(scope="session", autouse=True)
 def user_cache_in_tmp(tmp_path_factory):
     """The user cache (where recordings' and HumanEva sequences' masks go by default) inside

@@ -145,6 +145,8 @@ class Recording(VideoSequence):
         The videos' own sizes.
     calibrated_sizes : list of (width, height)
         The image sizes of the calibration.
+    video_lengths : list of int
+        The videos' frame counts.
     keypoint_folders : list of Path, or None
         Each camera's OpenPose folder, when the recording has (and the config uses) keypoints.
     settings : dict
@@ -156,6 +158,7 @@ class Recording(VideoSequence):
     backgrounds: list = field(default_factory=list)
     video_sizes: list = field(default_factory=list)
     calibrated_sizes: list = field(default_factory=list)
+    video_lengths: list = field(default_factory=list)
     keypoint_folders: list | None = None
     settings: dict = field(default_factory=dict)
 
@@ -190,8 +193,10 @@ class Recording(VideoSequence):
             from mmocap.keypoints import load_keypoints
 
             model = (self.settings.get("pose") or {}).get("pose_model")
-            self.__dict__["_keypoints"] = load_keypoints(self.keypoint_folders, self.video_sizes, self.rig,
-                                                         int(self.frames[-1]), model=model if isinstance(model, str) else None)
+            firsts = [self.video_index(c, int(self.frames[0])) for c in range(len(self.rig))]
+            self.__dict__["_keypoints"] = load_keypoints(self.keypoint_folders, self.video_sizes, self.rig, len(self.frames),
+                                                         model=model if isinstance(model, str) else None,
+                                                         first_files=firsts, video_lengths=self.video_lengths)
         return self.__dict__["_keypoints"]
 
     def triangulated(self):
@@ -351,6 +356,7 @@ def open_recording(folder: str | Path, *, cameras: list[str] | None = None, imag
                           [videos[key] for key in chosen], offsets + 1, folder=folder, calibration_file=calibration_file,
                           backgrounds=backgrounds, video_sizes=[(w, h) for _, w, h in infos],
                           calibrated_sizes=[(cam.width, cam.height) for cam in native],
+                          video_lengths=[count for count, _, _ in infos],
                           keypoint_folders=keypoint_folders, settings=settings)
     if recording.keypoints is not None:  # read now: a bad keypoint file is an error before anything runs
         from mmocap.keypoints import humaneva_joints, segment_lengths, triangulate_subject

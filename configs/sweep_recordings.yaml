@@ -1,0 +1,23 @@
+# The six synthetic sequences written as recordings (`mmocap synth --recording`): no background
+# plate, a first pose found without ground truth (tracker.init: auto), the ground truth used only
+# for scoring; with the simulated 2-D keypoints and without them. 1500 evaluations, 27,393
+# vertices, all 300 frames, seed 0 (docs/recordings.md).
+#   mmocap synth --recording && mmocap sweep configs/sweep_recordings.yaml && mmocap report results/sweeps/recordings
+base_config: default.yaml
+base:
+  sequence:
+    source: recording
+arms:
+  keypoints: {sequence.keypoints: true}
+  silhouettes: {sequence.keypoints: false}
+grid:
+  tracker.seed: [0]
+  arm: [keypoints, silhouettes]
+  sequence.root:
+    - data/sequences/recordings/S1_Walking
+    - data/sequences/recordings/S2_Walking
+    - data/sequences/recordings/S3_Walking
+    - data/sequences/recordings/S1_Gestures
+    - data/sequences/recordings/S2_Gestures
+    - data/sequences/recordings/S3_Gestures
+output: results/sweeps/recordings

@@ -1,0 +1,89 @@
+"""Backgrounds without a plate: a person who never leaves is found once a prior keeps them out."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from helpers.recordings import CAMERAS
+
+from mmocap import plate
+from mmocap.background import HorprasertModel
+from mmocap.camera import humaneva_like_rig
+from mmocap.config import BackgroundConfig
+from mmocap.datasets.recording import open_recording
+from mmocap.keypoints import MODELS
+
+H, W = 60, 80
+
+
+def _scene(n: int = 20, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` noisy frames of a textured wall with a 'person' (a dark block) that never moves, and its mask."""
+    rng = np.random.default_rng(seed)
+    wall = rng.integers(80, 200, (H, W, 3)).astype(np.float64)
+    person = np.zeros((H, W), bool)
+    person[15:50, 30:45] = True
+    frames = []
+    for _ in range(n):
+        frame = wall + rng.normal(scale=2.0, size=wall.shape)
+        frame[person] = [40.0, 60.0, 150.0]  # the same clothes in every frame
+        frames.append(np.clip(np.round(frame), 0, 255).astype(np.uint8))
+    return np.stack(frames), person
+
+
+def test_a_person_who_never_leaves_is_background_to_a_plain_fit_but_not_to_a_masked_one():
+    frames, person = _scene()
+    plain = HorprasertModel.fit(frames, 0.999)
+    assert plain.classify(frames[0])[person].mean() < 0.05  # the trunk that never moves is in the plate
+    exclude = np.zeros(frames.shape[:3], bool)
+    exclude[:, 12:53, 27:48] = True  # the person's box, grown: what a prior gives
+    masked = HorprasertModel.fit(frames, 0.999, exclude=exclude)
+    found = masked.classify(frames[0])
+    assert found[person].mean() > 0.95  # the inpainted background is the wall around, not the person
+    assert found[~exclude[0]].mean() < 0.01  # and the noise model, fitted away from the person, still holds
+
+
+def test_a_masked_fit_with_nothing_excluded_sees_the_same_foreground_as_a_plain_fit():
+    frames, _ = _scene(seed=1)
+    probe = frames[3].copy()
+    probe[5:15, 5:20] = 250
+    plain = HorprasertModel.fit(frames, 0.99).classify(probe)
+    masked = HorprasertModel.fit(frames, 0.99, exclude=np.zeros(frames.shape[:3], bool)).classify(probe)
+    assert plain[5:15, 5:20].all() and masked[5:15, 5:20].all()
+    assert abs(plain.mean() - masked.mean()) < 0.01
+
+
+def test_the_keypoint_prior_covers_the_bones_and_grows_with_the_person():
+    names = MODELS["BODY_25B"]
+    person = np.full((1, len(names), 3), np.nan)
+    for name, (u, v) in {"LShoulder": (50, 30), "RShoulder": (30, 30), "LHip": (46, 70), "RHip": (34, 70),
+                         "LKnee": (47, 95), "LAnkle": (48, 118), "Head": (40, 12)}.items():
+        person[0, names.index(name)] = [u, v, 0.9]
+    prior = plate.person_prior(person, names, (140, 100))
+    assert prior[30, 40] and prior[50, 40] and prior[105, 47] and prior[12, 40]  # torso, shin, head
+    assert not prior[60, 5] and not prior[125, 90]
+    wider = plate.person_prior(person, names, (140, 100), margin=0.3)
+    assert wider.sum() > prior.sum() and (wider | ~prior).all()
+
+
+def test_the_cylinder_prior_is_where_a_camera_sees_the_standing_person():
+    camera = humaneva_like_rig()[0]
+    prior = plate.cylinder_prior(np.array([0.3, -0.2]), camera, (480, 640))
+    foot, head = camera.project(np.array([[0.3, -0.2, 0.0], [0.3, -0.2, 1.8]]))
+    for u, v in (foot, head):
+        assert prior[int(round(v)), int(round(u))]
+    assert 0.02 < prior.mean() < 0.3
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("keypoints", [True, False])
+def test_a_recordings_plate_free_prior_covers_the_subject(tiny_recording, keypoints):
+    from mmocap.datasets.synthetic import read_true_masks
+
+    recording = open_recording(tiny_recording, keypoints=keypoints)
+    numbers, _ = plate.sample_frames(recording, 0, 6)
+    frames, exclude = plate.background_frames(recording, 0, BackgroundConfig(background_frames=6))
+    assert frames.shape[0] == exclude.shape[0] == 6 and frames.shape[1:3] == (120, 160)
+    video_frames, truth = read_true_masks(tiny_recording / "ground_truth" / "silhouettes" / f"{CAMERAS[0]}.npz")
+    silhouettes = truth[[list(video_frames).index(n) for n in numbers]]
+    assert exclude[silhouettes].mean() > 0.95  # the person is left out of the statistics
+    assert exclude.mean() < 0.6  # and most of the background is not

@@ -1,0 +1,62 @@
+"""Quality without ground truth: silhouette agreement, lost frames, the calibration check."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+from helpers.recordings import editable_copy
+
+from mmocap import quality
+from mmocap.datasets.recording import open_recording
+from mmocap.errors import MmocapError
+from mmocap.run_folder import quality_columns, quality_row
+
+
+def test_a_quality_row_holds_iou_precision_and_recall_worked_out_by_hand():
+    # Camera 1: |M| = 10, |M∩F| = 5, |F| = 40 -> IoU 5/45, precision 1/2, recall 1/8; camera 2 empty model.
+    row = quality_row(7, np.array([10, 0]), np.array([5, 0]), np.array([40, 20]), 3.5, False)
+    assert row[0] == "7" and row[4] == "3.5" and row[5] == "0"
+    iou, precision, recall = (float(v) for v in row[1:4])
+    assert iou == pytest.approx((5 / 45 + 0.0) / 2)
+    assert precision == pytest.approx((0.5 + 0.0) / 2) and recall == pytest.approx((1 / 8 + 0.0) / 2)
+    assert [float(v) for v in row[6:]] == pytest.approx([5 / 45, 0.0])
+    assert quality_columns(["C1", "C2"])[6:] == ("iou_C1", "iou_C2")
+    assert quality_row(8, np.array([4]), np.array([4]), np.array([4]), None, True)[4:6] == ["", "1"]
+
+
+def test_a_frame_is_lost_by_its_silhouettes_or_its_keypoints():
+    assert quality.is_lost(0.39, float("nan"), float("nan"))
+    assert not quality.is_lost(0.41, float("nan"), float("nan"))
+    assert quality.is_lost(0.8, 16.0, 100.0) and not quality.is_lost(0.8, 14.0, 100.0)  # 15 % of its height
+
+
+def test_the_summary_of_a_run():
+    rows = [quality_row(f, np.array([10]), np.array([v]), np.array([10]), kp, lost)
+            for f, v, kp, lost in ((1, 8, 2.0, False), (2, 2, None, True), (3, 9, 4.0, False))]
+    summary = quality.summarise(rows)
+    assert summary["iou_mean"] == pytest.approx(np.mean([8 / 12, 2 / 18, 9 / 11]))
+    assert summary["iou_min"] == pytest.approx(2 / 18)
+    assert summary["keypoint_px_mean"] == pytest.approx(3.0) and summary["lost_frames"] == 1
+    with pytest.raises(MmocapError, match="no quality rows"):
+        quality.summarise([])
+
+
+@pytest.mark.slow
+def test_the_calibration_check_finds_the_camera_whose_keypoints_are_off(tiny_recording, tmp_path):
+    clean = quality.calibration_check(open_recording(tiny_recording))
+    assert set(clean) == {"C1", "C2", "C3", "BW1"} and max(clean.values()) < 6  # simulated noise of 2 px
+    folder = editable_copy(tiny_recording, tmp_path / "r")
+    for path in (folder / "pose" / "C2_json").glob("*.json"):  # C2 as if it had moved 12 px to the right
+        data = json.loads(path.read_text())
+        values = np.array(data["people"][0]["pose_keypoints_2d"]).reshape(-1, 3)
+        values[values[:, 2] > 0, 0] += 12.0
+        data["people"][0]["pose_keypoints_2d"] = values.ravel().tolist()
+        path.write_text(json.dumps(data))
+    recording = open_recording(folder)
+    shifted = quality.calibration_check(recording)
+    assert max(shifted, key=shifted.get) == "C2" and shifted["C2"] > 2 * clean["C2"]
+    assert quality.calibration_check(open_recording(folder, cameras=["C1", "C2", "C3"])) is None  # three cannot tell
+    warnings = quality.calibration_warnings({"C2": 40.0, "C1": 1.0, "BW1": 1.0}, recording)
+    assert len(warnings) == 1 and "camera C2's keypoints are 40 px from where the other cameras put them" in warnings[0]
