@@ -25,12 +25,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from mmocap.bench import bench_scene  # noqa: E402
 from mmocap.kernels import make_evaluator  # noqa: E402
 from mmocap.kernels.base import projection_parameters  # noqa: E402
-from mmocap.kernels.cpu import _cull_clusters  # noqa: E402
+from mmocap.kernels.clusters import cull_clusters  # noqa: E402
 
 
 def culling_stats(evaluator, params) -> tuple[float, float]:
     """Mean vertices kept (padding included) and vectorised loops started per (pose, camera)."""
-    layout = evaluator._layout
+    layout = evaluator.layout
     kept = loops = 0
     n_poses, n_cameras = params.patch.shape[:2]
     for p in range(n_poses):
@@ -38,7 +38,7 @@ def culling_stats(evaluator, params) -> tuple[float, float]:
             for j in range(16):
                 k0, k1 = layout.joint_cluster[j], layout.joint_cluster[j + 1]
                 away = np.zeros(max(k1 - k0, 1), dtype=bool)
-                _cull_clusters(layout.cones, k0, k1, params.cam_local[p, c, j], away)
+                cull_clusters(layout.cones, k0, k1, params.cam_local[p, c, j], away)
                 sizes = np.diff(layout.cluster_start[k0:k1 + 1])
                 kept += int(sizes[~away[: k1 - k0]].sum())
                 loops += int(np.sum(np.diff(np.concatenate([[1], away[: k1 - k0].astype(int)])) == -1))

@@ -13,7 +13,8 @@ from mmocap.body import load_body
 from mmocap.errors import MmocapError
 from mmocap.kernels import CPU_STRATEGIES, REGISTRY, SUBTREE_STRATEGIES, evaluator_class, make_evaluator
 from mmocap.kernels.base import FitnessEvaluator, Scene, moving_closure, pack_bits, projection_parameters, static_parameters
-from mmocap.kernels.cpu import LANES, _cull_clusters, cluster_layout
+from mmocap.kernels.clusters import LANES, cluster_layout
+from mmocap.kernels.clusters import cull_clusters as _cull_clusters
 from mmocap.kernels.reference import render_silhouette
 
 CPU = tuple(name for name in CPU_STRATEGIES if name != "numpy")

@@ -45,10 +45,10 @@ REGISTRY: dict[str, StrategyInfo] = {
     info.name: info
     for info in (
         StrategyInfo("numpy", "mmocap.kernels.reference", "NumpyEvaluator", subtree=True),
-        StrategyInfo("naive", "mmocap.kernels.cpu", "NaiveEvaluator", subtree=True),
-        StrategyInfo("simd", "mmocap.kernels.cpu", "SimdEvaluator", subtree=True),
-        StrategyInfo("threads", "mmocap.kernels.cpu", "ThreadsEvaluator", subtree=True),
-        StrategyInfo("threads-simd", "mmocap.kernels.cpu", "ThreadsSimdEvaluator", subtree=True),
+        StrategyInfo("naive", "mmocap.kernels.naive", "NaiveEvaluator", subtree=True),
+        StrategyInfo("simd", "mmocap.kernels.simd", "SimdEvaluator", subtree=True),
+        StrategyInfo("threads", "mmocap.kernels.naive", "ThreadsEvaluator", subtree=True),
+        StrategyInfo("threads-simd", "mmocap.kernels.simd", "ThreadsSimdEvaluator", subtree=True),
         StrategyInfo("cuda", "mmocap.kernels.cuda", "CudaEvaluator", device="gpu"),
         StrategyInfo("multi-cuda", "mmocap.kernels.cuda", "MultiCudaEvaluator", device="gpu"),
         StrategyInfo("opencv-triangles", "mmocap.kernels.opencv_triangles", "OpenCVTrianglesEvaluator", bench_only=True),

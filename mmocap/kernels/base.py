@@ -2,8 +2,9 @@
 
 A strategy is built once per sequence (:class:`FitnessEvaluator`), gets the frame's undistorted
 foreground masks once per frame (:meth:`FitnessEvaluator.set_masks`, or
-:meth:`FitnessEvaluator.set_packed_masks` for the mask cache's bit-packed rows) and then evaluates whole
-CMA-ES populations (:meth:`FitnessEvaluator.evaluate`). A search that moves only some joints
+:meth:`FitnessEvaluator.set_packed_masks` for the mask cache's bit-packed rows) and then evaluates
+whole populations of candidate poses (:meth:`FitnessEvaluator.evaluate`), one generation of
+whichever optimiser the tracker runs (PSO by default). A search that moves only some joints
 fixes the rest once (:meth:`FitnessEvaluator.set_static`): strategies that support sub-tree
 rendering then rasterise only the moving joints over a base silhouette of the static ones, with
 the counts of a full render. Every strategy starts from the same
@@ -220,6 +221,14 @@ def fitness_from_counts(model: np.ndarray, overlap: np.ndarray, foreground: np.n
     return (model_term + mask_term).mean(axis=1)
 
 
+def row_words(width: int, word_bits: int = 64) -> int:
+    """Words of ``word_bits`` bits in one bit-packed row of ``width`` pixels: ``ceil(width / word_bits)``.
+
+    64 for the CPU kernels' ``uint64`` rows and the mask cache, 32 for the GPU's ``uint32`` rows.
+    """
+    return -(-int(width) // int(word_bits))
+
+
 def pack_bits(masks: np.ndarray, word_bits: int = 64) -> np.ndarray:
     """Bit-pack ``(C, H, W)`` 0/1 masks into rows of words, the layout every kernel counts in.
 
@@ -238,7 +247,7 @@ def pack_bits(masks: np.ndarray, word_bits: int = 64) -> np.ndarray:
     """
     dtype = {64: np.uint64, 32: np.uint32}[word_bits]
     n_cameras, height, width = masks.shape
-    words = -(-width // word_bits)
+    words = row_words(width, word_bits)
     padded = np.zeros((n_cameras, height, words * word_bits), dtype=np.uint8)
     padded[:, :, :width] = masks
     packed = np.packbits(padded, axis=2, bitorder="little")
@@ -258,7 +267,7 @@ def validate_masks(masks, scene: Scene) -> np.ndarray:
 
 def packed_row_bytes(width: int) -> int:
     """Bytes of one bit-packed row of ``width`` pixels: whole 64-bit words, as :func:`pack_bits` makes."""
-    return 8 * -(-int(width) // 64)
+    return 8 * row_words(width)
 
 
 def validate_packed_masks(rows, width: int, scene: Scene) -> np.ndarray:
@@ -500,3 +509,21 @@ class FitnessEvaluator:
 
     def _counts(self, params: ProjectionParameters) -> tuple[np.ndarray, np.ndarray]:
         raise NotImplementedError
+
+
+class CpuEvaluator(FitnessEvaluator):
+    """Shared set-up of the numba CPU strategies (``naive``, ``simd`` and their threaded forms).
+
+    ``threaded`` subclasses get one scratch buffer per possible thread (``NUMBA_NUM_THREADS``
+    bounds ``numba.get_num_threads()``), allocated once and reused by every call; the others one.
+    """
+
+    threaded = False
+
+    def __init__(self, body, cameras):
+        super().__init__(body, cameras)
+        self.n_scratch = numba.config.NUMBA_NUM_THREADS if self.threaded else 1
+
+    def n_chunks(self) -> int:
+        """Scratch buffers (threads) the next call uses: numba's current thread count, at most ``n_scratch``."""
+        return min(numba.get_num_threads(), self.n_scratch) if self.threaded else 1
