@@ -95,18 +95,28 @@ def _moments(frames):
 
 
 @numba.njit(cache=True, nogil=True, error_model="numpy")
+def _brightness(frame, w_alpha, i, j):
+    """The brightness distortion ``alpha = sum(I E / s^2) / sum(E^2 / s^2)`` of pixel (i, j), float32.
+
+    ``w_alpha (H, W, C) float32`` holds ``(E / s^2) / sum(E^2 / s^2)`` per channel, so alpha is one
+    dot product with the pixel's colour, summed in channel order.
+    """
+    a = np.float32(0.0)
+    for ch in range(frame.shape[2]):
+        a += np.float32(frame[i, j, ch]) * w_alpha[i, j, ch]
+    return a
+
+
+@numba.njit(cache=True, nogil=True, error_model="numpy")
 def _gain(frame, w_alpha, bright, step):
     """Median brightness distortion over a grid of bright pixels (1.0 when there are none)."""
-    h, w, c = frame.shape
+    h, w = frame.shape[:2]
     values = np.empty(((h + step - 1) // step) * ((w + step - 1) // step), dtype=np.float32)
     n = 0
     for i in range(0, h, step):
         for j in range(0, w, step):
             if bright[i, j]:
-                a = np.float32(0.0)
-                for ch in range(c):
-                    a += np.float32(frame[i, j, ch]) * w_alpha[i, j, ch]
-                values[n] = a
+                values[n] = _brightness(frame, w_alpha, i, j)
                 n += 1
     if n == 0:
         return np.float32(1.0)
@@ -122,11 +132,7 @@ def _distortions(frame, e, inv_s, w_alpha, use_alpha, gain, alpha, cd2, d2):
     h, w, c = frame.shape
     for i in range(h):
         for j in range(w):
-            a = gain
-            if use_alpha[i, j]:
-                a = np.float32(0.0)
-                for ch in range(c):
-                    a += np.float32(frame[i, j, ch]) * w_alpha[i, j, ch]
+            a = _brightness(frame, w_alpha, i, j) if use_alpha[i, j] else gain
             sc = np.float32(0.0)
             sd = np.float32(0.0)
             for ch in range(c):
@@ -148,9 +154,7 @@ def _classify(frame, e, inv_s, w_alpha, use_alpha, gain, thr2, min_brightness, m
         for j in range(w):
             a = gain
             if use_alpha[i, j]:
-                a = np.float32(0.0)
-                for ch in range(c):
-                    a += np.float32(frame[i, j, ch]) * w_alpha[i, j, ch]
+                a = _brightness(frame, w_alpha, i, j)
                 if a < min_brightness or a > max_brightness:
                     out[i, j] = True
                     continue
