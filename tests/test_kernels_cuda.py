@@ -123,10 +123,8 @@ def test_kernel_compiles_to_ptx_without_fused_multiply_adds(monkeypatch, variant
     # Device functions ask the current device for its compute capability; there is none here.
     monkeypatch.setattr(dispatcher, "get_current_device", lambda: types.SimpleNamespace(compute_capability=(9, 0)))
     f32, i32, u32 = np.float32, np.int32, np.uint32
-    args = (
-        np.zeros((2, 2, 16, 12), f32), np.zeros((2, 2, 16, 3), f32), np.zeros((2, 2, 16), i32), np.zeros((8, 10), f32), 40,
-        np.zeros((2, 30, 2), u32), np.zeros((2, 2, 30, 2), u32), np.zeros((2, 2, 8), i32),
-    )  # fmt: skip
+    params = cuda_kernels.Parameters(np.zeros((2, 2, 16, 12), f32), np.zeros((2, 2, 16, 3), f32), np.zeros((2, 2, 16), i32))
+    args = (params, np.zeros((8, 10), f32), 40, np.zeros((2, 30, 2), u32), np.zeros((2, 2, 30, 2), u32), np.zeros((2, 2, 8), i32))
     signature = nb_types.void(*[typeof(a) for a in args])
     kernel = cuda_kernels.build_kernel(KernelVariant.parse(variant))
     ptx, _ = cuda.compile_ptx(kernel.py_func, signature, cc=(9, 0))

@@ -32,17 +32,18 @@ host's float32 parameters, no fused multiply-adds) and which variants it can be 
 Each device has its own context, stream and copies of body and masks; chunks are launched on all
 devices before any is waited for, and the counts are gathered in population order.
 
-Expected speed (an estimate: no GPU was available when this was written)
-------------------------------------------------------------------------
-Setting: 27,393 vertices, 640x480, 7 cameras, 2 px patches. Per (pose, camera) the kernel issues
-~27k vertex iterations of ~90 instructions, ~28k ``red.or`` atomics (half the vertices face the
-camera, 2 patch rows each; ~0.2 µs at ~10^11 L2 atomics/s) and counts ~2k words of the
-silhouette's bounding box: ~0.3 µs when the GPU is full. A generation of 15 poses (105 views,
-~2,800 blocks) is bound by each block's latencies (ticket, the last block's count): ~20-30 µs.
-The host side is the larger cost: ``base.projection_parameters`` took 8.5 µs a pose at
-population 15 and 14 µs at 500 on the 2-core development machine under load (of which forward
-kinematics 2.5-3.5 µs), then four copies (three in, one out), the launch (tens of µs) and a
-synchronisation. ``scripts/gpu_check.sh`` measures both sides.
+Speed: not measured
+-------------------
+These strategies have never run on a real GPU: no session that wrote them had one. They are
+checked for exact counts under numba's CUDA simulator (``NUMBA_ENABLE_CUDASIM=1``, tiny scenes)
+and compiled to PTX for the absence of fused multiply-adds; how fast they are is unknown until
+``scripts/gpu_check.sh`` runs on a machine with a GPU (it times the kernel and the host side).
+What a launch does, at 27,393 vertices, 640x480, 7 cameras and 2 px patches: per (pose, camera)
+~27k vertex iterations, ~28k ``red.or`` atomics (half the vertices face the camera, 2 patch rows
+each) and a count over the ~2k words of the silhouette's bounding box. On the host,
+``base.projection_parameters`` took 8.5 µs a pose at population 15 and 14 µs at 500 on the
+2-core development machine under load (of which forward kinematics 2.5-3.5 µs); then come four
+copies (three in, one out), the launch and a synchronisation.
 """
 
 from __future__ import annotations
@@ -57,7 +58,7 @@ from numba.core.errors import NumbaPerformanceWarning
 
 from mmocap.errors import MmocapError
 from mmocap.kernels import CPU_STRATEGIES
-from mmocap.kernels.base import FitnessEvaluator, ProjectionParameters, Scene, pack_bits
+from mmocap.kernels.base import FitnessEvaluator, ProjectionParameters, Scene, pack_bits, row_words
 from mmocap.kernels.cuda_kernels import (
     BODY_ROWS,
     BOX_EMPTY,
@@ -72,6 +73,7 @@ from mmocap.kernels.cuda_kernels import (
     WORD_MAX,
     WORD_MIN,
     KernelVariant,
+    Parameters,
     build_kernel,
     tile_bytes,
 )
@@ -225,7 +227,7 @@ class _DeviceWorker:
         self._scene = scene
         self._threads = threads_per_block
         self._blocks_per_view = -(-scene.n_vertices // (threads_per_block * vertices_per_thread))
-        self._words = -(-scene.width // 32)
+        self._words = row_words(scene.width, 32)
         self._kernel = build_kernel(variant)
         self._shared_bytes = tile_bytes(variant, scene.height, self._words)
         self._capacity = 0
@@ -255,8 +257,7 @@ class _DeviceWorker:
     def _warm_up(self) -> None:
         """Compile for this device, refuse a block it cannot launch, and launch once on a pose that draws nothing."""
         with self._gpu:
-            args = (self._chi, self._cam_local, self._patch, self._body, self._scene.width, self._masks,
-                    self._silhouettes, self._views)  # fmt: skip
+            args = (self._params, self._body, self._scene.width, self._masks, self._silhouettes, self._views)
             limit, registers = _launch_limits(self._kernel, args)
         if self._threads > limit:
             raise MmocapError(
@@ -269,7 +270,7 @@ class _DeviceWorker:
         # (which starts at -1) must read 0, 0.
         n_cameras = self._scene.n_cameras
         with self._gpu:
-            args = (*args[:3], cuda.to_device(np.zeros((BODY_ROWS, self._threads), np.float32), stream=self._stream), *args[4:])
+            args = (args[0], cuda.to_device(np.zeros((BODY_ROWS, self._threads), np.float32), stream=self._stream), *args[2:])
             self._chi[:1].copy_to_device(np.zeros((1, n_cameras, N_JOINTS, 12), np.float32), stream=self._stream)
             self._cam_local[:1].copy_to_device(np.zeros((1, n_cameras, N_JOINTS, 3), np.float32), stream=self._stream)
             self._patch[:1].copy_to_device(np.ones((1, n_cameras, N_JOINTS), np.int32), stream=self._stream)
@@ -303,7 +304,7 @@ class _DeviceWorker:
                 )
             self._plans.clear()
             self._capacity = 0
-            self._chi = self._cam_local = self._patch = self._silhouettes = self._views = None
+            self._chi = self._cam_local = self._patch = self._params = self._silhouettes = self._views = None
             views = np.zeros((n_poses, n_cameras, VIEW_FIELDS), dtype=np.int32)
             views[..., [ROW_MIN, WORD_MIN]], views[..., [ROW_MAX, WORD_MAX]] = BOX_EMPTY
             views[..., [MODEL, OVERLAP]] = -1  # so that the warm-up can tell a launch that ran
@@ -311,6 +312,8 @@ class _DeviceWorker:
             self._chi = cuda.device_array((n_poses, n_cameras, N_JOINTS, 12), dtype=np.float32, stream=self._stream)
             self._cam_local = cuda.device_array((n_poses, n_cameras, N_JOINTS, 3), dtype=np.float32, stream=self._stream)
             self._patch = cuda.device_array((n_poses, n_cameras, N_JOINTS), dtype=np.int32, stream=self._stream)
+            # The launches take the whole buffers, whatever the population: one signature, one compiled kernel.
+            self._params = Parameters(self._chi, self._cam_local, self._patch)
             silhouettes = np.zeros((n_poses, n_cameras, height, self._words), np.uint32)
             self._silhouettes = cuda.to_device(silhouettes, stream=self._stream)
             self._views = cuda.to_device(views, stream=self._stream)
@@ -356,8 +359,7 @@ class _DeviceWorker:
             plan.chi.copy_to_device(chi, stream=self._stream)
             plan.cam_local.copy_to_device(cam_local, stream=self._stream)
             plan.patch.copy_to_device(patch, stream=self._stream)
-            plan.launch(self._chi, self._cam_local, self._patch, self._body, self._scene.width, self._masks,
-                        self._silhouettes, self._views)  # fmt: skip
+            plan.launch(self._params, self._body, self._scene.width, self._masks, self._silhouettes, self._views)
             plan.views.copy_to_host(plan.host_views, stream=self._stream)
 
     def collect(self, n: int) -> tuple[np.ndarray, np.ndarray]:
@@ -409,8 +411,8 @@ class CudaEvaluator(FitnessEvaluator):
     vertices_per_thread : int, optional
         Vertices each thread projects (at most; the last block of a view may have fewer). More
         amortise each block's prologue, fence and ticket; fewer give more blocks to fill the GPU
-        with. 4 gives 27 blocks per (pose, camera) at 27,393 vertices, ~2,800 blocks (~7 waves on
-        an H100) at population 15.
+        with. 4 gives 27 blocks per (pose, camera) at 27,393 vertices, ~2,800 blocks at population
+        15 with 7 cameras (the default is not tuned: no GPU has run it yet).
     devices : sequence of int, optional
         Indices into ``numba.cuda.gpus``; the population is split across them in this order.
         The default is device 0 for ``cuda`` and every visible device for ``multi-cuda``. A device
@@ -458,7 +460,7 @@ class CudaEvaluator(FitnessEvaluator):
         # The same bits as uint32 words (little-endian); rows hold whole 64-bit words, one
         # uint32 more than the kernel's ceil(W / 32) when that is odd, and then are copied once.
         words = rows.view("<u4").astype(np.uint32, copy=False)
-        self._upload(np.ascontiguousarray(words[:, :, : -(-self.scene.width // 32)]))
+        self._upload(np.ascontiguousarray(words[:, :, : row_words(self.scene.width, 32)]))
 
     def _upload(self, bits: np.ndarray) -> None:
         """Copy ``(C, H, ceil(W / 32)) uint32`` foreground bits to every device."""

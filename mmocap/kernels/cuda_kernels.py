@@ -52,6 +52,7 @@ from __future__ import annotations
 import functools
 import math
 from dataclasses import dataclass
+from typing import NamedTuple
 
 import numpy as np
 from numba import config, cuda, float32, int32, uint32
@@ -86,6 +87,23 @@ FAR, NONE = 2**30, -1  # (min, max) start values of a bounding-box axis
 BOX_EMPTY = (np.int32(FAR), np.int32(NONE))
 # Shared memory a block gets without the opt-in numba cannot make: the shared-tile variant's limit.
 SHARED_BYTES = 48 * 1024
+
+
+class Parameters(NamedTuple):
+    """The population's projection parameters on the device, one kernel argument (numba passes a struct).
+
+    Attributes
+    ----------
+    chi : (>=P, C, 16, 12) float32
+    cam_local : (>=P, C, 16, 3) float32
+    patch : (>=P, C, 16) int32
+        ``base.projection_parameters``'s chi (row-major 3x4), camera-local centres and patch
+        sides in pixels.
+    """
+
+    chi: object
+    cam_local: object
+    patch: object
 
 
 @dataclass(frozen=True)
@@ -251,7 +269,7 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
             cuda.atomic.add(totals, 0, np.int32(model))
             cuda.atomic.add(totals, 1, np.int32(overlap))
 
-    def silhouette_counts(chi_in, cam_in, patch_in, body, width, masks, silhouettes, views):
+    def silhouette_counts(params, body, width, masks, silhouettes, views):
         """Counts of every (pose, camera) of a population, in one launch.
 
         Grid ``(B, C, P)``, blocks of ``TB`` threads: ``blockIdx.y`` = camera, ``blockIdx.z`` =
@@ -260,11 +278,8 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
 
         Parameters
         ----------
-        chi_in : (>=P, C, 16, 12) float32
-        cam_in : (>=P, C, 16, 3) float32
-        patch_in : (>=P, C, 16) int32
-            ``base.projection_parameters``'s chi (row-major 3x4), camera-local centres and patch
-            sides in pixels.
+        params : Parameters
+            The population's chi, camera-local centres and patch sides.
         body : (8, N) float32
             Rows ``vx, vy, vz, nx, ny, nz, ndotv`` and the joint of each vertex.
         width : int
@@ -280,6 +295,7 @@ def build_kernel(variant: KernelVariant = KernelVariant()):
             ``OVERLAP`` = ``|M ∩ F|``. Packed into one array because numba's launch cost grows
             with the number of arguments.
         """
+        chi_in, cam_in, patch_in = params.chi, params.cam_local, params.patch
         c = cuda.blockIdx.y
         p = cuda.blockIdx.z
         tid = cuda.threadIdx.x
