@@ -3,7 +3,8 @@
 # H100/H200, each step under its own time limit and all of them under an 8-minute budget):
 #
 #   1. versions: driver, toolkit, numba, the devices mmocap sees;
-#   2. the device tests for real (tests/test_kernels_cuda.py with MMOCAP_REAL_GPU=1);
+#   2. the device tests for real (with MMOCAP_REAL_GPU=1: tests/test_kernels_cuda.py and the GPU
+#      strategies' cases of the kernel contract, tests/test_kernels_contract.py -m cuda);
 #   3. the stress test: 300 full-size generations of varying populations, exact every time, the
 #      device scratch clean afterwards;
 #   4. the tiny device cases under compute-sanitizer memcheck, racecheck and synccheck, when it
@@ -32,7 +33,7 @@ while (($#)); do
     case $1 in
         --dry-run) dry_run=1 ;;
         --out) out=${2:?--out needs a folder}; shift ;;
-        -h | --help) sed -n '2,26p' "$0"; exit 0 ;;
+        -h | --help) sed -n '2,27p' "$0"; exit 0 ;;
         *) echo "gpu_check.sh: unknown argument $1 (see --help)" >&2; exit 2 ;;
     esac
     shift
@@ -129,7 +130,7 @@ if cuda_available()[0]:
 '; } 2>&1 | tee '$out/versions.txt'"
 
 pytest_cuda=(python -m pytest -q -p no:cacheprovider -rs tests/test_kernels_cuda.py)
-! on_gpu tests || step tests 120 env MMOCAP_REAL_GPU=1 "${pytest_cuda[@]}" -k "not stress"
+! on_gpu tests || step tests 150 env MMOCAP_REAL_GPU=1 "${pytest_cuda[@]}" tests/test_kernels_contract.py -m cuda -k "not stress"
 ! on_gpu stress || step stress 120 env MMOCAP_REAL_GPU=1 "${pytest_cuda[@]}" -k stress
 
 # The tiny device cases (the shared-tile variant for racecheck's sake) under each sanitizer tool.

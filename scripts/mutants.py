@@ -67,10 +67,16 @@ def _m(name, path, old, new, tests, description, must_kill=False) -> Mutant:
 
 
 KB = "mmocap/kernels/base.py"
-KC = "mmocap/kernels/cpu.py"
+KN = "mmocap/kernels/naive.py"
+KS = "mmocap/kernels/simd.py"
+KCL = "mmocap/kernels/clusters.py"
 KR = "mmocap/kernels/reference.py"
-T_BASE = ["tests/test_kernels_base.py"]
-T_CPU = ["tests/test_kernels_cpu.py"]
+# The base module's tests and the contract's counts by hand (one patch of known side at a known pixel).
+T_BASE = ["tests/test_kernels_base.py"] + [f"tests/test_kernels_contract.py::{name}" for name in (
+    "test_one_patch_counts_by_hand", "test_a_body_out_of_view_in_one_camera_scores_one_there",
+    "test_a_vertex_is_drawn_only_when_its_turned_normal_faces_the_camera",
+    "test_a_point_falls_in_the_pixel_whose_centre_is_nearest")]
+T_CONTRACT = ["tests/test_kernels_contract.py"]
 T_TRACK = ["tests/test_track.py", "tests/test_run_folder.py"]
 # The run-folder code (CSV writing, resume) may move from track.py into run_folder.py.
 TRACK = "mmocap/track.py|mmocap/run_folder.py"
@@ -85,8 +91,8 @@ MUTANTS: tuple[Mutant, ...] = (
        "Eq. 6: an empty silhouette (|F| = 0) costs 0 instead of 0.5", True),
     _m("eq6-model-over-F", KB, "(model - overlap) / (2 * model)", "(model - overlap) / (2 * foreground)", T_BASE,
        "Eq. 6: the model term divided by |F| instead of |M|", True),
-    _m("simd-box-row-short", KC, "bottom = max(bottom, slots[5 * s + 2] + slots[5 * s] - 1)",
-       "bottom = max(bottom, slots[5 * s + 2] + slots[5 * s] - 2)", T_CPU + ["-k", "border or one_pixel"],
+    _m("simd-box-row-short", KS, "bottom = max(bottom, slots[5 * s + 2] + slots[5 * s] - 1)",
+       "bottom = max(bottom, slots[5 * s + 2] + slots[5 * s] - 2)", T_CONTRACT + ["-k", "border or one_pixel"],
        "simd: the count box stops one row short of the last patch row", True),
     _m("eq8-14-joints", TRACK, "return float(np.nanmean(distances)), distances",
        "return float(np.nanmean(distances[:14])), distances", T_TRACK, "Eq. 8: mean over 14 of the 15 joints", True),
@@ -122,21 +128,22 @@ MUTANTS: tuple[Mutant, ...] = (
        "reference: a patch starts side // 2 rows above its centre (even sides off by one)"),
     _m("reference-no-rounding", KR, "cols = np.floor(u[keep] + _HALF).astype(np.int64)",
        "cols = np.floor(u[keep]).astype(np.int64)", T_BASE, "reference: pixel columns truncated, not rounded"),
-    _m("naive-last-row-dropped", KC, "for r in range(max(r0, 0), min(r0 + side, height)):",
+    _m("naive-last-row-dropped", KN, "for r in range(max(r0, 0), min(r0 + side, height)):",
        "for r in range(max(r0, 0), min(r0 + side, height - 1)):", T_BASE, "naive: the last image row is never drawn"),
-    _m("naive-no-culling", KC, "if not ((nx[k] * cl[0] + ny[k] * cl[1]) + nz[k] * cl[2]) > ndotv[k]:",
+    _m("naive-no-culling", KN, "if not ((nx[k] * cl[0] + ny[k] * cl[1]) + nz[k] * cl[2]) > ndotv[k]:",
        "if not ((nx[k] * cl[0] + ny[k] * cl[1]) + nz[k] * cl[2]) > -np.inf:", T_BASE,
        "naive: back-facing vertices are drawn too"),
-    _m("simd-top-rows-dropped", KC, "& (row0 > -f_side) & (row0 < f_height)", "& (row0 > -f_side + 1) & (row0 < f_height)",
+    _m("simd-top-rows-dropped", KS, "& (row0 > -f_side) & (row0 < f_height)", "& (row0 > -f_side + 1) & (row0 < f_height)",
        T_BASE, "simd: a patch whose top row is side - 1 rows above the image is dropped"),
-    _m("simd-box-right-short", KC, "right = min(u_hi - first + side + 2.0, width - 1.0)",
-       "right = min(u_hi - first + side + 2.0, width - 65.0)", T_CPU + ["-k", "border or one_pixel"],
+    _m("simd-box-right-short", KS, "right = min(u_hi - first + side + 2.0, width - 1.0)",
+       "right = min(u_hi - first + side + 2.0, width - 65.0)", T_CONTRACT + ["-k", "border or one_pixel"],
        "simd: the joint box misses the last word of a row"),
-    _m("cone-cull-sign", KC, "along * cos_t[i] + across * sin_t[i] + rho[i] + 1e-6",
+    _m("cone-cull-sign", KCL, "along * cos_t[i] + across * sin_t[i] + rho[i] + 1e-6",
        "along * cos_t[i] + across * sin_t[i] - rho[i] + 1e-6",
-       T_CPU + ["-k", "reference or cluster"], "simd: the cone test ignores the cluster's extent (culls visible vertices)"),
-    _m("threads-overlap", KC, "            overlap[p, c] = (m + foreground[c] - x) // 2\n\n\n#",
-       "            overlap[p, c] = (m + foreground[c] - x) // 2 + (p == 1)\n\n\n#", T_CPU + ["-k", "reference"],
+       T_CONTRACT + ["tests/test_kernels_clusters.py", "-k", "reference or cluster"],
+       "simd: the cone test ignores the cluster's extent (culls visible vertices)"),
+    _m("threads-overlap", KN, "            overlap[p, c] = (m + foreground[c] - x) // 2\n\n\n#",
+       "            overlap[p, c] = (m + foreground[c] - x) // 2 + (p == 1)\n\n\n#", T_CONTRACT + ["-k", "reference"],
        "threads: a wrong |M∩F| for the second pose only"),
     _m("rotation-sign", "mmocap/skeleton.py", "out[0, 1] = cz * sy * sx - sz * cx", "out[0, 1] = cz * sy * sx + sz * cx",
        ["tests/test_skeleton.py"], "Rz Ry Rx: one sign wrong"),

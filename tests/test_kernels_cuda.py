@@ -1,4 +1,5 @@
-"""The ``cuda`` and ``multi-cuda`` strategies against the NumPy reference.
+"""The ``cuda`` and ``multi-cuda`` strategies: what is theirs alone (the contract every strategy
+passes, exact counts included, is ``tests/test_kernels_contract.py``).
 
 numba reads ``NUMBA_ENABLE_CUDASIM`` once, when it is first imported, and other test modules import
 numba first, so the device cases of this module run in one of two ways:
@@ -8,25 +9,22 @@ numba first, so the device cases of this module run in one of two ways:
 - on a GPU machine, ``MMOCAP_REAL_GPU=1 pytest tests/test_kernels_cuda.py`` runs them in-process on
   the real device, plus a full-size scene and the stress test (``scripts/gpu_check.sh`` does this).
 
-The host cases (no-GPU error, chunking, mask packing, kernel constants and variants, error
-messages, PTX without fused multiply-adds) run in the ordinary process. Failures of the device or
-toolkit are injected by making the launch raise numba's own CUDA error types: that tests our
-handling of them, not the device.
+The host cases (no-GPU error, chunking, kernel constants and variants, error messages, PTX without
+fused multiply-adds) run in the ordinary process. Failures of the device or toolkit are injected
+by making the launch raise numba's own CUDA error types: that tests our handling of them, not the
+device.
 """
 
 from __future__ import annotations
 
 import ast
-import dataclasses
 import os
-import subprocess
-import sys
 import types
 from pathlib import Path
 
 import numpy as np
 import pytest
-import test_kernels_base as by_hand
+from helpers.kernels import ON_DEVICE, REAL_GPU, SIMULATED, assert_counts_equal_reference, clipping_scene, run_in_simulator
 from numba import cuda
 from scenes import population, tiny_scene
 
@@ -45,36 +43,18 @@ from mmocap.kernels.cuda import (
 )
 from mmocap.kernels.cuda_kernels import KernelVariant
 
-SIMULATED = os.environ.get("NUMBA_ENABLE_CUDASIM") == "1"
-REAL_GPU = os.environ.get("MMOCAP_REAL_GPU") == "1"
-ON_DEVICE = SIMULATED or REAL_GPU
 # Small blocks for the tiny scenes, so that a (pose, camera) has several and the last-block ticket
 # is exercised (the defaults would give one block); the full-size case uses the defaults.
 OPTIONS = {"threads_per_block": 64, "vertices_per_thread": 2}
-THREADS = OPTIONS["threads_per_block"]
 
-if SIMULATED:
-    # The simulator's block manager busy-polls its threads; a shorter GIL switch interval than
-    # the default 5 ms lets the simulated threads run about 1.5x faster.
-    sys.setswitchinterval(0.001)
 
 pytestmark = pytest.mark.cuda
 device = pytest.mark.skipif(not ON_DEVICE, reason="device case: runs in the simulator subprocess or with MMOCAP_REAL_GPU=1")
 
 
-def _reference_counts(body, cameras, masks, poses):
-    evaluator = make_evaluator("numpy", body, cameras)
-    evaluator.set_masks(masks)
-    return evaluator.counts(poses)
-
-
 def _assert_matches_reference(evaluator, body, cameras, masks, poses):
-    model, overlap = evaluator.counts(poses)
-    ref_model, ref_overlap = _reference_counts(body, cameras, masks, poses)
-    assert model.dtype == np.int64 and overlap.dtype == np.int64
-    np.testing.assert_array_equal(model, ref_model)
-    np.testing.assert_array_equal(overlap, ref_overlap)
-    return model, overlap
+    """The evaluator's counts equal the reference's; returns them, ``(P, C) int64`` each."""
+    return assert_counts_equal_reference(evaluator.name, body, cameras, masks, poses, evaluator=evaluator)
 
 
 # --------------------------------------------------------------------------------------------
@@ -84,12 +64,7 @@ def _assert_matches_reference(evaluator, body, cameras, masks, poses):
 @pytest.mark.slow
 @pytest.mark.skipif(ON_DEVICE, reason="this is the run the subprocess makes, or a real GPU runs the cases in-process")
 def test_device_cases_in_the_simulator():
-    env = dict(os.environ, NUMBA_ENABLE_CUDASIM="1")
-    env.pop("MMOCAP_REAL_GPU", None)
-    command = [sys.executable, "-m", "pytest", "-q", "-x", "-p", "no:cacheprovider", str(Path(__file__))]
-    result = subprocess.run(command, cwd=Path(__file__).parent.parent, env=env, capture_output=True, text=True, timeout=900)
-    assert result.returncode == 0, result.stdout[-6000:] + result.stderr[-3000:]
-    assert " passed" in result.stdout and "failed" not in result.stdout
+    run_in_simulator(Path(__file__).name)
 
 
 @pytest.mark.skipif(SIMULATED, reason="the simulator stands in for a GPU")
@@ -207,33 +182,8 @@ def test_split_population_gives_contiguous_balanced_chunks():
     assert split_population(15, 1) == [(0, 15)]
 
 
-def test_mask_bits_pack_columns_into_little_endian_words():
-    rng = np.random.default_rng(0)
-    masks = (rng.random((2, 5, 70)) < 0.4).astype(np.uint8)
-    bits = base.pack_bits(masks, 32)
-    assert bits.shape == (2, 5, 3) and bits.dtype == np.uint32
-    columns = np.arange(96)
-    unpacked = (bits[:, :, columns // 32] >> (columns % 32).astype(np.uint32)) & 1
-    np.testing.assert_array_equal(unpacked[:, :, :70], masks)
-    assert not unpacked[:, :, 70:].any()
-
-
 # --------------------------------------------------------------------------------------------
 # Device cases (simulator subprocess, or a real GPU).
-
-
-def _clipping_scene():
-    """Big patches spanning several words, a pose half out of the image, camera 0 inside the body.
-
-    With the camera at the Root pivot, vertices lie behind it, at its centre and just in front
-    (projecting far outside the margin, or with the largest patch side).
-    """
-    body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=2, n_poses=3, seed=2)
-    body = dataclasses.replace(body, patch_side=body.patch_side * 12)
-    cam = cameras[0]
-    poses[1, 0] += 1.2  # sideways: the body straddles the image border of camera 0
-    poses[2, :3] = cam.center
-    return body, cameras, masks, poses
 
 
 @device
@@ -242,68 +192,16 @@ def _clipping_scene():
     [
         (lambda: tiny_scene(500, 40, 30, n_cameras=2, n_poses=3, seed=0), None),
         (lambda: tiny_scene(500, 80, 60, n_cameras=1, n_poses=2, seed=1), 3),  # uneven spans
-        (_clipping_scene, None),
+        (clipping_scene, None),
     ],
     ids=["two-cameras", "wide-image", "big-patches-camera-inside"],
 )
-def test_counts_equal_the_reference(make_scene, vertices_per_thread):
+def test_counts_equal_the_reference_for_several_blocks_a_view_and_uneven_spans(make_scene, vertices_per_thread):
     body, cameras, masks, poses = make_scene()
     options = dict(OPTIONS) if vertices_per_thread is None else dict(OPTIONS, vertices_per_thread=vertices_per_thread)
     evaluator = make_evaluator("cuda", body, cameras, **options)
     evaluator.set_masks(masks)
     _assert_matches_reference(evaluator, body, cameras, masks, poses)
-
-
-@device
-@pytest.mark.parametrize(
-    ("side", "row", "col", "expected_model"),
-    [
-        (4, 8, 9, 16),  # even side: rows r - 1 .. r + 2
-        (3, by_hand.HEIGHT - 1, by_hand.WIDTH - 1, 4),  # bottom-right corner
-        (1, by_hand.HEIGHT - 1, 0, 1),  # a 1-pixel patch on the first pixel of the last row
-        (4, by_hand.HEIGHT, by_hand.WIDTH, 1),  # centre past the corner: only the top-left pixel is inside
-        (2, -1, 9, 2),  # centre above the image, the patch's lower row inside
-    ],
-)
-def test_one_patch_at_the_image_border_counts_as_by_hand(side, row, col, expected_model):
-    """tests/test_kernels_base.py's one-vertex scene: the patch's pixels counted by hand."""
-    evaluator = make_evaluator("cuda", by_hand.one_vertex_body(side - 0.5), [by_hand.camera_at_origin()], threads_per_block=32)
-    mask = np.zeros((1, by_hand.HEIGHT, by_hand.WIDTH), dtype=np.uint8)
-    bar = {column for column in (col - 1, col) if 0 <= column < by_hand.WIDTH}  # through the patch's left part
-    mask[0, :, sorted(bar)] = 1
-    evaluator.set_masks(mask)
-    model, overlap = evaluator.counts(by_hand.pose_at_pixel(row, col))
-    first = (side - 1) // 2
-    rows = range(max(row - first, 0), min(row - first + side, by_hand.HEIGHT))
-    cols = range(max(col - first, 0), min(col - first + side, by_hand.WIDTH))
-    assert model.tolist() == [[expected_model]] == [[len(rows) * len(cols)]]
-    assert overlap.tolist() == [[len(rows) * len(set(cols) & bar)]]
-
-
-@device
-def test_masks_reload_between_frames_and_buffers_clear_between_generations():
-    body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=2, seed=3)
-    evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
-    evaluator.set_masks(masks)
-    _assert_matches_reference(evaluator, body, cameras, masks, poses)
-    next_frame = np.roll(masks, 3, axis=2) ^ (np.random.default_rng(4).random(masks.shape) < 0.1)
-    evaluator.set_masks(next_frame)
-    first = _assert_matches_reference(evaluator, body, cameras, next_frame, poses)
-    np.testing.assert_array_equal(evaluator.counts(poses), first)
-    ref = make_evaluator("numpy", body, cameras)
-    ref.set_masks(next_frame)
-    np.testing.assert_array_equal(evaluator.evaluate(poses), ref.evaluate(poses))
-
-
-@device
-@pytest.mark.parametrize("width", [40, 80])  # rows of 2 uint32 words, as the kernel reads; rows of 4 for its 3
-def test_packed_rows_upload_as_the_kernels_words_with_the_reference_counts(width):
-    body, cameras, masks, poses = tiny_scene(500, width, 30, n_cameras=2, n_poses=2, seed=8)
-    evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
-    evaluator.set_packed_masks(base.pack_bits(masks).view(np.uint8), width)
-    assert evaluator.foreground.tolist() == masks.reshape(2, -1).sum(axis=1).tolist()
-    model, _ = _assert_matches_reference(evaluator, body, cameras, masks, poses)
-    assert model.min() > 0
 
 
 def _assert_scratch_clean(evaluator):
@@ -328,7 +226,7 @@ def test_population_can_grow_and_shrink_and_scratch_is_left_clean():
 @device
 @pytest.mark.parametrize("variant", ["int32-index,one-fence", "shared-tile,registers-64"])
 def test_kernel_variants_give_the_reference_counts(variant):
-    body, cameras, masks, poses = _clipping_scene()
+    body, cameras, masks, poses = clipping_scene()
     cameras, masks = cameras[:1], masks[:1]  # the camera that clips and sits inside the body
     evaluator = make_evaluator("cuda", body, cameras, **OPTIONS, variant=variant)
     evaluator.set_masks(masks)
@@ -407,18 +305,6 @@ def test_out_of_device_memory_is_one_line(monkeypatch):
 
 
 @device
-def test_sub_tree_evaluation_falls_back_to_full_renders_with_the_same_counts():
-    body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=2, seed=10)
-    evaluator = make_evaluator("cuda", body, cameras, **OPTIONS)
-    evaluator.set_masks(masks)
-    poses[1, :21] = poses[0, :21]  # the same root and spine, other arms and legs
-    evaluator.set_static(poses[0], ["LShoulder", "RShoulder", "LHip", "RHip"])
-    _assert_matches_reference(evaluator, body, cameras, masks, poses)
-    with pytest.raises(MmocapError, match="moves a static joint"):
-        evaluator.counts(poses[:1] + 0.01)
-
-
-@device
 def test_multi_cuda_splits_the_population_and_equals_cuda():
     body, cameras, masks, poses = tiny_scene(500, 40, 30, n_cameras=1, n_poses=3, seed=6)
     single = make_evaluator("cuda", body, cameras, **OPTIONS)
@@ -468,7 +354,7 @@ def test_stress_generations_with_varying_populations_match_the_reference():
     """Hundreds of full-size generations, exact every time, and the scratch clean afterwards.
 
     ``threads-simd`` checks every generation (it is exact against the reference, see
-    tests/test_kernels_cpu.py) and the ``numpy`` reference itself every 25th; the masks change every
+    tests/test_kernels_contract.py) and the ``numpy`` reference itself every 25th; the masks change every
     25 generations, as frames do. The variant with one fence and the shared tile runs alongside.
     ``MMOCAP_STRESS_GENERATIONS`` (300) and ``MMOCAP_STRESS_SIZES``
     (comma-separated populations, drawn at random) tune it.

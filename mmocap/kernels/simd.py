@@ -151,7 +151,7 @@ def _own_scratch(scratch, chunk):
 
 @numba.njit(cache=True, error_model="numpy")
 def _draw_runs(m, cl, side, soa, start, stop, image, base, scratch):
-    """Draw the vertices ``start:stop`` of ``soa`` (one joint's) as bit runs into ``runs`` (uint64).
+    """Draw the vertices ``start:stop`` of ``soa`` (one joint's) as bit runs into ``scratch.runs`` (uint64).
 
     Two passes. The first is branch-free float32 arithmetic on small integers (exact below
     2**24) and selects, so that LLVM vectorises it at full float32 width (numba would widen int32
