@@ -286,3 +286,62 @@ def test_prediction_moves_the_start_on_but_not_from_the_rest_pose(sequence_root,
     # The rest pose is no pose of the sequence: the second frame does not move on from it.
     off, on = poses("tracker.init=rest", "tracker.prediction=0"), poses("tracker.init=rest", "tracker.prediction=1")
     pd.testing.assert_frame_equal(off.iloc[:2], on.iloc[:2])
+
+
+# -- recordings: no plate, no ground-truth start, keypoints or none ----------------------------------
+
+
+def _recording_config(folder, out, *extra):
+    overrides = ["sequence.source=recording", "body.vertices=1000", "tracker.evaluations=80", "tracker.population=8",
+                 "background.background_frames=8", f"output.folder={out}", "sequence.last_frame=8", *extra]
+    return load_track_config(None, overrides, {"sequence.root": (folder, "test")})
+
+
+@pytest.mark.slow
+def test_a_recording_with_keypoints_is_tracked_and_its_quality_written(tiny_recording, tmp_path):
+    summary = run_track(_recording_config(tiny_recording, tmp_path / "run"), progress=False)
+    quality = pd.read_csv(tmp_path / "run" / "quality.csv")
+    assert summary.frames == 8 and list(quality["frame"]) == list(range(1, 9))
+    assert quality["keypoint_px"].notna().all() and (quality["iou"] > 0.3).all()
+    assert summary.ground_truth_frames == 8 and summary.mean_error_mm < 80  # 80 evaluations of a 1000-vertex body
+    record = json.loads((tmp_path / "run" / "run.json").read_text())
+    assert record["config"]["tracker"]["init"] == "auto" and record["subject"]["from"] == "the sequence"
+    assert record["subject"]["measurements"]["height"] == 1.78 and set(record["calibration_check_px"]) == {"C1", "C2", "C3",
+                                                                                                           "BW1"}
+
+
+@pytest.mark.slow
+def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_same_poses(tiny_recording, tmp_path):
+    config = _recording_config(tiny_recording, tmp_path / "whole", "sequence.keypoints=false")
+    run_track(config, progress=False)
+    whole = _poses(tmp_path / "whole")
+    assert list(whole["frame"]) == list(range(1, 9))
+    # Killed after the heading was chosen (6 frames): the resumed run writes what the whole one did.
+    shutil.copytree(tmp_path / "whole", tmp_path / "cut")
+    for name in ("poses.csv", "errors.csv", "quality.csv"):
+        path = tmp_path / "cut" / name
+        path.write_text("".join(path.read_text().splitlines(keepends=True)[:8]))  # header + 7 frames
+    record = json.loads((tmp_path / "cut" / "run.json").read_text())
+    (tmp_path / "cut" / "run.json").write_text(json.dumps({**record, "status": "running", "summary": None}))
+    summary = run_track(_recording_config(tiny_recording, tmp_path / "cut", "sequence.keypoints=false"), progress=False)
+    assert summary.resumed_from == 7
+    pd.testing.assert_frame_equal(_poses(tmp_path / "cut"), whole)
+
+
+@pytest.mark.slow
+def test_without_ground_truth_the_summary_says_so_instead_of_an_error_figure(tiny_recording, tmp_path):
+    from helpers.recordings import editable_copy
+    from typer.testing import CliRunner
+
+    from mmocap.cli import app
+
+    folder = editable_copy(tiny_recording, tmp_path / "rec")
+    shutil.rmtree(folder / "ground_truth")
+    result = CliRunner().invoke(app, ["track", "--recording", str(folder), "--out", str(tmp_path / "run"), "--set",
+                                      "sequence.last_frame=3", "--set", "body.vertices=1000", "--evaluations", "40",
+                                      "--set", "tracker.population=8", "--set", "background.background_frames=8"])
+    assert result.exit_code == 0, result.output
+    assert "no ground truth, so no error figure" in result.output and "nan" not in result.output
+    assert "silhouette IoU" in result.output and "0 frame(s) lost" in result.output
+    errors = pd.read_csv(tmp_path / "run" / "errors.csv")
+    assert errors["error_mm"].isna().all() and len(errors) == 3
