@@ -164,6 +164,7 @@ def run_track(
         record["subject"] = {"measurements": dict(config.body.measurements or sequence.subject or {}),
                              "from": "body.measurements" if config.body.measurements else "the sequence"}
         record["calibration_check_px"] = checked
+        record["images"] = {cam.name: [cam.width, cam.height] for cam in sequence.rig}  # the working resolution
         run_folder.write_json(files.run_json, record)
     return summary
 

@@ -1,0 +1,65 @@
+"""Accuracy of tracked recordings against their own triangulated keypoints (no ground truth needed).
+
+For each run folder: the mean distance (mm) of the fitted body's 12 limb joints (hips, knees,
+ankles, shoulders, elbows, wrists) to the subject's keypoints triangulated from all cameras
+(:func:`mmocap.keypoints.triangulate_subject`), per joint and over the frames where a joint was
+triangulated, with the run's quality figures (silhouette IoU, keypoint pixels, lost frames) and
+time per frame; one Markdown table row per run. The keypoints must be the recording's own
+(``pose/``), so runs made with ``sequence.keypoints: false`` are scored against them too.
+
+    python scripts/recording_accuracy.py results/recordings/pose2sim-demo-*
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+from pathlib import Path
+
+import numpy as np
+import pandas as pd
+
+from mmocap.datasets.recording import open_recording
+from mmocap.inputs import open_run
+from mmocap.keypoints import LIMB_JOINTS, humaneva_joints
+from mmocap.skeleton import PARAM_NAMES
+
+
+def limb_distances(folder: Path) -> tuple[np.ndarray, dict]:
+    """``(F, 12)`` distances (mm, NaN where a joint has no triangulated keypoint) and the run's record."""
+    inputs = open_run(folder)
+    config, body = inputs.config, inputs.body
+    spec = config.sequence
+    # Scored against the keypoints even when the run did not use them.
+    scored = open_recording(spec.root, cameras=spec.cameras, image_scale=spec.image_scale, calibration=spec.calibration)
+    poses = pd.read_csv(folder / "poses.csv")
+    joints = humaneva_joints(scored.triangulated()[0], scored.keypoints.model)
+    index = [body.marker_names.index(name) for name in LIMB_JOINTS]
+    markers = body.markers(poses[list(PARAM_NAMES)].to_numpy())[:, index]
+    truth = joints[poses["frame"].to_numpy() - int(scored.frames[0])][:, index]
+    return np.linalg.norm(markers - truth, axis=2) * 1000.0, json.loads((folder / "run.json").read_text())
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="run folders of recordings with keypoints")
+    args = parser.parse_args()
+    print("| run | working image | keypoints in the fitness | limb joints, mean mm | worst frame mm | per joint mm (lsho lelb lwri rsho relb "
+          "rwri lhip lkne lank rhip rkne rank) | IoU | keypoint px | lost | ms / frame |")
+    print("| --- | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: |")
+    for folder in args.runs:
+        distances, record = limb_distances(folder)
+        summary, config = record["summary"], record["config"]
+        per_frame = np.nanmean(distances, axis=1)
+        joints = " ".join(f"{v:.0f}" for v in np.nanmean(distances, axis=0))
+        keypoints = config["sequence"]["keypoints"]
+        used = "no" if not keypoints else "start only" if config["tracker"].get("keypoint_weight") == 0 else "yes"
+        kp = summary.get("keypoint_px_mean")
+        size = "x".join(map(str, next(iter(record["images"].values()))))
+        print(f"| {folder.name} | {size} | {used} | {np.nanmean(distances):.1f} | {np.nanmax(per_frame):.1f} | {joints} "
+              f"| {summary['iou_mean']:.3f} | {'' if kp is None else f'{kp:.1f}'} | {summary['lost_frames']} "
+              f"| {summary['frame_ms_per_frame']:.0f} |")
+
+
+if __name__ == "__main__":
+    main()
