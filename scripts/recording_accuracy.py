@@ -44,8 +44,8 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path, help="run folders of recordings with keypoints")
     args = parser.parse_args()
-    print("| run | working image | keypoints in the fitness | limb joints, mean mm | worst frame mm | per joint mm (lsho lelb lwri rsho relb "
-          "rwri lhip lkne lank rhip rkne rank) | IoU | keypoint px | lost | ms / frame |")
+    print("| run | working image | keypoints in the fitness | limb joints, mean mm | worst frame mm | per joint mm "
+          "(lsho lelb lwri rsho relb rwri lhip lkne lank rhip rkne rank) | IoU | keypoint px | lost | ms / frame |")
     print("| --- | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: |")
     for folder in args.runs:
         distances, record = limb_distances(folder)
