@@ -72,8 +72,8 @@ class BenchResult:
 
 def moving_joints(moving: str) -> tuple[str, ...]:
     """The joints of a ``--moving`` value: a body part (one stage of the hierarchical search,
-    :data:`mmocap.search.hierarchy.BODY_PARTS`) or comma-separated joint names."""
-    from mmocap.search.hierarchy import BODY_PARTS
+    :data:`mmocap.plan.BODY_PARTS`) or comma-separated joint names."""
+    from mmocap.plan import BODY_PARTS
     from mmocap.skeleton import JOINTS
 
     if moving in BODY_PARTS:

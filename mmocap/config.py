@@ -10,7 +10,6 @@ fields (evaluations >= population) live in the models, so that a sweep checks th
 
 from __future__ import annotations
 
-import math
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -22,17 +21,10 @@ from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_valida
 from mmocap.body import MAX_VERTICES, MIN_VERTICES, VERTEX_PRESETS, Measurements
 from mmocap.datasets import BUILTIN_SEQUENCES
 from mmocap.errors import MmocapError
-from mmocap.skeleton import DEFAULT_DOF_MASK
+from mmocap.plan import ACTIVE_DOF, BUILTIN_HIERARCHIES, default_population, hierarchy_capped, make_plan
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
-ACTIVE_DOF = int(DEFAULT_DOF_MASK.sum())
 """The tracked degrees of freedom (39)."""
-
-
-def default_population(dimension: int = ACTIVE_DOF) -> int:
-    """pycma's default CMA-ES population ``4 + floor(3 ln D)`` for ``D`` searched parameters: 14 for
-    the tracked 39, the population of every search or stage given none."""
-    return 4 + int(3 * math.log(dimension))
 
 
 def check_path_name(value: str, key: str) -> str:
@@ -270,7 +262,7 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     # elsewhere the runs are those from before the cap (an absent key meaning its default).
     if "hierarchy_evaluations" in tracker:
         evaluations = tracker.get("evaluations", TrackerConfig.model_fields["evaluations"].default)
-        capped = TrackerConfig.hierarchy_capped(evaluations, tracker["hierarchy_evaluations"])
+        capped = hierarchy_capped(evaluations, tracker["hierarchy_evaluations"])
         if tracker.get("search", "flat") == "flat" or not capped:
             tracker.pop("hierarchy_evaluations")
     return dict(data, tracker=tracker, sequence=sequence_relevant(dict(data.get("sequence") or {})))
@@ -356,21 +348,15 @@ class TrackerConfig(_Strict):
         pycma's default for them (:func:`default_population`) when null."""
         return default_population(free) if self.population is None else self.population
 
-    @staticmethod
-    def hierarchy_capped(evaluations: int, cap: int | None) -> bool:
-        """Whether ``hierarchy_evaluations`` (``cap``; None: no cap) splits a hierarchical frame's
-        budget of ``evaluations``: one goes to the start pose, and the ``evaluations - 1`` of the
-        stages are more than the hierarchy may spend, the rest going to a full-body refinement."""
-        return cap is not None and evaluations - 1 > cap
-
-    @staticmethod
-    def refinement_share(evaluations: int, refine: float, cap: int | None) -> float:
-        """The full-body refinement's share of a hierarchical frame's stages (``evaluations - 1``):
-        ``refine``, or where the cap splits the budget (:meth:`hierarchy_capped`) at least what the
-        hierarchy's stages may not spend, ``1 - cap / (evaluations - 1)``."""
-        if not TrackerConfig.hierarchy_capped(evaluations, cap):
-            return refine
-        return max(refine, 1.0 - cap / (evaluations - 1))
+    def stages(self) -> tuple[StageConfig, ...]:
+        """The stages of ``hierarchy``: a built-in hierarchy's (each with the stage defaults), or the
+        stages given; MmocapError naming ``tracker.hierarchy`` for an unknown name."""
+        if not isinstance(self.hierarchy, str):
+            return tuple(self.hierarchy)
+        if self.hierarchy not in BUILTIN_HIERARCHIES:
+            raise MmocapError(f"unknown hierarchy {self.hierarchy!r}; built-ins are {', '.join(BUILTIN_HIERARCHIES)}, or "
+                              "give a list of stages", source="tracker.hierarchy")
+        return tuple(StageConfig(joints=list(joints)) for joints in BUILTIN_HIERARCHIES[self.hierarchy])
 
     @model_validator(mode="after")
     def _budget_and_seed(self):
@@ -393,8 +379,6 @@ class TrackerConfig(_Strict):
                              "or leave the implementation pycma")
         populations = [population]
         if self.search == "hierarchical":
-            from mmocap.search import make_plan
-
             try:
                 populations = [stage.population for stage in make_plan(self)]
             except MmocapError as error:

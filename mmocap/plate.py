@@ -16,7 +16,7 @@ their surroundings. The prior:
 - without keypoints: what differs from the per-pixel median of the sampled frames by more than
   :data:`MOTION_SIGMAS` times the image's robust noise level is what moves (a person who stays
   is in the median, but their arms or steps are not); the visual hull of each frame's moving
-  parts (:func:`mmocap.first_pose.visual_hull`) places the person on the floor, and a standing
+  parts (:func:`mmocap.hull.visual_hull`) places the person on the floor, and a standing
   cylinder there (:data:`CYLINDER_RADIUS`, up to :data:`CYLINDER_HEIGHT`), seen by each camera,
   is the prior of a Horprasert fit, whose foreground places the person again; :data:`HULL_PASSES`
   such rounds. A frame whose hull is
@@ -113,7 +113,7 @@ def person_locations(masks: np.ndarray, cameras) -> np.ndarray | None:
     """``(N, 2)`` the person's place on the floor (metres) in each of N frames, from the raw-image
     masks ``(N, C, H, W)`` of every camera: the centre of their visual hull, or that of the nearest
     frame that has one; None when no frame has one."""
-    from mmocap.first_pose import visual_hull
+    from mmocap.hull import visual_hull
 
     centres = np.full((len(masks), 2), np.nan)
     for n, frame_masks in enumerate(masks):

@@ -203,7 +203,7 @@ def test_bench_json_on_a_full_disk_is_one_error_and_no_file(tmp_path):
 
 def test_moving_sets_are_the_hierarchys_body_parts_or_joint_names():
     from mmocap.bench import moving_joints
-    from mmocap.search.hierarchy import BODY_PARTS
+    from mmocap.plan import BODY_PARTS
 
     assert {part: moving_joints(part) for part in BODY_PARTS} == BODY_PARTS
     assert moving_joints("left-arm") == ("LShoulder", "LElbow", "LWrist")

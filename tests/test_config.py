@@ -3,8 +3,9 @@ from pathlib import Path
 
 import pytest
 
-from mmocap.config import ACTIVE_DOF, TrackConfig, default_population, load_track_config
+from mmocap.config import ACTIVE_DOF, TrackConfig, load_track_config
 from mmocap.errors import MmocapError
+from mmocap.plan import default_population
 
 
 def test_default_yaml_spells_out_the_model_defaults():

@@ -12,9 +12,18 @@ from mmocap import skeleton
 from mmocap.config import StageConfig, TrackerConfig, load_track_config
 from mmocap.errors import MmocapError
 from mmocap.kernels import make_evaluator
-from mmocap.search import HierarchicalSearch, make_plan, make_search, plan_stages
-from mmocap.search.hierarchy import BODY_PARTS, BUILTIN_HIERARCHIES, builtin_stages, joint_parameters
+from mmocap.plan import (
+    BODY_PARTS,
+    BUILTIN_HIERARCHIES,
+    hierarchy_capped,
+    joint_parameters,
+    make_plan,
+    plan_stages,
+    refinement_share,
+)
+from mmocap.search import HierarchicalSearch, make_search
 
+SIX_STEP = TrackerConfig(hierarchy="6-step").stages()
 MASK = skeleton.DEFAULT_DOF_MASK
 
 
@@ -26,7 +35,7 @@ def _target(seed=0):
 
 @pytest.mark.parametrize("name,passes,refine", [("6-step", 1, 0.0), ("6-step", 2, 0.2), ("12-step", 1, 0.1)])
 def test_builtin_plans_cover_every_free_parameter_and_spend_exactly_the_budget(name, passes, refine):
-    stages = plan_stages(builtin_stages(name), 1500, MASK, passes, refine, 20)
+    stages = plan_stages(TrackerConfig(hierarchy=name).stages(), 1500, MASK, passes, refine, 20)
     assert 1 + sum(stage.evaluations for stage in stages) == 1500
     assert len(stages) == passes * int(name.split("-")[0]) + (refine > 0)
     one_pass = stages[: int(name.split("-")[0])]
@@ -61,11 +70,11 @@ def test_bad_stage_lists_are_named(stages, message):
 def test_a_stage_below_its_population_names_the_budget():
     # pycma's default population (7 at the neck's 3 parameters) does not give way to the budget...
     with pytest.raises(MmocapError, match="tracker.evaluations.*stage 2 \\(Neck\\).*population 7"):
-        plan_stages(builtin_stages("6-step"), 60, MASK)
+        plan_stages(SIX_STEP, 60, MASK)
     # ... tracker.stage_population does, down to 2: 60 evaluations run, 25 do not.
-    assert [s.population for s in plan_stages(builtin_stages("6-step"), 60, MASK, stage_population=20)] == [18, 5, 9, 9, 9, 9]
+    assert [s.population for s in plan_stages(SIX_STEP, 60, MASK, stage_population=20)] == [18, 5, 9, 9, 9, 9]
     with pytest.raises(MmocapError, match="stage 2 \\(Neck\\) gets 1 evaluations, fewer than its population 2"):
-        plan_stages(builtin_stages("6-step"), 20, MASK, stage_population=20)
+        plan_stages(SIX_STEP, 20, MASK, stage_population=20)
 
 
 @pytest.mark.parametrize(
@@ -96,7 +105,7 @@ def test_config_errors_name_the_key(overrides, message):
     (3000, 1000, 1000, 1999),
 ])  # fmt: skip
 def test_the_hierarchy_spends_at_most_its_cap_and_the_rest_refines_the_whole_body(evaluations, cap, hierarchy, refinement):
-    stages = plan_stages(builtin_stages("6-step"), evaluations, MASK, refine_population=20, stage_population=20,
+    stages = plan_stages(SIX_STEP, evaluations, MASK, refine_population=20, stage_population=20,
                          hierarchy_evaluations=cap)  # fmt: skip
     assert sum(s.evaluations for s in stages[:6]) == hierarchy
     assert sum(s.evaluations for s in stages[6:]) == refinement
@@ -105,7 +114,7 @@ def test_the_hierarchy_spends_at_most_its_cap_and_the_rest_refines_the_whole_bod
 
 
 def test_a_larger_refinement_share_than_the_caps_wins():
-    wider = plan_stages(builtin_stages("6-step"), 5000, MASK, refine=0.8, refine_population=20, hierarchy_evaluations=1500)
+    wider = plan_stages(SIX_STEP, 5000, MASK, refine=0.8, refine_population=20, hierarchy_evaluations=1500)
     assert wider[-1].evaluations == 3999
 
 
@@ -128,7 +137,7 @@ def test_yaml_stages_with_shares_steps_and_populations(tmp_path):
 def test_hierarchical_search_spends_exactly_the_budget_and_moves_one_stage_at_a_time(name):
     limits, target = _target()
     fitness, calls = counting(target)
-    stages = plan_stages(builtin_stages("6-step"), 3000, MASK, passes=2, refine=0.1, refine_population=14)
+    stages = plan_stages(SIX_STEP, 3000, MASK, passes=2, refine=0.1, refine_population=14)
     chosen = optimizer(name, "hierarchical")
     search = HierarchicalSearch(fitness, limits.lower, limits.upper, np.where(np.arange(51) < 3, 0.05, 0.1), stages, chosen)
     start = target.copy()
@@ -195,10 +204,10 @@ def test_the_builtin_hierarchies_stages_are_the_named_body_parts():
 
 def test_the_plans_refinement_follows_the_configs_budget_rule():
     # The plan and a run's digest read one rule: the cap splits a budget only beyond cap + 1.
-    assert not TrackerConfig.hierarchy_capped(1501, 1500) and TrackerConfig.hierarchy_capped(1502, 1500)
-    assert not TrackerConfig.hierarchy_capped(10**6, None)
-    assert TrackerConfig.refinement_share(1501, 0.0, 1500) == 0.0
-    assert TrackerConfig.refinement_share(3001, 0.1, 1500) == 0.5  # 1500 of the 3000 stage evaluations refine
-    assert TrackerConfig.refinement_share(3001, 0.8, 1500) == 0.8
-    stages = plan_stages(builtin_stages("6-step"), 3001, MASK, refine_population=20, hierarchy_evaluations=1500)
+    assert not hierarchy_capped(1501, 1500) and hierarchy_capped(1502, 1500)
+    assert not hierarchy_capped(10**6, None)
+    assert refinement_share(1501, 0.0, 1500) == 0.0
+    assert refinement_share(3001, 0.1, 1500) == 0.5  # 1500 of the 3000 stage evaluations refine
+    assert refinement_share(3001, 0.8, 1500) == 0.8
+    stages = plan_stages(SIX_STEP, 3001, MASK, refine_population=20, hierarchy_evaluations=1500)
     assert stages[-1].evaluations == 1500 and sum(s.evaluations for s in stages[:6]) == 1500

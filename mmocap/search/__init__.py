@@ -12,23 +12,18 @@ from typing import get_args
 
 import numpy as np
 
-from mmocap.config import StageConfig, TrackerConfig
+from mmocap.config import TrackerConfig
+from mmocap.plan import make_plan
 from mmocap.search.base import AskTell, FrameResult, StageOptimizer, StageOutcome, StageProblem
 from mmocap.search.flat import FlatSearch
-from mmocap.search.hierarchy import HierarchicalSearch, builtin_stages, plan_stages
+from mmocap.search.hierarchy import HierarchicalSearch
 from mmocap.search.stage import Subspace, run_stage
 
 SEARCHES: tuple[str, ...] = get_args(TrackerConfig.model_fields["search"].annotation)
 OPTIMIZERS: tuple[str, ...] = get_args(TrackerConfig.model_fields["optimizer"].annotation)
 
 __all__ = ["OPTIMIZERS", "SEARCHES", "AskTell", "FlatSearch", "FrameResult", "HierarchicalSearch", "StageOptimizer",
-           "StageOutcome", "StageProblem", "Subspace", "cmaes_optimizer", "hierarchy_stages", "make_optimizer", "make_plan",
-           "make_search", "plan_stages", "run_stage"]  # fmt: skip
-
-
-def hierarchy_stages(hierarchy: str | tuple[StageConfig, ...]) -> tuple[StageConfig, ...]:
-    """The stages of ``tracker.hierarchy``: a built-in hierarchy's by its name, or the stages given."""
-    return builtin_stages(hierarchy) if isinstance(hierarchy, str) else tuple(hierarchy)
+           "StageOutcome", "StageProblem", "Subspace", "cmaes_optimizer", "make_optimizer", "make_search", "run_stage"]
 
 
 def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.ndarray, dof_mask: np.ndarray):
@@ -69,12 +64,3 @@ def cmaes_optimizer(cmaes, search: str) -> StageOptimizer:
     from mmocap.search.cmaes import CmaEs  # imports pycma only when a search is built
 
     return CmaEs(cmaes.pycma_options(search))
-
-
-def make_plan(tracker: TrackerConfig, dof_mask: np.ndarray | None = None) -> list:
-    """The planned stages of a hierarchical ``tracker`` config (MmocapError naming the key if bad)."""
-    from mmocap.skeleton import DEFAULT_DOF_MASK
-
-    mask = DEFAULT_DOF_MASK if dof_mask is None else dof_mask
-    return plan_stages(hierarchy_stages(tracker.hierarchy), tracker.evaluations, mask, tracker.passes, tracker.refine,
-                       tracker.population, tracker.stage_population, tracker.hierarchy_evaluations)  # fmt: skip

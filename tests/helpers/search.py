@@ -56,7 +56,7 @@ def stage(fitness, evaluations: int, population: int, active=MASK, start=None, s
 
 def left_arm() -> np.ndarray:
     """The free parameters of the left arm, ``(51,) bool``: a stage of the default 6-step hierarchy."""
-    from mmocap.search.hierarchy import BODY_PARTS, joint_parameters
+    from mmocap.plan import BODY_PARTS, joint_parameters
 
     return joint_parameters([skeleton.JOINTS.index(name) for name in BODY_PARTS["left-arm"]]) & MASK
 
