@@ -43,8 +43,8 @@ def _modules() -> dict[str, Path]:
 def _imports(path: Path, modules: dict[str, Path]) -> set[str]:
     """The package modules ``path`` imports, lazily or not (not those only for type checking)."""
     tree = ast.parse(path.read_text(encoding="utf-8"))
-    typing_only = {id(node) for branch in ast.walk(tree) if isinstance(branch, ast.If) and "TYPE_CHECKING" in ast.unparse(branch.test)
-                   for node in ast.walk(branch)}
+    branches = [b for b in ast.walk(tree) if isinstance(b, ast.If) and "TYPE_CHECKING" in ast.unparse(b.test)]
+    typing_only = {id(node) for branch in branches for node in ast.walk(branch)}
 
     def resolve(dotted: str) -> str | None:
         name = dotted.removeprefix("mmocap").lstrip(".")
