@@ -467,6 +467,9 @@ class HorprasertModel:
 
 #: A pixel uncovered in fewer background frames than this is filled from its surroundings.
 MIN_UNCOVERED = 3
+#: The noise of a pixel never uncovered, in multiples of the median noise of the others: its
+#: filled-in background is a guess, so only what differs from it clearly is foreground.
+HIDDEN_NOISE = 4.0
 #: Every SAMPLE_STEP-th row and column gives the quantiles of a masked fit.
 SAMPLE_STEP = 2
 
@@ -478,8 +481,9 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
     Each statistic (mean, standard deviation, the normalisers ``a``, ``b``, ``c`` and the
     thresholds' quantiles) is taken over the frames where a pixel is not excluded. Pixels uncovered
     in fewer than :data:`MIN_UNCOVERED` frames (where the person always was) get their mean from
-    their surroundings (OpenCV's Telea inpainting) and their noise (``s``, ``a``, ``b``, ``c``) as
-    the median of the uncovered pixels': the noise model is fitted away from the person.
+    their surroundings (OpenCV's Telea inpainting) and their noise (``s``, ``a``, ``b``, ``c``) from
+    the median of the uncovered pixels' (the noise model is fitted away from the person), ``s`` and
+    ``a`` times :data:`HIDDEN_NOISE`: the filled-in mean is a guess.
 
     Parameters
     ----------
@@ -508,7 +512,7 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
         filled = cv2.inpaint(np.clip(np.round(mean), 0, 255).astype(np.uint8).reshape(h, w, channels), hidden, 5,
                              cv2.INPAINT_TELEA)
         mean[~known] = filled.reshape(h, w, channels)[~known]
-        var[~known] = np.median(var[known], axis=0)
+        var[~known] = HIDDEN_NOISE**2 * np.median(var[known], axis=0)
     std = np.maximum(np.sqrt(var), min_std)
     bright = mean.mean(axis=2) >= dark_level
     ones = np.ones((h, w), np.float32)
@@ -521,8 +525,8 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
         model._distortions(frames[k], alpha, cd2, d2)
         sums += keep[k] * np.stack([(alpha - 1.0) ** 2, cd2, d2])
     rms = np.sqrt(sums / np.maximum(count, 1))
-    for stat in rms:
-        stat[~known] = np.median(stat[known])
+    for stat, factor in zip(rms, (HIDDEN_NOISE, 1.0, 1.0)):
+        stat[~known] = factor * np.median(stat[known])  # alpha's spread in brightness ratios; CD, D in units of s
     use_alpha = model._use_alpha
     a = _floored(rms[0], use_alpha, MIN_ALPHA_NORMALISER)
     b = _floored(rms[1], use_alpha, MIN_CD_NORMALISER)

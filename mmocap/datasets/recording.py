@@ -9,7 +9,8 @@ A recording folder (Pose2Sim's trial layout; docs/recordings.md)::
     <folder>/background/<camera>.<ext>      optional: an empty-scene video (or image) per camera
     <folder>/sync.toml                      optional: [offsets] <camera> = video frames to skip at its start
     <folder>/ground_truth/joints.trc        optional: the 15 HumanEva joints (TRC, frame numbers of the videos)
-    <folder>/static/pose/<camera>_json/     optional: keypoints of a static (T-pose) trial, for the segment lengths
+    <folder>/static/pose/<camera>_json/     optional: keypoints of a static (T-pose) trial: the segment
+                                            lengths of a recording without keypoints of its own
 
 Cameras are matched between videos, calibration and keypoint folders by name, ignoring case and
 anything but letters and digits (``cam_01`` is ``cam01``). Frames count from 1, none dropped.
@@ -359,13 +360,19 @@ def open_recording(folder: str | Path, *, cameras: list[str] | None = None, imag
                           video_lengths=[count for count, _, _ in infos],
                           keypoint_folders=keypoint_folders, settings=settings)
     if recording.keypoints is not None:  # read now: a bad keypoint file is an error before anything runs
-        from mmocap.keypoints import humaneva_joints, segment_lengths, triangulate_subject
+        from mmocap.keypoints import humaneva_joints, segment_lengths
 
         points = recording.triangulated()[0]
-        static = _static_keypoints(folder, chosen, calibrated, recording)
-        if static is not None:  # a static trial shows every segment straight
-            points = triangulate_subject(static, rig)[0]
         recording.subject = {**segment_lengths(humaneva_joints(points, recording.keypoints.model)), **recording.subject}
+    elif keypoints:
+        # A static trial's keypoints measure the segments of a run that has none of its own (on the
+        # demo, the trial's own keypoints measure them better: docs/recordings.md).
+        static = _static_keypoints(folder, chosen, calibrated, recording)
+        if static is not None:
+            from mmocap.keypoints import humaneva_joints, segment_lengths, triangulate_subject
+
+            points = triangulate_subject(static, rig)[0]
+            recording.subject = {**segment_lengths(humaneva_joints(points, static.model)), **recording.subject}
     return recording
 
 
@@ -384,5 +391,6 @@ def _static_keypoints(folder: Path, chosen: list[str], calibrated: dict, recordi
     videos = _by_camera(sorted(p for p in (folder / "static" / "videos").glob("*") if p.is_file()))
     sizes = [video_info(videos[key])[1:] if key in videos else size for key, size in zip(chosen, recording.video_sizes)]
     n_frames = max(len(frame_files(folders[key])[0]) for key in chosen)
-    model = recording.keypoints.model
-    return load_keypoints([folders[key] for key in chosen], sizes, recording.rig, n_frames, model=model)
+    model = (recording.settings.get("pose") or {}).get("pose_model")
+    return load_keypoints([folders[key] for key in chosen], sizes, recording.rig, n_frames,
+                          model=model if isinstance(model, str) else None)
