@@ -10,6 +10,8 @@ frames to track, the body, the kernels' camera rig, the masks, the joint limits,
 from __future__ import annotations
 
 import contextlib
+import hashlib
+import json
 import os
 import sys
 from collections.abc import Callable
@@ -60,6 +62,21 @@ class RunInputs:
     def frame_numbers(self) -> np.ndarray:
         """``(T,) int64`` frame numbers to track."""
         return self.sequence.frames[self.indices]
+
+    def digest(self) -> str:
+        """What the run tracked, as 16 hex digits: every camera's inputs (videos, plates and
+        calibration by content, sync, keypoints: ``cache_record``), the working images, the
+        ground truth and the subject's measurements. A run resumed, rendered or exported with
+        other inputs is refused (the data changed under it)."""
+        sequence = self.sequence
+        record = {
+            "cameras": [sequence.cache_record(c) for c in range(len(sequence.rig))],
+            "images": [[cam.name, cam.width, cam.height] for cam in sequence.rig],
+            "frames": [int(sequence.frames[0]), int(sequence.frames[-1])],
+            "truth": hashlib.sha256(np.ascontiguousarray(np.nan_to_num(sequence.joints, nan=-1e9)).tobytes()).hexdigest(),
+            "subject": sequence.subject,
+        }
+        return hashlib.sha256(json.dumps(record, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def first_poses(self, evaluator=None) -> np.ndarray:
         """``(H, 51) float64`` start hypotheses of the first frame (:func:`mmocap.first_pose.initial_poses`)."""
@@ -168,11 +185,17 @@ def open_run(folder: str | Path, progress: bool = False) -> RunInputs:
     """Reopen a run folder's inputs exactly as ``mmocap track`` opened them (without masks).
 
     A synthetic sequence that is no longer there is not generated again behind the user's back
-    (it takes minutes): the MmocapError gives the ``mmocap synth`` command that does it.
+    (it takes minutes): the MmocapError gives the ``mmocap synth`` command that does it. One whose
+    data changed since the run (:meth:`RunInputs.digest`) is refused, naming the run's run.json.
     """
-    from mmocap.run_folder import read_run_config
+    from mmocap.run_folder import RUN_JSON, read_run_config, read_run_json
 
-    return open_inputs(read_run_config(folder), progress=progress, generate=False, masks=False)
+    inputs = open_inputs(read_run_config(folder), progress=progress, generate=False, masks=False)
+    known = (read_run_json(folder) or {}).get("inputs_digest")
+    if known is not None and known != inputs.digest():
+        raise MmocapError("its sequence changed since it was tracked (videos, calibration, keypoints or ground truth); "
+                          "track it again with --overwrite", source=Path(folder) / RUN_JSON)
+    return inputs
 
 
 def fill_masks(config: TrackConfig, progress: bool = False) -> None:

@@ -4,8 +4,10 @@ from __future__ import annotations
 
 import os
 import platform
+import subprocess
 from functools import lru_cache
 from importlib import metadata
+from pathlib import Path
 
 
 def _cpu_model() -> str:
@@ -24,6 +26,22 @@ def _version(package: str) -> str | None:
         return metadata.version(package)
     except metadata.PackageNotFoundError:
         return None
+
+
+@lru_cache(maxsize=1)
+def code_version() -> dict:
+    """The commit of the checkout mmocap runs from and whether its tracked files differ from it
+    (``{"commit": None}`` outside a git checkout, or without git)."""
+    root = Path(__file__).resolve().parent.parent
+    try:
+        commit = subprocess.run(["git", "-C", str(root), "rev-parse", "HEAD"], capture_output=True, text=True, timeout=10)
+        if commit.returncode != 0:
+            return {"commit": None}
+        changed = subprocess.run(["git", "-C", str(root), "status", "--porcelain", "--untracked-files=no", "--", "mmocap"],
+                                 capture_output=True, text=True, timeout=10)
+    except (OSError, subprocess.SubprocessError):
+        return {"commit": None}
+    return {"commit": commit.stdout.strip(), "modified": bool(changed.stdout.strip())}
 
 
 @lru_cache(maxsize=1)

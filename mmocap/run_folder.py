@@ -278,9 +278,11 @@ def read_run_json(folder: str | Path) -> dict[str, Any] | None:
     return read_json(Path(folder) / RUN_JSON)
 
 
-def run_record(config: TrackConfig, status: str, sequence: str, summary: dict[str, Any] | None) -> dict[str, Any]:
-    """What ``run.json`` holds."""
-    from mmocap.machine import machine_info
+def run_record(config: TrackConfig, status: str, sequence: str, summary: dict[str, Any] | None,
+               inputs_digest: str | None = None) -> dict[str, Any]:
+    """What ``run.json`` holds: also the code that ran (commit, and whether mmocap's files differed
+    from it) and the digest of the inputs it tracked (:func:`mmocap.inputs.RunInputs.digest`)."""
+    from mmocap.machine import code_version, machine_info
 
     return {
         "format": RUN_FORMAT,
@@ -290,33 +292,93 @@ def run_record(config: TrackConfig, status: str, sequence: str, summary: dict[st
         "seed": config.tracker.seed,
         "strategy": config.tracker.strategy,
         "machine": machine_info(),
+        "code": code_version(),
         "sequence": sequence,
+        "inputs_digest": inputs_digest,
         "summary": summary,
     }
 
 
-def finished_summary(config: TrackConfig) -> dict[str, Any] | None:
+def intact_rows(pose_rows: list[list[str]], error_rows: list[list[str]], expected: Sequence[int]) -> tuple[int, str]:
+    """How many leading rows of a run hold exactly what the tracker wrote: frame ``expected[i]`` in
+    row i of both CSVs, every number a number (the pose's finite). With the reason the next row is
+    not, or ``""``. A run resumed after them writes what an undamaged run does: each frame's search
+    starts from the two rows before it and its own seed."""
+    for i, (pose, error) in enumerate(zip(pose_rows, error_rows)):
+        if i >= len(expected):
+            return i, f"holds a row after the last frame to track ({expected[-1]})"
+        if pose[0] != str(int(expected[i])):
+            return i, f"row {i + 1} is frame {pose[0]!r}, where frame {int(expected[i])} should be"
+        if error[0] != pose[0]:
+            return i, f"row {i + 1} of errors.csv is frame {error[0]!r}, poses.csv's {pose[0]}"
+        try:
+            values = [float(v) for v in pose[1:]]
+            [float(v) for v in error[1:] if v != ""]
+        except ValueError:
+            return i, f"frame {pose[0]}'s row holds a value that is not a number"
+        if not all(math.isfinite(v) for v in values[4:]):
+            return i, f"frame {pose[0]}'s pose is not finite"
+    return min(len(pose_rows), len(error_rows)), ""
+
+
+def finished_summary(config: TrackConfig, expected: Sequence[int] | None = None,
+                     inputs_digest: str | None = None) -> dict[str, Any] | None:
     """The summary in ``run.json`` if the config's run folder holds a complete run of it, else None
-    (also when run.json is unreadable: the run is then tried again, and reports why it cannot)."""
+    (also when run.json is unreadable: the run is then tried again, and reports why it cannot).
+
+    Complete means the files agree, not only that run.json says so: both CSVs hold exactly the
+    frame numbers to track, ``expected`` (by default the summary's count of consecutive frames),
+    intact (:func:`intact_rows`), and the summary's mean error is errors.csv's; with
+    ``inputs_digest``, the run tracked these inputs.
+    Anything else is resumed (and so repaired) or refused by :func:`prepare_run_folder`.
+    """
+    folder = config.run_folder
     try:
-        record = read_run_json(config.run_folder)
+        record = read_run_json(folder)
     except MmocapError:
         return None
     if not record or record.get("status") != "complete" or record.get("config_digest") != config_digest(config):
         return None
+    if inputs_digest is not None and record.get("inputs_digest") not in (None, inputs_digest):
+        return None
     summary = record.get("summary")
-    return summary if isinstance(summary, dict) else None
+    if not isinstance(summary, dict):
+        return None
+    try:
+        pose_rows = _resumable_rows(folder / POSES_CSV, POSE_COLUMNS)
+        _, error_rows = read_rows(folder / ERRORS_CSV) if (folder / ERRORS_CSV).is_file() else ([], [])
+    except MmocapError:
+        return None
+    if expected is None:  # without the sequence: the summary's count of consecutive frames from the first row's
+        count = summary.get("frames")
+        if not pose_rows or not isinstance(count, int) or not pose_rows[0][0].isdigit():
+            return None
+        first = config.sequence.first_frame or int(pose_rows[0][0])
+        expected = list(range(first, first + count))
+    kept, _ = intact_rows(pose_rows, error_rows, expected)
+    if kept != len(expected) or len(pose_rows) != kept or len(error_rows) != kept:
+        return None
+    errors = [float(row[1]) for row in error_rows if row[1]]
+    stored = summary.get("mean_error_mm")
+    if errors and (stored is None or abs(float(np.mean(errors)) - float(stored)) > 1e-6 * max(1.0, abs(float(stored)))):
+        return None
+    return summary
 
 
 def read_run_config(folder: str | Path) -> TrackConfig:
-    """The resolved :class:`mmocap.config.TrackConfig` saved in a run folder's ``run.json``."""
+    """The resolved :class:`mmocap.config.TrackConfig` saved in a run folder's ``run.json``;
+    MmocapError when it no longer matches the digest saved with it (edited by hand)."""
     path = Path(folder) / RUN_JSON
     record = read_run_json(folder)
     if record is None:
         raise MmocapError("no run.json: not a run folder", source=path)
     if not isinstance(record.get("config"), dict):
         raise MmocapError("missing field 'config' (the resolved track config)", source=path)
-    return parse_track_config(record["config"], source=f"{path} (config)")
+    config = parse_track_config(record["config"], source=f"{path} (config)")
+    if "config_digest" in record and record["config_digest"] != config_digest(config):
+        raise MmocapError("its config no longer matches the digest it was tracked with (edited by hand?); track the "
+                          "sequence again with --overwrite", source=path)
+    return config
 
 
 # -- the writer's lock --------------------------------------------------------------------------------
@@ -424,7 +486,8 @@ def _resumable_rows(path: Path, header: tuple[str, ...]) -> list[list[str]]:
 
 def prepare_run_folder(
     folder: Path, config: TrackConfig, marker_names: Sequence[str], sequence: str, overwrite: bool,
-    camera_names: Sequence[str] = (),
+    camera_names: Sequence[str] = (), expected: Sequence[int] | None = None, inputs_digest: str | None = None,
+    note=None,
 ) -> tuple[RunFiles, list[list[str]], list[list[str]], list[list[str]]]:
     """Create or reopen a run folder (the caller holds its :func:`folder_lock`).
 
@@ -432,6 +495,9 @@ def prepare_run_folder(
     last line in either, or a poses row without its errors row, is dropped) and rewrites the
     CSVs to them, so that rows are appended to whole lines. ``quality.csv`` keeps its rows of
     those frames; the caller measures the frames it lacks again (a run from before the file).
+    With ``expected`` (the frame numbers to track) only the intact leading rows are kept
+    (:func:`intact_rows`): a damaged row and those after it are tracked again, with one line to
+    ``note``. A run of other inputs (``inputs_digest``: the sequence changed under it) is refused.
 
     Returns
     -------
@@ -456,11 +522,20 @@ def prepare_run_folder(
             raise MmocapError(
                 "holds a run of a different config; choose another output.folder or use --overwrite", source=files.run_json
             )
+        known = None if record is None else record.get("inputs_digest")
+        if inputs_digest is not None and known is not None and known != inputs_digest:
+            raise MmocapError("holds a run of other inputs: the sequence (its videos, calibration, keypoints or ground "
+                              "truth) changed since it was tracked; use --overwrite to track it again", source=files.run_json)
         pose_rows = _resumable_rows(files.poses, POSE_COLUMNS)
         error_rows = _resumable_rows(files.errors, files.error_columns)
         if record is None and (pose_rows or error_rows):
             raise MmocapError("holds tracked rows but no run.json; use --overwrite to start again", source=folder)
         done = min(len(pose_rows), len(error_rows))
+        if expected is not None:
+            intact, reason = intact_rows(pose_rows[:done], error_rows[:done], expected)
+            if reason and note is not None:
+                note(f"{folder}: {reason}; keeping the {intact} frame(s) before it and tracking the rest again")
+            done = intact
         pose_rows, error_rows = pose_rows[:done], error_rows[:done]
         for number, (pose, error) in enumerate(zip(pose_rows, error_rows), start=2):
             if pose[0] != error[0]:
@@ -476,7 +551,7 @@ def prepare_run_folder(
         while kept < min(len(quality_rows), done) and quality_rows[kept][0] == pose_rows[kept][0]:
             kept += 1
         quality_rows = quality_rows[:kept]
-    write_json(files.run_json, run_record(config, "running", sequence, None))
+    write_json(files.run_json, run_record(config, "running", sequence, None, inputs_digest))
     atomic.write_text(files.poses, format_rows(POSE_COLUMNS, pose_rows))
     atomic.write_text(files.errors, format_rows(files.error_columns, error_rows))
     atomic.write_text(files.quality, format_rows(files.quality_columns, quality_rows))

@@ -143,12 +143,14 @@ def run_track(
     # prediction moves on from it); made here all the same, since it may refuse the run.
     starts = inputs.first_poses(evaluator)
     # Only now, with every input checked, does the run folder get touched, by one process at a time.
+    digest = inputs.digest()
+    expected = [int(f) for f in inputs.frame_numbers]
     with run_folder.folder_lock(folder, "output.folder"):
-        finished = None if overwrite else run_folder.finished_summary(config)
+        finished = None if overwrite else run_folder.finished_summary(config, expected, digest)
         if finished is not None and finished.get("frames") == len(indices):
             return _summary_from_dict(folder, finished)  # nothing to do: run.json stays as it is
         files, pose_rows, error_rows, quality_rows = run_folder.prepare_run_folder(
-            folder, config, body.marker_names, sequence.name, overwrite, sequence.rig.names)
+            folder, config, body.marker_names, sequence.name, overwrite, sequence.rig.names, expected, digest, note)
         done = len(pose_rows)
         checked = calibration_check(sequence)
         for line in calibration_warnings(checked, sequence):
@@ -160,7 +162,7 @@ def run_track(
 
         track_figures(folder)
         summary = _summarise(folder, pose_rows, error_rows, quality_rows, timings, resumed_from=done)
-        record = run_folder.run_record(config, "complete", sequence.name, _summary_dict(summary))
+        record = run_folder.run_record(config, "complete", sequence.name, _summary_dict(summary), digest)
         record["subject"] = {"measurements": dict(config.body.measurements or sequence.subject or {}),
                              "from": "body.measurements" if config.body.measurements else "the sequence"}
         record["calibration_check_px"] = checked

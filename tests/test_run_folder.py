@@ -63,7 +63,7 @@ def _lines(n, make):
 )
 def test_resume_keeps_the_frames_complete_in_both_files(tmp_path, poses, errors, kept):
     folder = _folder(tmp_path, poses, errors)
-    files, pose_rows, error_rows = prepare_run_folder(folder, _config(folder), MARKERS, "S1_Walking_1", overwrite=False)
+    files, pose_rows, error_rows, _ = prepare_run_folder(folder, _config(folder), MARKERS, "S1_Walking_1", overwrite=False)
     assert [row[0] for row in pose_rows] == [row[0] for row in error_rows] == [str(f) for f in range(6, 6 + kept)]
     # The files now end after the kept rows, so that the next frame appends a whole line.
     assert (folder / "poses.csv").read_text() == ",".join(POSE_COLUMNS) + "\n" + _lines(kept, _pose_line)
@@ -92,7 +92,7 @@ def test_another_configs_run_is_refused_and_overwrite_starts_again(tmp_path):
     other = _config(folder, seed=4)
     with pytest.raises(MmocapError, match=r"run\.json: holds a run of a different config"):
         prepare_run_folder(folder, other, MARKERS, "S1_Walking_1", overwrite=False)
-    _, pose_rows, _ = prepare_run_folder(folder, other, MARKERS, "S1_Walking_1", overwrite=True)
+    _, pose_rows, _, _ = prepare_run_folder(folder, other, MARKERS, "S1_Walking_1", overwrite=True)
     assert pose_rows == [] and (folder / "poses.csv").read_text() == ",".join(POSE_COLUMNS) + "\n"
     assert json.loads((folder / "run.json").read_text())["config_digest"] == run_folder.config_digest(other)
 
@@ -178,3 +178,68 @@ def test_export_does_not_import_the_tracker():
     # the readers and open_run live in run_folder, so export -> track -> plots -> export is gone
     code = "import sys, mmocap.export, mmocap.plots; print([m for m in ('mmocap.track', 'mmocap.sweep') if m in sys.modules])"
     assert subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout.strip() == "[]"
+
+
+
+# -- a run folder is checked, not trusted ------------------------------------------------------------
+
+
+@pytest.mark.parametrize("damage, kept, reason", [
+    (lambda rows: rows[:2] + rows[3:], 2, "row 3 is frame '9', where frame 8 should be"),  # a middle row removed
+    (lambda rows: rows[:1] + [[rows[1][0], "x"] + rows[1][2:]] + rows[2:], 1, "frame 7's row holds a value that is not a number"),
+    (lambda rows: rows + [["99"] + rows[0][1:]], 4, "holds a row after the last frame to track (9)"),
+])
+def test_a_damaged_run_keeps_its_intact_frames_and_says_which(tmp_path, damage, kept, reason):
+    folder = _folder(tmp_path, _lines(4, _pose_line), _lines(4, _error_line))
+    poses = [line.split(",") for line in (folder / "poses.csv").read_text().splitlines()[1:]]
+    errors = [line.split(",") for line in (folder / "errors.csv").read_text().splitlines()[1:]]
+    damaged = damage(poses)
+    (folder / "poses.csv").write_text(",".join(POSE_COLUMNS) + "\n" + "".join(",".join(r) + "\n" for r in damaged))
+    if len(damaged) > len(errors):
+        errors = errors + [["99"] + errors[0][1:]]
+    (folder / "errors.csv").write_text(ERROR_HEADER + "\n" + "".join(",".join(r) + "\n" for r in errors))
+    notes = []
+    _, pose_rows, _, _ = prepare_run_folder(folder, _config(folder), MARKERS, "S1_Walking_1", overwrite=False,
+                                            expected=[6, 7, 8, 9], note=notes.append)
+    assert [row[0] for row in pose_rows] == [str(f) for f in range(6, 6 + kept)]
+    assert len(notes) == 1 and reason in notes[0] and f"keeping the {kept} frame(s) before it" in notes[0]
+
+
+def test_a_run_of_other_inputs_is_refused_and_left_as_it_is(tmp_path):
+    folder = _folder(tmp_path, _lines(3, _pose_line), _lines(3, _error_line))
+    record = json.loads((folder / "run.json").read_text())
+    (folder / "run.json").write_text(json.dumps({**record, "inputs_digest": "0123456789abcdef"}))
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    with pytest.raises(MmocapError, match="holds a run of other inputs: the sequence .* changed since it was tracked"):
+        prepare_run_folder(folder, _config(folder), MARKERS, "S1_Walking_1", overwrite=False, inputs_digest="fedcba9876543210")
+    assert {p.name: p.read_bytes() for p in folder.iterdir()} == before
+
+
+def test_a_hand_edited_run_json_is_refused(tmp_path):
+    from mmocap.run_folder import read_run_config
+
+    folder = _folder(tmp_path, _lines(3, _pose_line), _lines(3, _error_line))
+    config = _config(folder)
+    record = run_folder.run_record(config, "complete", "S1_Walking_1", None)
+    (folder / "run.json").write_text(json.dumps(record, default=str))
+    assert read_run_config(folder).body.vertices == config.body.vertices
+    record["config"]["body"]["vertices"] = config.body.vertices + 1000
+    (folder / "run.json").write_text(json.dumps(record, default=str))
+    with pytest.raises(MmocapError, match="its config no longer matches the digest it was tracked with"):
+        read_run_config(folder)
+
+
+def test_complete_means_the_files_agree(tmp_path):
+    from mmocap.run_folder import finished_summary
+
+    folder = _folder(tmp_path, _lines(3, _pose_line), _lines(3, _error_line))
+    config = _config(folder)
+    record = json.loads((folder / "run.json").read_text())
+    (folder / "run.json").write_text(json.dumps({**record, "status": "complete",
+                                                 "summary": {"frames": 3, "mean_error_mm": 30.5}}))
+    assert finished_summary(config, [6, 7, 8])["frames"] == 3
+    assert finished_summary(config, [6, 7, 8, 9]) is None  # a frame missing
+    (folder / "run.json").write_text(json.dumps({**record, "status": "complete", "summary": {"frames": 3, "mean_error_mm": 9.9}}))
+    assert finished_summary(config, [6, 7, 8]) is None  # run.json's error is not errors.csv's
+    (folder / "poses.csv").unlink()
+    assert finished_summary(config, [6, 7, 8]) is None
