@@ -12,7 +12,7 @@ A run folder (written by :func:`mmocap.track.run_track`) holds
   without ground truth;
 - ``run.json``: the resolved config, its digest, the status (``running`` or ``complete``) and,
   once complete, the summary; never NaN (JSON has none: a missing figure is ``null``);
-- ``.lock`` while a process writes the folder (:func:`folder_lock`).
+- ``.lock`` while a process writes the folder (:func:`mmocap.locks.folder_lock`).
 
 Each frame appends its poses row, then its errors row, each one ``write`` of a whole line, so a
 kill leaves at most a partial last line in either file, or a poses row without its errors row.
@@ -23,14 +23,10 @@ reopens a run's inputs from its ``run.json``.
 
 from __future__ import annotations
 
-import contextlib
-import fcntl
 import hashlib
 import json
 import math
-import os
-import socket
-from collections.abc import Iterator, Sequence
+from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -48,7 +44,6 @@ POSES_CSV = "poses.csv"
 ERRORS_CSV = "errors.csv"
 QUALITY_CSV = "quality.csv"
 RUN_JSON = "run.json"
-LOCK_FILE = ".lock"
 
 
 def error_columns(marker_names: Sequence[str]) -> tuple[str, ...]:
@@ -381,71 +376,6 @@ def read_run_config(folder: str | Path) -> TrackConfig:
     return config
 
 
-# -- the writer's lock --------------------------------------------------------------------------------
-
-
-def _holder(path: Path) -> str:
-    """Who holds a lock file: ``process PID`` (``on HOST`` if not this one), from what it wrote."""
-    try:
-        fields = path.read_text(encoding="utf-8").split()
-    except OSError:
-        fields = []
-    if not fields:
-        return "another process"
-    elsewhere = len(fields) > 1 and fields[1] != socket.gethostname()
-    return f"process {fields[0]}" + (f" on {fields[1]}" if elsewhere else "")
-
-
-@contextlib.contextmanager
-def folder_lock(folder: Path, key: str) -> Iterator[None]:
-    """Hold ``folder/.lock`` (creating the folder) while the block runs: one writer per folder.
-
-    The lock file names the holder's process id and host. The lock itself is an exclusive
-    ``flock`` on that file, which the kernel drops when its process dies, however it dies: the
-    file of a killed process is then a stale lock, taken over by the next writer.
-
-    Parameters
-    ----------
-    folder : Path
-    key : str
-        The option or config key that gave the folder, named when it cannot be written.
-
-    Raises
-    ------
-    MmocapError
-        Naming the folder: another live process holds it, or it cannot be written.
-    """
-    path = folder / LOCK_FILE
-    try:
-        folder.mkdir(parents=True, exist_ok=True)
-        while True:
-            fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
-            try:
-                fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                os.close(fd)
-                raise MmocapError(
-                    f"is being written by {_holder(path)} (one track or sweep per folder); wait for it to end or stop it",
-                    source=folder,
-                ) from None
-            # The holder may have released and removed the file between our open and flock.
-            try:
-                if os.path.samestat(os.fstat(fd), os.stat(path)):
-                    break
-            except FileNotFoundError:
-                pass
-            os.close(fd)
-        os.ftruncate(fd, 0)
-        os.write(fd, f"{os.getpid()} {socket.gethostname()}\n".encode())
-    except OSError as error:
-        raise MmocapError(f"cannot write the folder: {error.strerror}", source=f"{key} ({folder})") from None
-    try:
-        yield
-    finally:
-        path.unlink(missing_ok=True)
-        os.close(fd)
-
-
 # -- resume ---------------------------------------------------------------------------------------------
 
 
@@ -489,7 +419,7 @@ def prepare_run_folder(
     camera_names: Sequence[str] = (), expected: Sequence[int] | None = None, inputs_digest: str | None = None,
     note=None,
 ) -> tuple[RunFiles, list[list[str]], list[list[str]], list[list[str]]]:
-    """Create or reopen a run folder (the caller holds its :func:`folder_lock`).
+    """Create or reopen a run folder (the caller holds its :func:`mmocap.locks.folder_lock`).
 
     Marks the run ``running`` in run.json, keeps the frames complete in both CSVs (a partial
     last line in either, or a poses row without its errors row, is dropped) and rewrites the

@@ -7,7 +7,7 @@ an interrupted sweep, run again, ends with the same runs.csv as an uninterrupted
 columns aside).
 
 One process at a time writes a sweep folder: :func:`run_sweep` holds its ``.lock``
-(:func:`mmocap.run_folder.folder_lock`), as every run holds its run folder's.
+(:func:`mmocap.locks.folder_lock`), as every run holds its run folder's.
 
 Runs execute in-process, on a local process pool or on Dask; every path in a run's config is
 absolute so that workers on other machines sharing the filesystem find the same folders.
@@ -346,7 +346,7 @@ def run_sweep(
         raise MmocapError(f"must be at least 1, got {workers}", source="--workers")
     if scheduler is not None and dask:
         raise MmocapError("give either --scheduler (a running cluster) or --dask (a local one), not both", source="--dask")
-    from mmocap.run_folder import folder_lock
+    from mmocap.locks import folder_lock
 
     in_process = workers == 1 and scheduler is None and not dask
     with contextlib.ExitStack() as stack:

@@ -22,6 +22,7 @@ import numpy as np
 
 from mmocap import atomic, run_folder
 from mmocap.config import TrackConfig
+from mmocap.locks import folder_lock
 from mmocap.skeleton import DEFAULT_DOF_MASK
 
 
@@ -145,7 +146,7 @@ def run_track(
     # Only now, with every input checked, does the run folder get touched, by one process at a time.
     digest = inputs.digest()
     expected = [int(f) for f in inputs.frame_numbers]
-    with run_folder.folder_lock(folder, "output.folder"):
+    with folder_lock(folder, "output.folder"):
         finished = None if overwrite else run_folder.finished_summary(config, expected, digest)
         if finished is not None and finished.get("frames") == len(indices):
             return _summary_from_dict(folder, finished)  # nothing to do: run.json stays as it is

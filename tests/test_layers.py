@@ -14,7 +14,7 @@ PACKAGE = Path(__file__).resolve().parent.parent / "mmocap"
 #: Bottom to top; a module may import its own layer's and lower ones' (docs/architecture.md).
 LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "machine", "surface_sampling", "runs_columns", "kernels.bits", "search.base", "datasets"),
-    ("atomic", "skeleton", "camera", "kernels", "kernels.cuda_kernels"),
+    ("atomic", "locks", "skeleton", "camera", "kernels", "kernels.cuda_kernels"),
     ("qualisys", "calib", "body", "plan", "kernels.base", "hull", "search.stage", "fetch"),
     ("kernels.reference", "kernels.naive", "kernels.clusters", "kernels.simd", "kernels.opencv_triangles", "kernels.cuda",
      "keypoints", "background", "datasets.mocap", "datasets.video", "datasets.motion", "datasets.raster", "keypoint_fitness",

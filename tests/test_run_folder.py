@@ -15,7 +15,8 @@ import pytest
 from mmocap import run_folder
 from mmocap.config import TrackConfig
 from mmocap.errors import MmocapError
-from mmocap.run_folder import POSE_COLUMNS, folder_lock, prepare_run_folder
+from mmocap.locks import folder_lock
+from mmocap.run_folder import POSE_COLUMNS, prepare_run_folder
 
 MARKERS = ("pelvis", "head")
 ERROR_HEADER = "frame,error_mm,pelvis_mm,head_mm"
@@ -120,7 +121,7 @@ def test_a_complete_line_with_a_bad_field_count_is_named(tmp_path):
 # -- one writer per folder -----------------------------------------------------------------------------
 
 HOLDER = (
-    "import sys, time\nfrom pathlib import Path\nfrom mmocap.run_folder import folder_lock\n"
+    "import sys, time\nfrom pathlib import Path\nfrom mmocap.locks import folder_lock\n"
     "with folder_lock(Path(sys.argv[1]), 'output.folder'):\n    print('held', flush=True)\n    time.sleep(60)\n"
 )
 

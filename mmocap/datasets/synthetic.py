@@ -636,9 +636,12 @@ def ensure_sequence(name: str, root: str | Path, short: bool = False, *, frames:
             bars.append(tqdm(total=n_frames, unit="frame", desc=f"synth {name}", dynamic_ncols=True))
         bars[0].update(frames)
 
+    from mmocap.locks import folder_lock
+
     try:
-        return generate_sequence(root, subject, action, 1, n_frames, seed=seed, motion_bvh=bvh, force=force,
-                                 progress=advance if progress else None)  # fmt: skip
+        with folder_lock(root, "--root"):  # one generator per root: two would write the same files
+            return generate_sequence(root, subject, action, 1, n_frames, seed=seed, motion_bvh=bvh, force=force,
+                                     progress=advance if progress else None)
     finally:
         for bar in bars:
             bar.close()
