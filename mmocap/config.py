@@ -6,6 +6,11 @@ command line as ``section.key=value`` (the value is parsed as YAML), and the CLI
 names where the value came from (the file, the ``--set`` item or the option) and the dotted key,
 e.g. ``configs/x.yaml: tracker.evaluations: Input should be greater than 0``. Rules between
 fields (evaluations >= population) live in the models, so that a sweep checks them on loading.
+
+Every field of every section keeps the rules of :mod:`mmocap.config_input` (the base class
+:class:`_Strict` applies them, so a new key keeps them without a word): a float is finite and
+within +-1e6, an integer within +-(2**31 - 1), true/false is no number, a YAML date no text, no
+text holds a control character and no path is empty.
 """
 
 from __future__ import annotations
@@ -16,33 +21,43 @@ from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, Literal
 
-import yaml
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
 from mmocap.body import MAX_VERTICES, MIN_VERTICES, VERTEX_PRESETS, Measurements
+from mmocap.config_input import check_path_name, load_yaml_text, magnitude_problem, plain_value_problem, read_yaml
 from mmocap.datasets import BUILTIN_SEQUENCES
 from mmocap.errors import MmocapError
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
 # skeleton.DEFAULT_DOF_MASK.sum() (tests check it); importing the skeleton here would load numba.
 ACTIVE_DOF = 39
-
-
 def default_population() -> int:
     """pycma's default CMA-ES population for the tracked degrees of freedom, 4 + floor(3 ln 39) = 14."""
     return 4 + int(3 * math.log(ACTIVE_DOF))
 
 
-def check_path_name(value: str, key: str) -> str:
-    """``value`` if it can name a file or folder inside another; ValueError naming ``key`` if it
-    holds a path separator or ``..`` (it would lead out of its folder) or is empty."""
-    if not value or "/" in value or "\\" in value or ".." in value or "\0" in value:
-        raise ValueError(f"{key}: {value!r} becomes part of a path, so it may not be empty or hold '/', '\\' or '..'")
-    return value
-
-
 class _Strict(BaseModel):
-    model_config = ConfigDict(extra="forbid", frozen=True)
+    """The base of every config section: unknown keys rejected, and the rules of every field
+    (the module docstring): :func:`plain_value_problem` on the raw value, :func:`magnitude_problem`
+    on the validated one, and pydantic's own refusal of infinities and NaN."""
+
+    model_config = ConfigDict(extra="forbid", frozen=True, allow_inf_nan=False)
+
+    @field_validator("*", mode="before")
+    @classmethod
+    def _plain_value(cls, value, info):
+        problem = plain_value_problem(value, cls.model_fields[info.field_name].annotation)
+        if problem:
+            raise ValueError(problem)
+        return value
+
+    @field_validator("*", mode="after")
+    @classmethod
+    def _magnitude(cls, value):
+        problem = magnitude_problem(value)
+        if problem:
+            raise ValueError(problem)
+        return value
 
 
 class SequenceConfig(_Strict):
@@ -391,19 +406,29 @@ def located_errors(error: ValidationError) -> list[tuple[str, str]]:
     return located
 
 
-def config_error(errors: Sequence[tuple[str, str]], source: str | Path, origins: Sequence[tuple[str, str]] = ()) -> MmocapError:
+def blamed_origin(key: str, origins: Sequence[tuple[str, str]]) -> str | None:
+    """Where the value at the dotted ``key`` came from: the last of ``origins`` (dotted key, origin)
+    that set the key, a section above it or a key below it; None if none did."""
+    blamed = None
+    for set_key, name in origins:
+        if key and (key == set_key or key.startswith(set_key + ".") or set_key.startswith(key + ".")):
+            blamed = name
+    return blamed
+
+
+def config_error(errors: Sequence[tuple[str, str]], source: str | Path, origins: Sequence[tuple[str, str]] = (),
+                 causes: Mapping[int, str] | None = None) -> MmocapError:  # fmt: skip
     """One MmocapError, on one line, for every (dotted key, message) of a config.
 
     Each error is blamed on the last of ``origins`` (dotted key, where its value came from:
     ``--set tracker.seed=-1``, ``--evaluations``) that set its key, a section above it or a key
-    below it, else on ``source``; errors from one origin share it as the error's source.
+    below it (:func:`blamed_origin`), else on its entry in ``causes`` (error index -> origin: the
+    override that brought about an error of a rule between keys), else on ``source``; errors
+    from one origin share it as the error's source.
     """
     groups: dict[str, list[str]] = {}
-    for key, message in errors:
-        origin = str(source)
-        for set_key, name in origins:
-            if key and (key == set_key or key.startswith(set_key + ".") or set_key.startswith(key + ".")):
-                origin = name
+    for index, (key, message) in enumerate(errors):
+        origin = blamed_origin(key, origins) or (causes or {}).get(index) or str(source)
         groups.setdefault(origin, []).append(f"{key}: {message}" if key else message)
     if len(groups) == 1:
         origin, items = next(iter(groups.items()))
@@ -411,34 +436,21 @@ def config_error(errors: Sequence[tuple[str, str]], source: str | Path, origins:
     return MmocapError("; ".join(f"{origin}: {item}" for origin, items in groups.items() for item in items))
 
 
-def read_yaml(path: str | Path) -> dict[str, Any]:
-    """Read a YAML mapping, with MmocapError naming the file if it is missing or malformed."""
-    path = Path(path)
-    try:
-        data = yaml.safe_load(path.read_text(encoding="utf-8"))
-    except FileNotFoundError:
-        raise MmocapError("no such file", source=path) from None
-    except (OSError, UnicodeDecodeError) as error:
-        raise MmocapError(f"cannot read: {error}", source=path) from None
-    except yaml.YAMLError as error:
-        raise MmocapError(f"not valid YAML: {str(error).splitlines()[0]}", source=path) from None
-    if data is None:
-        return {}
-    if not isinstance(data, dict):
-        raise MmocapError("must be a mapping of config sections", source=path)
-    return data
-
-
 def parse_override(item: str) -> tuple[str, Any]:
     """``section.key=value`` -> (dotted key, the value parsed as YAML); MmocapError naming ``--set``."""
     key, sep, raw = item.partition("=")
     if not sep or not key.strip():
         raise MmocapError(f"expected KEY=VALUE, got {item!r}", source="--set")
+    key = key.strip()
+    if any(not part.strip() for part in key.split(".")):
+        raise MmocapError(f"{key}: a part of the key is empty (keys are section.key, e.g. tracker.evaluations)",
+                          source=f"--set {item}")  # fmt: skip
     try:
-        value = yaml.safe_load(raw)
-    except yaml.YAMLError:
-        raise MmocapError(f"cannot parse the value of {key.strip()!r}: {raw!r}", source=f"--set {item}") from None
-    return key.strip(), value
+        value = load_yaml_text(raw, source=f"--set {item}")
+    except MmocapError as error:
+        message = str(error).removeprefix(f"{error.source}: ")
+        raise MmocapError(f"cannot parse the value of {key!r}: {message}", source=f"--set {item}") from None
+    return key, value
 
 
 def set_dotted(data: dict[str, Any], key: str, value: Any, source: str = "--set") -> dict[str, Any]:
@@ -466,6 +478,33 @@ def parse_track_config(data: dict[str, Any], source: str | Path, origins: Sequen
         raise config_error(located_errors(error), source, origins) from None
 
 
+def _config_errors(data: dict[str, Any]) -> list[tuple[str, str]]:
+    try:
+        TrackConfig.model_validate(data)
+    except ValidationError as error:
+        return located_errors(error)
+    return []
+
+
+def _causes(errors: Sequence[tuple[str, str]], stages: Sequence[tuple[dict[str, Any], str]],
+            origins: Sequence[tuple[str, str]]) -> dict[int, str]:  # fmt: skip
+    """For each error no origin's key accounts for (a rule between keys), the stage (the file,
+    then each override applied in turn) whose data first shows it: the origin that brought it about."""
+    causes = {}
+    unexplained = [index for index, (key, _) in enumerate(errors) if blamed_origin(key, origins) is None]
+    if not unexplained:
+        return causes
+    seen = [_config_errors(data) for data, _ in stages]
+    for index in unexplained:
+        key, message = errors[index]
+        # the same error, else (its message may quote a value the overrides changed) one at the same key
+        exact = [name for (_, name), found in zip(stages, seen) if (key, message) in found]
+        same_key = [name for (_, name), found in zip(stages, seen) if any(k == key for k, _ in found)]
+        if exact or same_key:
+            causes[index] = (exact or same_key)[0]
+    return causes
+
+
 def load_track_config(
     path: str | Path | None = None, overrides: Sequence[str] = (), values: Mapping[str, tuple[Any, str]] | None = None
 ) -> TrackConfig:
@@ -479,6 +518,13 @@ def load_track_config(
     values : mapping, optional
         Dotted key -> (typed value, the option that gave it), applied after ``overrides``, as
         they are (``Path("2024-01-01")`` stays a folder name, where YAML would read a date).
+
+    Raises
+    ------
+    MmocapError
+        One line with every error, each blamed on the option or ``--set`` that set its key or, for
+        a rule between keys (evaluations against the population), on the first whose change
+        brought the error about; else on the file.
     """
     if path is None:
         # configs/default.yaml spells out the model defaults for users to copy; an installed
@@ -489,14 +535,21 @@ def load_track_config(
         path = Path(path)
         data = read_yaml(path)
     origins = []
+    stages = [(data, str(path))]
     for item in overrides:
         key, value = parse_override(item)
         data = set_dotted(data, key, value, source=f"--set {item}")
         origins.append((key, f"--set {item}"))
+        stages.append((data, f"--set {item}"))
     for key, (value, option) in (values or {}).items():
         data = set_dotted(data, key, value, source=option)
         origins.append((key, option))
-    return parse_track_config(data, path, origins)
+        stages.append((data, option))
+    try:
+        return TrackConfig.model_validate(data)
+    except ValidationError as error:
+        errors = located_errors(error)
+    raise config_error(errors, path, origins, _causes(errors, stages, origins))
 
 
 def config_to_dict(config: BaseModel) -> dict[str, Any]:
