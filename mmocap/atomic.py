@@ -14,12 +14,14 @@ them, since the names are hidden and end in ``.tmp<suffix>``.
 from __future__ import annotations
 
 import contextlib
+import errno
 import os
 import re
 import shutil
 import stat
 import tempfile
-from collections.abc import Iterator
+import unicodedata
+from collections.abc import Iterable, Iterator
 from pathlib import Path
 
 from mmocap.errors import MmocapError
@@ -56,22 +58,83 @@ def os_errors(path: str | Path, doing: str = "write") -> Iterator[None]:
         raise OSFailure(doing, error, path) from None
 
 
+def output_path(text: str, source: str) -> Path:
+    """The path an output option names (``--out``), as given on the command line.
+
+    Raises
+    ------
+    MmocapError
+        Naming ``source``: the text is empty (which would mean the current folder) or holds a
+        control character (a newline would split the lines of the files that name the output).
+    """
+    if not text.strip():
+        raise MmocapError("is empty; give a file or folder ('.' is the current folder)", source=source)
+    _check_characters(Path(text), source)
+    return Path(text)
+
+
+def _check_characters(path: Path, source: str | Path) -> None:
+    char = next((c for c in str(path) if unicodedata.category(c) == "Cc"), None)
+    if char is not None:
+        # the source shown escaped, so that the one line stays one line
+        raise MmocapError(f"the path holds a control character ({char!r}); give a name without one",
+                          source=repr(str(source))[1:-1])  # fmt: skip
+
+
+def _unusable_link(path: Path) -> str | None:
+    """What is wrong with ``path`` if it is a symbolic link that leads nowhere (a loop, a missing target)."""
+    if not path.is_symlink():
+        return None
+    try:
+        path.stat()
+    except FileNotFoundError:
+        return f"{path} is a symbolic link to {os.readlink(path)}, which does not exist"
+    except OSError as error:
+        if error.errno == errno.ELOOP:
+            return f"{path} is a symbolic link that leads back to itself (a loop)"
+        return f"{path} is a symbolic link that cannot be followed: {describe(error)}"
+    return None
+
+
+def _kind(path: Path) -> str:
+    """What an existing ``path`` is: a folder, a file, a device, a pipe or a socket."""
+    mode = path.stat().st_mode
+    if stat.S_ISDIR(mode):
+        return "a folder"
+    if stat.S_ISCHR(mode) or stat.S_ISBLK(mode):
+        return "a device"
+    return "a pipe" if stat.S_ISFIFO(mode) else "a socket" if stat.S_ISSOCK(mode) else "a file"
+
+
+def _not_a_folder(path: Path) -> str:
+    """``path`` (which exists and is not a folder) said for what it is."""
+    return f"{path} is {_kind(path)}, not a folder"
+
+
+def _read_only(path: Path) -> bool:
+    """Whether an existing file is marked read-only: not writable by this user, or by anyone (root may write it anyway)."""
+    return not os.access(path, os.W_OK) or not path.stat().st_mode & (stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH)
+
+
 def make_folder(folder: str | Path, source: str | Path | None = None) -> Path:
     """Create ``folder`` and its parents if needed.
 
     Raises
     ------
     MmocapError
-        Naming ``source`` (default the folder): when a part of the path is a regular file, or the
-        folder cannot be made (read-only parent, full disk).
+        Naming ``source`` (default the folder): when a part of the path is a regular file or a
+        device, a symbolic link that leads nowhere (a loop, a missing target), the path holds a
+        control character, or the folder cannot be made (read-only parent, full disk).
     """
     folder = Path(folder)
     source = folder if source is None else source
+    _check_characters(folder, source)
     if folder.is_dir():
         return folder
-    blocker = next((part for part in (folder, *folder.parents) if part.exists() and not part.is_dir()), None)
-    if blocker is not None:
-        raise MmocapError(f"{blocker} is a file, not a folder", source=source)
+    for part in (folder, *folder.parents):
+        problem = _unusable_link(part) or (_not_a_folder(part) if part.exists() and not part.is_dir() else None)
+        if problem is not None:
+            raise MmocapError(problem.removeprefix(f"{source} ") if part == folder else problem, source=source)
     with os_errors(source, f"make the folder {folder}"):
         folder.mkdir(parents=True, exist_ok=True)
     return folder
@@ -81,17 +144,47 @@ def check_target(path: str | Path, source: str | Path | None = None) -> Path:
     """``path`` as a Path if a file can be written there; MmocapError naming ``source`` (default the path) if not.
 
     Checks what can be told before writing, so that a command can refuse before its work: the
-    path is a folder or a device, or a part of its folder is a regular file.
+    path is a folder or a device, a read-only file, a symbolic link that leads nowhere, holds a
+    control character, or a part of its folder is a regular file.
     """
     path = Path(path)
     source = path if source is None else source
+    _check_characters(path, source)
+    problem = _unusable_link(path)
+    if problem is not None:
+        raise MmocapError(problem.removeprefix(f"{path} "), source=source)
     if path.is_dir():
         raise MmocapError("is a folder, not a file", source=source)
     if path.exists() and not path.is_file():
-        raise MmocapError("is not a regular file (a device or a pipe); give a file path", source=source)
-    blocker = next((part for part in path.parents if part.exists() and not part.is_dir()), None)
-    if blocker is not None:
-        raise MmocapError(f"{blocker} is a file, not a folder", source=source)
+        raise MmocapError(f"is not a regular file ({_kind(path)}); give a file path", source=source)
+    if path.is_file() and _read_only(path):
+        raise MmocapError("is read-only, so it is not replaced; make it writable or write elsewhere", source=source)
+    for part in path.parents:
+        problem = _unusable_link(part) or (_not_a_folder(part) if part.exists() and not part.is_dir() else None)
+        if problem is not None:
+            raise MmocapError(problem, source=source)
+    return path
+
+
+def check_not_input(path: str | Path, inputs: Iterable[str | Path], source: str | Path | None = None) -> Path:
+    """``path`` if writing it replaces none of ``inputs``, the files and folders the command reads.
+
+    Raises
+    ------
+    MmocapError
+        Naming ``source`` (default the path): the path is one of the input files (followed through
+        symbolic and hard links), or lies inside an input folder.
+    """
+    path = Path(path)
+    source = path if source is None else source
+    target = Path(os.path.realpath(path))
+    for item in inputs:
+        item = Path(item)
+        real = Path(os.path.realpath(item))
+        same = target == real or (path.exists() and item.exists() and os.path.samefile(path, item))
+        if same or (item.is_dir() and target.is_relative_to(real)):
+            where = "is" if same and not item.is_dir() else "lies in"
+            raise MmocapError(f"{where} {item}, which this command reads; write the output elsewhere", source=source)
     return path
 
 

@@ -158,3 +158,86 @@ def test_a_read_only_or_failing_folder_is_named(tmp_path, monkeypatch, code):
         atomic.write_text(target, "# report\n")
     assert str(info.value) == f"{target}: cannot write: {os.strerror(code)}"
     assert not target.exists()
+
+
+# -- outputs that cannot be written, said for what they are ------------------------------------------
+
+
+def test_a_symlink_loop_or_a_dangling_link_is_named_for_what_it_is(tmp_path):
+    (tmp_path / "loop1").symlink_to(tmp_path / "loop2")
+    (tmp_path / "loop2").symlink_to(tmp_path / "loop1")
+    (tmp_path / "dangling").symlink_to(tmp_path / "gone")
+    loop, dangling = tmp_path / "loop1", tmp_path / "dangling"
+    with pytest.raises(MmocapError, match=r"^.*loop1: is a symbolic link that leads back to itself \(a loop\)$"):
+        atomic.write_text(loop, "x")
+    with pytest.raises(MmocapError, match=rf"^{loop / 'motion.trc'}: {loop} is a symbolic link that leads back to itself"):
+        atomic.write_text(loop / "motion.trc", "x")
+    with pytest.raises(MmocapError, match=rf"^{dangling}: is a symbolic link to {tmp_path / 'gone'}, which does not exist$"):
+        atomic.write_text(dangling, "x")
+    with pytest.raises(MmocapError, match=rf"^--out: {dangling} is a symbolic link to .*gone, which does not exist$"):
+        atomic.make_folder(dangling / "render", source="--out")
+    with pytest.raises(MmocapError, match=r"^--out: .*loop1 is a symbolic link that leads back to itself"):
+        atomic.make_folder(loop, source="--out")
+    assert not (tmp_path / "gone").exists()
+
+
+@pytest.mark.skipif(not os.path.exists("/dev/full"), reason="no /dev/full here")
+def test_a_device_is_called_a_device(tmp_path):
+    with pytest.raises(MmocapError, match=r"^/dev/full: is not a regular file \(a device\); give a file path$"):
+        atomic.check_target("/dev/full")
+    with pytest.raises(MmocapError, match=r"^--out: /dev/full is a device, not a folder$"):
+        atomic.make_folder("/dev/full", source="--out")
+    with pytest.raises(MmocapError, match=r"^/dev/full/motion.trc: /dev/full is a device, not a folder$"):
+        atomic.write_text("/dev/full/motion.trc", "x")
+
+
+def test_a_read_only_file_is_reported_not_replaced(tmp_path):
+    runs = tmp_path / "runs.csv"
+    runs.write_text("kept\n")
+    runs.chmod(0o444)  # root could write it anyway: the mode says the user wants it kept
+    with pytest.raises(MmocapError, match=r"runs.csv: is read-only, so it is not replaced; make it writable or write elsewhere$"):
+        atomic.write_text(runs, "new\n")
+    assert runs.read_text() == "kept\n" and sorted(p.name for p in tmp_path.iterdir()) == ["runs.csv"]
+    runs.chmod(0o644)
+    atomic.write_text(runs, "new\n")
+    assert runs.read_text() == "new\n"
+
+
+@pytest.mark.parametrize("name", ["motion\n.trc", "a\rb.trc", "tab\there.trc", "bell\x07.trc"])
+def test_a_control_character_in_an_output_name_is_refused_on_one_line(tmp_path, name):
+    with pytest.raises(MmocapError) as info:
+        atomic.write_text(tmp_path / name, "x")
+    char = next(c for c in name if not c.isprintable())
+    assert str(info.value).endswith(f"the path holds a control character ({char!r}); give a name without one")
+    assert "\n" not in str(info.value) and "\r" not in str(info.value)  # the one line stays one line
+    with pytest.raises(MmocapError, match="holds a control character"):
+        atomic.make_folder(tmp_path / name, source="--out")
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_empty_output_option_is_not_the_current_folder():
+    with pytest.raises(MmocapError, match=r"^--out: is empty; give a file or folder \('.' is the current folder\)$"):
+        atomic.output_path("", "--out")
+    with pytest.raises(MmocapError, match=r"^--out: is empty"):
+        atomic.output_path("  ", "--out")
+    with pytest.raises(MmocapError, match=r"^--out: the path holds a control character \('\\n'\)"):
+        atomic.output_path("x\n.trc", "--out")
+    assert atomic.output_path("run/x.trc", "--out") == atomic.Path("run/x.trc")
+
+
+def test_an_output_may_not_replace_a_file_the_command_reads(tmp_path):
+    run = tmp_path / "run"
+    run.mkdir()
+    poses = run / "poses.csv"
+    poses.write_text("frame\n")
+    (tmp_path / "alias.csv").symlink_to(poses)
+    os.link(poses, tmp_path / "hard.csv")
+    sequence = tmp_path / "sequence"
+    sequence.mkdir()
+    for output in (poses, run / "." / "poses.csv", tmp_path / "alias.csv", tmp_path / "hard.csv"):
+        with pytest.raises(MmocapError, match=rf"is {poses}, which this command reads; write the output elsewhere$"):
+            atomic.check_not_input(output, [poses, sequence], source="--out")
+    with pytest.raises(MmocapError, match=rf"^--out: lies in {sequence}, which this command reads"):
+        atomic.check_not_input(sequence / "S1" / "motion.trc", [poses, sequence], source="--out")
+    assert atomic.check_not_input(run / "motion.trc", [poses, sequence]) == run / "motion.trc"
+    assert poses.read_text() == "frame\n"
