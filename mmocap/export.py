@@ -16,11 +16,15 @@ Yrotation Xrotation`` channels: Euler angles (degrees) with ``R_j = Rz(z) Ry(y) 
 own forward kinematics (``G_j = G_parent Trans(offset_j) R_j``) rebuilds our joint pivots.
 
 Times are ``(frame - 1) / rate``: HumanEva video frame 1 is t = 0; the rate defaults to the
-60 Hz of HumanEva-I's video.
+60 Hz of HumanEva-I's video and lies within :data:`RATE_RANGE`.
+
+An export never replaces what it reads: the run's ``poses.csv``, ``errors.csv`` and ``run.json``,
+and the files of the run's sequence (:func:`mmocap.atomic.check_not_input`).
 """
 
 from __future__ import annotations
 
+import math
 import warnings
 from pathlib import Path
 
@@ -30,13 +34,25 @@ from mmocap import atomic
 from mmocap.errors import MmocapError
 
 # The run-folder readers live with the format they read; they are part of this module's API too.
-from mmocap.run_folder import RunErrors, RunPoses, open_run, read_errors, read_poses, read_run_config  # noqa: F401
+from mmocap.run_folder import (  # noqa: F401
+    ERRORS_CSV,
+    POSES_CSV,
+    RUN_JSON,
+    RunErrors,
+    RunPoses,
+    open_run,
+    read_errors,
+    read_poses,
+    read_run_config,
+)
 
 FORMATS: tuple[str, ...] = ("trc", "bvh", "c3d", "csv")
 #: File units per metre.
 UNITS = {"m": 1.0, "cm": 100.0, "mm": 1000.0}
 DEFAULT_UNITS = {"trc": "mm", "bvh": "cm", "c3d": "mm", "csv": "mm"}
 DEFAULT_RATE = 60.0
+RATE_RANGE = (0.1, 10_000.0)
+"""Frame rates (Hz) an export takes: from a frame every 10 s to the fastest motion-capture systems."""
 #: World (Z up) -> Y-up: ``(x, y, z) -> (-y, z, -x)``, rows are the new axes in world coordinates.
 Y_UP = np.array([[0.0, -1.0, 0.0], [0.0, 0.0, 1.0], [-1.0, 0.0, 0.0]])
 # The BVH leaves, whose End Site is the farthest vertex of their block (head top, fingertips, toes).
@@ -91,11 +107,18 @@ def euler_zyx(rotations: np.ndarray) -> np.ndarray:
     return np.stack([z, y, x], axis=-1)
 
 
+def check_rate(rate: float, source: str = "rate", limits: tuple[float, float] = RATE_RANGE) -> float:
+    """``rate`` if it is a frame rate in Hz within ``limits``; MmocapError naming ``source`` if not
+    (an infinite rate made times of 0, a denormal one overflowed)."""
+    low, high = limits
+    if not (isinstance(rate, int | float) and math.isfinite(rate) and low <= rate <= high):
+        raise MmocapError(f"must be a frame rate within {low:g}..{high:g} Hz, got {rate!r}", source=source)
+    return float(rate)
+
+
 def times(frames: np.ndarray, rate: float) -> np.ndarray:
     """Seconds of HumanEva video frames (frame 1 at t = 0), ``(F,) float64``."""
-    if not rate > 0:
-        raise MmocapError(f"must be a positive frame rate in Hz, got {rate!r}", source="rate")
-    return (np.asarray(frames, dtype=np.float64) - 1.0) / rate
+    return (np.asarray(frames, dtype=np.float64) - 1.0) / check_rate(rate)
 
 
 # -- writers --------------------------------------------------------------------------------------
@@ -284,12 +307,16 @@ def export_run(folder: str | Path, fmt: str, output: str | Path | None = None, *
         raise MmocapError(f"unknown export format {fmt!r}; choose one of {', '.join(FORMATS)}", source="--format")
     units = DEFAULT_UNITS[fmt] if units is None else units
     unit_scale(units)
-    times(np.ones(1), rate)
+    rate = check_rate(rate, "--rate")
     folder = Path(folder)
+    output = folder / f"motion.{fmt}" if output is None else Path(output)
+    inputs = [folder / name for name in (POSES_CSV, ERRORS_CSV, RUN_JSON)]
+    atomic.check_not_input(atomic.check_target(output, source="--out"), inputs, source="--out")
     run = read_poses(folder)
     if body is None:
-        body = open_run(folder)[2]
-    output = folder / f"motion.{fmt}" if output is None else Path(output)
+        _, sequence, body = open_run(folder)
+        if sequence.subject_dir is not None:  # None: a sequence held in memory
+            atomic.check_not_input(output, [sequence.subject_dir], source="--out")
     if fmt == "bvh":
         write_bvh(output, body, run.frames, run.poses, rate, units, y_up)
     else:

@@ -13,6 +13,10 @@ Each camera image gets
 
 The run's ``run.json`` reopens its sequence and rebuilds the same body (vertex count, subject
 measurements, sampling seed), so the overlay shows exactly the model that was fitted.
+
+A render never replaces what it reads (the run's ``poses.csv``, ``errors.csv``, ``run.json`` and
+its sequence's files), and camera names, which name its files, must be plain names
+(:func:`mmocap.config_input.check_path_name`).
 """
 
 from __future__ import annotations
@@ -29,6 +33,8 @@ from mmocap.errors import MmocapError
 
 CONTAINERS = {"mp4": "mp4v", "avi": "MJPG"}
 DEFAULT_FPS = 60.0
+FPS_RANGE = (0.1, 1000.0)
+"""Video frame rates (Hz) a render takes; MJPG AVIs above 600 Hz and MP4s above 65,535 Hz do not read back."""
 # Colours are BGR. The skeleton's segments by side, from the joint names' first letter.
 _OUTLINE = (60, 255, 60)
 _LEFT, _RIGHT, _CENTRE = (255, 150, 30), (40, 40, 255), (0, 230, 255)
@@ -214,6 +220,23 @@ def _select_cameras(sequence_cameras, names):
     return [available.index(name) for name in names]
 
 
+def _check_outputs(out: Path, labels: list[str], container: str | None, png_frames: list[int], inputs: list) -> None:
+    """MmocapError naming ``--out`` (or the camera) before any work, unless every file of the
+    render can be written there without replacing one of ``inputs`` (None: a sequence in memory)."""
+    from mmocap.config_input import check_path_name
+
+    for label in labels:
+        try:
+            check_path_name(label, "camera")
+        except ValueError as error:
+            raise MmocapError(f"{error}; its files cannot be named after it", source=out) from None
+    names = [f"{label}.{container}" for label in labels] if container else []
+    names += [f"frame_{frame:06d}_{label}.png" for frame in png_frames for label in labels]
+    for name in names:
+        atomic.check_not_input(atomic.check_target(out / name, source="--out"), [item for item in inputs if item is not None],
+                               source="--out")  # fmt: skip
+
+
 def _video_writer(path: Path, container: str, fps: float, size: tuple[int, int]):
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*CONTAINERS[container]), fps, size)
     if not writer.isOpened():
@@ -261,7 +284,7 @@ def render_run(folder: str | Path, out: str | Path | None = None, *, frames: lis
     list of Path
         Files written, each whole (temporary name, then renamed) or not at all.
     """
-    from mmocap.export import open_run, read_errors, read_poses
+    from mmocap.export import ERRORS_CSV, POSES_CSV, RUN_JSON, check_rate, open_run, read_errors, read_poses
     from mmocap.kernels.base import Scene
 
     if container not in CONTAINERS:
@@ -269,8 +292,7 @@ def render_run(folder: str | Path, out: str | Path | None = None, *, frames: lis
     scale = (0.5 if mosaic else 1.0) if scale is None else scale
     if not 0.05 <= scale <= 4.0:
         raise MmocapError(f"must be within 0.05..4, got {scale}", source="--scale")
-    if not fps > 0:
-        raise MmocapError(f"must be positive, got {fps}", source="--fps")
+    fps = check_rate(fps, "--fps", FPS_RANGE)
     folder = Path(folder)
     run = read_poses(folder)
     pose_of = {int(f): pose for f, pose in zip(run.frames, run.poses)}
@@ -294,6 +316,8 @@ def render_run(folder: str | Path, out: str | Path | None = None, *, frames: lis
     scene = Scene.from_body(body, views)
     out = folder / "render" if out is None else Path(out)
     labels = ["mosaic"] if mosaic else [cam.name for cam in views]
+    _check_outputs(out, labels, container if video else None, png_frames,
+                   [folder / name for name in (POSES_CSV, ERRORS_CSV, RUN_JSON)] + [sequence.subject_dir])  # fmt: skip
     first, last = (int(run.frames[0]), int(run.frames[-1])) if video else (png_frames[0], png_frames[-1])
     written: list[Path] = []
 

@@ -12,6 +12,7 @@ import csv
 import dataclasses
 import json
 import warnings
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -80,6 +81,7 @@ class FakeSequence:
     valid: np.ndarray
     subject: dict | None = None
     name: str = "fake"
+    subject_dir: Path | None = None  # a sequence in memory has no files to protect
 
     def iter_images(self, start=None, stop=None):
         for frame in self.frames:
@@ -387,3 +389,69 @@ def test_a_damaged_row_in_the_middle_is_named_not_skipped(tmp_path):
     path.write_text("\n".join(lines))
     with pytest.raises(MmocapError, match=r"poses\.csv: line 4 has 3 fields, the header 56"):
         export.read_poses(tmp_path / "run")
+
+
+# -- outputs never replace inputs, rates that are rates ------------------------------------------------
+
+
+@pytest.mark.parametrize("name", ["poses.csv", "run.json", "errors.csv", "./poses.csv"])
+def test_export_never_writes_over_the_runs_own_files(run, name):
+    from typer.testing import CliRunner
+
+    folder = run[0]
+    before = {path.name: path.read_bytes() for path in folder.iterdir()}
+    for fmt in ("trc", "csv"):
+        result = CliRunner().invoke(_cli_app(), ["export", str(folder), "--format", fmt, "--out", str(folder / name)])
+        assert isinstance(result.exception, MmocapError), result.output
+        expected = f"--out: is {folder / name.removeprefix('./')}, which this command reads; write the output elsewhere"
+        assert str(result.exception) == expected
+    assert {path.name: path.read_bytes() for path in folder.iterdir()} == before
+
+
+def test_export_never_writes_over_its_inputs_through_a_link_or_into_the_sequence(run, tmp_path, monkeypatch):
+    folder, body, frames, poses = run
+    (tmp_path / "alias.csv").symlink_to(folder / "poses.csv")
+    with pytest.raises(MmocapError, match=rf"^--out: is {folder / 'poses.csv'}, which this command reads"):
+        export.export_run(folder, "csv", tmp_path / "alias.csv")
+    subject = tmp_path / "sequences" / "S1"
+    subject.mkdir(parents=True)
+    sequence = dataclasses.replace(fake_sequence(body, poses), subject_dir=subject)
+    monkeypatch.setattr("mmocap.run_folder.open_configured_sequence", lambda config, **options: sequence)
+    with pytest.raises(MmocapError, match=rf"^--out: lies in {subject}, which this command reads"):
+        export.export_run(folder, "trc", subject / "Calibration_Data" / "C1.cal")
+    assert not (subject / "Calibration_Data").exists()
+    assert export.export_run(folder, "trc", tmp_path / "elsewhere.trc").is_file()
+
+
+@pytest.mark.parametrize("out", ["", " ", "motion\n.trc", "mo\ttion.trc"])
+def test_an_empty_or_control_character_out_is_refused_and_writes_nothing(run, tmp_path, monkeypatch, out):
+    from typer.testing import CliRunner
+
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(_cli_app(), ["export", str(run[0]), "--out", out])
+    assert isinstance(result.exception, MmocapError), result.output
+    message = str(result.exception)
+    assert message.startswith("--out: ") and "\n" not in message and ("is empty" in message or "control character" in message)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"] and not list(run[0].glob("motion.*"))
+
+
+@pytest.mark.parametrize("rate", ["inf", "-inf", "nan", "0", "-60", "1e-320", "0.05", "1e5", "1e308"])
+def test_a_rate_outside_its_range_is_refused_before_anything_is_written(run, rate):
+    from typer.testing import CliRunner
+
+    folder = run[0]
+    result = CliRunner().invoke(_cli_app(), ["export", str(folder), "--rate", rate])
+    assert isinstance(result.exception, MmocapError), result.output
+    assert str(result.exception) == f"--rate: must be a frame rate within 0.1..10000 Hz, got {float(rate)!r}"
+    assert not list(folder.glob("motion.*")) and not _no_leftovers(folder)
+
+
+def test_the_rates_at_the_ends_of_the_range_are_written_as_given(run, tmp_path):
+    folder, body, frames, _ = run
+    for rate in export.RATE_RANGE:
+        header, _, _, seconds, _, _ = _read_trc(export.export_run(folder, "trc", tmp_path / f"{rate}.trc", rate=rate))
+        assert float(header["DataRate"]) == pytest.approx(rate, rel=1e-3)
+        np.testing.assert_allclose(seconds, (frames - 1) / rate, rtol=1e-6)
+    with pytest.raises(MmocapError, match=r"^rate: must be a frame rate within"):
+        export.write_csv(tmp_path / "x.csv", body.marker_names, frames, body.markers(run[3]), rate=float("inf"))
+    assert not (tmp_path / "x.csv").exists()

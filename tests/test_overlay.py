@@ -137,3 +137,63 @@ def test_a_full_disk_is_one_error_naming_the_file_and_leaves_nothing(run, tmp_pa
     name = "C1.avi" if video else f"frame_{FIRST_FRAME:06d}_C1.png"
     assert str(info.value).startswith(f"{out / name}: cannot write")
     assert list(out.iterdir()) == []
+
+
+@pytest.mark.parametrize("fps", [float("inf"), float("nan"), 0.0, -30.0, 0.01, 1e6])
+def test_a_frame_rate_outside_its_range_is_refused_before_any_file(run, tmp_path, fps):
+    folder, body, _, _, sequence = run
+    out = tmp_path / "v"
+    with pytest.raises(MmocapError, match=rf"^--fps: must be a frame rate within 0.1..1000 Hz, got {fps!r}$"):
+        overlay.render_run(folder, out, fps=fps, sequence=sequence, body=body)
+    assert not out.exists()  # no 0-byte temporary video either
+
+
+def test_the_slowest_and_fastest_frame_rates_read_back(run, tmp_path):
+    folder, body, frames, _, sequence = run
+    for fps in overlay.FPS_RANGE:
+        for container in overlay.CONTAINERS:
+            (path,) = overlay.render_run(folder, tmp_path / f"{fps}", cameras=["C1"], container=container, fps=fps,
+                                         sequence=sequence, body=body)  # fmt: skip
+            capture = cv2.VideoCapture(str(path))
+            assert capture.get(cv2.CAP_PROP_FPS) == pytest.approx(fps, rel=1e-3)
+            assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == len(frames)
+            capture.release()
+
+
+def test_a_render_never_writes_into_the_sequence_or_over_the_runs_files(run, tmp_path):
+    folder, body, _, _, sequence = run
+    subject = tmp_path / "sequences" / "S1"
+    subject.mkdir(parents=True)
+    on_disk = dataclasses.replace(sequence, subject_dir=subject)
+    with pytest.raises(MmocapError, match=rf"^--out: lies in {subject}, which this command reads"):
+        overlay.render_run(folder, subject / "Image_Data", frames=[FIRST_FRAME], sequence=on_disk, body=body)
+    assert list(subject.iterdir()) == []
+    # the run folder itself is a fine place: its own files keep their names
+    before = {p.name: p.read_bytes() for p in folder.iterdir()}
+    written = overlay.render_run(folder, folder, frames=[FIRST_FRAME], cameras=["C1"], sequence=on_disk, body=body)
+    assert [p.name for p in written] == [f"frame_{FIRST_FRAME:06d}_C1.png"]
+    assert {p.name: p.read_bytes() for p in folder.iterdir() if p.name in before} == before
+
+
+@pytest.mark.parametrize("name", ["../C1", "C1/x", "..", "C\n1"])
+def test_a_camera_name_from_the_data_that_would_leave_the_folder_is_refused(run, tmp_path, name):
+    folder, body, _, _, sequence = run
+    cameras = [dataclasses.replace(sequence.cameras[0], name=name), *sequence.cameras[1:]]
+    out = tmp_path / "render" / "inner"
+    with pytest.raises(MmocapError, match=r"becomes part of a path, .*; its files cannot be named after it"):
+        overlay.render_run(folder, out, sequence=dataclasses.replace(sequence, cameras=cameras), body=body)
+    assert not (tmp_path / "render").exists()
+
+
+@pytest.mark.parametrize("out", ["", "a\nb", "/dev/full"])
+def test_the_render_command_refuses_an_unusable_out(run, tmp_path, monkeypatch, out):
+    from test_export import _cli_app
+    from typer.testing import CliRunner
+
+    folder, _, _, _, sequence = run
+    monkeypatch.setattr("mmocap.run_folder.open_configured_sequence", lambda config, **options: sequence)
+    monkeypatch.chdir(tmp_path)
+    result = CliRunner().invoke(_cli_app(), ["render", str(folder), "--frames", "7", "--out", out, "-q"])
+    assert isinstance(result.exception, MmocapError), result.output
+    assert str(result.exception).startswith("--out: ") and "\n" not in str(result.exception)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["run"] and not (folder / "render").exists()

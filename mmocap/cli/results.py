@@ -45,7 +45,7 @@ def render(
     ] = None,
     mosaic: Annotated[bool, typer.Option(help="One image of all cameras per frame instead of one per camera.")] = False,
     cameras: Annotated[str | None, typer.Option(help="Cameras to draw, e.g. C1,C2; all of the run's by default.")] = None,
-    out: Annotated[Path | None, typer.Option(help="Output folder (default: RUN/render).")] = None,
+    out: Annotated[str | None, typer.Option(help="Output folder (default: RUN/render).")] = None,
     format_: Annotated[str, typer.Option("--format", help="Video container: mp4 (mp4v codec) or avi (MJPG).")] = "mp4",
     scale: Annotated[
         float | None, typer.Option(min=0.05, max=4.0, help="Resize factor per camera image (default: 1, or 0.5 in a mosaic).")
@@ -59,11 +59,12 @@ def render(
     projected through each camera's lens distortion.
     Ground-truth joints show as magenta dots where the frame has them; the caption reads "frame N  error X mm".
     """
+    from mmocap.atomic import output_path
     from mmocap.overlay import render_run
 
     written = render_run(
-        run, out, frames=_int_list(frames, "--frames"), video=video, mosaic=mosaic, cameras=_name_list(cameras),
-        container=format_, scale=scale, fps=fps, progress=not quiet,
+        run, None if out is None else output_path(out, "--out"), frames=_int_list(frames, "--frames"), video=video,
+        mosaic=mosaic, cameras=_name_list(cameras), container=format_, scale=scale, fps=fps, progress=not quiet,
     )  # fmt: skip
     if not quiet:
         typer.echo("\n".join(str(path) for path in written))
@@ -74,7 +75,7 @@ def export(
     format_: Annotated[
         str, typer.Option("--format", "-f", help="trc (OpenSim markers), bvh (skeleton animation), c3d or csv.")
     ] = "trc",
-    out: Annotated[Path | None, typer.Option(help="Output file (default: RUN/motion.FORMAT).")] = None,
+    out: Annotated[str | None, typer.Option(help="Output file (default: RUN/motion.FORMAT).")] = None,
     units: Annotated[str | None, typer.Option(help="mm, cm or m (default: mm for trc, c3d and csv; cm for bvh).")] = None,
     y_up: Annotated[
         bool,
@@ -101,9 +102,10 @@ def export(
     Start Frame = the run's first tracked video frame (first row of poses.csv);
     tick Update Scene FPS (60 Hz from the file) and Update Scene Duration.
     """
+    from mmocap.atomic import output_path
     from mmocap.export import export_run
 
-    typer.echo(export_run(run, format_, out, units=units, y_up=y_up, rate=rate))
+    typer.echo(export_run(run, format_, None if out is None else output_path(out, "--out"), units=units, y_up=y_up, rate=rate))
 
 
 calib_app = typer.Typer(
@@ -117,7 +119,7 @@ def convert(
     source: Annotated[
         Path, typer.Argument(help="Calibration to read: calibration.toml, an EasyMocap folder, a .cal folder, a .yml.")
     ],
-    target: Annotated[Path, typer.Argument(help="Where to write it (a file, or a folder for easymocap and humaneva).")],
+    target: Annotated[str, typer.Argument(help="Where to write it (a file, or a folder for easymocap and humaneva).")],
     from_: Annotated[
         str | None, typer.Option("--from", help="anipose, easymocap, humaneva or opencv (default: from SOURCE's name).")
     ] = None,
@@ -138,8 +140,10 @@ def convert(
     ] = None,
 ) -> None:
     """Convert a camera calibration between formats (world -> camera R, t; OpenCV distortion)."""
+    from mmocap.atomic import output_path
     from mmocap.calib import convert as convert_calibration
     from mmocap.calib import parse_size
 
-    cameras, written = convert_calibration(source, target, from_, to, units=units, out_units=out_units, size=parse_size(size))
+    cameras, written = convert_calibration(source, output_path(target, "TARGET"), from_, to, units=units, out_units=out_units,
+                                           size=parse_size(size))  # fmt: skip
     typer.echo(f"{len(cameras)} camera(s) ({', '.join(cam.name for cam in cameras)}) -> {', '.join(map(str, written))}")
