@@ -39,6 +39,15 @@ Formats
 
 OpenCV YAML files are composed in memory and written by :mod:`mmocap.atomic`, because
 ``cv2.FileStorage`` does not report a failed write (a full disk would leave an empty file).
+
+Checks
+------
+Every reader's cameras go through one check (:func:`_camera`), so that an absurd calibration is
+refused with one line naming the file, the camera and the field, rather than a camera that
+silently sees nothing or a numerical error later: the bounds of :mod:`mmocap.calib_checks`
+(image size, focal lengths, skew, principal point, distortion, rotation, the camera's distance),
+names that can name files (:func:`mmocap.config_input.check_path_name`: the HumanEva writer
+makes ``<name>.cal``, a render ``<name>.mp4``), and each camera's name its own.
 """
 
 from __future__ import annotations
@@ -53,7 +62,9 @@ import cv2
 import numpy as np
 
 from mmocap import atomic
+from mmocap.calib_checks import SNAP_TOLERANCE, bounds_problem, check_distinct_names, rotation_of_vector
 from mmocap.camera import HUMANEVA_CAMERAS, Camera
+from mmocap.config_input import check_path_name
 from mmocap.errors import MmocapError
 
 FORMATS: tuple[str, ...] = ("anipose", "easymocap", "humaneva", "opencv")
@@ -61,8 +72,6 @@ UNITS = {"m": 1.0, "cm": 0.01, "mm": 0.001}
 #: ``units="auto"`` reads translations as millimetres when a camera centre is further than this
 #: from the world origin (in the file's units).
 AUTO_MM_DISTANCE = 100.0
-#: Largest entry-wise distance of a file's rotation matrix from a rotation that is snapped to it.
-SNAP_TOLERANCE = 1e-3
 _ANIPOSE_FIELDS = ("name", "size", "matrix", "distortions", "rotation", "translation")
 #: The numbers of a HumanEva ``.cal`` file, in order (T in millimetres).
 CAL_FIELDS = ("fx", "fy", "cx", "cy", "skew") + ("k1", "k2", "p1", "p2", "k3") + tuple(
@@ -129,12 +138,14 @@ def read_cameras(path: str | Path, fmt: str | None = None, *, units: str = "auto
     """
     fmt = infer_format(path) if fmt is None else check_format(fmt)
     if fmt == "anipose":
-        return read_anipose_toml(path, units=units)
-    if fmt == "easymocap":
-        return read_easymocap(path, units=units, size=size)
-    if fmt == "humaneva":
-        return read_humaneva_folder(path, size=size)
-    return read_opencv_yaml(path)
+        cameras = read_anipose_toml(path, units=units)
+    elif fmt == "easymocap":
+        cameras = read_easymocap(path, units=units, size=size)
+    elif fmt == "humaneva":
+        cameras = read_humaneva_folder(path, size=size)
+    else:
+        cameras = read_opencv_yaml(path)
+    return check_distinct_names(cameras, path)
 
 
 def write_cameras(cameras: Sequence[Camera], path: str | Path, fmt: str | None = None, *, units: str = "m") -> list[Path]:
@@ -160,6 +171,7 @@ def write_cameras(cameras: Sequence[Camera], path: str | Path, fmt: str | None =
         raise MmocapError("no cameras to write", source=path)
     fmt = infer_format(path) if fmt is None else check_format(fmt)
     path = Path(path)
+    check_distinct_names(cameras, path)
     if fmt == "anipose":
         write_anipose_toml(cameras, path, units=units)
         return [path]
@@ -174,9 +186,41 @@ def write_cameras(cameras: Sequence[Camera], path: str | Path, fmt: str | None =
 def convert(source: str | Path, target: str | Path, from_fmt: str | None = None, to_fmt: str | None = None, *,
             units: str = "auto", out_units: str = "m",
             size: tuple[int, int] | None = None) -> tuple[list[Camera], list[Path]]:  # fmt: skip
-    """Read ``source`` and write its cameras to ``target``; returns (cameras, files written)."""
+    """Read ``source`` and write its cameras to ``target``; returns (cameras, files written).
+
+    Raises
+    ------
+    MmocapError
+        As the reader and writer do, and when a file to write is one that was read (``target``
+        is ``source``, or a folder of the same files), before anything is written.
+    """
+    from_fmt = infer_format(source) if from_fmt is None else check_format(from_fmt)
     cameras = read_cameras(source, from_fmt, units=units, size=size)
+    to_fmt = infer_format(target) if to_fmt is None else check_format(to_fmt)
+    read = input_paths(source, from_fmt)
+    for path in output_paths(cameras, target, to_fmt):
+        atomic.check_not_input(path, read, source=target)
     return cameras, write_cameras(cameras, target, to_fmt, units=out_units)
+
+
+def input_paths(path: str | Path, fmt: str) -> list[Path]:
+    """The files a reader of ``fmt`` reads at ``path``."""
+    path = Path(path)
+    if fmt == "easymocap":
+        return list(_easymocap_paths(path))
+    if fmt == "humaneva" and path.is_dir():
+        return _cal_files(path)
+    return [path]
+
+
+def output_paths(cameras: Sequence[Camera], path: str | Path, fmt: str) -> list[Path]:
+    """The files :func:`write_cameras` writes for ``cameras`` at ``path`` in ``fmt``."""
+    path = Path(path)
+    if fmt == "easymocap":
+        return list(_easymocap_paths(path))
+    if fmt == "humaneva" and path.suffix.lower() != ".cal":
+        return [path / f"{cam.name}.cal" for cam in cameras]
+    return [path]
 
 
 # -- anipose / Pose2Sim TOML ----------------------------------------------------------------------
@@ -211,8 +255,8 @@ def read_anipose_toml(path: str | Path, units: str = "auto") -> list[Camera]:
         dist = _numbers(section["distortions"], f"{key}.distortions", path, (4, 5))
         rvec = _numbers(section["rotation"], f"{key}.rotation", path, (3,))
         tvec = _numbers(section["translation"], f"{key}.translation", path, (3,))
-        raw.append((key, name, matrix, dist, cv2.Rodrigues(rvec)[0], tvec, _pixels(width, f"{key}.size", path),
-                    _pixels(height, f"{key}.size", path)))  # fmt: skip
+        raw.append((key, name, matrix, dist, rotation_of_vector(rvec, f"{key}.rotation", path), tvec,
+                    _pixels(width, f"{key}.size", path), _pixels(height, f"{key}.size", path)))  # fmt: skip
     scale = _translation_scale(units, [(rot, t) for _, _, _, _, rot, t, _, _ in raw])
     return [
         _camera(name, matrix, dist, rot, scale * t, width, height, f"{key} ({name})", path)
@@ -273,7 +317,7 @@ def read_easymocap(path: str | Path, units: str = "auto", size: tuple[int, int] 
             if not extri.getNode(f"Rot_{name}").empty():
                 R = _matrix(extri, f"Rot_{name}", extri_path, (9,)).reshape(3, 3)
             elif not extri.getNode(f"R_{name}").empty():
-                R = cv2.Rodrigues(_matrix(extri, f"R_{name}", extri_path, (3,)))[0]
+                R = rotation_of_vector(_matrix(extri, f"R_{name}", extri_path, (3,)), f"R_{name}", extri_path)
             else:
                 raise MmocapError(f"missing field 'Rot_{name}' (or 'R_{name}')", source=extri_path)
             t = _matrix(extri, f"T_{name}", extri_path, (3,))
@@ -295,6 +339,10 @@ def write_easymocap(cameras: Sequence[Camera], path: str | Path, units: str = "m
     scale = _unit_scale(units, for_writing=True)
     intri_path, extri_path = _easymocap_paths(Path(path))
     names = [cam.name for cam in cameras]
+    for name in names:  # they become keys (K_<name>), which OpenCV spells with these characters only
+        if not re.fullmatch(r"[A-Za-z0-9_ -]+", name):
+            raise MmocapError(f"camera {name!r}: EasyMocap's keys (K_<name>) take letters, digits, '_', '-' and spaces only",
+                              source=intri_path)  # fmt: skip
 
     def name_list(storage) -> None:
         storage.startWriteStruct("names", cv2.FileNode_SEQ)
@@ -435,7 +483,7 @@ def read_opencv_yaml(path: str | Path) -> list[Camera]:
             if not node.getNode("R").empty():
                 R = _node_numbers(node.getNode("R"), f"{where}.R", path, (9,)).reshape(3, 3)
             elif not node.getNode("rvec").empty():
-                R = cv2.Rodrigues(_node_numbers(node.getNode("rvec"), f"{where}.rvec", path, (3,)))[0]
+                R = rotation_of_vector(_node_numbers(node.getNode("rvec"), f"{where}.rvec", path, (3,)), f"{where}.rvec", path)
             else:
                 raise MmocapError(f"missing field '{where}.R' (or '{where}.rvec')", source=path)
             t = _node_numbers(node.getNode("t"), f"{where}.t", path, (3,))
@@ -443,10 +491,7 @@ def read_opencv_yaml(path: str | Path) -> list[Camera]:
             height = _node_int(node.getNode("height"), f"{where}.height", path)
             color_node = node.getNode("is_color")
             is_color = _is_color_name(name) if color_node.empty() else bool(color_node.real())
-            try:
-                cameras.append(Camera(name, K, dist, R, t, width, height, is_color))
-            except MmocapError as exc:
-                raise MmocapError(str(exc), source=path) from None
+            cameras.append(_camera(name, K, dist, R, t, width, height, where, path, is_color=is_color))
         return cameras
     finally:
         fs.release()
@@ -517,14 +562,8 @@ def read_humaneva_cal(path: str | Path, name: str | None = None, width: int = 64
         raise MmocapError("calibration has non-finite numbers", source=path)
     fx, fy, cx, cy, alpha = values[:5]
     K = np.array([[fx, alpha * fx, cx], [0.0, fy, cy], [0.0, 0.0, 1.0]])
-    R = _snap_rotation(values[10:19].reshape(3, 3))
-    if R is None:
-        raise MmocapError(f"singular/non-rotation R (det = {np.linalg.det(values[10:19].reshape(3, 3)):.6g})", source=path)
     name = path.stem if name is None else name
-    try:
-        return Camera(name, K, values[5:10], R, values[19:22] / 1000.0, width, height, _is_color_name(name))
-    except MmocapError as exc:
-        raise MmocapError(str(exc), source=path) from None
+    return _camera(name, K, values[5:10], values[10:19].reshape(3, 3), values[19:22] / 1000.0, width, height, name, path)
 
 
 def write_humaneva_cal(camera: Camera, path: str | Path) -> None:
@@ -573,7 +612,13 @@ def write_humaneva_folder(cameras: Sequence[Camera], folder: str | Path) -> list
             raise MmocapError(f"a .cal file holds one camera, got {len(cameras)}; give a folder", source=folder)
         write_humaneva_cal(cameras[0], folder)
         return [folder]
-    paths = [folder / f"{cam.name}.cal" for cam in cameras]
+    check_distinct_names(cameras, folder)
+    for cam in cameras:
+        try:
+            check_path_name(cam.name, "camera")
+        except ValueError as error:
+            raise MmocapError(f"{error}; its file <name>.cal would not lie in the folder", source=folder) from None
+    paths = output_paths(cameras, folder, "humaneva")
     atomic.write_files({file: _cal_text(cam) for cam, file in zip(cameras, paths)})  # all or none
     return paths
 
@@ -641,11 +686,26 @@ def _snap_rotation(R: np.ndarray) -> np.ndarray | None:
     return snapped if np.linalg.det(snapped) > 0 and np.abs(snapped - R).max() <= SNAP_TOLERANCE else None
 
 
-def _camera(name, K, dist, R, t, width, height, where: str, path: Path) -> Camera:
-    """A Camera from file values, with its errors naming the file and camera (R snapped, :func:`_snap_rotation`)."""
+def _camera(name, K, dist, R, t, width, height, where: str, path: Path, is_color: bool | None = None) -> Camera:
+    """A Camera from file values, with its errors naming the file and camera (R snapped, :func:`_snap_rotation`);
+    ``is_color`` None: by the name (HumanEva's BW cameras are grey). Every reader's cameras come through here."""
     dist = np.concatenate([dist, np.zeros(5 - dist.size)])
-    snapped = _snap_rotation(R)
+    where = where if where.isprintable() else repr(where)[1:-1]  # the one line stays one line
     try:
-        return Camera(name, K, dist, R if snapped is None else snapped, t, width, height, _is_color_name(name))
+        check_path_name(name, "name")
+    except ValueError as error:
+        raise MmocapError(f"camera {where}: {error}", source=path) from None
+    K, R, t = (np.asarray(value, dtype=np.float64) for value in (K, R, t))
+    snapped = None
+    if all(np.all(np.isfinite(value)) for value in (K, dist, R, t)):  # else the Camera names the field
+        problem = bounds_problem(K, dist, R, t, width, height)
+        if problem is not None:
+            raise MmocapError(f"camera {where}: {problem}", source=path)
+        snapped = _snap_rotation(R)
+        if snapped is None:
+            raise MmocapError(f"camera {where}: singular/non-rotation R (det = {np.linalg.det(R):.6g})", source=path)
+    try:
+        return Camera(name, K, dist, R if snapped is None else snapped, t, width, height,
+                      _is_color_name(name) if is_color is None else is_color)  # fmt: skip
     except MmocapError as error:
         raise MmocapError(f"camera {where}: {error}", source=path) from None

@@ -7,6 +7,8 @@ not only that a writer and its reader agree.
 
 from __future__ import annotations
 
+import dataclasses
+import re
 import textwrap
 
 import cv2
@@ -294,3 +296,142 @@ def test_convert_command(tmp_path):
     _same_projections(calib.read_cameras(source), calib.read_cameras(tmp_path / "em"), points)
     result = CliRunner().invoke(_cli_app(), ["calib", "convert", str(source), str(tmp_path / "out")])
     assert isinstance(result.exception, MmocapError) and "cannot tell the calibration format" in str(result.exception)
+
+
+# -- names from data and absurd numbers ---------------------------------------------------------------
+
+
+def _one_camera_toml(**fields) -> str:
+    """ANIPOSE_TOML's first camera (metres), with the given fields' text replaced."""
+    values = {"name": '"A"', "size": "[ 640, 480,]",
+              "matrix": "[ [ 780.5, 0.0, 321.2,], [ 0.0, 782.0, 240.7,], [ 0.0, 0.0, 1.0,],]",
+              "distortions": "[ -0.21, 0.03, 0.0007, -0.0004, 0.001,]", "rotation": "[ 1.60, -0.30, 0.25,]",
+              "translation": "[ 0.12, 0.7, 4.8,]"}  # fmt: skip
+    values.update(fields)
+    return "[cam_0]\n" + "".join(f"{key} = {value}\n" for key, value in values.items())
+
+
+@pytest.mark.parametrize("name", ["../../evil", "a/b", "..", ".", "C\\1"])
+def test_a_camera_name_from_a_file_cannot_lead_out_of_the_target_folder(tmp_path, name):
+    from test_export import _cli_app
+    from typer.testing import CliRunner
+
+    source = tmp_path / "calibration.toml"
+    source.write_text(_one_camera_toml(name=f'"{name}"'.replace("\\", "\\\\")))
+    target = tmp_path / "deep" / "er" / "cal"
+    result = CliRunner().invoke(_cli_app(), ["calib", "convert", str(source), str(target), "--to", "humaneva", "--units", "m"])
+    assert isinstance(result.exception, MmocapError), result.output
+    assert str(result.exception).startswith(f"{source}: camera cam_0 ") and "becomes part of a path" in str(result.exception)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == ["calibration.toml"]
+
+
+def test_a_control_character_in_a_camera_name_is_refused(tmp_path):
+    source = tmp_path / "calibration.toml"
+    source.write_text(_one_camera_toml(name='"C1\\nfx 1"'))
+    with pytest.raises(MmocapError, match=r"calibration.toml: camera cam_0 \(C1\\nfx 1\): name: .*becomes part of") as info:
+        calib.read_cameras(source, units="m")
+    assert "\n" not in str(info.value)
+
+
+def test_two_cameras_with_one_name_are_refused_not_merged(tmp_path):
+    source = tmp_path / "calibration.toml"
+    source.write_text(ANIPOSE_TOML.replace('name = "B"', 'name = "A"'))
+    with pytest.raises(MmocapError, match=r"calibration.toml: cameras 1 and 2 are both named 'A'; each camera needs a name"):
+        calib.read_cameras(source)
+    rig = humaneva_like_rig()
+    twins = [rig[0], dataclasses.replace(rig[1], name=rig[0].name)]
+    for fmt, target in (("humaneva", tmp_path / "cal"), ("anipose", tmp_path / "x.toml"), ("easymocap", tmp_path / "em")):
+        with pytest.raises(MmocapError, match="cameras 1 and 2 are both named 'C1'"):
+            calib.write_cameras(twins, target, fmt)
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["calibration.toml"]
+
+
+def test_writers_refuse_names_their_format_cannot_hold(tmp_path):
+    rig = humaneva_like_rig()
+    with pytest.raises(MmocapError, match=r"camera: '../x' becomes part of a path.*; its file <name>.cal would not lie in"):
+        calib.write_humaneva_folder([dataclasses.replace(rig[0], name="../x")], tmp_path / "cal")
+    with pytest.raises(MmocapError, match=r"intri.yml: camera 'cam.1': EasyMocap's keys"):
+        calib.write_easymocap([dataclasses.replace(rig[0], name="cam.1")], tmp_path / "em")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(
+    ("fields", "message"),
+    [
+        ({"rotation": "[ 1e300, -0.30, 0.25,]"}, r"field 'cam_0.rotation' is a rotation of 1e\+300 radians, more than a turn"),
+        ({"rotation": "[ 90.0, 0.0, 0.0,]"}, r"field 'cam_0.rotation' is a rotation of 90 radians, more than a turn .*degrees"),
+        ({"matrix": "[ [ 1e-300, 0.0, 321.2,], [ 0.0, 782.0, 240.7,], [ 0.0, 0.0, 1.0,],]"},
+         r"camera cam_0 \(A\): focal lengths must lie within 0.1..100 times the image's larger side \(64..64000 px\), got fx"),
+        ({"matrix": "[ [ 1e300, 0.0, 321.2,], [ 0.0, 782.0, 240.7,], [ 0.0, 0.0, 1.0,],]"}, r"got fx = 1e\+300"),
+        ({"matrix": "[ [ 780.5, 0.0, 321.2,], [ 0.0, 20.0, 240.7,], [ 0.0, 0.0, 1.0,],]"}, r"got fy = 20"),
+        ({"matrix": "[ [ 780.5, 900.0, 321.2,], [ 0.0, 782.0, 240.7,], [ 0.0, 0.0, 1.0,],]"}, r"skew 900 px is more than 1 x fx"),
+        ({"matrix": "[ [ 780.5, 0.0, 5000.0,], [ 0.0, 782.0, 240.7,], [ 0.0, 0.0, 1.0,],]"},
+         r"principal point cx = 5000 px lies more than an image size \(640 px\) outside the image"),
+        ({"distortions": "[ 1e6, 0.03, 0.0007, -0.0004, 0.001,]"}, r"distortion k1 = 1e\+06 is beyond \+-10"),
+        ({"distortions": "[ -0.2, 0.03, 5.0, -0.0004, 0.001,]"}, r"distortion p1 = 5 is beyond \+-1"),
+        ({"translation": "[ 0.12, 0.7, 1000.0,]"},
+         r"the camera centre lies 100\d(.\d*)? m from the world origin, more than 100 m \(are the translations in millim"),
+        ({"size": "[ 64000, 480,]"}, r"width 64000 px is outside 1..20000"),
+    ],
+)
+def test_absurd_calibrations_are_refused_naming_the_file_camera_and_field(tmp_path, fields, message):
+    source = tmp_path / "calibration.toml"
+    source.write_text(_one_camera_toml(**fields))
+    with pytest.raises(MmocapError, match=rf"^{re.escape(str(source))}: .*{message}"):
+        calib.read_cameras(source, units="m")
+
+
+def test_absurd_rotation_matrices_and_focal_lengths_are_refused_in_every_format(tmp_path):
+    rig = humaneva_like_rig()[:1]
+    cal = tmp_path / "C1.cal"
+    calib.write_humaneva_cal(rig[0], cal)
+    lines = cal.read_text().splitlines()
+    cal.write_text("\n".join(lines[:10] + ["1e300"] + lines[11:]) + "\n")
+    with pytest.raises(MmocapError, match=r"C1.cal: camera C1: singular/non-rotation R \(an entry is 1e\+300"):
+        calib.read_humaneva_cal(cal)
+    cal.write_text("\n".join(["1e-300"] + lines[1:]) + "\n")
+    with pytest.raises(MmocapError, match=r"C1.cal: camera C1: focal lengths must lie within"):
+        calib.read_humaneva_cal(cal)
+    yml = tmp_path / "rig.yml"
+    calib.write_opencv_yaml([dataclasses.replace(rig[0], t=np.array([0.0, 0.0, 5000.0]))], yml)  # a camera 5 km out
+    with pytest.raises(MmocapError, match=r"rig.yml: camera cameras\[0\] \(C1\): the camera centre lies 5000 m from"):
+        calib.read_opencv_yaml(yml)
+
+
+def test_the_bounds_take_every_real_rig():
+    from mmocap.calib_checks import bounds_problem
+
+    for cam in humaneva_like_rig():
+        assert bounds_problem(cam.K, cam.dist, cam.R, cam.t, cam.width, cam.height) is None
+    wide = humaneva_like_rig()[0]  # a GoPro-like wide lens on a 4K image, 10 m out
+    K = np.array([[1800.0, 0.0, 1920.0], [0.0, 1800.0, 1080.0], [0.0, 0.0, 1.0]])
+    assert bounds_problem(K, np.array([-0.3, 0.1, 0.001, 0.001, -0.02]), wide.R, np.array([0.0, 1.0, 10.0]), 3840, 2160) is None
+
+
+def test_convert_never_writes_over_what_it_reads(tmp_path):
+    from test_export import _cli_app
+    from typer.testing import CliRunner
+
+    rig = humaneva_like_rig()[:2]
+    yml, cal = tmp_path / "rig.yml", tmp_path / "cal"
+    calib.write_cameras(rig, yml)
+    calib.write_cameras(rig, cal, "humaneva")
+    before = {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()}
+    for source, target, extra in ((yml, yml, []), (cal, cal, []), (cal, cal / "C1.cal", ["--from", "humaneva"])):
+        result = CliRunner().invoke(_cli_app(), ["calib", "convert", str(source), str(target), *extra])
+        assert isinstance(result.exception, MmocapError), result.output
+        assert "which this command reads; write the output elsewhere" in str(result.exception)
+    result = CliRunner().invoke(_cli_app(), ["calib", "convert", str(yml), ""])
+    assert isinstance(result.exception, MmocapError) and str(result.exception).startswith("TARGET: is empty")
+    assert {p: p.read_bytes() for p in tmp_path.rglob("*") if p.is_file()} == before
+    # another file in the same folder is fine
+    result = CliRunner().invoke(_cli_app(), ["calib", "convert", str(cal), str(cal / "calibration.toml")])
+    assert result.exit_code == 0, result.output
+
+
+def test_output_paths_are_the_files_written(tmp_path):
+    rig = humaneva_like_rig()[:3]
+    for fmt, target in (("humaneva", tmp_path / "cal"), ("easymocap", tmp_path / "em"), ("anipose", tmp_path / "c.toml"),
+                        ("opencv", tmp_path / "c.yml"), ("humaneva", tmp_path / "one.cal")):  # fmt: skip
+        cameras = rig[:1] if target.suffix == ".cal" else rig
+        assert calib.output_paths(cameras, target, fmt) == calib.write_cameras(cameras, target, fmt)
