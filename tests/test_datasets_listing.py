@@ -38,3 +38,34 @@ def test_a_cut_video_is_listed_as_truncated(root, tmp_path):
 def test_a_missing_root_is_named(tmp_path):
     with pytest.raises(MmocapError, match=r"nowhere: not a folder$"):
         list_trials(tmp_path / "nowhere")
+
+
+def test_a_trial_missing_a_calibration_or_a_background_is_marked(root, tmp_path):
+    import shutil
+
+    copy = tmp_path / "copy"
+    shutil.copytree(root, copy)
+    (copy / "S2" / "Calibration_Data" / "C1.cal").unlink()
+    (copy / "S2" / "Background" / "Background_1_(BW1).avi").unlink()
+    (listing,) = list_trials(copy)
+    assert listing.missing == ("Calibration_Data/C1.cal", "Background/Background_1_(BW1).avi")
+    assert listing.line().endswith("synthetic  MISSING Calibration_Data/C1.cal, Background/Background_1_(BW1).avi")
+    (copy / "S2" / "Sync_Data" / "Walking_1_(BW1).ofs").unlink()
+    assert list_trials(copy)[0].missing[-1] == "Sync_Data/Walking_1_(BW1).ofs"
+    (complete,) = list_trials(root)
+    assert complete.missing == () and "MISSING" not in complete.line()
+
+
+def test_the_camera_whose_video_is_short_is_named(root, tmp_path):
+    import shutil
+
+    from mmocap.datasets.synthetic import generate_sequence
+
+    copy = tmp_path / "copy"
+    shutil.copytree(root, copy)
+    other = tmp_path / "other"
+    generate_sequence(other, "S2", "Walking", n_frames=12, seed=0, cameras=["C1"], image_scale=0.25)
+    shutil.copy(other / "S2" / "Image_Data" / "Walking_1_(C1).avi", copy / "S2" / "Image_Data" / "Walking_1_(C1).avi")
+    (listing,) = list_trials(copy)
+    assert listing.short == ["BW1 10"] and listing.truncated == []  # whole, but shorter than C1's
+    assert "2 cameras (C1 BW1)  12 frames (SHORT: BW1 10 frames)  synthetic" in listing.line()

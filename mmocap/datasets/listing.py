@@ -1,7 +1,8 @@
 """What a HumanEva-I-layout folder holds: subjects, trials, cameras and frame counts (``mmocap data list``).
 
 Frame counts are those that decode, so a video cut short (a killed copy or render) shows as
-truncated rather than complete.
+truncated rather than complete; a camera whose video is shorter than the others' is named, and
+so is every camera that lacks a file the reader needs (its ``.cal``, background video or sync file).
 """
 
 from __future__ import annotations
@@ -29,12 +30,22 @@ class TrialListing:
     ground_truth : str
         ``"synthetic"`` (made by ``mmocap synth``), ``"ground truth .mat"`` / ``".c3d"``, or
         ``"no ground truth"``.
+    missing : tuple of str
+        The files the reader needs that are not there, relative to the subject folder
+        (``Calibration_Data/C2.cal``, ``Background/Background_1_(C2).avi``, ``Sync_Data/...``).
     """
 
     subject: str
     trial: str
     frames: dict[str, tuple[int, int]]
     ground_truth: str
+    missing: tuple[str, ...] = ()
+
+    @property
+    def short(self) -> list[str]:
+        """``"<camera> <frames>"`` for each camera whose video decodes fewer frames than the longest one."""
+        longest = max(decodable for _, decodable in self.frames.values())
+        return [f"{name} {decodable}" for name, (_, decodable) in self.frames.items() if decodable < longest]
 
     @property
     def truncated(self) -> list[str]:
@@ -42,14 +53,17 @@ class TrialListing:
         return [f"{name} {decodable} of {claimed}" for name, (claimed, decodable) in self.frames.items() if decodable < claimed]
 
     def line(self) -> str:
-        """One line for a terminal: subject, trial, cameras, decodable frames, ground truth, cuts."""
+        """One line for a terminal: subject, trial, cameras, decodable frames (and the cameras with fewer),
+        ground truth, cut videos and missing files."""
         counts = sorted({decodable for _, decodable in self.frames.values()})
-        frames = str(counts[0]) if len(counts) == 1 else "/".join(map(str, counts)) + " (differ)"
+        frames = f"{counts[-1]} frames" + (f" (SHORT: {', '.join(self.short)} frames)" if len(counts) > 1 else "")
         state = self.ground_truth
         if self.truncated:
             state += f"  TRUNCATED ({', '.join(self.truncated)} frames decode)"
+        if self.missing:
+            state += f"  MISSING {', '.join(self.missing)}"
         names = " ".join(self.frames)
-        return f"{self.subject:4s} {self.trial:16s} {len(self.frames)} cameras ({names})  {frames} frames  {state}"
+        return f"{self.subject:4s} {self.trial:16s} {len(self.frames)} cameras ({names})  {frames}  {state}"
 
 
 def list_trials(root: str | Path) -> list[TrialListing]:
@@ -80,5 +94,12 @@ def list_trials(root: str | Path) -> list[TrialListing]:
             else:
                 state = "ground truth " + mocap[0] if mocap else "no ground truth"
             ordered = dict(sorted(cameras.items(), key=lambda item: camera_order(item[0])))
-            listings.append(TrialListing(subject_dir.name, trial, ordered, state))
+            listings.append(TrialListing(subject_dir.name, trial, ordered, state, _missing(subject_dir, trial, ordered)))
     return listings
+
+
+def _missing(subject_dir: Path, trial: str, cameras) -> tuple[str, ...]:
+    """The files :func:`mmocap.datasets.humaneva.open_sequence` needs for these cameras that are not there."""
+    needed = [part for camera in cameras for part in (f"Calibration_Data/{camera}.cal", f"Background/Background_1_({camera}).avi",
+                                                      f"Sync_Data/{trial}_({camera}).ofs")]  # fmt: skip
+    return tuple(part for part in needed if not (subject_dir / part).is_file())
