@@ -206,3 +206,87 @@ def test_an_os_error_no_one_named_is_still_one_line(tmp_path):
                         "    with open('cache.nbi', 'w') as handle:\n        raise OSError(errno.EFBIG, 'File too large')\n")
     result = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, cwd=tmp_path, timeout=120, env=_ENV)
     assert _one_error_line(result) == "error: cache.nbi: File too large"
+
+
+# -- numbers that are not numbers, on the command line -----------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def tiny_root(tmp_path_factory):
+    """A 10-frame two-camera sequence S1 Walking 1: usable frames 6..10."""
+    from mmocap.datasets.synthetic import generate_sequence
+
+    root = tmp_path_factory.mktemp("tiny")
+    generate_sequence(root, "S1", "Walking", n_frames=10, seed=0, cameras=["C1", "C2"], image_scale=0.25)
+    return root
+
+
+@pytest.mark.parametrize(("frames", "message"), [
+    ("6-99999999999", "'6-99999999999': frames must lie within the usable frames 6..10"),
+    ("10-6", "'10-6': the range ends before it starts; write it 6-10"),
+    ("6-", "'6-': a range needs its last frame too, e.g. 6-10"),
+    ("-5", "expected frame numbers such as 6,10,20 or 6-100, got '-5'"),
+    ("4,8", "'4': frames must lie within the usable frames 6..10"),
+    ("7,x", "expected frame numbers such as 6,10,20 or 6-100, got '7,x'"),
+    (",", "give at least one frame, e.g. 6-10"),
+])  # fmt: skip
+def test_masks_frames_are_checked_before_anything_is_built(tiny_root, tmp_path, frames, message):
+    from typer.testing import CliRunner
+
+    from mmocap.cli import app
+    from mmocap.errors import MmocapError
+
+    out = tmp_path / "masks"
+    args = ["masks", str(tiny_root), "S1", "Walking", "--frames", frames, "--out", str(out), "--set", "output.mask_cache=false"]
+    result = CliRunner().invoke(app, args)
+    assert isinstance(result.exception, MmocapError), result.output
+    assert str(result.exception) == f"--frames: {message}"
+    assert not out.exists()
+
+
+def test_masks_frames_take_ranges_lists_and_spaces(tiny_root, tmp_path):
+    from typer.testing import CliRunner
+
+    from mmocap.cli import app
+
+    out = tmp_path / "masks"
+    args = ["masks", str(tiny_root), "S1", "Walking", "--frames", "9 - 10, 6", "--out", str(out), "--cameras", "C1",
+            "--set", "output.mask_cache=false"]  # fmt: skip
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    assert sorted(p.name for p in out.iterdir()) == [f"Walking_1_(C1)_{f:05d}.png" for f in (6, 9, 10)]
+
+
+@pytest.mark.parametrize("vertices", ["-5", "0", "-27393"])
+def test_bench_vertices_must_be_positive(vertices):
+    from typer.testing import CliRunner
+
+    from mmocap.cli import app
+    from mmocap.errors import MmocapError
+
+    result = CliRunner().invoke(app, ["bench", "--vertices", vertices, "-s", "numpy"])
+    assert isinstance(result.exception, MmocapError), result.output
+    assert str(result.exception) == (f"--vertices: must be a positive vertex count (500..200000) or a preset (27k, 20k, 13k), "
+                                     f"got {vertices}")  # fmt: skip
+
+
+@pytest.mark.parametrize("item", ["tracker.sigma_translation=.inf", "tracker.pso.c1=.inf", "tracker.evaluations=true"])
+def test_a_value_that_is_no_number_stops_track_before_the_run_folder_exists(tmp_path, item):
+    line = _one_error_line(_mmocap("track", "--set", item, "--out", str(tmp_path / "run"), cwd=tmp_path))
+    assert line.startswith(f"error: --set {item}: {item.split('=')[0]}: ")
+    assert list(tmp_path.iterdir()) == []
+
+
+@pytest.mark.parametrize(("text", "message"), [
+    (b"", "holds no settings (it is empty or only comments)"),
+    (b"# every default\n", "holds no settings (it is empty or only comments)"),
+    ("tracker: {seed: 1}\n".encode("utf-16"), "is UTF-16 text; save it as UTF-8"),
+    (b"tracker: {seed: 1}\ntracker: {seed: 2}\n", "not valid YAML: line 2, column 1: the key 'tracker' is given twice"),
+    (b"output: {folder: 2024-01-01}\n", "output.folder: was read as a date (2024-01-01); quote it ('2024-01-01')"),
+])  # fmt: skip
+def test_a_config_file_the_user_did_not_mean_is_one_line_and_runs_nothing(tmp_path, text, message):
+    config = tmp_path / "config.yaml"
+    config.write_bytes(text)
+    line = _one_error_line(_mmocap("track", str(config), cwd=tmp_path))
+    assert line.startswith(f"error: {config}: {message}")
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["config.yaml"]  # no render, no results/ in the current folder

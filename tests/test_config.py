@@ -1,5 +1,6 @@
 import re
 from pathlib import Path
+from types import UnionType
 
 import pytest
 
@@ -149,12 +150,14 @@ def test_track_command_takes_any_folder_name_for_out(tmp_path, monkeypatch, out)
 
 def _number_fields(model, prefix=""):
     """(dotted key, int or float) of every numeric field under ``model``, sections included."""
+    import typing
+
     from pydantic import BaseModel
 
-    from mmocap.config_input import _members
-
     for name, field in model.model_fields.items():
-        for member in _members(field.annotation):
+        members = typing.get_args(field.annotation) if typing.get_origin(field.annotation) in (typing.Union, UnionType) else (
+            field.annotation,)  # fmt: skip
+        for member in members:
             if isinstance(member, type) and issubclass(member, BaseModel):
                 yield from _number_fields(member, f"{prefix}{name}.")
             elif member in (int, float):

@@ -38,7 +38,6 @@ def bench(
 
     from mmocap import atomic
     from mmocap.bench import PRESETS, moving_joints, run_bench, to_json, to_table
-    from mmocap.body import resolve_vertex_count
     from mmocap.kernels import BENCH_STRATEGIES, GPU_STRATEGIES, STRATEGIES, check_strategy
 
     if json is not None:  # refuse an unusable path before the timings, not after
@@ -49,7 +48,7 @@ def bench(
         names = [name for name in BENCH_STRATEGIES if name not in GPU_STRATEGIES]
         if _gpu_present():
             names += list(GPU_STRATEGIES)
-    sizes = [resolve_vertex_count(int(v) if v.strip().isdigit() else v.strip()) for v in vertices] or list(PRESETS)
+    sizes = [_vertex_count(value) for value in vertices] or list(PRESETS)
     parts = [moving_joints(part) and part for part in moving]  # checked before any timing
     if parts and not strategy:
         names = [name for name in names if name in STRATEGIES]  # the peer has no static part to hold
@@ -58,6 +57,22 @@ def bench(
     typer.echo(to_table(result))
     if json is not None:
         atomic.write_text(json, json_module.dumps(to_json(result), indent=2) + "\n")
+
+
+def _vertex_count(text: str) -> int:
+    """A ``--vertices`` value (a count or a preset name) as a vertex count; MmocapError naming the option."""
+    from mmocap.body import MAX_VERTICES, MIN_VERTICES, VERTEX_PRESETS, resolve_vertex_count
+    from mmocap.errors import MmocapError
+
+    text = text.strip()
+    whole = text.lstrip("+-").isdigit()
+    if whole and int(text) <= 0:
+        raise MmocapError(f"must be a positive vertex count ({MIN_VERTICES}..{MAX_VERTICES}) or a preset "
+                          f"({', '.join(VERTEX_PRESETS)}), got {text}", source="--vertices")  # fmt: skip
+    try:
+        return resolve_vertex_count(int(text) if whole else text)
+    except MmocapError as error:
+        raise MmocapError(str(error).removeprefix(f"{error.source}: "), source="--vertices") from None
 
 
 def _gpu_present() -> bool:

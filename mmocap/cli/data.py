@@ -8,6 +8,7 @@ by ``mmocap.cli``. Heavy modules (numba, cv2) are imported inside the commands s
 
 from __future__ import annotations
 
+import re
 from pathlib import Path
 from typing import Annotated
 
@@ -61,20 +62,34 @@ def data_list(
 
 
 def _frame_numbers(text: str | None, usable) -> list[int]:
-    """``"6,10,20"`` or ``"6-100"`` (inclusive) -> frame numbers, checked against the usable ones."""
+    """``"6,10,20"`` or ``"6-100"`` (inclusive) -> frame numbers, checked against the usable ones.
+
+    Each part is checked before a range is expanded, so that ``6-99999999999`` is refused at once
+    rather than built; a range that ends before it starts (``10-6``) or lacks an end (``6-``)
+    says so.
+    """
     if text is None:
         return [int(f) for f in usable]
-    numbers: list[int] = []
-    try:
-        for part in (p.strip() for p in text.split(",") if p.strip()):
-            lo, _, hi = part.partition("-")
-            numbers.extend(range(int(lo), int(hi) + 1) if hi else [int(lo)])
-    except ValueError:
-        raise MmocapError(f"expected frame numbers such as 6,10,20 or 6-100, got {text!r}", source="--frames") from None
-    outside = [n for n in numbers if n < usable[0] or n > usable[-1]]
-    if not numbers or outside:
-        raise MmocapError(f"frames must lie within the usable frames {usable[0]}..{usable[-1]}", source="--frames")
-    return sorted(set(numbers))
+    first, last = int(usable[0]), int(usable[-1])
+    numbers: set[int] = set()
+    for part in (p.strip() for p in text.split(",")):
+        if not part:
+            continue
+        match = re.fullmatch(r"(\d+)(?:\s*-\s*(\d*))?", part)
+        if match is None:
+            raise MmocapError(f"expected frame numbers such as 6,10,20 or 6-100, got {text!r}", source="--frames")
+        lo = int(match[1])
+        if match[2] == "":
+            raise MmocapError(f"{part!r}: a range needs its last frame too, e.g. {lo}-{last}", source="--frames")
+        hi = lo if match[2] is None else int(match[2])
+        if hi < lo:
+            raise MmocapError(f"{part!r}: the range ends before it starts; write it {hi}-{lo}", source="--frames")
+        if lo < first or hi > last:
+            raise MmocapError(f"{part!r}: frames must lie within the usable frames {first}..{last}", source="--frames")
+        numbers.update(range(lo, hi + 1))
+    if not numbers:
+        raise MmocapError(f"give at least one frame, e.g. {first}-{last}", source="--frames")
+    return sorted(numbers)
 
 
 def masks(
