@@ -116,16 +116,10 @@ def _read_only(path: Path) -> bool:
     return not os.access(path, os.W_OK) or not path.stat().st_mode & (stat.S_IWUSR | stat.S_IWGRP | stat.S_IWOTH)
 
 
-def make_folder(folder: str | Path, source: str | Path | None = None) -> Path:
-    """Create ``folder`` and its parents if needed.
-
-    Raises
-    ------
-    MmocapError
-        Naming ``source`` (default the folder): when a part of the path is a regular file or a
-        device, a symbolic link that leads nowhere (a loop, a missing target), the path holds a
-        control character, or the folder cannot be made (read-only parent, full disk).
-    """
+def check_folder(folder: str | Path, source: str | Path | None = None) -> Path:
+    """``folder`` as a Path if it is a folder or can be made one; MmocapError naming ``source``
+    (default the folder) if a part of the path is a regular file or a device, a symbolic link
+    that leads nowhere (a loop, a missing target), or the path holds a control character."""
     folder = Path(folder)
     source = folder if source is None else source
     _check_characters(folder, source)
@@ -135,7 +129,22 @@ def make_folder(folder: str | Path, source: str | Path | None = None) -> Path:
         problem = _unusable_link(part) or (_not_a_folder(part) if part.exists() and not part.is_dir() else None)
         if problem is not None:
             raise MmocapError(problem.removeprefix(f"{source} ") if part == folder else problem, source=source)
-    with os_errors(source, f"make the folder {folder}"):
+    return folder
+
+
+def make_folder(folder: str | Path, source: str | Path | None = None) -> Path:
+    """Create ``folder`` and its parents if needed.
+
+    Raises
+    ------
+    MmocapError
+        Naming ``source`` (default the folder): what :func:`check_folder` refuses, or the folder
+        cannot be made (read-only parent, full disk).
+    """
+    folder = check_folder(folder, source)
+    if folder.is_dir():
+        return folder
+    with os_errors(folder if source is None else source, f"make the folder {folder}"):
         folder.mkdir(parents=True, exist_ok=True)
     return folder
 

@@ -21,10 +21,10 @@ import csv
 import io
 import json
 import math
-import multiprocessing
 import os
 import signal
 import threading
+import time
 from collections.abc import Callable, Iterable
 from dataclasses import dataclass
 from pathlib import Path
@@ -44,6 +44,11 @@ from mmocap.sweep_spec import SWEEP_FORMAT, Sweep, SweepRun, extra_columns, merg
 
 SCHEDULER_TIMEOUT = "20s"
 """How long ``--scheduler`` tries to connect before the sweep gives up (and writes nothing)."""
+NO_WORKER_TIMEOUT = 60.0
+"""Seconds a Dask cluster may go without a worker while runs are left before the sweep stops (the
+runs it had not finished stay pending in runs.csv)."""
+WORKER_POLL = 1.0
+"""Seconds between looks at the Dask cluster's workers."""
 RUNS_COLUMNS = (
     "sequence", "vertices", "evaluations", "strategy", "seed", "frames", "mean_error_mm",
     "eval_ms_per_frame", "frame_ms_per_frame", "fps", "status", "run_folder", "message",
@@ -127,10 +132,23 @@ def run_one(config_dict: dict[str, Any], threads: int | None = None) -> dict[str
             numba.set_num_threads(max(1, min(threads, numba.config.NUMBA_NUM_THREADS)))
         from mmocap.track import run_track
 
-        summary = run_track(config, progress=False)
+        summary = run_track(config, overwrite=holds_another_config(config), progress=False)
     except Exception as error:  # noqa: BLE001 - every failure of one run is recorded, not raised
         return _row(config, "failed", message=_one_line(error))
     return _row(config, "complete", {**summary.__dict__, "fps": summary.fps})
+
+
+def holds_another_config(config: TrackConfig) -> bool:
+    """Whether the run's folder holds a run of another config: a grid point whose arm (or other
+    setting outside the base) changed since it ran, which the sweep then runs again from the start
+    (its folder is the sweep's own, ``runs/<name>``). An unreadable run.json is left to the run to report."""
+    from mmocap.run_folder import config_digest, read_run_json
+
+    try:
+        record = read_run_json(config.run_folder)
+    except MmocapError:
+        return False
+    return record is not None and record.get("config_digest") != config_digest(config)
 
 
 def prepare_sequences(configs: Iterable[TrackConfig], progress: bool = True) -> None:
@@ -162,10 +180,13 @@ def _open_folder(sweep: Sweep) -> None:
     from mmocap.run_folder import read_json, write_json
 
     record_path = sweep.folder / "sweep.json"
+    for path in (record_path, sweep.folder / "runs.csv"):
+        atomic.check_not_input(path, [sweep.source], source=f"output ({sweep.folder})")
     try:
         previous = read_json(record_path)
     except MmocapError as error:
-        raise MmocapError(f"{error}; choose another sweep output folder") from None
+        raise MmocapError(f"{error}; delete it and run the same command again (the finished runs are kept: each is found "
+                          "by its run folder), or choose another sweep output folder") from None  # fmt: skip
     if previous is not None:
         if previous.get("format") != SWEEP_FORMAT:
             raise MmocapError(
@@ -229,39 +250,32 @@ def write_runs_csv(path: Path, rows: list[dict[str, Any]], extra: tuple[str, ...
     atomic.write_text(path, buffer.getvalue())
 
 
-def _ignore_sigint() -> None:
-    """Pool workers leave Ctrl-C to the sweep, which stops them (a terminal sends it to them too)."""
-    signal.signal(signal.SIGINT, signal.SIG_IGN)
-
-
 @contextlib.contextmanager
 def _process_pool(workers: int):
-    """``(submit, as_completed)`` of a spawned process pool whose workers are all stopped when the
-    block is left by an exception (Ctrl-C, SIGTERM), not left to finish their runs."""
-    from concurrent.futures import ProcessPoolExecutor, as_completed
+    """``(submit, as_completed)`` of a :class:`mmocap.sweep_pool.ProcessPool`, whose dead worker
+    fails only its run; its workers are all stopped when the block is left by an exception
+    (Ctrl-C, SIGTERM), not left to finish their runs."""
+    from concurrent.futures import as_completed
 
-    before = set(multiprocessing.active_children())
-    # spawn: fresh interpreters, no numba thread pool or open files inherited from this one
-    pool = ProcessPoolExecutor(max_workers=workers, mp_context=multiprocessing.get_context("spawn"), initializer=_ignore_sigint)
+    from mmocap.sweep_pool import ProcessPool
+
+    pool = ProcessPool(workers)
     try:
         yield pool.submit, as_completed
     except BaseException:
-        workers_left = set(multiprocessing.active_children()) - before
-        for process in workers_left:
-            process.terminate()
-        for process in workers_left:
-            process.join(timeout=10)
-        # With its workers gone the pool's manager thread ends at once; waiting for it here keeps
-        # CPython's exit hook from waking it through a pipe it is closing (a traceback at exit).
-        pool.shutdown(wait=True, cancel_futures=True)
+        pool.shutdown(terminate=True)
         raise
-    pool.shutdown(wait=True)
+    pool.shutdown()
 
 
 @contextlib.contextmanager
 def _dask_client(workers: int, scheduler: str | None):
-    """``(submit, as_completed)`` of a Dask cluster: the one at ``scheduler``, or a local one."""
-    from distributed import Client, LocalCluster, as_completed
+    """``(submit, as_completed)`` of a Dask cluster: the one at ``scheduler``, or a local one.
+
+    Its ``as_completed`` raises MmocapError once the cluster has had no worker for
+    :data:`NO_WORKER_TIMEOUT` seconds while runs are left (Dask would wait for one for ever).
+    """
+    from distributed import Client, LocalCluster
 
     with contextlib.ExitStack() as stack:
         if scheduler is not None:
@@ -275,7 +289,33 @@ def _dask_client(workers: int, scheduler: str | None):
                 LocalCluster(n_workers=workers, threads_per_worker=1, processes=True, dashboard_address=":0")
             )
             client = stack.enter_context(Client(cluster))
-        yield (lambda fn, *args: client.submit(fn, *args, pure=False)), as_completed
+        where = f"--scheduler {scheduler}" if scheduler is not None else "--dask"
+        yield (lambda fn, *args: client.submit(fn, *args, pure=False)), lambda futures: _while_workers(client, futures, where)
+
+
+def _while_workers(client, futures, where: str):
+    """Yield Dask futures as they finish, or raise MmocapError naming ``where`` once the cluster
+    has had no worker for :data:`NO_WORKER_TIMEOUT` seconds with futures left."""
+    from distributed import wait
+
+    pending = set(futures)
+    alone_since = None
+    while pending:
+        try:
+            done, pending = wait(pending, timeout=WORKER_POLL, return_when="FIRST_COMPLETED")
+        except TimeoutError:
+            done = set()
+        yield from done
+        if done or not pending:
+            continue
+        if client.scheduler_info(n_workers=-1).get("workers"):
+            alone_since = None
+        elif alone_since is None:
+            alone_since = time.monotonic()
+        elif time.monotonic() - alone_since >= NO_WORKER_TIMEOUT:
+            raise MmocapError(f"the Dask cluster has had no worker for {NO_WORKER_TIMEOUT:g} s and {len(pending)} run(s) "
+                              "are left; start workers and run the same command again (finished runs are kept)",
+                              source=where)  # fmt: skip
 
 
 @contextlib.contextmanager
@@ -360,6 +400,7 @@ def run_sweep(
             # Connect first: a scheduler that cannot be reached leaves no sweep folder behind.
             dask_cluster = scheduler is not None or dask
             executor = stack.enter_context(_dask_client(workers, scheduler) if dask_cluster else _process_pool(workers))
+        atomic.make_folder(sweep.folder, source=f"output ({sweep.folder})")  # says what blocks it: a link, a device
         stack.enter_context(folder_lock(sweep.folder, "output"))
         return _run_locked(sweep, executor, None if scheduler is not None else max(1, (os.cpu_count() or 1) // workers),
                            progress, runner, prepare)  # fmt: skip

@@ -29,17 +29,25 @@ from __future__ import annotations
 
 import itertools
 import json
+import math
 import re
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 
-from pydantic import BaseModel, ConfigDict, ValidationError
+from pydantic import BaseModel, ConfigDict, ValidationError, field_validator
 
-from mmocap.config import TrackConfig, config_error, config_to_dict, located_errors, parse_track_config, read_yaml, set_dotted
+from mmocap import atomic
+from mmocap.config import TrackConfig, config_error, config_to_dict, located_errors, parse_track_config, set_dotted
+from mmocap.config_input import plain_value_problem, read_yaml
 from mmocap.errors import MmocapError
 
 SWEEP_FORMAT = 1
+MAX_RUNS = 10_000
+"""Most runs one sweep file may hold; its grid is counted before any point is built (a grid of a
+million points took minutes and gigabytes to expand): split a larger one into several files."""
+CONFIRM_RUNS = 1_000
+"""``mmocap sweep`` asks before running more runs than this (``--yes`` runs them without asking)."""
 
 DESCRIBED_KEYS = frozenset({
     "sequence.name", "sequence.short", "sequence.subject", "sequence.action", "sequence.trial",
@@ -69,6 +77,15 @@ class _SweepFile(BaseModel):
     arms: dict[str, dict[str, Any]] = {}
     grid: dict[str, list[Any]]
     output: Path
+
+    @field_validator("base_config", "output", mode="before")
+    @classmethod
+    def _path(cls, value, info):
+        # the rules of every config path: no date, no control character, not empty (the current folder)
+        problem = plain_value_problem(value, cls.model_fields[info.field_name].annotation)
+        if problem:
+            raise ValueError(problem)
+        return value
 
 
 @dataclass(frozen=True)
@@ -190,9 +207,17 @@ def _get_dotted(config: TrackConfig, key: str) -> Any:
     return value
 
 
-def _absolute(config: TrackConfig, folder: Path) -> TrackConfig:
+def _resolved(path: Path, source: str) -> Path:
+    """``path`` made absolute, links followed; MmocapError naming ``source`` for a link loop."""
+    try:
+        return path.resolve()
+    except (RuntimeError, OSError) as error:  # Python < 3.13 raises RuntimeError on a loop
+        raise MmocapError(f"{path} cannot be followed: {error}", source=source) from None
+
+
+def _absolute(config: TrackConfig, folder: Path, source: str) -> TrackConfig:
     """The config with its run folder set and its sequence root made absolute (workers elsewhere)."""
-    sequence = config.sequence.model_copy(update={"root": config.sequence.root.resolve()})
+    sequence = config.sequence.model_copy(update={"root": _resolved(config.sequence.root, f"{source}: sequence.root")})
     output = config.output.model_copy(update={"folder": folder.resolve()})
     return config.model_copy(update={"sequence": sequence, "output": output})
 
@@ -217,7 +242,8 @@ def load_sweep(path: str | Path, output: str | Path | None = None) -> Sweep:
     ------
     MmocapError
         Naming the sweep file and the key at fault: an unknown grid key, an empty grid or list,
-        a grid point that is not a valid track config, two points with the same folder name.
+        more than :data:`MAX_RUNS` grid points (counted before any is built), a grid point that
+        is not a valid track config, two points with the same folder name.
     """
     path = Path(path)
     data = read_yaml(path)
@@ -232,7 +258,7 @@ def load_sweep(path: str | Path, output: str | Path | None = None) -> Sweep:
         base_path = spec.base_config if spec.base_config.is_absolute() else path.parent / spec.base_config
         base_data = read_yaml(base_path)
     base_data = merge_sections(base_data, spec.base)
-    folder = spec.output.resolve()
+    folder = _resolved(atomic.check_folder(spec.output, source=f"{path}: output"), f"{path}: output")
     if not spec.grid:
         raise MmocapError("grid: is empty; give at least one key with a list of values", source=path)
     for key, values in spec.grid.items():
@@ -240,6 +266,11 @@ def load_sweep(path: str | Path, output: str | Path | None = None) -> Sweep:
             _check_grid_key(key, path)
         if not values:
             raise MmocapError(f"grid: {key}: the list of values is empty", source=path)
+    count = grid_size(spec.grid)
+    if count > MAX_RUNS:
+        sizes = " x ".join(f"{key} {len(values)}" for key, values in spec.grid.items())
+        raise MmocapError(f"grid: {count:,} runs ({sizes}), more than the {MAX_RUNS:,} one sweep may hold; split it into "
+                          "several sweep files", source=path)  # fmt: skip
     _check_arms(spec, path)
     varied = varied_keys(spec.grid, spec.arms)
     # The base alone need not be a whole config: the grid may give what it lacks (a subject).
@@ -266,10 +297,15 @@ def load_sweep(path: str | Path, output: str | Path | None = None) -> Sweep:
         if Path(name).name != name or name in (".", ".."):  # run_name keeps to [A-Za-z0-9._-]; this guarantees it
             raise MmocapError(f"grid point {index + 1} ({described}): its run folder {name!r} is not inside runs/", source=path)
         names[name] = index
-        runs.append(SweepRun(index, name, values, _absolute(config, folder / "runs" / name)))
+        runs.append(SweepRun(index, name, values, _absolute(config, folder / "runs" / name, str(path))))
     # absolute like the runs' configs, so that sweep.json tells apart a resume from another directory
     base = runs[0].config
     return Sweep(path, folder, base, dict(spec.grid), tuple(runs), dict(spec.arms))
+
+
+def grid_size(grid: dict[str, list[Any]]) -> int:
+    """The number of runs of a grid (the product of its lists' lengths), counted without building them."""
+    return math.prod(len(values) for values in grid.values())
 
 
 def extra_columns(sweep: Sweep) -> tuple[str, ...]:

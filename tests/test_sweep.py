@@ -391,3 +391,214 @@ def test_a_sweep_folder_from_before_the_prediction_existed_matches_only_predicti
     assert run_sweep(load_sweep(off), progress=False, runner=fake_runner, prepare=None).skipped == 1
     with pytest.raises(MmocapError, match="different base config"):
         run_sweep(load_sweep(write_sweep(tmp_path, {"tracker.seed": [0]})), progress=False, runner=fake_runner, prepare=None)
+
+
+# -- sweeps that go on ----------------------------------------------------------------------------------
+
+
+def dying_runner(config_dict, threads):
+    """fake_runner, but the worker process is killed (SIGKILL, as the out-of-memory killer does) for seed 13."""
+    import os
+    import signal
+
+    if config_dict["tracker"]["seed"] == 13:
+        os.kill(os.getpid(), signal.SIGKILL)
+    return fake_runner(config_dict, threads)
+
+
+def test_a_killed_pool_worker_fails_only_its_run_and_the_sweep_goes_on(tmp_path):
+    path = write_sweep(tmp_path, {"tracker.seed": [0, 13, 1, 2, 3, 4]})
+    result = run_sweep(load_sweep(path), workers=2, progress=False, runner=dying_runner, prepare=None)
+    assert [row["status"] for row in result.rows] == ["complete", "failed", "complete", "complete", "complete", "complete"]
+    assert result.rows[1]["message"].startswith("its worker process died (killed by SIGKILL) before the run ended")
+    assert result.failed == 1
+    table = pd.read_csv(tmp_path / "out" / "runs.csv", keep_default_na=False)
+    assert table["status"].tolist() == [row["status"] for row in result.rows]
+
+
+def test_a_dask_cluster_without_workers_is_reported_within_the_set_time(tmp_path, monkeypatch):
+    import time
+
+    from distributed import LocalCluster
+
+    monkeypatch.setattr(sweep_module, "NO_WORKER_TIMEOUT", 2.0)
+    monkeypatch.setattr(sweep_module, "WORKER_POLL", 0.2)
+    spec = load_sweep(write_sweep(tmp_path, {"tracker.seed": [0, 1]}))
+    with LocalCluster(n_workers=0, processes=False, dashboard_address=":0") as cluster:
+        address = cluster.scheduler_address
+        started = time.monotonic()
+        with pytest.raises(MmocapError, match=rf"^--scheduler {address}: the Dask cluster has had no worker for 2 s and 2 run"):
+            run_sweep(spec, scheduler=address, progress=False, runner=fake_runner, prepare=None)
+        assert time.monotonic() - started < 30
+    table = pd.read_csv(tmp_path / "out" / "runs.csv")
+    assert table["status"].tolist() == ["pending", "pending"] and not (tmp_path / "out" / ".lock").exists()
+
+
+def test_a_run_folder_of_another_config_is_told_apart(tmp_path):
+    path = write_sweep(tmp_path, {"tracker.seed": [0], "arm": ["a"]}, arms={"a": {"tracker.prediction": 0.0}})
+    spec = load_sweep(path)
+    config = spec.runs[0].config
+    assert not sweep_module.holds_another_config(config)  # no folder yet
+    fake_runner(sweep_module.config_to_dict(config), None)
+    assert not sweep_module.holds_another_config(config)  # its own run
+    changed = config.model_copy(update={"tracker": config.tracker.model_copy(update={"prediction": 0.5})})
+    assert sweep_module.holds_another_config(changed)
+
+
+def test_a_truncated_sweep_json_names_the_recovery_that_works(tmp_path):
+    path = write_sweep(tmp_path, {"tracker.seed": [0, 1]})
+    run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
+    record = tmp_path / "out" / "sweep.json"
+    record.write_text(record.read_text()[:40])  # cut short
+    with pytest.raises(MmocapError, match=r"sweep.json: unreadable \(.*\); delete it and run the same command again \(the "
+                       r"finished runs are kept"):  # fmt: skip
+        run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
+    record.unlink()  # the advice: the runs are found again, none is run twice
+    assert run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None).skipped == 2
+
+
+@pytest.mark.parametrize("name", ["runs.csv", "sweep.json"])
+def test_a_read_only_runs_csv_or_sweep_json_is_reported_not_replaced(tmp_path, name):
+    path = write_sweep(tmp_path, {"tracker.seed": [0]})
+    run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
+    kept = tmp_path / "out" / name
+    before = kept.read_bytes()
+    kept.chmod(0o444)
+    with pytest.raises(MmocapError, match=rf"{name}: is read-only, so it is not replaced"):
+        run_sweep(load_sweep(write_sweep(tmp_path, {"tracker.seed": [0, 1]})), progress=False, runner=fake_runner, prepare=None)
+    assert kept.read_bytes() == before
+
+
+def test_a_sweep_file_in_its_own_output_is_not_written_over(tmp_path):
+    out = tmp_path / "out"
+    out.mkdir()
+    spec = {"grid": {"tracker.seed": [0]}, "output": str(out)}
+    path = out / "sweep.json"
+    path.write_text(json.dumps(spec))  # JSON is YAML
+    with pytest.raises(MmocapError, match=r"output \(.*\): is .*sweep.json, which this command reads"):
+        run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
+    assert json.loads(path.read_text()) == spec
+
+
+def test_a_dangling_link_or_a_loop_as_the_sweep_folder_is_named_for_what_it_is(tmp_path):
+    (tmp_path / "out").symlink_to(tmp_path / "gone")
+    path = write_sweep(tmp_path, {"tracker.seed": [0]})
+    with pytest.raises(MmocapError, match=r"sweep.yaml: output: .*out is a symbolic link to .*gone, which does not exist$"):
+        load_sweep(path)
+    assert not (tmp_path / "gone").exists()
+    (tmp_path / "out").unlink()
+    (tmp_path / "out").symlink_to(tmp_path / "out")
+    with pytest.raises(MmocapError, match=r"sweep.yaml: output: .*out is a symbolic link that leads back to itself"):
+        load_sweep(path)
+    with pytest.raises(MmocapError, match=r"sweep.yaml: sequence.root: .*loop cannot be followed"):
+        (tmp_path / "loop").symlink_to(tmp_path / "loop")
+        load_sweep(write_sweep(tmp_path, {"tracker.seed": [0]}, base={"sequence": {"root": str(tmp_path / "loop")}}),
+                   output=tmp_path / "elsewhere")  # fmt: skip
+
+
+# -- the size of a sweep ----------------------------------------------------------------------------------
+
+
+def _big_sweep(tmp_path, monkeypatch, runs=4):
+    """A sweep of ``runs`` fake runs, with the asking threshold lowered to 2 runs."""
+    from mmocap import sweep_spec
+
+    monkeypatch.setattr(sweep_spec, "CONFIRM_RUNS", 2)
+    real = sweep_module.run_sweep
+    monkeypatch.setattr(sweep_module, "run_sweep", lambda spec, **options: real(spec, **dict(options, runner=fake_runner,
+                                                                                                 prepare=None)))  # fmt: skip
+    return write_sweep(tmp_path, {"tracker.seed": list(range(runs))})
+
+
+def test_a_big_sweep_without_a_terminal_needs_yes(tmp_path, monkeypatch):
+    from typer.testing import CliRunner
+
+    from mmocap.cli import app
+
+    path = _big_sweep(tmp_path, monkeypatch)
+    result = CliRunner().invoke(app, ["sweep", str(path), "-q"])
+    assert isinstance(result.exception, MmocapError), result.output
+    assert str(result.exception) == f"{path}: 4 runs to run, more than 2: give --yes to run them (--plan shows them first)"
+    assert not (tmp_path / "out").exists()
+    result = CliRunner().invoke(app, ["sweep", str(path), "-q", "--yes"])
+    assert result.exit_code == 0, result.output
+    assert pd.read_csv(tmp_path / "out" / "runs.csv")["status"].tolist() == ["complete"] * 4
+    # finished runs do not count: growing the grid by one asks nothing
+    grown = write_sweep(tmp_path, {"tracker.seed": list(range(5))})
+    assert CliRunner().invoke(app, ["sweep", str(grown), "-q"]).exit_code == 0
+
+
+@pytest.mark.parametrize(("answer", "code"), [("n", 1), ("y", 0)])
+def test_a_big_sweep_at_a_terminal_asks(tmp_path, answer, code):
+    import os
+    import pty
+    import subprocess
+    import sys
+
+    path = write_sweep(tmp_path, {"tracker.seed": list(range(4))})
+    # mmocap sweep with a terminal for its input, the threshold at 2 runs and the fake runner
+    program = (
+        "import sys; sys.path.insert(0, sys.argv[1])\n"
+        "import mmocap.sweep_spec, mmocap.sweep, mmocap.cli\n"
+        "from test_sweep import fake_runner\n"
+        "mmocap.sweep_spec.CONFIRM_RUNS = 2\n"
+        "real = mmocap.sweep.run_sweep\n"
+        "mmocap.sweep.run_sweep = lambda spec, **options: real(spec, **dict(options, runner=fake_runner, prepare=None))\n"
+        "sys.argv = ['mmocap', 'sweep', sys.argv[2], '-q']\n"
+        "mmocap.cli.main()\n"
+    )
+    terminal, worker_side = pty.openpty()
+    checkout = str(Path(__file__).resolve().parents[1])
+    env = {**os.environ, "PYTHONPATH": os.pathsep.join([checkout, os.environ.get("PYTHONPATH", "")])}
+    with subprocess.Popen([sys.executable, "-c", program, str(Path(__file__).parent), str(path)], stdin=worker_side,
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env) as process:  # fmt: skip
+        os.close(worker_side)
+        os.write(terminal, f"{answer}\n".encode())
+        out, err = process.communicate(timeout=120)
+    os.close(terminal)
+    assert process.returncode == code, err
+    assert "4 runs to run (more than 2). Run them?" in out
+    assert (tmp_path / "out").exists() == (code == 0)
+    if code:
+        assert err.strip() == "nothing was run"
+
+
+def test_the_yes_option_tells_the_threshold():
+    from typer.testing import CliRunner
+
+    from mmocap.cli import app
+    from mmocap.sweep_spec import CONFIRM_RUNS
+
+    assert f"{CONFIRM_RUNS:,}" in " ".join(CliRunner().invoke(app, ["sweep", "--help"]).output.split())
+
+
+@pytest.mark.slow
+def test_changing_an_arm_reruns_that_arms_runs_only(tmp_path, short_sequence_root):
+    base = {**TINY_BASE, "sequence": {**TINY_BASE["sequence"], "root": str(short_sequence_root.parent), "last_frame": 7},
+            "output": {"mask_cache_folder": str(tmp_path / "masks")}}  # fmt: skip
+    arms = {"still": {"tracker.prediction": 0.0}, "moving": {}}
+    grid = {"tracker.evaluations": [50], "arm": ["still", "moving"]}
+    first = run_sweep(load_sweep(write_sweep(tmp_path, grid, base, arms=arms)), progress=False)
+    assert [row["status"] for row in first.rows] == ["complete", "complete"]
+    still = load_sweep(write_sweep(tmp_path, grid, base, arms=arms)).runs[0].config.run_folder
+    before = json.loads((still / "run.json").read_text())["config_digest"]
+    arms["still"] = {"tracker.prediction": 0.5}  # the docs: changing an arm reruns its runs
+    again = run_sweep(load_sweep(write_sweep(tmp_path, grid, base, arms=arms, name="again.yaml")), progress=False)
+    assert (again.skipped, again.failed) == (1, 0)
+    assert [row["status"] for row in again.rows] == ["complete", "complete"]
+    record = json.loads((still / "run.json").read_text())
+    assert record["config_digest"] != before and record["config"]["tracker"]["prediction"] == 0.5
+    assert len(pd.read_csv(still / "poses.csv")) == 2  # frames 6-7, tracked again from the start
+
+
+@pytest.mark.parametrize("out", ["", "runs\nx"])
+def test_sweep_out_that_is_no_folder_name_is_refused(tmp_path, monkeypatch, out):
+    from typer.testing import CliRunner
+
+    from mmocap.cli import app
+
+    monkeypatch.chdir(tmp_path)
+    path = write_sweep(tmp_path, {"tracker.seed": [0]})
+    result = CliRunner().invoke(app, ["sweep", str(path), "--out", out, "--plan"])
+    assert isinstance(result.exception, MmocapError) and str(result.exception).startswith("--out: "), result.output
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["sweep.yaml"]

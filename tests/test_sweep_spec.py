@@ -117,3 +117,59 @@ def test_every_shipped_sweep_file_loads_into_its_runs():
         assert len(sweep.runs) == runs, name
         assert sweep.folder.is_relative_to(configs.parent / "results"), name
         assert len({run.config.run_folder for run in sweep.runs}) == runs, name
+
+
+# -- values a sweep file may not hold, and its size -----------------------------------------------------
+
+
+def test_a_huge_grid_is_counted_not_built(tmp_path):
+    import time
+
+    from typer.testing import CliRunner
+
+    from mmocap.cli import app
+
+    path = write_sweep(tmp_path, {"tracker.seed": list(range(1000)), "tracker.evaluations": list(range(100, 1100))})
+    started = time.monotonic()
+    with pytest.raises(MmocapError, match=r"sweep.yaml: grid: 1,000,000 runs \(tracker.seed 1000 x tracker.evaluations 1000\), "
+                       r"more than the 10,000 one sweep may hold; split it"):  # fmt: skip
+        load_sweep(path)
+    result = CliRunner().invoke(app, ["sweep", str(path), "--plan"])
+    assert isinstance(result.exception, MmocapError) and "1,000,000 runs" in str(result.exception)
+    assert time.monotonic() - started < 20 and not (tmp_path / "out").exists()
+
+
+@pytest.mark.parametrize(("output", "message"), [
+    ("''", r"sweep.yaml: output: is empty; give a folder or file"),
+    ("2024-01-01", r"sweep.yaml: output: was read as a date \(2024-01-01\); quote it"),
+    ('"results/a\\nb"', r"sweep.yaml: output: holds a control character \('\\n'\)"),
+])  # fmt: skip
+def test_an_output_that_is_no_folder_name_is_refused(tmp_path, output, message):
+    path = tmp_path / "sweep.yaml"
+    path.write_text(f"grid: {{tracker.seed: [0]}}\noutput: {output}\n")
+    with pytest.raises(MmocapError, match=message) as error:
+        load_sweep(path)
+    assert "\n" not in str(error.value)
+
+
+def test_an_alias_bomb_in_an_arm_is_refused_before_anything_builds_its_text(tmp_path):
+    import time
+
+    lines = ["b0: &b0 [C1, C1, C1, C1, C1, C1, C1, C1, C1]"]
+    lines += [f"b{i}: &b{i} [{', '.join([f'*b{i - 1}'] * 9)}]" for i in range(1, 9)]
+    lines += ["arms:", "  big: {sequence.cameras: *b8}", "grid:", "  arm: [big]", f"output: {tmp_path / 'out'}"]
+    path = tmp_path / "sweep.yaml"
+    path.write_text("\n".join(lines) + "\n")
+    started = time.monotonic()
+    with pytest.raises(MmocapError, match=r"sweep.yaml: not a usable YAML value: holds more than 100,000 values once its"):
+        load_sweep(path)
+    assert time.monotonic() - started < 5
+
+
+def test_a_numeric_grid_value_keeps_the_config_rules(tmp_path):
+    path = write_sweep(tmp_path, {"tracker.sigma_rotation": [0.05, float("inf")], "tracker.evaluations": [True]})
+    with pytest.raises(MmocapError, match=r"grid point 1 .*: tracker.evaluations: expects a number, got true"):
+        load_sweep(path)
+    path = write_sweep(tmp_path, {"tracker.sigma_rotation": [0.05, float("inf")]})
+    with pytest.raises(MmocapError, match=r"grid point 2 .*: tracker.sigma_rotation: Input should be a finite number"):
+        load_sweep(path)

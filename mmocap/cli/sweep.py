@@ -35,13 +35,16 @@ def sweep(
     dask: Annotated[
         bool, typer.Option("--dask", help="Run on a local Dask cluster of --workers single-threaded processes.")
     ] = False,
-    out: Annotated[Path | None, typer.Option(help="Sweep folder, instead of the file's output.")] = None,
+    out: Annotated[str | None, typer.Option(help="Sweep folder, instead of the file's output.")] = None,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar and no summary.")] = False,
     plan: Annotated[
         bool,
         typer.Option(
             "--plan", help="Print how many runs the grid has, how many are finished and the cost still to run; run nothing."
         ),
+    ] = False,
+    yes: Annotated[
+        bool, typer.Option("--yes", "-y", help="Run more than 1,000 runs without asking (a run without a terminal needs it).")
     ] = False,
 ) -> None:
     """Run every grid point of a sweep as one tracking run, into runs.csv.
@@ -52,15 +55,18 @@ def sweep(
     A failed run is recorded (status failed, with its error) and the sweep
     goes on; the exit status is then 1. Next: mmocap report OUTPUT.
     """
+    from mmocap.atomic import output_path
     from mmocap.sweep import run_sweep
     from mmocap.sweep_spec import load_sweep
 
-    spec = load_sweep(config, output=out)
+    spec = load_sweep(config, output=None if out is None else output_path(out, "--out"))
     if plan:
         from mmocap.sweep_progress import plan_text
 
         typer.echo(plan_text(spec))
         return
+    if not yes:
+        _confirm_size(spec, config)
     result = run_sweep(spec, workers=workers, scheduler=scheduler, dask=dask, progress=not quiet)
     failed = [row for row in result.rows if row["status"] == "failed"]
     if not quiet:
@@ -71,6 +77,29 @@ def sweep(
     for row in failed:
         typer.secho(f"failed: {row['run_folder']}: {row['message']}", err=True, fg=typer.colors.RED)
     if failed:
+        raise typer.Exit(1)
+
+
+def _confirm_size(spec, config: Path) -> None:
+    """Ask before a sweep of more than ``CONFIRM_RUNS`` runs still to run: at a terminal, yes or no;
+    without one, MmocapError saying how to go on."""
+    import sys
+
+    from mmocap.errors import MmocapError
+    from mmocap.sweep import finished_row
+    from mmocap.sweep_spec import CONFIRM_RUNS
+
+    if len(spec.runs) <= CONFIRM_RUNS:
+        return
+    left = sum(finished_row(run.config) is None for run in spec.runs)
+    if left <= CONFIRM_RUNS:
+        return
+    question = f"{config}: {left:,} runs to run (more than {CONFIRM_RUNS:,})"
+    if not sys.stdin.isatty():
+        raise MmocapError(f"{left:,} runs to run, more than {CONFIRM_RUNS:,}: give --yes to run them (--plan shows them "
+                          "first)", source=config)  # fmt: skip
+    if not typer.confirm(f"{question}. Run them?", default=False):
+        typer.echo("nothing was run", err=True)
         raise typer.Exit(1)
 
 
