@@ -159,15 +159,17 @@ def check_target(path: str | Path, source: str | Path | None = None) -> Path:
     path = Path(path)
     source = path if source is None else source
     _check_characters(path, source)
+    # the path said in the message when the source is an option (``--out: /dev/null is ...``)
+    named = "" if str(path) in str(source) else f"{path} "
     problem = _unusable_link(path)
     if problem is not None:
-        raise MmocapError(problem.removeprefix(f"{path} "), source=source)
+        raise MmocapError(problem.removeprefix(f"{path} ") if not named else problem, source=source)
     if path.is_dir():
-        raise MmocapError("is a folder, not a file", source=source)
+        raise MmocapError(f"{named}is a folder, not a file", source=source)
     if path.exists() and not path.is_file():
-        raise MmocapError(f"is not a regular file ({_kind(path)}); give a file path", source=source)
+        raise MmocapError(f"{named}is not a regular file ({_kind(path)}); give a file path", source=source)
     if path.is_file() and _read_only(path):
-        raise MmocapError("is read-only, so it is not replaced; make it writable or write elsewhere", source=source)
+        raise MmocapError(f"{named}is read-only, so it is not replaced; make it writable or write elsewhere", source=source)
     for part in path.parents:
         problem = _unusable_link(part) or (_not_a_folder(part) if part.exists() and not part.is_dir() else None)
         if problem is not None:

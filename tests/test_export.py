@@ -455,3 +455,12 @@ def test_the_rates_at_the_ends_of_the_range_are_written_as_given(run, tmp_path):
     with pytest.raises(MmocapError, match=r"^rate: must be a frame rate within"):
         export.write_csv(tmp_path / "x.csv", body.marker_names, frames, body.markers(run[3]), rate=float("inf"))
     assert not (tmp_path / "x.csv").exists()
+
+
+@pytest.mark.skipif(not Path("/dev/null").exists(), reason="no /dev/null here")
+def test_a_device_as_out_is_named_and_said_for_what_it_is(run):
+    from typer.testing import CliRunner
+
+    result = CliRunner().invoke(_cli_app(), ["export", str(run[0]), "--out", "/dev/null"])
+    assert isinstance(result.exception, MmocapError), result.output
+    assert str(result.exception) == "--out: /dev/null is not a regular file (a device); give a file path"
