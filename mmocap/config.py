@@ -436,6 +436,14 @@ def config_error(errors: Sequence[tuple[str, str]], source: str | Path, origins:
     return MmocapError("; ".join(f"{origin}: {item}" for origin, items in groups.items() for item in items))
 
 
+def set_origin(item: str, width: int = 80) -> str:
+    """How a ``--set`` item is named in a message: ``--set KEY=VALUE`` on one line (control
+    characters escaped) and cut to ``width`` characters, so that a 3000-character value does not
+    bury the error."""
+    shown = item if item.isprintable() else repr(item)[1:-1]
+    return f"--set {shown if len(shown) <= width else shown[: width - 3] + '...'}"
+
+
 def parse_override(item: str) -> tuple[str, Any]:
     """``section.key=value`` -> (dotted key, the value parsed as YAML); MmocapError naming ``--set``."""
     key, sep, raw = item.partition("=")
@@ -444,12 +452,12 @@ def parse_override(item: str) -> tuple[str, Any]:
     key = key.strip()
     if any(not part.strip() for part in key.split(".")):
         raise MmocapError(f"{key}: a part of the key is empty (keys are section.key, e.g. tracker.evaluations)",
-                          source=f"--set {item}")  # fmt: skip
+                          source=set_origin(item))  # fmt: skip
     try:
-        value = load_yaml_text(raw, source=f"--set {item}")
+        value = load_yaml_text(raw, source=set_origin(item))
     except MmocapError as error:
         message = str(error).removeprefix(f"{error.source}: ")
-        raise MmocapError(f"cannot parse the value of {key!r}: {message}", source=f"--set {item}") from None
+        raise MmocapError(f"cannot parse the value of {key!r}: {message}", source=set_origin(item)) from None
     return key, value
 
 
@@ -538,9 +546,9 @@ def load_track_config(
     stages = [(data, str(path))]
     for item in overrides:
         key, value = parse_override(item)
-        data = set_dotted(data, key, value, source=f"--set {item}")
-        origins.append((key, f"--set {item}"))
-        stages.append((data, f"--set {item}"))
+        data = set_dotted(data, key, value, source=set_origin(item))
+        origins.append((key, set_origin(item)))
+        stages.append((data, set_origin(item)))
     for key, (value, option) in (values or {}).items():
         data = set_dotted(data, key, value, source=option)
         origins.append((key, option))

@@ -122,6 +122,9 @@ def _plain_problem(value: Any, annotation: Any) -> tuple[tuple[str, ...], str] |
         if _accepts(members, str) or _accepts(members, Path):
             return (), f"was read as {str(value).lower()} (YAML reads yes, no, on and off so); quote it to mean the text"
         return None
+    if isinstance(value, float) and _accepts(members, int) and not _accepts(members, float):
+        if not math.isfinite(value) or abs(value) > MAX_INT:  # pydantic would say "exceeded maximum size"
+            return (), f"must be an integer within -{MAX_INT}..{MAX_INT}, got {value!r}"
     if isinstance(value, datetime.date) and not _accepts(members, datetime.date):
         return (), f"was read as a date ({value.isoformat()}); quote it ('{value.isoformat()}') to mean the text"
     if isinstance(value, str | Path):

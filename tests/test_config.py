@@ -293,3 +293,19 @@ def test_an_empty_config_file_is_not_the_defaults(tmp_path):
 def test_malformed_set_items_name_the_item(override, message):
     with pytest.raises(MmocapError, match=rf"^--set {re.escape(override)}: {message}"):
         load_track_config(None, [override])
+
+
+def test_a_long_or_multi_line_set_item_is_named_on_one_short_line():
+    deep = "[" * 500 + "]" * 500
+    with pytest.raises(MmocapError) as info:
+        load_track_config(None, [f"sequence.cameras={deep}"])
+    assert str(info.value).startswith("--set sequence.cameras=[[[[") and len(str(info.value)) < 250
+    assert "...: cannot parse the value of 'sequence.cameras': not a usable YAML value: nests deeper than 32" in str(info.value)
+    with pytest.raises(MmocapError, match=r"^--set tracker.seed=-1\\n: tracker.seed: must be >= 0, got -1$"):
+        load_track_config(None, ["tracker.seed=-1\n"])
+
+
+def test_a_float_too_large_for_an_int_key_says_so():
+    with pytest.raises(MmocapError, match=r"^--set sequence.last_frame=1.0e\+30: sequence.last_frame: must be an integer within"):
+        load_track_config(None, ["sequence.last_frame=1.0e+30"])
+    assert load_track_config(None, ["sequence.last_frame=12.0"]).sequence.last_frame == 12
