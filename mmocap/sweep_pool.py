@@ -143,6 +143,7 @@ class ProcessPool:
             future, fn, args = item
             if self._stopping.is_set():
                 future.cancel()
+                future.set_running_or_notify_cancel()  # only this tells as_completed() of the cancel
                 continue
             if not future.set_running_or_notify_cancel():
                 continue

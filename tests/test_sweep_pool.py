@@ -16,6 +16,7 @@ def doubled_unless_killed(value):
         os.kill(os.getpid(), signal.SIGKILL)
     if value == 5:
         raise ValueError("five is refused")
+    time.sleep(0.2)  # the tasks after the kill are still queued when the pool learns of it
     return 2 * value, os.getpid()
 
 
@@ -27,7 +28,7 @@ def slow(seconds):
 def test_a_killed_worker_fails_only_its_task_and_is_replaced():
     pool = ProcessPool(2)
     try:
-        futures = {pool.submit(doubled_unless_killed, value): value for value in range(8)}
+        futures = {pool.submit(doubled_unless_killed, value): value for value in (3, 0, 1, 2, 4, 5, 6, 7)}
         outcomes = {}
         for future in as_completed(futures):
             value = futures[future]
@@ -57,6 +58,7 @@ def test_terminate_stops_running_workers_at_once():
     pool.shutdown(terminate=True)
     assert time.monotonic() - started < 20
     assert futures[2].cancelled()  # never started
+    assert len(list(as_completed(futures, timeout=10))) == 3  # and a waiter hears of the cancel
     assert all(isinstance(future.exception(timeout=1), WorkerDied) for future in futures[:2])
 
 
