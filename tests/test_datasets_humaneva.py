@@ -318,7 +318,7 @@ def test_data_list_shows_a_truncated_video(tmp_path):
     result = CliRunner().invoke(app, [str(tmp_path)])
     assert result.exit_code == 0, result.output
     assert "2 cameras (C1 BW1)" in result.output  # HumanEva's camera order, not the alphabet's
-    assert f"{readable}/12 (differ) frames" in result.output
+    assert f"12 frames (SHORT: C1 {readable} frames)" in result.output  # the camera whose video is short, named
     assert f"TRUNCATED (C1 {readable} of 12 frames decode)" in result.output
 # -- a moving, non-trivial pose ---------------------------------------------------------------
 #
