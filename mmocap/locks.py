@@ -9,6 +9,7 @@ import socket
 from collections.abc import Iterator
 from pathlib import Path
 
+from mmocap import atomic
 from mmocap.errors import MmocapError
 
 LOCK_FILE = ".lock"
@@ -46,8 +47,8 @@ def folder_lock(folder: Path, key: str) -> Iterator[None]:
         Naming the folder: another live process holds it, or it cannot be written.
     """
     path = folder / LOCK_FILE
+    atomic.make_folder(folder, source=f"{key} ({folder})")  # a part that is a file, a loop, a device: said so
     try:
-        folder.mkdir(parents=True, exist_ok=True)
         while True:
             fd = os.open(path, os.O_RDWR | os.O_CREAT, 0o644)
             try:

@@ -74,6 +74,10 @@ class Sequence(VideoSequence):
     silhouettes: list[Path] = field(default_factory=list)
 
     @property
+    def data_folder(self) -> Path:
+        return self.subject_dir
+
+    @property
     def file_stem(self) -> str:
         return self.name.split("_", 1)[1]  # <Action>_<trial>, as the layout names its videos
 

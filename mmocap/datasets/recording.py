@@ -163,6 +163,10 @@ class Recording(VideoSequence):
     keypoint_folders: list | None = None
     settings: dict = field(default_factory=dict)
 
+    @property
+    def data_folder(self) -> Path:
+        return self.folder
+
     def has_plate(self, camera: int) -> bool:
         path = self.backgrounds[camera]
         return path is not None and path.suffix.lower() not in IMAGE_SUFFIXES

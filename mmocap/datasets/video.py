@@ -154,6 +154,11 @@ class VideoSequence:
         return list(self.rig.cameras)
 
     @property
+    def data_folder(self) -> Path | None:
+        """The folder the sequence is read from (outputs are never written inside it), if any."""
+        return None
+
+    @property
     def file_stem(self) -> str:
         """The start of the names of files made per camera for the sequence (``mmocap masks``)."""
         return self.name
