@@ -78,7 +78,7 @@ def _check_characters(path: Path, source: str | Path) -> None:
     if char is not None:
         # the source shown escaped, so that the one line stays one line
         raise MmocapError(f"the path holds a control character ({char!r}); give a name without one",
-                          source=repr(str(source))[1:-1])  # fmt: skip
+                          source=repr(str(source))[1:-1])
 
 
 def _unusable_link(path: Path) -> str | None:
@@ -385,4 +385,4 @@ def check_video(tmp: Path, path: str | Path, frames: int) -> None:
         capture.release()
     if count != frames:
         raise MmocapError(f"cannot write the video: {max(count, 0)} of its {frames} frames read back (is the disk full?)",
-                          source=path)  # fmt: skip
+                          source=path)

@@ -82,7 +82,7 @@ def moving_joints(moving: str) -> tuple[str, ...]:
     unknown = [name for name in names if name not in JOINTS]
     if not names or unknown:
         raise MmocapError(f"unknown body part or joint {', '.join(unknown) or repr(moving)}; parts are "
-                          f"{', '.join(BODY_PARTS)}, joints {', '.join(JOINTS)}", source="--moving")  # fmt: skip
+                          f"{', '.join(BODY_PARTS)}, joints {', '.join(JOINTS)}", source="--moving")
     return names
 
 
@@ -275,10 +275,10 @@ def run_bench(
                     speedup_vs_naive=medians["naive", part] / median if ("naive", part) in medians else None,
                     speedup_vs_numpy=medians["numpy", part] / median if ("numpy", part) in medians else None,
                     first_call_s=first[key], setup_s=setup[key], moving=part,
-                ))  # fmt: skip
+                ))
     settings = {"vertices": [int(n) for n in vertices], "width": width, "height": height, "n_cameras": n_cameras,
                 "population": population, "repeats": repeats, "seed": seed, "budget_s": budget_s,
-                "moving": {part: list(joints) for part, joints in parts.items()}}  # fmt: skip
+                "moving": {part: list(joints) for part, joints in parts.items()}}
     return BenchResult(rows=rows, settings=settings, machine=_machine(any(s in GPU_STRATEGIES for s in strategies)))
 
 

@@ -63,7 +63,7 @@ MARKER_NAMES = (
     "pelvis", "thorax", "head",
     "lshoulder", "lelbow", "lwrist", "rshoulder", "relbow", "rwrist",
     "lhip", "lknee", "lankle", "rhip", "rknee", "rankle",
-)  # fmt: skip
+)
 
 # marker -> (joint it rides on, the rest point it sits at: a joint's pivot or an asset landmark);
 # the 12 limb markers, lshoulder..rankle, sit on the pivots of LShoulder..RAnkle.
@@ -320,7 +320,7 @@ def load_skinned_mesh(subject: Subject | Mapping | None = None, path: str | Path
 
 
 def load_body(vertices=27393, subject: Subject | Mapping | None = None, seed: int = 0,
-              path: str | Path | None = None) -> BodyModel:  # fmt: skip
+              path: str | Path | None = None) -> BodyModel:
     """The tracker's body model with exactly ``vertices`` vertices, fitted to ``subject``.
 
     Parameters
@@ -583,7 +583,7 @@ def _build_body(n: int, subject: Subject, seed: int, path: str) -> BodyModel:
             joint_start=np.concatenate([[0], np.cumsum(counts)]).astype(np.int64),
             patch_side=_patch_side(asset, fitted, triangle, joint),
         )
-    )  # fmt: skip
+    )
 
 
 def _patch_side(asset: _Asset, fitted: _Asset, triangle: np.ndarray, joint: np.ndarray) -> np.ndarray:

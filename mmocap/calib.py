@@ -126,7 +126,7 @@ def check_format(fmt: str) -> str:
 
 
 def read_cameras(path: str | Path, fmt: str | None = None, *, units: str = "auto",
-                 size: tuple[int, int] | None = None) -> list[Camera]:  # fmt: skip
+                 size: tuple[int, int] | None = None) -> list[Camera]:
     """Read a calibration in any supported format.
 
     Parameters
@@ -200,7 +200,7 @@ def write_cameras(cameras: Sequence[Camera], path: str | Path, fmt: str | None =
 
 def convert(source: str | Path, target: str | Path, from_fmt: str | None = None, to_fmt: str | None = None, *,
             units: str = "auto", out_units: str = "m",
-            size: tuple[int, int] | None = None) -> tuple[list[Camera], list[Path]]:  # fmt: skip
+            size: tuple[int, int] | None = None) -> tuple[list[Camera], list[Path]]:
     """Read ``source`` and write its cameras to ``target``; returns (cameras, files written).
 
     Raises
@@ -271,7 +271,7 @@ def read_anipose_toml(path: str | Path, units: str = "auto") -> list[Camera]:
         rvec = _numbers(section["rotation"], f"{key}.rotation", path, (3,))
         tvec = _numbers(section["translation"], f"{key}.translation", path, (3,))
         raw.append((key, name, matrix, dist, rotation_of_vector(rvec, f"{key}.rotation", path), tvec,
-                    _pixels(width, f"{key}.size", path), _pixels(height, f"{key}.size", path)))  # fmt: skip
+                    _pixels(width, f"{key}.size", path), _pixels(height, f"{key}.size", path)))
     scale = _translation_scale(units, [(rot, t) for _, _, _, _, rot, t, _, _ in raw])
     return [
         _camera(name, matrix, dist, rot, scale * t, width, height, f"{key} ({name})", path)
@@ -357,7 +357,7 @@ def write_easymocap(cameras: Sequence[Camera], path: str | Path, units: str = "m
     for name in names:  # they become keys (K_<name>), which OpenCV spells with these characters only
         if not re.fullmatch(r"[A-Za-z0-9_ -]+", name):
             raise MmocapError(f"camera {name!r}: EasyMocap's keys (K_<name>) take letters, digits, '_', '-' and spaces only",
-                              source=intri_path)  # fmt: skip
+                              source=intri_path)
 
     def name_list(storage) -> None:
         storage.startWriteStruct("names", cv2.FileNode_SEQ)
@@ -721,6 +721,6 @@ def _camera(name, K, dist, R, t, width, height, where: str, path: Path, is_color
             raise MmocapError(f"camera {where}: singular/non-rotation R (det = {np.linalg.det(R):.6g})", source=path)
     try:
         return Camera(name, K, dist, R if snapped is None else snapped, t, width, height,
-                      _is_color_name(name) if is_color is None else is_color)  # fmt: skip
+                      _is_color_name(name) if is_color is None else is_color)
     except MmocapError as error:
         raise MmocapError(f"camera {where}: {error}", source=path) from None

@@ -39,7 +39,7 @@ def check_distinct_names(cameras: Sequence[Camera], source: str | Path) -> list[
     for number, cam in enumerate(cameras, start=1):
         if cam.name in seen:
             raise MmocapError(f"cameras {seen[cam.name]} and {number} are both named {cam.name!r}; each camera needs a name "
-                              "of its own", source=source)  # fmt: skip
+                              "of its own", source=source)
         seen[cam.name] = number
     return list(cameras)
 
@@ -51,7 +51,7 @@ def rotation_of_vector(rvec: np.ndarray, field: str, path: Path) -> np.ndarray:
     angle = angle if math.isfinite(angle) else float(np.abs(rvec).max())
     if not angle <= ROTATION_VECTOR_LIMIT:
         raise MmocapError(f"field '{field}' is a rotation of {angle:.6g} radians, more than a turn "
-                          f"({ROTATION_VECTOR_LIMIT:.4f}): is it in degrees?", source=path)  # fmt: skip
+                          f"({ROTATION_VECTOR_LIMIT:.4f}): is it in degrees?", source=path)
     return cv2.Rodrigues(np.asarray(rvec, dtype=np.float64))[0]
 
 
@@ -65,7 +65,7 @@ def bounds_problem(K: np.ndarray, dist: np.ndarray, R: np.ndarray, t: np.ndarray
     for field, focal in (("fx", K[0, 0]), ("fy", K[1, 1])):
         if not FOCAL_RANGE[0] * side <= focal <= FOCAL_RANGE[1] * side:
             return (f"focal lengths must lie within {FOCAL_RANGE[0]:g}..{FOCAL_RANGE[1]:g} times the image's larger side "
-                    f"({FOCAL_RANGE[0] * side:g}..{FOCAL_RANGE[1] * side:g} px), got {field} = {focal:.6g}")  # fmt: skip
+                    f"({FOCAL_RANGE[0] * side:g}..{FOCAL_RANGE[1] * side:g} px), got {field} = {focal:.6g}")
     if abs(K[0, 1]) > SKEW_LIMIT * K[0, 0]:
         return f"skew {K[0, 1]:.6g} px is more than {SKEW_LIMIT:g} x fx"
     for field, centre, extent in (("cx", K[0, 2], width), ("cy", K[1, 2], height)):
@@ -79,5 +79,5 @@ def bounds_problem(K: np.ndarray, dist: np.ndarray, R: np.ndarray, t: np.ndarray
     distance = float(np.linalg.norm(R.T @ t))
     if distance > MAX_CAMERA_DISTANCE:
         return (f"the camera centre lies {distance:.6g} m from the world origin, more than {MAX_CAMERA_DISTANCE:g} m "
-                "(are the translations in millimetres?)")  # fmt: skip
+                "(are the translations in millimetres?)")
     return None

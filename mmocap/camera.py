@@ -303,7 +303,7 @@ def humaneva_like_rig(
     target = center + [0.0, 0.0, aim_height]
     azimuths = (0.0, 100.0, 200.0, 45.0, 135.0, 225.0, 315.0)  # the grey cameras in the corners, 10 % further out
     layout = [(name, azimuth, 1.0 if name.startswith("C") else 1.1, name.startswith("C"))
-              for name, azimuth in zip(HUMANEVA_CAMERAS, azimuths)]  # fmt: skip
+              for name, azimuth in zip(HUMANEVA_CAMERAS, azimuths)]
     scale = min(width / 640.0, height / 480.0)
     cameras = []
     for name, azimuth, distance, is_color in layout:

@@ -475,7 +475,7 @@ def blamed_origin(key: str, origins: Sequence[tuple[str, str]]) -> str | None:
 
 
 def config_error(errors: Sequence[tuple[str, str]], source: str | Path, origins: Sequence[tuple[str, str]] = (),
-                 causes: Mapping[int, str] | None = None) -> MmocapError:  # fmt: skip
+                 causes: Mapping[int, str] | None = None) -> MmocapError:
     """One MmocapError, on one line, for every (dotted key, message) of a config.
 
     Each error is blamed on the last of ``origins`` (dotted key, where its value came from:
@@ -510,7 +510,7 @@ def parse_override(item: str) -> tuple[str, Any]:
     key = key.strip()
     if any(not part.strip() for part in key.split(".")):
         raise MmocapError(f"{key}: a part of the key is empty (keys are section.key, e.g. tracker.evaluations)",
-                          source=set_origin(item))  # fmt: skip
+                          source=set_origin(item))
     try:
         value = load_yaml_text(raw, source=set_origin(item))
     except MmocapError as error:
@@ -553,7 +553,7 @@ def _config_errors(data: dict[str, Any]) -> list[tuple[str, str]]:
 
 
 def _causes(errors: Sequence[tuple[str, str]], stages: Sequence[tuple[dict[str, Any], str]],
-            origins: Sequence[tuple[str, str]]) -> dict[int, str]:  # fmt: skip
+            origins: Sequence[tuple[str, str]]) -> dict[int, str]:
     """For each error no origin's key accounts for (a rule between keys), the stage (the file,
     then each override applied in turn) whose data first shows it: the origin that brought it about."""
     causes = {}

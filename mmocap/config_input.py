@@ -49,9 +49,9 @@ def check_path_name(value: str, key: str) -> str:
     Names from data (a calibration's camera names) go through the same check as names from a config.
     """
     if (not isinstance(value, str) or value in ("", ".") or "/" in value or "\\" in value or ".." in value
-            or control_character(value) is not None):  # fmt: skip
+            or control_character(value) is not None):
         raise ValueError(f"{key}: {value!r} becomes part of a path, so it may not be empty or '.' or hold '/', '\\', "
-                         "'..' or a control character")  # fmt: skip
+                         "'..' or a control character")
     return value
 
 
@@ -138,7 +138,7 @@ def _plain_problem(value: Any, annotation: Any) -> tuple[tuple[str, ...], str] |
     if isinstance(value, dict) and containers:
         key_type, item_type = (typing.get_args(containers[0]) or (Any, Any))[:2]
         return _in_items([(None, key, key_type) for key in value] + [(key, item, item_type) for key, item in value.items()],
-                         _plain_problem)  # fmt: skip
+                         _plain_problem)
     if isinstance(value, list | tuple) and containers:
         item_type = (typing.get_args(containers[0]) or (Any,))[0]
         return _in_items([(None, item, item_type) for item in value], _plain_problem)
@@ -238,7 +238,7 @@ def load_yaml_text(text: str, source: str | Path) -> Any:
 def _utf8_text(data: bytes, path: Path) -> str:
     """The text of a file that must be UTF-8 (a UTF-8 byte-order mark is skipped)."""
     for bom, encoding in ((codecs.BOM_UTF32_LE, "UTF-32"), (codecs.BOM_UTF32_BE, "UTF-32"),
-                          (codecs.BOM_UTF16_LE, "UTF-16"), (codecs.BOM_UTF16_BE, "UTF-16")):  # fmt: skip
+                          (codecs.BOM_UTF16_LE, "UTF-16"), (codecs.BOM_UTF16_BE, "UTF-16")):
         if data.startswith(bom):
             raise MmocapError(f"is {encoding} text; save it as UTF-8", source=path)
     if b"\0" in data:  # UTF-16 or -32 without a byte-order mark: ASCII with NUL bytes between
@@ -247,7 +247,7 @@ def _utf8_text(data: bytes, path: Path) -> str:
         return data.decode("utf-8-sig")
     except UnicodeDecodeError as error:
         raise MmocapError(f"is not UTF-8 text (byte 0x{data[error.start]:02x} at offset {error.start}); save it as UTF-8",
-                          source=path) from None  # fmt: skip
+                          source=path) from None
 
 
 def read_yaml(path: str | Path) -> dict[str, Any]:
@@ -265,7 +265,7 @@ def read_yaml(path: str | Path) -> dict[str, Any]:
     loaded = load_yaml_text(_utf8_text(data, path), path)
     if loaded is None:
         raise MmocapError("holds no settings (it is empty or only comments); give the sections to change, "
-                          "as configs/default.yaml spells them out", source=path)  # fmt: skip
+                          "as configs/default.yaml spells them out", source=path)
     if not isinstance(loaded, dict):
         raise MmocapError("must be a mapping of config sections", source=path)
     return loaded

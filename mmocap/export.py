@@ -115,7 +115,7 @@ def times(frames: np.ndarray, rate: float) -> np.ndarray:
 
 
 def write_trc(path: str | Path, names, frames: np.ndarray, points: np.ndarray, rate: float = DEFAULT_RATE,
-              units: str = "mm", y_up: bool = False) -> None:  # fmt: skip
+              units: str = "mm", y_up: bool = False) -> None:
     """Write an OpenSim TRC marker file (tab-separated, ``PathFileType 4 (X/Y/Z)``), atomically.
 
     Parameters
@@ -152,7 +152,7 @@ def write_trc(path: str | Path, names, frames: np.ndarray, points: np.ndarray, r
 
 
 def write_csv(path: str | Path, names, frames: np.ndarray, points: np.ndarray, rate: float = DEFAULT_RATE,
-              units: str = "mm", y_up: bool = False) -> None:  # fmt: skip
+              units: str = "mm", y_up: bool = False) -> None:
     """Write markers as a wide CSV: ``frame, time_s, <name>_x_<units>, <name>_y_<units>, <name>_z_<units>, ...``."""
     coords = to_file_frame(points, units, y_up)
     seconds = times(frames, rate)
@@ -164,7 +164,7 @@ def write_csv(path: str | Path, names, frames: np.ndarray, points: np.ndarray, r
 
 
 def write_c3d(path: str | Path, names, frames: np.ndarray, points: np.ndarray, rate: float = DEFAULT_RATE,
-              units: str = "mm", y_up: bool = False) -> None:  # fmt: skip
+              units: str = "mm", y_up: bool = False) -> None:
     """Write markers to a C3D file (float points, ``POINT:UNITS``, start frame = first video frame), atomically.
 
     Frames missing between the first and the last (none in a normal run) get invalid points
@@ -206,7 +206,7 @@ def bvh_end_sites(body) -> dict[str, np.ndarray]:
 
 
 def write_bvh(path: str | Path, body, frames: np.ndarray, poses: np.ndarray, rate: float = DEFAULT_RATE,
-              units: str = "cm", y_up: bool = False) -> None:  # fmt: skip
+              units: str = "cm", y_up: bool = False) -> None:
     """Write the tracked skeleton as a BVH animation, atomically.
 
     The hierarchy is the 16-joint skeleton (:data:`mmocap.skeleton.JOINTS`, children in that
@@ -224,7 +224,7 @@ def write_bvh(path: str | Path, body, frames: np.ndarray, poses: np.ndarray, rat
     gaps = np.flatnonzero(np.diff(np.asarray(frames)) != 1)
     if gaps.size:
         raise MmocapError(f"frames are not consecutive (after frame {int(frames[gaps[0]])} comes {int(frames[gaps[0] + 1])}); "
-                          "BVH has no frame numbers, export trc, c3d or csv instead", source=path)  # fmt: skip
+                          "BVH has no frame numbers, export trc, c3d or csv instead", source=path)
 
     scale = unit_scale(units)
     axes = Y_UP if y_up else np.eye(3)
@@ -247,10 +247,10 @@ def write_bvh(path: str | Path, body, frames: np.ndarray, poses: np.ndarray, rat
         pad = "  " * depth
         if PARENTS[j] < 0:
             lines.extend([f"{pad}ROOT {JOINTS[j]}", f"{pad}{{", f"{pad}  OFFSET 0.000000 0.000000 0.000000",
-                          f"{pad}  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation"])  # fmt: skip
+                          f"{pad}  CHANNELS 6 Xposition Yposition Zposition Zrotation Yrotation Xrotation"])
         else:
             lines.extend([f"{pad}JOINT {JOINTS[j]}", f"{pad}{{", f"{pad}  OFFSET {vec(offsets[j])}",
-                          f"{pad}  CHANNELS 3 Zrotation Yrotation Xrotation"])  # fmt: skip
+                          f"{pad}  CHANNELS 3 Zrotation Yrotation Xrotation"])
         children = [c for c in range(len(JOINTS)) if PARENTS[c] == j]
         for child in children:
             emit(child, depth + 1)
@@ -269,7 +269,7 @@ def write_bvh(path: str | Path, body, frames: np.ndarray, poses: np.ndarray, rat
 
 
 def export_run(folder: str | Path, fmt: str, output: str | Path | None = None, *, units: str | None = None,
-               y_up: bool = False, rate: float = DEFAULT_RATE, body=None) -> Path:  # fmt: skip
+               y_up: bool = False, rate: float = DEFAULT_RATE, body=None) -> Path:
     """Export a run folder's poses in ``fmt`` (one of :data:`FORMATS`).
 
     Parameters

@@ -173,7 +173,7 @@ class SequenceMasks:
             header = json.loads(data[start : start + length])
             payload = data[start + length :]
             expected = {"format": CACHE_FORMAT, "key": self.keys[camera], "first": first, "count": count,
-                        "height": self.height, "width": self.width, "row_bytes": row_bytes}  # fmt: skip
+                        "height": self.height, "width": self.width, "row_bytes": row_bytes}
             if any(header.get(k) != v for k, v in expected.items()):
                 return None
             if header.get("sha256") != hashlib.sha256(payload).hexdigest():
@@ -189,7 +189,7 @@ class SequenceMasks:
             "format": CACHE_FORMAT, "key": self.keys[camera], "camera": self.sequence.cameras[camera].name,
             "first": first, "count": int(rows.shape[0]), "height": self.height, "width": self.width,
             "row_bytes": int(rows.shape[2]), "sha256": hashlib.sha256(payload).hexdigest(),
-        }).encode()  # fmt: skip
+        }).encode()
         path = self._chunk_path(camera, first)
         try:
             path.parent.mkdir(parents=True, exist_ok=True)
@@ -271,7 +271,7 @@ class SequenceMasks:
 
             cameras = len({c for c, _ in todo})
             bar = tqdm(total=len(todo), unit="chunk", dynamic_ncols=True,
-                       desc=f"masks {self.sequence.name} ({cameras} cameras) -> {self.folders[0].parent}")  # fmt: skip
+                       desc=f"masks {self.sequence.name} ({cameras} cameras) -> {self.folders[0].parent}")
 
         def run(task):
             camera, firsts = task

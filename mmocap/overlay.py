@@ -227,7 +227,7 @@ def _check_outputs(out: Path, labels: list[str], container: str | None, png_fram
     names += [f"frame_{frame:06d}_{label}.png" for frame in png_frames for label in labels]
     for name in names:
         atomic.check_not_input(atomic.check_target(out / name, source="--out"), [item for item in inputs if item is not None],
-                               source="--out")  # fmt: skip
+                               source="--out")
 
 
 def _video_writer(path: Path, container: str, fps: float, size: tuple[int, int]):
@@ -243,7 +243,7 @@ def _video_writer(path: Path, container: str, fps: float, size: tuple[int, int])
 def render_run(folder: str | Path, out: str | Path | None = None, *, frames: list[int] | None = None,
                video: bool | None = None, mosaic: bool = False, cameras: list[str] | None = None,
                container: str = "mp4", scale: float | None = None, fps: float = DEFAULT_FPS,
-               progress: bool = False, sequence=None, body=None) -> list[Path]:  # fmt: skip
+               progress: bool = False, sequence=None, body=None) -> list[Path]:
     """Render a run's overlays to videos and/or PNGs.
 
     Parameters
@@ -314,7 +314,7 @@ def render_run(folder: str | Path, out: str | Path | None = None, *, frames: lis
     out = folder / "render" if out is None else Path(out)
     labels = ["mosaic"] if mosaic else [cam.name for cam in views]
     _check_outputs(out, labels, container if video else None, png_frames,
-                   [folder / name for name in (POSES_CSV, ERRORS_CSV, RUN_JSON)] + [sequence.data_folder])  # fmt: skip
+                   [folder / name for name in (POSES_CSV, ERRORS_CSV, RUN_JSON)] + [sequence.data_folder])
     first, last = (int(run.frames[0]), int(run.frames[-1])) if video else (png_frames[0], png_frames[-1])
     written: list[Path] = []
 

@@ -40,13 +40,13 @@ BODY_PARTS: dict[str, tuple[str, ...]] = {
 BUILTIN_HIERARCHIES: dict[str, tuple[tuple[str, ...], ...]] = {
     # Root and spine; neck; left arm; right arm; left leg; right leg.
     "6-step": (("Root", "BottomSpine", "UpperSpine"), BODY_PARTS["head"], BODY_PARTS["left-arm"], BODY_PARTS["right-arm"],
-               BODY_PARTS["left-leg"], BODY_PARTS["right-leg"]),  # fmt: skip
+               BODY_PARTS["left-leg"], BODY_PARTS["right-leg"]),
     # The same with the torso in three and each limb's upper and lower part apart.
     "12-step": (
         ("Root",), ("BottomSpine",), ("UpperSpine",), BODY_PARTS["head"],
         ("LShoulder",), BODY_PARTS["left-forearm"], ("RShoulder",), ("RElbow", "RWrist"),
         ("LHip",), ("LKnee", "LAnkle"), ("RHip",), ("RKnee", "RAnkle"),
-    ),  # fmt: skip
+    ),
 }
 
 
@@ -191,7 +191,7 @@ def plan_stages(
         if budget < population:
             raise MmocapError(f"must be at least the population of every stage: {label} gets {budget} evaluations, "
                               f"fewer than its population {population}; raise the budget or give the stage a larger share",
-                              source="tracker.evaluations")  # fmt: skip
+                              source="tracker.evaluations")
         planned.append(PlannedStage(joints, mask, int(budget), int(population), float(sigma_scale)))
     return planned
 

@@ -31,7 +31,7 @@ JOINTS: tuple[str, ...] = (
     "RShoulder", "RElbow", "RWrist",
     "LHip", "LKnee", "LAnkle",
     "RHip", "RKnee", "RAnkle",
-)  # fmt: skip
+)
 """The 16 joints, parents before children; a joint's index is its block in every per-joint array."""
 N_JOINTS = len(JOINTS)
 N_PARAMS = 3 + 3 * N_JOINTS
@@ -42,7 +42,7 @@ _PARENT_NAMES = {
     "RShoulder": "UpperSpine", "RElbow": "RShoulder", "RWrist": "RElbow",
     "LHip": "Root", "LKnee": "LHip", "LAnkle": "LKnee",
     "RHip": "Root", "RKnee": "RHip", "RAnkle": "RKnee",
-}  # fmt: skip
+}
 PARENTS = np.array([-1 if _PARENT_NAMES[j] is None else JOINTS.index(_PARENT_NAMES[j]) for j in JOINTS])
 """(16,) int64: the parent of each joint of :data:`JOINTS`, -1 for the Root."""
 
@@ -56,7 +56,7 @@ PARAM_NAMES: tuple[str, ...] = ("Tx", "Ty", "Tz") + tuple(
 _ACTIVE_AXES = {
     "LElbow": ("Rz",), "RElbow": ("Rz",), "LKnee": ("Rx",), "RKnee": ("Rx",),
     "LWrist": ("Ry", "Rz"), "RWrist": ("Ry", "Rz"), "LAnkle": ("Rx", "Ry"), "RAnkle": ("Rx", "Ry"),
-}  # fmt: skip
+}
 DEFAULT_DOF_MASK = np.array(
     [True] * 3
     + [axis in _ACTIVE_AXES.get(joint, ("Rx", "Ry", "Rz")) for joint in JOINTS for axis in ("Rx", "Ry", "Rz")]

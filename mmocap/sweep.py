@@ -182,7 +182,7 @@ def _open_folder(sweep: Sweep) -> None:
         previous = read_json(record_path)
     except MmocapError as error:
         raise MmocapError(f"{error}; delete it and run the same command again (the finished runs are kept: each is found "
-                          "by its run folder), or choose another sweep output folder") from None  # fmt: skip
+                          "by its run folder), or choose another sweep output folder") from None
     if previous is not None:
         if previous.get("format") != SWEEP_FORMAT:
             raise MmocapError(
@@ -311,7 +311,7 @@ def _while_workers(client, futures, where: str):
         elif time.monotonic() - alone_since >= NO_WORKER_TIMEOUT:
             raise MmocapError(f"the Dask cluster has had no worker for {NO_WORKER_TIMEOUT:g} s and {len(pending)} run(s) "
                               "are left; start workers and run the same command again (finished runs are kept)",
-                              source=where)  # fmt: skip
+                              source=where)
 
 
 @contextlib.contextmanager
@@ -399,7 +399,7 @@ def run_sweep(
         atomic.make_folder(sweep.folder, source=f"output ({sweep.folder})")  # says what blocks it: a link, a device
         stack.enter_context(folder_lock(sweep.folder, "output"))
         return _run_locked(sweep, executor, None if scheduler is not None else max(1, (os.cpu_count() or 1) // workers),
-                           progress, runner, prepare)  # fmt: skip
+                           progress, runner, prepare)
 
 
 def _run_locked(sweep: Sweep, executor, threads: int | None, progress: bool, runner, prepare) -> SweepResult:

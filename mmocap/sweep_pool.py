@@ -38,7 +38,7 @@ class WorkerDied(MmocapError):
         else:
             how = f"exit status {exitcode}"
         super().__init__(f"its worker process died ({how}) before the run ended; the other runs went on, and running "
-                         "the sweep again retries this one")  # fmt: skip
+                         "the sweep again retries this one")
 
 
 def _serve(connection) -> None:

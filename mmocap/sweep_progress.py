@@ -100,7 +100,7 @@ def plan_text(sweep) -> str:
         f"grid: {sizes} (the last varies fastest)",
         f"first run: {sweep.runs[0].name}",
         f"last run: {sweep.runs[-1].name}",
-    ])  # fmt: skip
+    ])
 
 
 def progress_bar(total: int, done: int):
@@ -111,4 +111,4 @@ def progress_bar(total: int, done: int):
     return tqdm(
         total=total, initial=done, unit="run", desc="sweep", dynamic_ncols=True, mininterval=0,
         bar_format="{l_bar}{bar}| {n_fmt}/{total_fmt} runs [{elapsed}{postfix}]",
-    )  # fmt: skip
+    )

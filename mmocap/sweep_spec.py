@@ -52,7 +52,7 @@ CONFIRM_RUNS = 1_000
 DESCRIBED_KEYS = frozenset({
     "sequence.name", "sequence.short", "sequence.subject", "sequence.action", "sequence.trial",
     "body.vertices", "tracker.evaluations", "tracker.strategy", "tracker.seed",
-})  # fmt: skip
+})
 """Grid keys that the standard columns already tell apart; every other grid key gets a runs.csv column
 of its own (named by the dotted key, after the standard columns), so that rows stay distinguishable."""
 
@@ -180,10 +180,10 @@ def _check_grid_key(key: str, source: Path, where: str = "grid") -> None:
     section = TrackConfig.model_fields.get(parts[0])
     if len(parts) < 2 or section is None or parts[1] not in section.annotation.model_fields:
         raise MmocapError(f"{where}: {key}: no such config key (keys are section.key, e.g. tracker.evaluations)",
-                          source=source)  # fmt: skip
+                          source=source)
     if parts[0] == "output":
         raise MmocapError(f"{where}: {key}: the sweep sets each run's output folder; set the sweep's output instead",
-                          source=source)  # fmt: skip
+                          source=source)
 
 
 def _value_text(value: Any) -> str:
@@ -270,7 +270,7 @@ def load_sweep(path: str | Path, output: str | Path | None = None) -> Sweep:
     if count > MAX_RUNS:
         sizes = " x ".join(f"{key} {len(values)}" for key, values in spec.grid.items())
         raise MmocapError(f"grid: {count:,} runs ({sizes}), more than the {MAX_RUNS:,} one sweep may hold; split it into "
-                          "several sweep files", source=path)  # fmt: skip
+                          "several sweep files", source=path)
     _check_arms(spec, path)
     varied = varied_keys(spec.grid, spec.arms)
     # The base alone need not be a whole config: the grid may give what it lacks (a subject).

@@ -57,7 +57,7 @@ BONE_TO_JOINT = {
     "RightHand": "RWrist", "RThumb": "RWrist", "RightFingerBase": "RWrist", "RightHandFinger1": "RWrist",
     "LHipJoint": "LHip", "LeftUpLeg": "LHip", "LeftLeg": "LKnee", "LeftFoot": "LAnkle", "LeftToeBase": "LAnkle",
     "RHipJoint": "RHip", "RightUpLeg": "RHip", "RightLeg": "RKnee", "RightFoot": "RAnkle", "RightToeBase": "RAnkle",
-}  # fmt: skip
+}
 
 # Each joint pivots at the head of one bone.
 JOINT_PIVOT_BONE = {
@@ -66,7 +66,7 @@ JOINT_PIVOT_BONE = {
     "RShoulder": "RightArm", "RElbow": "RightForeArm", "RWrist": "RightHand",
     "LHip": "LeftUpLeg", "LKnee": "LeftLeg", "LAnkle": "LeftFoot",
     "RHip": "RightUpLeg", "RKnee": "RightLeg", "RAnkle": "RightFoot",
-}  # fmt: skip
+}
 
 
 def to_world(points_mh: np.ndarray) -> np.ndarray:

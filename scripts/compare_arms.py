@@ -41,7 +41,7 @@ def load_arm_runs(folder: Path) -> pd.DataFrame:
             "arm": run.arm, "sequence": run.sequence, "seed": run.seed, "error": run.mean_error_mm,
             "fitness": summary["fitness_ms_per_frame"], "optimizer": summary["optimizer_ms_per_frame"],
             "bookkeeping": summary["other_ms_per_frame"], "frame": summary["frame_ms_per_frame"],
-        })  # fmt: skip
+        })
     table = pd.DataFrame(rows)
     if table.empty:
         raise SystemExit(f"error: {folder / 'runs.csv'}: no complete runs")
@@ -59,7 +59,7 @@ def accuracy_table(table: pd.DataFrame, reference: str) -> tuple[str, str]:
     for sequence, row in per_sequence.iterrows():
         lines.append(f"| {sequence} | " + " | ".join(f"{value:.1f}" for value in row) + " |")
     summary_rows = {"**mean**": [], "median": [], "worst run": [], f"runs better than {reference}": [],
-                    f"median difference to {reference}": [], "Friedman rank": []}  # fmt: skip
+                    f"median difference to {reference}": [], "Friedman rank": []}
     for arm in arms:
         errors = table[table["arm"] == arm].set_index(["sequence", "seed"])["error"]
         paired = (errors - base).dropna()
@@ -76,7 +76,7 @@ def accuracy_table(table: pd.DataFrame, reference: str) -> tuple[str, str]:
         test += f"chi-square = {statistic:.1f} (df {len(arms) - 1}), p = {pvalue:.2g}"
     else:  # Friedman's test needs three arms; two are compared run by run
         test = "\n".join(sign_test(table[table["arm"] == arm].set_index(["sequence", "seed"])["error"] - base, arm, reference)
-                         for arm in arms if arm != reference)  # fmt: skip
+                         for arm in arms if arm != reference)
     return "\n".join(lines), test
 
 
@@ -96,11 +96,11 @@ def sign_test(paired: pd.Series, arm: str, reference: str) -> str:
 def time_table(table: pd.DataFrame) -> str:
     """Median time split per arm, in markdown."""
     lines = ["| arm | runs | fitness | optimiser | bookkeeping | frame | optimiser + bookkeeping |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]  # fmt: skip
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for arm, runs in table.groupby("arm", sort=False):
         medians = runs[["fitness", "optimizer", "bookkeeping", "frame", "share"]].median()
         lines.append(f"| {arm} | {len(runs)} | {medians['fitness']:.1f} | {medians['optimizer']:.1f} | "
-                     f"{medians['bookkeeping']:.1f} | {medians['frame']:.1f} | {medians['share']:.1f} % |")  # fmt: skip
+                     f"{medians['bookkeeping']:.1f} | {medians['frame']:.1f} | {medians['share']:.1f} % |")
     return "\n".join(lines)
 
 

@@ -59,7 +59,7 @@ def time_variants(vertices: int, populations: list[int], variants: list[str], re
             "population": n,
             "us_per_eval": {name: float(np.median(t)) / (n * scene.n_cameras) * 1e6 for name, t in times.items()},
             "host_parameters_us_per_pose": host_s / n * 1e6,
-        })  # fmt: skip
+        })
     registers = {}
     for name, evaluator in evaluators.items():
         try:
@@ -67,7 +67,7 @@ def time_variants(vertices: int, populations: list[int], variants: list[str], re
         except AttributeError:  # the simulator has no registers
             registers[name] = None
     return {"gpu": ", ".join(device_names()), "vertices": vertices, "n_cameras": scene.n_cameras, "variants": variants,
-            "registers": registers, "exact": bool(exact), "rows": rows}  # fmt: skip
+            "registers": registers, "exact": bool(exact), "rows": rows}
 
 
 def _read_poses(path: Path) -> tuple[list[str], list[list[str]]]:
@@ -115,7 +115,7 @@ def _bench_table(results: list[dict]) -> list[str]:
         + " | ".join(f"{name} ms/call" for name in strategies if name != "threads-simd") + " |",
         "| ---: | " + " | ".join("---:" for name in strategies) + " | "
         + " | ".join("---:" for name in strategies if name != "threads-simd") + " |",
-    ]  # fmt: skip
+    ]
     for result in sorted(results, key=lambda r: r["settings"]["population"]):
         rows = {row["strategy"]: row for row in result["rows"]}
         per_eval = [f"{rows[name]['us_per_eval']:.2f}" if name in rows else "-" for name in strategies]
@@ -165,26 +165,26 @@ def summary(out: Path) -> str:
     if machine:
         versions = machine.get("versions", {})
         lines.append(f"Host: {machine.get('cpu')}, {machine.get('cores')} cores; numba {versions.get('numba')}, "
-                     f"numpy {versions.get('numpy')}, Python {machine.get('python')}.")  # fmt: skip
+                     f"numpy {versions.get('numpy')}, Python {machine.get('python')}.")
     if (out / "versions.txt").exists():
         versions_text = (out / "versions.txt").read_text(encoding="utf-8")
         lines.extend(line.replace("cuda:", "CUDA:", 1) for line in versions_text.splitlines() if line.startswith("cuda:"))
     if benches:
         s = benches[0]["settings"]
         lines += ["", f"`mmocap bench`: {s['vertices'][0]} vertices, {s['width']}x{s['height']}, {s['n_cameras']} cameras; "
-                  "µs per (pose, camera) = median call time / (P * C), ms per `evaluate` call.", ""]  # fmt: skip
+                  "µs per (pose, camera) = median call time / (P * C), ms per `evaluate` call.", ""]
         lines += _bench_table(benches)
     if (out / "variants.json").exists():
         variants = json.loads((out / "variants.json").read_text(encoding="utf-8"))
         lines += ["", f"`cuda` kernel variants, µs per (pose, camera), timed in interleaved rounds at {variants['vertices']} "
                   f"vertices; counts {'identical' if variants['exact'] else 'NOT identical'} across variants; "
-                  "host parameters = `base.projection_parameters` alone.", ""]  # fmt: skip
+                  "host parameters = `base.projection_parameters` alone.", ""]
         lines += _variant_table(variants)
     if (out / "track.json").exists():
         track = json.loads((out / "track.json").read_text(encoding="utf-8"))
         fitness = ", ".join(f"{name} {ms:.1f} ms" for name, ms in track.get("fitness_ms", {}).items())
         lines += ["", f"`mmocap track` (short S1_Walking): cuda poses {'equal' if track['same'] else 'DIFFER from'} "
-                  f"threads-simd's ({track['verdict']}); fitness time per frame: {fitness or '-'}."]  # fmt: skip
+                  f"threads-simd's ({track['verdict']}); fitness time per frame: {fitness or '-'}."]
     lines += _goals(benches, out)
     if steps:
         lines += ["", "| step | result | seconds |", "| --- | --- | ---: |"]

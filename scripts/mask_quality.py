@@ -51,7 +51,7 @@ def markdown(results: dict[str, dict[str, float]]) -> str:
     colour = [c for c in cameras if not c.startswith("BW")]
     grey = [c for c in cameras if c.startswith("BW")]
     lines = ["| sequence | " + " | ".join(cameras) + " | colour mean | grey mean |",
-             "| --- |" + " ---: |" * (len(cameras) + 2)]  # fmt: skip
+             "| --- |" + " ---: |" * (len(cameras) + 2)]
     for name, row in results.items():
         cells = [f"{row[c]:.3f}" for c in cameras]
         cells += [f"{np.mean([row[c] for c in colour]):.3f}", f"{np.mean([row[c] for c in grey]):.3f}" if grey else "-"]

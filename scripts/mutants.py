@@ -377,7 +377,7 @@ def _pytest(repo_copy: Path, cache: Path, args: list[str], timeout: float) -> tu
 def _check_imports_copy(repo_copy: Path, cache: Path) -> None:
     env = dict(os.environ, PYTHONPATH=str(repo_copy), NUMBA_CACHE_DIR=str(cache))
     out = subprocess.run([sys.executable, "-c", "import mmocap; print(mmocap.__file__)"], cwd=repo_copy, env=env,
-                         capture_output=True, text=True, check=True).stdout.strip()  # fmt: skip
+                         capture_output=True, text=True, check=True).stdout.strip()
     if not Path(out).resolve().is_relative_to(repo_copy.resolve()):
         raise SystemExit(f"the copy imports mmocap from {out}, not from {repo_copy}: cannot test mutants")
 

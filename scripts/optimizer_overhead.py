@@ -61,7 +61,7 @@ def stage(active: np.ndarray, population: int, generations: int) -> StageProblem
     sigma = np.full(51, 0.06)
     sigma[:3] = 0.02
     return StageProblem(lambda poses: ((poses - target) ** 2).sum(axis=1), start, active, limits.lower, limits.upper,
-                        sigma, population * generations, population)  # fmt: skip
+                        sigma, population * generations, population)
 
 
 CMAES_VARIANTS = {
@@ -80,7 +80,7 @@ def frame_table(evaluations: int, repeats: int, populations=(20, 40, 60)) -> Non
         for population in populations:
             problem = stage(skeleton.DEFAULT_DOF_MASK, population, 1)
             problem = StageProblem(problem.fitness, problem.start, problem.active, problem.lower, problem.upper,
-                                   problem.sigma, evaluations, population)  # fmt: skip
+                                   problem.sigma, evaluations, population)
             for name, section in CMAES_VARIANTS.items():
                 outcome = run_stage(cmaes_optimizer(section, "flat"), problem, np.random.default_rng(repeat))
                 if repeat:  # the first round warms caches

@@ -49,7 +49,7 @@ ARMS = ("flat-cmaes", "default")
 SIGNIFICANT = 0.05
 """The level below which the page calls a test's difference significant."""
 RESULT_COLUMNS = ("sequence", "vertices", "evaluations", "strategy", "seed", "frames", "mean_error_mm",
-                  "eval_ms_per_frame", "frame_ms_per_frame", "fps", "status")  # fmt: skip
+                  "eval_ms_per_frame", "frame_ms_per_frame", "fps", "status")
 """The runs.csv columns a run folder gives (the others, arm and run_folder, are the grid's)."""
 REPORT_TABLES = ("table3_errors.csv", "times.csv", "pareto.csv", "report.md")
 
@@ -169,7 +169,7 @@ def rebuild_runs(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
             "seed": config["tracker"]["seed"], "frames": len(errors.frames),
             "mean_error_mm": float(np.nanmean(errors.error_mm)), "eval_ms_per_frame": summary["fitness_ms_per_frame"],
             "frame_ms_per_frame": summary["frame_ms_per_frame"], "fps": summary["fps"], "status": record["status"],
-        }  # fmt: skip
+        }
         for column, value in values.items():
             runs.at[i, column] = repr(value) if isinstance(value, float) else str(value)
         details.append({
@@ -181,7 +181,7 @@ def rebuild_runs(sweep: Path) -> tuple[pd.DataFrame, pd.DataFrame]:
             "cpu": record["machine"]["cpu"], "cores": record["machine"]["cores"],
             "numba": record["machine"]["versions"]["numba"], "first_frame": config["sequence"]["first_frame"],
             "last_frame": config["sequence"]["last_frame"],
-        })  # fmt: skip
+        })
     return runs, pd.DataFrame(details)
 
 
@@ -194,7 +194,7 @@ def runs_csv_differences(runs: pd.DataFrame, sweep: Path) -> list[str]:
         numeric = pd.to_numeric(theirs, errors="coerce")
         same = (ours == theirs) | (numeric.notna() & (pd.to_numeric(ours, errors="coerce") == numeric))
         lines += [f"runs.csv line {i + 2}, {column}: {theirs[i]} where {committed.at[i, 'run_folder']} gives {ours[i]}"
-                  for i in np.flatnonzero(~same)]  # fmt: skip
+                  for i in np.flatnonzero(~same)]
     return lines[:5]
 
 
@@ -212,7 +212,7 @@ def report_differences(ours: Path, committed: Path, source: str) -> list[str]:
     ``source`` is the runs.csv path the committed report.md names; ours names another.
     """
     names = sorted({p.relative_to(ours) for p in ours.rglob("*") if p.name in REPORT_TABLES}
-                   | {p.relative_to(committed) for p in committed.rglob("*") if p.name in REPORT_TABLES})  # fmt: skip
+                   | {p.relative_to(committed) for p in committed.rglob("*") if p.name in REPORT_TABLES})
     lines = []
     for name in names:
         if not (ours / name).is_file() or not (committed / name).is_file():
@@ -300,7 +300,7 @@ def paper_values(numbers: dict) -> dict[str, str]:
             cells = [str(row[part][0])] + [f"{x} ({row[part][0] / x:.1f}×)" for x in row[part][1:]]
             table1_rows.append([str(row["vertices"]), str(row["evaluations"]), part] + cells)
     table2_rows = [[r["method"], f"{r['projection']:.5f}", f"{r['xor']:.5f}", f"{r['total']:.5f}",
-                    "" if r["speedup"] is None else f"{r['speedup']:.2f}×"] for r in numbers["table2"]]  # fmt: skip
+                    "" if r["speedup"] is None else f"{r['speedup']:.2f}×"] for r in numbers["table2"]]
     fig3 = numbers["fig3_fps"]
     return {
         "paper_hardware": numbers["hardware"],
@@ -330,7 +330,7 @@ def paper_values(numbers: dict) -> dict[str, str]:
         "paper_table2": _markdown(["method", "projection", "XOR", "total", "speed-up"], table2_rows),
         "paper_fig3": (f"up to {fig3['GPUs']} FPS with GPUs at {numbers['evaluations'][0]} evaluations, against "
                        f"{fig3['CPU naive']} FPS for the naive CPU code and {fig3['CPU threads+SSE']} FPS for CPU threads+SSE"),
-    }  # fmt: skip
+    }
 
 
 def _arm_table3(table: pd.DataFrame, numbers: dict) -> str:
@@ -353,7 +353,7 @@ def _pareto(arm: str, pareto: pd.DataFrame) -> str:
     best_raw, best_ranks = pareto.index[pareto["recommended_raw"]][0], pareto.index[pareto["recommended_ranks"]][0]
     return (f"- **{arm}**: on mean time and error the front is {_names(pareto.index[pareto['front_raw']])}; "
             f"recommended **{best_raw}**. On ranks (Fig. 4) the front is {_names(pareto.index[pareto['front_ranks']])}; "
-            f"recommended **{best_ranks}**.")  # fmt: skip
+            f"recommended **{best_ranks}**.")
 
 
 def _vertex_effect(details: pd.DataFrame, numbers: dict) -> tuple[str, str]:
@@ -368,7 +368,7 @@ def _vertex_effect(details: pd.DataFrame, numbers: dict) -> tuple[str, str]:
                 significant.append(f"{arm} at {evaluations} (p = {_p(pvalue)})")
     header = ["arm", "evaluations"] + [f"{_thousands(v)} mm" for v in numbers["vertices"]] + ["Friedman p"]
     verdict = (f"significant (p < {SIGNIFICANT}) only for {', '.join(significant)}" if significant
-               else f"significant (p < {SIGNIFICANT}) nowhere")  # fmt: skip
+               else f"significant (p < {SIGNIFICANT}) nowhere")
     return _markdown(header, rows), f"{verdict}, in {len(significant)} of the {len(rows)} arm × budget cells"
 
 
@@ -376,7 +376,7 @@ def _worst_p(details: pd.DataFrame, numbers: dict, treatment: str, column: str) 
     """The largest Friedman p-value of ``treatment``'s effect on ``column`` over every arm and value of the other key."""
     other = "vertices" if treatment == "evaluations" else "evaluations"
     worst = max(_friedman_over(details[(details["arm"] == arm) & (details[other] == value)], treatment, column)[1]
-                for arm in ARMS for value in numbers[other])  # fmt: skip
+                for arm in ARMS for value in numbers[other])
     return _p(worst) + ("" if worst < SIGNIFICANT else f", not significant everywhere (p ≥ {SIGNIFICANT} somewhere)")
 
 
@@ -395,7 +395,7 @@ def _resumed(details: pd.DataFrame, configs: dict[str, pd.DataFrame]) -> str:
     parts = []
     for _, run in resumed.iterrows():
         cell = details[(details["arm"] == run["arm"]) & (details["vertices"] == run["vertices"])
-                       & (details["evaluations"] == run["evaluations"])]  # fmt: skip
+                       & (details["evaluations"] == run["evaluations"])]
         all_frames = cell["frame"].where(cell["resumed_from"] == 0, cell["all_frames_ms"]).mean()
         table1 = configs[run["arm"]].loc[_label(run["vertices"], run["evaluations"]), "frame_ms"]
         parts.append(
@@ -407,7 +407,7 @@ def _resumed(details: pd.DataFrame, configs: dict[str, pd.DataFrame]) -> str:
     count = "One run was" if len(parts) == 1 else f"{len(parts)} runs were"
     return (f"{count} resumed after an interruption: " + "; ".join(parts) + ". A resumed run's run.json (and so "
             "runs.csv, the report and the tables above) times only the frames tracked after the resume; its poses and "
-            "errors are those of an uninterrupted run (`docs/architecture.md`, \"Run outputs\").")  # fmt: skip
+            "errors are those of an uninterrupted run (`docs/architecture.md`, \"Run outputs\").")
 
 
 def sweep_values(numbers: dict, runs: pd.DataFrame, details: pd.DataFrame, report: Path, links: Path) -> dict[str, str]:
@@ -429,16 +429,16 @@ def sweep_values(numbers: dict, runs: pd.DataFrame, details: pd.DataFrame, repor
         ours = [configs[arm].loc[_label(*key)] for arm in ARMS]
         summary_rows.append([str(key[0]), str(key[1]), f"{paper_average[key]:.1f}", f"{paper_ranks[key]:.2f}", f"{threads[key]}"]
                             + [cell for row in ours for cell in (f"{row['error_mm']:.1f}", f"{row['error_rank']:.2f}",
-                                                                 f"{row['frame_ms']:.0f}")])  # fmt: skip
+                                                                 f"{row['frame_ms']:.0f}")])
         table1_rows.append([str(key[0]), str(key[1]), f"{threads[key]}", f"{threads_solutions[key]}", f"{gpu[key]}",
                             f"{gpu_solutions[key]}"] + [cell for row in ours for cell in (f"{row['frame_ms']:.0f}",
                                                                                           f"{row['eval_ms']:.0f}")]
-                           + ["not measured"])  # fmt: skip
+                           + ["not measured"])
     summary_header = (["vertices", "evaluations", "paper mm", "paper rank", "paper ms (threads+SSE)"]
-                      + [f"{arm} {what}" for arm in ARMS for what in ("mm", "rank", "ms")])  # fmt: skip
+                      + [f"{arm} {what}" for arm in ARMS for what in ("mm", "rank", "ms")])
     table1_header = (["vertices", "evaluations", "paper threads+SSE frame", "paper threads+SSE solutions", "paper 1 GPU frame",
                       "paper 1 GPU solutions"] + [f"{arm} {what}" for arm in ARMS for what in ("frame", "fitness")]
-                     + ["cuda (1 GPU) frame"])  # fmt: skip
+                     + ["cuda (1 GPU) frame"])
     vertex_table, vertex_verdict = _vertex_effect(details, numbers)
     recommended = (numbers["recommended"]["vertices"], numbers["recommended"]["evaluations"])
     at = {arm: configs[arm].loc[_label(*recommended)] for arm in ARMS}
@@ -452,7 +452,7 @@ def sweep_values(numbers: dict, runs: pd.DataFrame, details: pd.DataFrame, repor
     gap = flat["error"] - (cell.transform("sum") - flat["error"]) / (cell.transform("count") - 1)
     worst = flat.loc[gap.idxmax()]
     mates = flat[(flat["sequence"] == worst["sequence"]) & (flat["vertices"] == worst["vertices"])
-                 & (flat["evaluations"] == worst["evaluations"]) & (flat["seed"] != worst["seed"])]  # fmt: skip
+                 & (flat["evaluations"] == worst["evaluations"]) & (flat["seed"] != worst["seed"])]
     spread = details.groupby(["arm", "sequence", "vertices", "evaluations"])["error"].agg(lambda e: e.max() - e.min())
     masks = details.groupby(["arm", "vertices", "evaluations"])["masks"].mean()
     optimiser = {arm: details[details["arm"] == arm].groupby("evaluations")["optimizer"].mean() for arm in ARMS}
@@ -461,12 +461,12 @@ def sweep_values(numbers: dict, runs: pd.DataFrame, details: pd.DataFrame, repor
     for arm in ARMS:
         for name, what in (("fig3_fps.png", "FPS against evaluations (Fig. 3)"),
                            ("fig4_pareto_ranks.png", "ranks of time and error (Fig. 4)"),
-                           ("pareto_time_error.png", "time against error")):  # fmt: skip
+                           ("pareto_time_error.png", "time against error")):
             figures.append(f"![{arm}: {what}]({(links / arm / name).as_posix()})")
     groups = pd.read_csv(report / "groups.csv", index_col="configuration")
     reports = {arm: pd.read_csv(report / arm / "pareto.csv", index_col=0) for arm in ARMS}
     error_tests = [friedman_ranks(pd.read_csv(report / arm / "table3_errors.csv", index_col="sequence")
-                                 .drop(index=["average", "rank"]))[2] for arm in ARMS]  # fmt: skip
+                                 .drop(index=["average", "rank"]))[2] for arm in ARMS]
     return {
         "significant": str(SIGNIFICANT),
         "runs": str(len(runs)),
@@ -498,7 +498,7 @@ def sweep_values(numbers: dict, runs: pd.DataFrame, details: pd.DataFrame, repor
         "time_budget_p": _worst_p(details, numbers, "evaluations", "frame"),
         "time_vertices_p": _worst_p(details, numbers, "vertices", "frame"),
         "blocks": str(len(details[(details["arm"] == ARMS[0]) & (details["vertices"] == recommended[0])
-                                  & (details["evaluations"] == recommended[1])])),  # fmt: skip
+                                  & (details["evaluations"] == recommended[1])])),
         "vertex_table": vertex_table,
         "vertex_verdict": vertex_verdict,
         "worst_run": (f"`{worst['run']}`, {worst['error']:.1f} mm, against "
@@ -511,7 +511,7 @@ def sweep_values(numbers: dict, runs: pd.DataFrame, details: pd.DataFrame, repor
                         f"recommended **{groups.index[groups['recommended_raw']][0]}**."),
         "recommended_raw": " and ".join(f"{arm}: **{reports[arm].index[reports[arm]['recommended_raw']][0]}**" for arm in ARMS),
         "recommended_ranks": " and ".join(f"{arm}: **{reports[arm].index[reports[arm]['recommended_ranks']][0]}**"
-                                          for arm in ARMS),  # fmt: skip
+                                          for arm in ARMS),
         "default_against_flat": (
             f"{at['flat-cmaes']['error_mm'] / at['default']['error_mm']:.1f} times less error at "
             f"{_words(*recommended)} ({at['default']['error_mm']:.1f} against {at['flat-cmaes']['error_mm']:.1f} mm; "
@@ -524,7 +524,7 @@ def sweep_values(numbers: dict, runs: pd.DataFrame, details: pd.DataFrame, repor
         "masks": f"{masks.min():.1f}-{masks.max():.1f}",
         "resumed": _resumed(details, configs),
         "figures": "\n\n".join(figures),
-    }  # fmt: skip
+    }
 
 
 # -- the page -------------------------------------------------------------------------------------
@@ -601,7 +601,7 @@ def main(argv: list[str] | None = None) -> int:
         for line in problems:
             print(line, file=sys.stderr)
         print("error: the committed runs.csv or report is not what the run folders give: rerun mmocap report "
-              f"{options.sweep} (or the sweep) first", file=sys.stderr)  # fmt: skip
+              f"{options.sweep} (or the sweep) first", file=sys.stderr)
         return 1
     from mmocap import atomic
 

@@ -57,7 +57,7 @@ def machine(folder: Path) -> str:
     import json
 
     names = {(record["machine"]["cpu"], record["machine"]["cores"])
-             for record in (json.loads(path.read_text()) for path in sorted(folder.glob("runs/*/run.json")))}  # fmt: skip
+             for record in (json.loads(path.read_text()) for path in sorted(folder.glob("runs/*/run.json")))}
     if len(names) != 1:
         raise MmocapError(f"the runs name {len(names)} machines, not one", source=folder)
     cpu, cores = names.pop()
@@ -91,9 +91,9 @@ def default_block() -> str:
     paper, lean = paper_arms(), compare_arms.load_arm_runs(LEAN)
     header = ["at 1500 evaluations, 27,393 vertices", "mean", "median", "worst run", "runs"]
     first = _summary_rows(paper, {"flat-cmaes": "flat CMA-ES (the paper's search)",
-                                  "default": "**flat PSO from a constant-velocity start (the default)**"})  # fmt: skip
+                                  "default": "**flat PSO from a constant-velocity start (the default)**"})
     second = _summary_rows(lean, {"full": "flat CMA-ES (the paper's search)",
-                                  "hierarchical-full": "hierarchical CMA-ES (the default until 2026-12-15)"})  # fmt: skip
+                                  "hierarchical-full": "hierarchical CMA-ES (the default until 2026-12-15)"})
     return "\n\n".join([
         f"`results/paper/` ({machine(PAPER)}), its two arms at this configuration:",
         _markdown(header, first),
@@ -101,7 +101,7 @@ def default_block() -> str:
         f"`results/sweeps/cmaes_lean/` ({machine(LEAN)}), the same configuration:",
         _markdown(header, second),
         compare_arms.sign_test(_paired(lean, "hierarchical-full", "full"), "hierarchical CMA-ES", "flat CMA-ES") + ".",
-    ])  # fmt: skip
+    ])
 
 
 def frame_split_block() -> str:
@@ -113,7 +113,7 @@ def frame_split_block() -> str:
         runs = paper[paper["arm"] == arm]
         medians = runs[["fitness", "optimizer", "bookkeeping", "frame", "share"]].median()
         rows.append([name, str(len(runs)), f"{medians['frame']:.1f}", f"{medians['fitness']:.1f}", f"{medians['optimizer']:.1f}",
-                     f"{medians['bookkeeping']:.1f}", f"{medians['share']:.1f} %"])  # fmt: skip
+                     f"{medians['bookkeeping']:.1f}", f"{medians['share']:.1f} %"])
     header = ["search", "runs", "frame", "fitness", "optimiser", "bookkeeping", "optimiser + bookkeeping"]
     return f"`results/paper/` ({machine(PAPER)}), medians over the runs, ms a frame:\n\n" + _markdown(header, rows)
 
@@ -132,7 +132,7 @@ def lean_block() -> str:
     accuracy, test = compare_arms.accuracy_table(flat, "full")
     times = compare_arms.time_table(flat)
     return (f"`results/sweeps/cmaes_lean/` ({machine(LEAN)}), mean error (mm) per sequence over the seeds:\n\n{accuracy}\n\n"
-            f"{test}.\n\nMedian ms per frame over each arm's runs (run.json):\n\n{times}")  # fmt: skip
+            f"{test}.\n\nMedian ms per frame over each arm's runs (run.json):\n\n{times}")
 
 
 def hierarchical_block() -> str:
@@ -143,7 +143,7 @@ def hierarchical_block() -> str:
     _, friedman = compare_arms.accuracy_table(table, "full")
     times = compare_arms.time_table(stages)
     return (f"Mean error (mm) per sequence over the seeds:\n\n{accuracy}\n\n{test}. Over all four arms of the sweep: "
-            f"{friedman}.\n\nMedian ms per frame (run.json):\n\n{times}")  # fmt: skip
+            f"{friedman}.\n\nMedian ms per frame (run.json):\n\n{times}")
 
 
 def machines_block() -> str:
@@ -157,7 +157,7 @@ def machines_block() -> str:
     return (f"The same flat CMA-ES run (S1_Walking, seed 0, {CONFIGURATION['evaluations']} evaluations, "
             f"27,393 vertices) tracked to {error(lean, 'full'):.1f} mm on the {machine(LEAN)} machine "
             f"(`results/sweeps/cmaes_lean/`) and to {error(paper, 'flat-cmaes'):.1f} mm on the {machine(PAPER)} "
-            "machine (`results/paper/`).")  # fmt: skip
+            "machine (`results/paper/`).")
 
 
 BLOCKS = {

@@ -64,7 +64,7 @@ def test_bench_command_writes_json(tmp_path):
     app.command()(bench)
     out = tmp_path / "bench.json"
     args = ["-s", "simd", "-s", "naive", "--vertices", "600", "--width", "64", "--height", "48", "--cameras", "1",
-            "--population", "2", "--repeats", "1", "--json", str(out)]  # fmt: skip
+            "--population", "2", "--repeats", "1", "--json", str(out)]
     run = CliRunner().invoke(app, args)
     assert run.exit_code == 0, run.output
     assert "| simd |" in run.stdout
@@ -160,7 +160,7 @@ def test_bench_arithmetic_on_known_call_times(monkeypatch):
     # population 3 x 2 cameras = 6 evaluations per call.
     _fake_strategies(monkeypatch, {"numpy": [0.030, 0.010, 0.020], "naive": [0.006], "simd": [0.003, 0.001, 0.002]})
     result = run_bench(["numpy", "naive", "simd"], vertices=(600,), width=64, height=48, n_cameras=2, population=3,
-                       repeats=3, budget_s=10.0)  # fmt: skip
+                       repeats=3, budget_s=10.0)
     numpy_row, naive_row, simd_row = (result.row(name, 600) for name in ("numpy", "naive", "simd"))
     assert [row.repeats for row in result.rows] == [3, 3, 3]
     assert numpy_row.us_per_eval == pytest.approx(0.020 / 6 * 1e6)  # the median call, not the mean (0.020) or the first
@@ -178,7 +178,7 @@ def test_bench_arithmetic_on_known_call_times(monkeypatch):
 def test_bench_interleaves_the_strategies_and_stops_each_at_its_budget(monkeypatch):
     log = _fake_strategies(monkeypatch, {"numpy": [0.03], "naive": [0.006], "simd": [0.001]})
     result = run_bench(["numpy", "naive", "simd"], vertices=(600,), width=64, height=48, n_cameras=2, population=3,
-                       repeats=20, budget_s=0.05)  # fmt: skip
+                       repeats=20, budget_s=0.05)
     # numpy: 0.03, 0.06 s > 0.05 after 2 calls; naive: 9 calls reach 0.054 s; simd: all 20 repeats.
     assert [row.repeats for row in result.rows] == [2, 9, 20]
     assert log[:6] == ["numpy", "naive", "simd"] * 2  # rounds: one call of each strategy in turn
@@ -192,7 +192,7 @@ def test_bench_json_on_a_full_disk_is_one_error_and_no_file(tmp_path):
     app.command()(bench)
     out = tmp_path / "bench.json"
     args = ["-s", "numpy", "--vertices", "600", "--width", "64", "--height", "48", "--cameras", "1",
-            "--population", "2", "--repeats", "1", "--json", str(out)]  # fmt: skip
+            "--population", "2", "--repeats", "1", "--json", str(out)]
     warm = CliRunner().invoke(app, [*args[:-1], str(tmp_path / "warm.json")])  # numba's caches before the limit
     assert warm.exit_code == 0, warm.output
     with file_size_limit(100):
@@ -242,7 +242,7 @@ def test_a_moving_body_part_gets_its_rows_over_a_static_rest_of_the_body():
     result = run_bench(["numpy", "simd"], moving=["left-arm"], **tiny)
     assert [(row.strategy, row.moving) for row in result.rows] == [
         ("numpy", None), ("simd", None), ("numpy", "left-arm"), ("simd", "left-arm")
-    ]  # fmt: skip
+    ]
     assert result.settings["moving"] == {"left-arm": ["LShoulder", "LElbow", "LWrist"]}
     assert result.row("numpy", 600, "left-arm").speedup_vs_numpy == 1.0
     assert "| simd, left-arm moving |" in to_table(result)

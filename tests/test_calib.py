@@ -183,7 +183,7 @@ def test_pose2sim_toml_in_metres(tmp_path):
     np.testing.assert_array_equal(camera.dist, [-0.047, 0.31, -0.0012, 0.0003, 0.0])
     points = np.random.default_rng(1).uniform([-0.5, -0.5, 0.0], [0.5, 0.5, 1.5], size=(100, 3))
     expected = _cv2_projection(points, [[1677.0, 0, 542.5], [0, 1679.0, 963.0], [0, 0, 1]],
-                               [-0.047, 0.31, -0.0012, 0.0003], [1.66, 1.01, -0.63], [0.41, 1.06, 3.32])  # fmt: skip
+                               [-0.047, 0.31, -0.0012, 0.0003], [1.66, 1.01, -0.63], [0.41, 1.06, 3.32])
     np.testing.assert_allclose(camera.project(points), expected, rtol=0, atol=1e-6)
 
 
@@ -306,7 +306,7 @@ def _one_camera_toml(**fields) -> str:
     values = {"name": '"A"', "size": "[ 640, 480,]",
               "matrix": "[ [ 780.5, 0.0, 321.2,], [ 0.0, 782.0, 240.7,], [ 0.0, 0.0, 1.0,],]",
               "distortions": "[ -0.21, 0.03, 0.0007, -0.0004, 0.001,]", "rotation": "[ 1.60, -0.30, 0.25,]",
-              "translation": "[ 0.12, 0.7, 4.8,]"}  # fmt: skip
+              "translation": "[ 0.12, 0.7, 4.8,]"}
     values.update(fields)
     return "[cam_0]\n" + "".join(f"{key} = {value}\n" for key, value in values.items())
 
@@ -432,6 +432,6 @@ def test_convert_never_writes_over_what_it_reads(tmp_path):
 def test_output_paths_are_the_files_written(tmp_path):
     rig = humaneva_like_rig()[:3]
     for fmt, target in (("humaneva", tmp_path / "cal"), ("easymocap", tmp_path / "em"), ("anipose", tmp_path / "c.toml"),
-                        ("opencv", tmp_path / "c.yml"), ("humaneva", tmp_path / "one.cal")):  # fmt: skip
+                        ("opencv", tmp_path / "c.yml"), ("humaneva", tmp_path / "one.cal")):
         cameras = rig[:1] if target.suffix == ".cal" else rig
         assert calib.output_paths(cameras, target, fmt) == calib.write_cameras(cameras, target, fmt)

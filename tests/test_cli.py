@@ -15,7 +15,7 @@ _ENV = {**os.environ, "PYTHONPATH": os.pathsep.join([str(Path(__file__).resolve(
 
 def _mmocap(*args, cwd=None):
     return subprocess.run([sys.executable, "-m", "mmocap", *args], capture_output=True, text=True, cwd=cwd, timeout=120,
-                          env=_ENV)  # fmt: skip
+                          env=_ENV)
 
 
 def test_help_lists_the_commands_without_importing_numba_or_cma():
@@ -64,7 +64,7 @@ def _mmocap_limited(file_size: int, *args, cwd):
         resource.setrlimit(resource.RLIMIT_FSIZE, (file_size, resource.getrlimit(resource.RLIMIT_FSIZE)[1]))
 
     return subprocess.run([sys.executable, "-m", "mmocap", *args], capture_output=True, text=True, cwd=cwd,
-                          timeout=120, preexec_fn=limit, env=_ENV)  # fmt: skip
+                          timeout=120, preexec_fn=limit, env=_ENV)
 
 
 def _one_error_line(result) -> str:
@@ -91,7 +91,7 @@ def test_python_dash_m_mmocap_is_the_command_line():
 @pytest.mark.parametrize("target, files", [
     ("out.yml", ["out.yml"]), ("out.toml", ["out.toml"]), ("em", ["em/intri.yml", "em/extri.yml"]),
     ("cal", ["cal/C1.cal"]),
-])  # fmt: skip
+])
 def test_calib_convert_on_a_full_disk_is_one_line_and_writes_nothing(tmp_path, target, files):
     source = _rig_file(tmp_path)
     to = {"em": ["--to", "easymocap"], "cal": ["--to", "humaneva"]}.get(target, [])
@@ -119,7 +119,7 @@ def test_calib_convert_keeps_the_sequence_camera_order(tmp_path):
     ["bench", "-s", "numpy", "--json", "notes.txt/bench.json"],
     ["synth", "S1_Walking", "--short", "--root", "notes.txt/data"],
     ["track", "--set", "sequence.root=notes.txt/data", "--out", "run"],
-])  # fmt: skip
+])
 def test_a_path_below_a_regular_file_is_one_line(tmp_path, args):
     _rig_file(tmp_path)
     (tmp_path / "notes.txt").write_text("mine\n")
@@ -167,7 +167,7 @@ def test_ctrl_c_prints_one_line_and_exits_130(tmp_path):
     os.mkfifo(fifo)  # reading it blocks until a writer comes: a command waiting mid-run
     process = subprocess.Popen([sys.executable, "-m", "mmocap", "calib", "convert", str(fifo), "out.yml"],
                                cwd=tmp_path, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=_ENV,
-                               preexec_fn=default_sigint)  # fmt: skip
+                               preexec_fn=default_sigint)
     try:
         _wait_for_fifo_open(process.pid)
         process.send_signal(signal.SIGINT)
@@ -229,7 +229,7 @@ def tiny_root(tmp_path_factory):
     ("4,8", "'4': frames must lie within the usable frames 6..10"),
     ("7,x", "expected frame numbers such as 6,10,20 or 6-100, got '7,x'"),
     (",", "give at least one frame, e.g. 6-10"),
-])  # fmt: skip
+])
 def test_masks_frames_are_checked_before_anything_is_built(tiny_root, tmp_path, frames, message):
     from typer.testing import CliRunner
 
@@ -251,7 +251,7 @@ def test_masks_frames_take_ranges_lists_and_spaces(tiny_root, tmp_path):
 
     out = tmp_path / "masks"
     args = ["masks", str(tiny_root), "S1", "Walking", "--frames", "9 - 10, 6", "--out", str(out), "--cameras", "C1",
-            "--set", "output.mask_cache=false"]  # fmt: skip
+            "--set", "output.mask_cache=false"]
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
     assert sorted(p.name for p in out.iterdir()) == [f"Walking_1_(C1)_{f:05d}.png" for f in (6, 9, 10)]
@@ -267,7 +267,7 @@ def test_bench_vertices_must_be_positive(vertices):
     result = CliRunner().invoke(app, ["bench", "--vertices", vertices, "-s", "numpy"])
     assert isinstance(result.exception, MmocapError), result.output
     assert str(result.exception) == (f"--vertices: must be a positive vertex count (500..200000) or a preset (27k, 20k, 13k), "
-                                     f"got {vertices}")  # fmt: skip
+                                     f"got {vertices}")
 
 
 @pytest.mark.parametrize("item", ["tracker.sigma_translation=.inf", "tracker.pso.c1=.inf", "tracker.evaluations=true"])
@@ -283,7 +283,7 @@ def test_a_value_that_is_no_number_stops_track_before_the_run_folder_exists(tmp_
     ("tracker: {seed: 1}\n".encode("utf-16"), "is UTF-16 text; save it as UTF-8"),
     (b"tracker: {seed: 1}\ntracker: {seed: 2}\n", "not valid YAML: line 2, column 1: the key 'tracker' is given twice"),
     (b"output: {folder: 2024-01-01}\n", "output.folder: was read as a date (2024-01-01); quote it ('2024-01-01')"),
-])  # fmt: skip
+])
 def test_a_config_file_the_user_did_not_mean_is_one_line_and_runs_nothing(tmp_path, text, message):
     config = tmp_path / "config.yaml"
     config.write_bytes(text)

@@ -23,10 +23,10 @@ def _fake_sweep(tmp_path: Path, missing: tuple[str, str, int] | None = None) -> 
             folder = f"runs/{sequence}__s{seed}__arm-{arm}"
             status = "failed" if missing == (arm, sequence, seed) else "complete"
             rows.append({"sequence": sequence, "seed": seed, "arm": arm, "mean_error_mm": error, "status": status,
-                         "run_folder": folder})  # fmt: skip
+                         "run_folder": folder})
             (tmp_path / folder).mkdir(parents=True)
             summary = {"fitness_ms_per_frame": 300.0, "optimizer_ms_per_frame": optimizer_ms, "other_ms_per_frame": 5.0,
-                       "frame_ms_per_frame": 300.0 + optimizer_ms + 5.0}  # fmt: skip
+                       "frame_ms_per_frame": 300.0 + optimizer_ms + 5.0}
             (tmp_path / folder / "run.json").write_text(json.dumps({"summary": summary}))
     pd.DataFrame(rows).to_csv(tmp_path / "runs.csv", index=False)
     return tmp_path
@@ -51,7 +51,7 @@ def test_two_arms_get_the_sign_test_over_their_paired_runs(tmp_path):
     table = compare_arms.load_arm_runs(_fake_sweep(tmp_path))
     _, test = compare_arms.accuracy_table(table[table["arm"] != "diagonal"], "full")
     assert test == ("Sign test of lean against full over the paired runs (Friedman's needs 3 arms): "
-                    "better in 4, worse in 0, two-sided p = 0.12")  # fmt: skip
+                    "better in 4, worse in 0, two-sided p = 0.12")
 
 
 def test_the_time_table_gives_each_arms_share_of_the_frame(tmp_path):

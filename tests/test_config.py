@@ -157,7 +157,7 @@ def _number_fields(model, prefix=""):
 
     for name, field in model.model_fields.items():
         members = typing.get_args(field.annotation) if typing.get_origin(field.annotation) in (typing.Union, UnionType) else (
-            field.annotation,)  # fmt: skip
+            field.annotation,)
         for member in members:
             if isinstance(member, type) and issubclass(member, BaseModel):
                 yield from _number_fields(member, f"{prefix}{name}.")
@@ -265,7 +265,7 @@ def test_an_error_that_a_set_brought_about_blames_the_set(tmp_path):
         load_track_config(config, ["tracker.seed=3", "tracker.population=40"])
     config.write_text("tracker: {evaluations: 20, search: flat}\n")
     with pytest.raises(MmocapError, match=r"^--set tracker.search=hierarchical: tracker.evaluations: must be at least the "
-                       "population of every stage"):  # fmt: skip
+                       "population of every stage"):
         load_track_config(config, ["tracker.search=hierarchical"])
     # an error the file makes alone stays the file's, whatever else is set
     config.write_text("tracker: {evaluations: 10, search: flat}\n")

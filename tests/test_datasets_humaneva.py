@@ -24,7 +24,7 @@ def write_avi(path: Path, n_frames: int, color: bool, size=(W, H), seed: int = 0
     path.parent.mkdir(parents=True, exist_ok=True)
     rng = np.random.default_rng(seed)
     frames = [rng.integers(0, 256, (size[1], size[0], 3) if color else (size[1], size[0]), dtype=np.uint8)
-              for _ in range(n_frames)]  # fmt: skip
+              for _ in range(n_frames)]
     writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*"MPNG"), 60.0, size, color)
     for frame in frames:
         writer.write(frame)
@@ -52,7 +52,7 @@ def joint_track(n_samples: int) -> np.ndarray:
 
 
 def make_sequence(root: Path, cameras=("C1", "BW1"), n_frames: int = 12, ofs=(1, 3, 2.0), n_mocap: int = 40,
-                  background_frames: int = 12, markers: np.ndarray | None = None) -> Path:  # fmt: skip
+                  background_frames: int = 12, markers: np.ndarray | None = None) -> Path:
     """A tiny S1 Walking_1 in the HumanEva-I layout with directly stored joints."""
     subject = root / "S1"
     rig = {cam.name: cam for cam in humaneva_like_rig(width=W, height=H)}
@@ -137,7 +137,7 @@ def _standing_virtual_markers() -> tuple[list[str], np.ndarray, dict[str, np.nda
         "LFE": (100, 0, 550), "LTI": (100, 0, 100), "RFE": (-100, 0, 550), "RTI": (-100, 0, 100),
         "LCL": (200, 0, 1450), "LHU": (200, 0, 1150), "LRA": (200, 0, 900),
         "RCL": (-200, 0, 1450), "RHU": (-200, 0, 1150), "RRA": (-200, 0, 900),
-    }  # fmt: skip
+    }
     labels, points = [], []
     for segment, o in origins.items():
         o = np.array(o, float)
@@ -160,7 +160,7 @@ def _standing_virtual_markers() -> tuple[list[str], np.ndarray, dict[str, np.nda
         "rshoulder": o["RCL"], "relbow": o["RHU"], "rwrist": o["RRA"],
         "lhip": o["LFE"] + [0, 0, 400], "lknee": o["LFE"], "lankle": o["LTI"],
         "rhip": o["RFE"] + [0, 0, 400], "rknee": o["RFE"], "rankle": o["RTI"],
-    }  # fmt: skip
+    }
     return labels, np.array(points), expected
 
 
@@ -359,7 +359,7 @@ SWING = {  # a0, w (radians, radians per sample), C
     "LTI": (-0.5, 0.22, _ry(0.1)), "RTI": (-0.9, -0.2, _ry(-0.05)),
     "LHU": (0.4, -0.15, _ry(-0.35)), "RHU": (-0.3, 0.12, _ry(0.3)),
     "LRA": (1.2, -0.1, _ry(-0.2)), "RRA": (1.4, 0.08, _ry(0.25)),
-}  # fmt: skip
+}
 LENGTH = {"FE": 430.0, "TI": 410.0, "HU": 290.0, "RA": 250.0}
 CLAVICLE_OFF_AXIS = 15.0  # LCLO sits 15 mm off the humerus' axis (along its y)
 

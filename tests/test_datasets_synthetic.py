@@ -71,7 +71,7 @@ def _tiny(root: Path, seed: int) -> Path:
 
 def _file_bytes(folder: Path) -> dict[str, bytes]:
     return {str(p.relative_to(folder)): p.read_bytes() for p in sorted(folder.rglob("*"))
-            if p.is_file() and not p.name.endswith(".complete.json")}  # fmt: skip
+            if p.is_file() and not p.name.endswith(".complete.json")}
 
 
 def test_same_seed_gives_the_same_bytes(tmp_path):
@@ -144,7 +144,7 @@ def test_the_generator_reports_its_start_before_the_first_frame(tmp_path):
         calls.append((frames, sorted(p.name for p in tmp_path.rglob("*.avi"))))
 
     synthetic.generate_sequence(tmp_path, "S1", "Walking", 1, n_frames=10, seed=0, cameras=["BW4"], image_scale=0.25,
-                                progress=progress)  # fmt: skip
+                                progress=progress)
     assert calls[0] == (0, [])  # announced before any video was written
     assert sum(frames for frames, _ in calls) == 10
 

@@ -382,7 +382,7 @@ def test_a_run_whose_synthetic_sequence_is_gone_says_how_to_make_it(tmp_path):
     write_run_folder(folder, with_config=False)
     config = TrackConfig.model_validate(
         {"sequence": {"short": True, "root": str(tmp_path / "gone")}, "body": {"vertices": N_VERTICES},
-         "output": {"folder": str(folder)}}  # fmt: skip
+         "output": {"folder": str(folder)}}
     )
     (folder / "run.json").write_text(json.dumps({"format": 1, "status": "complete", "config": config_to_dict(config)}))
     with pytest.raises(MmocapError, match=rf"mmocap synth S1_Walking --root {tmp_path / 'gone'} --short"):

@@ -223,7 +223,7 @@ def test_counts_equal_the_reference_for_empty_and_full_masks(name, fill):
 BORDERS = {
     "left": (0, None), "right": ("W", None), "top": (None, 0), "bottom": (None, "H"),
     "top-left": (0, 0), "bottom-right": ("W", "H"), "top-right": ("W", 0), "bottom-left": (0, "H"),
-}  # fmt: skip
+}
 
 
 @pytest.mark.parametrize("zoom_factor", [0.5, 1.0, 2.5])
@@ -245,7 +245,7 @@ def test_counts_equal_the_reference_with_the_body_across_each_image_border(name,
         target_col = width - 1 if target_col == "W" else target_col
         target_row = height - 1 if target_row == "H" else target_row
         shifts.append((0.0 if target_col is None else target_col - (cols.min() + cols.max()) / 2,
-                       0.0 if target_row is None else target_row - (rows.min() + rows.max()) / 2))  # fmt: skip
+                       0.0 if target_row is None else target_row - (rows.min() + rows.max()) / 2))
     shifted = shift(cameras, shifts)
     drawn = silhouettes(body, shifted, poses)
     # Masks: the first pose's silhouette with 5 % of the pixels flipped.

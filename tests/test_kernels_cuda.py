@@ -264,7 +264,7 @@ def test_a_gpu_that_cannot_run_the_kernel_fails_when_the_evaluator_is_built(monk
     message = str(caught.value)
     assert message.startswith("cuda: GPU 0 (") and "\n" not in message
     assert message.endswith("cannot run the kernel: the CUDA toolkit is newer than the NVIDIA driver "
-                            "(update the driver, or install an older toolkit)")  # fmt: skip
+                            "(update the driver, or install an older toolkit)")
 
 
 @device

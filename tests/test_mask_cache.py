@@ -35,7 +35,7 @@ def small_chunks(monkeypatch):
 def _config(root, cache, *extra):
     return load_track_config(None, ["sequence.source=humaneva", f"sequence.root={root}", "sequence.subject=S1",
                                     "sequence.action=Gestures", "sequence.trial=2", "background.background_frames=20",
-                                    f"output.mask_cache_folder={cache}", *extra])  # fmt: skip
+                                    f"output.mask_cache_folder={cache}", *extra])
 
 
 def _sequence(root):
@@ -149,7 +149,7 @@ def test_the_key_follows_the_settings_and_the_videos(root, tmp_path):
     overrides = _config(root, tmp_path, "background.per_camera={C2: {cd: 9.0}}").background
     assert plain != mask_cache.camera_key(sequence, 0, overrides)
     assert mask_cache.camera_key(sequence, 1, _config(root, tmp_path).background) == mask_cache.camera_key(
-        sequence, 1, overrides)  # another camera's overrides do not matter  # fmt: skip
+        sequence, 1, overrides)  # another camera's overrides do not matter
 
 
 def test_an_unwritable_cache_folder_leaves_the_masks_right_with_one_note(root, tmp_path):
@@ -192,9 +192,9 @@ def test_track_with_and_without_the_cache_writes_the_same_poses(root, tmp_path):
     cached = run_track(_config(root, tmp_path / "cache", *track, f"output.folder={tmp_path / 'a'}"), progress=False)
     assert _chunk_files(tmp_path / "cache")
     plain = run_track(_config(root, tmp_path / "cache", *track, "output.mask_cache=false",
-                              f"output.folder={tmp_path / 'b'}"), progress=False)  # fmt: skip
+                              f"output.folder={tmp_path / 'b'}"), progress=False)
     pd.testing.assert_frame_equal(pd.read_csv(cached.folder / "poses.csv").drop(columns=["eval_ms", "frame_ms"]),
-                                  pd.read_csv(plain.folder / "poses.csv").drop(columns=["eval_ms", "frame_ms"]))  # fmt: skip
+                                  pd.read_csv(plain.folder / "poses.csv").drop(columns=["eval_ms", "frame_ms"]))
 
 
 def test_mmocap_masks_writes_what_the_tracker_sees_with_the_config(root, tmp_path):
@@ -204,7 +204,7 @@ def test_mmocap_masks_writes_what_the_tracker_sees_with_the_config(root, tmp_pat
 
     out = tmp_path / "out"
     args = ["masks", str(root), "S1", "Gestures", "2", "--out", str(out), "--frames", "7", "--cameras", "BW4",
-            "--set", "background.erode=2", "--set", "background.background_frames=20"]  # fmt: skip
+            "--set", "background.erode=2", "--set", "background.background_frames=20"]
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
     import cv2

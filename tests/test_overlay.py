@@ -153,7 +153,7 @@ def test_the_slowest_and_fastest_frame_rates_read_back(run, tmp_path):
     for fps in overlay.FPS_RANGE:
         for container in overlay.CONTAINERS:
             (path,) = overlay.render_run(folder, tmp_path / f"{fps}", cameras=["C1"], container=container, fps=fps,
-                                         sequence=sequence, body=body)  # fmt: skip
+                                         sequence=sequence, body=body)
             capture = cv2.VideoCapture(str(path))
             assert capture.get(cv2.CAP_PROP_FPS) == pytest.approx(fps, rel=1e-3)
             assert int(capture.get(cv2.CAP_PROP_FRAME_COUNT)) == len(frames)

@@ -45,14 +45,14 @@ def test_the_published_page_shows_what_the_runs_hold(published):
     details = paper_tables.rebuild_runs(PUBLISHED)[1]
     resumed = details[details["resumed_from"] > 0]
     assert sorted(resumed["run"]) == ["S1_Gestures__ev500__v27393__s1__threads-simd__arm-flat-cmaes",
-                                      "S1_Walking__ev5000__v13695__s1__threads-simd__arm-flat-cmaes"]  # fmt: skip
+                                      "S1_Walking__ev5000__v13695__s1__threads-simd__arm-flat-cmaes"]
     # The resumed run's Table 1 cell over all frames: its 60 poses.csv rows instead of its run.json.
     cell = details[(details["arm"] == "flat-cmaes") & (details["vertices"] == 13695) & (details["evaluations"] == 5000)]
     walk = PUBLISHED / "runs" / "S1_Walking__ev5000__v13695__s1__threads-simd__arm-flat-cmaes"
     all_frames = pd.read_csv(walk / "poses.csv")["frame_ms"]
     assert len(all_frames) == 60
     mean = (cell["frame"].sum() - json.loads((walk / "run.json").read_text())["summary"]["frame_ms_per_frame"]
-            + all_frames.mean()) / len(cell)  # fmt: skip
+            + all_frames.mean()) / len(cell)
     assert f"is 943 ms above and {mean:.0f} over all frames" in values["resumed"] and f"{mean:.0f}" == "966"
     # The masks' time per frame, from every run.json: 0.9-1.3 ms over the configurations.
     masks = [json.loads(p.read_text())["summary"]["masks_ms_per_frame"] for p in (PUBLISHED / "runs").glob("*/run.json")]
@@ -144,5 +144,5 @@ def test_a_folder_without_runs_is_one_line(tmp_path, capsys):
     shutil.copy(PUBLISHED / "paper_numbers.yaml", tmp_path)
     assert paper_tables.main(["--sweep", str(tmp_path), "--page", str(tmp_path / "paper.md"), "--check"]) == 2
     assert capsys.readouterr().err.strip() == (f"error: {tmp_path / 'runs.csv'}: no such file (run mmocap sweep "
-                                               "configs/sweep_paper.yaml first)")  # fmt: skip
+                                               "configs/sweep_paper.yaml first)")
     assert not (tmp_path / "paper.md").exists()

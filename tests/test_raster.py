@@ -103,7 +103,7 @@ def test_room_seen_from_above_is_floor_at_the_right_depth():
     color, depth, kind = np.empty(shape + (3,), np.float32), np.empty(shape), np.empty(shape, np.uint8)
     palette = np.full((11, 3), 100.0)
     raster.raycast_room(camera.center, raster.undistorted_rays(camera), camera.R[2], np.array([3.0, 3.0, 3.0]),
-                        np.zeros((0, 7)), palette, np.array([0, 0, 1.0]), 0.5, 0, color, depth, kind)  # fmt: skip
+                        np.zeros((0, 7)), palette, np.array([0, 0, 1.0]), 0.5, 0, color, depth, kind)
     assert np.all(kind == raster.FLOOR)
     np.testing.assert_allclose(depth, 2.5, rtol=1e-9)  # camera depth of a plane facing the camera
     assert np.all(color > 0) and np.all(np.isfinite(color))
@@ -118,7 +118,7 @@ def test_furniture_box_occludes_the_wall_behind_it():
     color, depth, kind = np.empty(shape + (3,), np.float32), np.empty(shape), np.empty(shape, np.uint8)
     boxes = np.array([[3.0, -0.5, 0.0, 3.5, 0.5, 2.0, 7]])
     raster.raycast_room(camera.center, raster.undistorted_rays(camera), camera.R[2], np.array([5.0, 5.0, 3.0]),
-                        boxes, np.full((11, 3), 100.0), np.array([0, 0, 1.0]), 0.5, 0, color, depth, kind)  # fmt: skip
+                        boxes, np.full((11, 3), 100.0), np.array([0, 0, 1.0]), 0.5, 0, color, depth, kind)
     assert kind[11, 15] == raster.BOX
     assert depth[11, 15] == pytest.approx(3.0, rel=1e-6)
     assert raster.WALL in kind and raster.FLOOR in kind

@@ -18,7 +18,7 @@ def _runs_frame(status_failed: bool = True) -> pd.DataFrame:
                     "sequence": sequence, "vertices": 13695, "evaluations": evaluations, "strategy": "threads-simd",
                     "seed": seed, "frames": 10, "mean_error_mm": error + s + seed, "eval_ms_per_frame": 0.9 * frame_ms,
                     "frame_ms_per_frame": frame_ms, "fps": 1000 / frame_ms, "status": "complete", "run_folder": "",
-                })  # fmt: skip
+                })
     if status_failed:
         rows.append({**rows[0], "seed": 2, "mean_error_mm": "", "frame_ms_per_frame": "", "status": "failed"})
     return _check_invariants(pd.DataFrame(rows))
@@ -92,7 +92,7 @@ def test_several_strategies_are_separate_configurations_and_time_columns(tmp_pat
     fast = _check_invariants(frame.assign(
         strategy="cuda", frame_ms_per_frame=frame["frame_ms_per_frame"] / 10, eval_ms_per_frame=frame["eval_ms_per_frame"] / 10,
         fps=frame["fps"] * 10,
-    ))  # fmt: skip
+    ))
     pd.concat([frame, fast]).to_csv(tmp_path / "runs.csv", index=False)
     text = write_report(tmp_path).read_text()
     assert "| sequence | ev500 v13695 threads-simd | ev500 v13695 cuda | ev1500 v13695 threads-simd |" in text
@@ -109,7 +109,7 @@ def test_report_figures_show_the_fps_the_front_and_the_recommendation(tmp_path, 
     figures = {}
     save = report_figures.save_figure
     monkeypatch.setattr(report_figures, "save_figure", lambda figure, path: (figures.__setitem__(path.name, figure),
-                                                                             save(figure, path)))  # fmt: skip
+                                                                             save(figure, path)))
     _runs_frame().to_csv(tmp_path / "runs.csv", index=False)
     write_report(tmp_path / "runs.csv")
     # Fig. 3: one curve, FPS = 1000 / mean frame time (0.2 ms per evaluation + 0.5 ms).

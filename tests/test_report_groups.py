@@ -37,7 +37,7 @@ def _paper_grid_frame() -> pd.DataFrame:
                             "mean_error_mm": errors[e][v] + s + (seed - 1), "eval_ms_per_frame": 0.8 * frame_ms,
                             "frame_ms_per_frame": frame_ms, "fps": 1000 / frame_ms, "status": "complete",
                             "tracker.search": search, "run_folder": "", "message": "",
-                        })  # fmt: skip
+                        })
     return _check_invariants(pd.DataFrame(rows))
 
 
@@ -55,7 +55,7 @@ def test_the_paper_grid_is_reported_per_search_with_twelve_configurations_each(t
         assert list(table.columns) == order and len(table) == 6 + 2  # sequences, average, rank
         # average over sequences: the table's figure plus the mean sequence offset, 2.5 mm
         expected = [errors[PAPER_EVALUATIONS.index(e)][PAPER_VERTICES.index(v)] + 2.5 for v in PAPER_VERTICES
-                    for e in PAPER_EVALUATIONS]  # fmt: skip
+                    for e in PAPER_EVALUATIONS]
         np.testing.assert_allclose(table.loc["average"], expected)
         # every sequence orders the 12 configurations alike: rank = place in the sorted errors
         ranks = pd.Series(expected, index=order).rank()
@@ -108,7 +108,7 @@ def test_the_paper_grid_figures_show_each_search_alone(tmp_path, monkeypatch):
     save = report_figures.save_figure
     monkeypatch.setattr(report_figures, "save_figure",
                         lambda figure, path: (figures.__setitem__(f"{path.parent.name}/{path.name}", figure),
-                                              save(figure, path)))  # fmt: skip
+                                              save(figure, path)))
     _paper_grid_frame().to_csv(tmp_path / "runs.csv", index=False)
     write_report(tmp_path / "runs.csv")
     for search, factor in (("flat", 1.0), ("hierarchical", 0.6)):
@@ -184,5 +184,5 @@ def test_two_group_columns_that_join_into_one_folder_are_refused(tmp_path):
     both = pd.concat([frame.assign(**first), frame.assign(**second)], ignore_index=True)
     both.to_csv(tmp_path / "runs.csv", index=False)
     with pytest.raises(MmocapError, match=r"'a__b / c' \(line 2\) and 'a / b__c' \(line 218\) would both be report folder "
-                                          r"'a__b__c'"):  # fmt: skip
+                                          r"'a__b__c'"):
         write_report(tmp_path)

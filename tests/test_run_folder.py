@@ -168,7 +168,7 @@ def test_a_second_sweep_on_a_held_folder_is_one_line_and_exit_2(tmp_path):
     with _holder(out) as holder:
         started = time.monotonic()
         result = subprocess.run([sys.executable, "-m", "mmocap", "sweep", str(sweep_file), "-q"], capture_output=True,
-                                text=True, timeout=120)  # fmt: skip
+                                text=True, timeout=120)
     assert result.returncode == 2, result.stderr
     assert result.stderr.strip() == f"error: {out}: is being written by process {holder.pid} (one track or sweep per folder); " \
         "wait for it to end or stop it"

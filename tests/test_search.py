@@ -99,7 +99,7 @@ def test_cmaes_implementation_numpy_builds_the_lean_sep_cmaes_loop(search, activ
     from mmocap.search.sep_cmaes import SepCmaEs
 
     config = load_track_config(None, [f"tracker.search={search}", "tracker.optimizer=cmaes",
-                                      "tracker.cmaes.covariance=diagonal", "tracker.cmaes.implementation=numpy"])  # fmt: skip
+                                      "tracker.cmaes.covariance=diagonal", "tracker.cmaes.implementation=numpy"])
     built = make_search(config.tracker, _Evaluator(), LIMITS.lower, LIMITS.upper, MASK).optimizer
     assert isinstance(built, SepCmaEs) and built.active == active
 
@@ -178,7 +178,7 @@ def test_a_bad_option_on_the_command_line_is_one_line_and_exit_2(tmp_path):
 
     root = Path(__file__).resolve().parents[1]  # this checkout's mmocap
     result = subprocess.run([sys.executable, "-m", "mmocap", "track", "--set", "tracker.de.f=0", "--out", str(tmp_path / "run")],
-                            capture_output=True, text=True, timeout=120, cwd=root)  # fmt: skip
+                            capture_output=True, text=True, timeout=120, cwd=root)
     assert result.returncode == 2
     assert result.stderr.strip() == "error: --set tracker.de.f=0: tracker.de.f: Input should be greater than 0"
     assert not (tmp_path / "run").exists()
@@ -234,4 +234,4 @@ def test_the_report_keeps_each_optimizer_apart(tmp_path):
     assert load_runs(tmp_path / "out").configurations == [
         "ev100 v27393 tracker.optimizer=cmaes", "ev100 v27393 tracker.optimizer=apf",
         "ev200 v27393 tracker.optimizer=cmaes", "ev200 v27393 tracker.optimizer=apf",
-    ]  # fmt: skip
+    ]

@@ -103,10 +103,10 @@ def test_config_errors_name_the_key(overrides, message):
     (5000, 1500, 1500, 3499),  # the budget beyond the cap goes to the full-body stage
     (5000, None, 4999, 0),
     (3000, 1000, 1000, 1999),
-])  # fmt: skip
+])
 def test_the_hierarchy_spends_at_most_its_cap_and_the_rest_refines_the_whole_body(evaluations, cap, hierarchy, refinement):
     stages = plan_stages(SIX_STEP, evaluations, MASK, refine_population=20, stage_population=20,
-                         hierarchy_evaluations=cap)  # fmt: skip
+                         hierarchy_evaluations=cap)
     assert sum(s.evaluations for s in stages[:6]) == hierarchy
     assert sum(s.evaluations for s in stages[6:]) == refinement
     if refinement:
@@ -165,7 +165,7 @@ def test_hierarchical_search_on_a_real_evaluator_renders_sub_trees_with_full_ren
     evaluator = make_evaluator(strategy, body, cameras)
     evaluator.set_masks(masks)
     config = load_track_config(None, ["tracker.search=hierarchical", "tracker.hierarchy=12-step", "tracker.evaluations=200",
-                                      "tracker.refine=0.1", "tracker.stage_population=null"])  # fmt: skip
+                                      "tracker.refine=0.1", "tracker.stage_population=null"])
     limits = skeleton.load_joint_limits()
     search = make_search(config.tracker, evaluator, limits.lower, limits.upper, MASK)
     result = search.optimize(limits.clip(poses[0]), seed=1)

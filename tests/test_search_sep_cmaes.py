@@ -49,7 +49,7 @@ def test_sep_cmaes_sends_pycmas_candidates(dimension, population, evaluations, a
     pycmas: list[np.ndarray] = []
     lean = run_stage(SepCmaEs(active=active), _stage(ours, dimension, population, evaluations, steps), np.random.default_rng(5))
     stock = run_stage(CmaEs({"CMA_diagonal": True, "CMA_active": active}),
-                      _stage(pycmas, dimension, population, evaluations, steps), np.random.default_rng(5))  # fmt: skip
+                      _stage(pycmas, dimension, population, evaluations, steps), np.random.default_rng(5))
     assert len(ours) == len(pycmas) == -(-evaluations // population)
     for generation, (a, b) in enumerate(zip(ours, pycmas, strict=True)):
         np.testing.assert_array_equal(a, b, err_msg=f"generation {generation}")

@@ -124,7 +124,7 @@ def test_the_first_generation_spreads_each_parameter_by_its_own_step_size(name):
     fitness, calls = counting(np.ones(51))
     population = 400
     run_stage(optimizer(name), StageProblem(fitness, start, MASK, -wide, wide, sigma, 2 * population, population),
-              np.random.default_rng(5))  # fmt: skip
+              np.random.default_rng(5))
     first = calls[0]
     assert first.shape == (population, 51)
     if name in ("pso", "de", "apf"):  # the start itself first, so that a stage never ends worse than it began
@@ -182,7 +182,7 @@ def test_candidates_outside_the_bounds_are_evaluated_on_them_and_told_a_penalty(
         return poses[:, 0] * 10.0
 
     problem = StageProblem(fitness, np.zeros(2), np.array([True, False]), np.array([-1.0, -1.0]), np.array([1.0, 1.0]),
-                           np.full(2, 0.1), 3, 3)  # fmt: skip
+                           np.full(2, 0.1), 3, 3)
     space = Subspace(problem)
     values = space.evaluate(np.array([[0.5], [1.5], [-3.0]]))
     np.testing.assert_array_equal(calls[0], [[0.5, 0.0], [1.0, 0.0], [-1.0, 0.0]])

@@ -133,7 +133,7 @@ def test_plan_counts_the_runs_left_and_their_cost_and_writes_nothing(tmp_path):
 
     base = {"sequence": {"first_frame": 6, "last_frame": 9}}
     run_sweep(load_sweep(write_sweep(tmp_path, {"tracker.seed": [0], "tracker.evaluations": [100, 1000]}, base=base)),
-              progress=False, runner=fake_runner, prepare=None)  # fmt: skip
+              progress=False, runner=fake_runner, prepare=None)
     grown = write_sweep(tmp_path, {"tracker.seed": [0, 1], "tracker.evaluations": [100, 1000]}, base=base)
     before = {p: p.read_bytes() for p in (tmp_path / "out").rglob("*") if p.is_file()}
     result = CliRunner().invoke(app, ["sweep", str(grown), "--plan"])
@@ -163,10 +163,10 @@ def test_arms_set_several_keys_at_once_and_are_reported_apart(tmp_path):
 
     arms = {"paper": {"tracker.optimizer": "cmaes", "tracker.search": "flat"}, "ours": {}}
     path = write_sweep(tmp_path, {"tracker.evaluations": [100, 200], "arm": ["paper", "ours"]},
-                       base={"tracker": {"optimizer": "pso"}}, arms=arms)  # fmt: skip
+                       base={"tracker": {"optimizer": "pso"}}, arms=arms)
     spec = load_sweep(path)
     assert [run.name for run in spec.runs][:2] == ["S1_Walking__ev100__v27393__s0__threads-simd__arm-paper",
-                                                   "S1_Walking__ev100__v27393__s0__threads-simd__arm-ours"]  # fmt: skip
+                                                   "S1_Walking__ev100__v27393__s0__threads-simd__arm-ours"]
     paper, ours = spec.runs[0].config.tracker, spec.runs[1].config.tracker
     assert (paper.optimizer, paper.search, ours.optimizer) == ("cmaes", "flat", "pso")
     assert ours.search == TrackerConfig().search  # an empty arm is the base as it is
@@ -178,7 +178,7 @@ def test_arms_set_several_keys_at_once_and_are_reported_apart(tmp_path):
     # What an arm sets is not the base's: changing an arm changes its runs, not the sweep.
     arms["paper"]["tracker.optimizer"] = "de"
     again = write_sweep(tmp_path, {"tracker.evaluations": [100, 200], "arm": ["paper", "ours"]},
-                        base={"tracker": {"optimizer": "pso"}}, arms=arms, name="again.yaml")  # fmt: skip
+                        base={"tracker": {"optimizer": "pso"}}, arms=arms, name="again.yaml")
     assert run_sweep(load_sweep(again), progress=False, runner=fake_runner, prepare=None).skipped == 2
 
 
@@ -295,7 +295,7 @@ def test_tiny_sweep_killed_and_resumed_equals_one_on_a_dask_cluster(tmp_path, mo
     (tmp_path / "b").mkdir()
     uninterrupted = load_sweep(write_sweep(tmp_path / "b", TINY_GRID, base))
     with LocalCluster(n_workers=1, threads_per_worker=1, processes=False, dashboard_address=":0",
-                      local_directory=str(tmp_path / "dask")) as cluster:  # fmt: skip
+                      local_directory=str(tmp_path / "dask")) as cluster:
         on_dask = run_sweep(uninterrupted, scheduler=cluster.scheduler_address, progress=False)
     assert on_dask.failed == 0
     expected = _without_timing(uninterrupted.folder / "runs.csv")
@@ -345,7 +345,7 @@ def test_killing_a_sweep_with_workers_stops_them(tmp_path, tiny_humaneva, signal
     base = {
         "sequence": {"source": "humaneva", "root": str(tiny_humaneva), "subject": "S1", "action": "Walking"},
         "body": {"vertices": 2000}, "tracker": {"evaluations": 20000}, "background": {"background_frames": 20},
-    }  # fmt: skip
+    }
     path = write_sweep(tmp_path, {"tracker.seed": [0, 1]}, base=base)
     command = [sys.executable, "-m", "mmocap", "sweep", str(path), "--workers", "2", "-q"]
     with subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, preexec_fn=default_sigint) as sweep:
@@ -386,7 +386,7 @@ def test_a_sweep_folder_from_before_a_config_key_existed_resumes_while_the_key_i
     _forget_in_record(tmp_path / "out", "hierarchy_evaluations")
     assert run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None).skipped == 1
     changed = write_sweep(tmp_path, {"tracker.seed": [0]}, base={"tracker": dict(hierarchical, hierarchy_evaluations=1000)},
-                          name="cap.yaml")  # fmt: skip
+                          name="cap.yaml")
     with pytest.raises(MmocapError, match="different base config"):
         run_sweep(load_sweep(changed), progress=False, runner=fake_runner, prepare=None)
 
@@ -460,7 +460,7 @@ def test_a_truncated_sweep_json_names_the_recovery_that_works(tmp_path):
     record = tmp_path / "out" / "sweep.json"
     record.write_text(record.read_text()[:40])  # cut short
     with pytest.raises(MmocapError, match=r"sweep.json: unreadable \(.*\); delete it and run the same command again \(the "
-                       r"finished runs are kept"):  # fmt: skip
+                       r"finished runs are kept"):
         run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
     record.unlink()  # the advice: the runs are found again, none is run twice
     assert run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None).skipped == 2
@@ -502,7 +502,7 @@ def test_a_dangling_link_or_a_loop_as_the_sweep_folder_is_named_for_what_it_is(t
     with pytest.raises(MmocapError, match=r"sweep.yaml: sequence.root: .*loop cannot be followed"):
         (tmp_path / "loop").symlink_to(tmp_path / "loop")
         load_sweep(write_sweep(tmp_path, {"tracker.seed": [0]}, base={"sequence": {"root": str(tmp_path / "loop")}}),
-                   output=tmp_path / "elsewhere")  # fmt: skip
+                   output=tmp_path / "elsewhere")
 
 
 # -- the size of a sweep ----------------------------------------------------------------------------------
@@ -515,7 +515,7 @@ def _big_sweep(tmp_path, monkeypatch, runs=4):
     monkeypatch.setattr(sweep_spec, "CONFIRM_RUNS", 2)
     real = sweep_module.run_sweep
     monkeypatch.setattr(sweep_module, "run_sweep", lambda spec, **options: real(spec, **dict(options, runner=fake_runner,
-                                                                                                 prepare=None)))  # fmt: skip
+                                                                                                 prepare=None)))
     return write_sweep(tmp_path, {"tracker.seed": list(range(runs))})
 
 
@@ -560,7 +560,7 @@ def test_a_big_sweep_at_a_terminal_asks(tmp_path, answer, code):
     checkout = str(Path(__file__).resolve().parents[1])
     env = {**os.environ, "PYTHONPATH": os.pathsep.join([checkout, os.environ.get("PYTHONPATH", "")])}
     with subprocess.Popen([sys.executable, "-c", program, str(Path(__file__).parent), str(path)], stdin=worker_side,
-                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env) as process:  # fmt: skip
+                          stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True, env=env) as process:
         os.close(worker_side)
         os.write(terminal, f"{answer}\n".encode())
         out, err = process.communicate(timeout=120)
@@ -584,7 +584,7 @@ def test_the_yes_option_tells_the_threshold():
 @pytest.mark.slow
 def test_changing_an_arm_reruns_that_arms_runs_only(tmp_path, short_sequence_root):
     base = {**TINY_BASE, "sequence": {**TINY_BASE["sequence"], "root": str(short_sequence_root.parent), "last_frame": 7},
-            "output": {"mask_cache_folder": str(tmp_path / "masks")}}  # fmt: skip
+            "output": {"mask_cache_folder": str(tmp_path / "masks")}}
     arms = {"still": {"tracker.prediction": 0.0}, "moving": {}}
     grid = {"tracker.evaluations": [50], "arm": ["still", "moving"]}
     first = run_sweep(load_sweep(write_sweep(tmp_path, grid, base, arms=arms)), progress=False)

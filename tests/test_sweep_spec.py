@@ -133,7 +133,7 @@ def test_a_huge_grid_is_counted_not_built(tmp_path):
     path = write_sweep(tmp_path, {"tracker.seed": list(range(1000)), "tracker.evaluations": list(range(100, 1100))})
     started = time.monotonic()
     with pytest.raises(MmocapError, match=r"sweep.yaml: grid: 1,000,000 runs \(tracker.seed 1000 x tracker.evaluations 1000\), "
-                       r"more than the 10,000 one sweep may hold; split it"):  # fmt: skip
+                       r"more than the 10,000 one sweep may hold; split it"):
         load_sweep(path)
     result = CliRunner().invoke(app, ["sweep", str(path), "--plan"])
     assert isinstance(result.exception, MmocapError) and "1,000,000 runs" in str(result.exception)
@@ -144,7 +144,7 @@ def test_a_huge_grid_is_counted_not_built(tmp_path):
     ("''", r"sweep.yaml: output: is empty; give a folder or file"),
     ("2024-01-01", r"sweep.yaml: output: was read as a date \(2024-01-01\); quote it"),
     ('"results/a\\nb"', r"sweep.yaml: output: holds a control character \('\\n'\)"),
-])  # fmt: skip
+])
 def test_an_output_that_is_no_folder_name_is_refused(tmp_path, output, message):
     path = tmp_path / "sweep.yaml"
     path.write_text(f"grid: {{tracker.seed: [0]}}\noutput: {output}\n")

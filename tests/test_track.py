@@ -26,7 +26,7 @@ def _config(root, out, *extra):
         "sequence.source=humaneva", f"sequence.root={root}", "sequence.subject=S1", "sequence.action=Walking",
         "body.vertices=2000", "tracker.evaluations=140", "tracker.population=14", "background.background_frames=20",
         f"output.folder={out}",
-    ]  # fmt: skip
+    ]
     return load_track_config(None, overrides + list(extra))
 
 
@@ -142,7 +142,7 @@ def test_other_optimizers_track_inside_the_joint_limits(sequence_root, tmp_path,
 
     folder = tmp_path / "run"
     summary = run_track(_config(sequence_root, folder, f"tracker.optimizer={optimizer}", f"tracker.search={search}",
-                                "sequence.last_frame=8"), progress=False)  # fmt: skip
+                                "sequence.last_frame=8"), progress=False)
     poses = pd.read_csv(folder / "poses.csv")
     values = poses[list(PARAM_NAMES)].to_numpy()
     limits = load_joint_limits()

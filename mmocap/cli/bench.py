@@ -54,7 +54,7 @@ def bench(
     if parts and not strategy:
         names = [name for name in names if name in STRATEGIES]  # the peer has no static part to hold
     result = run_bench(names, sizes, width=width, height=height, n_cameras=cameras, population=population,
-                       repeats=repeats, seed=seed, progress=lambda line: typer.echo(line, err=True), moving=parts)  # fmt: skip
+                       repeats=repeats, seed=seed, progress=lambda line: typer.echo(line, err=True), moving=parts)
     typer.echo(to_table(result))
     if json is not None:
         atomic.write_text(json, json_module.dumps(to_json(result), indent=2) + "\n")
@@ -69,7 +69,7 @@ def _vertex_count(text: str) -> int:
     whole = text.lstrip("+-").isdigit()
     if whole and int(text) <= 0:
         raise MmocapError(f"must be a positive vertex count ({MIN_VERTICES}..{MAX_VERTICES}) or a preset "
-                          f"({', '.join(VERTEX_PRESETS)}), got {text}", source="--vertices")  # fmt: skip
+                          f"({', '.join(VERTEX_PRESETS)}), got {text}", source="--vertices")
     try:
         return resolve_vertex_count(int(text) if whole else text)
     except MmocapError as error:

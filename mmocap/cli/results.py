@@ -65,7 +65,7 @@ def render(
     written = render_run(
         run, None if out is None else output_path(out, "--out"), frames=_int_list(frames, "--frames"), video=video,
         mosaic=mosaic, cameras=_name_list(cameras), container=format_, scale=scale, fps=fps, progress=not quiet,
-    )  # fmt: skip
+    )
     if not quiet:
         typer.echo("\n".join(str(path) for path in written))
 
@@ -146,5 +146,5 @@ def convert(
     from mmocap.calib import parse_size
 
     cameras, written = convert_calibration(source, output_path(target, "TARGET"), from_, to, units=units, out_units=out_units,
-                                           size=parse_size(size))  # fmt: skip
+                                           size=parse_size(size))
     typer.echo(f"{len(cameras)} camera(s) ({', '.join(cam.name for cam in cameras)}) -> {', '.join(map(str, written))}")

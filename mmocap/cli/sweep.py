@@ -97,7 +97,7 @@ def _confirm_size(spec, config: Path) -> None:
     question = f"{config}: {left:,} runs to run (more than {CONFIRM_RUNS:,})"
     if not sys.stdin.isatty():
         raise MmocapError(f"{left:,} runs to run, more than {CONFIRM_RUNS:,}: give --yes to run them (--plan shows them "
-                          "first)", source=config)  # fmt: skip
+                          "first)", source=config)
     if not typer.confirm(f"{question}. Run them?", default=False):
         typer.echo("nothing was run", err=True)
         raise typer.Exit(1)

@@ -101,5 +101,5 @@ def list_trials(root: str | Path) -> list[TrialListing]:
 def _missing(subject_dir: Path, trial: str, cameras) -> tuple[str, ...]:
     """The files :func:`mmocap.datasets.humaneva.open_sequence` needs for these cameras that are not there."""
     needed = [part for camera in cameras for part in (f"Calibration_Data/{camera}.cal", f"Background/Background_1_({camera}).avi",
-                                                      f"Sync_Data/{trial}_({camera}).ofs")]  # fmt: skip
+                                                      f"Sync_Data/{trial}_({camera}).ofs")]
     return tuple(part for part in needed if not (subject_dir / part).is_file())

@@ -202,10 +202,10 @@ REQUIRED_MARKERS = [
     "RASI", "LASI", "LPSI", "RELB", "STRN", "LTHI", "LWRA", "LELB", "T10", "RWRA", "RUPA", "RKNE", "RBAK", "LKNE", "CLAV",
     "RSHO", "LSHO", "C7", "RTIB", "LTIB", "LBHD", "RBHD", "RFHD", "LFHD", "LANK", "LHEE", "RANK", "LTOE", "RTOE", "RHEE",
     "LFIN", "RFRM|RFRA", "LFRM|LFRA", "RWRB", "RFIN", "LWRB", "RTHI", "LUPA", "RPSI",
-]  # fmt: skip
+]
 VIRTUAL_MARKERS = (
     "PELO", "TRXO", "HEDO", "LFEP", "LFEO", "LTIO", "RFEP", "RFEO", "RTIO", "LCLO", "LHUO", "LRAO", "RCLO", "RHUO", "RRAO",
-)  # fmt: skip
+)
 HEAD_LENGTH_MM = 316.103  # cur_frame.m's fixed head length
 
 
@@ -263,7 +263,7 @@ def _length(m_floor, m_ceil, a, b) -> float:
 
 
 def virtual_marker_joints(mocap: Mocap, positions: np.ndarray, mp: dict, static: Mocap | None,
-                          source: Path, mp_source: Path) -> tuple[np.ndarray, np.ndarray]:  # fmt: skip
+                          source: Path, mp_source: Path) -> tuple[np.ndarray, np.ndarray]:
     """The 15 HumanEva joints (F, 15, 3) mm and ``valid (F,)`` from Plug-in-Gait virtual markers.
 
     A transcription of ``cur_frame.m`` ('body_pose' mode) and ``error.m``'s joint list: the thorax
@@ -311,12 +311,12 @@ def virtual_marker_joints(mocap: Mocap, positions: np.ndarray, mp: dict, static:
             continue
         torso = _length(*ends, i["TRXO"], i["PELO"])
         pelvis = xf["pelvis"] @ np.array([[1, 0, 0, -50.0], [0, 1, 0, 0], [0, 0, 1, 0], [0, 0, 0, 1]]) @ _y_rotation(
-            np.arctan2(torso_radius / 2.0, torso))  # fmt: skip
+            np.arctan2(torso_radius / 2.0, torso))
         def point(xform, z):  # a point on a segment's axis, z millimetres from its origin
             return (xform @ np.array([0.0, 0.0, z, 1.0]))[:3]
 
         out = {"pelvis": point(pelvis, 0.0), "head": point(xf["head"], HEAD_LENGTH_MM),
-               "thorax": 0.5 * (point(pelvis, torso) + point(xf["head"], 0.0))}  # fmt: skip
+               "thorax": 0.5 * (point(pelvis, torso) + point(xf["head"], 0.0))}
         for s in "LR":
             upper = _length(*ends, i[s + "CLO"], i[s + "HUO"])
             lower = _length(*ends, i[s + "HUO"], i[s + "RAO"])

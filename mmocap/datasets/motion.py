@@ -157,7 +157,7 @@ def _leg_adduction(mesh: SkinnedMesh, side: str, half_step_width: float) -> floa
 
 
 def walking(mesh: SkinnedMesh, duration: float, rate: float = MOCAP_RATE, seed: int = 0,
-            radius: float = 1.5) -> np.ndarray:  # fmt: skip
+            radius: float = 1.5) -> np.ndarray:
     """A natural walk counter-clockwise around a circle centred on the world origin.
 
     Gait curves (degrees, gait phase 0 = heel strike of that leg) follow textbook sagittal
@@ -259,7 +259,7 @@ def gestures(mesh: SkinnedMesh, duration: float, rate: float = MOCAP_RATE, seed:
         poses[:, _slot(f"{side}Hip", "Rx")] = -np.radians(2.0)
 
     rest = {side: _arm_angles(mesh, side, [(1 if side == "L" else -1) * 0.14, 0.0, -1.0], [0, -1.0, -0.3], np.radians(40))
-            for side in ("L", "R")}  # fmt: skip
+            for side in ("L", "R")}
     wave = _arm_angles(mesh, "R", [-0.8, -0.25, 0.35], [-0.1, -0.2, 1.0], np.radians(95.0))
     point = _arm_angles(mesh, "L", [0.25, -1.0, 0.05], [0.2, -1.0, 0.15], np.radians(38.0))
     period = 5.6
@@ -468,9 +468,9 @@ BVH_JOINT_MAP = {
     "RShoulder": ("RightArm", "RightForeArm"), "RElbow": ("RightForeArm", "RightHand"), "RWrist": ("RightHand", None),
     "LHip": ("LeftUpLeg", "LeftLeg"), "LKnee": ("LeftLeg", "LeftFoot"), "LAnkle": ("LeftFoot", None),
     "RHip": ("RightUpLeg", "RightLeg"), "RKnee": ("RightLeg", "RightFoot"), "RAnkle": ("RightFoot", None),
-}  # fmt: skip
+}
 _OUR_CHILD = {"LShoulder": "LElbow", "LElbow": "LWrist", "RShoulder": "RElbow", "RElbow": "RWrist",
-              "LHip": "LKnee", "LKnee": "LAnkle", "RHip": "RKnee", "RKnee": "RAnkle"}  # fmt: skip
+              "LHip": "LKnee", "LKnee": "LAnkle", "RHip": "RKnee", "RKnee": "RAnkle"}
 # BVH (Y up, subject facing +Z) -> project frame (Z up, facing -Y): (x, y, z) -> (x, -z, y).
 _BVH_TO_WORLD = np.array([[1.0, 0, 0], [0, 0, -1.0], [0, 1.0, 0]])
 

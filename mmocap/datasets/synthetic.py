@@ -68,7 +68,7 @@ SUBJECTS = {
     "S3": {"measurements": {"height": 1.84, "thigh": 0.46, "shank": 0.45, "hip_width": 0.21, "upper_arm": 0.31},
            "shirt": (70, 105, 60), "trousers": (105, 135, 150), "shoes": (40, 50, 70), "skin": (105, 145, 195),
            "hair": (40, 60, 90), "sleeves": False, "pattern": "checks"},
-}  # fmt: skip
+}
 
 # Skin markers stored beside the joints: name -> (joint whose pivot anchors it, offset of the
 # anchor (m), outward direction); the marker is the skin vertex near the anchor furthest outward.
@@ -77,11 +77,11 @@ _SKIN_MARKERS = {
     "LASI": ("LHip", (0, 0, 0.08), (0, -1, 0)), "RASI": ("RHip", (0, 0, 0.08), (0, -1, 0)),
     "LKNE": ("LKnee", (0, 0, 0), (1, 0, 0)), "RKNE": ("RKnee", (0, 0, 0), (-1, 0, 0)),
     "LHEE": ("LAnkle", (0, 0, 0), (0, 1, 0)), "RHEE": ("RAnkle", (0, 0, 0), (0, 1, 0)),
-}  # fmt: skip
+}
 
 # What a subject folder made by generate_sequence holds (and all that force may delete).
 _GENERATED = re.compile(r"^(Image_Data|Background|Calibration_Data|Sync_Data|Silhouettes|Mocap_Data|subject\.yaml|"
-                        r"synthetic\.yaml|.+\.complete\.json|\..+\.tmp.*)$")  # fmt: skip
+                        r"synthetic\.yaml|.+\.complete\.json|\..+\.tmp.*)$")
 _LIGHT = np.array([0.3, 0.2, 1.0]) / np.linalg.norm([0.3, 0.2, 1.0])  # towards the light
 _AMBIENT = 0.45
 _SHADOW_STRENGTH = 0.4
@@ -150,7 +150,7 @@ def _scene(seed: int) -> dict:
         [178, 184, 188], [70, 48, 40], [48, 48, 52],         # wall paint, curtain, skirting
         [210, 212, 214],                                     # ceiling
         [60, 95, 135], [125, 128, 132], [45, 45, 48], [80, 120, 150],  # furniture
-    ], dtype=np.float64) * rng.uniform(0.95, 1.05, size=(11, 1))  # fmt: skip
+    ], dtype=np.float64) * rng.uniform(0.95, 1.05, size=(11, 1))
     boxes = []
     for angle in rng.uniform(0.0, 2.0 * np.pi, size=6):
         # Furniture stands outside the ring of cameras (>= 5.9 m out): never between a camera and the subject.
@@ -234,7 +234,7 @@ class _CameraRenderer:
         kind = np.empty(shape, np.uint8)
         raster.raycast_room(camera.center, raster.undistorted_rays(camera), camera.R[2], scene["room"],
                             scene["boxes"], scene["palette"], _LIGHT, _AMBIENT, scene["seed"],
-                            self.room, self.depth, kind)  # fmt: skip
+                            self.room, self.depth, kind)
         self.floor = kind == raster.FLOOR
         self.scale = camera.width / 640.0
         self.shadow_sigma = 4.0 * self.scale
@@ -291,7 +291,7 @@ class _CameraRenderer:
         packed = None
         if vertices is not None:
             raster.rasterize(cam.project(vertices), cam.to_camera(vertices)[:, 2], faces, colors, 1, image,
-                             self._zbuf, self._labels)  # fmt: skip
+                             self._zbuf, self._labels)
             packed = np.empty((cam.height, (cam.width + 7) // 8), np.uint8)
             raster.finish_body(image, self._labels, self._zbuf, self.depth, gain, packed)
         blurred = cv2.GaussianBlur(image, (0, 0), 0.6 * max(self.scale, 0.5), dst=self._blurred)
@@ -317,7 +317,7 @@ class _VideoWriter:
         self.path, self.shown, self.frames = path, shown, 0
         fourcc = FOURCC[camera.is_color]
         self.writer = cv2.VideoWriter(str(path), cv2.VideoWriter_fourcc(*fourcc), VIDEO_RATE,
-                                      (camera.width, camera.height), camera.is_color)  # fmt: skip
+                                      (camera.width, camera.height), camera.is_color)
         if not self.writer.isOpened():
             raise MmocapError(f"OpenCV cannot write {fourcc} video here", source=shown)
         self.pool = ThreadPoolExecutor(max_workers=1)
@@ -352,7 +352,7 @@ def _write_mocap(path: Path, joints_mm: np.ndarray, skin_mm: np.ndarray, poses: 
     scipy.io.savemat(buffer, {
         "Markers": np.concatenate([joints_mm, skin_mm], axis=1), "ParameterGroup": group,
         "VideoFrameRate": motion.MOCAP_RATE, "Poses": poses,
-    }, do_compression=True)  # fmt: skip
+    }, do_compression=True)
     data = bytearray(buffer.getvalue())
     # The 116-byte text header carries a creation time: a fixed text keeps the bytes reproducible.
     data[:116] = b"MATLAB 5.0 MAT-file, written by mmocap (synthetic HumanEva-I ground truth)".ljust(116)
@@ -370,7 +370,7 @@ def _subject_setup(subject_dir: Path, settings: dict, force: bool) -> bool:
     if not info.is_file():
         if subject_dir.is_dir() and any(subject_dir.iterdir()):
             raise MmocapError("holds files that mmocap synth did not make (no synthetic.yaml); use another root, "
-                              "nothing there is changed or deleted", source=subject_dir)  # fmt: skip
+                              "nothing there is changed or deleted", source=subject_dir)
         return False
     try:
         recorded = yaml.safe_load(info.read_text(encoding="utf-8")) or {}
@@ -381,11 +381,11 @@ def _subject_setup(subject_dir: Path, settings: dict, force: bool) -> bool:
     if not force:
         shown = ", ".join(f"{key} {recorded.get(key)!r}" for key in settings)
         raise MmocapError(f"was generated with {shown}; use another root or force to regenerate the whole subject",
-                          source=subject_dir)  # fmt: skip
+                          source=subject_dir)
     foreign = sorted(p.name for p in subject_dir.iterdir() if not _GENERATED.match(p.name))
     if foreign:
         raise MmocapError(f"holds {', '.join(foreign)}, which mmocap synth did not make; force deletes only what it "
-                          "made: move them away or use another root", source=subject_dir)  # fmt: skip
+                          "made: move them away or use another root", source=subject_dir)
     with atomic.os_errors(subject_dir, "delete the old synthetic subject"):
         shutil.rmtree(subject_dir)
     return False
@@ -435,7 +435,7 @@ def _render_frames(pool, renderers, paths, shown, mesh, poses, faces, albedo, ga
             colors = (albedo * shade[:, None]).astype(np.float32)
             shadow = vertices - (vertices[:, 2:3] / _LIGHT[2]) * _LIGHT
             rendered = pool.map(_CameraRenderer.frame, renderers, repeat(vertices), repeat(shadow), repeat(faces),
-                                repeat(colors), repeat(gains[k]), noise)  # fmt: skip
+                                repeat(colors), repeat(gains[k]), noise)
             for c, (image, mask) in enumerate(rendered):
                 masks[c][k] = mask
                 writers[c].write(image)
@@ -451,7 +451,7 @@ def _render_frames(pool, renderers, paths, shown, mesh, poses, faces, albedo, ga
 def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walking", trial: int = 1,
                       n_frames: int = FULL_FRAMES, seed: int = 0, motion_bvh: str | Path | None = None, *,
                       cameras: Sequence[str] | None = None, image_scale: float = 1.0, force: bool = False,
-                      progress: Callable[[int], None] | None = None) -> Path:  # fmt: skip
+                      progress: Callable[[int], None] | None = None) -> Path:
     """Render one synthetic sequence into ``root/<subject>/`` (HumanEva-I layout, docs/data.md).
 
     Parameters
@@ -557,7 +557,7 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     summary = {"subject": subject, "action": action, "trial": trial, "frames": n_frames, "seed": seed,
                "cameras": [cam.name for cam in rig], "image_size": [rig[0].width, rig[0].height],
                "bvh": None if motion_bvh is None else str(motion_bvh), "seconds": round(seconds, 1),
-               "format_version": FORMAT_VERSION}  # fmt: skip
+               "format_version": FORMAT_VERSION}
     atomic.write_text(complete_marker(subject_dir, action, trial), json.dumps(summary, indent=1) + "\n")
     return root
 
@@ -583,7 +583,7 @@ def announcement(name: str, folder: Path, n_frames: int, cameras: Sequence[Camer
 
 
 def ensure_sequence(name: str, root: str | Path, short: bool = False, *, frames: int | None = None, seed: int = 0,
-                    bvh: str | Path | None = None, force: bool = False, progress: bool = False) -> Path:  # fmt: skip
+                    bvh: str | Path | None = None, force: bool = False, progress: bool = False) -> Path:
     """Generate built-in sequence ``name`` (e.g. ``"S1_Walking"``) under ``root`` unless it is complete.
 
     Full sequences go to ``root`` (:data:`FULL_FRAMES` frames), short ones (:data:`SHORT_FRAMES`

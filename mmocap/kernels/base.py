@@ -110,7 +110,7 @@ class Scene:
             centers=np.stack([np.asarray(cam.center, dtype=np.float64) for cam in cameras]),
             focal=np.array([(cam.K[0, 0] + cam.K[1, 1]) / 2 for cam in cameras]),
             height=int(height), width=int(width),
-        )  # fmt: skip
+        )
 
 
 @dataclass(frozen=True)
@@ -192,7 +192,7 @@ def projection_parameters(poses, scene: Scene, joints: np.ndarray | None = None)
     patch = allocate((n_poses, n_cameras, N_JOINTS), dtype=np.int32)
     joints = _ALL_JOINTS if joints is None else np.asarray(joints, dtype=np.int64)
     _projection_parameters(transforms, scene.projection, scene.centers, scene.focal, scene.patch_side, joints, chi,
-                           cam_local, patch)  # fmt: skip
+                           cam_local, patch)
     return ProjectionParameters(chi, cam_local, patch)
 
 
@@ -290,7 +290,7 @@ def validate_packed_masks(rows, width: int, scene: Scene) -> np.ndarray:
     expected = (scene.n_cameras, scene.height, packed_row_bytes(scene.width))
     if array.shape != expected:
         raise MmocapError(f"packed rows must have shape (cameras, height, row bytes) = {expected}, got {array.shape}",
-                          source="masks")  # fmt: skip
+                          source="masks")
     if array.dtype != np.uint8:
         raise MmocapError(f"packed rows must be uint8, got dtype {array.dtype}", source="masks")
     array = np.ascontiguousarray(array)

@@ -28,7 +28,7 @@ def row_pointer(typingctx, array, row, start):
         index = [context.cast(builder, value, kind, types.intp) for value, kind in zip(args[1:], signature.args[1:])]
         return cgutils.get_item_pointer2(context, builder, view.data, cgutils.unpack_tuple(builder, view.shape),
                                          cgutils.unpack_tuple(builder, view.strides), array_type.layout, index,
-                                         wraparound=False)  # fmt: skip
+                                         wraparound=False)
 
     return types.CPointer(array.dtype)(array, row, start), codegen
 

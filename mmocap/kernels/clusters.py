@@ -158,7 +158,7 @@ def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE) -> Layout:
                     # when that is negative, and |n| ρ <= max|n| ρ; 1 mm covers float32 rounding.
                     shrink = length[members].min()
                     cone = [*center, *axis, cos_t * shrink, np.sqrt(1 - cos_t**2) * shrink,
-                            rho * length[members].max() + 1e-3]  # fmt: skip
+                            rho * length[members].max() + 1e-3]
                 padded = -(-len(members) // LANES) * LANES
                 block = np.zeros((7, padded), dtype=np.float32)
                 block[6] = np.inf
@@ -170,5 +170,5 @@ def cluster_layout(scene: Scene, cluster_size: int = CLUSTER_SIZE) -> Layout:
     return Layout(soa=np.ascontiguousarray(np.concatenate(columns, axis=1)),
                   joint_cluster=np.array(joint_cluster, dtype=np.int64),
                   cluster_start=np.concatenate([[0], np.cumsum(sizes)]).astype(np.int64),
-                  cones=np.ascontiguousarray(np.array(cones, dtype=np.float64).reshape(-1, 9).T), corners=corners)  # fmt: skip
+                  cones=np.ascontiguousarray(np.array(cones, dtype=np.float64).reshape(-1, 9).T), corners=corners)
 

@@ -335,7 +335,7 @@ class _DeviceWorker:
                 chi=self._chi[:n], cam_local=self._cam_local[:n], patch=self._patch[:n],
                 host_views=host_views, views=self._views[:n],
                 model=host_views[:, :, MODEL], overlap=host_views[:, :, OVERLAP],
-            )  # fmt: skip
+            )
             self._plans[n] = plan
         return plan
 
@@ -431,7 +431,7 @@ class CudaEvaluator(FitnessEvaluator):
     name = "cuda"
 
     def __init__(self, body, cameras, threads_per_block: int = 256, vertices_per_thread: int = 4, devices=None,
-                 variant: str | KernelVariant = ""):  # fmt: skip
+                 variant: str | KernelVariant = ""):
         available, reason = cuda_available()
         if not available:
             raise MmocapError(

@@ -145,7 +145,7 @@ class KernelVariant:
     def label(self) -> str:
         """The name :meth:`parse` reads back (``"baseline"`` for the default)."""
         names = [name for name, on in (("int32-index", self.int32_index), ("one-fence", self.one_fence),
-                                       ("shared-tile", self.shared_tile)) if on]  # fmt: skip
+                                       ("shared-tile", self.shared_tile)) if on]
         if self.max_registers is not None:
             names.append(f"registers-{self.max_registers}")
         return ",".join(names) or "baseline"

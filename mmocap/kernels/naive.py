@@ -213,7 +213,7 @@ class NaiveEvaluator(CpuEvaluator):
         targets = Targets(self._masks, base, self.foreground)
         if self.threaded:
             _threads_counts(candidates, self._body, targets, self._images[: self.n_chunks()], np.zeros(1, dtype=np.int64),
-                            model, overlap)  # fmt: skip
+                            model, overlap)
         else:
             _naive_counts(candidates, self._body, targets, self._images[0], model, overlap)
         return model, overlap

@@ -146,7 +146,7 @@ def _own_scratch(scratch, chunk):
     runs, word, code, away, slots = scratch.runs, scratch.word, scratch.code, scratch.away, scratch.slots
     return Scratch(row_view(runs, chunk, 0, runs.shape[1]), scratch.spare, row_view(word, chunk, 0, word.shape[1]),
                    row_view(code, chunk, 0, code.shape[1]), row_view(away, chunk, 0, away.shape[1]),
-                   row_view(slots, chunk, 0, slots.shape[1]))  # fmt: skip
+                   row_view(slots, chunk, 0, slots.shape[1]))
 
 
 @numba.njit(cache=True, error_model="numpy")
@@ -467,7 +467,7 @@ class SimdEvaluator(CpuEvaluator):
 
     def _load_static(self, params: ProjectionParameters, static: StaticPart) -> None:
         candidates = Candidates(static.static_joints, params.chi.reshape(-1, 12), params.cam_local.reshape(-1, 3),
-                                params.patch.reshape(-1, N_JOINTS))  # fmt: skip
+                                params.patch.reshape(-1, N_JOINTS))
         _simd_base(candidates, self.layout, self._targets(False), self._image, self._scratch)
 
     def _counts(self, params: ProjectionParameters):
@@ -481,12 +481,12 @@ class SimdEvaluator(CpuEvaluator):
         model, overlap = (np.empty(n_poses * n_cameras, dtype=np.int64) for _ in range(2))
         k = self.n_chunks()
         candidates = Candidates(joints, params.chi.reshape(-1, 12), params.cam_local.reshape(-1, 3),
-                                params.patch.reshape(-1, N_JOINTS))  # fmt: skip
+                                params.patch.reshape(-1, N_JOINTS))
         s = self._scratch
         scratch = Scratch(s.runs[:k], s.spare, s.word[:k], s.code[:k], s.away[:k], s.slots[:k])
         if self.threaded:
             _threads_simd_counts(candidates, self.layout, self._targets(has_base), self._image, scratch,
-                                 np.zeros(1, dtype=np.int64), model, overlap)  # fmt: skip
+                                 np.zeros(1, dtype=np.int64), model, overlap)
         else:
             _simd_counts(candidates, self.layout, self._targets(has_base), self._image, scratch, model, overlap)
         return model.reshape(n_poses, n_cameras), overlap.reshape(n_poses, n_cameras)

@@ -284,7 +284,7 @@ def per_frame_errors(runs: Runs) -> tuple[dict[str, pd.DataFrame], str]:
         sequence: pd.concat(series, axis=1).T.groupby(level=0).mean().T.reindex(columns=runs.configurations)
         .dropna(axis=1, how="all")
         for sequence, series in curves.items()
-    }  # fmt: skip
+    }
     note = f"{missing} run folder(s) had no readable errors.csv and are left out of the per-frame plots." if missing else ""
     if not tables:
         note = "No run folder with an errors.csv was found, so per-frame errors are not plotted."

@@ -96,14 +96,14 @@ def write_one(runs: Runs, analysis: Analysis, out: Path, title: str = "") -> Pat
         figures.front_figure(configs, "frame_ms", "error_mm", analysis.front_raw, analysis.best_raw,
                              ("time per frame (ms)", "mean error (mm)"), "Time against error, raw means"),
         out / names[1],
-    )  # fmt: skip
+    )
     if analysis.front_ranks is not None:
         names.append("fig4_pareto_ranks.png")
         figures.save_figure(
             figures.front_figure(configs, "time_rank", "error_rank", analysis.front_ranks, analysis.best_ranks,
                                  ("rank (time)", "rank (error)"), "Time against error, Friedman ranks (Fig. 4)"),
             out / names[-1],
-        )  # fmt: skip
+        )
     for sequence, curve in curves.items():
         names.append(f"errors_{folder_name(sequence)}.png")
         figures.save_figure(figures.errors_figure(sequence, curve), out / names[-1])

@@ -33,7 +33,7 @@ def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.
     optimizer = make_optimizer(tracker)
     if tracker.search == "flat":
         return FlatSearch(evaluator.evaluate, lower, upper, dof_mask, sigma, tracker.evaluations,
-                          tracker.flat_population(int(np.count_nonzero(dof_mask))), optimizer)  # fmt: skip
+                          tracker.flat_population(int(np.count_nonzero(dof_mask))), optimizer)
     return HierarchicalSearch(evaluator, lower, upper, sigma, make_plan(tracker, dof_mask), optimizer)
 
 

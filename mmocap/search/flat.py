@@ -50,7 +50,7 @@ class FlatSearch:
         self.sigma = np.asarray(sigma, dtype=np.float64)
         if evaluations < population:
             raise MmocapError(f"must be at least the population size ({population}), got {evaluations}",
-                              source="tracker.evaluations")  # fmt: skip
+                              source="tracker.evaluations")
         if population < 2:
             raise MmocapError(f"must be at least 2, got {population}", source="tracker.population")
         self.population = int(population)
@@ -62,6 +62,6 @@ class FlatSearch:
         rng = np.random.default_rng(seed)
         start = np.clip(np.asarray(start, dtype=np.float64), self.lower, self.upper)
         problem = StageProblem(self.fitness, start, self.active, self.lower, self.upper, self.sigma, self.evaluations,
-                               self.population)  # fmt: skip
+                               self.population)
         outcome = run_stage(self.optimizer, problem, rng)
         return FrameResult(outcome.pose, outcome.fitness, outcome.evaluations, outcome.fitness_seconds, outcome.optimizer_seconds)

@@ -67,7 +67,7 @@ class HierarchicalSearch:
                     self._set_static(best, stage.joints)
                 fitness_seconds += time.perf_counter() - t
                 problem = StageProblem(self.fitness, best, stage.active, self.lower, self.upper,
-                                       self.sigma * stage.sigma_scale, stage.evaluations, stage.population)  # fmt: skip
+                                       self.sigma * stage.sigma_scale, stage.evaluations, stage.population)
                 outcome = run_stage(self.optimizer, problem, rng)
                 fitness_seconds += outcome.fitness_seconds
                 optimizer_seconds += outcome.optimizer_seconds

@@ -54,7 +54,7 @@ def _pycma_constants(dimension: int, population: int, active: bool) -> _Constant
     sp = es.sp
     if sp.lam_mirr or sp.cmean != 1 or type(es.adapt_sigma).__name__ != "CMAAdaptSigmaCSA":
         raise MmocapError(f"numpy reproduces pycma 4.6's sep-CMA-ES, not this pycma {cma.__version__}'s; use pycma",
-                          source="tracker.cmaes.implementation")  # fmt: skip
+                          source="tracker.cmaes.implementation")
     return _Constants(
         mu=int(sp.weights.mu),
         positive_weights=np.asarray(sp.weights.positive_weights, dtype=np.float64),

@@ -63,7 +63,7 @@ def strategies(names) -> list:
         not ON_DEVICE, reason="GPU strategy: runs in the CUDA simulator subprocess, or on a GPU with MMOCAP_REAL_GPU=1"
     )
     return [pytest.param(name, id=name, marks=[pytest.mark.cuda, pytest.mark.slow, off_device] if is_gpu(name) else [])
-            for name in names]  # fmt: skip
+            for name in names]
 
 
 def skip_in_simulator(name: str) -> None:
@@ -140,13 +140,13 @@ def zoom(cameras, factor: float):
     """The cameras with focal lengths scaled by ``factor`` about the principal point."""
     return [dataclasses.replace(cam, K=np.diag([factor, factor, 1.0]) @ cam.K
                                 + np.array([[0, 0, (1 - factor) * cam.K[0, 2]], [0, 0, (1 - factor) * cam.K[1, 2]], [0, 0, 0]]))
-            for cam in cameras]  # fmt: skip
+            for cam in cameras]
 
 
 def shift(cameras, shifts):
     """The cameras with their principal points moved by ``shifts`` (C, 2) pixels (du, dv)."""
     return [dataclasses.replace(cam, K=cam.K + np.array([[0, 0, du], [0, 0, dv], [0, 0, 0]]))
-            for cam, (du, dv) in zip(cameras, shifts)]  # fmt: skip
+            for cam, (du, dv) in zip(cameras, shifts)]
 
 
 def silhouettes(body, cameras, poses) -> np.ndarray:
@@ -190,7 +190,7 @@ def one_vertex_body(patch_pixels: float):
         joint_start=np.array([0] + [1] * N_JOINTS, dtype=np.int64),
         offsets=np.zeros((N_JOINTS, 3)), frames=np.broadcast_to(np.eye(3), (N_JOINTS, 3, 3)).copy(),
         patch_side=patch_side,
-    )  # fmt: skip
+    )
 
 
 def camera_at_origin(name="cam", yaw=0.0):
