@@ -302,6 +302,9 @@ def export_run(folder: str | Path, fmt: str, output: str | Path | None = None, *
     output = folder / f"motion.{fmt}" if output is None else Path(output)
     inputs = [folder / name for name in (POSES_CSV, ERRORS_CSV, QUALITY_CSV, RUN_JSON)]
     atomic.check_not_input(atomic.check_target(output, source="--out"), inputs, source="--out")
+    from mmocap.locks import check_not_written
+
+    check_not_written(folder, "export")
     run = read_poses(folder)
     if body is None:
         from mmocap.inputs import open_run

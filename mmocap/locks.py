@@ -75,3 +75,20 @@ def folder_lock(folder: Path, key: str) -> Iterator[None]:
     finally:
         path.unlink(missing_ok=True)
         os.close(fd)
+
+
+def check_not_written(folder: str | Path, what: str) -> None:
+    """MmocapError naming ``folder`` when a live process holds its lock (a run still being tracked):
+    ``what`` (an export, a render) would read it half-written. A stale lock of a killed process is
+    no obstacle."""
+    path = Path(folder) / LOCK_FILE
+    try:
+        fd = os.open(path, os.O_RDONLY)
+    except OSError:
+        return  # no lock file: nobody writes it
+    try:
+        fcntl.flock(fd, fcntl.LOCK_SH | fcntl.LOCK_NB)
+    except BlockingIOError:
+        raise MmocapError(f"is being written by {_holder(path)}; {what} it when that has finished", source=folder) from None
+    finally:
+        os.close(fd)

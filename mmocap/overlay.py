@@ -289,6 +289,9 @@ def render_run(folder: str | Path, out: str | Path | None = None, *, frames: lis
         raise MmocapError(f"must be within 0.05..4, got {scale}", source="--scale")
     fps = check_rate(fps, "--fps", FPS_RANGE)
     folder = Path(folder)
+    from mmocap.locks import check_not_written
+
+    check_not_written(folder, "render")
     run = read_poses(folder)
     pose_of = {int(f): pose for f, pose in zip(run.frames, run.poses)}
     png_frames = sorted(set(frames or []))

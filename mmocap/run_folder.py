@@ -113,7 +113,7 @@ def format_rows(header: Sequence[str], rows: Sequence[Sequence[str]]) -> str:
     return ",".join(header) + "\n" + "".join(",".join(row) + "\n" for row in rows)
 
 
-def pose_row(frame: int, fitness: float, evaluations: int, eval_ms: float, frame_ms: float, pose: np.ndarray) -> list[str]:
+def format_pose_row(frame: int, fitness: float, evaluations: int, eval_ms: float, frame_ms: float, pose: np.ndarray) -> list[str]:
     """One ``poses.csv`` row; floats as ``repr`` so that they read back bit for bit."""
     return [str(int(frame)), repr(float(fitness)), str(int(evaluations)), repr(float(eval_ms)), repr(float(frame_ms))] + [
         repr(float(v)) for v in pose
@@ -127,7 +127,7 @@ def error_row(frame: int, n_markers: int, error: float | None = None, per_joint:
     return [str(int(frame)), repr(float(error))] + [repr(float(d)) for d in per_joint]
 
 
-def row_pose(row: Sequence[str]) -> np.ndarray:
+def pose_of_row(row: Sequence[str]) -> np.ndarray:
     """The ``(51,) float64`` pose of a ``poses.csv`` row."""
     return np.array([float(v) for v in row[len(POSE_COLUMNS) - len(PARAM_NAMES) :]])
 

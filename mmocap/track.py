@@ -233,7 +233,7 @@ class _Loop:
         if not kept:
             return
         self.inputs.masks.fill(np.array([int(row[0]) for row in kept]), progress=progress)
-        poses = {int(row[0]): run_folder.row_pose(row) for row in kept}
+        poses = {int(row[0]): run_folder.pose_of_row(row) for row in kept}
         with atomic.open_append(self.files.quality) as out:
             for frame_number, masks in self.inputs.masks.iter_masks(min(poses), max(poses)):
                 if frame_number in poses:
@@ -259,7 +259,7 @@ class _Loop:
                        dynamic_ncols=True)
         fitted = self.config.tracker.init == "ground-truth"  # the first frame's start is its own pose
         # As an uninterrupted run holds them: the last two rows written.
-        chosen = {"history": [run_folder.row_pose(row) for row in self.pose_rows[-2:]],
+        chosen = {"history": [run_folder.pose_of_row(row) for row in self.pose_rows[-2:]],
                   "start": starts[0] if starts is not None and len(starts) == 1 else None}
         hypotheses = None
         if starts is not None and len(starts) > 1 and not self.pose_rows:
@@ -297,10 +297,12 @@ class _Loop:
                     timings.append((masks_seconds, fitness_s, optimizer_s, frame_seconds))
                     if step + 1 == HYPOTHESIS_FRAMES or step + 1 == len(todo):
                         chosen, hypotheses = hypotheses[0], None
-                        for number, result, (error, error_fields), quality_fields in chosen["rows"]:
-                            self._write(outputs, number, result, error_fields, quality_fields, frame_seconds, bar)
+                        # Each row keeps its own frame's time, every hypothesis's search in it.
+                        for (number, result, (error, error_fields), quality_fields), (*_, seconds) in zip(
+                                chosen["rows"], timings[-len(chosen["rows"]):]):
+                            self._write(outputs, number, result, error_fields, quality_fields, seconds, bar)
                             if on_frame is not None:
-                                on_frame(len(self.pose_rows), error, frame_seconds)
+                                on_frame(len(self.pose_rows), error, seconds)
                         chosen["history"] = chosen["history"][-2:]
                     t0 = time.perf_counter()
                     continue
@@ -323,7 +325,7 @@ class _Loop:
         last line or a poses row without its errors row, both dropped on resume
         (:func:`mmocap.run_folder.prepare_run_folder`); a missing quality row is measured again."""
         poses_out, errors_out, quality_out = outputs
-        pose_fields = run_folder.pose_row(frame_number, result.fitness, result.evaluations, result.fitness_seconds * 1e3,
+        pose_fields = run_folder.format_pose_row(frame_number, result.fitness, result.evaluations, result.fitness_seconds * 1e3,
                                           frame_seconds * 1e3, result.pose)
         poses_out.write(",".join(pose_fields) + "\n")  # each write is flushed
         errors_out.write(",".join(error_fields) + "\n")
@@ -339,18 +341,19 @@ class _Loop:
 
 
 def _summarise(folder: Path, pose_rows, error_rows, quality_rows, timings, resumed_from: int) -> TrackSummary:
-    """Errors and quality over every frame of the run; the time split (video decoding and masks,
-    fitness, optimiser, the rest: errors, CSV rows, progress) over the frames run by this call,
-    since poses.csv keeps only the fitness and frame times, or over the CSV's frames if it ran none."""
+    """Errors, quality, and the fitness and frame times over every frame of the run (poses.csv keeps
+    each frame's); the rest of the time split (video decoding and masks, optimiser, and the rest:
+    errors, CSV rows, progress) over the frames run by this call, NaN if it ran none."""
     from mmocap.quality import summarise
 
     errors = np.array([float(r[1]) for r in error_rows if r[1]])
+    fitness_s = np.mean([float(r[3]) for r in pose_rows]) / 1e3 if pose_rows else 0.0
+    frame_s = np.mean([float(r[4]) for r in pose_rows]) / 1e3 if pose_rows else 0.0
     if timings:
-        masks_s, fitness_s, optimizer_s, frame_s = np.array(timings).mean(axis=0)
+        masks_s, call_fitness_s, optimizer_s, call_frame_s = np.array(timings).mean(axis=0)
+        other_s = call_frame_s - masks_s - call_fitness_s - optimizer_s
     else:
-        fitness_s = np.mean([float(r[3]) for r in pose_rows]) / 1e3 if pose_rows else 0.0
-        frame_s = np.mean([float(r[4]) for r in pose_rows]) / 1e3 if pose_rows else 0.0
-        masks_s = optimizer_s = float("nan")
+        masks_s = optimizer_s = other_s = float("nan")
     quality = summarise(quality_rows)
     return TrackSummary(
         folder=folder,
@@ -360,7 +363,7 @@ def _summarise(folder: Path, pose_rows, error_rows, quality_rows, timings, resum
         masks_ms_per_frame=float(masks_s * 1e3),
         fitness_ms_per_frame=float(fitness_s * 1e3),
         optimizer_ms_per_frame=float(optimizer_s * 1e3),
-        other_ms_per_frame=float((frame_s - masks_s - fitness_s - optimizer_s) * 1e3),
+        other_ms_per_frame=float(other_s * 1e3),
         frame_ms_per_frame=float(frame_s * 1e3),
         resumed_from=resumed_from,
         ground_truth_frames=len(errors),

@@ -475,3 +475,14 @@ def test_a_device_as_out_is_named_and_said_for_what_it_is(run):
     result = CliRunner().invoke(_cli_app(), ["export", str(run[0]), "--out", "/dev/null"])
     assert isinstance(result.exception, MmocapError), result.output
     assert str(result.exception) == "--out: /dev/null is not a regular file (a device); give a file path"
+
+
+def test_a_run_still_being_tracked_is_not_exported_half_written(run, tmp_path):
+    from mmocap.locks import folder_lock
+
+    folder = run[0]
+    with folder_lock(folder, "output.folder"):  # as run_track holds it while it tracks
+        with pytest.raises(MmocapError, match=r"run: is being written by process \d+; export it when that has finished"):
+            export.export_run(folder, "trc", tmp_path / "partial.trc")
+    assert not (tmp_path / "partial.trc").exists()
+    assert export.export_run(folder, "trc", tmp_path / "whole.trc").is_file()  # the lock gone with its holder

@@ -40,7 +40,7 @@ def fake_runner(config_dict, threads):
 
     from mmocap.body import MARKER_NAMES
     from mmocap.config import TrackConfig
-    from mmocap.run_folder import POSE_COLUMNS, config_digest, error_columns, error_row, format_rows, pose_row
+    from mmocap.run_folder import POSE_COLUMNS, config_digest, error_columns, error_row, format_pose_row, format_rows
 
     config = TrackConfig.model_validate(config_dict)
     if config.tracker.seed == 13:
@@ -51,7 +51,7 @@ def fake_runner(config_dict, threads):
     folder.mkdir(parents=True, exist_ok=True)
     first = config.sequence.first_frame or 6
     frames = range(first, first + 4)
-    poses = [pose_row(f, 0.2, config.tracker.evaluations, 1.0, 2.0, np.zeros(51)) for f in frames]
+    poses = [format_pose_row(f, 0.2, config.tracker.evaluations, 1.0, 2.0, np.zeros(51)) for f in frames]
     errors = [error_row(f, len(MARKER_NAMES), error, np.full(len(MARKER_NAMES), error)) for f in frames]
     (folder / "poses.csv").write_text(format_rows(POSE_COLUMNS, poses))
     (folder / "errors.csv").write_text(format_rows(error_columns(MARKER_NAMES), errors))

@@ -141,7 +141,7 @@ def _rig(subject: str, seed: int, cameras: Sequence[str] | None, image_scale: fl
     return rig
 
 
-def _scene(seed: int) -> dict:
+def _studio(seed: int) -> dict:
     """Room size, furniture boxes, palette and texture seed of a subject's capture room."""
     rng = np.random.default_rng(seed + 77)
     half = 6.6
@@ -226,14 +226,14 @@ class _CameraRenderer:
     a frame render on threads at once; buffers are made once per camera, not per frame.
     """
 
-    def __init__(self, camera: Camera, scene: dict):
+    def __init__(self, camera: Camera, studio: dict):
         self.camera = camera
         shape = (camera.height, camera.width)
         self.room = np.empty(shape + (3,), np.float32)
         self.depth = np.empty(shape)
         kind = np.empty(shape, np.uint8)
-        raster.raycast_room(camera.center, raster.undistorted_rays(camera), camera.R[2], scene["room"],
-                            scene["boxes"], scene["palette"], _LIGHT, _AMBIENT, scene["seed"],
+        raster.raycast_room(camera.center, raster.undistorted_rays(camera), camera.R[2], studio["room"],
+                            studio["boxes"], studio["palette"], _LIGHT, _AMBIENT, studio["seed"],
                             self.room, self.depth, kind)
         self.floor = kind == raster.FLOOR
         self.scale = camera.width / 640.0
@@ -467,7 +467,7 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     n_frames : int
         Video frames to render (60 Hz), frames 1-5 included (readers drop those).
     seed : int
-        Seeds everything: scene, rig jitter, motion variations, noise. Same seed, same bytes.
+        Seeds everything: the studio, rig jitter, motion variations, noise. Same seed, same bytes.
     motion_bvh : path, optional
         A BVH file to play instead of the built-in motion (:func:`mmocap.datasets.motion.bvh_motion`).
     cameras : sequence of str, optional
@@ -512,7 +512,7 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     poses = poses[:n_mocap]
 
     rig = _rig(subject, seed, cameras, image_scale)
-    scene = _scene(1000 * seed + int(subject[1:]))
+    studio = _studio(1000 * seed + int(subject[1:]))
     faces = np.ascontiguousarray(mesh.faces, dtype=np.int32)
     albedo = _clothing(mesh, style, seed)
     rng = np.random.default_rng([seed, int(subject[1:]), trial, ACTIONS.index(action) if action in ACTIONS else 9])
@@ -528,7 +528,7 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
         if progress is not None:
             progress(0)  # every check passed: the caller may announce the render now
         with ThreadPoolExecutor(max_workers=_threads()) as pool:
-            renderers = list(pool.map(lambda cam: _CameraRenderer(cam, scene), rig))
+            renderers = list(pool.map(lambda cam: _CameraRenderer(cam, studio), rig))
             for cam in rig:
                 write_humaneva_cal(cam, files[cam.name]["calibration"])
                 atomic.write_text(files[cam.name]["sync"], f"1\n{MOCAP_START}\n{MOCAP_SCALE:.1f}\n")
