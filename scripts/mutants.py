@@ -263,6 +263,20 @@ MUTANTS: tuple[Mutant, ...] = (
     _m("arm-change-not-rerun", "mmocap/sweep.py", "run_track(config, overwrite=holds_another_config(config), progress=False)",
        "run_track(config, progress=False)", ["tests/test_sweep.py", "-k", "changing_an_arm"],
        "sweep: a changed arm's runs fail with 'holds a run of a different config'"),
+    # -- recordings: calibrations, working resolution, keypoints, plate-free masks, run folders -------------
+    _m("qualisys-no-flip", "mmocap/qualisys.py", "rotation = _FLIP @ (u @ vt)", "rotation = u @ vt",
+       ["tests/test_qualisys.py"], "Qualisys: the camera axes taken as OpenCV's (no 180-degree turn about x)"),
+    _m("resize-no-pixel-centre", "mmocap/camera.py", "sx * (K[0, 2] + 0.5) - 0.5", "sx * K[0, 2]",
+       ["tests/test_camera.py", "-k", "resized"], "working resolution: the principal point scaled without pixel centres"),
+    _m("keypoints-no-pixel-centre", "mmocap/keypoints.py", "frame[..., 0] = sx * (frame[..., 0] + 0.5) - 0.5",
+       "frame[..., 0] = sx * frame[..., 0]", ["tests/test_keypoints.py", "-k", "layout"],
+       "keypoints rescaled to the working image without pixel centres"),
+    _m("intact-rows-frame-unchecked", "mmocap/run_folder.py", "if pose[0] != str(int(expected[i])):", "if False:",
+       ["tests/test_run_folder.py", "-k", "damaged"], "run folder: a row of another frame kept as if it were the next"),
+    _m("masked-fit-keeps-the-person", "mmocap/background.py", "    keep = ~exclude", "    keep = np.ones_like(exclude)",
+       ["tests/test_plate.py", "-k", "never_leaves"], "plate-free background: the person prior ignored"),
+    _m("keypoint-term-uncapped", "mmocap/keypoint_fitness.py", "np.minimum(distance, 1.0), 1.0)", "distance, 1.0)",
+       ["tests/test_keypoint_fitness.py"], "keypoint term: a far-off detection pulls without limit"),
 )
 
 
