@@ -72,6 +72,16 @@ _MARKER_LAYOUT = {
     **{name: (joint, joint) for name, joint in zip(MARKER_NAMES[3:], JOINTS[4:], strict=True)},
 }
 
+#: Skin markers, as HumanEva-I's mocap carries them beside the joints: name -> (joint whose pivot
+#: anchors it, offset of the anchor (m), outward direction); the marker is the skin vertex near the
+#: anchor furthest outward (:func:`skin_marker_vertices`), on the subject's surface and the tracker's.
+SKIN_MARKERS = {
+    "STRN": ("UpperSpine", (0, 0, 0.12), (0, -1, 0)), "C7": ("Neck", (0, 0, 0), (0, 1, 0)),
+    "LASI": ("LHip", (0, 0, 0.08), (0, -1, 0)), "RASI": ("RHip", (0, 0, 0.08), (0, -1, 0)),
+    "LKNE": ("LKnee", (0, 0, 0), (1, 0, 0)), "RKNE": ("RKnee", (0, 0, 0), (-1, 0, 0)),
+    "LHEE": ("LAnkle", (0, 0, 0), (0, 1, 0)), "RHEE": ("RAnkle", (0, 0, 0), (0, 1, 0)),
+}
+
 # Segment lengths: measurement -> (joint whose segment stretches, the joint at its far end) per side.
 _LENGTHS = {
     "upper_arm": (("LShoulder", "LElbow"), ("RShoulder", "RElbow")),
@@ -286,6 +296,17 @@ class SkinnedMesh(_Articulated):
         skinning[:, :, 3] -= np.einsum("jab,jb->ja", transforms[:, :3, :3], self.rest_pivots)
         blended = np.einsum("vk,vkab->vab", self.weight_value, skinning[self.weight_joint])
         return np.einsum("vab,vb->va", blended[:, :, :3], self.rest_vertices) + blended[:, :, 3]
+
+
+def skin_marker_vertices(mesh: SkinnedMesh) -> np.ndarray:
+    """Vertex indices ``(8,) int64`` of the :data:`SKIN_MARKERS` on ``mesh``'s rest surface, in their order."""
+    rest = mesh.rest_vertices
+    out = []
+    for joint, offset, direction in SKIN_MARKERS.values():
+        anchor = mesh.rest_pivots[JOINTS.index(joint)] + offset
+        near = np.flatnonzero(np.linalg.norm(rest - anchor, axis=1) < 0.12)
+        out.append(near[np.argmax((rest[near] - anchor) @ np.asarray(direction, float))])
+    return np.array(out)
 
 
 def resolve_vertex_count(vertices) -> int:

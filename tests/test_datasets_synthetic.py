@@ -9,7 +9,7 @@ import cv2
 import numpy as np
 import pytest
 
-from mmocap.body import load_skinned_mesh
+from mmocap.body import SKIN_MARKERS, load_skinned_mesh
 from mmocap.datasets import humaneva, motion, synthetic
 from mmocap.errors import MmocapError
 from mmocap.skeleton import JOINTS, forward_kinematics
@@ -33,7 +33,7 @@ def test_small_sequence_reads_back(small_root):
     np.testing.assert_array_equal(seq.frames, np.arange(6, 17))
     assert seq.joints.shape == (11, 15, 3) and seq.valid.all()
     assert seq.subject == synthetic.SUBJECTS["S2"]["measurements"]
-    assert seq.poses.shape == (11, 51) and set(seq.skin_markers) == set(synthetic._SKIN_MARKERS)
+    assert seq.poses.shape == (11, 51) and set(seq.skin_markers) == set(SKIN_MARKERS)
     shapes = [image.shape for image in next(seq.iter_images())[1]]
     assert shapes == [(240, 320, 3), (240, 320, 3), (240, 320)]
     assert seq.background_images("C1").shape == (synthetic.BACKGROUND_FRAMES, 240, 320, 3)

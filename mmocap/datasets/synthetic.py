@@ -39,7 +39,7 @@ import scipy.io
 import yaml
 
 from mmocap import atomic
-from mmocap.body import MARKER_NAMES, SkinnedMesh, Subject, load_skinned_mesh
+from mmocap.body import MARKER_NAMES, SKIN_MARKERS, SkinnedMesh, Subject, load_skinned_mesh, skin_marker_vertices
 from mmocap.calib import write_humaneva_cal
 from mmocap.camera import HUMANEVA_CAMERAS, Camera, humaneva_like_rig
 from mmocap.datasets import ACTIONS, BUILTIN_SEQUENCES, motion, raster
@@ -68,15 +68,6 @@ SUBJECTS = {
     "S3": {"measurements": {"height": 1.84, "thigh": 0.46, "shank": 0.45, "hip_width": 0.21, "upper_arm": 0.31},
            "shirt": (70, 105, 60), "trousers": (105, 135, 150), "shoes": (40, 50, 70), "skin": (105, 145, 195),
            "hair": (40, 60, 90), "sleeves": False, "pattern": "checks"},
-}
-
-# Skin markers stored beside the joints: name -> (joint whose pivot anchors it, offset of the
-# anchor (m), outward direction); the marker is the skin vertex near the anchor furthest outward.
-_SKIN_MARKERS = {
-    "STRN": ("UpperSpine", (0, 0, 0.12), (0, -1, 0)), "C7": ("Neck", (0, 0, 0), (0, 1, 0)),
-    "LASI": ("LHip", (0, 0, 0.08), (0, -1, 0)), "RASI": ("RHip", (0, 0, 0.08), (0, -1, 0)),
-    "LKNE": ("LKnee", (0, 0, 0), (1, 0, 0)), "RKNE": ("RKnee", (0, 0, 0), (-1, 0, 0)),
-    "LHEE": ("LAnkle", (0, 0, 0), (0, 1, 0)), "RHEE": ("RAnkle", (0, 0, 0), (0, 1, 0)),
 }
 
 # What a subject folder made by generate_sequence holds (and all that force may delete).
@@ -192,17 +183,6 @@ def _clothing(mesh: SkinnedMesh, style: dict, seed: int) -> np.ndarray:
     rng = np.random.default_rng(seed + 5)
     colors *= rng.uniform(0.94, 1.06, size=(rest.shape[0], 1))  # fabric and skin texture
     return np.clip(colors, 0, 255).astype(np.float32)
-
-
-def _skin_marker_vertices(mesh: SkinnedMesh) -> np.ndarray:
-    """Vertex indices of the :data:`_SKIN_MARKERS`, in their order."""
-    rest = mesh.rest_vertices
-    out = []
-    for joint, offset, direction in _SKIN_MARKERS.values():
-        anchor = mesh.rest_pivots[JOINTS.index(joint)] + offset
-        near = np.flatnonzero(np.linalg.norm(rest - anchor, axis=1) < 0.12)
-        out.append(near[np.argmax((rest[near] - anchor) @ np.asarray(direction, float))])
-    return np.array(out)
 
 
 def _lighting(t: np.ndarray, seed: int) -> np.ndarray:
@@ -342,7 +322,7 @@ class _VideoWriter:
 
 def _write_mocap(path: Path, joints_mm: np.ndarray, skin_mm: np.ndarray, poses: np.ndarray) -> None:
     """The ground truth as a HumanEva/readc3d-style ``.mat`` (structure: docs/data.md)."""
-    labels = list(MARKER_NAMES) + list(_SKIN_MARKERS)
+    labels = list(MARKER_NAMES) + list(SKIN_MARKERS)
     parameter = np.zeros((1, 2), dtype=[("name", object), ("data", object)])
     parameter[0, 0] = (np.array(["LABELS"], dtype=object), np.array([labels], dtype=object))
     parameter[0, 1] = (np.array(["RATE"], dtype=object), np.array([[motion.MOCAP_RATE]]))
@@ -542,7 +522,7 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
         for cam, mask in zip(rig, masks):
             write_true_masks(files[cam.name]["silhouettes"], np.arange(1, n_frames + 1), mask, cam.width)
         joints_mm = 1000.0 * mesh.markers(poses)
-        skin_mm = 1000.0 * motion.skin_points(mesh, poses, _skin_marker_vertices(mesh))
+        skin_mm = 1000.0 * motion.skin_points(mesh, poses, skin_marker_vertices(mesh))
         (out_dir / "Mocap_Data").mkdir(parents=True, exist_ok=True)
         _write_mocap(out_dir / "Mocap_Data" / f"{action}_{trial}.mat", joints_mm, skin_mm, poses)
         atomic.write_text(out_dir / "subject.yaml", yaml.safe_dump(dict(style["measurements"]), sort_keys=True))
