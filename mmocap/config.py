@@ -81,6 +81,11 @@ class SequenceConfig(_Strict):
     calibration: Path | None = Field(None, description="recording: the calibration file, when its calibration/ folder "
                                      "holds more than one")
     keypoints: bool = Field(True, description="recording: use its 2-D keypoints (pose/<camera>_json/) when it has them")
+    subject_mismatch: float = Field(0.0, ge=0, le=2, description="synthetic: a subject that is not the tracker's "
+                                    "template (other lengths and girth, loose clothes, hair; 1 the typical amount, 0 "
+                                    "off); the tracker is told only the height and tape-measured lengths")
+    calibration_error_px: float = Field(0.0, ge=0, le=20, description="synthetic: the calibration the tracker reads "
+                                        "reprojects the capture volume this many pixels (RMS) from the true cameras; 0 off")
 
     @model_validator(mode="after")
     def _check(self):
@@ -97,6 +102,9 @@ class SequenceConfig(_Strict):
             check_path_name(camera, "cameras")
         if self.first_frame and self.last_frame and self.last_frame < self.first_frame:
             raise ValueError(f"last_frame ({self.last_frame}) is before first_frame ({self.first_frame})")
+        knobs = [key for key in ("subject_mismatch", "calibration_error_px") if getattr(self, key)]
+        if knobs and self.source != "synthetic":
+            raise ValueError(f"{knobs[0]}: a knob of the synthetic sequences, not of a {self.source} sequence")
         if self.cameras is not None and len(self.cameras) == 0:
             raise ValueError("cameras: give at least one camera, or omit the key for all")
         return self
@@ -113,7 +121,8 @@ class SequenceConfig(_Strict):
 
 #: Sequence keys added after runs were published, with the value that means what runs did before
 #: them: left out of the poses' digest at that value, so that those runs resume.
-SEQUENCE_KEYS_SINCE = {"image_scale": 1.0, "calibration": None, "keypoints": True}
+SEQUENCE_KEYS_SINCE = {"image_scale": 1.0, "calibration": None, "keypoints": True, "subject_mismatch": 0.0,
+                       "calibration_error_px": 0.0}
 
 
 def sequence_relevant(sequence: dict[str, Any]) -> dict[str, Any]:

@@ -42,16 +42,20 @@ class SyntheticSource:
 
     def open(self, spec, *, progress: bool = True, generate: bool = True):
         from mmocap.datasets import humaneva, synthetic
+        from mmocap.datasets.realism import Realism
 
         subject, action = spec.name.split("_", 1)
+        realism = Realism(spec.subject_mismatch, spec.calibration_error_px)
         if generate:
-            root = synthetic.ensure_sequence(spec.name, spec.root, short=spec.short, progress=progress)
+            root = synthetic.ensure_sequence(spec.name, spec.root, short=spec.short, progress=progress, realism=realism)
         else:
-            root = spec.root / "short" if spec.short else spec.root
+            root = synthetic.sequence_root(spec.root, spec.short, realism)
             if not synthetic.complete_marker(root / subject, action, 1).exists():
+                knobs = "".join(f" --{key.replace('_', '-').removesuffix('-px')} {value:g}"
+                                for key, value in realism.settings().items())
                 raise MmocapError(
                     f"the run's synthetic sequence {spec.name} is not (or not completely) there; generate it again with "
-                    f"`mmocap synth {spec.name} --root {spec.root}{' --short' if spec.short else ''}`",
+                    f"`mmocap synth {spec.name} --root {spec.root}{' --short' if spec.short else ''}{knobs}`",
                     source=root / subject,
                 )
         return humaneva.open_sequence(root, subject, action, spec.trial, cameras=spec.cameras, image_scale=spec.image_scale)

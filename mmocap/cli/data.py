@@ -34,6 +34,13 @@ def synth(
         "ground truth kept aside for scoring (track it with --set sequence.source=recording).")] = False,
     keypoints: Annotated[bool, typer.Option(help="With --recording: simulated 2-D keypoints in pose/.")] = True,
     keypoint_noise: Annotated[float, typer.Option(min=0.0, help="With --recording: keypoint noise, pixels.")] = 2.0,
+    subject_mismatch: Annotated[float, typer.Option(
+        min=0.0, max=2.0, help="Realism: a subject that is not the tracker's template (segment lengths and girth "
+        "changed, loose clothes, hair; 1 is the typical amount); subject.yaml then holds only the height and "
+        "tape-measured lengths. 0: off. Sequences made with a knob go to ROOT/realism-.../")] = 0.0,
+    calibration_error: Annotated[float, typer.Option(
+        min=0.0, max=20.0, help="Realism: the calibration written for the tracker reprojects the capture volume this "
+        "many pixels (RMS) from the true cameras, which render the videos (kept in Calibration_Data/true/). 0: off.")] = 0.0,
 ) -> None:
     """Render synthetic HumanEva-I-like sequences with ground truth (skips the complete ones)."""
     names = list(name) if name else list(BUILTIN_SEQUENCES)
@@ -44,9 +51,11 @@ def synth(
     if bvh is not None and not bvh.is_file():
         raise MmocapError("BVH file not found", source=bvh)
     from mmocap.datasets import synthetic
+    from mmocap.datasets.realism import Realism
 
     for sequence in names:
-        out = synthetic.ensure_sequence(sequence, root, short, frames=frames, seed=seed, bvh=bvh, force=force, progress=True)
+        out = synthetic.ensure_sequence(sequence, root, short, frames=frames, seed=seed, bvh=bvh, force=force, progress=True,
+                                        realism=Realism(subject_mismatch, calibration_error))
         typer.echo(f"{sequence}: {out / sequence.split('_')[0]}")
         if recording:
             from mmocap.datasets.humaneva import open_sequence

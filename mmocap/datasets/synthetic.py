@@ -43,8 +43,8 @@ from mmocap.body import MARKER_NAMES, SKIN_MARKERS, SkinnedMesh, Subject, load_s
 from mmocap.calib import write_humaneva_cal
 from mmocap.camera import HUMANEVA_CAMERAS, Camera, humaneva_like_rig
 from mmocap.datasets import ACTIONS, BUILTIN_SEQUENCES, motion, raster
+from mmocap.datasets.realism import NO_REALISM, Realism, body_regions, mismatched_subject, perturbed_cameras
 from mmocap.errors import MmocapError
-from mmocap.skeleton import JOINTS
 
 VIDEO_RATE = 60.0
 #: The mocap sample (1-based) taken at video frame 1, and mocap samples per video frame (.ofs).
@@ -156,26 +156,11 @@ def _studio(seed: int) -> dict:
 def _clothing(mesh: SkinnedMesh, style: dict, seed: int) -> np.ndarray:
     """Per-vertex albedo ``(V, 3) float32`` (BGR 0..255): shirt, trousers, shoes, skin, hair by body region."""
     rest = mesh.rest_vertices
-    dominant = mesh.weight_joint[np.arange(rest.shape[0]), np.argmax(mesh.weight_value, axis=1)]
-    j = {name: i for i, name in enumerate(JOINTS)}
-    pivots = mesh.rest_pivots
     colors = np.empty((rest.shape[0], 3))
-    colors[:] = style["shirt"]
-    legs = np.isin(dominant, [j[n] for n in ("LHip", "RHip", "LKnee", "RKnee", "LAnkle", "RAnkle")])
-    waist = pivots[j["Root"], 2] + 0.04
-    trousers = legs | ((dominant == j["Root"]) & (rest[:, 2] < waist))
-    colors[trousers] = style["trousers"]
-    colors[legs & (rest[:, 2] < pivots[j["LAnkle"], 2] + 0.03)] = style["shoes"]
-    skin = np.isin(dominant, [j["Neck"], j["LWrist"], j["RWrist"]])
-    if not style["sleeves"]:
-        skin |= np.isin(dominant, [j["LElbow"], j["RElbow"]])
-    colors[skin] = style["skin"]
-    top = rest[:, 2].max()
-    head_centre = pivots[j["Neck"], 2] + 0.6 * (top - pivots[j["Neck"], 2])
-    behind_neck = (rest[:, 1] > pivots[j["Neck"], 1] + 0.02) & (rest[:, 2] > head_centre)
-    hair = (dominant == j["Neck"]) & ((rest[:, 2] > top - 0.07) | behind_neck)
-    colors[hair] = style["hair"]
-    shirt = np.all(colors == style["shirt"], axis=1)
+    regions = body_regions(mesh, style["sleeves"])
+    for name, region in regions.items():
+        colors[region] = style[name]
+    shirt = regions["shirt"]
     if style["pattern"] == "stripes":
         colors[shirt & (np.floor(rest[:, 2] / 0.05) % 2 == 0)] *= 0.55
     elif style["pattern"] == "checks":
@@ -431,6 +416,7 @@ def _render_frames(pool, renderers, paths, shown, mesh, poses, faces, albedo, ga
 def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walking", trial: int = 1,
                       n_frames: int = FULL_FRAMES, seed: int = 0, motion_bvh: str | Path | None = None, *,
                       cameras: Sequence[str] | None = None, image_scale: float = 1.0, force: bool = False,
+                      realism: Realism = NO_REALISM,
                       progress: Callable[[int], None] | None = None) -> Path:
     """Render one synthetic sequence into ``root/<subject>/`` (HumanEva-I layout, docs/data.md).
 
@@ -457,6 +443,9 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     force : bool
         Wipe a subject folder generated with another seed or image scale (only one this function
         made: it carries ``synthetic.yaml`` and nothing else, see :func:`_subject_setup`).
+    realism : mmocap.datasets.realism.Realism
+        The realism knobs (default all off): a subject that is not the tracker's template, a
+        calibration with error. Recorded in ``synthetic.yaml`` and shared by the subject folder.
     progress : callable, optional
         Called with 1 after each rendered video frame.
 
@@ -474,12 +463,19 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
         raise MmocapError(f"must be an integer >= 10, got {n_frames!r}", source="n_frames")
     style = SUBJECTS[subject]
     subject_dir = root / subject
-    settings = {"seed": seed, "image_scale": float(image_scale), "format_version": FORMAT_VERSION}
+    settings = {"seed": seed, "image_scale": float(image_scale), "format_version": FORMAT_VERSION, **realism.settings()}
     atomic.make_folder(root)
     scene_exists = _subject_setup(subject_dir, settings, force)
     complete_marker(subject_dir, action, trial).unlink(missing_ok=True)
 
-    mesh = load_skinned_mesh(Subject.from_mapping(style["measurements"]))
+    # Each knob draws from its own stream: turning one on leaves the other's draws as they were.
+    if realism.subject_mismatch:
+        shape_rng = np.random.default_rng([seed, int(subject[1:]), 31337])
+        mesh, skin, told = mismatched_subject(style["measurements"], style["sleeves"],
+                                                             realism.subject_mismatch, shape_rng)
+    else:
+        mesh = skin = load_skinned_mesh(Subject.from_mapping(style["measurements"]))
+        told = dict(style["measurements"])
     n_mocap = MOCAP_START + int(MOCAP_SCALE * (n_frames - 1)) + 8
     duration = (n_mocap - 1) / motion.MOCAP_RATE
     motion_seed = seed * 7919 + int(subject[1:]) * 101 + ACTIONS.index(action) * 13 + trial if action in ACTIONS else seed
@@ -492,6 +488,10 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     poses = poses[:n_mocap]
 
     rig = _rig(subject, seed, cameras, image_scale)
+    told_rig, calibration_rms = rig, None
+    if realism.calibration_error_px:
+        told_rig, calibration_rms = perturbed_cameras(
+            rig, realism.calibration_error_px, np.random.default_rng([seed, int(subject[1:]), 4711]))
     studio = _studio(1000 * seed + int(subject[1:]))
     faces = np.ascontiguousarray(mesh.faces, dtype=np.int32)
     albedo = _clothing(mesh, style, seed)
@@ -509,8 +509,11 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
             progress(0)  # every check passed: the caller may announce the render now
         with ThreadPoolExecutor(max_workers=_threads()) as pool:
             renderers = list(pool.map(lambda cam: _CameraRenderer(cam, studio), rig))
-            for cam in rig:
-                write_humaneva_cal(cam, files[cam.name]["calibration"])
+            for cam, told_cam in zip(rig, told_rig):
+                write_humaneva_cal(told_cam, files[cam.name]["calibration"])
+                if told_cam is not cam:  # the videos' own cameras, for checks; the tracker reads the other
+                    true = files[cam.name]["calibration"]
+                    write_humaneva_cal(cam, true.parent / "true" / true.name)
                 atomic.write_text(files[cam.name]["sync"], f"1\n{MOCAP_START}\n{MOCAP_SCALE:.1f}\n")
             missing = [r for r in renderers  # the same settings render the same bytes
                        if not (scene_exists and final(files[r.camera.name]["background"]).is_file())]
@@ -522,10 +525,10 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
         for cam, mask in zip(rig, masks):
             write_true_masks(files[cam.name]["silhouettes"], np.arange(1, n_frames + 1), mask, cam.width)
         joints_mm = 1000.0 * mesh.markers(poses)
-        skin_mm = 1000.0 * motion.skin_points(mesh, poses, skin_marker_vertices(mesh))
+        skin_mm = 1000.0 * motion.skin_points(skin, poses, skin_marker_vertices(skin))
         (out_dir / "Mocap_Data").mkdir(parents=True, exist_ok=True)
         _write_mocap(out_dir / "Mocap_Data" / f"{action}_{trial}.mat", joints_mm, skin_mm, poses)
-        atomic.write_text(out_dir / "subject.yaml", yaml.safe_dump(dict(style["measurements"]), sort_keys=True))
+        atomic.write_text(out_dir / "subject.yaml", yaml.safe_dump(told, sort_keys=True))
         atomic.write_text(out_dir / "synthetic.yaml", yaml.safe_dump(settings))
         # The marker first: a move cut short leaves a folder that is known to be the generator's.
         for path in sorted((p for p in out_dir.rglob("*") if p.is_file()), key=lambda p: p.name != "synthetic.yaml"):
@@ -538,6 +541,8 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
                "cameras": [cam.name for cam in rig], "image_size": [rig[0].width, rig[0].height],
                "bvh": None if motion_bvh is None else str(motion_bvh), "seconds": round(seconds, 1),
                "format_version": FORMAT_VERSION}
+    if realism.active:
+        summary["realism"] = {**realism.settings(), "subject_told": told, "calibration_rms_px": calibration_rms}
     atomic.write_text(complete_marker(subject_dir, action, trial), json.dumps(summary, indent=1) + "\n")
     return root
 
@@ -562,12 +567,21 @@ def announcement(name: str, folder: Path, n_frames: int, cameras: Sequence[Camer
             f"and {size / 1e6:.0f} MB")
 
 
+def sequence_root(root: str | Path, short: bool = False, realism: Realism = NO_REALISM) -> Path:
+    """Where :func:`ensure_sequence` puts a built-in sequence: ``root``, ``root/short`` for short
+    ones, and below that a folder per set of realism knobs (:meth:`Realism.folder_name`)."""
+    root = Path(root) / "short" if short else Path(root)
+    return root / realism.folder_name() if realism.active else root
+
+
 def ensure_sequence(name: str, root: str | Path, short: bool = False, *, frames: int | None = None, seed: int = 0,
-                    bvh: str | Path | None = None, force: bool = False, progress: bool = False) -> Path:
+                    bvh: str | Path | None = None, force: bool = False, progress: bool = False,
+                    realism: Realism = NO_REALISM) -> Path:
     """Generate built-in sequence ``name`` (e.g. ``"S1_Walking"``) under ``root`` unless it is complete.
 
     Full sequences go to ``root`` (:data:`FULL_FRAMES` frames), short ones (:data:`SHORT_FRAMES`
-    frames, for tests) to ``root/short``; trial 1, all seven cameras, 640 x 480. A sequence is
+    frames, for tests) to ``root/short``, either below a folder per set of realism knobs when one
+    is on (:func:`sequence_root`); trial 1, all seven cameras, 640 x 480. A sequence is
     complete when its marker file (written last) exists and records the same frame count, seed
     and BVH file; anything else (missing, interrupted, other settings, ``force``) is regenerated.
 
@@ -586,6 +600,8 @@ def ensure_sequence(name: str, root: str | Path, short: bool = False, *, frames:
         Regenerate even if complete (wiping a subject folder made with another seed).
     progress : bool
         Show a tqdm progress bar while rendering.
+    realism : mmocap.datasets.realism.Realism
+        The realism knobs (:mod:`mmocap.datasets.realism`), all off by default.
 
     Returns
     -------
@@ -595,7 +611,7 @@ def ensure_sequence(name: str, root: str | Path, short: bool = False, *, frames:
     if name not in BUILTIN_SEQUENCES:
         raise MmocapError(f"unknown built-in sequence {name!r}; built-ins are {', '.join(BUILTIN_SEQUENCES)}", source="name")
     subject, action = name.split("_")
-    root = Path(root) / "short" if short else Path(root)
+    root = sequence_root(root, short, realism)
     n_frames = (SHORT_FRAMES if short else FULL_FRAMES) if frames is None else frames
     wanted = {"frames": n_frames, "seed": seed, "bvh": None if bvh is None else str(bvh)}
     marker = complete_marker(root / subject, action, 1)
@@ -621,7 +637,7 @@ def ensure_sequence(name: str, root: str | Path, short: bool = False, *, frames:
     try:
         with folder_lock(root, "--root"):  # one generator per root: two would write the same files
             return generate_sequence(root, subject, action, 1, n_frames, seed=seed, motion_bvh=bvh, force=force,
-                                     progress=advance if progress else None)
+                                     realism=realism, progress=advance if progress else None)
     finally:
         for bar in bars:
             bar.close()
