@@ -1,8 +1,8 @@
-# Which realism knob makes the floor: each knob alone, both, and neither, for the paper's search
-# (flat-cmaes) and the default, at 1500 evaluations, six sequences x seeds 0-2, frames 6-35,
-# 27,393 vertices; and the default with every knob at 13,695 vertices (the vertex-count choice):
-# 9 arms x 18 = 162 runs. "none" repeats frames 6-35 of results/paper's 1500-evaluation runs.
-#   mmocap sweep configs/sweep_floor_knobs.yaml      # ~25 min on 2 cores after the sequences exist
+# Which realism knob makes the floor: each knob alone for the paper's search (flat-cmaes) and the
+# default, at 1500 evaluations, six sequences x seeds 0-2, frames 6-35, 27,393 vertices; and the
+# default with every knob on at 13,695 vertices (the vertex-count choice): 5 arms x 18 = 90 runs.
+# Both knobs and neither, at every budget: configs/sweep_floor.yaml.
+#   mmocap sweep configs/sweep_floor_knobs.yaml      # ~20 min on 2 cores after the sequences exist
 #   mmocap report results/floor/knobs
 #   python scripts/floor_tables.py
 base_config: default.yaml          # relative to this file
@@ -14,17 +14,13 @@ base:
     strategy: threads-simd
     evaluations: 1500
 arms:
-  none-default: {}
-  none-flat-cmaes: {tracker.search: flat, tracker.optimizer: cmaes, tracker.prediction: 0.0}
   mismatch-default: {sequence.subject_mismatch: 1.0}
   mismatch-flat-cmaes: {sequence.subject_mismatch: 1.0, tracker.search: flat, tracker.optimizer: cmaes, tracker.prediction: 0.0}
   calibration-default: {sequence.calibration_error_px: 1.0}
   calibration-flat-cmaes: {sequence.calibration_error_px: 1.0, tracker.search: flat, tracker.optimizer: cmaes, tracker.prediction: 0.0}
-  all-default: {sequence.subject_mismatch: 1.0, sequence.calibration_error_px: 1.0}
-  all-flat-cmaes: {sequence.subject_mismatch: 1.0, sequence.calibration_error_px: 1.0, tracker.search: flat, tracker.optimizer: cmaes, tracker.prediction: 0.0}
   all-default-13695: {sequence.subject_mismatch: 1.0, sequence.calibration_error_px: 1.0, body.vertices: 13695}
 grid:
   tracker.seed: [0, 1, 2]
   sequence.name: [S1_Gestures, S1_Walking, S2_Gestures, S2_Walking, S3_Gestures, S3_Walking]
-  arm: [none-default, none-flat-cmaes, mismatch-default, mismatch-flat-cmaes, calibration-default, calibration-flat-cmaes, all-default, all-flat-cmaes, all-default-13695]
+  arm: [mismatch-default, mismatch-flat-cmaes, calibration-default, calibration-flat-cmaes, all-default-13695]
 output: results/floor/knobs
