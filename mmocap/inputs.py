@@ -109,12 +109,17 @@ def select_frames(sequence, first: int | None, last: int | None) -> np.ndarray:
     return indices
 
 
+def body_subject(config: TrackConfig, sequence) -> dict | None:
+    """The measurements the run's body is built for: ``body.measurements``, or when null the
+    sequence's subject (None: the mesh as built). The tracker's skin markers sit on this body too."""
+    return config.body.measurements or sequence.subject
+
+
 def build_body(config: TrackConfig, sequence):
-    """The run's body: ``body.vertices`` and ``body.seed``, measured as ``body.measurements`` or,
-    when null, as the sequence's subject."""
+    """The run's body: ``body.vertices`` and ``body.seed``, measured as :func:`body_subject`."""
     from mmocap.body import load_body
 
-    return load_body(config.body.vertices, subject=config.body.measurements or sequence.subject, seed=config.body.seed)
+    return load_body(config.body.vertices, subject=body_subject(config, sequence), seed=config.body.seed)
 
 
 def mask_cache_folder(config: TrackConfig) -> Path | None:

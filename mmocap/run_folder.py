@@ -4,8 +4,11 @@ A run folder (written by :func:`mmocap.track.run_track`) holds
 
 - ``poses.csv``: one row per tracked frame, :data:`POSE_COLUMNS` (the 51 pose parameters in
   full precision, so that a resumed run continues from exactly the pose it wrote);
-- ``errors.csv``: one row per tracked frame, ``frame, error_mm, <marker>_mm ...`` (Eq. 8,
-  empty fields where a frame has no ground truth);
+- ``errors.csv``: one row per tracked frame, ``frame, error_mm, <marker>_mm ...`` (Eq. 8 on
+  the 15 joint centres, empty fields where a frame has no ground truth), then, where the
+  sequence's ground truth has the :data:`mmocap.body.SKIN_MARKERS`, ``marker_error_mm,
+  <NAME>_skin_mm ...`` (Eq. 8 on the skin markers; empty where a marker is not known). A run
+  from before the skin columns keeps its header: it is complete, and resumes, as it is;
 - ``quality.csv``: one row per tracked frame, :func:`quality_columns`: how well the fitted body
   explains the masks (IoU, precision, recall, per camera IoU), the distance of its limb joints to
   the 2-D keypoints where the recording has them, and whether the frame counts as lost; measured
@@ -23,6 +26,7 @@ reopens a run's inputs from its ``run.json``.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import math
@@ -46,9 +50,17 @@ QUALITY_CSV = "quality.csv"
 RUN_JSON = "run.json"
 
 
-def error_columns(marker_names: Sequence[str]) -> tuple[str, ...]:
-    """The header of ``errors.csv`` for these markers."""
-    return ("frame", "error_mm") + tuple(f"{name}_mm" for name in marker_names)
+#: The column of errors.csv that starts the skin markers' part (absent in runs without them).
+MARKER_ERROR_COLUMN = "marker_error_mm"
+
+
+def error_columns(marker_names: Sequence[str], skin_names: Sequence[str] = ()) -> tuple[str, ...]:
+    """The header of ``errors.csv`` for these joint markers and, when ``skin_names`` are given,
+    the skin markers: ``frame, error_mm, <joint>_mm ... [, marker_error_mm, <NAME>_skin_mm ...]``."""
+    joints = ("frame", "error_mm") + tuple(f"{name}_mm" for name in marker_names)
+    if not skin_names:
+        return joints
+    return joints + (MARKER_ERROR_COLUMN,) + tuple(f"{name}_skin_mm" for name in skin_names)
 
 
 def quality_columns(camera_names: Sequence[str]) -> tuple[str, ...]:
@@ -120,11 +132,33 @@ def format_pose_row(frame: int, fitness: float, evaluations: int, eval_ms: float
     ]
 
 
-def error_row(frame: int, n_markers: int, error: float | None = None, per_joint: np.ndarray | None = None) -> list[str]:
-    """One ``errors.csv`` row; empty error fields for a frame without ground truth (``error`` None)."""
-    if error is None:
-        return [str(int(frame))] + [""] * (n_markers + 1)
-    return [str(int(frame)), repr(float(error))] + [repr(float(d)) for d in per_joint]
+def error_row(frame: int, n_markers: int, error: float | None = None, per_joint: np.ndarray | None = None,
+              n_skin: int = 0, skin_error: float | None = None, per_skin: np.ndarray | None = None) -> list[str]:
+    """One ``errors.csv`` row; empty error fields for a frame without ground truth (``error`` None).
+
+    Parameters
+    ----------
+    frame : int
+    n_markers : int
+        The joint columns of the header.
+    error : float, optional
+        Eq. 8 over the joints, mm; None without ground truth.
+    per_joint : (n_markers,) float64, optional
+    n_skin : int
+        The skin-marker columns of the header (0: the header has none, nor ``marker_error_mm``).
+    skin_error : float, optional
+        Eq. 8 over the skin markers known in the frame, mm; None (or NaN) when none is.
+    per_skin : (n_skin,) float64, optional
+        Each skin marker's distance, mm; a NaN (marker not known) is written as an empty field.
+    """
+    row = [str(int(frame))] + ([""] * (n_markers + 1) if error is None else
+                               [repr(float(error))] + [repr(float(d)) for d in per_joint])
+    if n_skin:
+        if skin_error is None or not math.isfinite(skin_error):
+            row += [""] * (n_skin + 1)
+        else:
+            row += [repr(float(skin_error))] + [repr(float(d)) if math.isfinite(d) else "" for d in per_skin]
+    return row
 
 
 def pose_of_row(row: Sequence[str]) -> np.ndarray:
@@ -168,12 +202,21 @@ class RunErrors:
     joint_names : tuple of str
         The per-joint columns without their ``_mm`` suffix.
     per_joint_mm : (F, J) float64
+    marker_error_mm : (F,) float64 or None
+        Eq. 8's mean over the skin markers; None for a run without the skin columns.
+    skin_names : tuple of str
+        The skin-marker columns without their ``_skin_mm`` suffix (empty without them).
+    per_skin_mm : (F, S) float64
+        Each skin marker's distance, NaN where it is not known; ``(F, 0)`` without them.
     """
 
     frames: np.ndarray
     error_mm: np.ndarray
     joint_names: tuple[str, ...]
     per_joint_mm: np.ndarray
+    marker_error_mm: np.ndarray | None = None
+    skin_names: tuple[str, ...] = ()
+    per_skin_mm: np.ndarray | None = None
 
 
 def _floats(rows: list[list[str]], column: int, path: Path, name: str) -> np.ndarray:
@@ -221,9 +264,18 @@ def read_errors(folder: str | Path) -> RunErrors | None:
     if header[:2] != ["frame", "error_mm"]:
         raise MmocapError("unexpected header; expected frame, error_mm, <joint>_mm ...", source=path)
     columns = [_floats(rows, i, path, name) for i, name in enumerate(header)]
-    per_joint = np.stack(columns[2:], axis=1) if len(header) > 2 else np.empty((len(rows), 0))
-    names = tuple(name.removesuffix("_mm") for name in header[2:])
-    return RunErrors(np.asarray(columns[0], dtype=np.int64), columns[1], names, per_joint)
+    skin = header.index(MARKER_ERROR_COLUMN) if MARKER_ERROR_COLUMN in header else len(header)
+
+    def stacked(first: int, last: int) -> np.ndarray:
+        return np.stack(columns[first:last], axis=1) if last > first else np.empty((len(rows), 0))
+
+    names = tuple(name.removesuffix("_mm") for name in header[2:skin])
+    errors = RunErrors(np.asarray(columns[0], dtype=np.int64), columns[1], names, stacked(2, skin))
+    if skin == len(header):
+        return dataclasses.replace(errors, per_skin_mm=np.empty((len(rows), 0)))
+    return dataclasses.replace(errors, marker_error_mm=columns[skin],
+                               skin_names=tuple(name.removesuffix("_skin_mm") for name in header[skin + 1:]),
+                               per_skin_mm=stacked(skin + 1, len(header)))
 
 
 # -- run.json -----------------------------------------------------------------------------------------
@@ -341,7 +393,7 @@ def finished_summary(config: TrackConfig, expected: Sequence[int] | None = None,
         return None
     try:
         pose_rows = _resumable_rows(folder / POSES_CSV, POSE_COLUMNS)
-        _, error_rows = read_rows(folder / ERRORS_CSV) if (folder / ERRORS_CSV).is_file() else ([], [])
+        error_header, error_rows = read_rows(folder / ERRORS_CSV) if (folder / ERRORS_CSV).is_file() else ([], [])
     except MmocapError:
         return None
     if expected is None:  # without the sequence: the summary's count of consecutive frames from the first row's
@@ -353,11 +405,20 @@ def finished_summary(config: TrackConfig, expected: Sequence[int] | None = None,
     kept, _ = intact_rows(pose_rows, error_rows, expected)
     if kept != len(expected) or len(pose_rows) != kept or len(error_rows) != kept:
         return None
-    errors = [float(row[1]) for row in error_rows if row[1]]
-    stored = summary.get("mean_error_mm")
-    if errors and (stored is None or abs(float(np.mean(errors)) - float(stored)) > 1e-6 * max(1.0, abs(float(stored)))):
+    if not _agrees(error_rows, 1, summary.get("mean_error_mm")):
+        return None
+    # A run from before the skin columns has neither them nor their mean: complete all the same.
+    if MARKER_ERROR_COLUMN in error_header and not _agrees(error_rows, error_header.index(MARKER_ERROR_COLUMN),
+                                                           summary.get("mean_marker_error_mm")):
         return None
     return summary
+
+
+def _agrees(error_rows: list[list[str]], column: int, stored: Any) -> bool:
+    """Whether a summary's mean ``stored`` is the mean of errors.csv's ``column`` (or the column is empty)."""
+    errors = [float(row[column]) for row in error_rows if row[column]]
+    return not errors or (stored is not None and
+                          abs(float(np.mean(errors)) - float(stored)) <= 1e-6 * max(1.0, abs(float(stored))))
 
 
 def read_run_config(folder: str | Path) -> TrackConfig:
@@ -405,11 +466,13 @@ class RunFiles:
         return self.folder / RUN_JSON
 
 
-def _resumable_rows(path: Path, header: tuple[str, ...]) -> list[list[str]]:
+def _resumable_rows(path: Path, header: tuple[str, ...] | tuple[tuple[str, ...], ...]) -> list[list[str]]:
+    """The complete rows of a CSV of this run under ``header`` (or one of several headers)."""
     if not path.exists():
         return []
+    accepted = header if header and isinstance(header[0], tuple) else (header,)
     found, rows = read_rows(path)
-    if found and tuple(found) != header:
+    if found and tuple(found) not in accepted:
         raise MmocapError("unexpected header (not written by this mmocap); use --overwrite to start again", source=path)
     return rows
 
@@ -417,7 +480,7 @@ def _resumable_rows(path: Path, header: tuple[str, ...]) -> list[list[str]]:
 def prepare_run_folder(
     folder: Path, config: TrackConfig, marker_names: Sequence[str], sequence: str, overwrite: bool,
     camera_names: Sequence[str] = (), expected: Sequence[int] | None = None, inputs_digest: str | None = None,
-    note=None,
+    note=None, skin_names: Sequence[str] = (),
 ) -> tuple[RunFiles, list[list[str]], list[list[str]], list[list[str]]]:
     """Create or reopen a run folder (the caller holds its :func:`mmocap.locks.folder_lock`).
 
@@ -428,10 +491,14 @@ def prepare_run_folder(
     With ``expected`` (the frame numbers to track) only the intact leading rows are kept
     (:func:`intact_rows`): a damaged row and those after it are tracked again, with one line to
     ``note``. A run of other inputs (``inputs_digest``: the sequence changed under it) is refused.
+    ``errors.csv`` gets the skin-marker columns of ``skin_names`` (:func:`error_columns`), except
+    in a run resumed from before them: a folder whose errors.csv holds rows under the joints-only
+    header goes on in that header (``files.error_columns``), so that no frame is tracked again.
 
     Returns
     -------
     files : RunFiles
+        Its ``error_columns`` are the header the run goes on writing.
     pose_rows, error_rows : list of list of str
         The complete rows already there, frame for frame.
     quality_rows : list of list of str
@@ -443,7 +510,8 @@ def prepare_run_folder(
         The folder holds another config's run, an unreadable run.json, rows but no run.json,
         damaged CSVs, or the two CSVs disagree on their frames; nothing is changed then.
     """
-    files = RunFiles(folder, error_columns(marker_names), quality_columns(camera_names))
+    files = RunFiles(folder, error_columns(marker_names, skin_names), quality_columns(camera_names))
+    joints_only = error_columns(marker_names)
     if overwrite:
         pose_rows, error_rows, quality_rows = [], [], []
     else:
@@ -457,7 +525,7 @@ def prepare_run_folder(
             raise MmocapError("holds a run of other inputs: the sequence (its videos, calibration, keypoints or ground "
                               "truth) changed since it was tracked; use --overwrite to track it again", source=files.run_json)
         pose_rows = _resumable_rows(files.poses, POSE_COLUMNS)
-        error_rows = _resumable_rows(files.errors, files.error_columns)
+        error_rows = _resumable_rows(files.errors, (files.error_columns, joints_only))
         if record is None and (pose_rows or error_rows):
             raise MmocapError("holds tracked rows but no run.json; use --overwrite to start again", source=folder)
         done = min(len(pose_rows), len(error_rows))
@@ -467,6 +535,8 @@ def prepare_run_folder(
                 note(f"{folder}: {reason}; keeping the {intact} frame(s) before it and tracking the rest again")
             done = intact
         pose_rows, error_rows = pose_rows[:done], error_rows[:done]
+        if error_rows and len(error_rows[0]) == len(joints_only) != len(files.error_columns):
+            files = dataclasses.replace(files, error_columns=joints_only)  # a run from before the skin columns
         for number, (pose, error) in enumerate(zip(pose_rows, error_rows), start=2):
             if pose[0] != error[0]:
                 raise MmocapError(

@@ -3,11 +3,13 @@
 Per frame: foreground masks (Horprasert, undistorted) -> the search (``tracker.search`` with
 ``tracker.optimizer``), started at the previous frame's pose with its root moved on by
 ``tracker.prediction`` of its last move -> the 15 markers -> Eq. 8's error against the ground
-truth. Rows of ``poses.csv`` and ``errors.csv`` are appended and flushed frame by frame; a rerun
-of the same config resumes after the last complete frame. Each frame's search is seeded from
-(seed, frame number) and starts from the last two rows as written (full precision), so a resumed
-run writes the same poses as an uninterrupted one. The folder's files, their formats, resume and the writer's lock belong to
-:mod:`mmocap.run_folder`.
+truth, and where the ground truth has the skin markers (:data:`mmocap.body.SKIN_MARKERS`),
+Eq. 8 on those as the paper scores it: the same markers on the tracker's own surface
+(:class:`SkinMarkers`) against the subject's. Rows of ``poses.csv`` and ``errors.csv`` are
+appended and flushed frame by frame; a rerun of the same config resumes after the last complete
+frame. Each frame's search is seeded from (seed, frame number) and starts from the last two rows
+as written (full precision), so a resumed run writes the same poses as an uninterrupted one. The
+folder's files, their formats, resume and the writer's lock belong to :mod:`mmocap.run_folder`.
 """
 
 from __future__ import annotations
@@ -28,7 +30,12 @@ from mmocap.skeleton import DEFAULT_DOF_MASK
 
 @dataclass(frozen=True)
 class TrackSummary:
-    """What a finished run reports (also saved in ``run.json``)."""
+    """What a finished run reports (also saved in ``run.json``).
+
+    ``mean_error_mm`` is Eq. 8 on the 15 joint centres; ``mean_marker_error_mm`` Eq. 8 on the
+    skin markers (:class:`SkinMarkers`), NaN (``null`` in run.json) for a sequence without them
+    or a run from before them.
+    """
 
     folder: Path
     frames: int
@@ -45,6 +52,7 @@ class TrackSummary:
     iou_min: float = float("nan")
     keypoint_px_mean: float = float("nan")
     lost_frames: int = 0
+    mean_marker_error_mm: float = float("nan")
 
     @property
     def fps(self) -> float:
@@ -78,6 +86,65 @@ def marker_errors_mm(estimated: np.ndarray, truth: np.ndarray) -> tuple[float, n
     """Eq. 8: mean distance over the known joints, and the per-joint distances, in millimetres."""
     distances = np.linalg.norm(estimated - truth, axis=1) * 1000.0
     return float(np.nanmean(distances)), distances
+
+
+class SkinMarkers:
+    """The :data:`mmocap.body.SKIN_MARKERS` on the tracker's surface, and Eq. 8 on them.
+
+    The markers are the vertices :func:`mmocap.body.skin_marker_vertices` picks on the
+    full-resolution skinned mesh of the tracker's measurements (``subject``: those the run's
+    :class:`~mmocap.body.BodyModel` was built for), by the rule the synthetic generator places
+    the subject's markers with; they are posed by linear blend skinning. The mesh and ``body``
+    must share the skeleton (offsets and joint frames), so that a tracked pose means the same
+    on both.
+
+    Parameters
+    ----------
+    body : BodyModel
+        The run's body.
+    subject : Subject or mapping, optional
+        Its measurements (:func:`mmocap.inputs.body_subject`).
+
+    Raises
+    ------
+    MmocapError
+        The skinned mesh's skeleton is not the body's.
+    """
+
+    def __init__(self, body, subject=None):
+        from mmocap.body import SKIN_MARKERS, load_skinned_mesh, skin_marker_vertices
+        from mmocap.errors import MmocapError
+
+        self.mesh = load_skinned_mesh(subject)
+        if not (np.allclose(self.mesh.offsets, body.offsets, rtol=0, atol=1e-12)
+                and np.allclose(self.mesh.frames, body.frames, rtol=0, atol=1e-12)):
+            raise MmocapError("the skinned mesh of the body's measurements has another skeleton than the body",
+                              source="body.measurements")
+        self.names: tuple[str, ...] = tuple(SKIN_MARKERS)
+        self.vertices = skin_marker_vertices(self.mesh)
+
+    def points(self, poses: np.ndarray) -> np.ndarray:
+        """The markers ``(P, 8, 3) float64`` (metres) of poses ``(P, 51) float64``."""
+        from mmocap.datasets.motion import skin_points
+
+        return skin_points(self.mesh, np.asarray(poses, dtype=np.float64), self.vertices)
+
+    def errors_mm(self, pose: np.ndarray, truth: np.ndarray) -> tuple[float, np.ndarray]:
+        """Eq. 8 on the skin markers of one pose ``(51,) float64`` against ``truth (8, 3) float64``
+        (metres, NaN rows where a marker is not known): the mean over the known markers (NaN when
+        none is) and each marker's distance ``(8,) float64``, in millimetres."""
+        distances = np.linalg.norm(self.points(pose[None])[0] - truth, axis=1) * 1000.0
+        known = np.isfinite(distances)
+        return (float(distances[known].mean()) if known.any() else float("nan")), distances
+
+
+def skin_markers_of(sequence, body, subject) -> SkinMarkers | None:
+    """The run's :class:`SkinMarkers` when ``sequence``'s ground truth has every one of them
+    (``sequence.skin_markers``), else None (a HumanEva trial or recording without them)."""
+    from mmocap.body import SKIN_MARKERS
+
+    known = getattr(sequence, "skin_markers", None) or {}
+    return SkinMarkers(body, subject) if all(name in known for name in SKIN_MARKERS) else None
 
 
 #: ``tracker.keypoint_weight`` when null and the recording has keypoints.
@@ -124,7 +191,7 @@ def run_track(
     -------
     TrackSummary
     """
-    from mmocap.inputs import note_to_stderr, open_inputs
+    from mmocap.inputs import body_subject, note_to_stderr, open_inputs
     from mmocap.kernels import make_evaluator
     from mmocap.quality import calibration_check, calibration_warnings
     from mmocap.search import make_search
@@ -140,6 +207,7 @@ def run_track(
 
         evaluator = KeypointFitness(evaluator, body, sequence.cameras, sequence.keypoints.model, weight)
     optimizer = make_search(config.tracker, evaluator, inputs.limits.lower, inputs.limits.upper, DEFAULT_DOF_MASK)
+    skin = skin_markers_of(sequence, body, body_subject(config, sequence))
     # A resumed run uses the start only where it is the first frame's own pose (the second frame's
     # prediction moves on from it); made here all the same, since it may refuse the run.
     starts = inputs.first_poses(evaluator)
@@ -151,20 +219,24 @@ def run_track(
         if finished is not None and finished.get("frames") == len(indices):
             return _summary_from_dict(folder, finished)  # nothing to do: run.json stays as it is
         files, pose_rows, error_rows, quality_rows = run_folder.prepare_run_folder(
-            folder, config, body.marker_names, sequence.name, overwrite, sequence.rig.names, expected, digest, note)
+            folder, config, body.marker_names, sequence.name, overwrite, sequence.rig.names, expected, digest, note,
+            skin_names=() if skin is None else skin.names)
         done = len(pose_rows)
         checked = calibration_check(sequence)
         for line in calibration_warnings(checked, sequence):
             note(line)
-        loop = _Loop(config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows)
+        # A run resumed from before the skin columns goes on without them (files.error_columns).
+        skin = skin if run_folder.MARKER_ERROR_COLUMN in files.error_columns else None
+        loop = _Loop(config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows, skin)
         loop.measure_kept(progress)
         timings = loop.track(indices[done:], starts, progress, on_frame)
         from mmocap.plots import track_figures
 
         track_figures(folder)
-        summary = _summarise(folder, pose_rows, error_rows, quality_rows, timings, resumed_from=done)
+        summary = _summarise(folder, pose_rows, error_rows, quality_rows, timings, resumed_from=done,
+                             columns=files.error_columns)
         record = run_folder.run_record(config, "complete", sequence.name, _summary_dict(summary), digest)
-        record["subject"] = {"measurements": dict(config.body.measurements or sequence.subject or {}),
+        record["subject"] = {"measurements": dict(body_subject(config, sequence) or {}),
                              "from": "body.measurements" if config.body.measurements else "the sequence"}
         record["calibration_check_px"] = checked
         record["images"] = {cam.name: [cam.width, cam.height] for cam in sequence.rig}  # the working resolution
@@ -175,12 +247,15 @@ def run_track(
 class _Loop:
     """One run's frame loop: the search per frame, and each frame's rows in the three CSVs."""
 
-    def __init__(self, config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows):
+    def __init__(self, config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows, skin=None):
         self.config, self.inputs, self.evaluator, self.optimizer, self.files = config, inputs, evaluator, optimizer, files
         self.pose_rows, self.error_rows, self.quality_rows = pose_rows, error_rows, quality_rows
         self.sequence, self.body = inputs.sequence, inputs.body
         self.frame_index = {int(f): i for i, f in enumerate(self.sequence.frames)}
-        self.n_markers = len(files.error_columns) - 2
+        self.n_markers = len(self.body.marker_names)
+        self.skin = skin  # SkinMarkers, or None: errors.csv has no skin columns
+        if skin is not None:  # (F, 8, 3) metres, the subject's markers
+            self.skin_truth = np.stack([self.sequence.skin_markers[name] for name in skin.names], axis=1)
         triangulated = self.sequence.triangulated() if hasattr(self.sequence, "triangulated") else None
         self.observed = None if triangulated is None else triangulated[1]
         sizes = getattr(self.sequence, "calibrated_sizes", None) or [(cam.width, cam.height) for cam in self.sequence.rig]
@@ -212,11 +287,17 @@ class _Loop:
                                       is_lost(iou, keypoint_px, subject_px))
 
     def _errors(self, frame_number: int, pose: np.ndarray) -> tuple[float, list[str]]:
+        """The frame's joint error (mm, NaN without ground truth) and its errors.csv row."""
         index = self.frame_index[frame_number]
+        error, per_joint = None, None
         if self.sequence.valid[index]:
             error, per_joint = marker_errors_mm(self.body.markers(pose[None])[0], self.sequence.joints[index])
-            return error, run_folder.error_row(frame_number, self.n_markers, error, per_joint)
-        return float("nan"), run_folder.error_row(frame_number, self.n_markers)
+        skin_error = per_skin = None
+        if self.skin is not None:
+            skin_error, per_skin = self.skin.errors_mm(pose, self.skin_truth[index])
+        row = run_folder.error_row(frame_number, self.n_markers, error, per_joint,
+                                   0 if self.skin is None else len(self.skin.names), skin_error, per_skin)
+        return (float("nan") if error is None else error), row
 
     def _search(self, frame_number: int, history: list[np.ndarray], start: np.ndarray, fitted: bool):
         """The frame's search from ``history`` (the last tracked poses), or from ``start`` at the first frame."""
@@ -340,13 +421,17 @@ class _Loop:
             bar.update(1)
 
 
-def _summarise(folder: Path, pose_rows, error_rows, quality_rows, timings, resumed_from: int) -> TrackSummary:
+def _summarise(folder: Path, pose_rows, error_rows, quality_rows, timings, resumed_from: int,
+               columns: tuple[str, ...] = ()) -> TrackSummary:
     """Errors, quality, and the fitness and frame times over every frame of the run (poses.csv keeps
     each frame's); the rest of the time split (video decoding and masks, optimiser, and the rest:
-    errors, CSV rows, progress) over the frames run by this call, NaN if it ran none."""
+    errors, CSV rows, progress) over the frames run by this call, NaN if it ran none. ``columns``:
+    errors.csv's header, whose ``marker_error_mm`` (if any) gives the mean skin-marker error."""
     from mmocap.quality import summarise
 
     errors = np.array([float(r[1]) for r in error_rows if r[1]])
+    skin_column = columns.index(run_folder.MARKER_ERROR_COLUMN) if run_folder.MARKER_ERROR_COLUMN in columns else None
+    skin_errors = [] if skin_column is None else [float(r[skin_column]) for r in error_rows if r[skin_column]]
     fitness_s = np.mean([float(r[3]) for r in pose_rows]) / 1e3 if pose_rows else 0.0
     frame_s = np.mean([float(r[4]) for r in pose_rows]) / 1e3 if pose_rows else 0.0
     if timings:
@@ -371,6 +456,7 @@ def _summarise(folder: Path, pose_rows, error_rows, quality_rows, timings, resum
         iou_min=quality["iou_min"],
         keypoint_px_mean=float("nan") if quality["keypoint_px_mean"] is None else quality["keypoint_px_mean"],
         lost_frames=quality["lost_frames"],
+        mean_marker_error_mm=float(np.mean(skin_errors)) if skin_errors else float("nan"),
     )
 
 
