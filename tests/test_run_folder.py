@@ -10,6 +10,7 @@ import subprocess
 import sys
 import time
 
+import numpy as np
 import pytest
 
 from mmocap import run_folder
@@ -244,3 +245,75 @@ def test_complete_means_the_files_agree(tmp_path):
     assert finished_summary(config, [6, 7, 8]) is None  # run.json's error is not errors.csv's
     (folder / "poses.csv").unlink()
     assert finished_summary(config, [6, 7, 8]) is None
+
+
+# -- the skin markers' columns, and runs from before them ---------------------------------------------
+
+SKIN = ("STRN", "C7")
+SKIN_HEADER = ERROR_HEADER + ",marker_error_mm,STRN_skin_mm,C7_skin_mm"
+
+
+def test_the_skin_columns_follow_whether_the_sequence_has_skin_markers(tmp_path):
+    assert ",".join(run_folder.error_columns(MARKERS)) == ERROR_HEADER
+    assert ",".join(run_folder.error_columns(MARKERS, SKIN)) == SKIN_HEADER
+    for skin, header in (((), ERROR_HEADER), (SKIN, SKIN_HEADER)):
+        folder = tmp_path / f"run{len(skin)}"
+        files, *_ = prepare_run_folder(folder, _config(folder), MARKERS, "S1_Walking_1", overwrite=False, skin_names=skin)
+        assert ",".join(files.error_columns) == header
+        assert (folder / "errors.csv").read_text() == header + "\n"
+
+
+def test_an_errors_row_leaves_unknown_skin_markers_and_frames_without_ground_truth_empty():
+    assert run_folder.error_row(6, 2, 30.5, [20.0, 41.0]) == ["6", "30.5", "20.0", "41.0"]
+    assert run_folder.error_row(6, 2, 30.5, [20.0, 41.0], 2, 12.0, [12.0, float("nan")]) == [
+        "6", "30.5", "20.0", "41.0", "12.0", "12.0", ""]
+    assert run_folder.error_row(6, 2, None, None, 2, float("nan"), [float("nan")] * 2) == ["6"] + [""] * 6
+    assert run_folder.error_row(6, 2, None, None, 2, 5.0, [4.0, 6.0]) == ["6", "", "", "", "5.0", "4.0", "6.0"]
+
+
+def test_read_errors_keeps_the_joints_apart_from_the_skin_markers(tmp_path):
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / "errors.csv").write_text(SKIN_HEADER + "\n6,30.5,20.0,41.0,12.0,12.0,\n7,,,,,,\n")
+    errors = run_folder.read_errors(folder)
+    assert errors.joint_names == MARKERS and errors.per_joint_mm.shape == (2, 2) and errors.skin_names == SKIN
+    assert errors.marker_error_mm[0] == 12.0 and np.isnan(errors.marker_error_mm[1])
+    np.testing.assert_array_equal(errors.per_skin_mm, [[12.0, np.nan], [np.nan, np.nan]])
+    (folder / "errors.csv").write_text(ERROR_HEADER + "\n" + _lines(2, _error_line))
+    old = run_folder.read_errors(folder)
+    assert old.joint_names == MARKERS and old.marker_error_mm is None and old.per_skin_mm.shape == (2, 0)
+
+
+def test_a_run_from_before_the_skin_columns_is_complete_and_resumes_in_its_header(tmp_path):
+    from mmocap.run_folder import finished_summary
+
+    folder = _folder(tmp_path, _lines(3, _pose_line), _lines(3, _error_line))
+    config = _config(folder)
+    record = json.loads((folder / "run.json").read_text())
+    (folder / "run.json").write_text(json.dumps({**record, "status": "complete",
+                                                 "summary": {"frames": 3, "mean_error_mm": 30.5}}))
+    assert finished_summary(config, [6, 7, 8])["frames"] == 3  # no marker_error_mm, no mean_marker_error_mm: complete
+    # Unfinished: it goes on in its own header, its rows kept, however many skin markers the sequence has.
+    (folder / "run.json").write_text(json.dumps({**record, "status": "running"}))
+    files, pose_rows, error_rows, _ = prepare_run_folder(folder, config, MARKERS, "S1_Walking_1", overwrite=False,
+                                                         expected=[6, 7, 8, 9], skin_names=SKIN)
+    assert ",".join(files.error_columns) == ERROR_HEADER and len(pose_rows) == len(error_rows) == 3
+    assert (folder / "errors.csv").read_text() == ERROR_HEADER + "\n" + _lines(3, _error_line)
+    # Nothing kept (killed before its first frame): it starts in the new header.
+    (tmp_path / "empty").mkdir()
+    empty = _folder(tmp_path / "empty", "", "")
+    files, *_ = prepare_run_folder(empty, _config(empty), MARKERS, "S1_Walking_1", overwrite=False, skin_names=SKIN)
+    assert ",".join(files.error_columns) == SKIN_HEADER and (empty / "errors.csv").read_text() == SKIN_HEADER + "\n"
+
+
+def test_complete_means_the_skin_markers_mean_is_errors_csvs_too(tmp_path):
+    from mmocap.run_folder import finished_summary
+
+    folder = _folder(tmp_path, _lines(3, _pose_line), "")
+    (folder / "errors.csv").write_text(SKIN_HEADER + "\n" + "".join(_error_line(f) + f",{f}.0,{f}.0,\n" for f in (6, 7, 8)))
+    config = _config(folder)
+    record = json.loads((folder / "run.json").read_text())
+    for stored, complete in ((7.0, True), (9.9, False), (None, False)):
+        summary = {"frames": 3, "mean_error_mm": 30.5, "mean_marker_error_mm": stored}
+        (folder / "run.json").write_text(json.dumps({**record, "status": "complete", "summary": summary}))
+        assert (finished_summary(config, [6, 7, 8]) is not None) == complete

@@ -7,11 +7,13 @@ import numpy as np
 import pandas as pd
 import pytest
 
+from mmocap.body import SKIN_MARKERS, load_body, load_skinned_mesh, skin_marker_vertices
 from mmocap.config import load_track_config
+from mmocap.datasets.motion import skin_points
 from mmocap.datasets.synthetic import generate_sequence
 from mmocap.errors import MmocapError
 from mmocap.skeleton import PARAM_NAMES
-from mmocap.track import marker_errors_mm, predicted_start, run_track
+from mmocap.track import SkinMarkers, marker_errors_mm, predicted_start, run_track, skin_markers_of
 
 
 @pytest.fixture(scope="module")
@@ -54,7 +56,10 @@ def test_track_writes_poses_errors_and_run_json(whole_run):
     assert list(poses.columns[:5]) == ["frame", "fitness", "evaluations", "eval_ms", "frame_ms"]
     assert (poses["evaluations"] == 140).all()
     assert poses["fitness"].between(0, 1).all()
-    assert list(errors.columns[:3]) == ["frame", "error_mm", "pelvis_mm"] and len(errors.columns) == 17
+    assert list(errors.columns[:3]) == ["frame", "error_mm", "pelvis_mm"] and len(errors.columns) == 26
+    # The synthetic ground truth has the skin markers: the paper's marker error follows the joints'.
+    assert list(errors.columns[17:]) == ["marker_error_mm"] + [f"{name}_skin_mm" for name in SKIN_MARKERS]
+    assert summary.mean_marker_error_mm == pytest.approx(errors["marker_error_mm"].mean())
     # Started from the first frame's ground truth, a 2000-vertex body with 140 evaluations a
     # frame stays on the person: far closer than a body left standing where it started.
     assert summary.mean_error_mm < 80
@@ -78,6 +83,79 @@ def test_eq8_with_hand_computed_values():
     assert np.isnan(per_joint[0]) and mean == pytest.approx(10.0 / 14)
 
 
+# -- the paper's marker error: Eq. 8 on the skin markers ----------------------------------------------
+
+SUBJECT = {"height": 1.78, "thigh": 0.44, "shank": 0.43, "upper_arm": 0.3, "forearm": 0.26}
+
+
+@pytest.fixture(scope="module")
+def skin_case():
+    """The tracker's markers for SUBJECT, three seeded poses and the subject's markers at them,
+    placed as the synthetic generator places them (the subject's own mesh and vertex rule)."""
+    rng = np.random.default_rng(3)
+    poses = np.zeros((3, 51))
+    poses[:, :3] = [0.2, -0.4, 0.9] + rng.uniform(-0.3, 0.3, (3, 3))
+    poses[:, 3:] = rng.uniform(-0.25, 0.25, (3, 48))
+    subject_mesh = load_skinned_mesh(SUBJECT)
+    truth = skin_points(subject_mesh, poses, skin_marker_vertices(subject_mesh))
+    return SkinMarkers(load_body(1000, subject=SUBJECT), SUBJECT), poses, truth
+
+
+def test_the_marker_error_of_the_true_pose_and_measurements_is_zero(skin_case):
+    markers, poses, truth = skin_case
+    assert markers.names == tuple(SKIN_MARKERS)
+    for pose, measured in zip(poses, truth):
+        mean, per_marker = markers.errors_mm(pose, measured)
+        assert per_marker.shape == (8,) and mean < 1e-6 and np.all(per_marker < 1e-6)
+    # The same pose on a tracker of other measurements is off: its own surface counts.
+    other = SkinMarkers(load_body(1000, subject={"height": 1.6}), {"height": 1.6})
+    assert other.errors_mm(poses[0], truth[0])[0] > 20
+
+
+def test_the_marker_error_grows_by_a_known_offset_in_millimetres(skin_case):
+    markers, poses, truth = skin_case
+    shifted = poses[1].copy()
+    shifted[:3] += [0.006, 0.0, -0.008]  # the root 10 mm away: every marker with it
+    mean, per_marker = markers.errors_mm(shifted, truth[1])
+    np.testing.assert_allclose(per_marker, 10.0, rtol=1e-9)
+    assert mean == pytest.approx(10.0)
+    # A bent knee moves only the markers below it, by their own distance; the mean is over the 8.
+    bent = poses[1].copy()
+    bent[PARAM_NAMES.index("LKnee_Rx")] += 0.3
+    moved = np.linalg.norm(markers.points(bent[None])[0] - truth[1], axis=1) * 1000.0
+    mean, per_marker = markers.errors_mm(bent, truth[1])
+    np.testing.assert_allclose(per_marker, moved, rtol=1e-9)
+    assert per_marker[list(SKIN_MARKERS).index("LHEE")] > 50 and per_marker[list(SKIN_MARKERS).index("RHEE")] < 1e-6
+    assert mean == pytest.approx(moved.sum() / 8)
+    # A marker not known in the frame is left out of the mean; none known: no figure.
+    measured = truth[1].copy()
+    measured[0] = np.nan
+    mean, per_marker = markers.errors_mm(shifted, measured)
+    assert np.isnan(per_marker[0]) and mean == pytest.approx(10.0)
+    assert np.isnan(markers.errors_mm(shifted, np.full((8, 3), np.nan))[0])
+
+
+def test_the_tracker_surface_shares_the_bodys_skeleton_or_is_refused(skin_case):
+    markers, _, _ = skin_case
+    body = load_body(1000, subject=SUBJECT)
+    np.testing.assert_array_equal(markers.mesh.offsets, body.offsets)
+    np.testing.assert_array_equal(markers.mesh.frames, body.frames)
+    with pytest.raises(MmocapError, match="another skeleton than the body"):
+        SkinMarkers(body, {"height": 1.6})
+
+
+def test_skin_markers_only_for_a_sequence_that_has_all_of_them(skin_case):
+    from types import SimpleNamespace
+
+    body = load_body(1000, subject=SUBJECT)
+    every = {name: np.zeros((2, 3)) for name in SKIN_MARKERS}
+    assert skin_markers_of(SimpleNamespace(skin_markers=every), body, SUBJECT).names == tuple(SKIN_MARKERS)
+    assert skin_markers_of(SimpleNamespace(skin_markers={**every, "LFHD": np.zeros((2, 3))}), body, SUBJECT) is not None
+    assert skin_markers_of(SimpleNamespace(skin_markers={k: v for k, v in every.items() if k != "C7"}), body, SUBJECT) is None
+    assert skin_markers_of(SimpleNamespace(skin_markers={}), body, SUBJECT) is None
+    assert skin_markers_of(SimpleNamespace(), body, SUBJECT) is None  # a recording: no such attribute
+
+
 @pytest.mark.slow
 def test_errors_csv_is_eq8_of_poses_csv_against_the_ground_truth(whole_run):
     from mmocap.inputs import open_run
@@ -92,6 +170,16 @@ def test_errors_csv_is_eq8_of_poses_csv_against_the_ground_truth(whole_run):
     per_joint = np.sqrt(((markers - truth) ** 2).sum(axis=2)) * 1000.0
     np.testing.assert_allclose(errors[[f"{n}_mm" for n in body.marker_names]].to_numpy(), per_joint, rtol=1e-9)
     np.testing.assert_allclose(errors["error_mm"].to_numpy(), per_joint.mean(axis=1), rtol=1e-9)
+    # The skin markers: on the tracker's own skinned mesh, posed as tracked, against the subject's.
+    mesh = load_skinned_mesh(sequence.subject)
+    points = skin_points(mesh, poses[list(PARAM_NAMES)].to_numpy(), skin_marker_vertices(mesh))
+    index = np.searchsorted(sequence.frames, poses["frame"].to_numpy())
+    measured = np.stack([sequence.skin_markers[name][index] for name in SKIN_MARKERS], axis=1)
+    per_marker = np.linalg.norm(points - measured, axis=2) * 1000.0
+    np.testing.assert_allclose(errors[[f"{n}_skin_mm" for n in SKIN_MARKERS]].to_numpy(), per_marker, rtol=1e-9)
+    np.testing.assert_allclose(errors["marker_error_mm"].to_numpy(), per_marker.mean(axis=1), rtol=1e-9)
+    assert json.loads((folder / "run.json").read_text())["summary"]["mean_marker_error_mm"] == pytest.approx(
+        per_marker.mean())
 
 
 @pytest.mark.slow

@@ -51,6 +51,8 @@ def track(
 
     if summary.ground_truth_frames:
         accuracy = f"mean error {summary.mean_error_mm:.1f} mm (median {summary.median_error_mm:.1f} mm)"
+        if not math.isnan(summary.mean_marker_error_mm):  # the paper's error, where the sequence has skin markers
+            accuracy += f" at the joint centres, {summary.mean_marker_error_mm:.1f} mm at the skin markers"
         if summary.ground_truth_frames < summary.frames:
             accuracy += f" over the {summary.ground_truth_frames} frames with ground truth"
     else:
