@@ -23,13 +23,16 @@ def sequence_root(tmp_path_factory):
     return root
 
 
-def _config(root, out, *extra):
-    overrides = [
+def _overrides(root, out):
+    return [
         "sequence.source=humaneva", f"sequence.root={root}", "sequence.subject=S1", "sequence.action=Walking",
         "body.vertices=2000", "tracker.evaluations=140", "tracker.population=14", "background.background_frames=20",
         f"output.folder={out}",
     ]
-    return load_track_config(None, overrides + list(extra))
+
+
+def _config(root, out, *extra):
+    return load_track_config(None, _overrides(root, out) + list(extra))
 
 
 def _poses(folder):
@@ -180,6 +183,54 @@ def test_errors_csv_is_eq8_of_poses_csv_against_the_ground_truth(whole_run):
     np.testing.assert_allclose(errors["marker_error_mm"].to_numpy(), per_marker.mean(axis=1), rtol=1e-9)
     assert json.loads((folder / "run.json").read_text())["summary"]["mean_marker_error_mm"] == pytest.approx(
         per_marker.mean())
+
+
+@pytest.mark.slow
+def test_the_closing_line_gives_the_joint_and_the_skin_marker_error(sequence_root, whole_run):
+    from typer.testing import CliRunner
+
+    from mmocap.cli import app
+
+    folder, summary = whole_run
+    result = CliRunner().invoke(app, ["track", *[a for item in _overrides(sequence_root, folder) for a in ("--set", item)]])
+    assert result.exit_code == 0, result.output
+    assert (f"mean error {summary.mean_error_mm:.1f} mm (median {summary.median_error_mm:.1f} mm) at the joint centres, "
+            f"{summary.mean_marker_error_mm:.1f} mm at the skin markers") in result.output
+    assert "nan" not in result.output
+
+
+def _joints_only(folder):
+    """``folder`` as a run from before the skin columns left it: errors.csv and run.json without them."""
+    errors = pd.read_csv(folder / "errors.csv", dtype=str, keep_default_na=False)
+    joints = list(errors.columns[:list(errors.columns).index("marker_error_mm")])
+    lines = (folder / "errors.csv").read_text().splitlines(keepends=True)
+    (folder / "errors.csv").write_text("".join(",".join(line.rstrip("\n").split(",")[:len(joints)]) + "\n" for line in lines))
+    record = json.loads((folder / "run.json").read_text())
+    del record["summary"]["mean_marker_error_mm"]
+    (folder / "run.json").write_text(json.dumps(record))
+
+
+@pytest.mark.slow
+def test_a_run_from_before_the_skin_columns_stays_complete_and_resumes_in_its_header(sequence_root, whole_run, tmp_path):
+    old = tmp_path / "old"
+    shutil.copytree(whole_run[0], old)
+    _joints_only(old)
+    before = {p.name: p.read_bytes() for p in old.iterdir()}
+    again = run_track(_config(sequence_root, old), progress=False)
+    assert {p.name: p.read_bytes() for p in old.iterdir()} == before  # complete as it is: nothing tracked again
+    assert again.resumed_from == 5 and np.isnan(again.mean_marker_error_mm)
+    # Cut after 3 frames: the 2 left are tracked in the old header, the poses those of the whole run.
+    for name in ("poses.csv", "errors.csv", "quality.csv"):
+        path = old / name
+        path.write_text("".join(path.read_text().splitlines(keepends=True)[:4]))
+    record = json.loads((old / "run.json").read_text())
+    (old / "run.json").write_text(json.dumps({**record, "status": "running", "summary": None}))
+    resumed = run_track(_config(sequence_root, old), progress=False)
+    assert resumed.resumed_from == 3 and np.isnan(resumed.mean_marker_error_mm)
+    errors = pd.read_csv(old / "errors.csv")
+    assert len(errors.columns) == 17 and len(errors) == 5
+    pd.testing.assert_frame_equal(_poses(old), _poses(whole_run[0]))
+    assert _strict_json(old / "run.json")["summary"]["mean_marker_error_mm"] is None
 
 
 @pytest.mark.slow
