@@ -68,6 +68,8 @@ def _m(name, path, old, new, tests, description, must_kill=False) -> Mutant:
     return Mutant(name, path, old, new, tuple(tests), description, must_kill)
 
 
+#: The marker error's fast tests (the tracker's skin markers at the truth and at a known offset).
+T_SKIN = ["tests/test_track.py", "-k", "marker_error_of or marker_error_grows"]
 KB = "mmocap/kernels/base.py"
 KN = "mmocap/kernels/naive.py"
 KS = "mmocap/kernels/simd.py"
@@ -277,6 +279,15 @@ MUTANTS: tuple[Mutant, ...] = (
        ["tests/test_plate.py", "-k", "never_leaves"], "plate-free background: the person prior ignored"),
     _m("keypoint-term-uncapped", "mmocap/keypoint_fitness.py", "np.minimum(distance, 1.0), 1.0)", "distance, 1.0)",
        ["tests/test_keypoint_fitness.py"], "keypoint term: a far-off detection pulls without limit"),
+    _m("skin-marker-wrong-vertex", "mmocap/track.py", "self.vertices = skin_marker_vertices(self.mesh)",
+       "self.vertices = skin_marker_vertices(self.mesh) + 1", T_SKIN,
+       "marker error: the tracker's skin markers one vertex off the placement rule", True),
+    _m("skin-marker-error-in-metres", "mmocap/track.py", "[0] - truth, axis=1) * 1000.0", "[0] - truth, axis=1)",
+       T_SKIN, "marker error: metres written as millimetres", True),
+    _m("old-errors-header-not-kept", "mmocap/run_folder.py",
+       "files = dataclasses.replace(files, error_columns=joints_only)  # a run from before the skin columns",
+       "pass", ["tests/test_run_folder.py", "-k", "skin"],
+       "resume: a run from before the skin columns is rewritten under the new header", True),
 )
 
 
