@@ -6,11 +6,10 @@ Usage::
 
 The runs of ``results/floor/all`` and ``results/floor/knobs`` (configs/sweep_floor*.yaml) and the
 27,393-vertex runs of ``results/paper`` were tracked before ``errors.csv`` carried the marker
-error, so this scores their committed poses afterwards: for each run, the 8 skin markers of
-:data:`mmocap.body.SKIN_MARKERS` placed on the tracker's own surface (the full-resolution skin at
-the measurements the run's body had) by :func:`mmocap.body.skin_marker_vertices`, posed with each
-frame's tracked pose, against the subject's markers in the sequence's ground truth (the paper's
-Eq. 8 on markers; HumanEva-I's scoring). It needs the sequences (``mmocap sweep`` made them) and
+error, so this scores their committed poses afterwards as the tracker now does
+(:class:`mmocap.track.SkinMarkers`): the 8 skin markers placed on the tracker's own surface,
+posed with each frame's tracked pose, against the subject's markers in the sequence's ground truth
+(the paper's Eq. 8 on markers; HumanEva-I's scoring). It needs the sequences (``mmocap sweep`` made them) and
 writes ``run,frame,marker_error_mm`` rows, the run named by its folder below ``results/``, for
 frames 6-35 (the study's frames), atomically. ``scripts/floor_tables.py`` reads that file.
 """
@@ -28,28 +27,17 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from mmocap import atomic  # noqa: E402
-from mmocap.body import SKIN_MARKERS, load_skinned_mesh, skin_marker_vertices  # noqa: E402
-from mmocap.datasets.motion import skin_points  # noqa: E402
+from mmocap.body import SKIN_MARKERS  # noqa: E402
 from mmocap.errors import MmocapError  # noqa: E402
-from mmocap.inputs import open_sequence  # noqa: E402
+from mmocap.inputs import body_subject, build_body, open_sequence  # noqa: E402
 from mmocap.run_folder import read_poses, read_run_config  # noqa: E402
+from mmocap.track import skin_markers_of  # noqa: E402
 
 RESULTS = ROOT / "results"
 SWEEPS = ("floor/all", "floor/knobs", "paper")
 LAST_FRAME = 35
 """The study's frames are 6-35; results/paper's runs go on to 65."""
 PAPER_VERTICES = 27393
-
-
-def marker_errors_mm(mesh, poses: np.ndarray, truth: np.ndarray) -> np.ndarray:
-    """Mean distance, mm, of the skin markers on ``mesh`` posed by ``poses (F, 51)`` to ``truth (F, 8, 3)`` metres.
-
-    Returns ``(F,) float64``, the mean over the markers known in each frame (NaN where none is).
-    """
-    placed = skin_points(mesh, poses, skin_marker_vertices(mesh))
-    distances = np.linalg.norm(placed - truth, axis=2) * 1000.0
-    known = np.isfinite(distances)
-    return np.where(known.any(axis=1), np.nansum(distances, axis=1) / np.maximum(known.sum(axis=1), 1), np.nan)
 
 
 def run_folders() -> list[Path]:
@@ -70,18 +58,16 @@ def score(folder: Path, cache: dict) -> pd.DataFrame:
            config.sequence.calibration_error_px, str(config.body.measurements))
     if key not in cache:
         sequence = open_sequence(config, progress=False, generate=False)
-        missing = [name for name in SKIN_MARKERS if name not in sequence.skin_markers]
-        if missing:
-            raise MmocapError(f"the ground truth has no skin marker {missing[0]}", source=folder)
-        mesh = load_skinned_mesh(config.body.measurements or sequence.subject)
+        markers = skin_markers_of(sequence, build_body(config, sequence), body_subject(config, sequence))
+        if markers is None:
+            raise MmocapError("the sequence's ground truth has no skin markers", source=folder)
         truth = np.stack([sequence.skin_markers[name] for name in SKIN_MARKERS], axis=1)
-        cache[key] = (sequence.frames, mesh, truth)
-    frames, mesh, truth = cache[key]
+        cache[key] = (sequence.frames, markers, truth)
+    frames, markers, truth = cache[key]
     poses = read_poses(folder)
     keep = poses.frames <= LAST_FRAME
-    tracked = poses.poses[keep]
     index = np.searchsorted(frames, poses.frames[keep])
-    errors = marker_errors_mm(mesh, tracked, truth[index])
+    errors = [markers.errors_mm(pose, truth[i])[0] for pose, i in zip(poses.poses[keep], index)]
     return pd.DataFrame({"run": str(folder.relative_to(RESULTS)), "frame": poses.frames[keep], "marker_error_mm": errors})
 
 
