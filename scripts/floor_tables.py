@@ -173,7 +173,7 @@ def floor_values(runs: pd.DataFrame, paper_numbers: dict) -> dict[str, str]:
     here, there = _paired(at_1500[at_1500["search"] == "default"], {"knobs": "none"}, {"knobs": "none, other machine"}, "joint")
     default_both = at_1500[(at_1500["search"] == "default") & (at_1500["knobs"] == "both")]
     flat_both = at_1500[(at_1500["search"] == "flat-cmaes") & (at_1500["knobs"] == "both")]
-    return {
+    values = {
         "floor_plateau_table": plateau_table,
         "floor_knob_table": knob_table,
         "floor_default_joint": f"{default_both['joint'].mean():.1f}",
@@ -192,9 +192,46 @@ def floor_values(runs: pd.DataFrame, paper_numbers: dict) -> dict[str, str]:
                            f"Wilcoxon signed-rank, {len(here)} pairs)"),
         "floor_budget_500": cell("default", "both", 500), "floor_budget_1500": cell("default", "both", 1500),
         "floor_budget_3000": cell("default", "both", 3000), "floor_budget_5000": cell("default", "both", 5000),
-        "floor_budget_p": _p(wilcoxon_p(*_paired(ours[(ours["search"] == "default") & (ours["knobs"] == "both")],
-                                                 {"evaluations": 1500}, {"evaluations": 5000}, "joint"))),
     }
+    default_knobbed = ours[(ours["search"] == "default") & (ours["knobs"] == "both")]
+    budget_p = wilcoxon_p(*_paired(default_knobbed, {"evaluations": 1500}, {"evaluations": 5000}, "joint"))
+    values["floor_budget_p"] = _p(budget_p)
+    values["floor_findings"] = _findings(values, at_1500, budget_p, wilcoxon_p(big, small), paper_27k[1500])
+    return values
+
+
+def _verdict(p: float) -> str:
+    return f"significant (p = {_p(p)})" if p < SIGNIFICANT else f"not significant (p = {_p(p)})"
+
+
+def _findings(values: dict[str, str], at_1500: pd.DataFrame, budget_p: float, vertices_p: float, paper_m: float) -> str:
+    """The study's findings as bullets, each sentence chosen by the numbers it states."""
+    met = (float(values["floor_default_joint"]) <= TARGET_MM and values["floor_default_over_50"] == "0")
+    rises = []
+    for knobs in ("subject", "calibration"):
+        for search in ("default", "flat-cmaes"):
+            a, b = _paired(at_1500, {"search": search, "knobs": knobs}, {"search": search, "knobs": "none"}, "joint")
+            rises.append((knobs, search, float((a - b).mean()), wilcoxon_p(a, b)))
+    default_rises = sorted((r for r in rises if r[1] == "default"), key=lambda r: -r[2])
+    lines = [
+        f"- **Both knobs, 1500 evaluations**: the default tracks to {values['floor_default_joint']} mm at the joint "
+        f"centres and {values['floor_default_marker']} mm at the markers, its worst run {values['floor_default_worst']} mm "
+        f"({values['floor_default_over_50']} of 18 above {WORST_TARGET_MM:.0f} mm): "
+        + ("within" if met else "short of") + f" the aim of {TARGET_MM:.0f} mm with no run above {WORST_TARGET_MM:.0f}. "
+        f"The paper's search, measured the same way: {values['floor_flat_joint']} and {values['floor_flat_marker']} mm "
+        f"(worst {values['floor_flat_worst']}). The paper: {1000 * paper_m:.1f} mm on real HumanEva-I.",
+        "- **Which knob makes the floor** (the default): " + "; ".join(
+            f"the {knobs} knob adds {rise:+.1f} mm ({_verdict(p)})" for knobs, _, rise, p in default_rises)
+        + "; for the paper's search " + "; ".join(
+            f"{knobs} {rise:+.1f} mm ({_verdict(p)})" for knobs, search, rise, p in rises if search == "flat-cmaes") + ".",
+        f"- **The plateau**: with both knobs the default's joint error is {values['floor_budget_500']}, "
+        f"{values['floor_budget_1500']}, {values['floor_budget_3000']} and {values['floor_budget_5000']} mm at 500, "
+        f"1500, 3000 and 5000 evaluations; 1500 against 5000 is {_verdict(budget_p)} (Wilcoxon signed-rank, 18 pairs).",
+        f"- **Vertices**, both knobs, the default at 1500: {values['floor_vertices']}: the difference is "
+        f"{_verdict(vertices_p).split(' (')[0]}.",
+        f"- **The machines**, no knobs, the default at 1500: {values['floor_machines']}.",
+    ]
+    return "\n".join(lines)
 
 
 def plot_plateau(runs: pd.DataFrame, paper_numbers: dict, path: Path) -> None:

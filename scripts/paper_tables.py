@@ -10,7 +10,9 @@ number or a table goes, and every such value comes from one of two places:
 - the paper's numbers (its Tables 1-3, ranks, hardware, recommendation), typed in once into
   ``results/paper/paper_numbers.yaml``;
 - the committed runs: each run folder's ``run.json`` (config, times), ``errors.csv`` (the
-  per-frame errors) and ``poses.csv`` (per-frame times) under ``results/paper/runs/``.
+  per-frame errors) and ``poses.csv`` (per-frame times) under ``results/paper/runs/``, and for
+  the section on the error floor those of ``results/floor/`` with its ``markers.csv``
+  (``scripts/floor_tables.py``, whose values the page takes).
 
 Before the page, the script rebuilds the sweep's runs.csv from the run folders (each row's error
 is the mean of its errors.csv, each errors.csv row's error the mean of its joints, the times are
@@ -34,6 +36,9 @@ import pandas as pd
 import yaml
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import floor_tables  # noqa: E402
 
 from mmocap.errors import MmocapError  # noqa: E402
 from mmocap.report import friedman_ranks, pareto_front, recommend, write_report  # noqa: E402
@@ -576,6 +581,7 @@ def build(sweep: Path, page_folder: Path) -> tuple[str, list[str], dict[str, str
         problems += report_differences(report, sweep / "report", "results/paper/runs.csv")
         links = Path(os.path.relpath(sweep / "report", page_folder))
         values = paper_values(numbers) | sweep_values(numbers, runs, details, report, links)
+    values |= floor_tables.floor_values(floor_tables.load_runs(sweep.parent), numbers)
     return render(TEMPLATE.read_text(), values), problems, values
 
 
