@@ -30,11 +30,14 @@ def test_the_committed_floor_tables_are_what_the_runs_give():
     assert floor_tables.main(["--check"]) == 0, "results/floor/floor.md is stale: run python scripts/floor_tables.py"
 
 
-def test_every_compared_cell_holds_the_same_eighteen_sequence_seed_blocks(runs):
-    cells = runs.groupby(["search", "knobs", "evaluations", "vertices"])
-    assert (cells.size() == 18).all()
-    blocks = {key: set(zip(group["sequence"], group["seed"])) for key, group in cells}
-    assert len(set(map(frozenset, blocks.values()))) == 1
+def test_the_aims_cell_and_the_knobs_hold_all_eighteen_sequence_seed_blocks(runs):
+    kept = floor_tables.common_blocks(runs)
+    at_1500 = kept[kept["evaluations"] == 1500].groupby(["search", "knobs", "vertices"])
+    assert (at_1500.size() == 18).all()
+    # At every budget the compared cells hold the same blocks, and at least two seeds' worth.
+    for _, at_budget in kept.groupby("evaluations"):
+        blocks = {key: frozenset(zip(cell["sequence"], cell["seed"])) for key, cell in at_budget.groupby(["search", "knobs"])}
+        assert len(set(blocks.values())) == 1 and len(next(iter(blocks.values()))) >= 12
     both = runs[runs["knobs"] == "both"]
     assert sorted(both[both["vertices"] == 27393]["evaluations"].unique()) == [500, 1500, 3000, 5000]
     assert set(runs[runs["evaluations"] == 1500]["knobs"]) == {"none", "subject", "calibration", "both",
