@@ -47,7 +47,7 @@ def run_folders() -> list[Path]:
         runs = pd.read_csv(RESULTS / sweep / "runs.csv", dtype=str, keep_default_na=False)
         if sweep == "paper":
             runs = runs[runs["vertices"] == str(PAPER_VERTICES)]
-        folders += [RESULTS / sweep / folder for folder in runs["run_folder"]]
+        folders += [RESULTS / sweep / folder for folder in runs[runs["status"] == "complete"]["run_folder"]]
     return folders
 
 

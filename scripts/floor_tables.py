@@ -59,11 +59,13 @@ def load_runs(results: Path = RESULTS) -> pd.DataFrame:
     """One row per run of the study: search, knobs, sequence, seed, evaluations, vertices, joint and
     marker error (mm, means over frames 6-35), frame time (ms, run.json) and machine.
 
+    Runs a stopped sweep has not run yet are left out (:func:`common_blocks` pairs what is there).
+
     Raises
     ------
     MmocapError
-        A run folder's file is missing or unreadable, a run does not hold frames 6-35, or
-        markers.csv has no rows for a run.
+        A run failed, a run folder's file is missing or unreadable, a run does not hold frames
+        6-35, or markers.csv has no rows for a run.
     """
     markers_path = results / "floor" / "markers.csv"
     if not markers_path.is_file():
@@ -71,11 +73,15 @@ def load_runs(results: Path = RESULTS) -> pd.DataFrame:
     markers = pd.read_csv(markers_path)
     marker_means = markers[markers["frame"].between(FIRST_FRAME, LAST_FRAME)].groupby("run")["marker_error_mm"]
     marker_means = marker_means.agg(["mean", "size"])
-    rows = []
+    rows, failed = [], []
     for sweep in ("floor/all", "floor/knobs", "paper"):
         grid = pd.read_csv(results / sweep / "runs.csv", dtype=str, keep_default_na=False)
         for _, row in grid.iterrows():
             if (sweep, row["arm"]) not in _ARMS or (sweep == "paper" and int(row["vertices"]) != VERTICES):
+                continue
+            if row["status"] == "failed":
+                failed.append(row["run_folder"])
+            if row["status"] != "complete":  # not run yet (a stopped sweep) or failed
                 continue
             folder = results / sweep / row["run_folder"]
             try:
@@ -100,6 +106,8 @@ def load_runs(results: Path = RESULTS) -> pd.DataFrame:
                 "joint": float(np.nanmean(errors.error_mm[keep])), "marker": float(marker_means.loc[run, "mean"]),
                 "frame_ms": record["summary"]["frame_ms_per_frame"], "cpu": record["machine"]["cpu"],
             })
+    if failed:
+        raise MmocapError(f"{len(failed)} run(s) failed, e.g. {failed[0]}: rerun the sweep (it retries them)")
     return pd.DataFrame(rows)
 
 
@@ -208,6 +216,8 @@ def floor_values(runs: pd.DataFrame, paper_numbers: dict) -> dict[str, str]:
     default_knobbed = ours[(ours["search"] == "default") & (ours["knobs"] == "both")]
     budget_p = wilcoxon_p(*_paired(default_knobbed, {"evaluations": 1500}, {"evaluations": 5000}, "joint"))
     values["floor_budget_p"] = _p(budget_p)
+    values["floor_budget_pairs"] = str(len(_paired(default_knobbed, {"evaluations": 1500}, {"evaluations": 5000}, "joint")[0]))
+    values["floor_pairs"] = str(len(default_both))
     values["floor_design"] = _design(ours)
     values["floor_findings"] = _findings(values, at_1500, budget_p, wilcoxon_p(big, small), paper_27k[1500])
     return values
@@ -218,14 +228,19 @@ def _design(runs: pd.DataFrame) -> str:
     by_seeds: dict[str, list[int]] = {}
     for budget, at_budget in runs.groupby("evaluations"):
         seeds = sorted(at_budget["seed"].unique())
-        label = f"{seeds[0]}-{seeds[-1]}" if seeds == list(range(seeds[0], seeds[-1] + 1)) else ", ".join(map(str, seeds))
+        if len(seeds) == 1:
+            label = f"seed {seeds[0]}"
+        elif seeds == list(range(seeds[0], seeds[-1] + 1)):
+            label = f"seeds {seeds[0]}-{seeds[-1]}"
+        else:
+            label = "seeds " + ", ".join(map(str, seeds))
         by_seeds.setdefault(label, []).append(int(budget))
-    parts = [f"seeds {label} at {', '.join(map(str, budgets))} evaluations" for label, budgets in by_seeds.items()]
+    parts = [f"{label} at {', '.join(map(str, budgets))} evaluations" for label, budgets in by_seeds.items()]
     return "the six sequences × " + (parts[0].split(" at ")[0] if len(parts) == 1 else "; ".join(parts))
 
 
 def _verdict(p: float) -> str:
-    return f"significant (p = {_p(p)})" if p < SIGNIFICANT else f"not significant (p = {_p(p)})"
+    return f"significant, p = {_p(p)}" if p < SIGNIFICANT else f"not significant, p = {_p(p)}"
 
 
 def _findings(values: dict[str, str], at_1500: pd.DataFrame, budget_p: float, vertices_p: float, paper_m: float) -> str:
@@ -240,7 +255,7 @@ def _findings(values: dict[str, str], at_1500: pd.DataFrame, budget_p: float, ve
     lines = [
         f"- **Both knobs, 1500 evaluations**: the default tracks to {values['floor_default_joint']} mm at the joint "
         f"centres and {values['floor_default_marker']} mm at the markers, its worst run {values['floor_default_worst']} mm "
-        f"({values['floor_default_over_50']} of 18 above {WORST_TARGET_MM:.0f} mm): "
+        f"({values['floor_default_over_50']} of {values['floor_pairs']} above {WORST_TARGET_MM:.0f} mm): "
         + ("within" if met else "short of") + f" the aim of {TARGET_MM:.0f} mm with no run above {WORST_TARGET_MM:.0f}. "
         f"The paper's search, measured the same way: {values['floor_flat_joint']} and {values['floor_flat_marker']} mm "
         f"(worst {values['floor_flat_worst']}). The paper: {1000 * paper_m:.1f} mm on real HumanEva-I.",
@@ -250,9 +265,10 @@ def _findings(values: dict[str, str], at_1500: pd.DataFrame, budget_p: float, ve
             f"{knobs} {rise:+.1f} mm ({_verdict(p)})" for knobs, search, rise, p in rises if search == "flat-cmaes") + ".",
         f"- **The plateau**: with both knobs the default's joint error is {values['floor_budget_500']}, "
         f"{values['floor_budget_1500']}, {values['floor_budget_3000']} and {values['floor_budget_5000']} mm at 500, "
-        f"1500, 3000 and 5000 evaluations; 1500 against 5000 is {_verdict(budget_p)} (Wilcoxon signed-rank, 18 pairs).",
+        f"1500, 3000 and 5000 evaluations; 1500 against 5000 is {_verdict(budget_p)} (Wilcoxon signed-rank, "
+        f"{values['floor_budget_pairs']} pairs).",
         f"- **Vertices**, both knobs, the default at 1500: {values['floor_vertices']}: the difference is "
-        f"{_verdict(vertices_p).split(' (')[0]}.",
+        f"{_verdict(vertices_p).split(',')[0]}.",
         f"- **The machines**, no knobs, the default at 1500: {values['floor_machines']}.",
     ]
     return "\n".join(lines)
@@ -282,11 +298,12 @@ def plot_plateau(runs: pd.DataFrame, paper_numbers: dict, path: Path) -> None:
             axes.plot(BUDGETS, values, style, color=colour, marker="o", label=f"{search}, {label}")
     axes.set_xscale("log")
     axes.set_xticks(BUDGETS, [str(b) for b in BUDGETS])
+    axes.set_xticks([], minor=True)
     axes.set_xlabel("evaluations per frame")
     axes.set_ylabel("mean error, mm (frames 6-35)")
     axes.set_ylim(bottom=0)
     axes.grid(alpha=0.3)
-    axes.legend(fontsize=7, ncol=2)
+    axes.legend(fontsize=7, ncol=2, loc="upper right")
     figure.tight_layout()
     with atomic.atomic_path(path) as tmp:
         figure.savefig(tmp, format="png")
