@@ -64,8 +64,9 @@ def load_runs(results: Path = RESULTS) -> pd.DataFrame:
     Raises
     ------
     MmocapError
-        A run failed, a run folder's file is missing or unreadable, a run does not hold frames
-        6-35, or markers.csv has no rows for a run.
+        A run failed, a run folder's file is missing or unreadable, an errors.csv row's error is
+        not the mean of its joints, a run does not hold frames 6-35, or markers.csv has no rows
+        for a run.
     """
     markers_path = results / "floor" / "markers.csv"
     if not markers_path.is_file():
@@ -91,6 +92,8 @@ def load_runs(results: Path = RESULTS) -> pd.DataFrame:
             errors = read_errors(folder)
             if errors is None:
                 raise MmocapError("no errors.csv", source=folder)
+            if not np.allclose(np.nanmean(errors.per_joint_mm, axis=1), errors.error_mm, rtol=1e-12, atol=0.0, equal_nan=True):
+                raise MmocapError("a row's error_mm is not the mean of its joints' errors", source=folder / "errors.csv")
             keep = (errors.frames >= FIRST_FRAME) & (errors.frames <= LAST_FRAME)
             if keep.sum() != LAST_FRAME - FIRST_FRAME + 1:
                 raise MmocapError(f"holds {keep.sum()} of frames {FIRST_FRAME}-{LAST_FRAME}", source=folder / "errors.csv")

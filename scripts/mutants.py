@@ -87,6 +87,7 @@ TRACK = "mmocap/track.py|mmocap/run_folder.py"
 T_HE = ["tests/test_datasets_humaneva.py"]
 T_PAPER = ["tests/test_paper_tables.py", "-k", "published_page_runs_csv"]
 PAPER_RUN = "S1_Gestures__ev1500__v13695__s0__threads-simd__arm-default"
+FLOOR_RUN = "S1_Gestures__ev1500__v27393__s0__threads-simd__arm-default"
 
 MUTANTS: tuple[Mutant, ...] = (
     # -- the bugs the suite must catch: all must be killed ------------------------------------
@@ -207,6 +208,14 @@ MUTANTS: tuple[Mutant, ...] = (
     _m("readme-number", "README.md", "(frames 6-65, seeds 0-2) to 11.1 mm in 325 ms a frame",
        "(frames 6-65, seeds 0-2) to 10.1 mm in 325 ms a frame", ["tests/test_readme.py"],
        "README: one of the paper study's figures typed over", must_kill=True),
+    _m("floor-markers-row", "results/floor/markers.csv",
+       "floor/all/runs/S1_Gestures__ev500__v27393__s0__threads-simd__arm-flat-cmaes,6,41.018704",
+       "floor/all/runs/S1_Gestures__ev500__v27393__s0__threads-simd__arm-flat-cmaes,6,141.018704", T_PAPER,
+       "floor study: one frame's marker error edited, the page not regenerated", must_kill=True),
+    _m("floor-errors-row", f"results/floor/all/runs/{FLOOR_RUN}/errors.csv", "\n6,14.304873921482804,",
+       "\n6,14.314873921482804,", T_PAPER, "floor study: one errors.csv row's error edited", must_kill=True),
+    _m("floor-tables-stale", "results/floor/floor.md", "| 1500 | 49.9 |", "| 1500 | 48.9 |",
+       ["tests/test_floor_tables.py", "-k", "committed"], "floor study: floor.md typed over", must_kill=True),
     _m("tracking-page-number", "docs/tracking.md", "| S1_Gestures | 65.4 | 19.0 |", "| S1_Gestures | 65.4 | 18.0 |",
        ["tests/test_tracking_tables.py", "-k", "published"], "tracking page: one of the lean sweep's numbers typed over"),
     _m("tracking-runs-csv", "results/sweeps/cmaes_lean/runs.csv", ",78.27452710360951,", ",68.27452710360951,",
