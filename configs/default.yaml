@@ -1,6 +1,8 @@
 # The built-in default run of `mmocap track`: the synthetic S1 Walking sequence (generated into
-# data/sequences/ on first use), all 7 cameras, the paper's 27,393-vertex body and 1500
-# evaluations per frame, searched with PSO over all 39 parameters from a constant-velocity start.
+# data/sequences/ on first use), all 7 cameras, the 13,695-vertex body (the paper's smallest: as
+# accurate as its 27,393 once the subject is not the tracker's template, and a third faster;
+# docs/paper.md, "Why our errors are lower than the paper's") and 1500 evaluations per frame,
+# searched with PSO over all 39 parameters from a constant-velocity start.
 # Every key can be overridden: mmocap track --set tracker.evaluations=500
 sequence:
   source: synthetic        # synthetic | humaneva | recording (a folder: docs/recordings.md)
@@ -17,7 +19,7 @@ sequence:
   calibration: null        # recording: the calibration file, when calibration/ holds several
   keypoints: true          # recording: use pose/<camera>_json/ keypoints when there are some
 body:
-  vertices: 27393          # or 27k / 20k / 13k
+  vertices: 13695          # or 27k / 20k / 13k
   measurements: null       # null = the sequence's subject.yaml; e.g. {height: 1.75, thigh: 0.44}
   seed: 0
 background:

@@ -10,6 +10,8 @@
 #   python scripts/floor_tables.py                   # the tables and the plateau figure of docs/paper.md
 base_config: default.yaml          # relative to this file
 base:
+  body:
+    vertices: 27393          # the study's body (the default is 13,695 since)
   sequence:
     first_frame: 6
     last_frame: 35

@@ -7,6 +7,8 @@
 #   python scripts/floor_tables.py
 base_config: default.yaml          # relative to this file
 base:
+  body:
+    vertices: 27393          # the study's body (the default is 13,695 since)
   sequence:
     first_frame: 6
     last_frame: 35

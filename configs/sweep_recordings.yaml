@@ -5,6 +5,8 @@
 #   mmocap synth --recording && mmocap sweep configs/sweep_recordings.yaml && mmocap report results/sweeps/recordings
 base_config: default.yaml
 base:
+  body:
+    vertices: 27393          # the study's body (the default is 13,695 since)
   sequence:
     source: recording
 arms:

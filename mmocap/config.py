@@ -135,7 +135,8 @@ def sequence_relevant(sequence: dict[str, Any]) -> dict[str, Any]:
 class BodyConfig(_Strict):
     """The body model the tracker fits."""
 
-    vertices: int = Field(27393, ge=MIN_VERTICES, le=MAX_VERTICES, description="vertex count (paper presets 27393, 20544, 13695)")
+    vertices: int = Field(13695, ge=MIN_VERTICES, le=MAX_VERTICES, description="vertex count (paper presets 27393, 20544, "
+                          "13695); 13,695 by default since the error-floor study (docs/paper.md)")
     measurements: Measurements | None = Field(
         None, description="subject measurements in metres (height, thigh, ...); default: the sequence's, if it has them"
     )

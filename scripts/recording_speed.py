@@ -24,7 +24,8 @@ import numpy as np
 def track(folder: Path, scale: float, out: Path, frames: int) -> dict:
     """One ``mmocap track`` run; its run.json summary."""
     command = [sys.executable, "-m", "mmocap", "track", "-q", "--recording", str(folder), "--out", str(out), "--overwrite",
-               "--set", f"sequence.image_scale={scale}", "--set", f"sequence.last_frame={frames}"]
+               "--set", f"sequence.image_scale={scale}", "--set", f"sequence.last_frame={frames}",
+               "--set", "body.vertices=27393"]  # the body of the published table (the default is 13,695 since)
     subprocess.run(command, check=True)
     return json.loads((out / "run.json").read_text())["summary"]
 

@@ -12,7 +12,7 @@ from mmocap.plan import default_population
 def test_default_yaml_spells_out_the_model_defaults():
     assert load_track_config() == TrackConfig()
     assert TrackConfig().tracker.evaluations == 1500
-    assert TrackConfig().body.vertices == 27393
+    assert TrackConfig().body.vertices == 13695
 
 
 def test_overrides_reach_nested_keys_and_parse_yaml_values():

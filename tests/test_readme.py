@@ -28,9 +28,12 @@ def test_the_paper_study_figures_are_the_paper_sweeps():
     cell = details[(details["vertices"] == 27393) & (details["evaluations"] == 1500)]
     default, flat = cell[cell["arm"] == "default"], cell[cell["arm"] == "flat-cmaes"]
     readme = _flat(README.read_text())
-    assert (f"(frames 6-65, seeds 0-2) to {default['error'].mean():.1f} mm in {default['frame'].mean():.0f} ms a frame"
-            in readme)
-    assert (f"(seeds 0-2, {len(details)} runs: at 1500 evaluations and 27,393 vertices the default tracks to "
+    coarse = details[(details["vertices"] == 13695) & (details["evaluations"] == 1500) & (details["arm"] == "default")]
+    assert (f"At 1500 evaluations the default (13,695 vertices) tracks the six synthetic sequences (frames 6-65, seeds "
+            f"0-2) to {coarse['error'].mean():.1f} mm in {coarse['frame'].mean():.0f} ms a frame on the Intel Xeon it was "
+            f"measured on, and with the paper's 27,393-vertex body to {default['error'].mean():.1f} mm in "
+            f"{default['frame'].mean():.0f} ms") in readme
+    assert (f"(seeds 0-2, {len(details)} runs: at 1500 evaluations and 27,393 vertices the default search tracks to "
             f"{default['error'].mean():.1f} mm against {flat['error'].mean():.1f} for the paper's CMA-ES search, in "
             f"{default['frame'].mean():.0f} against {flat['frame'].mean():.0f} ms a frame)") in readme
 
@@ -52,6 +55,6 @@ def test_the_floor_figures_are_the_floor_studys():
     cell = runs[(runs["knobs"] == "both") & (runs["evaluations"] == 1500) & (runs["vertices"] == 27393)]
     default, flat = cell[cell["search"] == "default"], cell[cell["search"] == "flat-cmaes"]
     readme = _flat(README.read_text())
-    assert (f"the default tracks to {default['joint'].mean():.1f} mm at the joint centres and "
+    assert (f"27,393 vertices, the default search tracks to {default['joint'].mean():.1f} mm at the joint centres and "
             f"{default['marker'].mean():.1f} mm at the skin markers (the paper's search: {flat['joint'].mean():.1f} and "
             f"{flat['marker'].mean():.1f})") in readme
