@@ -222,6 +222,9 @@ def floor_values(runs: pd.DataFrame, paper_numbers: dict) -> dict[str, str]:
     values["floor_budget_pairs"] = str(len(_paired(default_knobbed, {"evaluations": 1500}, {"evaluations": 5000}, "joint")[0]))
     values["floor_pairs"] = str(len(default_both))
     values["floor_design"] = _design(ours)
+    gain = default_knobbed.groupby("evaluations")["joint"].mean()
+    values["floor_gain_5000"] = f"{gain[1500] - gain[5000]:.1f}"
+    values["floor_gain_3000"] = f"{gain[1500] - gain[3000]:.1f}"
     values["floor_findings"] = _findings(values, at_1500, budget_p, wilcoxon_p(big, small), paper_27k[1500])
     return values
 
