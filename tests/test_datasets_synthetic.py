@@ -171,7 +171,8 @@ def test_bad_arguments(tmp_path):
 def test_ensure_sequence_regenerates_only_incomplete_sequences(tmp_path, monkeypatch):
     calls = []
 
-    def fake_generate(root, subject, action, trial, n_frames, seed=0, motion_bvh=None, force=False, progress=None):
+    def fake_generate(root, subject, action, trial, n_frames, seed=0, motion_bvh=None, force=False, realism=None,
+                      progress=None):
         calls.append((subject, action, n_frames))
         marker = synthetic.complete_marker(Path(root) / subject, action, trial)
         marker.parent.mkdir(parents=True, exist_ok=True)

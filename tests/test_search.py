@@ -232,6 +232,6 @@ def test_the_report_keeps_each_optimizer_apart(tmp_path):
     path = write_sweep(tmp_path, {"tracker.optimizer": ["cmaes", "apf"], "tracker.evaluations": [100, 200]})
     run_sweep(load_sweep(path), progress=False, runner=fake_runner, prepare=None)
     assert load_runs(tmp_path / "out").configurations == [
-        "ev100 v27393 tracker.optimizer=cmaes", "ev100 v27393 tracker.optimizer=apf",
-        "ev200 v27393 tracker.optimizer=cmaes", "ev200 v27393 tracker.optimizer=apf",
+        "ev100 v13695 tracker.optimizer=cmaes", "ev100 v13695 tracker.optimizer=apf",
+        "ev200 v13695 tracker.optimizer=cmaes", "ev200 v13695 tracker.optimizer=apf",
     ]

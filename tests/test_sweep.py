@@ -19,8 +19,8 @@ def test_a_grid_may_give_what_the_base_lacks(tmp_path):
     path = write_sweep(tmp_path, {"sequence.subject": ["S1", "S2"], "sequence.action": ["Walking"]}, base=base)
     spec = load_sweep(path)
     assert [run.name for run in spec.runs] == [
-        "S1_Walking_1__ev1500__v27393__s0__threads-simd__subject-S1__action-Walking",
-        "S2_Walking_1__ev1500__v27393__s0__threads-simd__subject-S2__action-Walking",
+        "S1_Walking_1__ev1500__v13695__s0__threads-simd__subject-S1__action-Walking",
+        "S2_Walking_1__ev1500__v13695__s0__threads-simd__subject-S2__action-Walking",
     ]
     # a grid value that becomes a folder name cannot lead out of the sweep folder
     assert all(run.config.run_folder.parent == tmp_path / "out" / "runs" for run in spec.runs)
@@ -74,7 +74,7 @@ def test_failed_runs_are_recorded_and_retried_and_finished_ones_skipped(tmp_path
     assert table["seed"].tolist() == [0, 0, 13, 13, 1, 1]
     assert table["status"].tolist() == ["complete", "complete", "failed", "failed", "complete", "complete"]
     assert table["message"][2] == "RuntimeError: seed 13 is unlucky" and table["mean_error_mm"][2] == ""
-    assert table["run_folder"][1] == "runs/S1_Walking__ev200__v27393__s0__threads-simd"
+    assert table["run_folder"][1] == "runs/S1_Walking__ev200__v13695__s0__threads-simd"
     assert json.loads((tmp_path / "out" / "sweep.json").read_text())["format"] == sweep_module.SWEEP_FORMAT
     calls.clear()
     again = run_sweep(load_sweep(path), progress=False, runner=runner, prepare=None)
@@ -141,7 +141,7 @@ def test_plan_counts_the_runs_left_and_their_cost_and_writes_nothing(tmp_path):
     # seed 0 ran; seed 1 is left: (100 + 1000) evaluations x 4 frames
     assert "4 runs into " in result.output and "(2 finished, 2 to run: 4,400 evaluation-frames)" in result.output
     assert "grid: tracker.seed 2 x tracker.evaluations 2" in result.output
-    assert "last run: S1_Walking__ev1000__v27393__s1__threads-simd" in result.output
+    assert "last run: S1_Walking__ev1000__v13695__s1__threads-simd" in result.output
     assert {p: p.read_bytes() for p in (tmp_path / "out").rglob("*") if p.is_file()} == before
 
 
@@ -153,7 +153,7 @@ def test_other_grid_keys_get_columns_and_separate_report_configurations(tmp_path
     table = pd.read_csv(tmp_path / "out" / "runs.csv")
     assert table["tracker.population"].tolist() == [14, 20]
     assert list(table.columns[-3:]) == ["tracker.population", "run_folder", "message"]
-    expected = ["ev100 v27393 tracker.population=14", "ev100 v27393 tracker.population=20"]
+    expected = ["ev100 v13695 tracker.population=14", "ev100 v13695 tracker.population=20"]
     assert load_runs(tmp_path / "out").configurations == expected
 
 
@@ -165,15 +165,15 @@ def test_arms_set_several_keys_at_once_and_are_reported_apart(tmp_path):
     path = write_sweep(tmp_path, {"tracker.evaluations": [100, 200], "arm": ["paper", "ours"]},
                        base={"tracker": {"optimizer": "pso"}}, arms=arms)
     spec = load_sweep(path)
-    assert [run.name for run in spec.runs][:2] == ["S1_Walking__ev100__v27393__s0__threads-simd__arm-paper",
-                                                   "S1_Walking__ev100__v27393__s0__threads-simd__arm-ours"]
+    assert [run.name for run in spec.runs][:2] == ["S1_Walking__ev100__v13695__s0__threads-simd__arm-paper",
+                                                   "S1_Walking__ev100__v13695__s0__threads-simd__arm-ours"]
     paper, ours = spec.runs[0].config.tracker, spec.runs[1].config.tracker
     assert (paper.optimizer, paper.search, ours.optimizer) == ("cmaes", "flat", "pso")
     assert ours.search == TrackerConfig().search  # an empty arm is the base as it is
     run_sweep(spec, progress=False, runner=fake_runner, prepare=None)
     assert pd.read_csv(tmp_path / "out" / "runs.csv")["arm"].tolist() == ["paper", "ours"] * 2
     groups = split_runs(load_runs(tmp_path / "out"))
-    configurations = ["ev100 v27393", "ev200 v27393"]
+    configurations = ["ev100 v13695", "ev200 v13695"]
     assert [(g.folder, g.runs.configurations) for g in groups] == [("paper", configurations), ("ours", configurations)]
     # What an arm sets is not the base's: changing an arm changes its runs, not the sweep.
     arms["paper"]["tracker.optimizer"] = "de"

@@ -38,14 +38,14 @@ def test_base_config_file_is_relative_to_the_sweep_file_and_base_merges_over_it(
     )
     run = load_sweep(path).runs[1]
     assert (run.config.tracker.evaluations, run.config.tracker.population, run.config.tracker.seed) == (700, 30, 1)
-    assert run.name == "S1_Walking_short__ev700__v27393__s1__threads-simd"
+    assert run.name == "S1_Walking_short__ev700__v13695__s1__threads-simd"
     other = load_sweep(path, output=tmp_path / "elsewhere")
     assert other.folder == tmp_path / "elsewhere"
 
 
 def test_other_grid_keys_are_spelled_out_in_run_names(tmp_path):
     path = write_sweep(tmp_path, {"tracker.sigma_rotation": [0.05, 0.1], "sequence.cameras": [["C1", "C2"]]})
-    assert load_sweep(path).runs[1].name == "S1_Walking__ev1500__v27393__s0__threads-simd__sigma_rotation-0.1__cameras-C1-C2"
+    assert load_sweep(path).runs[1].name == "S1_Walking__ev1500__v13695__s0__threads-simd__sigma_rotation-0.1__cameras-C1-C2"
 
 
 @pytest.mark.parametrize(
@@ -105,6 +105,8 @@ SHIPPED_SWEEPS = {
     "sweep_cmaes_variants.yaml": 90,
     "sweep_cmaes_lean.yaml": 72,
     "sweep_recordings.yaml": 12,
+    "sweep_floor.yaml": 144,
+    "sweep_floor_knobs.yaml": 126,
 }
 
 
