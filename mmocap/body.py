@@ -309,6 +309,15 @@ def skin_marker_vertices(mesh: SkinnedMesh) -> np.ndarray:
     return np.array(out)
 
 
+def skeleton_measurements(mesh: _Articulated) -> dict[str, float]:
+    """The :class:`Subject` lengths and widths of ``mesh``'s rest skeleton (left side for the
+    lengths), metres: what a :class:`Subject` with these values builds."""
+    pivots = {name: mesh.rest_pivots[i] for i, name in enumerate(JOINTS)}
+    lengths = {name: float(np.linalg.norm(pivots[far_end] - pivots[joint])) for name, ((joint, far_end), _) in _LENGTHS.items()}
+    widths = {name: float(np.linalg.norm(pivots[left] - pivots[right])) for name, (_, left, right) in _WIDTHS.items()}
+    return lengths | widths
+
+
 def resolve_vertex_count(vertices) -> int:
     """A vertex count from an int (``MIN_VERTICES``..``MAX_VERTICES``) or a :data:`VERTEX_PRESETS` name."""
     if isinstance(vertices, str):

@@ -129,6 +129,10 @@ class SkinMarkers:
 
         return skin_points(self.mesh, np.asarray(poses, dtype=np.float64), self.vertices)
 
+    def truth(self, sequence) -> np.ndarray:
+        """The subject's markers ``(F, 8, 3) float64`` (metres, NaN where not known) per usable frame of ``sequence``."""
+        return np.stack([sequence.skin_markers[name] for name in self.names], axis=1)
+
     def errors_mm(self, pose: np.ndarray, truth: np.ndarray) -> tuple[float, np.ndarray]:
         """Eq. 8 on the skin markers of one pose ``(51,) float64`` against ``truth (8, 3) float64``
         (metres, NaN rows where a marker is not known): the mean over the known markers (NaN when
@@ -255,7 +259,7 @@ class _Loop:
         self.n_markers = len(self.body.marker_names)
         self.skin = skin  # SkinMarkers, or None: errors.csv has no skin columns
         if skin is not None:  # (F, 8, 3) metres, the subject's markers
-            self.skin_truth = np.stack([self.sequence.skin_markers[name] for name in skin.names], axis=1)
+            self.skin_truth = skin.truth(self.sequence)
         triangulated = self.sequence.triangulated() if hasattr(self.sequence, "triangulated") else None
         self.observed = None if triangulated is None else triangulated[1]
         sizes = getattr(self.sequence, "calibrated_sizes", None) or [(cam.width, cam.height) for cam in self.sequence.rig]

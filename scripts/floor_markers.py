@@ -27,7 +27,6 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT))
 
 from mmocap import atomic  # noqa: E402
-from mmocap.body import SKIN_MARKERS  # noqa: E402
 from mmocap.errors import MmocapError  # noqa: E402
 from mmocap.inputs import body_subject, build_body, open_sequence  # noqa: E402
 from mmocap.run_folder import read_poses, read_run_config  # noqa: E402
@@ -61,8 +60,7 @@ def score(folder: Path, cache: dict) -> pd.DataFrame:
         markers = skin_markers_of(sequence, build_body(config, sequence), body_subject(config, sequence))
         if markers is None:
             raise MmocapError("the sequence's ground truth has no skin markers", source=folder)
-        truth = np.stack([sequence.skin_markers[name] for name in SKIN_MARKERS], axis=1)
-        cache[key] = (sequence.frames, markers, truth)
+        cache[key] = (sequence.frames, markers, markers.truth(sequence))
     frames, markers, truth = cache[key]
     poses = read_poses(folder)
     keep = poses.frames <= LAST_FRAME

@@ -245,8 +245,12 @@ def _design(runs: pd.DataFrame) -> str:
     return "the six sequences × " + (parts[0].split(" at ")[0] if len(parts) == 1 else "; ".join(parts))
 
 
+def _significance(p: float) -> str:
+    return "significant" if p < SIGNIFICANT else "not significant"
+
+
 def _verdict(p: float) -> str:
-    return f"significant, p = {_p(p)}" if p < SIGNIFICANT else f"not significant, p = {_p(p)}"
+    return f"{_significance(p)}, p = {_p(p)}"
 
 
 def _findings(values: dict[str, str], at_1500: pd.DataFrame, budget_p: float, vertices_p: float, paper_m: float) -> str:
@@ -274,7 +278,7 @@ def _findings(values: dict[str, str], at_1500: pd.DataFrame, budget_p: float, ve
         f"1500, 3000 and 5000 evaluations; 1500 against 5000 is {_verdict(budget_p)} (Wilcoxon signed-rank, "
         f"{values['floor_budget_pairs']} pairs).",
         f"- **Vertices**, both knobs, the default at 1500: {values['floor_vertices']}: the difference is "
-        f"{_verdict(vertices_p).split(',')[0]}.",
+        f"{_significance(vertices_p)}.",
         f"- **The machines**, no knobs, the default at 1500: {values['floor_machines']}.",
     ]
     return "\n".join(lines)

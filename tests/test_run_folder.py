@@ -231,14 +231,20 @@ def test_a_hand_edited_run_json_is_refused(tmp_path):
         read_run_config(folder)
 
 
+def _mark_complete(folder, frames: int, mean_error_mm: float) -> dict:
+    """Write the folder's run.json as a finished run's with this summary; its record before."""
+    record = json.loads((folder / "run.json").read_text())
+    (folder / "run.json").write_text(json.dumps({**record, "status": "complete",
+                                                 "summary": {"frames": frames, "mean_error_mm": mean_error_mm}}))
+    return record
+
+
 def test_complete_means_the_files_agree(tmp_path):
     from mmocap.run_folder import finished_summary
 
     folder = _folder(tmp_path, _lines(3, _pose_line), _lines(3, _error_line))
     config = _config(folder)
-    record = json.loads((folder / "run.json").read_text())
-    (folder / "run.json").write_text(json.dumps({**record, "status": "complete",
-                                                 "summary": {"frames": 3, "mean_error_mm": 30.5}}))
+    record = _mark_complete(folder, 3, 30.5)
     assert finished_summary(config, [6, 7, 8])["frames"] == 3
     assert finished_summary(config, [6, 7, 8, 9]) is None  # a frame missing
     (folder / "run.json").write_text(json.dumps({**record, "status": "complete", "summary": {"frames": 3, "mean_error_mm": 9.9}}))
@@ -289,9 +295,7 @@ def test_a_run_from_before_the_skin_columns_is_complete_and_resumes_in_its_heade
 
     folder = _folder(tmp_path, _lines(3, _pose_line), _lines(3, _error_line))
     config = _config(folder)
-    record = json.loads((folder / "run.json").read_text())
-    (folder / "run.json").write_text(json.dumps({**record, "status": "complete",
-                                                 "summary": {"frames": 3, "mean_error_mm": 30.5}}))
+    record = _mark_complete(folder, 3, 30.5)
     assert finished_summary(config, [6, 7, 8])["frames"] == 3  # no marker_error_mm, no mean_marker_error_mm: complete
     # Unfinished: it goes on in its own header, its rows kept, however many skin markers the sequence has.
     (folder / "run.json").write_text(json.dumps({**record, "status": "running"}))

@@ -29,7 +29,7 @@ from collections.abc import Mapping, Sequence
 import cv2
 import numpy as np
 
-from mmocap.body import SkinnedMesh, Subject, load_skinned_mesh
+from mmocap.body import SkinnedMesh, Subject, load_skinned_mesh, skeleton_measurements
 from mmocap.camera import Camera
 from mmocap.datasets import raster
 from mmocap.errors import MmocapError
@@ -99,19 +99,6 @@ def body_regions(mesh: SkinnedMesh, sleeves: bool) -> dict[str, np.ndarray]:
     return {"shirt": ~(trousers | shoes | skin | hair), "trousers": trousers, "shoes": shoes, "skin": skin, "hair": hair}
 
 
-def _segment_lengths(mesh: SkinnedMesh) -> dict[str, float]:
-    """The :class:`~mmocap.body.Subject` length and width measurements of ``mesh``'s rest skeleton, metres."""
-    p = {name: mesh.rest_pivots[i] for i, name in enumerate(JOINTS)}
-    return {
-        "upper_arm": float(np.linalg.norm(p["LElbow"] - p["LShoulder"])),
-        "forearm": float(np.linalg.norm(p["LWrist"] - p["LElbow"])),
-        "thigh": float(np.linalg.norm(p["LKnee"] - p["LHip"])),
-        "shank": float(np.linalg.norm(p["LAnkle"] - p["LKnee"])),
-        "shoulder_width": float(np.linalg.norm(p["LShoulder"] - p["RShoulder"])),
-        "hip_width": float(np.linalg.norm(p["LHip"] - p["RHip"])),
-    }
-
-
 def _girth_offsets(mesh: SkinnedMesh, girth: np.ndarray) -> np.ndarray:
     """Displacements ``(V, 3)`` that scale each segment's flesh about its bone axis by ``girth (16,)``.
 
@@ -165,7 +152,7 @@ def mismatched_subject(measurements: Mapping[str, float], sleeves: bool, amount:
     """
     template = load_skinned_mesh(Subject.from_mapping(measurements))
     true_lengths = {name: value * float(1.0 + LENGTH_SPREAD * amount * rng.standard_normal())
-                    for name, value in _segment_lengths(template).items()}
+                    for name, value in skeleton_measurements(template).items()}
     subject = Subject.from_mapping({"height": measurements["height"], **true_lengths})
     mesh = load_skinned_mesh(subject)
     girth = np.clip(1.0 + GIRTH_SPREAD * amount * rng.standard_normal(len(JOINTS)), 0.75, 1.35)

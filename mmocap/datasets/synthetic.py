@@ -471,8 +471,8 @@ def generate_sequence(root: str | Path, subject: str = "S1", action: str = "Walk
     # Each knob draws from its own stream: turning one on leaves the other's draws as they were.
     if realism.subject_mismatch:
         shape_rng = np.random.default_rng([seed, int(subject[1:]), 31337])
-        mesh, skin, told = mismatched_subject(style["measurements"], style["sleeves"],
-                                                             realism.subject_mismatch, shape_rng)
+        mesh, skin, told = mismatched_subject(style["measurements"], style["sleeves"], realism.subject_mismatch,
+                                              shape_rng)
     else:
         mesh = skin = load_skinned_mesh(Subject.from_mapping(style["measurements"]))
         told = dict(style["measurements"])
