@@ -122,6 +122,45 @@ def build_body(config: TrackConfig, sequence):
     return load_body(config.body.vertices, subject=body_subject(config, sequence), seed=config.body.seed)
 
 
+#: A refined run's previous pass, a whole run folder inside its own (``background.refine_passes``).
+PREVIOUS_PASS = "previous-pass"
+
+
+def refine_passes(config: TrackConfig, sequence) -> int:
+    """How many times the run fits its plate-free background again from its own tracked body:
+    ``background.refine_passes``, or when null 1 for a recording without keypoints where a camera
+    has no plate (the cylinder prior is loose, the tracked body is tight) and 0 otherwise."""
+    passes = config.background.refine_passes
+    plate_free = not all(sequence.has_plate(c) for c in range(len(sequence.rig)))
+    if passes is not None:
+        if passes and not plate_free:
+            raise MmocapError("every camera of the sequence has an empty-scene plate: there is no plate-free background "
+                              "to refine; leave it null or 0", source="background.refine_passes")
+        return int(passes)
+    return int(config.sequence.source == "recording" and plate_free and sequence.keypoints is None)
+
+
+def previous_pass_config(config: TrackConfig, passes: int) -> TrackConfig:
+    """The config of the pass before a run with ``passes`` refinements: the same run with one
+    refinement fewer, in :data:`PREVIOUS_PASS` of its folder."""
+    background = config.background.model_copy(update={"refine_passes": passes - 1})
+    output = config.output.model_copy(update={"folder": config.run_folder / PREVIOUS_PASS})
+    return config.model_copy(update={"background": background, "output": output})
+
+
+def _tracked_body(config: TrackConfig, sequence, body, passes: int):
+    """The previous pass's bodies (:class:`mmocap.plate.TrackedBody`), from its finished run folder."""
+    from mmocap.plate import TrackedBody
+    from mmocap.run_folder import read_poses, read_run_json
+
+    folder = previous_pass_config(config, passes).run_folder
+    if (read_run_json(folder) or {}).get("status") != "complete":
+        raise MmocapError("the previous pass of this refined run has not finished (mmocap track makes it first)",
+                          source=folder)
+    poses = read_poses(folder)
+    return TrackedBody(body, sequence.cameras, poses.frames, poses.poses)
+
+
 def mask_cache_folder(config: TrackConfig) -> Path | None:
     """Where the config's masks are cached: ``output.mask_cache_folder``, or its source's default
     when null; None when ``output.mask_cache`` is off. The one rule every user of the cache follows."""
@@ -182,6 +221,9 @@ def open_inputs(config: TrackConfig, *, progress: bool = True, generate: bool = 
     sequence = open_sequence(config, progress=progress, generate=generate)
     indices = select_frames(sequence, config.sequence.first_frame, config.sequence.last_frame)
     body = build_body(config, sequence)
+    passes = refine_passes(config, sequence)
+    if passes and masks:
+        sequence.tracked_body = _tracked_body(config, sequence, body, passes)
     mask_source = open_masks(config, sequence, undistort=undistort, note=note) if masks else None
     return RunInputs(config, sequence, indices, body, sequence.rig.pinhole().on_canvas(), mask_source, load_joint_limits())
 
@@ -207,6 +249,10 @@ def fill_masks(config: TrackConfig, progress: bool = False) -> None:
     """Fill the mask cache for the frames a config runs on (a sweep does it once per sequence,
     before its runs); nothing when the config's cache is off."""
     if mask_cache_folder(config) is None:
+        return
+    passes = refine_passes(config, open_sequence(config, progress=progress))
+    if passes:  # a refined pass's masks need the pass before it: only the first pass's are known now
+        fill_masks(previous_pass_config(config, passes), progress)
         return
     inputs = open_inputs(config, progress=progress)
     inputs.masks.fill(inputs.frame_numbers, progress=progress)

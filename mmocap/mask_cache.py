@@ -49,10 +49,10 @@ MAGIC = b"MMOCAP-MASKS\n"
 CACHE_FORMAT = 1
 def _code_digest() -> str:
     """Digest of the code that makes the masks (a changed algorithm never reads old masks)."""
-    from mmocap import background, camera, keypoints, plate, silhouette
+    from mmocap import background, body_image, camera, keypoints, plate, silhouette
 
     digest = hashlib.sha256(cv2.__version__.encode())
-    for module in (background, camera, keypoints, plate, silhouette):
+    for module in (background, body_image, camera, keypoints, plate, silhouette):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()
 
@@ -88,6 +88,9 @@ def camera_key(sequence, camera: int, settings, undistort: bool = True) -> str:
                      "thresholds": settings.per_camera.get(cam.name, {}), "undistort": bool(undistort)},
         "code": _code_digest(),
     }
+    tracked = getattr(sequence, "tracked_body", None)
+    if tracked is not None:  # the plate-free background's prior: a first pass's bodies
+        record["tracked_body"] = tracked.digest
     return hashlib.sha256(json.dumps(record, sort_keys=True).encode()).hexdigest()[:24]
 
 

@@ -21,7 +21,12 @@ their surroundings. The prior:
   is the prior of a Horprasert fit, whose foreground places the person again; :data:`HULL_PASSES`
   such rounds. A frame whose hull is
   empty takes the place of the nearest frame that has one; a recording where the person never
-  moves at all leaves no cue, and is then fitted as if the person were background.
+  moves at all leaves no cue, and is then fitted as if the person were background;
+- a first pass's tracked body (:class:`TrackedBody`, ``background.refine_passes``): the body's
+  silhouette in each sampled frame, dilated by :data:`TRACKED_MARGIN` of its height, as
+  tight as the person. Its pixels that no sampled frame uncovers (:func:`certain_foreground`,
+  the trunk of someone who stays) were the person in every frame; they are foreground in every
+  mask, as a filled-in guess of their background would hide them.
 
 An empty-scene image (``background/<camera>.png`` in a recording) replaces the estimate of the
 mean but not of the noise, which comes from the recording the same way.
@@ -54,6 +59,9 @@ HULL_PASSES = 2
 CYLINDER_RADIUS, CYLINDER_HEIGHT = 0.55, 2.2
 #: Grid step (metres) of the keypoint-free prior's visual hull: coarse, it only places the person.
 LOCATION_STEP = 0.1
+#: The tracked-body prior: a first pass's silhouette dilated by this fraction of its height in the
+#: image (the first pass's own error), and eroded back by as much where it marks certain foreground.
+TRACKED_MARGIN = 0.02
 #: A pixel moves when it differs from the frames' median by this many robust noise deviations
 #: (and by at least MOTION_FLOOR grey levels).
 MOTION_SIGMAS, MOTION_FLOOR = 6.0, 12.0
@@ -127,12 +135,85 @@ def person_locations(masks: np.ndarray, cameras) -> np.ndarray | None:
     return centres[nearest]
 
 
-def sample_frames(sequence, camera: int, count: int) -> tuple[np.ndarray, np.ndarray]:
-    """``count`` frames spread evenly over the usable frames of one camera, read straight through.
+class TrackedBody:
+    """Where a first pass of the tracker put the body: the plate-free background's tightest prior.
+
+    Parameters
+    ----------
+    body : mmocap.body.BodyModel
+        The body the pass fitted.
+    cameras : list of Camera
+        The sequence's cameras at the working resolution (raw images, with their distortion).
+    frames : (F,) int64
+        The frame numbers the pass tracked, increasing.
+    poses : (F, 51) float64
+    """
+
+    def __init__(self, body, cameras, frames: np.ndarray, poses: np.ndarray):
+        from mmocap.camera import CameraRig
+        from mmocap.kernels.base import Scene
+
+        self.body, self.cameras = body, list(cameras)
+        self.frames, self.poses = np.asarray(frames, np.int64), np.asarray(poses, np.float64)
+        # One scene per camera, built once: masks are computed on threads, a camera at a time.
+        self._scenes = [Scene.from_body(body, list(CameraRig((cam,)).on_canvas())) for cam in self.cameras]
+        self._rows = {int(f): i for i, f in enumerate(self.frames)}
+
+    @property
+    def digest(self) -> str:
+        """16 hex digits of the frames and poses (masks made from another first pass are others)."""
+        import hashlib
+
+        digest = hashlib.sha256(self.frames.tobytes())
+        digest.update(np.ascontiguousarray(self.poses).tobytes())
+        digest.update(str(self.body.n_vertices).encode())
+        return digest.hexdigest()[:16]
+
+    def silhouette(self, camera: int, frame_number: int) -> np.ndarray | None:
+        """``(H, W) bool``: the tracked body in the camera's raw image; None where the pass has no pose."""
+        from mmocap.body_image import silhouettes
+
+        row = self._rows.get(int(frame_number))
+        if row is None:
+            return None
+        cam = self.cameras[camera]
+        return silhouettes(self.body, [cam], self.poses[row], self._scenes[camera])[0, : cam.height, : cam.width]
+
+    def region(self, camera: int, frame_number: int, margin: float) -> np.ndarray | None:
+        """The tracked body's silhouette dilated by ``margin`` of its height; None where there is none."""
+        silhouette = self.silhouette(camera, frame_number)
+        return None if silhouette is None else _dilated(silhouette, _radius(silhouette, margin))
+
+
+def _radius(silhouette: np.ndarray, margin: float) -> int:
+    """``margin`` of the height (pixel rows) that ``silhouette`` spans, at least one pixel."""
+    rows = np.flatnonzero(silhouette.any(axis=1))
+    return max(1, int(round(margin * (rows[-1] - rows[0] + 1)))) if len(rows) else 1
+
+
+def _dilated(mask: np.ndarray, radius: int) -> np.ndarray:
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    return cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
+
+
+def certain_foreground(exclude: np.ndarray, radius: int) -> np.ndarray:
+    """``(H, W) bool``: the pixels ``exclude (N, H, W)`` hides in all but fewer than
+    :data:`mmocap.background.MIN_UNCOVERED` frames, eroded by ``radius`` (the prior's own dilation):
+    where the person was in every sampled frame."""
+    from mmocap.background import MIN_UNCOVERED
+
+    hidden = ((~exclude).sum(axis=0) < MIN_UNCOVERED).astype(np.uint8)
+    kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
+    return cv2.erode(hidden, kernel).astype(bool)
+
+
+def sample_frames(sequence, camera: int, count: int, among: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """``count`` frames spread evenly over the usable frames of one camera (or over the frame
+    numbers ``among``), read straight through.
 
     Returns the frame numbers ``(N,) int64`` and the images ``(N, H, W[, 3]) uint8``.
     """
-    frames = sequence.frames
+    frames = sequence.frames if among is None else np.asarray(among, np.int64)
     picks = np.unique(np.round(np.linspace(0, len(frames) - 1, min(count, len(frames)))).astype(np.int64))
     wanted = {sequence.video_index(camera, int(frames[i])): int(frames[i]) for i in picks}
     first = min(wanted)
@@ -149,14 +230,15 @@ def sample_frames(sequence, camera: int, count: int) -> tuple[np.ndarray, np.nda
     return frames[picks], np.stack(images)
 
 
-def background_frames(sequence, camera: int, settings) -> tuple[np.ndarray, np.ndarray]:
+def background_frames(sequence, camera: int, settings) -> tuple[np.ndarray, np.ndarray, np.ndarray | None]:
     """Frames of a recording and the pixels of each that are not background, for
     :func:`mmocap.background.fit_masked` (the method: the module docstring).
 
     Parameters
     ----------
     sequence : mmocap.datasets.video.VideoSequence
-        Its ``keypoints`` and ``plate_image`` are used when it has them.
+        Its ``tracked_body``, ``keypoints`` and ``plate_image`` are used when it has them (the
+        first of the two priors it has).
     camera : int
     settings : mmocap.config.BackgroundConfig
         ``background_frames`` frames are sampled; ``detection_rate`` fits the first, keypoint-free round.
@@ -165,9 +247,13 @@ def background_frames(sequence, camera: int, settings) -> tuple[np.ndarray, np.n
     -------
     frames : (N, H, W[, 3]) uint8
     exclude : (N, H, W) bool
+    certain : (H, W) bool or None
+        With a tracked body, the pixels that are the person in every frame
+        (:func:`certain_foreground`); None otherwise.
     """
-
-    numbers, frames = sample_frames(sequence, camera, settings.background_frames)
+    tracked = getattr(sequence, "tracked_body", None)
+    among = None if tracked is None else tracked.frames
+    numbers, frames = sample_frames(sequence, camera, settings.background_frames, among)
     if len(frames) < 5:
         raise MmocapError(f"has {len(frames)} frames; a background needs at least 5 to be estimated without a plate",
                           source=sequence.name)
@@ -176,12 +262,18 @@ def background_frames(sequence, camera: int, settings) -> tuple[np.ndarray, np.n
     if plate is not None:
         frames = np.concatenate([frames, np.repeat(plate[None], 3, axis=0)])  # the plate's pixels: never the person
     keypoints = sequence.keypoints
-    if keypoints is not None:
+    certain = None
+    if tracked is not None:
+        silhouettes = [tracked.silhouette(camera, int(n)) for n in numbers]
+        radius = int(np.median([_radius(s, TRACKED_MARGIN) for s in silhouettes]))
+        exclude = np.stack([_dilated(s, radius) for s in silhouettes])
+        certain = certain_foreground(exclude, radius)
+    elif keypoints is not None:
         exclude = np.stack([person_prior(keypoints.people[int(n) - int(sequence.frames[0])][camera], keypoints.names, shape)
                             for n in numbers])
     else:
         exclude = _cylinder_exclusion(sequence, camera, numbers, settings)
-    return frames, _padded(exclude, len(frames))
+    return frames, _padded(exclude, len(frames)), certain
 
 
 def _cylinder_exclusion(sequence, camera: int, numbers: np.ndarray, settings) -> np.ndarray:

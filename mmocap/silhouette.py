@@ -129,17 +129,23 @@ class MaskExtractor:
         Undistortion applied last (nearest neighbour): a camera (its
         :meth:`~mmocap.camera.Camera.undistort_maps`) or ``(H, W) float32`` maps for ``cv2.remap``.
         None keeps the raw geometry.
+    certain : (H, W) bool, optional
+        Raw-image pixels that are foreground whatever the model says: where a person who never
+        left was in every frame the background was fitted on (:func:`mmocap.plate.certain_foreground`).
     """
 
     def __init__(self, model: HorprasertModel, *, kernel_size: int = 3, min_area: int = 50, fill_holes: bool = False,
                  erode: int = 0, grey_shadows: bool = True,
-                 undistort: Camera | tuple[np.ndarray, np.ndarray] | None = None):
+                 undistort: Camera | tuple[np.ndarray, np.ndarray] | None = None, certain: np.ndarray | None = None):
         self.model = model
         self.kernel_size, self.min_area, self.fill_holes = int(kernel_size), int(min_area), bool(fill_holes)
         self.erode = int(erode)
         self.grey_shadows = bool(grey_shadows) and not model.is_color
         self._background = np.ascontiguousarray(model.mean[..., 0]) if self.grey_shadows else None
         h, w = model.shape
+        if certain is not None and np.shape(certain) != (h, w):
+            raise MmocapError(f"must have shape {(h, w)}, got {np.shape(certain)}", source="certain")
+        self.certain = None if certain is None or not np.any(certain) else np.asarray(certain, dtype=bool)
         if isinstance(undistort, Camera):
             if (undistort.height, undistort.width) != (h, w):
                 raise MmocapError(f"camera {undistort.name} is {undistort.width}x{undistort.height}, the model {w}x{h}",
@@ -191,6 +197,8 @@ class MaskExtractor:
         mask = self.model.classify(frame)
         if self.grey_shadows:
             mask &= ~textured_shadows(np.asarray(frame).reshape(self._background.shape), self._background, mask)
+        if self.certain is not None:
+            mask |= self.certain
         mask = clean_mask(mask, self.kernel_size, self.min_area, self.fill_holes, self.erode)
         if near is not None:
             mask &= near
@@ -212,7 +220,8 @@ def camera_extractor(sequence, camera: int, settings, *, undistort: bool = True)
         Its first ``background_frames`` background frames fit the model with ``detection_rate``
         and the camera's ``per_camera`` threshold overrides; ``erode`` and ``grey_shadows`` set the
         clean-up. Without a plate, ``background_frames`` frames of the recording and where the
-        person is in each (:func:`mmocap.plate.background_frames`) fit it instead.
+        person is in each (:func:`mmocap.plate.background_frames`) fit it instead, and the pixels
+        that were the person in all of them are foreground.
     undistort : bool
         Undistort into the camera's pinhole image (what the tracker sees); False keeps the raw
         geometry (where the synthetic true silhouettes are).
@@ -230,10 +239,10 @@ def camera_extractor(sequence, camera: int, settings, *, undistort: bool = True)
                                      erode=settings.erode, grey_shadows=settings.grey_shadows, **overrides)
         from mmocap.plate import background_frames
 
-        frames, exclude = background_frames(sequence, camera, settings)
+        frames, exclude, certain = background_frames(sequence, camera, settings)
         model = HorprasertModel.fit(frames, settings.detection_rate, thresholds=overrides, exclude=exclude)
         return MaskExtractor(model, erode=settings.erode, grey_shadows=settings.grey_shadows,
-                             undistort=cam if undistort else None)
+                             undistort=cam if undistort else None, certain=certain)
     except MmocapError as error:
         if error.source != "thresholds":
             raise

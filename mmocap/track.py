@@ -195,13 +195,18 @@ def run_track(
     -------
     TrackSummary
     """
-    from mmocap.inputs import body_subject, note_to_stderr, open_inputs
+    from mmocap.inputs import body_subject, note_to_stderr, open_inputs, open_sequence, previous_pass_config, refine_passes
     from mmocap.kernels import make_evaluator
     from mmocap.quality import calibration_check, calibration_warnings
     from mmocap.search import make_search
 
     note = note or note_to_stderr
     folder = config.run_folder
+    passes = refine_passes(config, open_sequence(config, progress=progress))
+    if passes:  # the pass before, in a run folder of its own inside this one (it resumes, too)
+        previous = run_track(previous_pass_config(config, passes), overwrite=overwrite, progress=progress, note=note)
+        note(f"background: fitted again with the previous pass's tracked body as the person prior "
+             f"(that pass: mean IoU {previous.iou_mean:.3f}); tracking again")
     inputs = open_inputs(config, progress=progress, note=note)  # checks background.per_camera against the cameras too
     sequence, indices, body = inputs.sequence, inputs.indices, inputs.body
     evaluator = make_evaluator(config.tracker.strategy, body, list(inputs.rig))
@@ -244,6 +249,7 @@ def run_track(
                              "from": "body.measurements" if config.body.measurements else "the sequence"}
         record["calibration_check_px"] = checked
         record["images"] = {cam.name: [cam.width, cam.height] for cam in sequence.rig}  # the working resolution
+        record["background_refinements"] = refine_passes(config, sequence)
         run_folder.write_json(files.run_json, record)
     return summary
 

@@ -19,7 +19,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("qualisys", "calib", "body", "plan", "kernels.base", "hull", "search.stage", "fetch"),
     ("kernels.reference", "kernels.naive", "kernels.clusters", "kernels.simd", "kernels.opencv_triangles", "kernels.cuda",
      "keypoints", "background", "datasets.mocap", "datasets.video", "datasets.motion", "datasets.raster", "datasets.realism",
-     "keypoint_fitness", "quality", "search.cmaes", "search.sep_cmaes", "search.flat", "search.hierarchy"),
+     "keypoint_fitness", "quality", "body_image", "search.cmaes", "search.sep_cmaes", "search.flat", "search.hierarchy"),
     ("config", "plate", "silhouette", "datasets.synthetic", "datasets.humaneva", "datasets.recording", "datasets.listing",
      "search.pso", "search.de", "search.apf", "search"),
     ("run_folder", "sources", "mask_cache", "first_pose", "plots", "report.runs", "report.statistics", "report.text",

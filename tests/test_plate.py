@@ -11,6 +11,7 @@ from mmocap.background import HorprasertModel
 from mmocap.camera import humaneva_like_rig
 from mmocap.config import BackgroundConfig
 from mmocap.datasets.recording import open_recording
+from mmocap.errors import MmocapError
 from mmocap.keypoints import MODELS
 
 H, W = 60, 80
@@ -81,9 +82,55 @@ def test_a_recordings_plate_free_prior_covers_the_subject(tiny_recording, keypoi
 
     recording = open_recording(tiny_recording, keypoints=keypoints)
     numbers, _ = plate.sample_frames(recording, 0, 6)
-    frames, exclude = plate.background_frames(recording, 0, BackgroundConfig(background_frames=6))
-    assert frames.shape[0] == exclude.shape[0] == 6 and frames.shape[1:3] == (120, 160)
+    frames, exclude, certain = plate.background_frames(recording, 0, BackgroundConfig(background_frames=6))
+    assert frames.shape[0] == exclude.shape[0] == 6 and frames.shape[1:3] == (120, 160) and certain is None
     video_frames, truth = read_true_masks(tiny_recording / "ground_truth" / "silhouettes" / f"{CAMERAS[0]}.npz")
     silhouettes = truth[[list(video_frames).index(n) for n in numbers]]
     assert exclude[silhouettes].mean() > 0.95  # the person is left out of the statistics
     assert exclude.mean() < 0.6  # and most of the background is not
+
+
+def _true_tracked_body(recording, frames):
+    """A :class:`plate.TrackedBody` whose poses are fitted to the recording's ground-truth joints."""
+    from mmocap.body import load_body
+    from mmocap.first_pose import fit_pose_to_joints
+
+    body = load_body(1000, subject=recording.subject)
+    rows = [int(f) - int(recording.frames[0]) for f in frames]
+    poses = np.stack([fit_pose_to_joints(body, recording.joints[r]) for r in rows])
+    return plate.TrackedBody(body, recording.cameras, np.asarray(frames), poses)
+
+
+@pytest.mark.slow
+def test_a_tracked_body_prior_is_tighter_than_the_cylinder_and_marks_where_the_person_always_was(tiny_recording):
+    from mmocap.datasets.synthetic import read_true_masks
+
+    settings = BackgroundConfig(background_frames=6)
+    recording = open_recording(tiny_recording, keypoints=False)
+    _, loose, _ = plate.background_frames(recording, 0, settings)
+    recording.tracked_body = _true_tracked_body(recording, recording.frames[:12])
+    numbers, _ = plate.sample_frames(recording, 0, 6, among=recording.tracked_body.frames)
+    assert numbers.max() <= 12  # the background is sampled where the pass tracked
+    _, exclude, certain = plate.background_frames(recording, 0, settings)
+    video_frames, truth = read_true_masks(tiny_recording / "ground_truth" / "silhouettes" / f"{CAMERAS[0]}.npz")
+    silhouettes = truth[[list(video_frames).index(n) for n in numbers]]
+    assert exclude[silhouettes].mean() > 0.9  # the person is still left out
+    assert exclude.mean() < 0.5 * loose.mean()  # but far less of the background than by the cylinder
+    always = silhouettes.all(axis=0)
+    assert certain.any() and certain[always].mean() > 0.5 and silhouettes.any(axis=0)[certain].mean() > 0.9
+
+
+def test_certain_pixels_are_foreground_and_must_fit_the_model():
+    from mmocap.silhouette import MaskExtractor
+
+    frames, person = _scene()
+    exclude = np.zeros(frames.shape[:3], bool)
+    exclude[:, 12:53, 27:48] = True
+    certain = plate.certain_foreground(exclude, radius=3)
+    assert certain[person].all() and not certain[~exclude[0]].any()  # the box eroded back to the person
+    model = HorprasertModel.fit(frames, 0.999, exclude=exclude)
+    plain = MaskExtractor(model, min_area=10).extract(frames[0])
+    pinned = MaskExtractor(model, min_area=10, certain=certain).extract(frames[0])
+    assert (pinned | ~certain).all() and pinned.sum() >= plain.sum()
+    with pytest.raises(MmocapError, match="must have shape"):
+        MaskExtractor(model, certain=certain[:-1])

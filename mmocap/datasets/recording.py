@@ -152,6 +152,9 @@ class Recording(VideoSequence):
         Each camera's OpenPose folder, when the recording has (and the config uses) keypoints.
     settings : dict
         ``Config.toml``, or empty.
+    tracked_body : mmocap.plate.TrackedBody or None
+        A first pass's tracked body (``background.refine_passes``): the prior of the plate-free
+        background and, without keypoints, the subject's region.
     """
 
     folder: Path = Path()
@@ -162,6 +165,7 @@ class Recording(VideoSequence):
     video_lengths: list = field(default_factory=list)
     keypoint_folders: list | None = None
     settings: dict = field(default_factory=dict)
+    tracked_body: object | None = None
 
     @property
     def data_folder(self) -> Path:
@@ -218,10 +222,13 @@ class Recording(VideoSequence):
     def subject_region(self, camera: int, frame_number: int) -> np.ndarray | None:
         """The subject's skeleton in the camera (:func:`mmocap.plate.person_prior` of the subject's
         detection), dilated by :data:`REGION_MARGIN` of its height: hands, feet and hair reach past
-        the keypoints, bystanders and shadows' far ends lie outside; None without a detection there."""
+        the keypoints, bystanders and shadows' far ends lie outside; None without a detection there.
+        Without keypoints, a first pass's tracked body dilated as much, where it has one."""
         from mmocap.plate import person_prior
 
         triangulated = self.triangulated()
+        if triangulated is None and self.tracked_body is not None:
+            return self.tracked_body.region(camera, frame_number, REGION_MARGIN)
         if triangulated is None or not self.frames[0] <= frame_number <= self.frames[-1]:
             return None
         observed = triangulated[1][int(frame_number) - int(self.frames[0]), camera]
