@@ -148,13 +148,20 @@ def previous_pass_config(config: TrackConfig, passes: int) -> TrackConfig:
     return config.model_copy(update={"background": background, "output": output})
 
 
+def previous_pass_finished(config: TrackConfig, passes: int) -> bool:
+    """Whether the previous pass of a run with ``passes`` refinements has finished (its run.json says so)."""
+    from mmocap.run_folder import read_run_json
+
+    return (read_run_json(previous_pass_config(config, passes).run_folder) or {}).get("status") == "complete"
+
+
 def _tracked_body(config: TrackConfig, sequence, body, passes: int):
     """The previous pass's bodies (:class:`mmocap.plate.TrackedBody`), from its finished run folder."""
     from mmocap.plate import TrackedBody
-    from mmocap.run_folder import read_poses, read_run_json
+    from mmocap.run_folder import read_poses
 
     folder = previous_pass_config(config, passes).run_folder
-    if (read_run_json(folder) or {}).get("status") != "complete":
+    if not previous_pass_finished(config, passes):
         raise MmocapError("the previous pass of this refined run has not finished (mmocap track makes it first)",
                           source=folder)
     poses = read_poses(folder)

@@ -3,6 +3,7 @@
 Usage::
 
     python scripts/compare_arms.py results/sweeps/cmaes_variants --against full
+    python scripts/compare_arms.py results/sweeps/recordings --against keypoints --previous-passes
 
 For a sweep whose arms share one configuration (sequence × seed runs of each arm), it prints two
 markdown tables. Accuracy: each sequence's mean error over the seeds, then the mean, median and
@@ -12,7 +13,10 @@ test itself below the table, as ``mmocap report`` computes it; with two arms, wh
 cannot compare, the sign test over the paired runs instead). Time: the medians over the runs of
 ``run.json``'s split of a frame (fitness, optimiser, bookkeeping, frame, in ms) and of the share
 of the optimiser plus bookkeeping in the frame. Only complete runs count; an arm that misses a run
-of the reference is compared on the runs both have.
+of the reference is compared on the runs both have. With ``--previous-passes``, the previous pass
+of each refined run (``background.refine_passes``: its ``previous-pass`` folder, the same run on the
+background before it was refined) is an arm of its own, ``<arm> (first pass)``; a refined run's
+times are those of its last pass, and the whole run costs its passes together.
 """
 
 from __future__ import annotations
@@ -29,19 +33,27 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from mmocap.report import friedman_ranks  # noqa: E402
 
 
-def load_arm_runs(folder: Path) -> pd.DataFrame:
-    """One row per complete run of the sweep in ``folder``: arm, sequence, seed, error and time split."""
+def _row(arm: str, run, error: float, summary: dict) -> dict:
+    return {"arm": arm, "sequence": run.sequence, "seed": run.seed, "error": error,
+            "fitness": summary["fitness_ms_per_frame"], "optimizer": summary["optimizer_ms_per_frame"],
+            "bookkeeping": summary["other_ms_per_frame"], "frame": summary["frame_ms_per_frame"]}
+
+
+def load_arm_runs(folder: Path, previous_passes: bool = False) -> pd.DataFrame:
+    """One row per complete run of the sweep in ``folder``: arm, sequence, seed, error and time split;
+    with ``previous_passes``, one more per refined run's complete previous pass."""
     runs = pd.read_csv(folder / "runs.csv")
     if "arm" not in runs.columns:
         raise SystemExit(f"error: {folder / 'runs.csv'}: no arm column; this sweep has no arms")
     rows = []
     for run in runs[runs["status"] == "complete"].itertuples():
         summary = json.loads((folder / run.run_folder / "run.json").read_text())["summary"]
-        rows.append({
-            "arm": run.arm, "sequence": run.sequence, "seed": run.seed, "error": run.mean_error_mm,
-            "fitness": summary["fitness_ms_per_frame"], "optimizer": summary["optimizer_ms_per_frame"],
-            "bookkeeping": summary["other_ms_per_frame"], "frame": summary["frame_ms_per_frame"],
-        })
+        rows.append(_row(run.arm, run, run.mean_error_mm, summary))
+        previous = folder / run.run_folder / "previous-pass" / "run.json"
+        if previous_passes and previous.is_file():
+            record = json.loads(previous.read_text())
+            if record.get("status") == "complete":
+                rows.append(_row(f"{run.arm} (first pass)", run, record["summary"]["mean_error_mm"], record["summary"]))
     table = pd.DataFrame(rows)
     if table.empty:
         raise SystemExit(f"error: {folder / 'runs.csv'}: no complete runs")
@@ -108,10 +120,12 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("folder", type=Path, help="the sweep folder (holds runs.csv)")
     parser.add_argument("--against", required=True, help="the reference arm")
+    parser.add_argument("--previous-passes", action="store_true",
+                        help="add each refined run's previous pass (background.refine_passes) as an arm")
     args = parser.parse_args()
     if not (args.folder / "runs.csv").is_file():
         raise SystemExit(f"error: {args.folder / 'runs.csv'}: no such file; is this a sweep folder?")
-    table = load_arm_runs(args.folder)
+    table = load_arm_runs(args.folder, args.previous_passes)
     if args.against not in set(table["arm"]):
         raise SystemExit(f"error: --against {args.against}: no such arm; the arms are {', '.join(dict.fromkeys(table['arm']))}")
     accuracy, test = accuracy_table(table, args.against)

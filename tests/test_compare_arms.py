@@ -67,6 +67,20 @@ def test_a_run_missing_from_an_arm_leaves_that_pair_out(tmp_path):
     assert "| runs better than full |  | 3 of 3 | 4 of 4 |" in accuracy
 
 
+def test_a_refined_runs_previous_pass_is_an_arm_of_its_own(tmp_path):
+    folder = _fake_sweep(tmp_path)
+    for run in pd.read_csv(folder / "runs.csv").query("arm == 'lean'").itertuples():
+        previous = folder / run.run_folder / "previous-pass"
+        previous.mkdir()
+        summary = json.loads((folder / run.run_folder / "run.json").read_text())["summary"]
+        record = {"status": "complete" if run.seed == 0 else "running", "summary": {**summary, "mean_error_mm": 50.0}}
+        (previous / "run.json").write_text(json.dumps(record))
+    assert set(compare_arms.load_arm_runs(folder)["arm"]) == set(ARMS)  # only when asked for
+    table = compare_arms.load_arm_runs(folder, previous_passes=True)
+    first = table[table["arm"] == "lean (first pass)"]
+    assert list(first["seed"]) == [0, 0] and (first["error"] == 50.0).all()  # a pass still running does not count
+
+
 def test_an_unknown_reference_arm_is_one_clear_error(tmp_path, monkeypatch):
     _fake_sweep(tmp_path)
     monkeypatch.setattr("sys.argv", ["compare_arms.py", str(tmp_path), "--against", "paper"])

@@ -7,8 +7,8 @@ import pytest
 
 from mmocap import hull
 from mmocap.body import load_body
-from mmocap.camera import humaneva_like_rig
 from mmocap.body_image import silhouettes
+from mmocap.camera import humaneva_like_rig
 from mmocap.skeleton import rest_pose
 
 

@@ -389,6 +389,13 @@ def test_per_camera_overrides_name_the_camera_and_key(sequence_root, tmp_path):
         check_overrides(CameraRig(tuple(humaneva_like_rig())), config.background)
 
 
+@pytest.mark.slow
+def test_a_plated_sequence_has_no_background_to_refine(sequence_root, tmp_path):
+    with pytest.raises(MmocapError, match=r"^background.refine_passes: every camera of the sequence has an empty-scene plate"):
+        run_track(_config(sequence_root, tmp_path / "r", "background.refine_passes=1"), progress=False)
+    assert not (tmp_path / "r").exists()
+
+
 def test_the_predicted_start_moves_only_the_root_translation_on():
     before, previous = np.zeros(len(PARAM_NAMES)), np.full(len(PARAM_NAMES), 0.1)
     previous[:3] = [1.0, 0.5, 0.9]
@@ -465,6 +472,23 @@ def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_s
     summary = run_track(_recording_config(tiny_recording, tmp_path / "cut", "sequence.keypoints=false"), progress=False)
     assert summary.resumed_from == 7
     pd.testing.assert_frame_equal(_poses(tmp_path / "cut"), whole)
+
+
+@pytest.mark.slow
+def test_a_recording_without_keypoints_is_tracked_again_on_a_background_refined_from_its_first_pass(tiny_recording, tmp_path):
+    notes = []
+    config = _recording_config(tiny_recording, tmp_path / "run", "sequence.keypoints=false")
+    summary = run_track(config, progress=False, note=notes.append)
+    first = tmp_path / "run" / "previous-pass"
+    refined, plain = (json.loads((folder / "run.json").read_text()) for folder in (tmp_path / "run", first))
+    assert refined["background_refinements"] == 1 and plain["background_refinements"] == 0
+    assert plain["status"] == "complete" and list(_poses(first)["frame"]) == list(range(1, 9))
+    assert any("fitted again with the previous pass's tracked body" in line for line in notes)
+    # The refined background finds more of the person: the tracked body agrees better with the masks.
+    assert summary.iou_mean > plain["summary"]["iou_mean"]
+    # A second call finds both passes finished and tracks nothing.
+    again = run_track(config, progress=False)
+    assert again.resumed_from == summary.frames
 
 
 @pytest.mark.slow

@@ -166,11 +166,13 @@ def masks(
     tracker sees with the same config, read from (or added to) the same mask cache.
 
     With ROOT SUBJECT ACTION [TRIAL] the sequence is that HumanEva-I-layout trial; without them it
-    is the config's sequence (the built-in default, or whatever --set sequence.* names).
+    is the config's sequence (the built-in default, or whatever --set sequence.* names). A recording
+    without keypoints gets the background refined from the tracked body of the run in
+    output.folder when that run has one, else the first pass's masks.
     """
     from mmocap import atomic
     from mmocap.config import load_track_config
-    from mmocap.inputs import open_inputs
+    from mmocap.inputs import open_inputs, open_sequence, previous_pass_config, previous_pass_finished, refine_passes
     from mmocap.mask_cache import write_mask_files
 
     if root is not None and (subject is None or action is None):
@@ -183,6 +185,12 @@ def masks(
     if cameras is not None:
         values["sequence.cameras"] = ([c.strip() for c in cameras.split(",") if c.strip()], "--cameras")
     settings = load_track_config(config, overrides, values)
+    passes = refine_passes(settings, open_sequence(settings))
+    if passes and not previous_pass_finished(settings, passes):
+        typer.echo(f"the refined background needs the previous pass's tracked body, and {settings.run_folder} has none: "
+                   "these are the first pass's masks (track the recording, or name its run with --set output.folder=RUN)")
+        while passes:
+            settings, passes = previous_pass_config(settings, passes), passes - 1
     inputs = open_inputs(settings, masks=True, undistort=undistort)
     sequence = inputs.sequence
     wanted = _frame_numbers(frames, sequence.frames)
