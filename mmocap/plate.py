@@ -182,16 +182,17 @@ class TrackedBody:
     def region(self, camera: int, frame_number: int, margin: float) -> np.ndarray | None:
         """The tracked body's silhouette dilated by ``margin`` of its height; None where there is none."""
         silhouette = self.silhouette(camera, frame_number)
-        return None if silhouette is None else _dilated(silhouette, _radius(silhouette, margin))
+        return None if silhouette is None else dilated(silhouette, margin_radius(silhouette, margin))
 
 
-def _radius(silhouette: np.ndarray, margin: float) -> int:
+def margin_radius(silhouette: np.ndarray, margin: float) -> int:
     """``margin`` of the height (pixel rows) that ``silhouette`` spans, at least one pixel."""
     rows = np.flatnonzero(silhouette.any(axis=1))
     return max(1, int(round(margin * (rows[-1] - rows[0] + 1)))) if len(rows) else 1
 
 
-def _dilated(mask: np.ndarray, radius: int) -> np.ndarray:
+def dilated(mask: np.ndarray, radius: int) -> np.ndarray:
+    """``mask`` grown by a disc of ``radius`` pixels."""
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
     return cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
 
@@ -265,8 +266,8 @@ def background_frames(sequence, camera: int, settings) -> tuple[np.ndarray, np.n
     certain = None
     if tracked is not None:
         silhouettes = [tracked.silhouette(camera, int(n)) for n in numbers]
-        radius = int(np.median([_radius(s, TRACKED_MARGIN) for s in silhouettes]))
-        exclude = np.stack([_dilated(s, radius) for s in silhouettes])
+        radius = int(np.median([margin_radius(s, TRACKED_MARGIN) for s in silhouettes]))
+        exclude = np.stack([dilated(s, radius) for s in silhouettes])
         certain = certain_foreground(exclude, radius)
     elif keypoints is not None:
         exclude = np.stack([person_prior(keypoints.people[int(n) - int(sequence.frames[0])][camera], keypoints.names, shape)

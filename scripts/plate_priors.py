@@ -1,0 +1,135 @@
+"""Plate-free backgrounds against the true silhouettes: which person prior gives the best masks.
+
+Usage::
+
+    python scripts/plate_priors.py results/sweeps/recordings/runs/*arm-silhouettes* [--step 15] [--out FILE]
+
+Each argument is a finished run of a synthetic recording (``mmocap synth --recording``) made
+without keypoints and refined (``background.refine_passes`` 1, the default there): its sequence's
+``ground_truth/silhouettes`` are the truth and its ``previous-pass`` folder the first pass's tracked
+body. For every camera, the background is fitted on the run's sampled frames
+(:func:`mmocap.plate.sample_frames`, as the tracker samples them) with each person prior left out,
+and the masks of every ``--step``-th frame (raw geometry, as the truth is) are compared with the
+true silhouettes. The priors:
+
+- ``none``: nothing left out (a per-pixel model of the recording as it is);
+- ``cylinder``: the keypoint-free first pass's standing cylinder (:func:`mmocap.plate.background_frames`);
+- ``tracked``: the first pass's tracked body, dilated (:class:`mmocap.plate.TrackedBody`), without
+  the pixels it always covered marked as foreground;
+- ``tracked + certain``: the same with them, which is what a refined run sees (without its region
+  gate, which drops foreground far from the body and changes no figure here);
+- ``truth + certain``: the true silhouettes dilated as much, the ceiling of a tracked-body prior.
+
+Prints (or writes to ``--out``) a Markdown table of the mean IoU, precision and recall over the
+cameras and frames, per sequence and prior.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+from pathlib import Path
+
+import cv2
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
+
+from mmocap import atomic, plate  # noqa: E402
+from mmocap.background import HorprasertModel  # noqa: E402
+from mmocap.datasets.synthetic import read_true_masks  # noqa: E402
+from mmocap.inputs import PREVIOUS_PASS, open_run  # noqa: E402
+from mmocap.run_folder import read_poses  # noqa: E402
+from mmocap.silhouette import MaskExtractor  # noqa: E402
+
+PRIORS = ("none", "cylinder", "tracked", "tracked + certain", "truth + certain")
+
+
+def true_silhouettes(folder: Path, camera) -> dict[int, np.ndarray]:
+    """Frame number -> ``(H, W) bool`` true silhouette at the camera's working size."""
+    numbers, masks = read_true_masks(folder / "ground_truth" / "silhouettes" / f"{camera.name}.npz")
+    size = (camera.width, camera.height)
+    return {int(n): cv2.resize(m.astype(np.uint8), size, interpolation=cv2.INTER_AREA) > 0 for n, m in zip(numbers, masks)}
+
+
+def _prior(prior: str, sequence, settings, camera: int, truth: dict, tracked):
+    """``(frames (N, H, W[, 3]), exclude (N, H, W), certain (H, W) or None)`` of one prior for one camera."""
+    sequence.tracked_body = None if prior in ("none", "cylinder") else tracked
+    frames, exclude, certain = plate.background_frames(sequence, camera, settings)
+    if prior == "none":
+        return frames, np.zeros_like(exclude), None
+    if prior == "tracked":
+        return frames, exclude, None
+    if prior == "truth + certain":
+        numbers = plate.sample_frames(sequence, camera, settings.background_frames, tracked.frames)[0]
+        radius = int(np.median([plate.margin_radius(truth[int(n)], plate.TRACKED_MARGIN) for n in numbers]))
+        exclude = np.stack([plate.dilated(truth[int(n)], radius) for n in numbers])
+        return frames, exclude, plate.certain_foreground(exclude, radius)
+    return frames, exclude, certain
+
+
+def sequence_scores(run: Path, step: int) -> dict[str, tuple[float, float, float]]:
+    """Prior -> (IoU, precision, recall), means over the cameras and every ``step``-th frame."""
+    inputs = open_run(run)
+    sequence, settings = inputs.sequence, inputs.config.background
+    folder = Path(inputs.config.sequence.root)
+    previous = read_poses(run / PREVIOUS_PASS)
+    tracked = plate.TrackedBody(inputs.body, sequence.cameras, previous.frames, previous.poses)
+    truths = [true_silhouettes(folder, cam) for cam in sequence.cameras]
+    wanted = {int(f) for f in sequence.frames[::step]}
+    extractors = {}
+    for prior in PRIORS:
+        for c in range(len(sequence.cameras)):
+            frames, exclude, certain = _prior(prior, sequence, settings, c, truths[c], tracked)
+            model = HorprasertModel.fit(frames, settings.detection_rate, exclude=exclude)
+            extractors[prior, c] = MaskExtractor(model, erode=settings.erode, grey_shadows=settings.grey_shadows,
+                                                 certain=certain)
+    sums = {prior: np.zeros(3) for prior in PRIORS}
+    count = 0
+    for number, images in sequence.iter_images():
+        if number not in wanted:
+            continue
+        for c, image in enumerate(images):
+            truth = truths[c][number]
+            count += 1
+            for prior in PRIORS:
+                mask = extractors[prior, c](image)
+                both = np.count_nonzero(mask & truth)
+                sums[prior] += [both / max(np.count_nonzero(mask | truth), 1), both / max(np.count_nonzero(mask), 1),
+                                both / max(np.count_nonzero(truth), 1)]
+    return {prior: tuple(sums[prior] / count) for prior in PRIORS}
+
+
+def markdown(results: dict[str, dict[str, tuple[float, float, float]]]) -> str:
+    """One row per sequence, IoU / precision / recall per prior, and their means."""
+    lines = ["| sequence | " + " | ".join(PRIORS) + " |", "| --- |" + " ---: |" * len(PRIORS)]
+    for name, scores in results.items():
+        lines.append(f"| {name} | " + " | ".join("{:.3f} / {:.3f} / {:.3f}".format(*scores[p]) for p in PRIORS) + " |")
+    means = {p: np.mean([scores[p] for scores in results.values()], axis=0) for p in PRIORS}
+    lines.append("| **mean** | " + " | ".join("**{:.3f}** / {:.3f} / {:.3f}".format(*means[p]) for p in PRIORS) + " |")
+    return "\n".join(lines)
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("runs", nargs="+", type=Path, help="refined keypoint-free runs of synthetic recordings")
+    parser.add_argument("--step", type=int, default=15, help="score every STEP-th frame (default 15)")
+    parser.add_argument("--out", type=Path, help="write the table here instead of printing it")
+    args = parser.parse_args()
+    results = {}
+    for run in args.runs:
+        if not (run / PREVIOUS_PASS / "poses.csv").is_file():
+            raise SystemExit(f"error: {run / PREVIOUS_PASS}: no previous pass; is this a refined run?")
+        name = open_run(run).sequence.name
+        results[name] = sequence_scores(run, args.step)
+        print(f"{name}: " + ", ".join(f"{p} {s[0]:.3f}" for p, s in results[name].items()), file=sys.stderr, flush=True)
+    text = ("Mask IoU / precision / recall against the true silhouettes, means over the cameras and every "
+            f"{args.step}th frame\n\n" + markdown(results) + "\n")
+    if args.out is None:
+        print(text)
+    else:
+        atomic.write_text(args.out, text)
+
+
+if __name__ == "__main__":
+    main()
