@@ -5,9 +5,9 @@ HumanEva-I trackers are started from a pose fitted to the first frame's motion-c
 over the active parameters, starting from the rest pose turned to the subject's heading.
 :func:`initial_poses` gives the start of a run: that fit (``ground-truth``), the rest pose
 (``rest``), or, without ground truth (``auto``), the fit to the triangulated 2-D keypoints, or,
-without keypoints either, the rest pose at the silhouettes' visual hull in :data:`HEADINGS`
-headings, which the tracker keeps for a few frames before it chooses one (front and back look
-alike in silhouettes).
+without keypoints either, a refined run's previous pass's pose of the frame, or else the rest
+pose at the silhouettes' visual hull in :data:`HEADINGS` headings, which the tracker keeps for a
+few frames before it chooses one (front and back look alike in silhouettes).
 """
 
 from __future__ import annotations
@@ -96,6 +96,10 @@ def initial_poses(inputs, evaluator=None) -> np.ndarray:
     triangulated = sequence.triangulated() if hasattr(sequence, "triangulated") else None
     if triangulated is not None:
         return keypoint_start(body, sequence, triangulated[0], index)[None]
+    tracked = getattr(sequence, "tracked_body", None)
+    start = None if tracked is None else tracked.pose(int(sequence.frames[index]))
+    if start is not None:  # a refined run: its previous pass's pose is one more hypothesis
+        return np.concatenate([start[None], hull_starts(inputs)])
     return hull_starts(inputs)
 
 

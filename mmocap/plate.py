@@ -169,6 +169,11 @@ class TrackedBody:
         digest.update(str(self.body.n_vertices).encode())
         return digest.hexdigest()[:16]
 
+    def pose(self, frame_number: int) -> np.ndarray | None:
+        """``(51,) float64``: the pass's pose of the frame; None where it has none."""
+        row = self._rows.get(int(frame_number))
+        return None if row is None else self.poses[row].copy()
+
     def silhouette(self, camera: int, frame_number: int) -> np.ndarray | None:
         """``(H, W) bool``: the tracked body in the camera's raw image; None where the pass has no pose."""
         from mmocap.body_image import silhouettes
