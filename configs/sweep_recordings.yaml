@@ -1,6 +1,7 @@
 # The six synthetic sequences written as recordings (`mmocap synth --recording`): no background
 # plate, a first pose found without ground truth (tracker.init: auto), the ground truth used only
-# for scoring; with the simulated 2-D keypoints and without them. 1500 evaluations, 27,393
+# for scoring; with the simulated 2-D keypoints, without them, and without them on a background
+# refined once from the tracked body (background.refine_passes). 1500 evaluations, 27,393
 # vertices, all 300 frames, seed 0 (docs/recordings.md).
 #   mmocap synth --recording && mmocap sweep configs/sweep_recordings.yaml && mmocap report results/sweeps/recordings
 base_config: default.yaml
@@ -12,9 +13,10 @@ base:
 arms:
   keypoints: {sequence.keypoints: true}
   silhouettes: {sequence.keypoints: false}
+  refined: {sequence.keypoints: false, background.refine_passes: 1}
 grid:
   tracker.seed: [0]
-  arm: [keypoints, silhouettes]
+  arm: [keypoints, silhouettes, refined]
   sequence.root:
     - data/sequences/recordings/S1_Walking
     - data/sequences/recordings/S2_Walking

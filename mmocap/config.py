@@ -156,10 +156,9 @@ class BackgroundConfig(_Strict):
     background_frames: int = Field(40, ge=5, description="background frames used to fit the model")
     erode: int = Field(0, ge=0, le=5, description="pixels peeled off each mask's border (the blur halo around the person)")
     grey_shadows: bool = Field(True, description="remove cast shadows from grey cameras' masks by their texture")
-    refine_passes: int | None = Field(
-        None, ge=0, le=3, description="plate-free backgrounds: track, fit the background again with the tracked body as the "
-        "person prior, and track again, this many times; null: 1 for a recording without keypoints or plate, else 0 "
-        "(docs/recordings.md)")
+    refine_passes: int = Field(
+        0, ge=0, le=3, description="plate-free backgrounds: track, fit the background again with the tracked body as the "
+        "person prior, and track again, this many times (each costs a pass; docs/recordings.md)")
 
     @field_validator("per_camera")
     @classmethod
@@ -297,7 +296,7 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
         if tracker.get("search", "flat") == "flat" or not capped:
             tracker.pop("hierarchy_evaluations")
     background = dict(data.get("background") or {})
-    if background.get("refine_passes") is None:  # the key came after the published runs
+    if background.get("refine_passes") == 0:  # the key came after the published runs
         background.pop("refine_passes", None)
     return dict(data, tracker=tracker, background=background,
                 sequence=sequence_relevant(dict(data.get("sequence") or {})))

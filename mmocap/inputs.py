@@ -127,17 +127,14 @@ PREVIOUS_PASS = "previous-pass"
 
 
 def refine_passes(config: TrackConfig, sequence) -> int:
-    """How many times the run fits its plate-free background again from its own tracked body:
-    ``background.refine_passes``, or when null 1 for a recording without keypoints where a camera
-    has no plate (the cylinder prior is loose, the tracked body is tight) and 0 otherwise."""
-    passes = config.background.refine_passes
-    plate_free = not all(sequence.has_plate(c) for c in range(len(sequence.rig)))
-    if passes is not None:
-        if passes and not plate_free:
-            raise MmocapError("every camera of the sequence has an empty-scene plate: there is no plate-free background "
-                              "to refine; leave it null or 0", source="background.refine_passes")
-        return int(passes)
-    return int(config.sequence.source == "recording" and plate_free and sequence.keypoints is None)
+    """How many times the run fits its plate-free background again from its own tracked body
+    (``background.refine_passes``); MmocapError naming the key when the sequence has a plate in
+    every camera, which leaves no plate-free background to refine."""
+    passes = int(config.background.refine_passes)
+    if passes and all(sequence.has_plate(c) for c in range(len(sequence.rig))):
+        raise MmocapError("every camera of the sequence has an empty-scene plate: there is no plate-free background "
+                          "to refine; leave it at 0", source="background.refine_passes")
+    return passes
 
 
 def previous_pass_config(config: TrackConfig, passes: int) -> TrackConfig:

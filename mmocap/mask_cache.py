@@ -50,9 +50,10 @@ CACHE_FORMAT = 1
 def _code_digest() -> str:
     """Digest of the code that makes the masks (a changed algorithm never reads old masks)."""
     from mmocap import background, body_image, camera, keypoints, plate, silhouette
+    from mmocap.datasets import recording  # its subject region gates the masks
 
     digest = hashlib.sha256(cv2.__version__.encode())
-    for module in (background, body_image, camera, keypoints, plate, silhouette):
+    for module in (background, body_image, camera, keypoints, plate, silhouette, recording):
         digest.update(Path(module.__file__).read_bytes())
     return digest.hexdigest()
 

@@ -23,9 +23,7 @@ _clock = time.monotonic
 
 def run_cost(config: TrackConfig) -> float:
     """A run's cost in evaluation-frames: evaluations per frame times frames, times its passes (a
-    refined run, ``background.refine_passes``, tracks its frames once more per refinement; when
-    the key is null, a recording without keypoints is counted as refined once, as it will be
-    unless every camera has a plate).
+    refined run, ``background.refine_passes``, tracks its frames once more per refinement).
 
     Parameters
     ----------
@@ -43,10 +41,7 @@ def run_cost(config: TrackConfig) -> float:
     frames = 1
     if sequence.first_frame is not None and sequence.last_frame is not None:
         frames = sequence.last_frame - sequence.first_frame + 1
-    refinements = config.background.refine_passes
-    if refinements is None:
-        refinements = int(sequence.source == "recording" and not sequence.keypoints)
-    return float(config.tracker.evaluations * frames * (1 + refinements))
+    return float(config.tracker.evaluations * frames * (1 + config.background.refine_passes))
 
 
 class TimeLeft:

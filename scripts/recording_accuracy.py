@@ -7,7 +7,10 @@ triangulated, with the run's quality figures (silhouette IoU, keypoint pixels, l
 time per frame; one Markdown table row per run. The keypoints must be the recording's own
 (``pose/``), so runs made with ``sequence.keypoints: false`` are scored against them too.
 
-    python scripts/recording_accuracy.py results/recordings/pose2sim-demo-*
+    python scripts/recording_accuracy.py results/recordings/pose2sim-demo-* results/recordings/*/previous-pass
+
+A refined run's previous pass (``background.refine_passes``) is a run folder of its own, named
+``<run>/previous-pass`` in the table.
 """
 
 from __future__ import annotations
@@ -20,7 +23,7 @@ import numpy as np
 import pandas as pd
 
 from mmocap.datasets.recording import open_recording
-from mmocap.inputs import open_run
+from mmocap.inputs import PREVIOUS_PASS, open_run
 from mmocap.keypoints import LIMB_JOINTS, humaneva_joints
 from mmocap.skeleton import PARAM_NAMES
 
@@ -56,7 +59,8 @@ def main() -> None:
         used = "no" if not keypoints else "start only" if config["tracker"].get("keypoint_weight") == 0 else "yes"
         kp = summary.get("keypoint_px_mean")
         size = "x".join(map(str, next(iter(record["images"].values()))))
-        print(f"| {folder.name} | {size} | {used} | {np.nanmean(distances):.1f} | {np.nanmax(per_frame):.1f} | {joints} "
+        name = f"{folder.parent.name}/{folder.name}" if folder.name == PREVIOUS_PASS else folder.name
+        print(f"| {name} | {size} | {used} | {np.nanmean(distances):.1f} | {np.nanmax(per_frame):.1f} | {joints} "
               f"| {summary['iou_mean']:.3f} | {'' if kp is None else f'{kp:.1f}'} | {summary['lost_frames']} "
               f"| {summary['frame_ms_per_frame']:.0f} |")
 

@@ -258,7 +258,7 @@ def test_masks_frames_take_ranges_lists_and_spaces(tiny_root, tmp_path):
 
 
 @pytest.mark.slow
-def test_masks_of_a_recording_without_keypoints_or_a_run_are_the_first_passs(tiny_recording, tmp_path):
+def test_masks_of_a_refined_recording_without_its_run_are_the_first_passs(tiny_recording, tmp_path):
     from typer.testing import CliRunner
 
     from mmocap.cli import app
@@ -266,7 +266,8 @@ def test_masks_of_a_recording_without_keypoints_or_a_run_are_the_first_passs(tin
     out = tmp_path / "masks"
     args = ["masks", "--frames", "2", "--out", str(out), "--set", "sequence.source=recording",
             "--set", f"sequence.root={tiny_recording}", "--set", "sequence.keypoints=false",
-            "--set", f"output.folder={tmp_path / 'no-run'}", "--set", "background.background_frames=8"]
+            "--set", f"output.folder={tmp_path / 'no-run'}", "--set", "background.background_frames=8",
+            "--set", "background.refine_passes=1"]
     result = CliRunner().invoke(app, args)
     assert result.exit_code == 0, result.output
     assert "these are the first pass's masks" in result.output and len(list(out.iterdir())) == 4  # one per camera

@@ -124,11 +124,9 @@ def test_a_runs_cost_is_its_evaluations_times_its_frames():
     assert run_cost(paper) == 1500 * 60
     # without a last frame the length is unknown: evaluations alone (runs of one sequence compare right)
     assert run_cost(TrackConfig.model_validate({"tracker": {"evaluations": 500}})) == 500
-    # a recording without keypoints is tracked twice (its background refined once), unless told otherwise
-    silhouettes = {"source": "recording", "root": "rec", "keypoints": False}
-    assert run_cost(TrackConfig.model_validate({"sequence": silhouettes, "tracker": {"evaluations": 500}})) == 1000
-    once = {"sequence": silhouettes, "tracker": {"evaluations": 500}, "background": {"refine_passes": 0}}
-    assert run_cost(TrackConfig.model_validate(once)) == 500
+    # a refined run tracks its frames once more per refinement
+    refined = {"tracker": {"evaluations": 500}, "background": {"refine_passes": 2}}
+    assert run_cost(TrackConfig.model_validate(refined)) == 1500
 
 
 def test_plan_counts_the_runs_left_and_their_cost_and_writes_nothing(tmp_path):

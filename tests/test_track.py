@@ -477,7 +477,7 @@ def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_s
 @pytest.mark.slow
 def test_a_recording_without_keypoints_is_tracked_again_on_a_background_refined_from_its_first_pass(tiny_recording, tmp_path):
     notes = []
-    config = _recording_config(tiny_recording, tmp_path / "run", "sequence.keypoints=false")
+    config = _recording_config(tiny_recording, tmp_path / "run", "sequence.keypoints=false", "background.refine_passes=1")
     summary = run_track(config, progress=False, note=notes.append)
     first = tmp_path / "run" / "previous-pass"
     refined, plain = (json.loads((folder / "run.json").read_text()) for folder in (tmp_path / "run", first))
