@@ -14,8 +14,8 @@ plate_priors = load_script("plate_priors")
 @pytest.mark.slow
 def test_the_priors_of_a_refined_run_are_scored_against_the_truth(tiny_recording, tmp_path):
     overrides = ["sequence.source=recording", "sequence.keypoints=false", "background.refine_passes=1",
-                 "body.vertices=1000", "tracker.evaluations=80", "tracker.population=8", "background.background_frames=8", "sequence.last_frame=8",
-                 f"output.folder={tmp_path / 'run'}"]
+                 "body.vertices=1000", "tracker.evaluations=80", "tracker.population=8", "background.background_frames=8",
+                 "sequence.last_frame=8", f"output.folder={tmp_path / 'run'}"]
     run_track(load_track_config(None, overrides, {"sequence.root": (tiny_recording, "test")}), progress=False)
     scores = plate_priors.sequence_scores(tmp_path / "run", step=3)
     assert list(scores) == list(plate_priors.PRIORS)
