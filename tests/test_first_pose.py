@@ -34,3 +34,22 @@ def test_the_keypoint_free_start_stands_at_the_hull_in_every_heading(tiny_record
     truth = inputs.sequence.joints[0, inputs.body.marker_names.index("pelvis")]
     np.testing.assert_allclose(starts[0, :2], truth[:2], atol=0.15)  # where the silhouettes meet
     assert np.all(starts[:, 6:] == 0)
+
+
+@pytest.mark.slow
+def test_a_refined_run_adds_its_previous_passs_pose_to_the_headings(tiny_recording):
+    from mmocap.config import load_track_config
+    from mmocap.inputs import open_inputs
+    from mmocap.plate import TrackedBody
+
+    config = load_track_config(None, ["sequence.source=recording", "sequence.keypoints=false", "output.mask_cache=false",
+                                      "body.vertices=2000"], {"sequence.root": (tiny_recording, "test")})
+    inputs = open_inputs(config)
+    previous = np.zeros((8, 51))
+    previous[:, :3] = [0.1, -0.2, 0.95]
+    previous[:, 5] = 2.0
+    inputs.sequence.tracked_body = TrackedBody(inputs.body, inputs.sequence.cameras, inputs.sequence.frames[:8], previous)
+    starts = inputs.first_poses()
+    assert starts.shape == (9, 51)
+    np.testing.assert_array_equal(starts[0], previous[0])  # the previous pass's first pose first
+    np.testing.assert_allclose(starts[1:, 5], first_pose.HEADINGS)  # then the hull's headings
