@@ -62,7 +62,8 @@ def load_arm_runs(folder: Path, previous_passes: bool = False) -> pd.DataFrame:
 
 
 def accuracy_table(table: pd.DataFrame, reference: str) -> tuple[str, str]:
-    """The accuracy table and the Friedman test line, in markdown."""
+    """The accuracy table, and the Friedman test line (three arms or more) and each arm's sign test
+    against ``reference``, in markdown."""
     arms = list(dict.fromkeys(table["arm"]))
     per_sequence = table.pivot_table(index="sequence", columns="arm", values="error", aggfunc="mean")[arms]
     ranks, statistic, pvalue = friedman_ranks(per_sequence.dropna())
@@ -83,13 +84,14 @@ def accuracy_table(table: pd.DataFrame, reference: str) -> tuple[str, str]:
         summary_rows["Friedman rank"].append(f"{ranks[arm]:.2f}")
     lines += [f"| {name} | " + " | ".join(cells) + " |" for name, cells in summary_rows.items()]
     blocks = len(per_sequence.dropna())
+    # Friedman's test (three arms or more) says whether the arms differ; the sign tests, run by run,
+    # which of them differs from the reference.
+    tests = [sign_test(table[table["arm"] == arm].set_index(["sequence", "seed"])["error"] - base, arm, reference)
+             for arm in arms if arm != reference]
     if len(arms) >= 3:
-        test = f"Friedman test over the {len(arms)} arms ({blocks} sequences, each arm's mean over the seeds): "
-        test += f"chi-square = {statistic:.1f} (df {len(arms) - 1}), p = {pvalue:.2g}"
-    else:  # Friedman's test needs three arms; two are compared run by run
-        test = "\n".join(sign_test(table[table["arm"] == arm].set_index(["sequence", "seed"])["error"] - base, arm, reference)
-                         for arm in arms if arm != reference)
-    return "\n".join(lines), test
+        tests.insert(0, f"Friedman test over the {len(arms)} arms ({blocks} sequences, each arm's mean over the seeds): "
+                        f"chi-square = {statistic:.1f} (df {len(arms) - 1}), p = {pvalue:.2g}")
+    return "\n".join(lines), "\n".join(tests)
 
 
 def sign_test(paired: pd.Series, arm: str, reference: str) -> str:
@@ -101,7 +103,7 @@ def sign_test(paired: pd.Series, arm: str, reference: str) -> str:
     if better + worse == 0:
         return f"Sign test of {arm} against {reference}: no run differs"
     pvalue = binomtest(better, better + worse).pvalue
-    return (f"Sign test of {arm} against {reference} over the paired runs (Friedman's needs 3 arms): "
+    return (f"Sign test of {arm} against {reference} over the paired runs: "
             f"better in {better}, worse in {worse}, two-sided p = {pvalue:.2g}")
 
 

@@ -2,12 +2,12 @@
 
 Usage::
 
-    python scripts/plate_priors.py results/sweeps/recordings/runs/*arm-silhouettes* [--step 15] [--out FILE]
+    python scripts/plate_priors.py results/sweeps/recordings/runs/*arm-refined* [--step 15] [--out FILE]
 
 Each argument is a finished run of a synthetic recording (``mmocap synth --recording``) made
-without keypoints and refined (``background.refine_passes`` 1, the default there): its sequence's
-``ground_truth/silhouettes`` are the truth and its ``previous-pass`` folder the first pass's tracked
-body. For every camera, the background is fitted on the run's sampled frames
+without keypoints and refined once (``background.refine_passes: 1``, the sweep's ``refined``
+arm): its sequence's ``ground_truth/silhouettes`` are the truth and its ``previous-pass`` folder
+the first pass's tracked body. For every camera, the background is fitted on the run's sampled frames
 (:func:`mmocap.plate.sample_frames`, as the tracker samples them) with each person prior left out,
 and the masks of every ``--step``-th frame (raw geometry, as the truth is) are compared with the
 true silhouettes. The priors:

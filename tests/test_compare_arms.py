@@ -42,7 +42,10 @@ def test_arms_are_compared_run_by_run_with_the_reference(tmp_path):
     # diagonal beats full on three runs of four (41 > 40 on the last), lean on all four
     assert lines["runs better than full"] == "| runs better than full |  | 3 of 4 | 4 of 4 |"
     assert lines["median difference to full"] == "| median difference to full |  | -9.5 | -6.5 |"
-    assert "Friedman test over the 3 arms (2 sequences" in test
+    friedman, *signs = test.splitlines()
+    assert friedman.startswith("Friedman test over the 3 arms (2 sequences")
+    assert signs == ["Sign test of diagonal against full over the paired runs: better in 3, worse in 1, two-sided p = 0.62",
+                     "Sign test of lean against full over the paired runs: better in 4, worse in 0, two-sided p = 0.12"]
 
 
 def test_two_arms_get_the_sign_test_over_their_paired_runs(tmp_path):
@@ -50,7 +53,7 @@ def test_two_arms_get_the_sign_test_over_their_paired_runs(tmp_path):
     # two-sided p = 2 / 2**4.
     table = compare_arms.load_arm_runs(_fake_sweep(tmp_path))
     _, test = compare_arms.accuracy_table(table[table["arm"] != "diagonal"], "full")
-    assert test == ("Sign test of lean against full over the paired runs (Friedman's needs 3 arms): "
+    assert test == ("Sign test of lean against full over the paired runs: "
                     "better in 4, worse in 0, two-sided p = 0.12")
 
 
