@@ -145,6 +145,24 @@ def previous_pass_config(config: TrackConfig, passes: int) -> TrackConfig:
     return config.model_copy(update={"background": background, "output": output})
 
 
+def all_passes_ms_per_frame(config: TrackConfig, fitness_ms: float | None, frame_ms: float | None
+                            ) -> tuple[float | None, float | None]:
+    """A run's fitness and frame milliseconds per frame with its previous passes' added: a refined
+    run (``background.refine_passes``) tracks every frame once per pass, so that is what it costs.
+    None where a pass's time is not known (its run.json is missing or has none)."""
+    from mmocap.run_folder import read_run_json
+
+    passes = int(config.background.refine_passes)
+    if not passes or fitness_ms is None or frame_ms is None:
+        return fitness_ms, frame_ms
+    previous = previous_pass_config(config, passes)
+    summary = (read_run_json(previous.run_folder) or {}).get("summary") or {}
+    before = all_passes_ms_per_frame(previous, summary.get("fitness_ms_per_frame"), summary.get("frame_ms_per_frame"))
+    if None in before:
+        return None, None
+    return fitness_ms + before[0], frame_ms + before[1]
+
+
 def previous_pass_finished(config: TrackConfig, passes: int) -> bool:
     """Whether the previous pass of a run with ``passes`` refinements has finished (its run.json says so)."""
     from mmocap.run_folder import read_run_json

@@ -39,6 +39,7 @@ from mmocap.config import (
     pose_relevant,
 )
 from mmocap.errors import MmocapError
+from mmocap.inputs import all_passes_ms_per_frame
 from mmocap.runs_columns import RUNS_COLUMNS
 from mmocap.sweep_progress import TimeLeft, progress_bar, run_cost
 from mmocap.sweep_spec import SWEEP_FORMAT, Sweep, SweepRun, extra_columns, merge_sections, pop_dotted, varied_keys
@@ -72,6 +73,9 @@ class SweepResult:
 def _row(config: TrackConfig, status: str, summary: dict[str, Any] | None = None, message: str = "") -> dict[str, Any]:
     """The runs.csv row of one run (its run_folder is filled in by the sweep)."""
     summary = summary or {}
+    # What the run cost: a refined run's time per frame includes its previous passes'.
+    fitness_ms, frame_ms = all_passes_ms_per_frame(config, summary.get("fitness_ms_per_frame"),
+                                                   summary.get("frame_ms_per_frame"))
     return {
         "sequence": config.sequence.label,
         "vertices": config.body.vertices,
@@ -80,9 +84,9 @@ def _row(config: TrackConfig, status: str, summary: dict[str, Any] | None = None
         "seed": config.tracker.seed,
         "frames": summary.get("frames"),
         "mean_error_mm": summary.get("mean_error_mm"),
-        "eval_ms_per_frame": summary.get("fitness_ms_per_frame"),
-        "frame_ms_per_frame": summary.get("frame_ms_per_frame"),
-        "fps": summary.get("fps"),
+        "eval_ms_per_frame": fitness_ms,
+        "frame_ms_per_frame": frame_ms,
+        "fps": None if not frame_ms else 1000.0 / frame_ms,
         "status": status,
         "run_folder": "",
         "message": message,

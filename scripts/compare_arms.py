@@ -33,10 +33,10 @@ sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
 from mmocap.report import friedman_ranks  # noqa: E402
 
 
-def _row(arm: str, run, error: float, summary: dict) -> dict:
+def _row(arm: str, run, error: float, summary: dict, every_pass: float) -> dict:
     return {"arm": arm, "sequence": run.sequence, "seed": run.seed, "error": error,
             "fitness": summary["fitness_ms_per_frame"], "optimizer": summary["optimizer_ms_per_frame"],
-            "bookkeeping": summary["other_ms_per_frame"], "frame": summary["frame_ms_per_frame"]}
+            "bookkeeping": summary["other_ms_per_frame"], "frame": summary["frame_ms_per_frame"], "every pass": every_pass}
 
 
 def load_arm_runs(folder: Path, previous_passes: bool = False) -> pd.DataFrame:
@@ -48,12 +48,14 @@ def load_arm_runs(folder: Path, previous_passes: bool = False) -> pd.DataFrame:
     rows = []
     for run in runs[runs["status"] == "complete"].itertuples():
         summary = json.loads((folder / run.run_folder / "run.json").read_text())["summary"]
-        rows.append(_row(run.arm, run, run.mean_error_mm, summary))
+        # runs.csv's time per frame is what the run cost: a refined run's includes its previous passes'.
+        rows.append(_row(run.arm, run, run.mean_error_mm, summary, run.frame_ms_per_frame))
         previous = folder / run.run_folder / "previous-pass" / "run.json"
         if previous_passes and previous.is_file():
             record = json.loads(previous.read_text())
             if record.get("status") == "complete":
-                rows.append(_row(f"{run.arm} (first pass)", run, record["summary"]["mean_error_mm"], record["summary"]))
+                rows.append(_row(f"{run.arm} (first pass)", run, record["summary"]["mean_error_mm"], record["summary"],
+                                 record["summary"]["frame_ms_per_frame"]))
     table = pd.DataFrame(rows)
     if table.empty:
         raise SystemExit(f"error: {folder / 'runs.csv'}: no complete runs")
@@ -108,13 +110,15 @@ def sign_test(paired: pd.Series, arm: str, reference: str) -> str:
 
 
 def time_table(table: pd.DataFrame) -> str:
-    """Median time split per arm, in markdown."""
-    lines = ["| arm | runs | fitness | optimiser | bookkeeping | frame | optimiser + bookkeeping |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    """Median time split per arm (the run's last pass), and the frame time over every pass of a
+    refined run, in markdown."""
+    lines = ["| arm | runs | fitness | optimiser | bookkeeping | frame | optimiser + bookkeeping | frame, every pass |",
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
     for arm, runs in table.groupby("arm", sort=False):
-        medians = runs[["fitness", "optimizer", "bookkeeping", "frame", "share"]].median()
+        medians = runs[["fitness", "optimizer", "bookkeeping", "frame", "share", "every pass"]].median()
         lines.append(f"| {arm} | {len(runs)} | {medians['fitness']:.1f} | {medians['optimizer']:.1f} | "
-                     f"{medians['bookkeeping']:.1f} | {medians['frame']:.1f} | {medians['share']:.1f} % |")
+                     f"{medians['bookkeeping']:.1f} | {medians['frame']:.1f} | {medians['share']:.1f} % | "
+                     f"{medians['every pass']:.1f} |")
     return "\n".join(lines)
 
 
@@ -132,7 +136,7 @@ def main() -> None:
         raise SystemExit(f"error: --against {args.against}: no such arm; the arms are {', '.join(dict.fromkeys(table['arm']))}")
     accuracy, test = accuracy_table(table, args.against)
     print(f"Mean error (mm) per sequence over the seeds, {args.folder / 'runs.csv'}\n\n{accuracy}\n\n{test}\n")
-    print(f"Median ms per frame over each arm's runs (run.json summaries)\n\n{time_table(table)}")
+    print(f"Median ms per frame over each arm's runs (run.json summaries; every pass: runs.csv)\n\n{time_table(table)}")
 
 
 if __name__ == "__main__":

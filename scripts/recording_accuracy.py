@@ -4,7 +4,7 @@ For each run folder: the mean distance (mm) of the fitted body's 12 limb joints 
 ankles, shoulders, elbows, wrists) to the subject's keypoints triangulated from all cameras
 (:func:`mmocap.keypoints.triangulate_subject`), per joint and over the frames where a joint was
 triangulated, with the run's quality figures (silhouette IoU, keypoint pixels, lost frames) and
-time per frame; one Markdown table row per run. The keypoints must be the recording's own
+time per frame (over every pass of a refined run); one Markdown table row per run. The keypoints must be the recording's own
 (``pose/``), so runs made with ``sequence.keypoints: false`` are scored against them too.
 
     python scripts/recording_accuracy.py results/recordings/pose2sim-demo-* results/recordings/*/previous-pass
@@ -23,13 +23,14 @@ import numpy as np
 import pandas as pd
 
 from mmocap.datasets.recording import open_recording
-from mmocap.inputs import PREVIOUS_PASS, open_run
+from mmocap.inputs import PREVIOUS_PASS, all_passes_ms_per_frame, open_run
 from mmocap.keypoints import LIMB_JOINTS, humaneva_joints
 from mmocap.skeleton import PARAM_NAMES
 
 
-def limb_distances(folder: Path) -> tuple[np.ndarray, dict]:
-    """``(F, 12)`` distances (mm, NaN where a joint has no triangulated keypoint) and the run's record."""
+def limb_distances(folder: Path) -> tuple[np.ndarray, dict, float]:
+    """``(F, 12)`` distances (mm, NaN where a joint has no triangulated keypoint), the run's record
+    and its time per frame over every pass (a refined run's previous passes included)."""
     inputs = open_run(folder)
     config, body = inputs.config, inputs.body
     spec = config.sequence
@@ -40,7 +41,10 @@ def limb_distances(folder: Path) -> tuple[np.ndarray, dict]:
     index = [body.marker_names.index(name) for name in LIMB_JOINTS]
     markers = body.markers(poses[list(PARAM_NAMES)].to_numpy())[:, index]
     truth = joints[poses["frame"].to_numpy() - int(scored.frames[0])][:, index]
-    return np.linalg.norm(markers - truth, axis=2) * 1000.0, json.loads((folder / "run.json").read_text())
+    record = json.loads((folder / "run.json").read_text())
+    summary = record["summary"]
+    every_pass = all_passes_ms_per_frame(config, summary["fitness_ms_per_frame"], summary["frame_ms_per_frame"])[1]
+    return np.linalg.norm(markers - truth, axis=2) * 1000.0, record, every_pass
 
 
 def main() -> None:
@@ -51,7 +55,7 @@ def main() -> None:
           "(lsho lelb lwri rsho relb rwri lhip lkne lank rhip rkne rank) | IoU | keypoint px | lost | ms / frame |")
     print("| --- | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: |")
     for folder in args.runs:
-        distances, record = limb_distances(folder)
+        distances, record, every_pass = limb_distances(folder)
         summary, config = record["summary"], record["config"]
         per_frame = np.nanmean(distances, axis=1)
         joints = " ".join(f"{v:.0f}" for v in np.nanmean(distances, axis=0))
@@ -62,7 +66,7 @@ def main() -> None:
         name = f"{folder.parent.name}/{folder.name}" if folder.name == PREVIOUS_PASS else folder.name
         print(f"| {name} | {size} | {used} | {np.nanmean(distances):.1f} | {np.nanmax(per_frame):.1f} | {joints} "
               f"| {summary['iou_mean']:.3f} | {'' if kp is None else f'{kp:.1f}'} | {summary['lost_frames']} "
-              f"| {summary['frame_ms_per_frame']:.0f} |")
+              f"| {'' if every_pass is None else f'{every_pass:.0f}'} |")
 
 
 if __name__ == "__main__":

@@ -22,11 +22,13 @@ def _fake_sweep(tmp_path: Path, missing: tuple[str, str, int] | None = None) -> 
         for (sequence, seed), error in cells:
             folder = f"runs/{sequence}__s{seed}__arm-{arm}"
             status = "failed" if missing == (arm, sequence, seed) else "complete"
-            rows.append({"sequence": sequence, "seed": seed, "arm": arm, "mean_error_mm": error, "status": status,
-                         "run_folder": folder})
-            (tmp_path / folder).mkdir(parents=True)
             summary = {"fitness_ms_per_frame": 300.0, "optimizer_ms_per_frame": optimizer_ms, "other_ms_per_frame": 5.0,
                        "frame_ms_per_frame": 300.0 + optimizer_ms + 5.0}
+            # The sweep's row: a refined arm (lean here) tracked every frame twice.
+            passes = 2 if arm == "lean" else 1
+            rows.append({"sequence": sequence, "seed": seed, "arm": arm, "mean_error_mm": error, "status": status,
+                         "frame_ms_per_frame": passes * summary["frame_ms_per_frame"], "run_folder": folder})
+            (tmp_path / folder).mkdir(parents=True)
             (tmp_path / folder / "run.json").write_text(json.dumps({"summary": summary}))
     pd.DataFrame(rows).to_csv(tmp_path / "runs.csv", index=False)
     return tmp_path
@@ -61,7 +63,9 @@ def test_the_time_table_gives_each_arms_share_of_the_frame(tmp_path):
     table = compare_arms.load_arm_runs(_fake_sweep(tmp_path))
     rows = {line.split(" | ")[0].strip("| "): line for line in compare_arms.time_table(table).splitlines()}
     # (40 + 5) / 345 of the frame
-    assert rows["lean"] == "| lean | 4 | 300.0 | 40.0 | 5.0 | 345.0 | 13.0 % |"
+    # the last pass's split, and the frame over both passes
+    assert rows["lean"] == "| lean | 4 | 300.0 | 40.0 | 5.0 | 345.0 | 13.0 % | 690.0 |"
+    assert rows["full"] == "| full | 4 | 300.0 | 90.0 | 5.0 | 395.0 | 24.1 % | 395.0 |"
 
 
 def test_a_run_missing_from_an_arm_leaves_that_pair_out(tmp_path):

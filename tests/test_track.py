@@ -489,6 +489,14 @@ def test_a_recording_without_keypoints_is_tracked_again_on_a_background_refined_
     # A second call finds both passes finished and tracks nothing.
     again = run_track(config, progress=False)
     assert again.resumed_from == summary.frames
+    # What the run cost, in a sweep's runs.csv: both passes tracked every frame.
+    from mmocap.sweep import finished_row
+
+    row = finished_row(config)
+    assert row["frame_ms_per_frame"] == pytest.approx(refined["summary"]["frame_ms_per_frame"]
+                                                      + plain["summary"]["frame_ms_per_frame"])
+    assert row["eval_ms_per_frame"] == pytest.approx(refined["summary"]["fitness_ms_per_frame"]
+                                                     + plain["summary"]["fitness_ms_per_frame"])
 
 
 @pytest.mark.slow

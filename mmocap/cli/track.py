@@ -60,6 +60,13 @@ def track(
     keypoints = "" if math.isnan(summary.keypoint_px_mean) else f", keypoints {summary.keypoint_px_mean:.1f} px away"
     quality = (f"silhouette IoU {summary.iou_mean:.2f} (least {summary.iou_min:.2f}){keypoints}, "
                f"{summary.lost_frames} frame(s) lost (quality.csv)")
+    passes = ""
+    if resolved.background.refine_passes:
+        from mmocap.inputs import all_passes_ms_per_frame
+
+        total = all_passes_ms_per_frame(resolved, summary.fitness_ms_per_frame, summary.frame_ms_per_frame)[1]
+        if total is not None and not math.isnan(total):
+            passes = f"; {total:.1f} ms with the previous pass(es), which tracked every frame too"
     typer.echo(
         f"\n{summary.frames} frames tracked ({summary.resumed_from} resumed) with {resolved.tracker.strategy}, "
         f"{resolved.tracker.evaluations} evaluations per frame, {resolved.body.vertices} vertices\n"
@@ -67,7 +74,7 @@ def track(
         f"per frame {ms(summary.frame_ms_per_frame)} ms = video and masks {ms(summary.masks_ms_per_frame)} "
         f"+ fitness {ms(summary.fitness_ms_per_frame)} + optimizer {ms(summary.optimizer_ms_per_frame)} "
         f"+ bookkeeping {ms(summary.other_ms_per_frame)} "
-        f"({summary.fps:.2f} fps)\n"
+        f"({summary.fps:.2f} fps){passes}\n"
         f"outputs: {summary.folder / 'poses.csv'}, {summary.folder / 'errors.csv'}, {summary.folder / 'quality.csv'}, "
         f"{summary.folder / 'run.json'}"
     )
