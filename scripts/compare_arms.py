@@ -26,6 +26,7 @@ import json
 import sys
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1]))
@@ -110,15 +111,17 @@ def sign_test(paired: pd.Series, arm: str, reference: str) -> str:
 
 
 def time_table(table: pd.DataFrame) -> str:
-    """Median time split per arm (the run's last pass), and the frame time over every pass of a
-    refined run, in markdown."""
-    lines = ["| arm | runs | fitness | optimiser | bookkeeping | frame | optimiser + bookkeeping | frame, every pass |",
-             "| --- | ---: | ---: | ---: | ---: | ---: | ---: | ---: |"]
+    """Median time split per arm (the run's last pass), in markdown; where a sweep has refined runs
+    (``background.refine_passes``), the frame time over every pass too."""
+    refined = not np.allclose(table["every pass"], table["frame"], rtol=1e-6, equal_nan=True)
+    lines = ["| arm | runs | fitness | optimiser | bookkeeping | frame | optimiser + bookkeeping |"
+             + (" frame, every pass |" if refined else ""),
+             "| --- | ---: | ---: | ---: | ---: | ---: | ---: |" + (" ---: |" if refined else "")]
     for arm, runs in table.groupby("arm", sort=False):
         medians = runs[["fitness", "optimizer", "bookkeeping", "frame", "share", "every pass"]].median()
         lines.append(f"| {arm} | {len(runs)} | {medians['fitness']:.1f} | {medians['optimizer']:.1f} | "
-                     f"{medians['bookkeeping']:.1f} | {medians['frame']:.1f} | {medians['share']:.1f} % | "
-                     f"{medians['every pass']:.1f} |")
+                     f"{medians['bookkeeping']:.1f} | {medians['frame']:.1f} | {medians['share']:.1f} % |"
+                     + (f" {medians['every pass']:.1f} |" if refined else ""))
     return "\n".join(lines)
 
 

@@ -140,7 +140,7 @@ def hierarchical_block() -> str:
     table = compare_arms.load_arm_runs(LEAN)
     stages = table[table["arm"].isin(["hierarchical-full", "hierarchical-lean"])]
     accuracy, test = compare_arms.accuracy_table(stages, "hierarchical-full")
-    _, friedman = compare_arms.accuracy_table(table, "full")
+    friedman = compare_arms.accuracy_table(table, "full")[1].splitlines()[0]  # the sign tests are below, two arms at a time
     times = compare_arms.time_table(stages)
     return (f"Mean error (mm) per sequence over the seeds:\n\n{accuracy}\n\n{test}. Over all four arms of the sweep: "
             f"{friedman}.\n\nMedian ms per frame (run.json):\n\n{times}")

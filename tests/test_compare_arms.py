@@ -66,6 +66,9 @@ def test_the_time_table_gives_each_arms_share_of_the_frame(tmp_path):
     # the last pass's split, and the frame over both passes
     assert rows["lean"] == "| lean | 4 | 300.0 | 40.0 | 5.0 | 345.0 | 13.0 % | 690.0 |"
     assert rows["full"] == "| full | 4 | 300.0 | 90.0 | 5.0 | 395.0 | 24.1 % | 395.0 |"
+    # Without a refined arm the column would repeat the frame's: it is left out.
+    plain = compare_arms.time_table(table[table["arm"] != "lean"])
+    assert "every pass" not in plain and "| full | 4 | 300.0 | 90.0 | 5.0 | 395.0 | 24.1 % |" in plain.splitlines()
 
 
 def test_a_run_missing_from_an_arm_leaves_that_pair_out(tmp_path):

@@ -28,7 +28,7 @@ def test_the_default_block_pairs_the_runs_of_one_sequence_and_seed():
     errors = runs.pivot_table(index=["sequence", "seed"], columns="arm", values="mean_error_mm")
     assert len(errors) == 18 and (errors["default"] < errors["flat-cmaes"]).all()
     block = tracking_tables.default_block()
-    assert "the default against flat CMA-ES over the paired runs (Friedman's needs 3 arms): better in 18, worse in 0" in block
+    assert "the default against flat CMA-ES over the paired runs: better in 18, worse in 0" in block
     assert f"| **flat PSO from a constant-velocity start (the default)** | {errors['default'].mean():.1f} |" in block
 
 
