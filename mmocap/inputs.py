@@ -115,6 +115,17 @@ def body_subject(config: TrackConfig, sequence) -> dict | None:
     return config.body.measurements or sequence.subject
 
 
+def measurements_note(subject: dict | None) -> str | None:
+    """A line for the user when the body knows no segment length of the subject (``subject``: what
+    :func:`body_subject` gives): its lengths are then the template's, scaled to the height. On
+    the synthetic keypoint-free walks that is about half of the error (docs/recordings.md)."""
+    if set(subject or {}) - {"height"}:
+        return None
+    known = "only the subject's height is known" if subject else "neither the subject's height nor their segments are known"
+    return (f"body: {known} (no keypoints, static trial or body.measurements), so the segment lengths are the "
+            "template's scaled to it; lengths measured with a tape in body.measurements track better")
+
+
 def build_body(config: TrackConfig, sequence):
     """The run's body: ``body.vertices`` and ``body.seed``, measured as :func:`body_subject`."""
     from mmocap.body import load_body

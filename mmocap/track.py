@@ -195,7 +195,16 @@ def run_track(
     -------
     TrackSummary
     """
-    from mmocap.inputs import body_subject, note_to_stderr, open_inputs, open_sequence, previous_pass_config, refine_passes
+    from mmocap.inputs import (
+        PREVIOUS_PASS,
+        body_subject,
+        measurements_note,
+        note_to_stderr,
+        open_inputs,
+        open_sequence,
+        previous_pass_config,
+        refine_passes,
+    )
     from mmocap.kernels import make_evaluator
     from mmocap.quality import calibration_check, calibration_warnings
     from mmocap.search import make_search
@@ -217,6 +226,9 @@ def run_track(
         evaluator = KeypointFitness(evaluator, body, sequence.cameras, sequence.keypoints.model, weight)
     optimizer = make_search(config.tracker, evaluator, inputs.limits.lower, inputs.limits.upper, DEFAULT_DOF_MASK)
     skin = skin_markers_of(sequence, body, body_subject(config, sequence))
+    told = measurements_note(body_subject(config, sequence))
+    if told is not None and config.run_folder.name != PREVIOUS_PASS:  # once per run, not again for its previous pass
+        note(told)
     # A resumed run uses the start only where it is the first frame's own pose (the second frame's
     # prediction moves on from it); made here all the same, since it may refuse the run.
     starts = inputs.first_poses(evaluator)

@@ -445,7 +445,9 @@ def _recording_config(folder, out, *extra):
 
 @pytest.mark.slow
 def test_a_recording_with_keypoints_is_tracked_and_its_quality_written(tiny_recording, tmp_path):
-    summary = run_track(_recording_config(tiny_recording, tmp_path / "run"), progress=False)
+    notes = []
+    summary = run_track(_recording_config(tiny_recording, tmp_path / "run"), progress=False, note=notes.append)
+    assert not any(line.startswith("body:") for line in notes)  # its segments are measured from the keypoints
     quality = pd.read_csv(tmp_path / "run" / "quality.csv")
     assert summary.frames == 8 and list(quality["frame"]) == list(range(1, 9))
     assert quality["keypoint_px"].notna().all() and (quality["iou"] > 0.3).all()
@@ -459,7 +461,11 @@ def test_a_recording_with_keypoints_is_tracked_and_its_quality_written(tiny_reco
 @pytest.mark.slow
 def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_same_poses(tiny_recording, tmp_path):
     config = _recording_config(tiny_recording, tmp_path / "whole", "sequence.keypoints=false")
-    run_track(config, progress=False)
+    notes = []
+    run_track(config, progress=False, note=notes.append)
+    # Without keypoints only the height is known: the user is told what that costs and what to do.
+    assert any(line.startswith("body: only the subject's height is known") and "body.measurements" in line
+               for line in notes)
     whole = _poses(tmp_path / "whole")
     assert list(whole["frame"]) == list(range(1, 9))
     # Killed after the heading was chosen (6 frames): the resumed run writes what the whole one did.
