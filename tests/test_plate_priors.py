@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import numpy as np
 import pytest
 from script_modules import load_script
 
@@ -32,3 +33,20 @@ def test_a_run_without_a_previous_pass_is_one_clear_error(tmp_path, monkeypatch)
     with pytest.raises(SystemExit) as exit_info:
         plate_priors.main()
     assert str(exit_info.value) == f"error: {tmp_path / 'previous-pass'}: no previous pass; is this a refined run?"
+
+
+def test_grabcut_finds_the_part_of_the_person_the_background_model_missed():
+    # A green person on a grey textured room; the model found only their upper half, inside a
+    # region whose background was never seen (a guess), so its labels there are only probable.
+    rng = np.random.default_rng(0)
+    image = np.clip(100 + rng.normal(0, 6, (60, 40, 3)), 0, 255).astype(np.uint8)
+    person = np.zeros((60, 40), bool)
+    person[10:50, 15:25] = True
+    image[person] = (40, 160, 60)
+    found = person.copy()
+    found[30:] = False
+    region = np.zeros_like(person)
+    region[5:55, 10:30] = True
+    cut = plate_priors.grabcut(image, found, region, seen=np.zeros_like(person))
+    assert (cut & person).sum() / (cut | person).sum() > 0.9
+    assert not cut[~region].any()  # nothing outside the region
