@@ -121,9 +121,8 @@ def grabcut(image: np.ndarray, mask: np.ndarray, region: np.ndarray, seen: np.nd
     box = (slice(max(rows.min() - pad, 0), rows.max() + 1 + pad), slice(max(cols.min() - pad, 0), cols.max() + 1 + pad))
     labels = np.full(region[box].shape, cv2.GC_BGD, np.uint8)
     inside, foreground, certain = region[box], mask[box], seen[box]
-    labels[inside & ~foreground] = cv2.GC_PR_BGD
-    labels[inside & foreground] = cv2.GC_PR_FGD
-    labels[inside & foreground & certain] = cv2.GC_FGD
+    labels[inside] = np.where(foreground[inside], cv2.GC_PR_FGD, cv2.GC_PR_BGD)
+    labels[inside & certain] = np.where(foreground[inside & certain], cv2.GC_FGD, cv2.GC_BGD)
     if not (inside & foreground).any() or inside.all():  # nothing to cut, or no background to model
         return mask
     models = np.zeros((1, 65)), np.zeros((1, 65))

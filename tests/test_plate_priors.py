@@ -50,3 +50,16 @@ def test_grabcut_finds_the_part_of_the_person_the_background_model_missed():
     cut = plate_priors.grabcut(image, found, region, seen=np.zeros_like(person))
     assert (cut & person).sum() / (cut | person).sum() > 0.9
     assert not cut[~region].any()  # nothing outside the region
+
+
+def test_grabcut_keeps_the_labels_where_the_background_was_seen():
+    # A walker uncovers their background: there the model's mask stands, even where its colours
+    # would make GrabCut think otherwise.
+    image = np.full((40, 40, 3), 100, np.uint8)
+    image[:, 20:] = (40, 160, 60)  # half the room is the person's colour
+    found = np.zeros((40, 40), bool)
+    found[10:30, 5:12] = True
+    region = np.ones_like(found)
+    region[:, :2] = False
+    cut = plate_priors.grabcut(image, found, region, seen=np.ones_like(found))
+    np.testing.assert_array_equal(cut, found)
