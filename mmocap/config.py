@@ -159,6 +159,9 @@ class BackgroundConfig(_Strict):
     refine_passes: int = Field(
         0, ge=0, le=3, description="plate-free backgrounds: track, fit the background again with the tracked body as the "
         "person prior, and track again, this many times (each costs a pass; docs/recordings.md)")
+    hull_prior: bool = Field(
+        False, description="plate-free backgrounds without keypoints: narrow the standing cylinder to the visual hull "
+        "of its masks, as each camera sees it (docs/recordings.md)")
 
     @field_validator("per_camera")
     @classmethod
@@ -296,8 +299,9 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
         if tracker.get("search", "flat") == "flat" or not capped:
             tracker.pop("hierarchy_evaluations")
     background = dict(data.get("background") or {})
-    if background.get("refine_passes") == 0:  # the key came after the published runs
-        background.pop("refine_passes", None)
+    for key in ("refine_passes", "hull_prior"):  # keys that came after the published runs, at their defaults
+        if key in background and not background[key]:
+            background.pop(key)
     return dict(data, tracker=tracker, background=background,
                 sequence=sequence_relevant(dict(data.get("sequence") or {})))
 

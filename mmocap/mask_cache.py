@@ -89,6 +89,8 @@ def camera_key(sequence, camera: int, settings, undistort: bool = True) -> str:
                      "thresholds": settings.per_camera.get(cam.name, {}), "undistort": bool(undistort)},
         "code": _code_digest(),
     }
+    if getattr(settings, "hull_prior", False):  # only when on: the caches made before the key stay valid
+        record["settings"]["hull_prior"] = True
     tracked = getattr(sequence, "tracked_body", None)
     if tracked is not None:  # the plate-free background's prior: a first pass's bodies
         record["tracked_body"] = tracked.digest

@@ -19,7 +19,10 @@ their surroundings. The prior:
   parts (:func:`mmocap.hull.visual_hull`) places the person on the floor, and a standing
   cylinder there (:data:`CYLINDER_RADIUS`, up to :data:`CYLINDER_HEIGHT`), seen by each camera,
   is the prior of a Horprasert fit, whose foreground places the person again; :data:`HULL_PASSES`
-  such rounds. A frame whose hull is
+  such rounds. With ``background.hull_prior``, a last round narrows the cylinder to the visual
+  hull of its masks (:func:`hull_exclusions`: the points inside the cylinder that all cameras
+  but a third see as foreground, as each camera sees them, dilated by :data:`TRACKED_MARGIN` of
+  their height). A frame whose hull is
   empty takes the place of the nearest frame that has one; a recording where the person never
   moves at all leaves no cue, and is then fitted as if the person were background;
 - a first pass's tracked body (:class:`TrackedBody`, ``background.refine_passes``): the body's
@@ -286,7 +289,7 @@ def _cylinder_exclusion(sequence, camera: int, numbers: np.ndarray, settings) ->
     """The keypoint-free prior of one camera's sampled frames (the module docstring): every camera's
     frames are needed, since the person is placed by the visual hull of all of them; computed once
     per sequence and settings (the cameras' extractors are fitted on threads at once)."""
-    key = ("cylinder prior", settings.background_frames, settings.detection_rate)
+    key = ("cylinder prior", settings.background_frames, settings.detection_rate, settings.hull_prior)
     lock = sequence.__dict__.setdefault("_plate_lock", threading.Lock())
     with lock:
         known = sequence.__dict__.setdefault("_plate_priors", {})
@@ -312,7 +315,53 @@ def _all_cylinder_exclusions(sequence, settings) -> list[np.ndarray]:
         for frames, exclude in zip(samples, excludes):
             model = HorprasertModel.fit(frames, settings.detection_rate, exclude=exclude)
             masks.append(np.stack([_opened(model.classify(frame)) for frame in frames]))
+    if settings.hull_prior and centres is not None:
+        centres = person_locations(np.array(masks).transpose(1, 0, 2, 3), cameras)  # placed by the last round's masks
+        if centres is not None:
+            excludes = hull_exclusions(masks, centres, cameras)
     return excludes
+
+
+#: Grid step (metres) of :func:`hull_exclusions`, and the share of the cameras a hull point may miss.
+HULL_PRIOR_STEP, HULL_PRIOR_MISSING = 0.04, 1 / 3
+
+
+def hull_exclusions(masks: list[np.ndarray], centres: np.ndarray, cameras) -> list[np.ndarray]:
+    """Each camera's ``(N, H, W) bool`` person prior from the visual hull of ``masks``, each
+    camera's ``(N, H, W) bool`` (raw images): in each of the N frames, the grid points within the cylinder at ``centres (N,
+    2)`` that the masks of all cameras but :data:`HULL_PRIOR_MISSING` of them hold, as each camera
+    sees them (their gaps closed), dilated by :data:`TRACKED_MARGIN` of the prior's height."""
+    needed = len(cameras) - max(1, int(len(cameras) * HULL_PRIOR_MISSING))
+    across = np.arange(-CYLINDER_RADIUS, CYLINDER_RADIUS + 1e-9, HULL_PRIOR_STEP)
+    up = np.arange(0.0, CYLINDER_HEIGHT + 1e-9, HULL_PRIOR_STEP)
+    offsets = np.stack(np.meshgrid(across, across, up, indexing="ij"), axis=-1).reshape(-1, 3)
+    priors = [np.zeros(m.shape, dtype=bool) for m in masks]
+    for n, centre in enumerate(centres):
+        grid = offsets + [centre[0], centre[1], 0.0]
+        pixels, inside = [], np.zeros(len(grid), dtype=np.int64)
+        for c, cam in enumerate(cameras):
+            uv = np.floor(cam.project(grid) + 0.5)
+            with np.errstate(invalid="ignore"):
+                seen = (uv[:, 0] >= 0) & (uv[:, 0] < cam.width) & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height)
+            hit = np.zeros(len(grid), dtype=bool)
+            hit[seen] = masks[c][n][uv[seen, 1].astype(np.int64), uv[seen, 0].astype(np.int64)]
+            inside += hit
+            pixels.append((uv, seen))
+        kept = inside >= needed
+        for c, cam in enumerate(cameras):
+            uv, seen = pixels[c]
+            points = np.zeros((cam.height, cam.width), np.uint8)
+            points[uv[kept & seen, 1].astype(np.int64), uv[kept & seen, 0].astype(np.int64)] = 1
+            # One grid step as the camera sees it there: the gaps between the points closed.
+            ends = cam.project(np.array([[centre[0], centre[1], 1.0], [centre[0] + HULL_PRIOR_STEP, centre[1], 1.0]]))
+            gap = int(np.ceil(np.nan_to_num(np.linalg.norm(ends[1] - ends[0]), nan=1.0))) + 1
+            kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * gap + 1, 2 * gap + 1))
+            priors[c][n] = cv2.morphologyEx(points, cv2.MORPH_CLOSE, kernel).astype(bool)
+    exclusions = []
+    for prior in priors:
+        radius = int(np.median([margin_radius(p, TRACKED_MARGIN) for p in prior if p.any()] or [1]))
+        exclusions.append(np.stack([dilated(p, radius) for p in prior]))
+    return exclusions
 
 
 def motion_masks(frames: np.ndarray) -> np.ndarray:

@@ -17,9 +17,9 @@ true silhouettes. The priors:
 - ``cylinder + grabcut``: its masks cut again by OpenCV's GrabCut inside the region the cylinder
   covered (a colour model of the person against the room), seeded by them: pixels the background
   was seen behind keep their label, the others are only probable;
-- ``hull``: the visual hull of the cylinder round's masks (points inside the cylinder that all
-  cameras but a third see as foreground), as each camera sees it, dilated like the tracked body: a
-  multi-view prior as tight as the person, without a tracked body;
+- ``hull``: ``background.hull_prior`` (:func:`mmocap.plate.hull_exclusions`), the cylinder
+  narrowed to the visual hull of its masks: a multi-view prior as tight as the person, without a
+  tracked body;
 - ``tracked``: the first pass's tracked body, dilated (:class:`mmocap.plate.TrackedBody`), without
   the pixels it always covered marked as foreground;
 - ``tracked + certain``: the same with them, which is what a refined run sees (without its region
@@ -49,8 +49,6 @@ from mmocap.run_folder import read_poses  # noqa: E402
 from mmocap.silhouette import MaskExtractor  # noqa: E402
 
 PRIORS = ("none", "cylinder", "cylinder + grabcut", "hull", "tracked", "tracked + certain", "truth + certain")
-#: Grid step (metres) of the hull prior, and how many cameras a hull point may be missing from (a share).
-HULL_STEP, HULL_MISSING_SHARE = 0.04, 1 / 3
 #: GrabCut's iterations, and the margin (a share of the image height) around the cylinder's region.
 GRABCUT_ITERATIONS, GRABCUT_MARGIN = 3, 0.03
 
@@ -60,54 +58,6 @@ def true_silhouettes(folder: Path, camera) -> dict[int, np.ndarray]:
     numbers, masks = read_true_masks(folder / "ground_truth" / "silhouettes" / f"{camera.name}.npz")
     size = (camera.width, camera.height)
     return {int(n): cv2.resize(m.astype(np.uint8), size, interpolation=cv2.INTER_AREA) > 0 for n, m in zip(numbers, masks)}
-
-
-def _opened(mask: np.ndarray) -> np.ndarray:
-    return cv2.morphologyEx(mask.astype(np.uint8), cv2.MORPH_OPEN, np.ones((3, 3), np.uint8)).astype(bool)
-
-
-def hull_exclusions(sequence, settings) -> list[np.ndarray]:
-    """Each camera's ``(N, H, W) bool`` hull prior of its sampled frames (the ``hull`` prior)."""
-    sequence.tracked_body = None
-    cameras = list(sequence.rig)
-    rounds = [plate.background_frames(sequence, c, settings) for c in range(len(cameras))]
-    masks = []
-    for frames, exclude, _ in rounds:
-        model = HorprasertModel.fit(frames, settings.detection_rate, exclude=exclude)
-        masks.append(np.stack([_opened(model.classify(frame)) for frame in frames[:len(exclude)]]))
-    masks = np.array(masks)  # (C, N, H, W)
-    centres = plate.person_locations(masks.transpose(1, 0, 2, 3), cameras)
-    needed = len(cameras) - max(1, int(len(cameras) * HULL_MISSING_SHARE))
-    reach = plate.CYLINDER_RADIUS
-    axes = [np.arange(-reach, reach + 1e-9, HULL_STEP)] * 2 + [np.arange(0.0, plate.CYLINDER_HEIGHT + 1e-9, HULL_STEP)]
-    offsets = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3)
-    priors = [np.zeros(m.shape, dtype=bool) for m in masks]
-    for n, centre in enumerate(centres):
-        grid = offsets + [centre[0], centre[1], 0.0]
-        pixels, inside = [], np.zeros(len(grid), dtype=np.int64)
-        for c, cam in enumerate(cameras):
-            uv = np.floor(cam.project(grid) + 0.5)
-            seen = (np.isfinite(uv).all(axis=1) & (uv[:, 0] >= 0) & (uv[:, 0] < cam.width)
-                    & (uv[:, 1] >= 0) & (uv[:, 1] < cam.height))
-            hit = np.zeros(len(grid), dtype=bool)
-            hit[seen] = masks[c, n][uv[seen, 1].astype(int), uv[seen, 0].astype(int)]
-            inside += hit
-            pixels.append((uv, seen))
-        kept = inside >= needed
-        for c, cam in enumerate(cameras):
-            uv, seen = pixels[c]
-            image = np.zeros((cam.height, cam.width), np.uint8)
-            image[uv[kept & seen, 1].astype(int), uv[kept & seen, 0].astype(int)] = 1
-            # A grid step as the camera sees it there: the points' gaps closed.
-            step = cam.project(np.array([[*centre, 1.0], [centre[0] + HULL_STEP, centre[1], 1.0]]))
-            gap = int(np.ceil(np.linalg.norm(step[1] - step[0]))) + 1
-            kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * gap + 1, 2 * gap + 1))
-            priors[c][n] = cv2.morphologyEx(image, cv2.MORPH_CLOSE, kernel).astype(bool)
-    exclusions = []
-    for prior in priors:
-        radius = int(np.median([plate.margin_radius(p, plate.TRACKED_MARGIN) for p in prior if p.any()] or [1]))
-        exclusions.append(np.stack([plate.dilated(p, radius) for p in prior]))
-    return exclusions
 
 
 def grabcut(image: np.ndarray, mask: np.ndarray, region: np.ndarray, seen: np.ndarray) -> np.ndarray:
@@ -132,14 +82,13 @@ def grabcut(image: np.ndarray, mask: np.ndarray, region: np.ndarray, seen: np.nd
     return cut
 
 
-def _prior(prior: str, sequence, settings, camera: int, truth: dict, tracked, hull: list | None = None):
+def _prior(prior: str, sequence, settings, camera: int, truth: dict, tracked):
     """``(frames (N, H, W[, 3]), exclude (N, H, W), certain (H, W) or None)`` of one prior for one camera."""
     sequence.tracked_body = None if prior in ("none", "cylinder", "cylinder + grabcut", "hull") else tracked
+    settings = settings.model_copy(update={"hull_prior": prior == "hull"})
     frames, exclude, certain = plate.background_frames(sequence, camera, settings)
     if prior == "none":
         return frames, np.zeros_like(exclude), None
-    if prior == "hull":
-        return frames, hull[camera], None
     if prior == "tracked":
         return frames, exclude, None
     if prior == "truth + certain":
@@ -160,10 +109,9 @@ def sequence_scores(run: Path, step: int) -> dict[str, tuple[float, float, float
     truths = [true_silhouettes(folder, cam) for cam in sequence.cameras]
     wanted = {int(f) for f in sequence.frames[::step]}
     extractors, cut_regions = {}, {}
-    hull = hull_exclusions(sequence, settings)
     for prior in PRIORS:
         for c in range(len(sequence.cameras)):
-            frames, exclude, certain = _prior(prior, sequence, settings, c, truths[c], tracked, hull)
+            frames, exclude, certain = _prior(prior, sequence, settings, c, truths[c], tracked)
             if prior == "cylinder + grabcut":  # the cylinder's masks, cut again
                 margin = max(2, int(GRABCUT_MARGIN * exclude.shape[1]))
                 region = plate.dilated(exclude.any(axis=0), margin)

@@ -75,6 +75,47 @@ def test_the_cylinder_prior_is_where_a_camera_sees_the_standing_person():
     assert 0.02 < prior.mean() < 0.3
 
 
+def _box_masks(rig, centre, size=(0.3, 0.3, 1.7), shape=(480, 640)):
+    """Each camera's (H, W) bool image of a standing box (a person's stand-in) at ``centre``."""
+    import cv2
+
+    axes = [np.linspace(-s / 2, s / 2, 7) for s in size[:2]] + [np.linspace(0.0, size[2], 18)]
+    points = np.stack(np.meshgrid(*axes, indexing="ij"), axis=-1).reshape(-1, 3) + [centre[0], centre[1], 0.0]
+    masks = []
+    for cam in rig:
+        image = np.zeros(shape, np.uint8)
+        cv2.fillConvexPoly(image, cv2.convexHull(np.round(cam.project(points)).astype(np.int32)), 1)
+        masks.append(image.astype(bool))
+    return masks
+
+
+def test_the_hull_prior_is_as_tight_as_the_person_and_drops_what_one_camera_alone_sees():
+    rig, centre = humaneva_like_rig(), np.array([0.3, -0.2])
+    truth = _box_masks(rig, centre)
+    masks = [np.stack([m, m]) for m in truth]  # two frames
+    masks[0][:, 10:60, 10:60] = True  # a light that only the first camera sees
+    priors = plate.hull_exclusions(masks, np.stack([centre, centre]), list(rig))
+    for cam, prior, person in zip(rig, priors, truth):
+        cylinder = plate.cylinder_prior(centre, cam, person.shape)
+        assert prior.shape == (2, *person.shape)
+        assert prior[0][person].mean() > 0.95  # the person is left out of the statistics
+        assert prior[0].sum() < 0.8 * cylinder.sum()  # far less of the background than by the cylinder
+    assert not priors[0][:, 10:60, 10:60].any()  # the light is background there: no other camera sees it
+
+
+@pytest.mark.slow
+def test_a_recordings_hull_prior_covers_the_subject_tighter_than_the_cylinder(tiny_recording):
+    from mmocap.datasets.synthetic import read_true_masks
+
+    recording = open_recording(tiny_recording, keypoints=False)
+    numbers, _ = plate.sample_frames(recording, 0, 6)
+    _, loose, _ = plate.background_frames(recording, 0, BackgroundConfig(background_frames=6))
+    _, exclude, _ = plate.background_frames(recording, 0, BackgroundConfig(background_frames=6, hull_prior=True))
+    video_frames, truth = read_true_masks(tiny_recording / "ground_truth" / "silhouettes" / f"{CAMERAS[0]}.npz")
+    silhouettes = truth[[list(video_frames).index(n) for n in numbers]]
+    assert exclude[silhouettes].mean() > 0.9 and exclude.mean() < loose.mean()
+
+
 @pytest.mark.slow
 @pytest.mark.parametrize("keypoints", [True, False])
 def test_a_recordings_plate_free_prior_covers_the_subject(tiny_recording, keypoints):
