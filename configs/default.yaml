@@ -29,6 +29,7 @@ background:
   erode: 0                 # pixels peeled off each mask (the blur halo); 0 matches the model's own patch spill
   grey_shadows: true       # remove cast shadows from grey cameras' masks by their texture
   refine_passes: 0         # plate-free: fit the background again on the tracked body and track again, N times
+  hull_prior: false        # plate-free without keypoints: narrow the cylinder to the visual hull of its masks
 tracker:
   strategy: threads-simd   # a tracker strategy of `mmocap bench --help`; threads-simd is the fastest CPU one
   evaluations: 1500

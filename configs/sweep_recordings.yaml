@@ -1,7 +1,8 @@
 # The six synthetic sequences written as recordings (`mmocap synth --recording`): no background
 # plate, a first pose found without ground truth (tracker.init: auto), the ground truth used only
 # for scoring; with the simulated 2-D keypoints, without them, and without them on a background
-# refined once from the tracked body (background.refine_passes). 1500 evaluations, 27,393
+# refined once from the tracked body (background.refine_passes), and without them on the cylinder
+# narrowed to the visual hull of its masks (background.hull_prior). 1500 evaluations, 27,393
 # vertices, all 300 frames, seed 0 (docs/recordings.md).
 #   mmocap synth --recording && mmocap sweep configs/sweep_recordings.yaml && mmocap report results/sweeps/recordings
 base_config: default.yaml
@@ -14,9 +15,10 @@ arms:
   keypoints: {sequence.keypoints: true}
   silhouettes: {sequence.keypoints: false}
   refined: {sequence.keypoints: false, background.refine_passes: 1}
+  hull: {sequence.keypoints: false, background.hull_prior: true}
 grid:
   tracker.seed: [0]
-  arm: [keypoints, silhouettes, refined]
+  arm: [keypoints, silhouettes, refined, hull]
   sequence.root:
     - data/sequences/recordings/S1_Walking
     - data/sequences/recordings/S2_Walking
