@@ -205,6 +205,15 @@ def dilated(mask: np.ndarray, radius: int) -> np.ndarray:
     return cv2.dilate(mask.astype(np.uint8), kernel).astype(bool)
 
 
+def dilated_priors(silhouettes) -> tuple[np.ndarray, int]:
+    """``silhouettes`` (N of ``(H, W) bool``) each dilated by :data:`TRACKED_MARGIN` of their
+    median height, as ``(N, H, W) bool``, and that radius in pixels (empty ones left out of the
+    median; 1 when all are empty)."""
+    spans = [margin_radius(s, TRACKED_MARGIN) for s in silhouettes if s.any()]
+    radius = int(np.median(spans)) if spans else 1
+    return np.stack([dilated(s, radius) for s in silhouettes]), radius
+
+
 def certain_foreground(exclude: np.ndarray, radius: int) -> np.ndarray:
     """``(H, W) bool``: the pixels ``exclude (N, H, W)`` hides in all but fewer than
     :data:`mmocap.background.MIN_UNCOVERED` frames, eroded by ``radius`` (the prior's own dilation):
@@ -273,9 +282,7 @@ def background_frames(sequence, camera: int, settings) -> tuple[np.ndarray, np.n
     keypoints = sequence.keypoints
     certain = None
     if tracked is not None:
-        silhouettes = [tracked.silhouette(camera, int(n)) for n in numbers]
-        radius = int(np.median([margin_radius(s, TRACKED_MARGIN) for s in silhouettes]))
-        exclude = np.stack([dilated(s, radius) for s in silhouettes])
+        exclude, radius = dilated_priors([tracked.silhouette(camera, int(n)) for n in numbers])
         certain = certain_foreground(exclude, radius)
     elif keypoints is not None:
         exclude = np.stack([person_prior(keypoints.people[int(n) - int(sequence.frames[0])][camera], keypoints.names, shape)
@@ -357,11 +364,7 @@ def hull_exclusions(masks: list[np.ndarray], centres: np.ndarray, cameras) -> li
             gap = int(np.ceil(np.nan_to_num(np.linalg.norm(ends[1] - ends[0]), nan=1.0))) + 1
             kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * gap + 1, 2 * gap + 1))
             priors[c][n] = cv2.morphologyEx(points, cv2.MORPH_CLOSE, kernel).astype(bool)
-    exclusions = []
-    for prior in priors:
-        radius = int(np.median([margin_radius(p, TRACKED_MARGIN) for p in prior if p.any()] or [1]))
-        exclusions.append(np.stack([dilated(p, radius) for p in prior]))
-    return exclusions
+    return [dilated_priors(prior)[0] for prior in priors]
 
 
 def motion_masks(frames: np.ndarray) -> np.ndarray:

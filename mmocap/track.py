@@ -261,7 +261,7 @@ def run_track(
                              "from": "body.measurements" if config.body.measurements else "the sequence"}
         record["calibration_check_px"] = checked
         record["images"] = {cam.name: [cam.width, cam.height] for cam in sequence.rig}  # the working resolution
-        record["background_refinements"] = refine_passes(config, sequence)
+        record["background_refinements"] = passes
         run_folder.write_json(files.run_json, record)
     return summary
 

@@ -93,8 +93,7 @@ def _prior(prior: str, sequence, settings, camera: int, truth: dict, tracked):
         return frames, exclude, None
     if prior == "truth + certain":
         numbers = plate.sample_frames(sequence, camera, settings.background_frames, tracked.frames)[0]
-        radius = int(np.median([plate.margin_radius(truth[int(n)], plate.TRACKED_MARGIN) for n in numbers]))
-        exclude = np.stack([plate.dilated(truth[int(n)], radius) for n in numbers])
+        exclude, radius = plate.dilated_priors([truth[int(n)] for n in numbers])
         return frames, exclude, plate.certain_foreground(exclude, radius)
     return frames, exclude, certain
 
