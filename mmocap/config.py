@@ -81,6 +81,8 @@ class SequenceConfig(_Strict):
     calibration: Path | None = Field(None, description="recording: the calibration file, when its calibration/ folder "
                                      "holds more than one")
     keypoints: bool = Field(True, description="recording: use its 2-D keypoints (pose/<camera>_json/) when it has them")
+    take: str | None = Field(None, description="recording: the take of an anipose session whose videos-raw/ holds "
+                             "several (<take>-cam<X>.<ext>)")
     subject_mismatch: float = Field(0.0, ge=0, le=2, description="synthetic: a subject that is not the tracker's "
                                     "template (other lengths and girth, loose clothes, hair; 1 the typical amount, 0 "
                                     "off); the tracker is told only the height and tape-measured lengths")
@@ -102,6 +104,10 @@ class SequenceConfig(_Strict):
             check_path_name(camera, "cameras")
         if self.first_frame and self.last_frame and self.last_frame < self.first_frame:
             raise ValueError(f"last_frame ({self.last_frame}) is before first_frame ({self.first_frame})")
+        if self.take is not None:
+            if self.source != "recording":
+                raise ValueError(f"take: a key of recordings (anipose sessions), not of a {self.source} sequence")
+            check_path_name(self.take, "take")
         knobs = [key for key in ("subject_mismatch", "calibration_error_px") if getattr(self, key)]
         if knobs and self.source != "synthetic":
             raise ValueError(f"{knobs[0]}: a knob of the synthetic sequences, not of a {self.source} sequence")
@@ -115,14 +121,14 @@ class SequenceConfig(_Strict):
         if self.source == "synthetic":
             return self.name + ("_short" if self.short else "")
         if self.source == "recording":
-            return Path(self.root).resolve().name or "recording"
+            return (Path(self.root).resolve().name or "recording") + (f"_{self.take}" if self.take else "")
         return f"{self.subject}_{self.action}_{self.trial}"
 
 
 #: Sequence keys added after runs were published, with the value that means what runs did before
 #: them: left out of the poses' digest at that value, so that those runs resume.
 SEQUENCE_KEYS_SINCE = {"image_scale": 1.0, "calibration": None, "keypoints": True, "subject_mismatch": 0.0,
-                       "calibration_error_px": 0.0}
+                       "calibration_error_px": 0.0, "take": None}
 
 
 def sequence_relevant(sequence: dict[str, Any]) -> dict[str, Any]:

@@ -86,7 +86,7 @@ class RecordingSource:
         from mmocap.datasets import recording
 
         return recording.open_recording(spec.root, cameras=spec.cameras, image_scale=spec.image_scale,
-                                        calibration=spec.calibration, keypoints=spec.keypoints)
+                                        calibration=spec.calibration, keypoints=spec.keypoints, take=spec.take)
 
     def default_mask_cache(self, spec) -> Path:
         return user_cache_folder() / "mask-cache"

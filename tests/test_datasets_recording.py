@@ -107,7 +107,8 @@ def test_sync_offsets_skip_a_cameras_first_frames(tiny_recording, tmp_path):
 
 
 @pytest.mark.parametrize("damage, message", [
-    (lambda f: shutil.rmtree(f / "videos"), r"videos: no videos \(videos/<camera>.<ext>\)"),
+    (lambda f: shutil.rmtree(f / "videos"), r"r: no videos: expected videos/<camera>.<ext> \(Pose2Sim\)"),
+    (lambda f: [p.unlink() for p in (f / "videos").iterdir()], r"videos: no videos \(videos/<camera>.<ext>\)"),
     (lambda f: (f / "videos" / "BW1.avi").unlink(), r"calibration.toml: calibrated camera\(s\) bw1 have no video in videos/"),
     (lambda f: shutil.copy(f / "videos" / "C1.avi", f / "videos" / "C9.avi"), r"calibration.toml: no camera of the "
      r"calibration for C9.avi; it has C1, C2, C3, BW1"),

@@ -48,3 +48,22 @@ def test_the_recording_holds_what_a_tracker_needs_and_the_truth_aside(tiny_recor
     assert settings["keypoints"] and settings["noise_px"] == 2.0 and settings["frames"] == FRAMES
     assert (tiny_recording / "ground_truth" / "joints.trc").is_file()
     assert (tiny_recording / "ground_truth" / "silhouettes" / "C1.npz").is_file()
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("layout", ["anipose", "freemocap"])
+def test_every_layout_opens_to_the_same_cameras_frames_and_measurements(tiny_recording, tmp_path, layout):
+    from mmocap.datasets import humaneva
+    from mmocap.datasets.recording import open_recording
+    from mmocap.datasets.synthetic_recording import write_recording
+
+    sequence = humaneva.open_sequence(tiny_recording.parent, "S1", "Walking", 1)
+    folder = write_recording(sequence, tmp_path / layout, seed=3, layout=layout)
+    pose2sim, other = open_recording(tiny_recording), open_recording(folder)
+    assert len(other.rig) == len(CAMERAS) and other.rig.names == (tuple("ABCD") if layout == "anipose" else CAMERAS)
+    for first, second in zip(pose2sim.rig, other.rig):
+        np.testing.assert_allclose(second.K, first.K, atol=1e-9)
+        np.testing.assert_allclose(second.t, first.t, atol=1e-6)  # FreeMoCap's file is in millimetres
+    np.testing.assert_array_equal(other.frames, pose2sim.frames)
+    assert other.subject == pytest.approx(pose2sim.subject, abs=1e-6)  # the same keypoints, triangulated alike
+    assert next(other.iter_images(2, 2))[1][0].tobytes() == next(pose2sim.iter_images(2, 2))[1][0].tobytes()

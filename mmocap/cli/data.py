@@ -34,6 +34,9 @@ def synth(
         "ground truth kept aside for scoring (track it with --set sequence.source=recording).")] = False,
     keypoints: Annotated[bool, typer.Option(help="With --recording: simulated 2-D keypoints in pose/.")] = True,
     keypoint_noise: Annotated[float, typer.Option(min=0.0, help="With --recording: keypoint noise, pixels.")] = 2.0,
+    layout: Annotated[str, typer.Option(
+        help="With --recording: lay the videos and calibration out as pose2sim (videos/, calibration/), anipose "
+        "(videos-raw/NAME-camX.avi) or freemocap (synchronized_videos/, NAME_camera_calibration.toml).")] = "pose2sim",
     subject_mismatch: Annotated[float, typer.Option(
         min=0.0, max=2.0, help="Realism: a subject that is not the tracker's template (segment lengths and girth "
         "changed, loose clothes, hair; 1 is the typical amount); subject.yaml then holds only the height and "
@@ -50,6 +53,10 @@ def synth(
         raise MmocapError(f"unknown sequence(s) {', '.join(unknown)}; built-ins are {builtins}", source="NAME")
     if bvh is not None and not bvh.is_file():
         raise MmocapError("BVH file not found", source=bvh)
+    from mmocap.datasets.synthetic_recording import LAYOUTS
+
+    if layout not in LAYOUTS:
+        raise MmocapError(f"unknown layout {layout!r}; choose {', '.join(LAYOUTS)}", source="--layout")
     from mmocap.datasets import synthetic
     from mmocap.datasets.realism import Realism
 
@@ -63,7 +70,7 @@ def synth(
 
             subject, action = sequence.split("_")
             folder = write_recording(open_sequence(out, subject, action, 1), out / "recordings" / sequence,
-                                     keypoints=keypoints, noise_px=keypoint_noise, seed=seed)
+                                     keypoints=keypoints, noise_px=keypoint_noise, seed=seed, layout=layout)
             typer.echo(f"{sequence} as a recording: {folder}")
 
 

@@ -20,7 +20,8 @@ def track(
     evaluations: Annotated[Optional[int], typer.Option(help="Shortcut for --set tracker.evaluations=N.")] = None,
     out: Annotated[Optional[Path], typer.Option(help="Shortcut for --set output.folder=PATH.")] = None,
     recording: Annotated[Optional[Path], typer.Option(
-        help="Track this recording folder (videos/, calibration/, optional pose/ keypoints): shortcut for "
+        help="Track this recording folder (Pose2Sim's videos/ and calibration/, an anipose session or a FreeMoCap "
+        "recording; optional pose/ keypoints): shortcut for "
         "--set sequence.source=recording --set sequence.root=PATH.")] = None,
     overwrite: Annotated[bool, typer.Option(help="Start again even if the folder holds a finished or different run.")] = False,
     quiet: Annotated[bool, typer.Option("--quiet", "-q", help="No progress bar and no summary (for batch use).")] = False,

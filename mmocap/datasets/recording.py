@@ -12,6 +12,10 @@ A recording folder (Pose2Sim's trial layout; docs/recordings.md)::
     <folder>/static/pose/<camera>_json/     optional: keypoints of a static (T-pose) trial: the segment
                                             lengths of a recording without keypoints of its own
 
+The videos and the calibration may instead be where anipose (``videos-raw/<take>-cam<X>.<ext>``,
+``calibration/calibration.toml``) or FreeMoCap (``synchronized_videos/``,
+``<recording>_camera_calibration.toml``) put them: :mod:`mmocap.datasets.layouts`.
+
 Cameras are matched between videos, calibration and keypoint folders by name, ignoring case and
 anything but letters and digits (``cam_01`` is ``cam01``). Frames count from 1, none dropped.
 A video whose size is not its calibration's but has the same aspect ratio (within
@@ -21,7 +25,6 @@ resized, and is rescaled to it; the working resolution (``image_scale``) applies
 
 from __future__ import annotations
 
-import re
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -31,6 +34,7 @@ import numpy as np
 
 from mmocap.body import MARKER_NAMES
 from mmocap.camera import CameraRig
+from mmocap.datasets.layouts import by_camera, camera_key, find_layout
 from mmocap.datasets.video import VideoSequence, video_info
 from mmocap.errors import MmocapError
 
@@ -44,21 +48,6 @@ GROUND_TRUTH = Path("ground_truth") / "joints.trc"
 #: The subject's region in a camera (:meth:`Recording.subject_region`): its skeleton dilated by
 #: this share of its height.
 REGION_MARGIN = 0.2
-
-
-def camera_key(name: str) -> str:
-    """The name cameras are matched by: lower case, letters and digits only."""
-    return re.sub(r"[^0-9a-z]", "", name.lower())
-
-
-def _by_camera(paths: list[Path], strip: str = "") -> dict[str, Path]:
-    found: dict[str, Path] = {}
-    for path in paths:
-        key = camera_key(path.name[: -len(strip)] if strip and path.name.endswith(strip) else path.stem)
-        if key in found:
-            raise MmocapError(f"two files for camera {key}: {found[key].name} and {path.name}", source=path.parent)
-        found[key] = path
-    return found
 
 
 def read_trc(path: Path) -> tuple[np.ndarray, list[str], np.ndarray]:
@@ -101,23 +90,6 @@ def _read_toml(path: Path) -> dict:
         return tomllib.loads(path.read_text(encoding="utf-8"))
     except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
         raise MmocapError(f"cannot read: {error}", source=path) from None
-
-
-def _calibration_file(folder: Path, chosen: Path | None) -> Path:
-    if chosen is not None:
-        path = chosen if chosen.is_absolute() or chosen.exists() else folder / chosen
-        if not path.is_file():
-            raise MmocapError("calibration file not found", source=path)
-        return path
-    calibration = folder / "calibration"
-    files = sorted(p for p in calibration.glob("*") if p.is_file() and (p.suffix == ".toml" or p.name.endswith(".qca.txt")))
-    if not files:
-        raise MmocapError("no calibration (*.toml or *.qca.txt)", source=calibration)
-    tomls = [p for p in files if p.suffix == ".toml"]
-    if len(tomls) == 1 or len(files) == 1:
-        return tomls[0] if tomls else files[0]  # Pose2Sim writes its .toml beside the .qca.txt it came from
-    raise MmocapError(f"several calibrations ({', '.join(p.name for p in files)}); choose one with sequence.calibration",
-                      source=calibration)
 
 
 def _fit_video_to_calibration(camera, video: Path, size: tuple[int, int], calibration: Path):
@@ -268,8 +240,9 @@ def _measurements(settings: dict, source: Path) -> dict:
 
 
 def open_recording(folder: str | Path, *, cameras: list[str] | None = None, image_scale: float | None = None,
-                   calibration: Path | None = None, keypoints: bool = True) -> Recording:
-    """Open a recording folder (layout: the module docstring).
+                   calibration: Path | None = None, keypoints: bool = True, take: str | None = None) -> Recording:
+    """Open a recording folder (the module docstring; its videos and calibration may also be laid
+    out as anipose or FreeMoCap lay them out: :mod:`mmocap.datasets.layouts`).
 
     Parameters
     ----------
@@ -283,36 +256,36 @@ def open_recording(folder: str | Path, *, cameras: list[str] | None = None, imag
         The calibration file, when ``calibration/`` holds several.
     keypoints : bool
         Use the ``pose/`` keypoints when the folder has them.
+    take : str, optional
+        The take of an anipose session that holds several; the sequence's name is then
+        ``<folder>_<take>``.
 
     Raises
     ------
     MmocapError
-        One line naming the file at fault: no videos, a camera missing from the calibration or a
+        One line naming the file at fault: no videos, no or several calibrations, no or an unknown
+        take of a session with several, a camera missing from the calibration or a
         calibrated camera without video, videos of different lengths, an unreadable video,
         calibration, keypoint file, ``Config.toml``, ``sync.toml`` or ground truth.
     """
-    from mmocap.calib import read_cameras
-
     folder = Path(folder)
     if not folder.is_dir():
         raise MmocapError("recording folder not found", source=folder)
-    videos_dir = folder / "videos"
-    videos = _by_camera(sorted(p for p in videos_dir.glob("*") if p.is_file() and not p.name.startswith(".")))
-    if not videos:
-        raise MmocapError("no videos (videos/<camera>.<ext>)", source=videos_dir)
-    calibration_file = _calibration_file(folder, calibration)
-    calibrated = {camera_key(cam.name): cam for cam in read_cameras(calibration_file)}
+    layout = find_layout(folder, calibration=calibration, take=take)
+    videos, videos_dir, calibration_file = layout.videos, layout.videos_dir, layout.calibration
+    calibrated = layout.calibrated_cameras()
     if cameras is None:
         missing = sorted(set(calibrated) - set(videos))
         if missing:
-            raise MmocapError(f"calibrated camera(s) {', '.join(missing)} have no video in videos/; add them, or choose "
-                              "the cameras with sequence.cameras", source=calibration_file)
+            raise MmocapError(f"calibrated camera(s) {', '.join(missing)} have no video in {videos_dir.name}/; add them, "
+                              "or choose the cameras with sequence.cameras", source=calibration_file)
         chosen = sorted(videos, key=lambda key: list(calibrated).index(key) if key in calibrated else len(calibrated))
     else:
         chosen = [camera_key(name) for name in cameras]
         absent = [name for name, key in zip(cameras, chosen) if key not in videos]
         if absent:
-            raise MmocapError(f"no video for camera(s) {', '.join(absent)}; videos/ has {', '.join(videos)}", source=videos_dir)
+            raise MmocapError(f"no video for camera(s) {', '.join(absent)}; {videos_dir.name}/ has {', '.join(videos)}",
+                              source=videos_dir)
     uncalibrated = [videos[key].name for key in chosen if key not in calibrated]
     if uncalibrated:
         raise MmocapError(f"no camera of the calibration for {', '.join(uncalibrated)}; it has "
@@ -351,12 +324,12 @@ def open_recording(folder: str | Path, *, cameras: list[str] | None = None, imag
         joints[numbers[inside] - 1] = points[inside][:, [names.index(n) for n in MARKER_NAMES]]
     valid = np.all(np.isfinite(joints), axis=(1, 2))
     plates = folder / "background"
-    found = _by_camera(sorted(p for p in plates.glob("*") if p.is_file())) if plates.is_dir() else {}
+    found = by_camera(sorted(p for p in plates.glob("*") if p.is_file())) if plates.is_dir() else {}
     backgrounds = [found.get(key) for key in chosen]
     keypoint_folders = None
     pose = folder / "pose"
     if keypoints and pose.is_dir():
-        folders = _by_camera(sorted(p for p in pose.glob("*_json") if p.is_dir()), strip="_json")
+        folders = by_camera(sorted(p for p in pose.glob("*_json") if p.is_dir()), strip="_json")
         lacking = [calibrated[key].name for key in chosen if key not in folders]
         if lacking:
             raise MmocapError(f"no keypoints for camera(s) {', '.join(lacking)} (pose/<camera>_json/)", source=pose)
@@ -364,7 +337,8 @@ def open_recording(folder: str | Path, *, cameras: list[str] | None = None, imag
     if image_scale is None:
         image_scale = min(1.0, WORKING_SIDE / max(max(cam.width, cam.height) for cam in native))
     rig = CameraRig(tuple(native)).scaled(image_scale)
-    recording = Recording(folder.resolve().name, rig, frames, joints, valid, _measurements(settings, folder / "Config.toml"),
+    name = folder.resolve().name + (f"_{take}" if take else "")
+    recording = Recording(name, rig, frames, joints, valid, _measurements(settings, folder / "Config.toml"),
                           [videos[key] for key in chosen], offsets + 1, folder=folder, calibration_file=calibration_file,
                           backgrounds=backgrounds, video_sizes=[(w, h) for _, w, h in infos],
                           calibrated_sizes=[(cam.width, cam.height) for cam in native],
@@ -395,11 +369,11 @@ def _static_keypoints(folder: Path, chosen: list[str], calibrated: dict, recordi
     pose = folder / "static" / "pose"
     if not pose.is_dir():
         return None
-    folders = _by_camera(sorted(p for p in pose.glob("*_json") if p.is_dir()), strip="_json")
+    folders = by_camera(sorted(p for p in pose.glob("*_json") if p.is_dir()), strip="_json")
     lacking = [calibrated[key].name for key in chosen if key not in folders]
     if lacking:
         raise MmocapError(f"no static-trial keypoints for camera(s) {', '.join(lacking)}", source=pose)
-    videos = _by_camera(sorted(p for p in (folder / "static" / "videos").glob("*") if p.is_file()))
+    videos = by_camera(sorted(p for p in (folder / "static" / "videos").glob("*") if p.is_file()))
     sizes = [video_info(videos[key])[1:] if key in videos else size for key, size in zip(chosen, recording.video_sizes)]
     n_frames = max(len(frame_files(folders[key])[0]) for key in chosen)
     model = (recording.settings.get("pose") or {}).get("pose_model")

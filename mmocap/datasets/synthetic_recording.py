@@ -10,12 +10,15 @@ simulated OpenPose ``BODY_25B`` detections in ``pose/<camera>_json/``: the groun
 camera's lens, with Gaussian noise of ``noise_px`` pixels per coordinate, each keypoint missed
 with probability ``miss_rate`` (confidence 0) and each camera's detection swapped left for right
 with probability ``swap_rate`` per frame. Everything is seeded: the same arguments, the same
-files. ``recording.json``, written last, records the generator's settings; its presence means
-the folder is whole.
+files. ``layout`` lays the videos and the calibration out as Pose2Sim (the default), anipose (one
+take, named after the sequence, its cameras renamed A, B, C, ... as anipose's default ``cam_regex``
+wants them) or FreeMoCap do (:mod:`mmocap.datasets.layouts`). ``recording.json``, written last,
+records the generator's settings; its presence means the folder is whole.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import json
 import os
 import shutil
@@ -28,6 +31,9 @@ from mmocap.body import MARKER_NAMES
 from mmocap.errors import MmocapError
 
 MARKER = "recording.json"
+#: ``write_recording(layout=)``: the layouts it writes.
+LAYOUTS = ("pose2sim", "anipose", "freemocap")
+
 #: Simulated detections: confidence of a detected keypoint, drawn uniformly from this range.
 CONFIDENCE = (0.6, 0.95)
 _JOINT_KEYPOINT = {"thorax": "Neck", "head": "Head", "lshoulder": "LShoulder", "lelbow": "LElbow", "lwrist": "LWrist",
@@ -86,7 +92,7 @@ def simulated_keypoints(joints: np.ndarray, cameras, *, noise_px: float, miss_ra
 
 
 def write_recording(sequence, folder: str | Path, *, keypoints: bool = True, noise_px: float = 2.0,
-                    miss_rate: float = 0.05, swap_rate: float = 0.01, seed: int = 0) -> Path:
+                    miss_rate: float = 0.05, swap_rate: float = 0.01, seed: int = 0, layout: str = "pose2sim") -> Path:
     """Write a synthetic HumanEva-layout ``sequence`` as a recording folder (the module docstring).
 
     Parameters
@@ -99,6 +105,7 @@ def write_recording(sequence, folder: str | Path, *, keypoints: bool = True, noi
     noise_px, miss_rate, swap_rate : float
         The simulated detector: noise (pixels, per coordinate), misses and left/right swaps.
     seed : int
+    layout : {"pose2sim", "anipose", "freemocap"}
 
     Returns
     -------
@@ -110,18 +117,31 @@ def write_recording(sequence, folder: str | Path, *, keypoints: bool = True, noi
 
     if not (noise_px >= 0 and 0 <= miss_rate < 1 and 0 <= swap_rate < 1):
         raise MmocapError(f"needs noise >= 0 and rates in [0, 1), got {noise_px}, {miss_rate}, {swap_rate}", source="keypoints")
+    if layout not in LAYOUTS:
+        raise MmocapError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}", source="layout")
     folder = Path(folder)
     (folder / MARKER).unlink(missing_ok=True)  # not whole until it is written again
-    for part in ("videos", "calibration", "pose", "ground_truth"):
+    for part in ("videos", "videos-raw", "synchronized_videos", "calibration", "pose", "ground_truth"):
         shutil.rmtree(folder / part, ignore_errors=True)
+    for stale in folder.glob("*_camera_calibration.toml"):
+        stale.unlink()
     cameras = sequence.cameras
+    if layout == "anipose":
+        cameras = [dataclasses.replace(cam, name=chr(ord("A") + c)) for c, cam in enumerate(cameras)]
     for cam, video in zip(cameras, sequence.videos):
-        _link_or_copy(video, folder / "videos" / f"{cam.name}{video.suffix}")
+        if layout == "anipose":
+            target = folder / "videos-raw" / f"{sequence.name}-cam{cam.name}{video.suffix}"
+        else:
+            target = folder / ("synchronized_videos" if layout == "freemocap" else "videos") / f"{cam.name}{video.suffix}"
+        _link_or_copy(video, target)
     for cam, silhouettes in zip(cameras, sequence.silhouettes):
         if silhouettes.is_file():
             _link_or_copy(silhouettes, folder / "ground_truth" / "silhouettes" / f"{cam.name}.npz")
-    (folder / "calibration").mkdir(parents=True, exist_ok=True)
-    write_anipose_toml(cameras, folder / "calibration" / "calibration.toml")
+    if layout == "freemocap":
+        write_anipose_toml(cameras, folder / f"{folder.name}_camera_calibration.toml", units="mm")  # FreeMoCap's units
+    else:
+        (folder / "calibration").mkdir(parents=True, exist_ok=True)
+        write_anipose_toml(cameras, folder / "calibration" / "calibration.toml")
     joints = video_joints(sequence)
     frames = np.arange(1, len(joints) + 1)
     (folder / "ground_truth").mkdir(parents=True, exist_ok=True)
@@ -140,6 +160,6 @@ def write_recording(sequence, folder: str | Path, *, keypoints: bool = True, noi
                 people = [{"person_id": [-1], "pose_keypoints_2d": [round(float(v), 3) for v in detections[f, c].ravel()]}]
                 atomic.write_text(target / f"{cam.name}.{f:04d}.json", json.dumps({"version": 1.3, "people": people}))
     settings = {"sequence": sequence.name, "frames": int(len(frames)), "keypoints": bool(keypoints),
-                "noise_px": noise_px, "miss_rate": miss_rate, "swap_rate": swap_rate, "seed": seed}
+                "noise_px": noise_px, "miss_rate": miss_rate, "swap_rate": swap_rate, "seed": seed, "layout": layout}
     atomic.write_text(folder / MARKER, json.dumps(settings, indent=1) + "\n")
     return folder
