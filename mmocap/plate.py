@@ -24,7 +24,9 @@ their surroundings. The prior:
   but a third see as foreground, as each camera sees them, dilated by :data:`TRACKED_MARGIN` of
   their height). A frame whose hull is
   empty takes the place of the nearest frame that has one; a recording where the person never
-  moves at all leaves no cue, and is then fitted as if the person were background;
+  moves at all leaves no cue, and is then fitted as if the person were background. The places of
+  the last round also bound the subject (:func:`subject_floor_region`): foreground outside a
+  wider standing cylinder there is not the subject's;
 - a first pass's tracked body (:class:`TrackedBody`, ``background.refine_passes``): the body's
   silhouette in each sampled frame, dilated by :data:`TRACKED_MARGIN` of its height, as
   tight as the person. Its pixels that no sampled frame uncovers (:func:`certain_foreground`,
@@ -60,6 +62,9 @@ LIMB_WIDTH, MARGIN = 0.09, 0.10
 HULL_PASSES = 2
 #: The keypoint-free prior's standing cylinder: radius and height (metres).
 CYLINDER_RADIUS, CYLINDER_HEIGHT = 0.55, 2.2
+#: The subject's region without keypoints (:func:`subject_floor_region`): a standing cylinder this
+#: wide and high (metres) at the subject's place: an arm stretched sideways, and the place's error.
+SUBJECT_RADIUS, SUBJECT_HEIGHT = 1.2, 2.4
 #: Grid step (metres) of the keypoint-free prior's visual hull: coarse, it only places the person.
 LOCATION_STEP = 0.1
 #: The tracked-body prior: a first pass's silhouette dilated by this fraction of its height in the
@@ -104,12 +109,13 @@ def person_prior(people: np.ndarray, names: tuple[str, ...], shape: tuple[int, i
     return cv2.dilate(prior, kernel).astype(bool)
 
 
-def cylinder_prior(centre: np.ndarray, camera, shape: tuple[int, int]) -> np.ndarray:
+def cylinder_prior(centre: np.ndarray, camera, shape: tuple[int, int], radius: float = CYLINDER_RADIUS,
+                   height: float = CYLINDER_HEIGHT) -> np.ndarray:
     """``(H, W) bool``: a standing cylinder at ``centre (2,)`` on the floor (metres), as ``camera`` sees
     it through its lens (the convex hull of points on its surface)."""
     angles = np.linspace(0.0, 2 * np.pi, 24, endpoint=False)
-    heights = np.linspace(0.0, CYLINDER_HEIGHT, 8)
-    ring = np.stack([centre[0] + CYLINDER_RADIUS * np.cos(angles), centre[1] + CYLINDER_RADIUS * np.sin(angles)], axis=1)
+    heights = np.linspace(0.0, height, 8)
+    ring = np.stack([centre[0] + radius * np.cos(angles), centre[1] + radius * np.sin(angles)], axis=1)
     points = np.concatenate([np.column_stack([ring, np.full(len(ring), z)]) for z in heights])
     uv = camera.project(points)
     uv = uv[np.all(np.isfinite(uv), axis=1)]
@@ -302,14 +308,33 @@ def _cylinder_exclusion(sequence, camera: int, numbers: np.ndarray, settings) ->
         known = sequence.__dict__.setdefault("_plate_priors", {})
         if key not in known:
             known[key] = _all_cylinder_exclusions(sequence, settings)
-    return known[key][camera]
+        sequence.__dict__["_subject_floor"] = known[key][1]
+    return known[key][0][camera]
 
 
-def _all_cylinder_exclusions(sequence, settings) -> list[np.ndarray]:
+def subject_floor_region(sequence, camera: int, frame_number: int) -> np.ndarray | None:
+    """Without keypoints, where the subject may be in a camera's raw image at a frame, ``(H, W)
+    bool``: a standing cylinder of :data:`SUBJECT_RADIUS` at the subject's place on the floor, as the
+    keypoint-free prior placed it in the sampled frames (linearly between them). Foreground outside
+    it (a bystander, a light) is not the subject. None before the prior is computed, or when it
+    placed nobody."""
+    track = sequence.__dict__.get("_subject_floor")
+    if track is None:
+        return None
+    numbers, centres = track
+    centre = np.array([np.interp(frame_number, numbers, centres[:, axis]) for axis in (0, 1)])
+    cam = sequence.rig[camera]
+    return cylinder_prior(centre, cam, (cam.height, cam.width), SUBJECT_RADIUS, SUBJECT_HEIGHT)
+
+
+def _all_cylinder_exclusions(sequence, settings) -> tuple[list[np.ndarray], tuple[np.ndarray, np.ndarray] | None]:
+    """Every camera's keypoint-free prior, and the subject's place on the floor ``(numbers (N,),
+    centres (N, 2))`` in the sampled frames (None when no frame placed the subject)."""
     from mmocap.background import HorprasertModel
 
     cameras = list(sequence.rig)
-    samples = [sample_frames(sequence, c, settings.background_frames)[1] for c in range(len(cameras))]
+    picked = [sample_frames(sequence, c, settings.background_frames) for c in range(len(cameras))]
+    numbers, samples = picked[0][0], [images for _, images in picked]
     excludes = [np.zeros(frames.shape[:3], dtype=bool) for frames in samples]
     masks = [motion_masks(frames) for frames in samples]
     for _ in range(HULL_PASSES):
@@ -322,11 +347,11 @@ def _all_cylinder_exclusions(sequence, settings) -> list[np.ndarray]:
         for frames, exclude in zip(samples, excludes):
             model = HorprasertModel.fit(frames, settings.detection_rate, exclude=exclude)
             masks.append(np.stack([_opened(model.classify(frame)) for frame in frames]))
-    if settings.hull_prior and centres is not None:
+    if centres is not None:
         centres = person_locations(np.array(masks).transpose(1, 0, 2, 3), cameras)  # placed by the last round's masks
-        if centres is not None:
-            excludes = hull_exclusions(masks, centres, cameras)
-    return excludes
+    if settings.hull_prior and centres is not None:
+        excludes = hull_exclusions(masks, centres, cameras)
+    return excludes, None if centres is None else (numbers, centres)
 
 
 #: Grid step (metres) of :func:`hull_exclusions`, and the share of the cameras a hull point may miss.

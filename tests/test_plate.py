@@ -131,6 +131,26 @@ def test_a_recordings_plate_free_prior_covers_the_subject(tiny_recording, keypoi
     assert exclude.mean() < 0.6  # and most of the background is not
 
 
+@pytest.mark.slow
+def test_without_keypoints_the_subjects_region_follows_the_subject_and_leaves_far_foreground_out(tiny_recording):
+    from mmocap.datasets.synthetic import read_true_masks
+
+    recording = open_recording(tiny_recording, keypoints=False)
+    assert recording.subject_region(0, 3) is None  # nobody placed before the background is estimated
+    plate.background_frames(recording, 0, BackgroundConfig(background_frames=6))
+    video_frames, truth = read_true_masks(tiny_recording / "ground_truth" / "silhouettes" / f"{CAMERAS[0]}.npz")
+    for frame in (1, 6, 12):  # sampled frames and a frame between two of them
+        region = recording.subject_region(0, frame)
+        silhouette = truth[list(video_frames).index(frame)]
+        assert region[silhouette].all() and region.mean() < 0.8
+    numbers, centres = recording.__dict__["_subject_floor"]
+    subject_place = np.median(recording.joints[:, :, :2], axis=(0, 1))
+    assert np.linalg.norm(centres - subject_place, axis=1).max() < 0.5  # the region is where the subject walks
+    cam = recording.rig[1]  # C2 sees the place of a bystander 2.5 m beside the subject, as high as a hip
+    u, v = np.round(cam.project(np.append(centres[0] + [-2.5, 0.0], 1.0)[None])[0]).astype(int)
+    assert 0 <= u < cam.width and 0 <= v < cam.height and not recording.subject_region(1, int(numbers[0]))[v, u]
+
+
 def _true_tracked_body(recording, frames):
     """A :class:`plate.TrackedBody` whose poses are fitted to the recording's ground-truth joints."""
     from mmocap.body import load_body

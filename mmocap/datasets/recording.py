@@ -195,13 +195,16 @@ class Recording(VideoSequence):
         """The subject's skeleton in the camera (:func:`mmocap.plate.person_prior` of the subject's
         detection), dilated by :data:`REGION_MARGIN` of its height: hands, feet and hair reach past
         the keypoints, bystanders and shadows' far ends lie outside; None without a detection there.
-        Without keypoints, a first pass's tracked body dilated as much, where it has one."""
-        from mmocap.plate import person_prior
+        Without keypoints, a first pass's tracked body dilated as much, where it has one, else a
+        standing cylinder at the subject's place on the floor (:func:`mmocap.plate.subject_floor_region`)."""
+        from mmocap.plate import person_prior, subject_floor_region
 
         triangulated = self.triangulated()
-        if triangulated is None and self.tracked_body is not None:
-            return self.tracked_body.region(camera, frame_number, REGION_MARGIN)
-        if triangulated is None or not self.frames[0] <= frame_number <= self.frames[-1]:
+        if triangulated is None:
+            if self.tracked_body is not None:
+                return self.tracked_body.region(camera, frame_number, REGION_MARGIN)
+            return subject_floor_region(self, camera, frame_number)
+        if not self.frames[0] <= frame_number <= self.frames[-1]:
             return None
         observed = triangulated[1][int(frame_number) - int(self.frames[0]), camera]
         if np.isfinite(observed[:, 0]).sum() < 3:
