@@ -105,6 +105,7 @@ SHIPPED_SWEEPS = {
     "sweep_cmaes_variants.yaml": 90,
     "sweep_cmaes_lean.yaml": 72,
     "sweep_recordings.yaml": 24,
+    "sweep_recordings_seed1.yaml": 12,
     "sweep_floor.yaml": 144,
     "sweep_floor_knobs.yaml": 126,
 }

@@ -1,0 +1,25 @@
+# The six synthetic sequences generated with another seed (scene, motion variations, noise and
+# simulated keypoints: sequences no setting was tuned on), written as recordings, tracked with and
+# without the simulated keypoints as configs/sweep_recordings.yaml tracks seed 0's
+# (docs/recordings.md).
+#   mmocap synth --seed 1 --root data/sequences-seed1 --recording && mmocap sweep configs/sweep_recordings_seed1.yaml
+base_config: default.yaml
+base:
+  body:
+    vertices: 27393          # the study's body (the default is 13,695 since)
+  sequence:
+    source: recording
+arms:
+  keypoints: {sequence.keypoints: true}
+  silhouettes: {sequence.keypoints: false}
+grid:
+  tracker.seed: [0]
+  arm: [keypoints, silhouettes]
+  sequence.root:
+    - data/sequences-seed1/recordings/S1_Walking
+    - data/sequences-seed1/recordings/S2_Walking
+    - data/sequences-seed1/recordings/S3_Walking
+    - data/sequences-seed1/recordings/S1_Gestures
+    - data/sequences-seed1/recordings/S2_Gestures
+    - data/sequences-seed1/recordings/S3_Gestures
+output: results/sweeps/recordings-seed1
