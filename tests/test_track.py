@@ -520,5 +520,22 @@ def test_without_ground_truth_the_summary_says_so_instead_of_an_error_figure(tin
     assert result.exit_code == 0, result.output
     assert "no ground truth, so no error figure" in result.output and "nan" not in result.output
     assert "silhouette IoU" in result.output and "0 frame(s) lost" in result.output
+    assert "most frames are lost" not in result.output
     errors = pd.read_csv(tmp_path / "run" / "errors.csv")
     assert errors["error_mm"].isna().all() and len(errors) == 3
+
+
+@pytest.mark.slow
+def test_a_run_that_loses_most_frames_says_where_to_look(tiny_recording, tmp_path):
+    from typer.testing import CliRunner
+
+    from mmocap.cli import app
+
+    # The rest pose at the world origin, metres from the subject, and too few evaluations to get there.
+    result = CliRunner().invoke(app, ["track", "--recording", str(tiny_recording), "--out", str(tmp_path / "run"), "--set",
+                                      "sequence.last_frame=3", "--set", "body.vertices=1000", "--evaluations", "8",
+                                      "--set", "tracker.population=8", "--set", "background.background_frames=8",
+                                      "--set", "tracker.init=rest", "--set", "tracker.keypoint_weight=0"])
+    assert result.exit_code == 0, result.output
+    assert "3 frame(s) lost" in result.output and "most frames are lost" in result.output
+    assert "mmocap masks" in result.output
