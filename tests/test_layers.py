@@ -16,7 +16,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("errors", "machine", "surface_sampling", "runs_columns", "kernels.bits", "search.base", "datasets", "config_input",
      "sweep_pool"),
     ("atomic", "locks", "skeleton", "camera", "calib_checks", "kernels", "kernels.cuda_kernels"),
-    ("qualisys", "calib", "body", "plan", "kernels.base", "hull", "search.stage", "fetch"),
+    ("qualisys", "calib", "body", "plan", "kernels.base", "hull", "search.stage", "fetch", "datasets.layouts"),
     ("kernels.reference", "kernels.naive", "kernels.clusters", "kernels.simd", "kernels.opencv_triangles", "kernels.cuda",
      "keypoints", "background", "datasets.mocap", "datasets.video", "datasets.motion", "datasets.raster", "datasets.realism",
      "keypoint_fitness", "quality", "body_image", "search.cmaes", "search.sep_cmaes", "search.flat", "search.hierarchy"),
