@@ -207,6 +207,13 @@ def _as_frames(frames: np.ndarray, source: str) -> np.ndarray:
     return np.ascontiguousarray(frames)
 
 
+#: A pixel uncovered in fewer background frames than this is filled from its surroundings.
+MIN_UNCOVERED = 3
+#: The noise of a pixel never uncovered, in multiples of the median noise of the others: its
+#: filled-in background is a guess, so only what differs from it clearly is foreground.
+HIDDEN_NOISE = 4.0
+
+
 class HorprasertModel:
     """A fitted per-pixel background model of one camera; build it with :meth:`fit` or :meth:`load`.
 
@@ -262,7 +269,8 @@ class HorprasertModel:
 
     @classmethod
     def fit(cls, frames: np.ndarray, detection_rate: float = 0.999, *, thresholds: Mapping[str, float] | None = None,
-            dark_level: float = 20.0, min_std: float = 1.0, exclude: np.ndarray | None = None) -> HorprasertModel:
+            dark_level: float = 20.0, min_std: float = 1.0, exclude: np.ndarray | None = None,
+            hidden_noise: float = HIDDEN_NOISE) -> HorprasertModel:
         """Fit the model to background frames.
 
         Parameters
@@ -284,6 +292,9 @@ class HorprasertModel:
         exclude : (N, H, W) bool, optional
             Pixels of the frames that are not background (a person who never leaves the scene):
             left out of every statistic (:func:`fit_masked`).
+        hidden_noise : float
+            With ``exclude``: the noise of the pixels never uncovered, in multiples of the others'
+            (:func:`fit_masked`).
 
         Returns
         -------
@@ -291,7 +302,7 @@ class HorprasertModel:
         """
         if exclude is not None:
             return fit_masked(cls, frames, exclude, detection_rate, thresholds=thresholds, dark_level=dark_level,
-                              min_std=min_std)
+                              min_std=min_std, hidden_noise=hidden_noise)
         frames = _as_frames(frames, "frames")
         n = frames.shape[0]
         if n < 2:
@@ -465,17 +476,13 @@ class HorprasertModel:
             raise MmocapError(f"corrupt background model: {exc}", source=path) from None
 
 
-#: A pixel uncovered in fewer background frames than this is filled from its surroundings.
-MIN_UNCOVERED = 3
-#: The noise of a pixel never uncovered, in multiples of the median noise of the others: its
-#: filled-in background is a guess, so only what differs from it clearly is foreground.
-HIDDEN_NOISE = 4.0
 #: Every SAMPLE_STEP-th row and column gives the quantiles of a masked fit.
 SAMPLE_STEP = 2
 
 
 def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: float, *,
-               thresholds: Mapping[str, float] | None, dark_level: float, min_std: float) -> HorprasertModel:
+               thresholds: Mapping[str, float] | None, dark_level: float, min_std: float,
+               hidden_noise: float = HIDDEN_NOISE) -> HorprasertModel:
     """:meth:`HorprasertModel.fit` on frames of which ``exclude`` pixels are not background.
 
     Each statistic (mean, standard deviation, the normalisers ``a``, ``b``, ``c`` and the
@@ -483,7 +490,7 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
     in fewer than :data:`MIN_UNCOVERED` frames (where the person always was) get their mean from
     their surroundings (OpenCV's Telea inpainting) and their noise (``s``, ``a``, ``b``, ``c``) from
     the median of the uncovered pixels' (the noise model is fitted away from the person), ``s`` and
-    ``a`` times :data:`HIDDEN_NOISE`: the filled-in mean is a guess.
+    ``a`` times ``hidden_noise`` (:data:`HIDDEN_NOISE` by default): the filled-in mean is a guess.
 
     Parameters
     ----------
@@ -512,7 +519,7 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
         filled = cv2.inpaint(np.clip(np.round(mean), 0, 255).astype(np.uint8).reshape(h, w, channels), hidden, 5,
                              cv2.INPAINT_TELEA)
         mean[~known] = filled.reshape(h, w, channels)[~known]
-        var[~known] = HIDDEN_NOISE**2 * np.median(var[known], axis=0)
+        var[~known] = hidden_noise**2 * np.median(var[known], axis=0)
     std = np.maximum(np.sqrt(var), min_std)
     bright = mean.mean(axis=2) >= dark_level
     ones = np.ones((h, w), np.float32)
@@ -525,7 +532,7 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
         model._distortions(frames[k], alpha, cd2, d2)
         sums += keep[k] * np.stack([(alpha - 1.0) ** 2, cd2, d2])
     rms = np.sqrt(sums / np.maximum(count, 1))
-    for stat, factor in zip(rms, (HIDDEN_NOISE, 1.0, 1.0)):
+    for stat, factor in zip(rms, (hidden_noise, 1.0, 1.0)):
         stat[~known] = factor * np.median(stat[known])  # alpha's spread in brightness ratios; CD, D in units of s
     use_alpha = model._use_alpha
     a = _floored(rms[0], use_alpha, MIN_ALPHA_NORMALISER)

@@ -168,6 +168,10 @@ class BackgroundConfig(_Strict):
     hull_prior: bool = Field(
         False, description="plate-free backgrounds without keypoints: narrow the standing cylinder to the visual hull "
         "of its masks, as each camera sees it (docs/recordings.md)")
+    hidden_noise: float = Field(
+        4.0, ge=1.0, le=20.0, description="plate-free backgrounds: the noise of the pixels no sampled frame uncovers "
+        "(their background filled in from around them), in multiples of the others'; lower finds more of a person "
+        "who stays in place and more false foreground where the fill is wrong (docs/recordings.md)")
 
     @field_validator("per_camera")
     @classmethod
@@ -308,6 +312,8 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     for key in ("refine_passes", "hull_prior"):  # keys that came after the published runs, at their defaults
         if key in background and not background[key]:
             background.pop(key)
+    if background.get("hidden_noise") == BackgroundConfig.model_fields["hidden_noise"].default:
+        background.pop("hidden_noise")
     return dict(data, tracker=tracker, background=background,
                 sequence=sequence_relevant(dict(data.get("sequence") or {})))
 

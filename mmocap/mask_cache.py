@@ -40,6 +40,7 @@ import cv2
 import numpy as np
 
 from mmocap import atomic
+from mmocap.background import HIDDEN_NOISE
 from mmocap.errors import MmocapError
 
 #: Video frames per chunk file: small enough that a short run fills little more than it needs,
@@ -91,6 +92,8 @@ def camera_key(sequence, camera: int, settings, undistort: bool = True) -> str:
     }
     if getattr(settings, "hull_prior", False):  # only when on: the caches made before the key stay valid
         record["settings"]["hull_prior"] = True
+    if getattr(settings, "hidden_noise", HIDDEN_NOISE) != HIDDEN_NOISE:  # likewise, only away from its default
+        record["settings"]["hidden_noise"] = float(settings.hidden_noise)
     tracked = getattr(sequence, "tracked_body", None)
     if tracked is not None:  # the plate-free background's prior: a first pass's bodies
         record["tracked_body"] = tracked.digest

@@ -302,7 +302,7 @@ def _cylinder_exclusion(sequence, camera: int, numbers: np.ndarray, settings) ->
     """The keypoint-free prior of one camera's sampled frames (the module docstring): every camera's
     frames are needed, since the person is placed by the visual hull of all of them; computed once
     per sequence and settings (the cameras' extractors are fitted on threads at once)."""
-    key = ("cylinder prior", settings.background_frames, settings.detection_rate, settings.hull_prior)
+    key = ("cylinder prior", settings.background_frames, settings.detection_rate, settings.hull_prior, settings.hidden_noise)
     lock = sequence.__dict__.setdefault("_plate_lock", threading.Lock())
     with lock:
         known = sequence.__dict__.setdefault("_plate_priors", {})
@@ -345,7 +345,7 @@ def _all_cylinder_exclusions(sequence, settings) -> tuple[list[np.ndarray], tupl
                     for cam, frames in zip(cameras, samples)]
         masks = []
         for frames, exclude in zip(samples, excludes):
-            model = HorprasertModel.fit(frames, settings.detection_rate, exclude=exclude)
+            model = HorprasertModel.fit(frames, settings.detection_rate, exclude=exclude, hidden_noise=settings.hidden_noise)
             masks.append(np.stack([_opened(model.classify(frame)) for frame in frames]))
     if centres is not None:
         centres = person_locations(np.array(masks).transpose(1, 0, 2, 3), cameras)  # placed by the last round's masks

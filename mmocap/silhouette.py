@@ -240,7 +240,8 @@ def camera_extractor(sequence, camera: int, settings, *, undistort: bool = True)
         from mmocap.plate import background_frames
 
         frames, exclude, certain = background_frames(sequence, camera, settings)
-        model = HorprasertModel.fit(frames, settings.detection_rate, thresholds=overrides, exclude=exclude)
+        model = HorprasertModel.fit(frames, settings.detection_rate, thresholds=overrides, exclude=exclude,
+                                    hidden_noise=settings.hidden_noise)
         return MaskExtractor(model, erode=settings.erode, grey_shadows=settings.grey_shadows,
                              undistort=cam if undistort else None, certain=certain)
     except MmocapError as error:

@@ -43,6 +43,18 @@ def test_a_person_who_never_leaves_is_background_to_a_plain_fit_but_not_to_a_mas
     assert found[~exclude[0]].mean() < 0.01  # and the noise model, fitted away from the person, still holds
 
 
+def test_a_lower_hidden_noise_finds_more_of_a_person_dressed_like_the_wall_around():
+    frames, person = _scene()
+    wall = np.median(frames[0][~person], axis=0)
+    frames[:, person] = np.clip(wall + 12.0, 0, 255).astype(np.uint8)  # clothes a shade off the filled-in wall
+    exclude = np.zeros(frames.shape[:3], bool)
+    exclude[:, 12:53, 27:48] = True
+    found = {noise: HorprasertModel.fit(frames, 0.999, exclude=exclude, hidden_noise=noise).classify(frames[0])
+             for noise in (1.5, 4.0)}
+    assert found[1.5][person].mean() > found[4.0][person].mean() + 0.15
+    assert found[1.5][~exclude[0]].mean() < 0.01  # the pixels that were uncovered keep their own noise model
+
+
 def test_a_masked_fit_with_nothing_excluded_sees_the_same_foreground_as_a_plain_fit():
     frames, _ = _scene(seed=1)
     probe = frames[3].copy()
