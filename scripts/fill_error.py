@@ -1,0 +1,71 @@
+"""How wrong a plate-free background's filled-in pixels are likely to be, per camera.
+
+Usage::
+
+    python scripts/fill_error.py RECORDING_FOLDER [RECORDING_FOLDER ...] [--ring 8]
+
+A person who never leaves hides some pixels in every sampled frame; the plate-free background
+fills them from their surroundings (:func:`mmocap.background.fit_masked`) and gives them the noise
+of the others times ``background.hidden_noise``. This measures how good such a fill is where it
+can be checked: the known pixels within ``--ring`` pixels of the hidden region are hidden too,
+filled the same way (OpenCV's Telea inpainting of the per-pixel means), and compared with their
+own means. Prints, per camera of each recording (opened without keypoints, the default
+``background`` settings), the hidden share of the image, the known pixels' median noise (grey
+levels), the fill's median error on the ring and the factor ``sqrt(1 + error² / noise²)``: the
+multiple of the noise that the fill's own error amounts to.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import cv2
+import numpy as np
+
+from mmocap import plate
+from mmocap.background import MIN_UNCOVERED
+from mmocap.config import TrackConfig
+from mmocap.datasets.recording import open_recording
+
+
+def camera_fill_error(frames: np.ndarray, exclude: np.ndarray, ring: int) -> tuple[float, float, float]:
+    """``(hidden share, noise, fill error)`` of one camera's sampled ``frames (N, H, W[, 3]) uint8``
+    and their person prior ``exclude (N, H, W) bool`` (grey levels; the medians over pixels)."""
+    values = (frames if frames.ndim == 4 else frames[..., None]).astype(np.float64)
+    n, h, w, channels = values.shape
+    keep = ~exclude
+    count = keep.sum(axis=0)
+    known = count >= MIN_UNCOVERED
+    weights = keep[..., None].astype(np.float64)
+    mean = (weights * values).sum(axis=0) / np.maximum(count, 1)[..., None]
+    var = (weights * (values - mean) ** 2).sum(axis=0) / np.maximum(count - 1, 1)[..., None]
+    hidden = (~known).astype(np.uint8)
+    grown = plate.dilated(hidden, ring).astype(np.uint8)
+    checked = (grown > 0) & known
+    if not checked.any():
+        return float(hidden.mean()), float(np.sqrt(np.median(var[known].mean(axis=1)))), 0.0
+    rounded = np.clip(np.round(mean), 0, 255).astype(np.uint8).reshape(h, w, channels)
+    filled = cv2.inpaint(rounded, grown, 5, cv2.INPAINT_TELEA).reshape(h, w, channels).astype(np.float64)
+    error = np.sqrt(np.median(((filled - mean)[checked] ** 2).mean(axis=1)))
+    return float(hidden.mean()), float(np.sqrt(np.median(var[known].mean(axis=1)))), float(error)
+
+
+def main(argv: list[str] | None = None) -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("recordings", nargs="+")
+    parser.add_argument("--ring", type=int, default=8, help="ring width in pixels of the working image")
+    args = parser.parse_args(argv)
+    settings = TrackConfig().background
+    print("| recording | camera | hidden share | noise | fill error | factor |")
+    print("| --- | --- | ---: | ---: | ---: | ---: |")
+    for folder in args.recordings:
+        recording = open_recording(folder, keypoints=False)
+        for c, cam in enumerate(recording.rig):
+            frames, exclude, _ = plate.background_frames(recording, c, settings)
+            share, noise, error = camera_fill_error(frames, exclude, args.ring)
+            factor = np.sqrt(1.0 + (error / max(noise, 1e-9)) ** 2)
+            print(f"| {recording.name} | {cam.name} | {share:.3f} | {noise:.2f} | {error:.2f} | {factor:.2f} |")
+
+
+if __name__ == "__main__":
+    main()
