@@ -212,6 +212,11 @@ MIN_UNCOVERED = 3
 #: The noise of a pixel never uncovered, in multiples of the median noise of the others: its
 #: filled-in background is a guess, so only what differs from it clearly is foreground.
 HIDDEN_NOISE = 4.0
+#: ``hidden_noise="measured"``: the ring of known pixels around the hidden region on which the
+#: fill is checked (pixels), and the multiple of the fill's error there (with the noise, in units
+#: of the noise) that the hidden pixels get: the inside of the region is further from known
+#: pixels than the ring, and its fill errs more.
+FILL_CHECK_RING, MEASURED_FILL_SCALE = 8, 1.5
 
 
 class HorprasertModel:
@@ -270,7 +275,7 @@ class HorprasertModel:
     @classmethod
     def fit(cls, frames: np.ndarray, detection_rate: float = 0.999, *, thresholds: Mapping[str, float] | None = None,
             dark_level: float = 20.0, min_std: float = 1.0, exclude: np.ndarray | None = None,
-            hidden_noise: float = HIDDEN_NOISE) -> HorprasertModel:
+            hidden_noise: float | str = HIDDEN_NOISE) -> HorprasertModel:
         """Fit the model to background frames.
 
         Parameters
@@ -292,9 +297,9 @@ class HorprasertModel:
         exclude : (N, H, W) bool, optional
             Pixels of the frames that are not background (a person who never leaves the scene):
             left out of every statistic (:func:`fit_masked`).
-        hidden_noise : float
-            With ``exclude``: the noise of the pixels never uncovered, in multiples of the others'
-            (:func:`fit_masked`).
+        hidden_noise : float or "measured"
+            With ``exclude``: the noise of the pixels never uncovered, in multiples of the others',
+            or that multiple measured from the fill's error (:func:`fit_masked`).
 
         Returns
         -------
@@ -480,9 +485,40 @@ class HorprasertModel:
 SAMPLE_STEP = 2
 
 
+def fill_error(mean: np.ndarray, var: np.ndarray, known: np.ndarray, ring: int = FILL_CHECK_RING) -> tuple[float, float]:
+    """How wrong the fill of the pixels never uncovered is likely to be, measured where it can be:
+    the known pixels within ``ring`` pixels of the others are filled as they are (Telea inpainting
+    of the per-pixel means) and compared with their own means.
+
+    Parameters
+    ----------
+    mean, var : (H, W, C) float64
+        Per-pixel means and variances over the frames each pixel was uncovered in.
+    known : (H, W) bool
+        The pixels uncovered often enough to have them.
+    ring : int
+
+    Returns
+    -------
+    noise, error : float
+        The known pixels' median noise and the fill's median error on the ring (grey levels; RMS
+        over channels); the error is 0 when nothing is hidden.
+    """
+    h, w, channels = mean.shape
+    noise = float(np.sqrt(np.median(var[known].mean(axis=1))))
+    disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * ring + 1, 2 * ring + 1))
+    grown = cv2.dilate((~known).astype(np.uint8), disc).astype(bool)
+    checked = grown & known
+    if not checked.any():
+        return noise, 0.0
+    rounded = np.clip(np.round(mean), 0, 255).astype(np.uint8).reshape(h, w, channels)
+    filled = cv2.inpaint(rounded, grown.astype(np.uint8), 5, cv2.INPAINT_TELEA).reshape(h, w, channels).astype(np.float64)
+    return noise, float(np.sqrt(np.median(((filled - mean)[checked] ** 2).mean(axis=1))))
+
+
 def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: float, *,
                thresholds: Mapping[str, float] | None, dark_level: float, min_std: float,
-               hidden_noise: float = HIDDEN_NOISE) -> HorprasertModel:
+               hidden_noise: float | str = HIDDEN_NOISE) -> HorprasertModel:
     """:meth:`HorprasertModel.fit` on frames of which ``exclude`` pixels are not background.
 
     Each statistic (mean, standard deviation, the normalisers ``a``, ``b``, ``c`` and the
@@ -491,6 +527,8 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
     their surroundings (OpenCV's Telea inpainting) and their noise (``s``, ``a``, ``b``, ``c``) from
     the median of the uncovered pixels' (the noise model is fitted away from the person), ``s`` and
     ``a`` times ``hidden_noise`` (:data:`HIDDEN_NOISE` by default): the filled-in mean is a guess.
+    ``hidden_noise="measured"`` takes the multiple from the fill's own error (:func:`fill_error`:
+    :data:`MEASURED_FILL_SCALE` times ``sqrt(1 + (error / noise)²)``).
 
     Parameters
     ----------
@@ -515,6 +553,9 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
     mean = (weights * values).sum(axis=0) / total
     var = (weights * (values - mean) ** 2).sum(axis=0) / np.maximum(count - 1, 1)[..., None]
     hidden = (~known).astype(np.uint8)
+    if hidden_noise == "measured":
+        noise, error = fill_error(mean, var, known)
+        hidden_noise = MEASURED_FILL_SCALE * float(np.sqrt(1.0 + (error / max(noise, 1e-9)) ** 2))
     if hidden.any():
         filled = cv2.inpaint(np.clip(np.round(mean), 0, 255).astype(np.uint8).reshape(h, w, channels), hidden, 5,
                              cv2.INPAINT_TELEA)

@@ -18,7 +18,7 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Any, Literal
+from typing import Annotated, Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -168,10 +168,10 @@ class BackgroundConfig(_Strict):
     hull_prior: bool = Field(
         False, description="plate-free backgrounds without keypoints: narrow the standing cylinder to the visual hull "
         "of its masks, as each camera sees it (docs/recordings.md)")
-    hidden_noise: float = Field(
-        4.0, ge=1.0, le=20.0, description="plate-free backgrounds: the noise of the pixels no sampled frame uncovers "
-        "(their background filled in from around them), in multiples of the others'; lower finds more of a person "
-        "who stays in place and more false foreground where the fill is wrong (docs/recordings.md)")
+    hidden_noise: Annotated[float, Field(ge=1.0, le=20.0)] | Literal["measured"] = Field(
+        4.0, description="plate-free backgrounds: the noise of the pixels no sampled frame uncovers (their background "
+        "filled in from around them), in multiples of the others'; lower finds more of a person who stays in place and "
+        "more false foreground where the fill is wrong; measured: from each camera's fill error (docs/recordings.md)")
 
     @field_validator("per_camera")
     @classmethod

@@ -93,7 +93,7 @@ def camera_key(sequence, camera: int, settings, undistort: bool = True) -> str:
     if getattr(settings, "hull_prior", False):  # only when on: the caches made before the key stay valid
         record["settings"]["hull_prior"] = True
     if getattr(settings, "hidden_noise", HIDDEN_NOISE) != HIDDEN_NOISE:  # likewise, only away from its default
-        record["settings"]["hidden_noise"] = float(settings.hidden_noise)
+        record["settings"]["hidden_noise"] = settings.hidden_noise
     tracked = getattr(sequence, "tracked_body", None)
     if tracked is not None:  # the plate-free background's prior: a first pass's bodies
         record["tracked_body"] = tracked.digest

@@ -9,7 +9,8 @@ fills them from their surroundings (:func:`mmocap.background.fit_masked`) and gi
 of the others times ``background.hidden_noise``. This measures how good such a fill is where it
 can be checked: the known pixels within ``--ring`` pixels of the hidden region are hidden too,
 filled the same way (OpenCV's Telea inpainting of the per-pixel means), and compared with their
-own means. Prints, per camera of each recording (opened without keypoints, the default
+own means (:func:`mmocap.background.fill_error`, which ``background.hidden_noise: measured``
+uses). Prints, per camera of each recording (opened without keypoints, the default
 ``background`` settings), the hidden share of the image, the known pixels' median noise (grey
 levels), the fill's median error on the ring and the factor ``sqrt(1 + error² / noise²)``: the
 multiple of the noise that the fill's own error amounts to.
@@ -19,35 +20,26 @@ from __future__ import annotations
 
 import argparse
 
-import cv2
 import numpy as np
 
 from mmocap import plate
-from mmocap.background import MIN_UNCOVERED
+from mmocap.background import MIN_UNCOVERED, fill_error
 from mmocap.config import TrackConfig
 from mmocap.datasets.recording import open_recording
 
 
 def camera_fill_error(frames: np.ndarray, exclude: np.ndarray, ring: int) -> tuple[float, float, float]:
     """``(hidden share, noise, fill error)`` of one camera's sampled ``frames (N, H, W[, 3]) uint8``
-    and their person prior ``exclude (N, H, W) bool`` (grey levels; the medians over pixels)."""
+    and their person prior ``exclude (N, H, W) bool`` (grey levels: :func:`mmocap.background.fill_error`)."""
     values = (frames if frames.ndim == 4 else frames[..., None]).astype(np.float64)
-    n, h, w, channels = values.shape
     keep = ~exclude
     count = keep.sum(axis=0)
-    known = count >= MIN_UNCOVERED
     weights = keep[..., None].astype(np.float64)
     mean = (weights * values).sum(axis=0) / np.maximum(count, 1)[..., None]
     var = (weights * (values - mean) ** 2).sum(axis=0) / np.maximum(count - 1, 1)[..., None]
-    hidden = (~known).astype(np.uint8)
-    grown = plate.dilated(hidden, ring).astype(np.uint8)
-    checked = (grown > 0) & known
-    if not checked.any():
-        return float(hidden.mean()), float(np.sqrt(np.median(var[known].mean(axis=1)))), 0.0
-    rounded = np.clip(np.round(mean), 0, 255).astype(np.uint8).reshape(h, w, channels)
-    filled = cv2.inpaint(rounded, grown, 5, cv2.INPAINT_TELEA).reshape(h, w, channels).astype(np.float64)
-    error = np.sqrt(np.median(((filled - mean)[checked] ** 2).mean(axis=1)))
-    return float(hidden.mean()), float(np.sqrt(np.median(var[known].mean(axis=1)))), float(error)
+    known = count >= MIN_UNCOVERED
+    noise, error = fill_error(mean, var, known, ring)
+    return float((~known).mean()), noise, error
 
 
 def main(argv: list[str] | None = None) -> None:

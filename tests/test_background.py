@@ -321,3 +321,30 @@ def test_erode_peels_the_border():
     mask[5:15, 5:15] = True
     eroded = clean_mask(mask, kernel_size=1, erode=1)
     assert eroded.sum() == 64 and eroded[6:14, 6:14].all()
+
+
+def _hidden_person_frames(wall: np.ndarray, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """Noisy grey frames of ``wall (H, W)`` with a person who never leaves its middle, and their prior."""
+    rng = np.random.default_rng(seed)
+    frames = np.clip(np.round(wall + rng.normal(scale=2.0, size=(12,) + wall.shape)), 0, 255).astype(np.uint8)
+    exclude = np.zeros(frames.shape, bool)
+    exclude[:, 20:40, 30:50] = True
+    frames[exclude] = 30
+    return frames, exclude
+
+
+def test_a_measured_hidden_noise_trusts_the_fill_of_a_plain_wall_more_than_of_a_cluttered_one():
+    plain, cluttered = np.full((60, 80), 140.0), np.full((60, 80), 140.0)
+    cluttered[:, 38:44] = 20.0  # a dark post behind the person
+    cluttered[10:50:4] = 230.0  # and shelves
+    hidden = np.zeros((60, 80), bool)
+    hidden[20:40, 30:50] = True
+    spreads = {}
+    for name, wall in (("plain", plain), ("cluttered", cluttered)):
+        frames, exclude = _hidden_person_frames(wall)
+        model = bg.HorprasertModel.fit(frames, 0.999, exclude=exclude, hidden_noise="measured")
+        spreads[name] = float(np.median(model.std[hidden]))
+        assert float(np.median(model.std[~hidden])) < 3.0  # the uncovered pixels keep their own noise
+    assert spreads["plain"] < 4.0 * 2.0 < spreads["cluttered"]  # either side of the fixed default's 4 x the noise
+    mean = np.full((10, 10, 1), 100.0)
+    assert bg.fill_error(mean, np.full((10, 10, 1), 4.0), np.ones((10, 10), bool)) == (2.0, 0.0)  # nothing hidden
