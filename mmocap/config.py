@@ -18,7 +18,7 @@ from __future__ import annotations
 import re
 from collections.abc import Mapping, Sequence
 from pathlib import Path
-from typing import Annotated, Any, Literal
+from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
@@ -168,10 +168,19 @@ class BackgroundConfig(_Strict):
     hull_prior: bool = Field(
         False, description="plate-free backgrounds without keypoints: narrow the standing cylinder to the visual hull "
         "of its masks, as each camera sees it (docs/recordings.md)")
-    hidden_noise: Annotated[float, Field(ge=1.0, le=20.0)] | Literal["measured"] = Field(
+    hidden_noise: float | Literal["measured"] = Field(
         4.0, description="plate-free backgrounds: the noise of the pixels no sampled frame uncovers (their background "
         "filled in from around them), in multiples of the others'; lower finds more of a person who stays in place and "
         "more false foreground where the fill is wrong; measured: from each camera's fill error (docs/recordings.md)")
+
+    @field_validator("hidden_noise", mode="before")
+    @classmethod
+    def _hidden_noise(cls, value):
+        if value == "measured":
+            return value
+        if isinstance(value, bool) or not isinstance(value, int | float) or not 1.0 <= value <= 20.0:
+            raise ValueError(f"must be a number from 1 to 20, or measured; got {value!r}")
+        return float(value)
 
     @field_validator("per_camera")
     @classmethod
