@@ -485,6 +485,18 @@ class HorprasertModel:
 SAMPLE_STEP = 2
 
 
+def masked_moments(frames: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Per-pixel mean and variance ``(H, W, C) float64`` of ``frames (N, H, W, C) uint8`` over the
+    frames where ``keep (N, H, W) bool`` holds (where a pixel is never kept, 0 and a meaningless
+    variance)."""
+    count = keep.sum(axis=0)
+    weights = keep[..., None].astype(np.float64)
+    values = frames.astype(np.float64)
+    mean = (weights * values).sum(axis=0) / np.maximum(count, 1)[..., None]
+    var = (weights * (values - mean) ** 2).sum(axis=0) / np.maximum(count - 1, 1)[..., None]
+    return mean, var
+
+
 def fill_error(mean: np.ndarray, var: np.ndarray, known: np.ndarray, ring: int = FILL_CHECK_RING) -> tuple[float, float]:
     """How wrong the fill of the pixels never uncovered is likely to be, measured where it can be:
     the known pixels within ``ring`` pixels of the others are filled as they are (Telea inpainting
@@ -547,11 +559,7 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
     known = count >= MIN_UNCOVERED
     if known.mean() < 0.05:
         raise MmocapError("the background is hidden in almost every pixel of every frame", source="exclude")
-    weights = keep[..., None].astype(np.float64)
-    values = frames.astype(np.float64)
-    total = np.maximum(count, 1)[..., None]
-    mean = (weights * values).sum(axis=0) / total
-    var = (weights * (values - mean) ** 2).sum(axis=0) / np.maximum(count - 1, 1)[..., None]
+    mean, var = masked_moments(frames, keep)
     hidden = (~known).astype(np.uint8)
     if hidden_noise == "measured":
         noise, error = fill_error(mean, var, known)

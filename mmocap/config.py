@@ -22,6 +22,7 @@ from typing import Any, Literal
 
 from pydantic import BaseModel, ConfigDict, Field, ValidationError, field_validator, model_validator
 
+from mmocap.background import HIDDEN_NOISE
 from mmocap.body import MAX_VERTICES, MIN_VERTICES, VERTEX_PRESETS, Measurements
 from mmocap.config_input import check_path_name, load_yaml_text, magnitude_problem, plain_value_problem, read_yaml
 from mmocap.datasets import BUILTIN_SEQUENCES
@@ -169,7 +170,7 @@ class BackgroundConfig(_Strict):
         False, description="plate-free backgrounds without keypoints: narrow the standing cylinder to the visual hull "
         "of its masks, as each camera sees it (docs/recordings.md)")
     hidden_noise: float | Literal["measured"] = Field(
-        4.0, description="plate-free backgrounds: the noise of the pixels no sampled frame uncovers (their background "
+        HIDDEN_NOISE, description="plate-free backgrounds: the noise of the pixels no sampled frame uncovers (their background "
         "filled in from around them), in multiples of the others'; lower finds more of a person who stays in place and "
         "more false foreground where the fill is wrong; measured: from each camera's fill error (docs/recordings.md)")
 
@@ -321,7 +322,7 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     for key in ("refine_passes", "hull_prior"):  # keys that came after the published runs, at their defaults
         if key in background and not background[key]:
             background.pop(key)
-    if background.get("hidden_noise") == BackgroundConfig.model_fields["hidden_noise"].default:
+    if background.get("hidden_noise") == HIDDEN_NOISE:
         background.pop("hidden_noise")
     return dict(data, tracker=tracker, background=background,
                 sequence=sequence_relevant(dict(data.get("sequence") or {})))

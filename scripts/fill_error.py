@@ -23,7 +23,7 @@ import argparse
 import numpy as np
 
 from mmocap import plate
-from mmocap.background import MIN_UNCOVERED, fill_error
+from mmocap.background import MIN_UNCOVERED, fill_error, masked_moments
 from mmocap.config import TrackConfig
 from mmocap.datasets.recording import open_recording
 
@@ -31,13 +31,8 @@ from mmocap.datasets.recording import open_recording
 def camera_fill_error(frames: np.ndarray, exclude: np.ndarray, ring: int) -> tuple[float, float, float]:
     """``(hidden share, noise, fill error)`` of one camera's sampled ``frames (N, H, W[, 3]) uint8``
     and their person prior ``exclude (N, H, W) bool`` (grey levels: :func:`mmocap.background.fill_error`)."""
-    values = (frames if frames.ndim == 4 else frames[..., None]).astype(np.float64)
-    keep = ~exclude
-    count = keep.sum(axis=0)
-    weights = keep[..., None].astype(np.float64)
-    mean = (weights * values).sum(axis=0) / np.maximum(count, 1)[..., None]
-    var = (weights * (values - mean) ** 2).sum(axis=0) / np.maximum(count - 1, 1)[..., None]
-    known = count >= MIN_UNCOVERED
+    mean, var = masked_moments(frames if frames.ndim == 4 else frames[..., None], ~exclude)
+    known = (~exclude).sum(axis=0) >= MIN_UNCOVERED
     noise, error = fill_error(mean, var, known, ring)
     return float((~known).mean()), noise, error
 
