@@ -9,6 +9,14 @@ through each camera's lens, are compared with the subject's detected keypoints (
 calibrated image). A frame is **lost** when its mean IoU falls below :data:`LOST_IOU`, or its
 keypoint distance above :data:`LOST_KEYPOINT_SHARE` of the subject's size in the image.
 
+A body can also be wrong without being lost: on the masks of a subject who stays in place, a body
+turned the wrong way may agree with them better than the true pose, so no IoU threshold tells a
+lost run from poor masks. A run without keypoints whose mean IoU is below :data:`POOR_FIT_IOU` is
+flagged as doubtful instead (:func:`cautions`): on the synthetic recordings every such run was a
+gesture 18-565 mm off, and every walk was above it at 13-38 mm (``scripts/fit_doubt.py``). A refined
+run's masks are fitted around its first pass's body and agree with it right or wrong, so its IoU
+says less.
+
 The calibration check triangulates the subject's keypoints from every camera but one and
 reprojects them into that one: the median distance to its own detections is its offset, in
 pixels of its calibrated image (a few pixels for a good calibration; tens for a camera that moved
@@ -25,6 +33,8 @@ from mmocap.errors import MmocapError
 LOST_IOU = 0.4
 #: ... or whose mean keypoint distance exceeds this share of the subject's height in the image.
 LOST_KEYPOINT_SHARE = 0.15
+#: A run without keypoints whose mean IoU is below this is doubtful (the module docstring).
+POOR_FIT_IOU = 0.6
 #: A camera whose calibration offset exceeds this many pixels per 1000 pixels of its image
 #: diagonal gets a warning (~22 px in a 1088 x 1920 image).
 CALIBRATION_WARNING_PER_KILOPIXEL = 10.0
@@ -65,6 +75,22 @@ def is_lost(iou: float, keypoint_px: float, subject_px: float) -> bool:
     """The lost-frame rule of the module docstring."""
     far = np.isfinite(keypoint_px) and np.isfinite(subject_px) and keypoint_px > LOST_KEYPOINT_SHARE * subject_px
     return bool(iou < LOST_IOU or far)
+
+
+def cautions(frames: int, lost_frames: int, iou_mean: float, keypoint_px_mean: float) -> list[str]:
+    """What a run's summary should warn of, one line each: most frames lost, or (without keypoints
+    to check the fit against) a mean IoU below :data:`POOR_FIT_IOU`."""
+    if frames and lost_frames > frames / 2:
+        # Most of a run lost is its inputs failing, not a figure to report: say where to look.
+        return ["most frames are lost: the fitted body and the masks disagree; look at the masks (mmocap masks with the "
+                "same --set options) and run.json's calibration_check_px. A recording without keypoints whose subject "
+                "stays in place is the known case (docs/recordings.md)"]
+    if frames and not np.isfinite(keypoint_px_mean) and iou_mean < POOR_FIT_IOU:
+        return [f"the fit is doubtful: the body explains the masks poorly (mean IoU {iou_mean:.2f}, under "
+                f"{POOR_FIT_IOU}) and there are no keypoints to check it against; on poor masks a wrong pose can fit "
+                "best. Look at the masks (mmocap masks) and the fit (mmocap render), or add 2-D keypoints "
+                "(docs/recordings.md)"]
+    return []
 
 
 def calibration_check(sequence) -> dict[str, float] | None:

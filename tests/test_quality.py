@@ -32,6 +32,15 @@ def test_a_frame_is_lost_by_its_silhouettes_or_its_keypoints():
     assert quality.is_lost(0.8, 16.0, 100.0) and not quality.is_lost(0.8, 14.0, 100.0)  # 15 % of its height
 
 
+def test_a_run_is_cautioned_when_most_of_it_is_lost_or_its_fit_unchecked_and_poor():
+    assert "most frames are lost" in quality.cautions(10, 6, 0.35, float("nan"))[0]
+    doubtful = quality.cautions(10, 0, 0.45, float("nan"))
+    assert len(doubtful) == 1 and "doubtful" in doubtful[0] and "0.45" in doubtful[0]
+    assert quality.cautions(10, 0, 0.45, 12.0) == []  # keypoints check the fit: its distance says more
+    assert quality.cautions(10, 0, 0.82, float("nan")) == []  # a walk's masks, explained
+    assert quality.cautions(0, 0, float("nan"), float("nan")) == []
+
+
 def test_the_summary_of_a_run():
     rows = [quality_row(f, np.array([10]), np.array([v]), np.array([10]), kp, lost)
             for f, v, kp, lost in ((1, 8, 2.0, False), (2, 2, None, True), (3, 9, 4.0, False))]

@@ -61,11 +61,10 @@ def track(
     keypoints = "" if math.isnan(summary.keypoint_px_mean) else f", keypoints {summary.keypoint_px_mean:.1f} px away"
     quality = (f"silhouette IoU {summary.iou_mean:.2f} (least {summary.iou_min:.2f}){keypoints}, "
                f"{summary.lost_frames} frame(s) lost (quality.csv)")
-    if summary.frames and summary.lost_frames > summary.frames / 2:
-        # Most of a run lost is its inputs failing, not a figure to report: say where to look.
-        quality += ("\nmost frames are lost: the fitted body and the masks disagree; look at the masks (mmocap masks "
-                    "with the same --set options) and run.json's calibration_check_px. A recording without keypoints "
-                    "whose subject stays in place is the known case (docs/recordings.md)")
+    from mmocap.quality import cautions
+
+    quality += "".join(f"\n{line}" for line in cautions(summary.frames, summary.lost_frames, summary.iou_mean,
+                                                          summary.keypoint_px_mean))
     passes = ""
     if resolved.background.refine_passes:
         from mmocap.inputs import all_passes_ms_per_frame
