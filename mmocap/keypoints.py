@@ -148,8 +148,9 @@ class Keypoints:
         A key of :data:`MODELS`.
     people : list (per frame) of list (per camera) of (P, K, 3) float64
         u, v in the camera's working image, confidence; ``(0, K, 3)`` where nobody was found.
-    sources : tuple of Path
-        Each camera's keypoint folder.
+    sources : tuple
+        Each camera's keypoint source: its OpenPose folder, or a reader of another tool's format
+        (:mod:`mmocap.datasets.detections`).
     """
 
     model: str
@@ -164,22 +165,25 @@ class Keypoints:
         return self.names.index(name)
 
 
-def load_keypoints(folders: list[Path], video_sizes: list[tuple[int, int]], rig, n_frames: int,
+def load_keypoints(folders: list, video_sizes: list[tuple[int, int]], rig, n_frames: int,
                    model: str | None = None, first_files: list[int] | None = None,
                    video_lengths: list[int] | None = None) -> Keypoints:
-    """Read every camera's OpenPose folder and rescale the points to the cameras' working images.
+    """Read every camera's keypoints and rescale the points to the cameras' working images.
 
     Parameters
     ----------
-    folders : list of Path
-        One per camera of ``rig``, in its order.
+    folders : list of (Path or reader)
+        One per camera of ``rig``, in its order: an OpenPose folder, or a reader of another tool's
+        format (an object with ``read(n_frames)`` giving :func:`read_openpose_folder`'s frames and
+        the ``model`` they are in: :mod:`mmocap.datasets.detections`).
     video_sizes : list of (width, height)
         The videos' own sizes, whose pixels the files give.
     rig : CameraRig
     n_frames : int
         Frames of the sequence.
     model : str, optional
-        A key of :data:`MODELS`; by default the layout with the files' keypoint count.
+        A key of :data:`MODELS`; by default the readers' model, or the layout with the OpenPose
+        files' keypoint count.
     first_files : list of int, optional
         Per camera, the file (0-based) of the sequence's first frame: the files follow the video,
         whose first frames a sync offset skips. Default 0.
@@ -188,8 +192,11 @@ def load_keypoints(folders: list[Path], video_sizes: list[tuple[int, int]], rig,
     """
     first_files = first_files or [0] * len(folders)
     video_lengths = video_lengths or [n_frames] * len(folders)
-    per_camera = [read_openpose_folder(folder, length)[first : first + n_frames]
-                  for folder, first, length in zip(folders, first_files, video_lengths)]
+    per_camera = [(folder.read(length) if hasattr(folder, "read") else read_openpose_folder(folder, length))
+                  [first : first + n_frames] for folder, first, length in zip(folders, first_files, video_lengths)]
+    readers = {folder.model for folder in folders if hasattr(folder, "model")}
+    if model is None and len(readers) == 1:
+        (model,) = readers
     counts = {frames[0].shape[1] for frames in per_camera}
     if len(counts) != 1:
         raise MmocapError(f"cameras have different keypoint counts ({', '.join(map(str, sorted(counts)))})",

@@ -65,5 +65,15 @@ def test_every_layout_opens_to_the_same_cameras_frames_and_measurements(tiny_rec
         np.testing.assert_allclose(second.K, first.K, atol=1e-9)
         np.testing.assert_allclose(second.t, first.t, atol=1e-6)  # FreeMoCap's file is in millimetres
     np.testing.assert_array_equal(other.frames, pose2sim.frames)
-    assert other.subject == pytest.approx(pose2sim.subject, abs=1e-6)  # the same keypoints, triangulated alike
+    # The keypoints in the tool's own format (DeepLabCut .h5, MediaPipe .npy), full floats where the
+    # JSON rounds to 3 decimals: the same measurements to a tenth of a millimetre; MediaPipe's have
+    # no confidence to weigh the cameras by in the triangulation, so to a centimetre.
+    assert not (folder / "pose").exists()
+    assert {type(source).__name__ for source in other.keypoint_sources} == {
+        "anipose": {"DeepLabCutFile"}, "freemocap": {"MediaPipeCamera"}}[layout]
+    assert other.subject == pytest.approx(pose2sim.subject, abs=1e-4 if layout == "anipose" else 1e-2)
+    for camera in range(len(CAMERAS)):
+        ours, theirs = pose2sim.keypoints.people[1][camera], other.keypoints.people[1][camera]
+        limbs = [pose2sim.keypoints.index(name) for name in ("LKnee", "RWrist", "LShoulder")]
+        np.testing.assert_allclose(theirs[:, limbs, :2], ours[:, limbs, :2], atol=1e-3, equal_nan=True)
     assert next(other.iter_images(2, 2))[1][0].tobytes() == next(pose2sim.iter_images(2, 2))[1][0].tobytes()

@@ -32,11 +32,13 @@ def synth(
     recording: Annotated[bool, typer.Option(
         help="Also write each sequence as a recording folder, ROOT/recordings/NAME: videos, calibration, no plate, "
         "ground truth kept aside for scoring (track it with --set sequence.source=recording).")] = False,
-    keypoints: Annotated[bool, typer.Option(help="With --recording: simulated 2-D keypoints in pose/.")] = True,
+    keypoints: Annotated[bool, typer.Option(
+        help="With --recording: simulated 2-D keypoints, in the layout's own format.")] = True,
     keypoint_noise: Annotated[float, typer.Option(min=0.0, help="With --recording: keypoint noise, pixels.")] = 2.0,
     layout: Annotated[str, typer.Option(
-        help="With --recording: lay the videos and calibration out as pose2sim (videos/, calibration/), anipose "
-        "(videos-raw/NAME-camX.avi) or freemocap (synchronized_videos/, NAME_camera_calibration.toml).")] = "pose2sim",
+        help="With --recording: lay the videos, calibration and keypoints out as pose2sim (videos/, calibration/, "
+        "OpenPose pose/CAMERA_json/), anipose (videos-raw/NAME-camX.avi, DeepLabCut pose-2d/NAME-camX.h5) or freemocap "
+        "(synchronized_videos/, NAME_camera_calibration.toml, MediaPipe output_data/raw_data/*.npy).")] = "pose2sim",
     subject_mismatch: Annotated[float, typer.Option(
         min=0.0, max=2.0, help="Realism: a subject that is not the tracker's template (segment lengths and girth "
         "changed, loose clothes, hair; 1 is the typical amount); subject.yaml then holds only the height and "

@@ -17,8 +17,9 @@
 
 Every other part of a recording (``pose/``, ``background/``, ``sync.toml``, ``Config.toml``,
 ``ground_truth/``, ``static/``) is the same in every layout: :mod:`mmocap.datasets.recording`.
-The 2-D detections anipose and FreeMoCap write (DeepLabCut ``.h5``, MediaPipe ``.npy``) are not
-read: keypoints come from OpenPose-format ``pose/<camera>_json/`` folders in any layout.
+Keypoints come from OpenPose-format ``pose/<camera>_json/`` folders in any layout, or, without
+them, from the 2-D detections anipose and FreeMoCap write (DeepLabCut ``.h5``, MediaPipe ``.npy``):
+:mod:`mmocap.datasets.detections`.
 """
 
 from __future__ import annotations

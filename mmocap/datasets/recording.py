@@ -14,7 +14,9 @@ A recording folder (Pose2Sim's trial layout; docs/recordings.md)::
 
 The videos and the calibration may instead be where anipose (``videos-raw/<take>-cam<X>.<ext>``,
 ``calibration/calibration.toml``) or FreeMoCap (``synchronized_videos/``,
-``<recording>_camera_calibration.toml``) put them: :mod:`mmocap.datasets.layouts`.
+``<recording>_camera_calibration.toml``) put them: :mod:`mmocap.datasets.layouts`; such a folder
+without ``pose/`` has its keypoints read from its tool's own 2-D detections (anipose's DeepLabCut
+``pose-2d/*.h5``, FreeMoCap's MediaPipe ``.npy``): :mod:`mmocap.datasets.detections`.
 
 Cameras are matched between videos, calibration and keypoint folders by name, ignoring case and
 anything but letters and digits (``cam_01`` is ``cam01``). Frames count from 1, none dropped.
@@ -120,8 +122,9 @@ class Recording(VideoSequence):
         The image sizes of the calibration.
     video_lengths : list of int
         The videos' frame counts.
-    keypoint_folders : list of Path, or None
-        Each camera's OpenPose folder, when the recording has (and the config uses) keypoints.
+    keypoint_sources : list, or None
+        Each camera's OpenPose folder, or its reader of the layout's own detections
+        (:mod:`mmocap.datasets.detections`), when the recording has (and the config uses) keypoints.
     settings : dict
         ``Config.toml``, or empty.
     tracked_body : mmocap.plate.TrackedBody or None
@@ -135,7 +138,7 @@ class Recording(VideoSequence):
     video_sizes: list = field(default_factory=list)
     calibrated_sizes: list = field(default_factory=list)
     video_lengths: list = field(default_factory=list)
-    keypoint_folders: list | None = None
+    keypoint_sources: list | None = None
     settings: dict = field(default_factory=dict)
     tracked_body: object | None = None
 
@@ -168,14 +171,16 @@ class Recording(VideoSequence):
     @property
     def keypoints(self):
         """The 2-D detections (:class:`mmocap.keypoints.Keypoints`), read once; None without them."""
-        if self.keypoint_folders is None:
+        if self.keypoint_sources is None:
             return None
         if "_keypoints" not in self.__dict__:
             from mmocap.keypoints import load_keypoints
 
             model = (self.settings.get("pose") or {}).get("pose_model")
+            if any(hasattr(source, "read") for source in self.keypoint_sources):
+                model = None  # another tool's detections, in the model their reader converts them to
             firsts = [self.video_index(c, int(self.frames[0])) for c in range(len(self.rig))]
-            self.__dict__["_keypoints"] = load_keypoints(self.keypoint_folders, self.video_sizes, self.rig, len(self.frames),
+            self.__dict__["_keypoints"] = load_keypoints(self.keypoint_sources, self.video_sizes, self.rig, len(self.frames),
                                                          model=model if isinstance(model, str) else None,
                                                          first_files=firsts, video_lengths=self.video_lengths)
         return self.__dict__["_keypoints"]
@@ -220,9 +225,10 @@ class Recording(VideoSequence):
             "calibration": self.signature(self.calibration_file),
             "background": None if self.backgrounds[camera] is None else self.signature(self.backgrounds[camera]),
         }
-        if self.keypoint_folders is not None:
+        if self.keypoint_sources is not None:
             # The person prior of a plate-free background and the subject's box: from every camera's keypoints.
-            record["keypoints"] = [self.signature(p) for folder in self.keypoint_folders for p in sorted(folder.glob("*.json"))]
+            record["keypoints"] = [self.signature(p) for source in self.keypoint_sources
+                                   for p in (source.files if hasattr(source, "files") else sorted(source.glob("*.json")))]
         return record
 
 
@@ -329,14 +335,18 @@ def open_recording(folder: str | Path, *, cameras: list[str] | None = None, imag
     plates = folder / "background"
     found = by_camera(sorted(p for p in plates.glob("*") if p.is_file())) if plates.is_dir() else {}
     backgrounds = [found.get(key) for key in chosen]
-    keypoint_folders = None
+    keypoint_sources = None
     pose = folder / "pose"
     if keypoints and pose.is_dir():
         folders = by_camera(sorted(p for p in pose.glob("*_json") if p.is_dir()), strip="_json")
         lacking = [calibrated[key].name for key in chosen if key not in folders]
         if lacking:
             raise MmocapError(f"no keypoints for camera(s) {', '.join(lacking)} (pose/<camera>_json/)", source=pose)
-        keypoint_folders = [folders[key] for key in chosen]
+        keypoint_sources = [folders[key] for key in chosen]
+    elif keypoints:
+        from mmocap.datasets.detections import layout_sources
+
+        keypoint_sources = layout_sources(folder, layout, chosen, [calibrated[key].name for key in chosen])
     if image_scale is None:
         image_scale = min(1.0, WORKING_SIDE / max(max(cam.width, cam.height) for cam in native))
     rig = CameraRig(tuple(native)).scaled(image_scale)
@@ -346,7 +356,7 @@ def open_recording(folder: str | Path, *, cameras: list[str] | None = None, imag
                           backgrounds=backgrounds, video_sizes=[(w, h) for _, w, h in infos],
                           calibrated_sizes=[(cam.width, cam.height) for cam in native],
                           video_lengths=[count for count, _, _ in infos],
-                          keypoint_folders=keypoint_folders, settings=settings)
+                          keypoint_sources=keypoint_sources, settings=settings)
     if recording.keypoints is not None:  # read now: a bad keypoint file is an error before anything runs
         from mmocap.keypoints import humaneva_joints, segment_lengths
 

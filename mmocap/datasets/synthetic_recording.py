@@ -5,7 +5,9 @@
 Pose2Sim/anipose ``calibration.toml`` of its cameras, ``Config.toml`` with the subject's height,
 the ground truth kept aside in ``ground_truth/joints.trc`` for scoring only, the true silhouettes
 in ``ground_truth/silhouettes/`` for mask quality, and no empty-scene plate. With ``keypoints``,
-simulated OpenPose ``BODY_25B`` detections in ``pose/<camera>_json/``: the ground-truth joints
+simulated ``BODY_25B`` detections in the layout's own format (OpenPose's ``pose/<camera>_json/``,
+anipose's DeepLabCut ``pose-2d/<take>-cam<X>.h5``, FreeMoCap's MediaPipe ``.npy``: the body
+landmarks it shares with ``BODY_25B``, so no ``Neck`` or ``Head``): the ground-truth joints
 (the 12 limb joints, the thorax as ``Neck``, the head as ``Head``) projected through each
 camera's lens, with Gaussian noise of ``noise_px`` pixels per coordinate, each keypoint missed
 with probability ``miss_rate`` (confidence 0) and each camera's detection swapped left for right
@@ -121,7 +123,8 @@ def write_recording(sequence, folder: str | Path, *, keypoints: bool = True, noi
         raise MmocapError(f"unknown layout {layout!r}; known: {', '.join(LAYOUTS)}", source="layout")
     folder = Path(folder)
     (folder / MARKER).unlink(missing_ok=True)  # not whole until it is written again
-    for part in ("videos", "videos-raw", "synchronized_videos", "calibration", "pose", "ground_truth"):
+    for part in ("videos", "videos-raw", "synchronized_videos", "calibration", "pose", "pose-2d", "output_data",
+                 "ground_truth"):
         shutil.rmtree(folder / part, ignore_errors=True)
     for stale in folder.glob("*_camera_calibration.toml"):
         stale.unlink()
@@ -151,9 +154,20 @@ def write_recording(sequence, folder: str | Path, *, keypoints: bool = True, noi
              "frame_rate = 60", "", "[pose]", "pose_model = 'BODY_25B'", ""]
     atomic.write_text(folder / "Config.toml", "\n".join(lines))
     if keypoints:
+        from mmocap.datasets.detections import FREEMOCAP_FILES, write_deeplabcut, write_mediapipe
+        from mmocap.keypoints import MODELS
+
         detections = simulated_keypoints(joints, cameras, noise_px=noise_px, miss_rate=miss_rate, swap_rate=swap_rate,
                                          seed=seed)
+        names = MODELS["BODY_25B"]
+        if layout == "freemocap":  # the cameras of FreeMoCap's array: its videos by name, ignoring case
+            order = sorted(range(len(cameras)), key=lambda c: f"{cameras[c].name}{sequence.videos[c].suffix}".lower())
+            write_mediapipe(folder / FREEMOCAP_FILES[0], detections[:, order].transpose(1, 0, 2, 3), names)
         for c, cam in enumerate(cameras):
+            if layout == "anipose":
+                write_deeplabcut(folder / "pose-2d" / f"{sequence.name}-cam{cam.name}.h5", detections[:, c], names)
+            if layout != "pose2sim":
+                continue
             target = folder / "pose" / f"{cam.name}_json"
             target.mkdir(parents=True, exist_ok=True)
             for f in range(len(frames)):
