@@ -65,6 +65,8 @@ def test_every_layout_opens_to_the_same_cameras_frames_and_measurements(tiny_rec
         np.testing.assert_allclose(second.K, first.K, atol=1e-9)
         np.testing.assert_allclose(second.t, first.t, atol=1e-6)  # FreeMoCap's file is in millimetres
     np.testing.assert_array_equal(other.frames, pose2sim.frames)
+    # Grey cameras are grey by their videos, not their names (anipose's are A, B, C, D).
+    assert [cam.is_color for cam in other.rig] == [cam.is_color for cam in pose2sim.rig] == [True, True, True, False]
     # The keypoints in the tool's own format (DeepLabCut .h5, MediaPipe .npy), full floats where the
     # JSON rounds to 3 decimals: the same measurements to a tenth of a millimetre; MediaPipe's have
     # no confidence to weigh the cameras by in the triangulation, so to a centimetre.

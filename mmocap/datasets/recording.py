@@ -22,11 +22,13 @@ Cameras are matched between videos, calibration and keypoint folders by name, ig
 anything but letters and digits (``cam_01`` is ``cam01``). Frames count from 1, none dropped.
 A video whose size is not its calibration's but has the same aspect ratio (within
 :data:`ASPECT_TOLERANCE`: a 1080-wide video of a 1088-wide sensor image) is its calibrated image
-resized, and is rescaled to it; the working resolution (``image_scale``) applies on top.
+resized, and is rescaled to it; the working resolution (``image_scale``) applies on top. A
+camera is grey when its video is (:func:`mmocap.datasets.video.is_colour_video`), whatever its name.
 """
 
 from __future__ import annotations
 
+import dataclasses
 import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -37,7 +39,7 @@ import numpy as np
 from mmocap.body import MARKER_NAMES
 from mmocap.camera import CameraRig
 from mmocap.datasets.layouts import by_camera, camera_key, find_layout
-from mmocap.datasets.video import VideoSequence, video_info
+from mmocap.datasets.video import VideoSequence, is_colour_video, video_info
 from mmocap.errors import MmocapError
 
 #: ``image_scale`` None: the factor that brings the largest calibrated image's longest side to this.
@@ -302,8 +304,11 @@ def open_recording(folder: str | Path, *, cameras: list[str] | None = None, imag
     if not 2 <= len(chosen) <= 16:
         raise MmocapError(f"needs 2 to 16 cameras, got {len(chosen)}", source=videos_dir)
     infos = [video_info(videos[key]) for key in chosen]
-    native = [_fit_video_to_calibration(calibrated[key], videos[key], (w, h), calibration_file)
-              for key, (_, w, h) in zip(chosen, infos)]
+    # A camera's colour is its video's: the calibration files say nothing of it, and the name rule
+    # of HumanEva (BW* grey) does not hold for a recording's cameras (anipose's are A, B, C, ...).
+    native = [dataclasses.replace(_fit_video_to_calibration(calibrated[key], videos[key], (w, h), calibration_file),
+                                  is_color=is_colour_video(videos[key], count))
+              for key, (count, w, h) in zip(chosen, infos)]
     settings = _read_toml(folder / "Config.toml") if (folder / "Config.toml").is_file() else {}
     offsets = np.zeros(len(chosen), dtype=np.int64)
     if (folder / "sync.toml").is_file():

@@ -94,6 +94,29 @@ def video_info(path: Path) -> tuple[int, int, int]:
     return claimed, width, height
 
 
+#: A video is grey when its decoded channels differ by more than this many levels in at most
+#: :data:`GREY_SHARE` of its pixels: a grey video in a colour container decodes to three equal
+#: channels, give or take the codec's rounding.
+GREY_CHANNEL_TOLERANCE, GREY_SHARE = 3, 0.001
+
+
+def is_colour_video(path: Path, frames: int) -> bool:
+    """Whether a video of ``frames`` frames has colour, from its first, middle and last frames
+    (:data:`GREY_CHANNEL_TOLERANCE`); a camera's colour is its video's, whatever its name."""
+    capture = cv2.VideoCapture(str(path))
+    try:
+        for index in sorted({0, frames // 2, max(frames - 1, 0)}):
+            capture.set(cv2.CAP_PROP_POS_FRAMES, index)
+            ok, frame = capture.read()
+            if ok and frame.ndim == 3 and frame.shape[2] == 3:
+                spread = frame.max(axis=2).astype(np.int16) - frame.min(axis=2)
+                if np.mean(spread > GREY_CHANNEL_TOLERANCE) > GREY_SHARE:
+                    return True
+        return False
+    finally:
+        capture.release()
+
+
 def as_camera_image(frame: np.ndarray, camera: Camera) -> np.ndarray:
     """A decoded frame as ``camera`` sees it at its working size: ``(H, W, 3) uint8`` BGR for colour
     cameras, ``(H, W) uint8`` for grey ones, resized (area averaging) when the video's size differs."""
