@@ -10,7 +10,9 @@ time per frame (over every pass of a refined run); one Markdown table row per ru
     python scripts/recording_accuracy.py results/recordings/pose2sim-demo-* results/recordings/*/previous-pass
 
 A refined run's previous pass (``background.refine_passes``) is a run folder of its own, named
-``<run>/previous-pass`` in the table.
+``<run>/previous-pass`` in the table. ``--reference FOLDER`` scores against another recording's
+keypoints: a recording laid out again as anipose or FreeMoCap lay it out
+(``scripts/relayout_recording.py``) against the original's, in the same world.
 """
 
 from __future__ import annotations
@@ -28,14 +30,18 @@ from mmocap.keypoints import LIMB_JOINTS, humaneva_joints
 from mmocap.skeleton import PARAM_NAMES
 
 
-def limb_distances(folder: Path) -> tuple[np.ndarray, dict, float]:
+def limb_distances(folder: Path, reference: Path | None = None) -> tuple[np.ndarray, dict, float]:
     """``(F, 12)`` distances (mm, NaN where a joint has no triangulated keypoint), the run's record
-    and its time per frame over every pass (a refined run's previous passes included)."""
+    and its time per frame over every pass (a refined run's previous passes included); against the
+    keypoints of the ``reference`` recording when given, else of the run's own."""
     inputs = open_run(folder)
     config, body = inputs.config, inputs.body
     spec = config.sequence
     # Scored against the keypoints even when the run did not use them.
-    scored = open_recording(spec.root, cameras=spec.cameras, image_scale=spec.image_scale, calibration=spec.calibration)
+    if reference is None:
+        scored = open_recording(spec.root, cameras=spec.cameras, image_scale=spec.image_scale, calibration=spec.calibration)
+    else:
+        scored = open_recording(reference, image_scale=spec.image_scale)
     poses = pd.read_csv(folder / "poses.csv")
     joints = humaneva_joints(scored.triangulated()[0], scored.keypoints.model)
     index = [body.marker_names.index(name) for name in LIMB_JOINTS]
@@ -50,12 +56,13 @@ def limb_distances(folder: Path) -> tuple[np.ndarray, dict, float]:
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path, help="run folders of recordings with keypoints")
+    parser.add_argument("--reference", type=Path, help="score against this recording's keypoints instead")
     args = parser.parse_args()
     print("| run | working image | keypoints in the fitness | limb joints, mean mm | worst frame mm | per joint mm "
           "(lsho lelb lwri rsho relb rwri lhip lkne lank rhip rkne rank) | IoU | keypoint px | lost | ms / frame |")
     print("| --- | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: |")
     for folder in args.runs:
-        distances, record, every_pass = limb_distances(folder)
+        distances, record, every_pass = limb_distances(folder, args.reference)
         summary, config = record["summary"], record["config"]
         per_frame = np.nanmean(distances, axis=1)
         joints = " ".join(f"{v:.0f}" for v in np.nanmean(distances, axis=0))

@@ -255,18 +255,24 @@ def dlc_part_name(name: str) -> str:
 
 
 def write_deeplabcut(path: Path, detections: np.ndarray, names: tuple[str, ...]) -> None:
-    """Write one camera's ``detections (F, K, 3)`` (u, v, confidence; 0 where missed) of keypoints
-    ``names`` as a DeepLabCut ``.h5`` (one individual, the parts whose keypoint is ever found)."""
+    """Write one camera's ``detections (F, K, 3)``, or ``(F, P, K, 3)`` of P people (u, v,
+    confidence; 0 where missed), of keypoints ``names`` as a DeepLabCut ``.h5``: one individual, or
+    a multi-animal table of P (``person0``, ...); the parts whose keypoint is ever found."""
     import pandas as pd
 
     from mmocap import atomic
 
-    used = [k for k in range(len(names)) if (detections[:, k, 2] > 0).any()]
-    columns = pd.MultiIndex.from_product([["DLC_mmocap_synthetic"], [dlc_part_name(names[k]) for k in used],
-                                          ["x", "y", "likelihood"]], names=["scorer", "bodyparts", "coords"])
-    values = detections[:, used].copy()
+    people = detections[:, None] if detections.ndim == 3 else detections
+    used = [k for k in range(len(names)) if (people[:, :, k, 2] > 0).any()]
+    levels, level_names = [["DLC_mmocap"], [dlc_part_name(names[k]) for k in used], ["x", "y", "likelihood"]], [
+        "scorer", "bodyparts", "coords"]
+    if detections.ndim == 4:
+        levels.insert(1, [f"person{p}" for p in range(people.shape[1])])
+        level_names.insert(1, "individuals")
+    values = people[:, :, used].copy()
     values[values[..., 2] <= 0, :2] = np.nan
-    table = pd.DataFrame(values.reshape(len(values), -1), columns=columns)
+    table = pd.DataFrame(values.reshape(len(values), -1),
+                         columns=pd.MultiIndex.from_product(levels, names=level_names))
     path.parent.mkdir(parents=True, exist_ok=True)
     with atomic.atomic_path(path) as tmp:
         table.to_hdf(tmp, key="df_with_missing", format="table", mode="w")

@@ -43,7 +43,8 @@ _JOINT_KEYPOINT = {"thorax": "Neck", "head": "Head", "lshoulder": "LShoulder", "
                    "lankle": "LAnkle", "rhip": "RHip", "rknee": "RKnee", "rankle": "RAnkle"}
 
 
-def _link_or_copy(source: Path, target: Path) -> None:
+def link_or_copy(source: Path, target: Path) -> None:
+    """``target`` as a hard link to ``source`` where the file system allows, else a copy (atomic)."""
     target.parent.mkdir(parents=True, exist_ok=True)
     target.unlink(missing_ok=True)
     try:
@@ -136,10 +137,10 @@ def write_recording(sequence, folder: str | Path, *, keypoints: bool = True, noi
             target = folder / "videos-raw" / f"{sequence.name}-cam{cam.name}{video.suffix}"
         else:
             target = folder / ("synchronized_videos" if layout == "freemocap" else "videos") / f"{cam.name}{video.suffix}"
-        _link_or_copy(video, target)
+        link_or_copy(video, target)
     for cam, silhouettes in zip(cameras, sequence.silhouettes):
         if silhouettes.is_file():
-            _link_or_copy(silhouettes, folder / "ground_truth" / "silhouettes" / f"{cam.name}.npz")
+            link_or_copy(silhouettes, folder / "ground_truth" / "silhouettes" / f"{cam.name}.npz")
     if layout == "freemocap":
         write_anipose_toml(cameras, folder / f"{folder.name}_camera_calibration.toml", units="mm")  # FreeMoCap's units
     else:
