@@ -98,3 +98,23 @@ def test_a_folder_missing_a_camera_s_detections_or_with_another_camera_count_is_
     np.save(path, np.load(path)[:3])
     with pytest.raises(MmocapError, match="has 3 cameras for the 4 videos of synchronized_videos/"):
         open_recording(freemocap)
+
+
+@pytest.mark.slow
+def test_tracking_a_session_with_an_unreadable_detection_file_is_one_line_and_nothing_written(tiny_recording, tmp_path):
+    import subprocess
+    import sys
+
+    from mmocap.datasets import humaneva
+    from mmocap.datasets.synthetic_recording import write_recording
+
+    sequence = humaneva.open_sequence(tiny_recording.parent, "S1", "Walking", 1)
+    session = write_recording(sequence, tmp_path / "session", seed=3, layout="anipose")
+    broken = session / "pose-2d" / f"{sequence.name}-camC.h5"
+    broken.write_bytes(broken.read_bytes()[:300])  # cut short, as by a full disk
+    run = subprocess.run([sys.executable, "-m", "mmocap", "track", "--recording", str(session), "--out",
+                          str(tmp_path / "run")], capture_output=True, text=True, timeout=120)
+    assert run.returncode == 2, run.stderr
+    lines = run.stderr.strip().splitlines()
+    assert len(lines) == 1 and "unreadable DeepLabCut detections" in lines[0] and str(broken) in lines[0], run.stderr
+    assert not (tmp_path / "run").exists()

@@ -114,7 +114,9 @@ class DeepLabCutFile:
         try:
             table = pd.read_hdf(self.path)
         except (OSError, ValueError, KeyError, TypeError, RuntimeError) as error:  # HDF5ExtError is a RuntimeError
-            raise MmocapError(f"unreadable DeepLabCut detections ({error.__class__.__name__}: {error})",
+            # HDF5's errors carry its whole back trace: its last line says what failed.
+            reason = (str(error).strip().splitlines() or [""])[-1].strip()
+            raise MmocapError(f"unreadable DeepLabCut detections ({error.__class__.__name__}: {reason})",
                               source=self.path) from None
         names = list(getattr(getattr(table, "columns", None), "names", None) or [])
         if not isinstance(table, pd.DataFrame) or "bodyparts" not in names or "coords" not in names:
