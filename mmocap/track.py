@@ -239,6 +239,8 @@ def run_track(
         finished = None if overwrite else run_folder.finished_summary(config, expected, digest)
         if finished is not None and finished.get("frames") == len(indices):
             return _summary_from_dict(folder, finished)  # nothing to do: run.json stays as it is
+        # A resumed run chose its start before it stopped: the choice stays in its record.
+        earlier = None if overwrite else (run_folder.read_run_json(folder) or {}).get("start_choice")
         files, pose_rows, error_rows, quality_rows = run_folder.prepare_run_folder(
             folder, config, body.marker_names, sequence.name, overwrite, sequence.rig.names, expected, digest, note,
             skin_names=() if skin is None else skin.names)
@@ -262,8 +264,31 @@ def run_track(
         record["calibration_check_px"] = checked
         record["images"] = {cam.name: [cam.width, cam.height] for cam in sequence.rig}  # the working resolution
         record["background_refinements"] = passes
+        record["start_choice"] = loop.start_choice or earlier
         run_folder.write_json(files.run_json, record)
     return summary
+
+
+def start_choice(hypotheses: list[dict], count: int) -> dict:
+    """How the keypoint-free start chose its heading (run.json's ``start_choice``): the hypotheses
+    tried, the frames they were compared over, the chosen and the runner-up's heading at the end of
+    those frames (degrees) and mean fitness, and their gaps (None without a runner-up). ``hypotheses``
+    are sorted best first, each with its ``history`` of poses and summed ``fitness``."""
+    frames = len(hypotheses[0]["history"])
+
+    def summary(hypothesis):
+        return {"heading_deg": float(np.degrees(hypothesis["history"][-1][5]) % 360.0),
+                "mean_fitness": hypothesis["fitness"] / frames}
+
+    chosen = summary(hypotheses[0])
+    runner_up = summary(hypotheses[1]) if len(hypotheses) > 1 else None
+    record = {"hypotheses": count, "frames": frames, "chosen": chosen, "runner_up": runner_up,
+              "heading_gap_deg": None, "fitness_gap": None}
+    if runner_up is not None:
+        gap = abs(chosen["heading_deg"] - runner_up["heading_deg"]) % 360.0
+        record.update(heading_gap_deg=float(min(gap, 360.0 - gap)),
+                      fitness_gap=float(runner_up["mean_fitness"] - chosen["mean_fitness"]))
+    return record
 
 
 class _Loop:
@@ -273,6 +298,7 @@ class _Loop:
         self.config, self.inputs, self.evaluator, self.optimizer, self.files = config, inputs, evaluator, optimizer, files
         self.pose_rows, self.error_rows, self.quality_rows = pose_rows, error_rows, quality_rows
         self.sequence, self.body = inputs.sequence, inputs.body
+        self.start_choice = None  # set when this loop chooses among the first frame's hypotheses
         self.frame_index = {int(f): i for i, f in enumerate(self.sequence.frames)}
         self.n_markers = len(self.body.marker_names)
         self.skin = skin  # SkinMarkers, or None: errors.csv has no skin columns
@@ -399,6 +425,9 @@ class _Loop:
                     frame_seconds = time.perf_counter() - t0
                     timings.append((masks_seconds, fitness_s, optimizer_s, frame_seconds))
                     if step + 1 == HYPOTHESIS_FRAMES or step + 1 == len(todo):
+                        self.start_choice = start_choice(hypotheses, len(starts))
+                        run_folder.write_json(self.files.run_json, {**(run_folder.read_run_json(self.files.folder) or {}),
+                                                                    "start_choice": self.start_choice})
                         chosen, hypotheses = hypotheses[0], None
                         # Each row keeps its own frame's time, every hypothesis's search in it.
                         for (number, result, (error, error_fields), quality_fields), (*_, seconds) in zip(

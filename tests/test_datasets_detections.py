@@ -65,6 +65,7 @@ def test_mediapipe_body_landmarks_become_keypoints_and_nan_is_not_found(tmp_path
     array = np.full((2, 3, 553, 3), np.nan)
     array[1, 0, 25, :2] = (100.0, 200.0)  # MediaPipe's left_knee
     array[1, 0, 12, :2] = (300.0, 50.0)  # right_shoulder
+    array[1, 0, 11, :2] = (200.0, 60.0)  # left_shoulder
     array[1, 0, 40, :2] = (1.0, 1.0)  # a hand point: left out
     path = tmp_path / "mediapipe.npy"
     np.save(path, array)
@@ -72,7 +73,8 @@ def test_mediapipe_body_landmarks_become_keypoints_and_nan_is_not_found(tmp_path
     assert [f.shape for f in frames] == [(1, 25, 3), (0, 25, 3), (0, 25, 3), (0, 25, 3)]
     np.testing.assert_array_equal(frames[0][0, NAMES.index("LKnee")], [100, 200, 1])
     np.testing.assert_array_equal(frames[0][0, NAMES.index("RShoulder")], [300, 50, 1])
-    assert (frames[0][0, :, 2] > 0).sum() == 2
+    np.testing.assert_array_equal(frames[0][0, NAMES.index("Neck")], [250, 55, 1])  # OpenPose's, between the shoulders
+    assert (frames[0][0, :, 2] > 0).sum() == 4
     np.save(tmp_path / "flat.npy", np.zeros((2, 3, 20, 3)))
     with pytest.raises(MmocapError, match=r"shape \(2, 3, 20, 3\)"):
         detections.MediaPipeCamera(tmp_path / "flat.npy", 0).read(3)

@@ -21,7 +21,8 @@ keypoint term) is the same:
     of the videos, NaN where nothing was found, the 33 MediaPipe body landmarks first (hands and
     face follow and are left out). Its cameras are the videos of ``synchronized_videos/`` sorted by
     name, ignoring case, as FreeMoCap orders them. MediaPipe gives the 2-D points no confidence: a
-    point that is there counts as found.
+    point that is there counts as found. OpenPose's ``Neck``, which MediaPipe has not, is the
+    shoulders' midpoint.
 """
 
 from __future__ import annotations
@@ -181,6 +182,11 @@ class MediaPipeCamera:
             if name in keys:
                 seen = np.isfinite(body[:, m]).all(axis=1)
                 people[seen, 0, keys.index(name)] = np.c_[body[seen, m], np.ones(int(seen.sum()))]
+        # OpenPose's Neck, which MediaPipe has not, is the shoulders' midpoint: the bone to the head
+        # of the person prior and the subject's region (mmocap.plate.person_prior).
+        shoulders = people[:, 0, [keys.index("LShoulder"), keys.index("RShoulder")]]
+        both = (shoulders[:, :, 2] > 0).all(axis=1)
+        people[both, 0, keys.index("Neck")] = shoulders[both].mean(axis=1)
         frames = [frame[(frame[:, :, 2] > 0).any(axis=1)] for frame in people]
         return frames + [np.empty((0, len(keys), 3))] * (n_frames - len(frames))
 

@@ -7,7 +7,7 @@ the ground truth kept aside in ``ground_truth/joints.trc`` for scoring only, the
 in ``ground_truth/silhouettes/`` for mask quality, and no empty-scene plate. With ``keypoints``,
 simulated ``BODY_25B`` detections in the layout's own format (OpenPose's ``pose/<camera>_json/``,
 anipose's DeepLabCut ``pose-2d/<take>-cam<X>.h5``, FreeMoCap's MediaPipe ``.npy``: the body
-landmarks it shares with ``BODY_25B``, so no ``Neck`` or ``Head``): the ground-truth joints
+landmarks it shares with ``BODY_25B``, the head as its nose): the ground-truth joints
 (the 12 limb joints, the thorax as ``Neck``, the head as ``Head``) projected through each
 camera's lens, with Gaussian noise of ``noise_px`` pixels per coordinate, each keypoint missed
 with probability ``miss_rate`` (confidence 0) and each camera's detection swapped left for right
@@ -163,7 +163,9 @@ def write_recording(sequence, folder: str | Path, *, keypoints: bool = True, noi
         names = MODELS["BODY_25B"]
         if layout == "freemocap":  # the cameras of FreeMoCap's array: its videos by name, ignoring case
             order = sorted(range(len(cameras)), key=lambda c: f"{cameras[c].name}{sequence.videos[c].suffix}".lower())
-            write_mediapipe(folder / FREEMOCAP_FILES[0], detections[:, order].transpose(1, 0, 2, 3), names)
+            mediapipe = detections[:, order].transpose(1, 0, 2, 3).copy()
+            mediapipe[..., names.index("Nose"), :] = mediapipe[..., names.index("Head"), :]  # MediaPipe has no head top
+            write_mediapipe(folder / FREEMOCAP_FILES[0], mediapipe, names)
         for c, cam in enumerate(cameras):
             if layout == "anipose":
                 write_deeplabcut(folder / "pose-2d" / f"{sequence.name}-cam{cam.name}.h5", detections[:, c], names)
