@@ -468,6 +468,11 @@ def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_s
                for line in notes)
     whole = _poses(tmp_path / "whole")
     assert list(whole["frame"]) == list(range(1, 9))
+    # run.json says how the heading was chosen: 8 hypotheses, the best 2 over 6 frames.
+    choice = json.loads((tmp_path / "whole" / "run.json").read_text())["start_choice"]
+    assert choice["hypotheses"] == 8 and choice["frames"] == 6 and 0 <= choice["heading_gap_deg"] <= 180
+    assert choice["fitness_gap"] >= 0 and choice["chosen"]["mean_fitness"] <= choice["runner_up"]["mean_fitness"]
+    assert abs((choice["chosen"]["heading_deg"] - whole["Root_Rz"].iloc[5] * 180 / np.pi) % 360) < 1e-6
     # Killed after the heading was chosen (6 frames): the resumed run writes what the whole one did.
     shutil.copytree(tmp_path / "whole", tmp_path / "cut")
     for name in ("poses.csv", "errors.csv", "quality.csv"):
@@ -478,6 +483,7 @@ def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_s
     summary = run_track(_recording_config(tiny_recording, tmp_path / "cut", "sequence.keypoints=false"), progress=False)
     assert summary.resumed_from == 7
     pd.testing.assert_frame_equal(_poses(tmp_path / "cut"), whole)
+    assert json.loads((tmp_path / "cut" / "run.json").read_text())["start_choice"] == choice  # kept by the resume
 
 
 @pytest.mark.slow
