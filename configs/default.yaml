@@ -30,7 +30,7 @@ background:
   grey_shadows: true       # remove cast shadows from grey cameras' masks by their texture
   refine_passes: 0         # plate-free: fit the background again on the tracked body and track again, N times
   hull_prior: false        # plate-free without keypoints: narrow the cylinder to the visual hull of its masks
-  hidden_noise: 4.0        # plate-free: noise of the never-uncovered pixels, x the others' (lower: more of a staying person, more false foreground)
+  hidden_noise: auto       # plate-free: noise of never-uncovered pixels, from each camera's fill error, at most 4.0 x the others'
 tracker:
   strategy: threads-simd   # a tracker strategy of `mmocap bench --help`; threads-simd is the fastest CPU one
   evaluations: 1500

@@ -11,6 +11,8 @@ base:
     vertices: 27393          # the study's body (the default is 13,695 since)
   sequence:
     source: recording
+  background:
+    hidden_noise: 4.0        # the fill's fixed tolerance, the default when these runs were made (auto since)
 arms:
   keypoints: {sequence.keypoints: true}
   silhouettes: {sequence.keypoints: false}

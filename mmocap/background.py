@@ -210,7 +210,9 @@ def _as_frames(frames: np.ndarray, source: str) -> np.ndarray:
 #: A pixel uncovered in fewer background frames than this is filled from its surroundings.
 MIN_UNCOVERED = 3
 #: The noise of a pixel never uncovered, in multiples of the median noise of the others: its
-#: filled-in background is a guess, so only what differs from it clearly is foreground.
+#: filled-in background is a guess, so only what differs from it clearly is foreground. The fixed
+#: multiple of the runs before ``auto`` (docs/recordings.md; a record without the key was made with
+#: it), and the most ``auto`` gives.
 HIDDEN_NOISE = 4.0
 #: ``hidden_noise="measured"``: the ring of known pixels around the hidden region on which the
 #: fill is checked (pixels), and the multiple of the fill's error there (with the noise, in units
@@ -297,9 +299,10 @@ class HorprasertModel:
         exclude : (N, H, W) bool, optional
             Pixels of the frames that are not background (a person who never leaves the scene):
             left out of every statistic (:func:`fit_masked`).
-        hidden_noise : float or "measured"
+        hidden_noise : float, "measured" or "auto"
             With ``exclude``: the noise of the pixels never uncovered, in multiples of the others',
-            or that multiple measured from the fill's error (:func:`fit_masked`).
+            or that multiple measured from the fill's error, or that at most :data:`HIDDEN_NOISE`
+            (:func:`fit_masked`).
 
         Returns
         -------
@@ -540,7 +543,8 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
     the median of the uncovered pixels' (the noise model is fitted away from the person), ``s`` and
     ``a`` times ``hidden_noise`` (:data:`HIDDEN_NOISE` by default): the filled-in mean is a guess.
     ``hidden_noise="measured"`` takes the multiple from the fill's own error (:func:`fill_error`:
-    :data:`MEASURED_FILL_SCALE` times ``sqrt(1 + (error / noise)²)``).
+    :data:`MEASURED_FILL_SCALE` times ``sqrt(1 + (error / noise)²)``); ``"auto"`` takes that where
+    it is below :data:`HIDDEN_NOISE`, and :data:`HIDDEN_NOISE` elsewhere.
 
     Parameters
     ----------
@@ -561,9 +565,12 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
         raise MmocapError("the background is hidden in almost every pixel of every frame", source="exclude")
     mean, var = masked_moments(frames, keep)
     hidden = (~known).astype(np.uint8)
-    if hidden_noise == "measured":
+    if hidden_noise in ("measured", "auto"):
         noise, error = fill_error(mean, var, known)
-        hidden_noise = MEASURED_FILL_SCALE * float(np.sqrt(1.0 + (error / max(noise, 1e-9)) ** 2))
+        measured = MEASURED_FILL_SCALE * float(np.sqrt(1.0 + (error / max(noise, 1e-9)) ** 2))
+        # auto: a fill better than the fixed multiple assumes is trusted more, a worse one no less
+        # (looser, a cluttered lab's subject who stays vanished from its masks: docs/recordings.md).
+        hidden_noise = measured if hidden_noise == "measured" else min(measured, HIDDEN_NOISE)
     if hidden.any():
         filled = cv2.inpaint(np.clip(np.round(mean), 0, 255).astype(np.uint8).reshape(h, w, channels), hidden, 5,
                              cv2.INPAINT_TELEA)

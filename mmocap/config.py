@@ -169,18 +169,19 @@ class BackgroundConfig(_Strict):
     hull_prior: bool = Field(
         False, description="plate-free backgrounds without keypoints: narrow the standing cylinder to the visual hull "
         "of its masks, as each camera sees it (docs/recordings.md)")
-    hidden_noise: float | Literal["measured"] = Field(
-        HIDDEN_NOISE, description="plate-free backgrounds: the noise of the pixels no sampled frame uncovers (their background "
-        "filled in from around them), in multiples of the others'; lower finds more of a person who stays in place and "
-        "more false foreground where the fill is wrong; measured: from each camera's fill error (docs/recordings.md)")
+    hidden_noise: float | Literal["measured", "auto"] = Field(
+        "auto", description="plate-free backgrounds: the noise of the pixels no sampled frame uncovers (their "
+        "background filled in from around them), in multiples of the others'; lower finds more of a person who stays in "
+        "place and more false foreground where the fill is wrong; measured: from each camera's fill error; auto (the "
+        f"default): measured, at most {HIDDEN_NOISE}, the fixed multiple before it (docs/recordings.md)")
 
     @field_validator("hidden_noise", mode="before")
     @classmethod
     def _hidden_noise(cls, value):
-        if value == "measured":
+        if value in ("measured", "auto"):
             return value
         if isinstance(value, bool) or not isinstance(value, int | float) or not 1.0 <= value <= 20.0:
-            raise ValueError(f"must be a number from 1 to 20, or measured; got {value!r}")
+            raise ValueError(f"must be a number from 1 to 20, measured or auto; got {value!r}")
         return float(value)
 
     @field_validator("per_camera")
@@ -278,9 +279,22 @@ class CmaesConfig(_Strict):
 OPTIMIZER_OPTIONS = {"cmaes": CmaesConfig, "pso": PsoConfig, "de": DeConfig, "apf": ApfConfig}
 """The optimisers with options, each under ``tracker.<name>``."""
 
-ABSENT_MEANT = {"tracker": {"prediction": 0.0}}
+ABSENT_MEANT = {"tracker": {"prediction": 0.0}, "background": {"hidden_noise": HIDDEN_NOISE}}
 """Keys added to the config whose absence from a record written before them means another value
-than their default: every run then started at the previous frame's pose."""
+than their default: every run then started at the previous frame's pose, and filled a plate-free
+background's hidden pixels with a fixed tolerance."""
+
+
+def record_config(data: dict[str, Any]) -> dict[str, Any]:
+    """A config dict read from a record (``run.json``) with the keys it predates at what their
+    absence meant (:data:`ABSENT_MEANT`), not at today's defaults."""
+    data = dict(data)
+    for section, keys in ABSENT_MEANT.items():
+        values = dict(data.get(section) or {})
+        for key, value in keys.items():
+            values.setdefault(key, value)
+        data[section] = values
+    return data
 
 
 def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
@@ -322,8 +336,10 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     for key in ("refine_passes", "hull_prior"):  # keys that came after the published runs, at their defaults
         if key in background and not background[key]:
             background.pop(key)
-    if background.get("hidden_noise") == HIDDEN_NOISE:
-        background.pop("hidden_noise")
+    # The fill's tolerance matters only to a recording's plate-free background: a record without
+    # the key was made with the fixed one.
+    if background.get("hidden_noise") == HIDDEN_NOISE or (data.get("sequence") or {}).get("source") != "recording":
+        background.pop("hidden_noise", None)
     return dict(data, tracker=tracker, background=background,
                 sequence=sequence_relevant(dict(data.get("sequence") or {})))
 

@@ -92,8 +92,9 @@ def camera_key(sequence, camera: int, settings, undistort: bool = True) -> str:
     }
     if getattr(settings, "hull_prior", False):  # only when on: the caches made before the key stay valid
         record["settings"]["hull_prior"] = True
-    if getattr(settings, "hidden_noise", HIDDEN_NOISE) != HIDDEN_NOISE:  # likewise, only away from its default
-        record["settings"]["hidden_noise"] = settings.hidden_noise
+    hidden_noise = getattr(settings, "hidden_noise", HIDDEN_NOISE)
+    if hidden_noise != HIDDEN_NOISE and not sequence.has_plate(camera):  # likewise: only where it is used, away
+        record["settings"]["hidden_noise"] = hidden_noise  # from the tolerance of the caches made before the key
     tracked = getattr(sequence, "tracked_body", None)
     if tracked is not None:  # the plate-free background's prior: a first pass's bodies
         record["tracked_body"] = tracked.digest

@@ -38,7 +38,7 @@ from typing import Any
 import numpy as np
 
 from mmocap import atomic
-from mmocap.config import TrackConfig, config_to_dict, parse_track_config, pose_relevant
+from mmocap.config import TrackConfig, config_to_dict, parse_track_config, pose_relevant, record_config
 from mmocap.errors import MmocapError
 from mmocap.skeleton import PARAM_NAMES
 
@@ -430,7 +430,7 @@ def read_run_config(folder: str | Path) -> TrackConfig:
         raise MmocapError("no run.json: not a run folder", source=path)
     if not isinstance(record.get("config"), dict):
         raise MmocapError("missing field 'config' (the resolved track config)", source=path)
-    config = parse_track_config(record["config"], source=f"{path} (config)")
+    config = parse_track_config(record_config(record["config"]), source=f"{path} (config)")
     if "config_digest" in record and record["config_digest"] != config_digest(config):
         raise MmocapError("its config no longer matches the digest it was tracked with (edited by hand?); track the "
                           "sequence again with --overwrite", source=path)

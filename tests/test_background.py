@@ -333,7 +333,7 @@ def _hidden_person_frames(wall: np.ndarray, seed: int = 0) -> tuple[np.ndarray, 
     return frames, exclude
 
 
-def test_a_measured_hidden_noise_trusts_the_fill_of_a_plain_wall_more_than_of_a_cluttered_one():
+def test_a_measured_hidden_noise_trusts_the_fill_of_a_plain_wall_more_than_of_a_cluttered_one_and_auto_no_less():
     plain, cluttered = np.full((60, 80), 140.0), np.full((60, 80), 140.0)
     cluttered[:, 38:44] = 20.0  # a dark post behind the person
     cluttered[10:50:4] = 230.0  # and shelves
@@ -342,9 +342,13 @@ def test_a_measured_hidden_noise_trusts_the_fill_of_a_plain_wall_more_than_of_a_
     spreads = {}
     for name, wall in (("plain", plain), ("cluttered", cluttered)):
         frames, exclude = _hidden_person_frames(wall)
-        model = bg.HorprasertModel.fit(frames, 0.999, exclude=exclude, hidden_noise="measured")
-        spreads[name] = float(np.median(model.std[hidden]))
-        assert float(np.median(model.std[~hidden])) < 3.0  # the uncovered pixels keep their own noise
-    assert spreads["plain"] < 4.0 * 2.0 < spreads["cluttered"]  # either side of the fixed default's 4 x the noise
+        for noise in ("measured", "auto", 4.0):
+            model = bg.HorprasertModel.fit(frames, 0.999, exclude=exclude, hidden_noise=noise)
+            spreads[name, noise] = float(np.median(model.std[hidden]))
+            assert float(np.median(model.std[~hidden])) < 3.0  # the uncovered pixels keep their own noise
+    # Either side of the fixed multiple's 4 x the noise; auto takes the measured one below it only.
+    assert spreads["plain", "measured"] < 4.0 * 2.0 < spreads["cluttered", "measured"]
+    assert spreads["plain", "auto"] == spreads["plain", "measured"]
+    assert spreads["cluttered", "auto"] == spreads["cluttered", 4.0]
     mean = np.full((10, 10, 1), 100.0)
     assert bg.fill_error(mean, np.full((10, 10, 1), 4.0), np.ones((10, 10), bool)) == (2.0, 0.0)  # nothing hidden

@@ -150,9 +150,10 @@ def test_the_key_follows_the_settings_and_the_videos(root, tmp_path):
     assert plain != mask_cache.camera_key(sequence, 0, overrides)
     assert mask_cache.camera_key(sequence, 1, _config(root, tmp_path).background) == mask_cache.camera_key(
         sequence, 1, overrides)  # another camera's overrides do not matter
-    # The fill's noise keys the masks only away from its default, so caches made before the key stay valid.
-    assert plain == mask_cache.camera_key(sequence, 0, _config(root, tmp_path, "background.hidden_noise=4.0").background)
-    assert plain != mask_cache.camera_key(sequence, 0, _config(root, tmp_path, "background.hidden_noise=2.5").background)
+    # The fill's noise keys no masks of a camera with a plate (it fills nothing), so those caches made
+    # before the key stay valid whatever its value.
+    for value in ("4.0", "2.5", "measured", "auto"):
+        assert plain == mask_cache.camera_key(sequence, 0, _config(root, tmp_path, f"background.hidden_noise={value}").background)
 
 
 def test_an_unwritable_cache_folder_leaves_the_masks_right_with_one_note(root, tmp_path):

@@ -321,3 +321,22 @@ def test_complete_means_the_skin_markers_mean_is_errors_csvs_too(tmp_path):
         summary = {"frames": 3, "mean_error_mm": 30.5, "mean_marker_error_mm": stored}
         (folder / "run.json").write_text(json.dumps({**record, "status": "complete", "summary": summary}))
         assert (finished_summary(config, [6, 7, 8]) is not None) == complete
+
+
+def test_a_record_from_before_the_fills_measured_tolerance_reads_back_at_the_fixed_one(tmp_path):
+    from mmocap.config import config_to_dict, load_track_config
+
+    # A recording's run made when the fill's tolerance was a fixed 4.0 and run.json had no key for it.
+    old = load_track_config(None, ["sequence.source=recording", "sequence.root=rec", "background.hidden_noise=4.0"])
+    data = config_to_dict(old)
+    del data["background"]["hidden_noise"]
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / "run.json").write_text(json.dumps({"config": data, "config_digest": run_folder.config_digest(old)}))
+    assert run_folder.read_run_config(folder).background.hidden_noise == 4.0  # not today's default
+    # Today's default, auto, is another run of a recording; of a sequence with a plate it changes nothing.
+    today = load_track_config(None, ["sequence.source=recording", "sequence.root=rec"])
+    assert today.background.hidden_noise == "auto"
+    assert run_folder.config_digest(today) != run_folder.config_digest(old)
+    plated = [load_track_config(None, [f"background.hidden_noise={value}"]) for value in ("4.0", "auto", "measured", "2.5")]
+    assert len({run_folder.config_digest(config) for config in plated}) == 1
