@@ -81,7 +81,8 @@ def data_list(
 ) -> None:
     """List the subjects, actions/trials, cameras and frame counts found under ROOT (HumanEva-I layout).
 
-    Frame counts are those that decode: a video cut short (a killed copy or render) shows as truncated.
+    Frame counts are those that decode: a video cut short (a killed copy or
+    render) shows as truncated.
     """
     from mmocap.datasets.listing import list_trials
 
@@ -100,9 +101,10 @@ def data_fetch(
 ) -> None:
     """Fetch a public recording from the package index and lay it out as a recording folder.
 
-    pose2sim-demo downloads two Pose2Sim wheels (about 90 MB, without their dependencies): the four
-    videos and the Qualisys calibration from 0.10.49, the same videos' OpenPose keypoints and a
-    static trial from 0.8.4. Then: mmocap track --recording ROOT/pose2sim-demo
+    pose2sim-demo downloads two Pose2Sim wheels (about 90 MB, without their
+    dependencies): the four videos and the Qualisys calibration from 0.10.49,
+    the same videos' OpenPose keypoints and a static trial from 0.8.4. Then:
+    mmocap track --recording ROOT/pose2sim-demo
     """
     from mmocap.fetch import fetch
 
@@ -174,10 +176,11 @@ def masks(
     """Write the foreground masks of a sequence (white = foreground) for a look: the masks the
     tracker sees with the same config, read from (or added to) the same mask cache.
 
-    With ROOT SUBJECT ACTION [TRIAL] the sequence is that HumanEva-I-layout trial; without them it
-    is the config's sequence (the built-in default, or whatever --set sequence.* names). A recording
-    without keypoints gets the background refined from the tracked body of the run in
-    output.folder when that run has one, else the first pass's masks.
+    With ROOT SUBJECT ACTION [TRIAL] the sequence is that HumanEva-I-layout
+    trial; without them it is the config's sequence (the built-in default, or
+    whatever --set sequence.* names). A recording without keypoints gets the
+    background refined from the tracked body of the run in output.folder when
+    that run has one, else the first pass's masks.
     """
     from mmocap import atomic
     from mmocap.config import load_track_config

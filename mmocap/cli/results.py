@@ -55,9 +55,10 @@ def render(
 ) -> None:
     """Draw the tracked body over the input videos: silhouette outline, skeleton, ground truth, error.
 
-    The run's sequence is reopened and its body rebuilt from run.json, so the outline is the model that was fitted,
-    projected through each camera's lens distortion.
-    Ground-truth joints show as magenta dots where the frame has them; the caption reads "frame N  error X mm".
+    The run's sequence is reopened and its body rebuilt from run.json, so the
+    outline is the model that was fitted, projected through each camera's lens
+    distortion. Ground-truth joints show as magenta dots where the frame has
+    them; the caption reads "frame N  error X mm".
     """
     from mmocap.atomic import output_path
     from mmocap.overlay import render_run
@@ -87,9 +88,10 @@ def export(
 ) -> None:
     """Export a run's motion: the 15 joints as TRC/C3D/CSV markers, or the 16-joint skeleton as BVH.
 
-    Coordinates are the HumanEva world frame (Z up, floor at z = 0) unless --y-up.
-    BVH carries the subject's rest offsets and, per frame, the root position and each joint's exact local rotation
-    as Zrotation Yrotation Xrotation channels (degrees). See docs/export.md.
+    Coordinates are the HumanEva world frame (Z up, floor at z = 0) unless
+    --y-up. BVH carries the subject's rest offsets and, per frame, the root
+    position and each joint's exact local rotation as Zrotation Yrotation
+    Xrotation channels (degrees). See docs/export.md.
 
     Frames: TRC, C3D and CSV carry the video frame numbers. BVH carries none:
     its first motion line is the run's first tracked video frame (6 by default;

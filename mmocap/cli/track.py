@@ -28,9 +28,10 @@ def track(
 ) -> None:
     """Track one sequence and write poses.csv, errors.csv, quality.csv and run.json into the run folder.
 
-    Built-in synthetic sequences are generated on first use (cached under data/sequences/); a
-    recording folder (--recording) is tracked without a background plate or ground truth.
-    Rerunning the same command resumes after the last complete frame.
+    Built-in synthetic sequences are generated on first use (cached under
+    data/sequences/); a recording folder (--recording) is tracked without a
+    background plate or ground truth. Rerunning the same command resumes after
+    the last complete frame.
     """
     from mmocap.config import load_track_config
 
