@@ -15,6 +15,8 @@ The pipeline (:func:`triangulate_subject`):
    reprojected, and the search is done again when none is near.
 2. **Left/right swaps.** A detector sometimes swaps the sides of a person seen from behind: a
    camera whose detection agrees better with the others' triangulation once swapped is swapped.
+   A camera whose only detection is another person's (a detector that follows one person
+   followed a bystander) is left out of that frame (:data:`STRANGER_OFFSET`).
 3. **Robust triangulation** per keypoint (DLT on undistorted points, weighted by confidence): the
    pair of cameras whose point most other cameras agree with (within ``max_error`` pixels) picks
    the cameras the point is triangulated from (:func:`robust_triangulate`).
@@ -62,6 +64,10 @@ MIN_CONFIDENCE = 0.3
 #: Reprojection error (pixels) above which a camera's keypoint is an outlier, per 1000 pixels of
 #: the image diagonal: ~44 px in a 1088 x 1920 image, 11 px at a quarter of it.
 MAX_ERROR_PER_KILOPIXEL = 20.0
+#: A camera's detection whose anchors lie further than this many outlier thresholds from the other
+#: cameras' triangulation is another person's: the subject's own stayed within 1.35 of it on the
+#: demo and 0.41 on the synthetic recordings, a bystander a one-person detector followed 11.
+STRANGER_OFFSET = 4.0
 
 
 def _default_model(count: int, path: Path) -> str:
@@ -393,11 +399,39 @@ def triangulate_subject(keypoints: Keypoints, rig) -> tuple[np.ndarray, np.ndarr
             if person >= 0:
                 frame[c] = detections[c][person]
         frame = _undo_swaps(frame, cameras, swap, anchors, limit)
+        frame = _drop_strangers(frame, cameras, anchors, limit)
         points[f], used[f] = robust_triangulate(frame, cameras, limit)
         observed[f] = frame
         if np.isfinite(points[f, anchors, 0]).sum() >= 3:
             previous = points[f]
     return points, observed, used
+
+
+def _anchors_seen_by_others(frame: np.ndarray, c: int, cameras, anchors: np.ndarray, limit: float) -> np.ndarray | None:
+    """``(A, 2)`` the anchor keypoints as the cameras other than ``c`` triangulate them, projected
+    into camera ``c`` (NaN where they do not); None where they triangulate fewer than 3."""
+    others = [k for k in range(len(cameras)) if k != c]
+    points, _ = robust_triangulate(frame[others], [cameras[k] for k in others], limit)
+    if np.isfinite(points[anchors, 0]).sum() < 3:
+        return None
+    projected = np.full((len(anchors), 2), np.nan)
+    good = np.isfinite(points[anchors, 0])
+    projected[good] = cameras[c].project(points[anchors][good])
+    return projected
+
+
+def _drop_strangers(frame: np.ndarray, cameras, anchors: np.ndarray, limit: float) -> np.ndarray:
+    """``frame (C, K, 3)`` without the detection of a camera whose anchors lie further than
+    :data:`STRANGER_OFFSET` times ``limit`` from the other cameras' triangulation: another person's,
+    where a detector that follows one person (MediaPipe) followed a bystander, not the subject."""
+    if len(cameras) < 3:
+        return frame
+    frame = frame.copy()
+    for c in range(len(cameras)):
+        projected = _anchors_seen_by_others(frame, c, cameras, anchors, limit)
+        if projected is not None and _median(np.linalg.norm(frame[c, anchors, :2] - projected, axis=1)) > STRANGER_OFFSET * limit:
+            frame[c] = np.nan
+    return frame
 
 
 def _undo_swaps(frame: np.ndarray, cameras, swap: np.ndarray, anchors: np.ndarray, limit: float) -> np.ndarray:
@@ -407,13 +441,9 @@ def _undo_swaps(frame: np.ndarray, cameras, swap: np.ndarray, anchors: np.ndarra
         return frame
     frame = frame.copy()
     for c in range(len(cameras)):
-        others = [k for k in range(len(cameras)) if k != c]
-        points, _ = robust_triangulate(frame[others], [cameras[k] for k in others], limit)
-        if np.isfinite(points[anchors, 0]).sum() < 3:
+        projected = _anchors_seen_by_others(frame, c, cameras, anchors, limit)
+        if projected is None:
             continue
-        projected = np.full((len(anchors), 2), np.nan)
-        good = np.isfinite(points[anchors, 0])
-        projected[good] = cameras[c].project(points[anchors][good])
         as_is = _median(np.linalg.norm(frame[c, anchors, :2] - projected, axis=1))
         swapped = _median(np.linalg.norm(frame[c, swap[anchors], :2] - projected, axis=1))
         if np.isfinite(swapped) and (not np.isfinite(as_is) or swapped < 0.5 * as_is):

@@ -79,6 +79,18 @@ def test_the_subject_is_found_among_bystanders_and_followed(tmp_path):
     assert np.allclose(observed[1, 0, NAMES.index("LHip"), :2], frames[1][0][1][NAMES.index("LHip"), :2])
 
 
+def test_a_camera_whose_only_detection_is_a_bystander_is_left_out_of_that_frame():
+    # A detector that follows one person (MediaPipe) followed a bystander in camera 2, frame 2 only.
+    rig, subject, bystander = _rig(), _skeleton(), _skeleton(offset=(1.8, -1.2))
+    frames = [[d[None] for d in _detections(subject, rig, 0.5, seed=f)] for f in range(3)]
+    frames[1][2] = _detections(bystander, rig, 0.5, seed=9)[2][None]
+    points, observed, _ = kp.triangulate_subject(kp.Keypoints("BODY_25B", frames, ()), rig)
+    assert np.isnan(observed[1, 2]).all()  # no subject in that camera then
+    assert np.isfinite(observed[[0, 2], 2, NAMES.index("LHip")]).all()  # the frames it followed the subject
+    seen = np.isfinite(subject[:, 0])
+    assert np.abs(points[1, seen] - subject[seen]).max() < 0.01  # from the other three cameras
+
+
 def test_a_camera_that_swapped_left_and_right_is_swapped_back():
     rig, points = _rig(), _skeleton()
     detections = _detections(points, rig, 0.5)
