@@ -2,7 +2,7 @@
 
 Usage::
 
-    python scripts/fill_error.py RECORDING_FOLDER [RECORDING_FOLDER ...] [--ring 8]
+    python scripts/fill_error.py RECORDING_FOLDER [RECORDING_FOLDER ...] [--ring 8] [--hidden-noise 4.0]
 
 A person who never leaves hides some pixels in every sampled frame; the plate-free background
 fills them from their surroundings (:func:`mmocap.background.fit_masked`) and gives them the noise
@@ -11,9 +11,10 @@ can be checked: the known pixels within ``--ring`` pixels of the hidden region a
 filled the same way (OpenCV's Telea inpainting of the per-pixel means), and compared with their
 own means (:func:`mmocap.background.fill_error`, which ``background.hidden_noise: measured``
 uses). Prints, per camera of each recording (opened without keypoints, the default
-``background`` settings), the hidden share of the image, the known pixels' median noise (grey
-levels), the fill's median error on the ring and the factor ``sqrt(1 + error² / noise²)``: the
-multiple of the noise that the fill's own error amounts to.
+``background`` settings, ``--hidden-noise`` for the keypoint-free prior's rounds), the hidden
+share of the image, the known pixels' median noise (grey levels), the fill's median error on the
+ring and the factor ``sqrt(1 + error² / noise²)``: the multiple of the noise that the fill's own
+error amounts to.
 """
 
 from __future__ import annotations
@@ -41,8 +42,13 @@ def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("recordings", nargs="+")
     parser.add_argument("--ring", type=int, default=8, help="ring width in pixels of the working image")
+    parser.add_argument("--hidden-noise", default=None,
+                        help="background.hidden_noise of the keypoint-free prior's rounds (default: the config's)")
     args = parser.parse_args(argv)
     settings = TrackConfig().background
+    if args.hidden_noise is not None:
+        value = args.hidden_noise if args.hidden_noise in ("measured", "auto") else float(args.hidden_noise)
+        settings = TrackConfig.model_validate({"background": {"hidden_noise": value}}).background
     print("| recording | camera | hidden share | noise | fill error | factor |")
     print("| --- | --- | ---: | ---: | ---: | ---: |")
     for folder in args.recordings:
