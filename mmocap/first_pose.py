@@ -20,7 +20,7 @@ from mmocap.hull import visual_hull
 from mmocap.skeleton import DEFAULT_DOF_MASK, load_joint_limits, rest_pose
 
 
-def _heading(joints: np.ndarray, names: tuple[str, ...]) -> float:
+def hip_heading(joints: np.ndarray, names: tuple[str, ...]) -> float:
     """Rotation about Z that turns the rest pose's hip line (+X: left hip) into the given one."""
     left, right = joints[names.index("lhip")], joints[names.index("rhip")]
     across = left - right
@@ -51,7 +51,7 @@ def fit_pose_to_joints(body, joints: np.ndarray) -> np.ndarray:
     limits = load_joint_limits()
     start = rest_pose(joints[body.marker_names.index("pelvis")] if known[0] else np.nanmean(joints, axis=0))
     if known[body.marker_names.index("lhip")] and known[body.marker_names.index("rhip")]:
-        start[5] = _heading(joints, body.marker_names)
+        start[5] = hip_heading(joints, body.marker_names)
     active = DEFAULT_DOF_MASK
     lower, upper = limits.lower[active], limits.upper[active]
     x0 = np.clip(start[active], lower + 1e-9, upper - 1e-9)

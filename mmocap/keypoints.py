@@ -58,7 +58,7 @@ LIMB_JOINTS = {"lshoulder": "LShoulder", "lelbow": "LElbow", "lwrist": "LWrist",
                "relbow": "RElbow", "rwrist": "RWrist", "lhip": "LHip", "lknee": "LKnee", "lankle": "LAnkle",
                "rhip": "RHip", "rknee": "RKnee", "rankle": "RAnkle"}
 #: Keypoints a camera trusts for picking the subject and testing for swaps.
-_ANCHORS = ("LShoulder", "RShoulder", "LHip", "RHip", "LKnee", "RKnee", "LElbow", "RElbow")
+ANCHORS = ("LShoulder", "RShoulder", "LHip", "RHip", "LKnee", "RKnee", "LElbow", "RElbow")
 #: Detector confidence below which a keypoint counts as not found.
 MIN_CONFIDENCE = 0.3
 #: Reprojection error (pixels) above which a camera's keypoint is an outlier, per 1000 pixels of
@@ -382,7 +382,7 @@ def triangulate_subject(keypoints: Keypoints, rig) -> tuple[np.ndarray, np.ndarr
     """
     cameras = list(rig)
     names = keypoints.names
-    anchors = np.array([names.index(n) for n in _ANCHORS if n in names])
+    anchors = np.array([names.index(n) for n in ANCHORS if n in names])
     swap = swap_table(names)
     limit = max_error_px(rig)
     n_frames, n_keys = len(keypoints.people), len(names)
@@ -420,6 +420,14 @@ def _anchors_seen_by_others(frame: np.ndarray, c: int, cameras, anchors: np.ndar
     return projected
 
 
+def detection_offset(frame: np.ndarray, c: int, cameras, anchors: np.ndarray, limit: float) -> float:
+    """Camera ``c``'s offset in ``frame (C, K, 3)``: the median distance (pixels) of its ``anchors``
+    keypoints from where the other cameras triangulate them; NaN where they triangulate fewer than
+    3, or the camera sees none of them."""
+    projected = _anchors_seen_by_others(frame, c, cameras, anchors, limit)
+    return float("nan") if projected is None else _median(np.linalg.norm(frame[c, anchors, :2] - projected, axis=1))
+
+
 def _drop_strangers(frame: np.ndarray, cameras, anchors: np.ndarray, limit: float) -> np.ndarray:
     """``frame (C, K, 3)`` without the detection of a camera whose anchors lie further than
     :data:`STRANGER_OFFSET` times ``limit`` from the other cameras' triangulation: another person's,
@@ -428,8 +436,7 @@ def _drop_strangers(frame: np.ndarray, cameras, anchors: np.ndarray, limit: floa
         return frame
     frame = frame.copy()
     for c in range(len(cameras)):
-        projected = _anchors_seen_by_others(frame, c, cameras, anchors, limit)
-        if projected is not None and _median(np.linalg.norm(frame[c, anchors, :2] - projected, axis=1)) > STRANGER_OFFSET * limit:
+        if detection_offset(frame, c, cameras, anchors, limit) > STRANGER_OFFSET * limit:
             frame[c] = np.nan
     return frame
 

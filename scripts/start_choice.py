@@ -25,7 +25,7 @@ from mmocap.atomic import write_text
 from mmocap.body import MARKER_NAMES
 from mmocap.config import load_track_config
 from mmocap.datasets.recording import open_recording
-from mmocap.first_pose import _heading
+from mmocap.first_pose import hip_heading
 from mmocap.run_folder import read_run_json
 from mmocap.track import HYPOTHESIS_FRAMES, run_track
 
@@ -44,7 +44,7 @@ def choice_row(recording: Path, runs: Path, sets: list[str]) -> dict:
     truth = sequence.joints[HYPOTHESIS_FRAMES - 1]
     error = None
     if np.isfinite(truth).all():
-        true_heading = np.degrees(_heading(truth, MARKER_NAMES)) % 360.0
+        true_heading = np.degrees(hip_heading(truth, MARKER_NAMES)) % 360.0
         gap = abs(choice["chosen"]["heading_deg"] - true_heading) % 360.0
         error = float(min(gap, 360.0 - gap))
     return {"recording": name, "choice": choice, "heading_error_deg": error}

@@ -20,7 +20,7 @@ import numpy as np
 
 from mmocap import keypoints
 from mmocap.datasets.recording import open_recording
-from mmocap.keypoints import _ANCHORS, _anchors_seen_by_others, _median, max_error_px
+from mmocap.keypoints import ANCHORS, detection_offset, max_error_px
 
 
 def offsets(folder: str) -> tuple[float, list[tuple[float, int, str]]]:
@@ -28,15 +28,12 @@ def offsets(folder: str) -> tuple[float, list[tuple[float, int, str]]]:
     recording = open_recording(folder)
     observed = recording.triangulated()[1]
     cameras, names = list(recording.rig), recording.keypoints.names
-    anchors = np.array([names.index(n) for n in _ANCHORS if n in names])
+    anchors = np.array([names.index(n) for n in ANCHORS if n in names])
     limit = max_error_px(recording.rig)
     found = []
     for f, frame in enumerate(observed):
         for c, cam in enumerate(cameras):
-            projected = _anchors_seen_by_others(frame, c, cameras, anchors, limit)
-            if projected is None:
-                continue
-            offset = _median(np.linalg.norm(frame[c, anchors, :2] - projected, axis=1))
+            offset = detection_offset(frame, c, cameras, anchors, limit)
             if np.isfinite(offset):
                 found.append((offset / limit, int(recording.frames[f]), cam.name))
     return limit, sorted(found, reverse=True)

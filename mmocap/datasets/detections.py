@@ -28,7 +28,6 @@ keypoint term) is the same:
 from __future__ import annotations
 
 import re
-import tomllib
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -206,18 +205,10 @@ def read_mediapipe(path: Path) -> np.ndarray:
 
 def _anipose_folder(session: Path, setting: str, default: str) -> Path:
     """A detections folder of an anipose session, as its ``config.toml``'s ``[pipeline]`` names it."""
-    from mmocap.datasets.layouts import ANIPOSE_NESTING
+    from mmocap.datasets.layouts import anipose_setting
 
-    for parent in [session, *session.resolve().parents][: ANIPOSE_NESTING + 1]:
-        config = parent / "config.toml"
-        if config.is_file():
-            try:
-                name = (tomllib.loads(config.read_text(encoding="utf-8")).get("pipeline") or {}).get(setting)
-            except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
-                raise MmocapError(f"cannot read: {error}", source=config) from None
-            if isinstance(name, str) and name:
-                return session / name
-    return session / default
+    name, _ = anipose_setting(session, "pipeline", setting)
+    return session / name if isinstance(name, str) and name else session / default
 
 
 def layout_sources(folder: Path, layout, chosen: list[str], names: list[str]) -> list | None:

@@ -156,8 +156,10 @@ def _one_calibration(where: Path, files: list[Path], expected: str) -> Path:
     return files[0]
 
 
-def anipose_cam_regex(folder: Path) -> tuple[str, Path | None]:
-    """anipose's ``cam_regex`` for a session ``folder`` and the ``config.toml`` that set it (None: the default)."""
+def anipose_setting(folder: Path, section: str, key: str) -> tuple[object, Path | None]:
+    """``[section] key`` of the first ``config.toml`` that sets it, in a session ``folder`` or up
+    to :data:`ANIPOSE_NESTING` folders above it (as anipose nests them), and that file; ``(None,
+    None)`` where none does."""
     for parent in [folder, *folder.resolve().parents][: ANIPOSE_NESTING + 1]:
         config = parent / "config.toml"
         if config.is_file():
@@ -165,15 +167,22 @@ def anipose_cam_regex(folder: Path) -> tuple[str, Path | None]:
                 settings = tomllib.loads(config.read_text(encoding="utf-8"))
             except (OSError, UnicodeDecodeError, tomllib.TOMLDecodeError) as error:
                 raise MmocapError(f"cannot read: {error}", source=config) from None
-            pattern = (settings.get("triangulation") or {}).get("cam_regex")
-            if pattern is None:
-                continue
-            try:
-                re.compile(pattern)
-            except (re.error, TypeError):
-                raise MmocapError(f"[triangulation] cam_regex is not a regular expression: {pattern!r}", source=config) from None
-            return pattern, config
-    return ANIPOSE_CAM_REGEX, None
+            value = (settings.get(section) or {}).get(key)
+            if value is not None:
+                return value, config
+    return None, None
+
+
+def anipose_cam_regex(folder: Path) -> tuple[str, Path | None]:
+    """anipose's ``cam_regex`` for a session ``folder`` and the ``config.toml`` that set it (None: the default)."""
+    pattern, config = anipose_setting(folder, "triangulation", "cam_regex")
+    if config is None:
+        return ANIPOSE_CAM_REGEX, None
+    try:
+        re.compile(pattern)
+    except (re.error, TypeError):
+        raise MmocapError(f"[triangulation] cam_regex is not a regular expression: {pattern!r}", source=config) from None
+    return pattern, config
 
 
 def _anipose_take(folder: Path, videos_dir: Path, take: str | None) -> tuple[dict, str | None]:
