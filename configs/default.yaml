@@ -28,7 +28,7 @@ background:
   background_frames: 40
   erode: 0                 # pixels peeled off each mask (the blur halo); 0 matches the model's own patch spill
   grey_shadows: true       # remove cast shadows from grey cameras' masks by their texture
-  refine_passes: 0         # plate-free: fit the background again on the tracked body and track again, N times
+  refine_passes: auto      # plate-free: fit the background again on the tracked body and track again, N times; auto = once without keypoints
   hull_prior: false        # plate-free without keypoints: narrow the cylinder to the visual hull of its masks
   hidden_noise: auto       # plate-free: noise of never-uncovered pixels, from each camera's fill error, at most 4.0 x the others'
 tracker:

@@ -11,6 +11,7 @@ base:
     source: recording
   background:
     hidden_noise: 4.0        # the fill's fixed tolerance, the default when these runs were made (auto since)
+    refine_passes: 0         # no refinement but in the refined arm, the default when these runs were made (auto since)
 arms:
   keypoints: {sequence.keypoints: true}
   silhouettes: {sequence.keypoints: false}

@@ -163,9 +163,10 @@ class BackgroundConfig(_Strict):
     background_frames: int = Field(40, ge=5, description="background frames used to fit the model")
     erode: int = Field(0, ge=0, le=5, description="pixels peeled off each mask's border (the blur halo around the person)")
     grey_shadows: bool = Field(True, description="remove cast shadows from grey cameras' masks by their texture")
-    refine_passes: int = Field(
-        0, ge=0, le=3, description="plate-free backgrounds: track, fit the background again with the tracked body as the "
-        "person prior, and track again, this many times (each costs a pass; docs/recordings.md)")
+    refine_passes: int | Literal["auto"] = Field(
+        "auto", description="plate-free backgrounds: track, fit the background again with the tracked body as the "
+        "person prior, and track again, this many times, 0 to 3 (each costs a pass); auto (the default): once for a "
+        "recording tracked without keypoints, never otherwise (docs/recordings.md)")
     hull_prior: bool = Field(
         False, description="plate-free backgrounds without keypoints: narrow the standing cylinder to the visual hull "
         "of its masks, as each camera sees it (docs/recordings.md)")
@@ -174,6 +175,17 @@ class BackgroundConfig(_Strict):
         "background filled in from around them), in multiples of the others'; lower finds more of a person who stays in "
         "place and more false foreground where the fill is wrong; measured: from each camera's fill error; auto (the "
         f"default): measured, at most {HIDDEN_NOISE}, the fixed multiple before it (docs/recordings.md)")
+
+    @field_validator("refine_passes", mode="before")
+    @classmethod
+    def _refine_passes(cls, value):
+        if value == "auto":
+            return value
+        if isinstance(value, bool):  # as every other count says it
+            raise ValueError(f"expects a number, got {str(value).lower()} (a true/false value)")
+        if not isinstance(value, int) or not 0 <= value <= 3:
+            raise ValueError(f"must be 0, 1, 2, 3 or auto; got {value!r}")
+        return value
 
     @field_validator("hidden_noise", mode="before")
     @classmethod
@@ -279,10 +291,10 @@ class CmaesConfig(_Strict):
 OPTIMIZER_OPTIONS = {"cmaes": CmaesConfig, "pso": PsoConfig, "de": DeConfig, "apf": ApfConfig}
 """The optimisers with options, each under ``tracker.<name>``."""
 
-ABSENT_MEANT = {"tracker": {"prediction": 0.0}, "background": {"hidden_noise": HIDDEN_NOISE}}
+ABSENT_MEANT = {"tracker": {"prediction": 0.0}, "background": {"hidden_noise": HIDDEN_NOISE, "refine_passes": 0}}
 """Keys added to the config whose absence from a record written before them means another value
-than their default: every run then started at the previous frame's pose, and filled a plate-free
-background's hidden pixels with a fixed tolerance."""
+than their default: every run then started at the previous frame's pose, filled a plate-free
+background's hidden pixels with a fixed tolerance and refined no background."""
 
 
 def record_config(data: dict[str, Any]) -> dict[str, Any]:
@@ -302,8 +314,10 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     the optimisers ``tracker.optimizer`` does not name, the key itself when it is the default
     CMA-ES, ``tracker.cmaes`` when it asks for what the search does without it (its
     ``implementation`` always: both send the same candidates),
-    ``tracker.hierarchy_evaluations`` where it splits no budget and ``tracker.prediction`` at 0,
-    so that the digests of those runs are those from before the keys existed."""
+    ``tracker.hierarchy_evaluations`` where it splits no budget, ``tracker.prediction`` at 0,
+    ``background.refine_passes`` at 0 or at ``auto`` outside a recording and
+    ``background.hidden_noise`` at the fixed tolerance or outside a recording, so that the digests
+    of those runs are those from before the keys existed."""
     tracker = dict(data.get("tracker") or {})
     for name in OPTIMIZER_OPTIONS:
         if tracker.get("optimizer") != name:
@@ -336,6 +350,9 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     for key in ("refine_passes", "hull_prior"):  # keys that came after the published runs, at their defaults
         if key in background and not background[key]:
             background.pop(key)
+    # Only a recording has a plate-free background to refine: elsewhere auto is no refinement.
+    if background.get("refine_passes") == "auto" and (data.get("sequence") or {}).get("source") != "recording":
+        background.pop("refine_passes")
     # The fill's tolerance matters only to a recording's plate-free background: a record without
     # the key was made with the fixed one.
     if background.get("hidden_noise") == HIDDEN_NOISE or (data.get("sequence") or {}).get("source") != "recording":

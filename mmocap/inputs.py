@@ -139,10 +139,15 @@ PREVIOUS_PASS = "previous-pass"
 
 def refine_passes(config: TrackConfig, sequence) -> int:
     """How many times the run fits its plate-free background again from its own tracked body
-    (``background.refine_passes``); MmocapError naming the key when the sequence has a plate in
-    every camera, which leaves no plate-free background to refine."""
+    (``background.refine_passes``; ``auto``: once where some camera has no plate and the sequence
+    has no keypoints, which place the person themselves); MmocapError naming the key when a number
+    is asked of a sequence with a plate in every camera, which leaves no plate-free background to
+    refine."""
+    plate_free = not all(sequence.has_plate(c) for c in range(len(sequence.rig)))
+    if config.background.refine_passes == "auto":
+        return int(plate_free and getattr(sequence, "keypoints", None) is None)
     passes = int(config.background.refine_passes)
-    if passes and all(sequence.has_plate(c) for c in range(len(sequence.rig))):
+    if passes and not plate_free:
         raise MmocapError("every camera of the sequence has an empty-scene plate: there is no plate-free background "
                           "to refine; leave it at 0", source="background.refine_passes")
     return passes
@@ -156,6 +161,17 @@ def previous_pass_config(config: TrackConfig, passes: int) -> TrackConfig:
     return config.model_copy(update={"background": background, "output": output})
 
 
+def passes_made(config: TrackConfig) -> int:
+    """The refinements the run in ``config``'s folder made: its ``background.refine_passes``, or
+    where that is ``auto`` (which depends on the sequence) what its run.json records."""
+    from mmocap.run_folder import read_run_json
+
+    passes = config.background.refine_passes
+    if passes == "auto":
+        return int((read_run_json(config.run_folder) or {}).get("background_refinements") or 0)
+    return int(passes)
+
+
 def all_passes_ms_per_frame(config: TrackConfig, fitness_ms: float | None, frame_ms: float | None
                             ) -> tuple[float | None, float | None]:
     """A run's fitness and frame milliseconds per frame with its previous passes' added: a refined
@@ -163,7 +179,7 @@ def all_passes_ms_per_frame(config: TrackConfig, fitness_ms: float | None, frame
     None where a pass's time is not known (its run.json is missing or has none)."""
     from mmocap.run_folder import read_run_json
 
-    passes = int(config.background.refine_passes)
+    passes = passes_made(config)
     if not passes or fitness_ms is None or frame_ms is None:
         return fitness_ms, frame_ms
     previous = previous_pass_config(config, passes)

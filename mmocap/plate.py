@@ -31,7 +31,11 @@ their surroundings. The prior:
   silhouette in each sampled frame, dilated by :data:`TRACKED_MARGIN` of its height, as
   tight as the person. Its pixels that no sampled frame uncovers (:func:`certain_foreground`,
   the trunk of someone who stays) were the person in every frame; they are foreground in every
-  mask, as a filled-in guess of their background would hide them.
+  mask, as a filled-in guess of their background would hide them. Without keypoints, the
+  foreground that the first pass's own background finds in a sampled frame, where it does not in
+  most of them (:func:`first_pass_moving`: what moves, such as an arm the tracked body missed),
+  is left out too: otherwise the refined background learns the true arm as background wherever
+  the first pass's body was wrong, and the second pass follows the wrong one.
 
 An empty-scene image (``background/<camera>.png`` in a recording) replaces the estimate of the
 mean but not of the noise, which comes from the recording the same way.
@@ -290,6 +294,8 @@ def background_frames(sequence, camera: int, settings) -> tuple[np.ndarray, np.n
     if tracked is not None:
         exclude, radius = dilated_priors([tracked.silhouette(camera, int(n)) for n in numbers])
         certain = certain_foreground(exclude, radius)
+        if keypoints is None:  # what the first pass saw move and its body missed is not background either
+            exclude = exclude | first_pass_moving(sequence, camera, frames[: len(numbers)], settings)
     elif keypoints is not None:
         exclude = np.stack([person_prior(keypoints.people[int(n) - int(sequence.frames[0])][camera], keypoints.names, shape)
                             for n in numbers])
@@ -310,6 +316,23 @@ def _cylinder_exclusion(sequence, camera: int, numbers: np.ndarray, settings) ->
             known[key] = _all_cylinder_exclusions(sequence, settings)
         sequence.__dict__["_subject_floor"] = known[key][1]
     return known[key][0][camera]
+
+
+#: A pixel that the first pass's masks hold in more than this share of the sampled frames is static
+#: there (a fill's error, or the person who stays, whom the tracked body covers): not moving.
+MOVING_SHARE = 0.5
+
+
+def first_pass_moving(sequence, camera: int, frames: np.ndarray, settings) -> np.ndarray:
+    """``(N, H, W) bool``: where the keypoint-free first pass's background finds foreground in
+    ``frames`` that it does not find in most of them (what moves: an arm the tracked body missed)."""
+    from mmocap.background import HorprasertModel
+
+    numbers, samples = sample_frames(sequence, camera, settings.background_frames)
+    prior = _cylinder_exclusion(sequence, camera, numbers, settings)
+    model = HorprasertModel.fit(samples, settings.detection_rate, exclude=prior, hidden_noise=settings.hidden_noise)
+    masks = np.stack([_opened(model.classify(frame)) for frame in frames])
+    return masks & ~(masks.mean(axis=0) > MOVING_SHARE)
 
 
 def subject_floor_region(sequence, camera: int, frame_number: int) -> np.ndarray | None:

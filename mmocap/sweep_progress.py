@@ -41,7 +41,10 @@ def run_cost(config: TrackConfig) -> float:
     frames = 1
     if sequence.first_frame is not None and sequence.last_frame is not None:
         frames = sequence.last_frame - sequence.first_frame + 1
-    return float(config.tracker.evaluations * frames * (1 + config.background.refine_passes))
+    passes = config.background.refine_passes
+    if passes == "auto":  # what it will be where the sequence has no keypoints (not known without opening it)
+        passes = int(sequence.source == "recording" and not sequence.keypoints)
+    return float(config.tracker.evaluations * frames * (1 + passes))
 
 
 class TimeLeft:

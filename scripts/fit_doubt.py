@@ -35,11 +35,13 @@ def run_row(folder: Path) -> dict | None:
     iou = float(table["iou"].mean())
     flags = cautions(len(table), int(table["lost"].sum()), iou, float("nan"))
     flag = "lost" if flags and flags[0].startswith("most frames") else "doubtful" if flags else ""
-    config = json.loads((folder / "run.json").read_text(encoding="utf-8"))["config"]
+    record = json.loads((folder / "run.json").read_text(encoding="utf-8"))
+    # What the run made (refine_passes: auto depends on the sequence); older records say it in the config.
+    refinements = record.get("background_refinements", record["config"]["background"].get("refine_passes"))
     name = folder.name
     if "__arm-" in name:  # a sweep's run: its sequence and arm, and the sweep it is in
         name = f"{name.split('__')[0]}, {name.split('__arm-')[1].split('__')[0]} arm of {folder.parent.parent.name}"
-    return {"run": name, "refined": bool(config["background"].get("refine_passes")), "iou": iou, "flag": flag,
+    return {"run": name, "refined": bool(refinements), "iou": iou, "flag": flag,
             "error_mm": float(error.mean())}
 
 

@@ -25,8 +25,9 @@ def test_the_keypoint_free_start_stands_at_the_hull_in_every_heading(tiny_record
     from mmocap.config import load_track_config
     from mmocap.inputs import open_inputs
 
-    config = load_track_config(None, ["sequence.source=recording", "sequence.keypoints=false", "output.mask_cache=false",
-                                      "body.vertices=2000"], {"sequence.root": (tiny_recording, "test")})
+    overrides = ["sequence.source=recording", "sequence.keypoints=false", "background.refine_passes=0",
+                 "output.mask_cache=false", "body.vertices=2000"]
+    config = load_track_config(None, overrides, {"sequence.root": (tiny_recording, "test")})
     inputs = open_inputs(config)
     starts = inputs.first_poses()
     assert starts.shape == (8, 51)
@@ -42,8 +43,9 @@ def test_a_refined_run_adds_its_previous_passs_pose_to_the_headings(tiny_recordi
     from mmocap.inputs import open_inputs
     from mmocap.plate import TrackedBody
 
-    config = load_track_config(None, ["sequence.source=recording", "sequence.keypoints=false", "output.mask_cache=false",
-                                      "body.vertices=2000"], {"sequence.root": (tiny_recording, "test")})
+    overrides = ["sequence.source=recording", "sequence.keypoints=false", "background.refine_passes=0",
+                 "output.mask_cache=false", "body.vertices=2000"]
+    config = load_track_config(None, overrides, {"sequence.root": (tiny_recording, "test")})
     inputs = open_inputs(config)
     previous = np.zeros((8, 51))
     previous[:, :3] = [0.1, -0.2, 0.95]

@@ -193,6 +193,25 @@ def test_a_tracked_body_prior_is_tighter_than_the_cylinder_and_marks_where_the_p
     assert certain.any() and certain[always].mean() > 0.5 and silhouettes.any(axis=0)[certain].mean() > 0.9
 
 
+@pytest.mark.slow
+def test_without_keypoints_what_the_first_pass_saw_move_stays_out_of_a_refined_background(tiny_recording):
+    from mmocap.datasets.synthetic import read_true_masks
+
+    settings = BackgroundConfig(background_frames=6)
+    recording = open_recording(tiny_recording, keypoints=False)
+    wrong = _true_tracked_body(recording, recording.frames[:12])
+    wrong.poses[:, 1] += 0.8  # a first pass that put the body 0.8 m from the walking subject
+    recording.tracked_body = plate.TrackedBody(wrong.body, recording.cameras, wrong.frames, wrong.poses)
+    numbers, frames = plate.sample_frames(recording, 0, 6, among=recording.tracked_body.frames)
+    _, exclude, _ = plate.background_frames(recording, 0, settings)
+    video_frames, truth = read_true_masks(tiny_recording / "ground_truth" / "silhouettes" / f"{CAMERAS[0]}.npz")
+    silhouettes = truth[[list(video_frames).index(n) for n in numbers]]
+    bodies, _ = plate.dilated_priors([recording.tracked_body.silhouette(0, int(n)) for n in numbers])
+    moving = plate.first_pass_moving(recording, 0, frames, settings)
+    assert bodies[silhouettes].mean() < 0.02  # the wrong body misses the subject
+    assert (exclude >= moving).all() and exclude[silhouettes].mean() > 0.1  # what moved is left out all the same
+
+
 def test_certain_pixels_are_foreground_and_must_fit_the_model():
     from mmocap.silhouette import MaskExtractor
 

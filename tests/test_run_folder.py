@@ -323,6 +323,35 @@ def test_complete_means_the_skin_markers_mean_is_errors_csvs_too(tmp_path):
         assert (finished_summary(config, [6, 7, 8]) is not None) == complete
 
 
+def test_a_record_from_before_the_automatic_refinement_reads_back_unrefined(tmp_path):
+    from mmocap.config import config_to_dict, load_track_config
+
+    # A recording's run made when the background was refined only on request and run.json had no key for it.
+    old = load_track_config(None, ["sequence.source=recording", "sequence.root=rec", "sequence.keypoints=false",
+                                   "background.refine_passes=0"])
+    data = config_to_dict(old)
+    del data["background"]["refine_passes"]
+    folder = tmp_path / "run"
+    folder.mkdir()
+    (folder / "run.json").write_text(json.dumps({"config": data, "config_digest": run_folder.config_digest(old)}))
+    assert run_folder.read_run_config(folder).background.refine_passes == 0  # not today's default
+    # Today's default, auto, may refine a recording; of a sequence with a plate it changes nothing.
+    today = load_track_config(None, ["sequence.source=recording", "sequence.root=rec", "sequence.keypoints=false"])
+    assert today.background.refine_passes == "auto"
+    assert run_folder.config_digest(today) != run_folder.config_digest(old)
+    plated = [load_track_config(None, [f"background.refine_passes={value}"]) for value in ("0", "auto")]
+    assert len({run_folder.config_digest(config) for config in plated}) == 1
+
+
+@pytest.mark.parametrize("value", ["4", "-1", "twice", "1.5"])
+def test_refine_passes_takes_0_to_3_or_auto(value):
+    from mmocap.config import load_track_config
+    from mmocap.errors import MmocapError
+
+    with pytest.raises(MmocapError, match=r"background.refine_passes: must be 0, 1, 2, 3 or auto; got "):
+        load_track_config(None, [f"background.refine_passes={value}"])
+
+
 def test_a_record_from_before_the_fills_measured_tolerance_reads_back_at_the_fixed_one(tmp_path):
     from mmocap.config import config_to_dict, load_track_config
 

@@ -396,6 +396,18 @@ def test_a_plated_sequence_has_no_background_to_refine(sequence_root, tmp_path):
     assert not (tmp_path / "r").exists()
 
 
+@pytest.mark.slow
+def test_refine_passes_auto_refines_a_recording_only_without_keypoints(sequence_root, tiny_recording):
+    from mmocap.inputs import open_sequence, refine_passes
+
+    for extra, expected in (("sequence.keypoints=false", 1), ("sequence.keypoints=true", 0)):
+        config = _recording_config(tiny_recording, "unused", extra)
+        assert config.background.refine_passes == "auto"
+        assert refine_passes(config, open_sequence(config)) == expected
+    plated = _config(sequence_root, "unused")  # a plate in every camera: nothing to refine, and no error
+    assert plated.background.refine_passes == "auto" and refine_passes(plated, open_sequence(plated)) == 0
+
+
 def test_the_predicted_start_moves_only_the_root_translation_on():
     before, previous = np.zeros(len(PARAM_NAMES)), np.full(len(PARAM_NAMES), 0.1)
     previous[:3] = [1.0, 0.5, 0.9]
@@ -460,7 +472,7 @@ def test_a_recording_with_keypoints_is_tracked_and_its_quality_written(tiny_reco
 
 @pytest.mark.slow
 def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_same_poses(tiny_recording, tmp_path):
-    config = _recording_config(tiny_recording, tmp_path / "whole", "sequence.keypoints=false")
+    config = _recording_config(tiny_recording, tmp_path / "whole", "sequence.keypoints=false", "background.refine_passes=0")
     notes = []
     run_track(config, progress=False, note=notes.append)
     # Without keypoints only the height is known: the user is told what that costs and what to do.
@@ -480,7 +492,8 @@ def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_s
         path.write_text("".join(path.read_text().splitlines(keepends=True)[:8]))  # header + 7 frames
     record = json.loads((tmp_path / "cut" / "run.json").read_text())
     (tmp_path / "cut" / "run.json").write_text(json.dumps({**record, "status": "running", "summary": None}))
-    summary = run_track(_recording_config(tiny_recording, tmp_path / "cut", "sequence.keypoints=false"), progress=False)
+    summary = run_track(_recording_config(tiny_recording, tmp_path / "cut", "sequence.keypoints=false",
+                                          "background.refine_passes=0"), progress=False)
     assert summary.resumed_from == 7
     pd.testing.assert_frame_equal(_poses(tmp_path / "cut"), whole)
     assert json.loads((tmp_path / "cut" / "run.json").read_text())["start_choice"] == choice  # kept by the resume

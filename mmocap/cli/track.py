@@ -66,10 +66,10 @@ def track(
 
     quality += "".join(f"\n{line}" for line in cautions(summary.frames, summary.lost_frames, summary.iou_mean,
                                                           summary.keypoint_px_mean))
-    passes = ""
-    if resolved.background.refine_passes:
-        from mmocap.inputs import all_passes_ms_per_frame
+    from mmocap.inputs import all_passes_ms_per_frame, passes_made
 
+    passes = ""
+    if passes_made(resolved):
         total = all_passes_ms_per_frame(resolved, summary.fitness_ms_per_frame, summary.frame_ms_per_frame)[1]
         if total is not None and not math.isnan(total):
             passes = f"; {total:.1f} ms with the previous pass(es), which tracked every frame too"
