@@ -172,6 +172,19 @@ def passes_made(config: TrackConfig) -> int:
     return int(passes)
 
 
+def first_pass_summary(config: TrackConfig) -> dict | None:
+    """The run.json summary of a refined run's first pass (the one on the unrefined background);
+    None for a run that refined nothing, or whose first pass has none."""
+    from mmocap.run_folder import read_run_json
+
+    passes = passes_made(config)
+    if not passes:
+        return None
+    while passes:
+        config, passes = previous_pass_config(config, passes), passes - 1
+    return (read_run_json(config.run_folder) or {}).get("summary")
+
+
 def all_passes_ms_per_frame(config: TrackConfig, fitness_ms: float | None, frame_ms: float | None
                             ) -> tuple[float | None, float | None]:
     """A run's fitness and frame milliseconds per frame with its previous passes' added: a refined

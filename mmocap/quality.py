@@ -77,15 +77,22 @@ def is_lost(iou: float, keypoint_px: float, subject_px: float) -> bool:
     return bool(iou < LOST_IOU or far)
 
 
-def cautions(frames: int, lost_frames: int, iou_mean: float, keypoint_px_mean: float) -> list[str]:
+def cautions(frames: int, lost_frames: int, iou_mean: float, keypoint_px_mean: float,
+             first_pass_iou: float = float("nan")) -> list[str]:
     """What a run's summary should warn of, one line each: most frames lost, or (without keypoints
-    to check the fit against) a mean IoU below :data:`POOR_FIT_IOU`."""
+    to check the fit against) a mean IoU below :data:`POOR_FIT_IOU`; for a refined run
+    (``background.refine_passes``), its first pass's mean IoU, ``first_pass_iou``: the refined masks
+    are fitted around that pass's body and agree with it right or wrong."""
     if frames and lost_frames > frames / 2:
         # Most of a run lost is its inputs failing, not a figure to report: say where to look.
         return ["most frames are lost: the fitted body and the masks disagree; look at the masks (mmocap masks with the "
                 "same --set options) and run.json's calibration_check_px. A recording without keypoints whose subject "
                 "stays in place is the known case (docs/recordings.md)"]
-    if frames and not np.isfinite(keypoint_px_mean) and iou_mean < POOR_FIT_IOU:
+    if frames and not np.isfinite(keypoint_px_mean) and first_pass_iou < POOR_FIT_IOU:
+        return [f"the fit is doubtful: the first pass's body explained its masks poorly (mean IoU {first_pass_iou:.2f}, "
+                f"under {POOR_FIT_IOU}), and the refined masks are fitted around it, right or wrong; there are no "
+                "keypoints to check it against. Look at the fit (mmocap render), or add 2-D keypoints (docs/recordings.md)"]
+    if frames and not np.isfinite(keypoint_px_mean) and not np.isfinite(first_pass_iou) and iou_mean < POOR_FIT_IOU:
         return [f"the fit is doubtful: the body explains the masks poorly (mean IoU {iou_mean:.2f}, under "
                 f"{POOR_FIT_IOU}) and there are no keypoints to check it against; on poor masks a wrong pose can fit "
                 "best. Look at the masks (mmocap masks) and the fit (mmocap render), or add 2-D keypoints "

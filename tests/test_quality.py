@@ -39,6 +39,10 @@ def test_a_run_is_cautioned_when_most_of_it_is_lost_or_its_fit_unchecked_and_poo
     assert quality.cautions(10, 0, 0.45, 12.0) == []  # keypoints check the fit: its distance says more
     assert quality.cautions(10, 0, 0.82, float("nan")) == []  # a walk's masks, explained
     assert quality.cautions(0, 0, float("nan"), float("nan")) == []
+    # A refined run's masks are fitted around its first pass's body: that pass's IoU is what tells.
+    refined = quality.cautions(10, 0, 0.85, float("nan"), first_pass_iou=0.42)
+    assert len(refined) == 1 and "first pass" in refined[0] and "0.42" in refined[0]
+    assert quality.cautions(10, 0, 0.85, float("nan"), first_pass_iou=0.8) == []
 
 
 def test_the_summary_of_a_run():

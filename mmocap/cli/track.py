@@ -62,11 +62,13 @@ def track(
     keypoints = "" if math.isnan(summary.keypoint_px_mean) else f", keypoints {summary.keypoint_px_mean:.1f} px away"
     quality = (f"silhouette IoU {summary.iou_mean:.2f} (least {summary.iou_min:.2f}){keypoints}, "
                f"{summary.lost_frames} frame(s) lost (quality.csv)")
+    from mmocap.inputs import all_passes_ms_per_frame, first_pass_summary, passes_made
     from mmocap.quality import cautions
 
+    first_iou = (first_pass_summary(resolved) or {}).get("iou_mean")
     quality += "".join(f"\n{line}" for line in cautions(summary.frames, summary.lost_frames, summary.iou_mean,
-                                                          summary.keypoint_px_mean))
-    from mmocap.inputs import all_passes_ms_per_frame, passes_made
+                                                          summary.keypoint_px_mean,
+                                                          float("nan") if first_iou is None else first_iou))
 
     passes = ""
     if passes_made(resolved):
