@@ -139,15 +139,20 @@ PREVIOUS_PASS = "previous-pass"
 
 def refine_passes(config: TrackConfig, sequence) -> int:
     """How many times the run fits its plate-free background again from its own tracked body
-    (``background.refine_passes``; ``auto``: once where some camera has no plate and the sequence
-    has no keypoints, which place the person themselves); MmocapError naming the key when a number
-    is asked of a sequence with a plate in every camera, which leaves no plate-free background to
-    refine."""
-    plate_free = not all(sequence.has_plate(c) for c in range(len(sequence.rig)))
-    if config.background.refine_passes == "auto":
-        return int(plate_free and getattr(sequence, "keypoints", None) is None)
+    (``background.refine_passes``; ``auto``: once for a recording where some camera has no plate
+    and there are no keypoints, which place the person themselves); MmocapError naming the key
+    when a number is asked of a sequence with a plate in every camera, which leaves no plate-free
+    background to refine."""
+
+    def plate_free() -> bool:
+        return not all(sequence.has_plate(c) for c in range(len(sequence.rig)))
+
+    if config.background.refine_passes == "auto":  # only a recording has a plate-free background
+        if config.sequence.source != "recording" or getattr(sequence, "keypoints", None) is not None:
+            return 0
+        return int(plate_free())
     passes = int(config.background.refine_passes)
-    if passes and not plate_free:
+    if passes and not plate_free():
         raise MmocapError("every camera of the sequence has an empty-scene plate: there is no plate-free background "
                           "to refine; leave it at 0", source="background.refine_passes")
     return passes
