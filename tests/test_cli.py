@@ -1,5 +1,6 @@
 """The command line as a user meets it: help, one-line errors, exit codes."""
 
+import json
 import os
 import signal
 import subprocess
@@ -306,3 +307,21 @@ def test_a_config_file_the_user_did_not_mean_is_one_line_and_runs_nothing(tmp_pa
     line = _one_error_line(_mmocap("track", str(config), cwd=tmp_path))
     assert line.startswith(f"error: {config}: {message}")
     assert sorted(p.name for p in tmp_path.iterdir()) == ["config.yaml"]  # no render, no results/ in the current folder
+
+
+@pytest.mark.slow
+def test_a_recording_tracked_without_keypoints_is_refined_once_by_default(tiny_recording, tmp_path):
+    from typer.testing import CliRunner
+
+    from mmocap.cli import app
+
+    out = tmp_path / "run"
+    args = ["track", "--recording", str(tiny_recording), "--out", str(out), "--set", "sequence.keypoints=false",
+            "--set", "body.vertices=1000", "--set", "tracker.evaluations=80", "--set", "tracker.population=8",
+            "--set", "background.background_frames=8", "--set", "sequence.last_frame=8"]
+    result = CliRunner().invoke(app, args)
+    assert result.exit_code == 0, result.output
+    record = json.loads((out / "run.json").read_text())
+    assert record["config"]["background"]["refine_passes"] == "auto" and record["background_refinements"] == 1
+    assert (out / "previous-pass" / "poses.csv").is_file()
+    assert "ms with the previous pass(es), which tracked every frame too" in result.output  # what it cost
