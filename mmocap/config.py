@@ -350,12 +350,13 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     for key in ("refine_passes", "hull_prior"):  # keys that came after the published runs, at their defaults
         if key in background and not background[key]:
             background.pop(key)
+    recording = (data.get("sequence") or {}).get("source") == "recording"
     # Only a recording has a plate-free background to refine: elsewhere auto is no refinement.
-    if background.get("refine_passes") == "auto" and (data.get("sequence") or {}).get("source") != "recording":
+    if background.get("refine_passes") == "auto" and not recording:
         background.pop("refine_passes")
     # The fill's tolerance matters only to a recording's plate-free background: a record without
     # the key was made with the fixed one.
-    if background.get("hidden_noise") == HIDDEN_NOISE or (data.get("sequence") or {}).get("source") != "recording":
+    if background.get("hidden_noise") == HIDDEN_NOISE or not recording:
         background.pop("hidden_noise", None)
     return dict(data, tracker=tracker, background=background,
                 sequence=sequence_relevant(dict(data.get("sequence") or {})))

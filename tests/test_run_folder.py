@@ -323,23 +323,32 @@ def test_complete_means_the_skin_markers_mean_is_errors_csvs_too(tmp_path):
         assert (finished_summary(config, [6, 7, 8]) is not None) == complete
 
 
-def test_a_record_from_before_the_automatic_refinement_reads_back_unrefined(tmp_path):
+# A recording's run made before a key existed, and run.json had none for it: what its absence meant
+# then; the key's values that a sequence with a plate cannot tell apart.
+RECORDS_BEFORE = {
+    "refine_passes": (["sequence.keypoints=false"], 0, "auto", ("0", "auto")),  # refined only on request
+    "hidden_noise": ([], 4.0, "auto", ("4.0", "auto", "measured", "2.5")),  # the fill's fixed tolerance
+}
+
+
+@pytest.mark.parametrize("key", list(RECORDS_BEFORE))
+def test_a_record_from_before_a_background_key_reads_back_at_what_its_absence_meant(tmp_path, key):
     from mmocap.config import config_to_dict, load_track_config
 
-    # A recording's run made when the background was refined only on request and run.json had no key for it.
-    old = load_track_config(None, ["sequence.source=recording", "sequence.root=rec", "sequence.keypoints=false",
-                                   "background.refine_passes=0"])
+    extra, then, default, plated_values = RECORDS_BEFORE[key]
+    recording = ["sequence.source=recording", "sequence.root=rec", *extra]
+    old = load_track_config(None, [*recording, f"background.{key}={then}"])
     data = config_to_dict(old)
-    del data["background"]["refine_passes"]
+    del data["background"][key]
     folder = tmp_path / "run"
     folder.mkdir()
     (folder / "run.json").write_text(json.dumps({"config": data, "config_digest": run_folder.config_digest(old)}))
-    assert run_folder.read_run_config(folder).background.refine_passes == 0  # not today's default
-    # Today's default, auto, may refine a recording; of a sequence with a plate it changes nothing.
-    today = load_track_config(None, ["sequence.source=recording", "sequence.root=rec", "sequence.keypoints=false"])
-    assert today.background.refine_passes == "auto"
+    assert getattr(run_folder.read_run_config(folder).background, key) == then  # not today's default
+    # Today's default is another run of a recording; of a sequence with a plate it changes nothing.
+    today = load_track_config(None, recording)
+    assert getattr(today.background, key) == default
     assert run_folder.config_digest(today) != run_folder.config_digest(old)
-    plated = [load_track_config(None, [f"background.refine_passes={value}"]) for value in ("0", "auto")]
+    plated = [load_track_config(None, [f"background.{key}={value}"]) for value in plated_values]
     assert len({run_folder.config_digest(config) for config in plated}) == 1
 
 
@@ -352,20 +361,3 @@ def test_refine_passes_takes_0_to_3_or_auto(value):
         load_track_config(None, [f"background.refine_passes={value}"])
 
 
-def test_a_record_from_before_the_fills_measured_tolerance_reads_back_at_the_fixed_one(tmp_path):
-    from mmocap.config import config_to_dict, load_track_config
-
-    # A recording's run made when the fill's tolerance was a fixed 4.0 and run.json had no key for it.
-    old = load_track_config(None, ["sequence.source=recording", "sequence.root=rec", "background.hidden_noise=4.0"])
-    data = config_to_dict(old)
-    del data["background"]["hidden_noise"]
-    folder = tmp_path / "run"
-    folder.mkdir()
-    (folder / "run.json").write_text(json.dumps({"config": data, "config_digest": run_folder.config_digest(old)}))
-    assert run_folder.read_run_config(folder).background.hidden_noise == 4.0  # not today's default
-    # Today's default, auto, is another run of a recording; of a sequence with a plate it changes nothing.
-    today = load_track_config(None, ["sequence.source=recording", "sequence.root=rec"])
-    assert today.background.hidden_noise == "auto"
-    assert run_folder.config_digest(today) != run_folder.config_digest(old)
-    plated = [load_track_config(None, [f"background.hidden_noise={value}"]) for value in ("4.0", "auto", "measured", "2.5")]
-    assert len({run_folder.config_digest(config) for config in plated}) == 1
