@@ -30,6 +30,7 @@ background:
   grey_shadows: true       # remove cast shadows from grey cameras' masks by their texture
   refine_passes: auto      # plate-free: fit the background again on the tracked body and track again, N times; auto = once without keypoints
   hull_prior: false        # plate-free without keypoints: narrow the cylinder to the visual hull of its masks
+  floor_transfer: true     # plate-free: a never-uncovered pixel that sees the floor takes its background from the other cameras
   hidden_noise: auto       # plate-free: noise of never-uncovered pixels, from each camera's fill error, at most 4.0 x the others'
 tracker:
   strategy: threads-simd   # a tracker strategy of `mmocap bench --help`; threads-simd is the fastest CPU one

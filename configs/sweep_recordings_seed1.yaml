@@ -12,6 +12,7 @@ base:
   background:
     hidden_noise: 4.0        # the fill's fixed tolerance, the default when these runs were made (auto since)
     refine_passes: 0         # no refinement but in the refined arm, the default when these runs were made (auto since)
+    floor_transfer: false    # the hidden floor filled in from around it, as when these runs were made (transferred since)
 arms:
   keypoints: {sequence.keypoints: true}
   silhouettes: {sequence.keypoints: false}

@@ -277,7 +277,7 @@ class HorprasertModel:
     @classmethod
     def fit(cls, frames: np.ndarray, detection_rate: float = 0.999, *, thresholds: Mapping[str, float] | None = None,
             dark_level: float = 20.0, min_std: float = 1.0, exclude: np.ndarray | None = None,
-            hidden_noise: float | str = HIDDEN_NOISE) -> HorprasertModel:
+            hidden_noise: float | str = HIDDEN_NOISE, transferred=None) -> HorprasertModel:
         """Fit the model to background frames.
 
         Parameters
@@ -303,6 +303,9 @@ class HorprasertModel:
             With ``exclude``: the noise of the pixels never uncovered, in multiples of the others',
             or that multiple measured from the fill's error, or that at most :data:`HIDDEN_NOISE`
             (:func:`fit_masked`).
+        transferred : mmocap.floor_transfer.Transfer, optional
+            With ``exclude``: the background of hidden floor pixels as other cameras see it
+            (:func:`fit_masked`).
 
         Returns
         -------
@@ -310,7 +313,7 @@ class HorprasertModel:
         """
         if exclude is not None:
             return fit_masked(cls, frames, exclude, detection_rate, thresholds=thresholds, dark_level=dark_level,
-                              min_std=min_std, hidden_noise=hidden_noise)
+                              min_std=min_std, hidden_noise=hidden_noise, transferred=transferred)
         frames = _as_frames(frames, "frames")
         n = frames.shape[0]
         if n < 2:
@@ -533,7 +536,7 @@ def fill_error(mean: np.ndarray, var: np.ndarray, known: np.ndarray, ring: int =
 
 def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: float, *,
                thresholds: Mapping[str, float] | None, dark_level: float, min_std: float,
-               hidden_noise: float | str = HIDDEN_NOISE) -> HorprasertModel:
+               hidden_noise: float | str = HIDDEN_NOISE, transferred=None) -> HorprasertModel:
     """:meth:`HorprasertModel.fit` on frames of which ``exclude`` pixels are not background.
 
     Each statistic (mean, standard deviation, the normalisers ``a``, ``b``, ``c`` and the
@@ -544,7 +547,9 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
     ``a`` times ``hidden_noise`` (:data:`HIDDEN_NOISE` by default): the filled-in mean is a guess.
     ``hidden_noise="measured"`` takes the multiple from the fill's own error (:func:`fill_error`:
     :data:`MEASURED_FILL_SCALE` times ``sqrt(1 + (error / noise)²)``); ``"auto"`` takes that where
-    it is below :data:`HIDDEN_NOISE`, and :data:`HIDDEN_NOISE` elsewhere.
+    it is below :data:`HIDDEN_NOISE`, and :data:`HIDDEN_NOISE` elsewhere. Hidden pixels that
+    ``transferred`` (a :class:`mmocap.floor_transfer.Transfer`) has take its values instead of the
+    fill, and the multiple its own error gives (as the fill's measured one), never more than the fill's.
 
     Parameters
     ----------
@@ -571,11 +576,18 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
         # auto: a fill better than the fixed multiple assumes is trusted more, a worse one no less
         # (looser, a cluttered lab's subject who stays vanished from its masks: docs/recordings.md).
         hidden_noise = measured if hidden_noise == "measured" else min(measured, HIDDEN_NOISE)
+    multiple = np.full((h, w), float(hidden_noise))  # of the others' noise, per hidden pixel
     if hidden.any():
         filled = cv2.inpaint(np.clip(np.round(mean), 0, 255).astype(np.uint8).reshape(h, w, channels), hidden, 5,
                              cv2.INPAINT_TELEA)
         mean[~known] = filled.reshape(h, w, channels)[~known]
-        var[~known] = hidden_noise**2 * np.median(var[known], axis=0)
+        if transferred is not None and np.isfinite(transferred.error):
+            moved = transferred.valid & ~known
+            noise = float(np.sqrt(np.median(var[known].mean(axis=1))))
+            own = MEASURED_FILL_SCALE * float(np.sqrt(1.0 + (transferred.error / max(noise, 1e-9)) ** 2))
+            mean[moved] = transferred.values[moved]
+            multiple[moved] = min(own, float(hidden_noise))
+        var[~known] = multiple[~known, None] ** 2 * np.median(var[known], axis=0)
     std = np.maximum(np.sqrt(var), min_std)
     bright = mean.mean(axis=2) >= dark_level
     ones = np.ones((h, w), np.float32)
@@ -588,8 +600,9 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
         model._distortions(frames[k], alpha, cd2, d2)
         sums += keep[k] * np.stack([(alpha - 1.0) ** 2, cd2, d2])
     rms = np.sqrt(sums / np.maximum(count, 1))
-    for stat, factor in zip(rms, (hidden_noise, 1.0, 1.0)):
-        stat[~known] = factor * np.median(stat[known])  # alpha's spread in brightness ratios; CD, D in units of s
+    for stat, factor in zip(rms, (multiple, 1.0, 1.0)):
+        # alpha's spread in brightness ratios; CD, D in units of s
+        stat[~known] = (factor[~known] if np.ndim(factor) else factor) * np.median(stat[known])
     use_alpha = model._use_alpha
     a = _floored(rms[0], use_alpha, MIN_ALPHA_NORMALISER)
     b = _floored(rms[1], use_alpha, MIN_CD_NORMALISER)

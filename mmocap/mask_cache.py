@@ -92,6 +92,8 @@ def camera_key(sequence, camera: int, settings, undistort: bool = True) -> str:
     }
     if getattr(settings, "hull_prior", False):  # only when on: the caches made before the key stay valid
         record["settings"]["hull_prior"] = True
+    if getattr(settings, "floor_transfer", False) and not sequence.has_plate(camera):  # likewise, where it is used
+        record["settings"]["floor_transfer"] = True
     hidden_noise = getattr(settings, "hidden_noise", HIDDEN_NOISE)
     if hidden_noise != HIDDEN_NOISE and not sequence.has_plate(camera):  # likewise: only where it is used, away
         record["settings"]["hidden_noise"] = hidden_noise  # from the tolerance of the caches made before the key

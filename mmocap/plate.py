@@ -48,6 +48,7 @@ import threading
 import cv2
 import numpy as np
 
+from mmocap.background import MIN_UNCOVERED
 from mmocap.errors import MmocapError
 
 #: Bones of the person prior, by keypoint name (those a layout lacks are skipped).
@@ -228,8 +229,6 @@ def certain_foreground(exclude: np.ndarray, radius: int) -> np.ndarray:
     """``(H, W) bool``: the pixels ``exclude (N, H, W)`` hides in all but fewer than
     :data:`mmocap.background.MIN_UNCOVERED` frames, eroded by ``radius`` (the prior's own dilation):
     where the person was in every sampled frame."""
-    from mmocap.background import MIN_UNCOVERED
-
     hidden = ((~exclude).sum(axis=0) < MIN_UNCOVERED).astype(np.uint8)
     kernel = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * radius + 1, 2 * radius + 1))
     return cv2.erode(hidden, kernel).astype(bool)
@@ -302,6 +301,47 @@ def background_frames(sequence, camera: int, settings) -> tuple[np.ndarray, np.n
     else:
         exclude = _cylinder_exclusion(sequence, camera, numbers, settings)
     return frames, _padded(exclude, len(frames)), certain
+
+
+def fit_inputs(sequence, camera: int, settings):
+    """What one camera's plate-free fit takes: :func:`background_frames`' ``(frames, exclude,
+    certain)`` and, with ``background.floor_transfer``, the hidden floor as the other cameras see
+    it (:func:`mmocap.floor_transfer.transfer_backgrounds`; else None). The transfer needs every
+    camera's background, so with it every camera's inputs are made at once, once per sequence,
+    settings and prior, and each camera's handed out once (the frames are large)."""
+    if not getattr(settings, "floor_transfer", False):
+        return (*background_frames(sequence, camera, settings), None)
+    tracked = getattr(sequence, "tracked_body", None)
+    key = (settings.model_dump_json(), None if tracked is None else tracked.digest)
+    lock = sequence.__dict__.setdefault("_transfer_lock", threading.Lock())
+    with lock:
+        made = sequence.__dict__.setdefault("_fit_inputs", {})
+        if camera not in made.get(key, {}):
+            made[key] = _all_fit_inputs(sequence, settings)
+        return made[key].pop(camera)
+
+
+def _all_fit_inputs(sequence, settings) -> dict:
+    """Camera index -> ``(frames, exclude, certain, transfer)`` of every camera (:func:`fit_inputs`);
+    a camera with a plate gives its plate's background to the others and takes no transfer."""
+    from mmocap.background import _as_frames, masked_moments
+    from mmocap.floor_transfer import transfer_backgrounds
+
+    inputs, means, knowns, noises = {}, [], [], []
+    for c, cam in enumerate(sequence.rig):
+        if sequence.has_plate(c):
+            frames = _as_frames(sequence.background_images(cam.name)[: settings.background_frames], cam.name)
+            keep = np.ones(frames.shape[:3], dtype=bool)
+        else:
+            inputs[c] = background_frames(sequence, c, settings)
+            frames, keep = _as_frames(inputs[c][0], cam.name), ~inputs[c][1]
+        mean, var = masked_moments(frames, keep)
+        known = keep.sum(axis=0) >= MIN_UNCOVERED
+        means.append(mean)
+        knowns.append(known)
+        noises.append(float(np.sqrt(np.median(var[known].mean(axis=1)))) if known.any() else 0.0)
+    transfers = transfer_backgrounds(list(sequence.rig), means, knowns, noises)
+    return {c: (*parts, transfers[c]) for c, parts in inputs.items()}
 
 
 def _cylinder_exclusion(sequence, camera: int, numbers: np.ndarray, settings) -> np.ndarray:

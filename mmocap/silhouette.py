@@ -220,8 +220,9 @@ def camera_extractor(sequence, camera: int, settings, *, undistort: bool = True)
         Its first ``background_frames`` background frames fit the model with ``detection_rate``
         and the camera's ``per_camera`` threshold overrides; ``erode`` and ``grey_shadows`` set the
         clean-up. Without a plate, ``background_frames`` frames of the recording and where the
-        person is in each (:func:`mmocap.plate.background_frames`) fit it instead, and the pixels
-        that were the person in all of them are foreground.
+        person is in each (:func:`mmocap.plate.background_frames`) fit it instead, the hidden floor
+        taken from the other cameras with ``floor_transfer`` (:func:`mmocap.plate.fit_inputs`), and
+        the pixels that were the person in all of them are foreground.
     undistort : bool
         Undistort into the camera's pinhole image (what the tracker sees); False keeps the raw
         geometry (where the synthetic true silhouettes are).
@@ -237,11 +238,11 @@ def camera_extractor(sequence, camera: int, settings, *, undistort: bool = True)
             frames = sequence.background_images(cam.name)[: settings.background_frames]
             return MaskExtractor.fit(frames, camera=cam if undistort else None, detection_rate=settings.detection_rate,
                                      erode=settings.erode, grey_shadows=settings.grey_shadows, **overrides)
-        from mmocap.plate import background_frames
+        from mmocap.plate import fit_inputs
 
-        frames, exclude, certain = background_frames(sequence, camera, settings)
+        frames, exclude, certain, transferred = fit_inputs(sequence, camera, settings)
         model = HorprasertModel.fit(frames, settings.detection_rate, thresholds=overrides, exclude=exclude,
-                                    hidden_noise=settings.hidden_noise)
+                                    hidden_noise=settings.hidden_noise, transferred=transferred)
         return MaskExtractor(model, erode=settings.erode, grey_shadows=settings.grey_shadows,
                              undistort=cam if undistort else None, certain=certain)
     except MmocapError as error:

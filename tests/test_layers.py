@@ -18,7 +18,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("atomic", "locks", "skeleton", "camera", "calib_checks", "kernels", "kernels.cuda_kernels"),
     ("qualisys", "calib", "body", "plan", "kernels.base", "hull", "search.stage", "fetch", "datasets.layouts"),
     ("kernels.reference", "kernels.naive", "kernels.clusters", "kernels.simd", "kernels.opencv_triangles", "kernels.cuda",
-     "keypoints", "datasets.detections", "background", "datasets.mocap", "datasets.video", "datasets.motion",
+     "keypoints", "datasets.detections", "background", "floor_transfer", "datasets.mocap", "datasets.video", "datasets.motion",
      "datasets.raster", "datasets.realism",
      "keypoint_fitness", "quality", "body_image", "search.cmaes", "search.sep_cmaes", "search.flat", "search.hierarchy"),
     ("config", "plate", "silhouette", "datasets.synthetic", "datasets.humaneva", "datasets.recording", "datasets.listing",

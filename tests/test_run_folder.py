@@ -328,6 +328,7 @@ def test_complete_means_the_skin_markers_mean_is_errors_csvs_too(tmp_path):
 RECORDS_BEFORE = {
     "refine_passes": (["sequence.keypoints=false"], 0, "auto", ("0", "auto")),  # refined only on request
     "hidden_noise": ([], 4.0, "auto", ("4.0", "auto", "measured", "2.5")),  # the fill's fixed tolerance
+    "floor_transfer": ([], False, True, ("false", "true")),  # the hidden floor filled in too
 }
 
 
