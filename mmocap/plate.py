@@ -365,7 +365,9 @@ MOVING_SHARE = 0.5
 
 def first_pass_moving(sequence, camera: int, frames: np.ndarray, settings) -> np.ndarray:
     """``(N, H, W) bool``: where the keypoint-free first pass's background finds foreground in
-    ``frames`` that it does not find in most of them (what moves: an arm the tracked body missed)."""
+    ``frames`` that it does not find in most of them (what moves: an arm the tracked body missed).
+    Its hidden pixels are filled without the floor transfer: that changes what stays in every
+    frame, not what moves, and would need every camera's first-pass background here."""
     from mmocap.background import HorprasertModel
 
     numbers, samples = sample_frames(sequence, camera, settings.background_frames)
