@@ -144,3 +144,22 @@ def test_a_recordings_transfer_moves_only_hidden_pixels(tiny_recording):
     # Each camera's inputs are handed out once, then made again if asked for again.
     again = plate.fit_inputs(recording, 0, settings)
     assert np.array_equal(again[1], exclude) and np.array_equal(again[3].valid, transfer.valid)
+
+
+def test_a_recording_with_an_empty_scene_video_for_one_camera_transfers_the_others_hidden_floor(tiny_recording, tmp_path):
+    import shutil
+
+    from helpers.recordings import CAMERAS, editable_copy
+
+    from mmocap.config import BackgroundConfig
+    from mmocap.datasets.recording import open_recording
+
+    folder = editable_copy(tiny_recording, tmp_path / "recording")
+    video = next((folder / "videos").glob(f"{CAMERAS[1]}.*"))
+    (folder / "background").mkdir()
+    shutil.copy(video, folder / "background" / video.name)  # a "plate" video for one camera only
+    recording = open_recording(folder, keypoints=False)
+    assert recording.has_plate(1) and not recording.has_plate(0)
+    frames, exclude, certain, transfer = plate.fit_inputs(recording, 0, BackgroundConfig(background_frames=6))
+    assert transfer.values.shape[:2] == exclude.shape[1:]
+    assert not (transfer.valid & ((~exclude).sum(axis=0) >= MIN_UNCOVERED)).any()
