@@ -503,6 +503,18 @@ def masked_moments(frames: np.ndarray, keep: np.ndarray) -> tuple[np.ndarray, np
     return mean, var
 
 
+def known_noise(var: np.ndarray, known: np.ndarray) -> float:
+    """The median noise deviation (grey levels, RMS over channels) of the ``known (H, W)`` pixels of
+    per-pixel variances ``var (H, W, C)``."""
+    return float(np.sqrt(np.median(var[known].mean(axis=1))))
+
+
+def guess_multiple(error: float, noise: float) -> float:
+    """The noise multiple of a guessed background whose error is ``error`` where it can be checked:
+    :data:`MEASURED_FILL_SCALE` times ``sqrt(1 + (error / noise)²)``."""
+    return MEASURED_FILL_SCALE * float(np.sqrt(1.0 + (error / max(noise, 1e-9)) ** 2))
+
+
 def fill_error(mean: np.ndarray, var: np.ndarray, known: np.ndarray, ring: int = FILL_CHECK_RING) -> tuple[float, float]:
     """How wrong the fill of the pixels never uncovered is likely to be, measured where it can be:
     the known pixels within ``ring`` pixels of the others are filled as they are (Telea inpainting
@@ -523,7 +535,7 @@ def fill_error(mean: np.ndarray, var: np.ndarray, known: np.ndarray, ring: int =
         over channels); the error is 0 when nothing is hidden.
     """
     h, w, channels = mean.shape
-    noise = float(np.sqrt(np.median(var[known].mean(axis=1))))
+    noise = known_noise(var, known)
     disc = cv2.getStructuringElement(cv2.MORPH_ELLIPSE, (2 * ring + 1, 2 * ring + 1))
     grown = cv2.dilate((~known).astype(np.uint8), disc).astype(bool)
     checked = grown & known
@@ -572,7 +584,7 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
     hidden = (~known).astype(np.uint8)
     if hidden_noise in ("measured", "auto"):
         noise, error = fill_error(mean, var, known)
-        measured = MEASURED_FILL_SCALE * float(np.sqrt(1.0 + (error / max(noise, 1e-9)) ** 2))
+        measured = guess_multiple(error, noise)
         # auto: a fill better than the fixed multiple assumes is trusted more, a worse one no less
         # (looser, a cluttered lab's subject who stays vanished from its masks: docs/recordings.md).
         hidden_noise = measured if hidden_noise == "measured" else min(measured, HIDDEN_NOISE)
@@ -583,10 +595,8 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
         mean[~known] = filled.reshape(h, w, channels)[~known]
         if transferred is not None and np.isfinite(transferred.error):
             moved = transferred.valid & ~known
-            noise = float(np.sqrt(np.median(var[known].mean(axis=1))))
-            own = MEASURED_FILL_SCALE * float(np.sqrt(1.0 + (transferred.error / max(noise, 1e-9)) ** 2))
             mean[moved] = transferred.values[moved]
-            multiple[moved] = min(own, float(hidden_noise))
+            multiple[moved] = min(guess_multiple(transferred.error, known_noise(var, known)), float(hidden_noise))
         var[~known] = multiple[~known, None] ** 2 * np.median(var[known], axis=0)
     std = np.maximum(np.sqrt(var), min_std)
     bright = mean.mean(axis=2) >= dark_level
@@ -600,9 +610,10 @@ def fit_masked(cls, frames: np.ndarray, exclude: np.ndarray, detection_rate: flo
         model._distortions(frames[k], alpha, cd2, d2)
         sums += keep[k] * np.stack([(alpha - 1.0) ** 2, cd2, d2])
     rms = np.sqrt(sums / np.maximum(count, 1))
-    for stat, factor in zip(rms, (multiple, 1.0, 1.0)):
-        # alpha's spread in brightness ratios; CD, D in units of s
-        stat[~known] = (factor[~known] if np.ndim(factor) else factor) * np.median(stat[known])
+    # alpha's spread (brightness ratios) grows with the guess's noise; CD and D are in units of s already.
+    rms[0][~known] = multiple[~known] * np.median(rms[0][known])
+    for stat in rms[1:]:
+        stat[~known] = np.median(stat[known])
     use_alpha = model._use_alpha
     a = _floored(rms[0], use_alpha, MIN_ALPHA_NORMALISER)
     b = _floored(rms[1], use_alpha, MIN_CD_NORMALISER)

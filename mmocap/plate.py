@@ -309,7 +309,7 @@ def fit_inputs(sequence, camera: int, settings):
     it (:func:`mmocap.floor_transfer.transfer_backgrounds`; else None). The transfer needs every
     camera's background, so with it every camera's inputs are made at once, once per sequence,
     settings and prior, and each camera's handed out once (the frames are large)."""
-    if not getattr(settings, "floor_transfer", False):
+    if not settings.floor_transfer:
         return (*background_frames(sequence, camera, settings), None)
     tracked = getattr(sequence, "tracked_body", None)
     key = (settings.model_dump_json(), None if tracked is None else tracked.digest)
@@ -324,7 +324,7 @@ def fit_inputs(sequence, camera: int, settings):
 def _all_fit_inputs(sequence, settings) -> dict:
     """Camera index -> ``(frames, exclude, certain, transfer)`` of every camera (:func:`fit_inputs`);
     a camera with a plate gives its plate's background to the others and takes no transfer."""
-    from mmocap.background import _as_frames, masked_moments
+    from mmocap.background import _as_frames, known_noise, masked_moments
     from mmocap.floor_transfer import transfer_backgrounds
 
     inputs, means, knowns, noises = {}, [], [], []
@@ -339,7 +339,7 @@ def _all_fit_inputs(sequence, settings) -> dict:
         known = keep.sum(axis=0) >= MIN_UNCOVERED
         means.append(mean)
         knowns.append(known)
-        noises.append(float(np.sqrt(np.median(var[known].mean(axis=1)))) if known.any() else 0.0)
+        noises.append(known_noise(var, known) if known.any() else 0.0)
     transfers = transfer_backgrounds(list(sequence.rig), means, knowns, noises)
     return {c: (*parts, transfers[c]) for c, parts in inputs.items()}
 

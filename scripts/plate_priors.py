@@ -60,6 +60,13 @@ def true_silhouettes(folder: Path, camera) -> dict[int, np.ndarray]:
     return {int(n): cv2.resize(m.astype(np.uint8), size, interpolation=cv2.INTER_AREA) > 0 for n, m in zip(numbers, masks)}
 
 
+def mask_scores(mask: np.ndarray, truth: np.ndarray) -> np.ndarray:
+    """``(3,)``: the IoU, precision and recall of a ``mask`` against the ``truth`` (both ``(H, W) bool``)."""
+    both = np.count_nonzero(mask & truth)
+    return np.array([both / max(np.count_nonzero(mask | truth), 1), both / max(np.count_nonzero(mask), 1),
+                     both / max(np.count_nonzero(truth), 1)])
+
+
 def grabcut(image: np.ndarray, mask: np.ndarray, region: np.ndarray, seen: np.ndarray) -> np.ndarray:
     """``mask (H, W) bool`` cut again by GrabCut inside ``region``: outside it background; inside,
     where ``seen`` (the background was seen there) the mask's label is certain, elsewhere probable."""
@@ -132,9 +139,7 @@ def sequence_scores(run: Path, step: int) -> dict[str, tuple[float, float, float
                 mask = extractors[prior, c](image)
                 if prior == "cylinder + grabcut":
                     mask = grabcut(image, mask, *cut_regions[c])
-                both = np.count_nonzero(mask & truth)
-                sums[prior] += [both / max(np.count_nonzero(mask | truth), 1), both / max(np.count_nonzero(mask), 1),
-                                both / max(np.count_nonzero(truth), 1)]
+                sums[prior] += mask_scores(mask, truth)
     return {prior: tuple(sums[prior] / count) for prior in PRIORS}
 
 

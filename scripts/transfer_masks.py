@@ -19,23 +19,18 @@ import argparse
 import sys
 from pathlib import Path
 
-import cv2
 import numpy as np
 
-from mmocap.atomic import write_text
-from mmocap.background import MIN_UNCOVERED
-from mmocap.config import load_track_config
-from mmocap.datasets.synthetic import read_true_masks
-from mmocap.inputs import open_sequence
-from mmocap.plate import fit_inputs
-from mmocap.silhouette import camera_extractor
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from plate_priors import mask_scores, true_silhouettes  # noqa: E402
 
-def true_silhouettes(folder: Path, camera) -> dict[int, np.ndarray]:
-    """Frame number -> ``(H, W) bool`` true silhouette at the camera's working size."""
-    numbers, masks = read_true_masks(folder / "ground_truth" / "silhouettes" / f"{camera.name}.npz")
-    size = (camera.width, camera.height)
-    return {int(n): cv2.resize(m.astype(np.uint8), size, interpolation=cv2.INTER_AREA) > 0 for n, m in zip(numbers, masks)}
+from mmocap.atomic import write_text  # noqa: E402
+from mmocap.background import MIN_UNCOVERED  # noqa: E402
+from mmocap.config import load_track_config  # noqa: E402
+from mmocap.inputs import open_sequence  # noqa: E402
+from mmocap.plate import fit_inputs  # noqa: E402
+from mmocap.silhouette import camera_extractor  # noqa: E402
 
 
 def scores(folder: Path, step: int) -> dict:
@@ -58,10 +53,7 @@ def scores(folder: Path, step: int) -> dict:
             if number not in wanted:
                 continue
             for c, image in enumerate(images):
-                mask, truth = extractors[c](image), truths[c][number]
-                both = np.count_nonzero(mask & truth)
-                sums += [both / max(np.count_nonzero(mask | truth), 1), both / max(np.count_nonzero(mask), 1),
-                         both / max(np.count_nonzero(truth), 1)]
+                sums += mask_scores(extractors[c](image), truths[c][number])
                 count += 1
         result[name] = tuple(sums / count)
     result["reached"] = float(np.mean(reached))
