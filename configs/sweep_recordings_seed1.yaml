@@ -13,6 +13,7 @@ base:
     hidden_noise: 4.0        # the fill's fixed tolerance, the default when these runs were made (auto since)
     refine_passes: 0         # no refinement but in the refined arm, the default when these runs were made (auto since)
     floor_transfer: false    # the hidden floor filled in from around it, as when these runs were made (transferred since)
+    core_prior: false        # the whole standing cylinder left out of a keypoint-free background, as then
 arms:
   keypoints: {sequence.keypoints: true}
   silhouettes: {sequence.keypoints: false}

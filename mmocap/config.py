@@ -170,6 +170,9 @@ class BackgroundConfig(_Strict):
     hull_prior: bool = Field(
         False, description="plate-free backgrounds without keypoints: narrow the standing cylinder to the visual hull "
         "of its masks, as each camera sees it (docs/recordings.md)")
+    core_prior: bool = Field(
+        True, description="plate-free backgrounds without keypoints: leave out of the background a narrow standing core "
+        "at the subject's place and what moves around it, instead of the whole standing cylinder (docs/recordings.md)")
     floor_transfer: bool = Field(
         True, description="plate-free backgrounds: where a pixel no sampled frame uncovers sees the floor, take its "
         "background from the other cameras that see that floor point alike, instead of filling it in from around it "
@@ -296,10 +299,12 @@ OPTIMIZER_OPTIONS = {"cmaes": CmaesConfig, "pso": PsoConfig, "de": DeConfig, "ap
 """The optimisers with options, each under ``tracker.<name>``."""
 
 ABSENT_MEANT = {"tracker": {"prediction": 0.0},
-                "background": {"hidden_noise": HIDDEN_NOISE, "refine_passes": 0, "floor_transfer": False}}
+                "background": {"hidden_noise": HIDDEN_NOISE, "refine_passes": 0, "floor_transfer": False,
+                               "core_prior": False}}
 """Keys added to the config whose absence from a record written before them means another value
 than their default: every run then started at the previous frame's pose, filled a plate-free
-background's hidden pixels from around them with a fixed tolerance and refined no background."""
+background's hidden pixels from around them with a fixed tolerance, left the whole standing
+cylinder out of a keypoint-free one and refined no background."""
 
 
 def record_config(data: dict[str, Any]) -> dict[str, Any]:
@@ -321,7 +326,7 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     ``implementation`` always: both send the same candidates),
     ``tracker.hierarchy_evaluations`` where it splits no budget, ``tracker.prediction`` at 0,
     ``background.refine_passes`` at 0 or at ``auto`` outside a recording,
-    ``background.floor_transfer`` off or outside a recording, and
+    ``background.floor_transfer`` and ``background.core_prior`` off or outside a recording, and
     ``background.hidden_noise`` at the fixed tolerance or outside a recording, so that the digests
     of those runs are those from before the keys existed."""
     tracker = dict(data.get("tracker") or {})
@@ -353,7 +358,7 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
         if tracker.get("search", "flat") == "flat" or not capped:
             tracker.pop("hierarchy_evaluations")
     background = dict(data.get("background") or {})
-    for key in ("refine_passes", "hull_prior", "floor_transfer"):  # keys that came after the published runs, off
+    for key in ("refine_passes", "hull_prior", "floor_transfer", "core_prior"):  # keys that came after the published runs, off
         if key in background and not background[key]:
             background.pop(key)
     recording = (data.get("sequence") or {}).get("source") == "recording"
@@ -362,6 +367,7 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
         background.pop("refine_passes")
     if not recording:  # only a recording's background is plate-free: elsewhere nothing is transferred
         background.pop("floor_transfer", None)
+        background.pop("core_prior", None)
     # The fill's tolerance matters only to a recording's plate-free background: a record without
     # the key was made with the fixed one.
     if background.get("hidden_noise") == HIDDEN_NOISE or not recording:

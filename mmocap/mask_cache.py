@@ -94,6 +94,8 @@ def camera_key(sequence, camera: int, settings, undistort: bool = True) -> str:
         record["settings"]["hull_prior"] = True
     if getattr(settings, "floor_transfer", False) and not sequence.has_plate(camera):  # likewise, where it is used
         record["settings"]["floor_transfer"] = True
+    if getattr(settings, "core_prior", False) and not sequence.has_plate(camera) and getattr(sequence, "keypoints", None) is None:
+        record["settings"]["core_prior"] = True  # likewise, where it is used: the keypoint-free prior
     hidden_noise = getattr(settings, "hidden_noise", HIDDEN_NOISE)
     if hidden_noise != HIDDEN_NOISE and not sequence.has_plate(camera):  # likewise: only where it is used, away
         record["settings"]["hidden_noise"] = hidden_noise  # from the tolerance of the caches made before the key

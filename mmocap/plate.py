@@ -19,12 +19,15 @@ their surroundings. The prior:
   parts (:func:`mmocap.hull.visual_hull`) places the person on the floor, and a standing
   cylinder there (:data:`CYLINDER_RADIUS`, up to :data:`CYLINDER_HEIGHT`), seen by each camera,
   is the prior of a Horprasert fit, whose foreground places the person again; :data:`HULL_PASSES`
-  such rounds. With ``background.hull_prior``, a last round narrows the cylinder to the visual
-  hull of its masks (:func:`hull_exclusions`: the points inside the cylinder that all cameras
-  but a third see as foreground, as each camera sees them, dilated by :data:`TRACKED_MARGIN` of
-  their height). A frame whose hull is
-  empty takes the place of the nearest frame that has one; a recording where the person never
-  moves at all leaves no cue, and is then fitted as if the person were background. The places of
+  such rounds. With ``background.core_prior`` (the default), the prior fitted at last keeps of the
+  cylinder a narrow standing core and what moves in each frame (:func:`core_exclusions`): a
+  person who stays holds their trunk and legs in the core, and the room between it and the
+  cylinder's wall is seen, not guessed. With ``background.hull_prior``, instead, a last round
+  narrows the cylinder to the visual hull of its masks (:func:`hull_exclusions`: the points inside
+  the cylinder that all cameras but a third see as foreground, as each camera sees them, dilated
+  by :data:`TRACKED_MARGIN` of their height). A frame whose hull is empty takes the place of the
+  nearest frame that has one; a recording where the person never moves at all leaves no cue, and
+  is then fitted as if the person were background. The places of
   the last round also bound the subject (:func:`subject_floor_region`): foreground outside a
   wider standing cylinder there is not the subject's;
 - a first pass's tracked body (:class:`TrackedBody`, ``background.refine_passes``): the body's
@@ -348,7 +351,8 @@ def _cylinder_exclusion(sequence, camera: int, numbers: np.ndarray, settings) ->
     """The keypoint-free prior of one camera's sampled frames (the module docstring): every camera's
     frames are needed, since the person is placed by the visual hull of all of them; computed once
     per sequence and settings (the cameras' extractors are fitted on threads at once)."""
-    key = ("cylinder prior", settings.background_frames, settings.detection_rate, settings.hull_prior, settings.hidden_noise)
+    key = ("cylinder prior", settings.background_frames, settings.detection_rate, settings.hull_prior, settings.core_prior,
+           settings.hidden_noise)
     lock = sequence.__dict__.setdefault("_plate_lock", threading.Lock())
     with lock:
         known = sequence.__dict__.setdefault("_plate_priors", {})
@@ -401,7 +405,7 @@ def _all_cylinder_exclusions(sequence, settings) -> tuple[list[np.ndarray], tupl
     picked = [sample_frames(sequence, c, settings.background_frames) for c in range(len(cameras))]
     numbers, samples = picked[0][0], [images for _, images in picked]
     excludes = [np.zeros(frames.shape[:3], dtype=bool) for frames in samples]
-    masks = [motion_masks(frames) for frames in samples]
+    moving = masks = [motion_masks(frames) for frames in samples]
     for _ in range(HULL_PASSES):
         centres = person_locations(np.array(masks).transpose(1, 0, 2, 3), cameras)
         if centres is None:
@@ -416,7 +420,38 @@ def _all_cylinder_exclusions(sequence, settings) -> tuple[list[np.ndarray], tupl
         centres = person_locations(np.array(masks).transpose(1, 0, 2, 3), cameras)  # placed by the last round's masks
     if settings.hull_prior and centres is not None:
         excludes = hull_exclusions(masks, centres, cameras)
+    elif settings.core_prior and centres is not None:
+        excludes = core_exclusions(moving, centres, cameras)
     return excludes, None if centres is None else (numbers, centres)
+
+
+#: :func:`core_exclusions`: the radius (metres) of the standing core that holds the trunk, head and
+#: legs of a person standing at their place, and the dilation of what moves, as a share of the
+#: cylinder's height in the image (3 pixels in a 360-row synthetic camera).
+CORE_RADIUS, MOVING_MARGIN = 0.3, 0.012
+
+
+def core_exclusions(moving: list[np.ndarray], centres: np.ndarray, cameras) -> list[np.ndarray]:
+    """Each camera's ``(N, H, W) bool`` person prior from a narrow standing core and what moves:
+    in each of the N frames, a standing cylinder of :data:`CORE_RADIUS` at ``centres (N, 2)``, and
+    the camera's ``moving (N, H, W) bool`` (:func:`motion_masks`) inside the standing cylinder there,
+    dilated by :data:`MOVING_MARGIN` of the cylinder's height in the image.
+
+    Why: the whole cylinder is about five times the area of a person who stays, so most of what it
+    hides is room that no sampled frame uncovers and the fill guesses (a dark curtain behind the
+    subject filled in with the wall beside it is false foreground in every frame). A person who
+    stays keeps their trunk and legs inside the core; what leaves it (an arm) moves, and the frames
+    where it is elsewhere show its background."""
+    priors = []
+    for moves, cam in zip(moving, cameras):
+        shape = moves.shape[1:]
+        prior = np.zeros(moves.shape, dtype=bool)
+        for n, centre in enumerate(centres):
+            wide = cylinder_prior(centre, cam, shape)
+            near = dilated(moves[n], margin_radius(wide, MOVING_MARGIN)) & wide
+            prior[n] = cylinder_prior(centre, cam, shape, CORE_RADIUS) | near
+        priors.append(prior)
+    return priors
 
 
 #: Grid step (metres) of :func:`hull_exclusions`, and the share of the cameras a hull point may miss.

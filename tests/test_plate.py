@@ -115,17 +115,46 @@ def test_the_hull_prior_is_as_tight_as_the_person_and_drops_what_one_camera_alon
     assert not priors[0][:, 10:60, 10:60].any()  # the light is background there: no other camera sees it
 
 
+def test_the_core_prior_holds_a_person_who_stays_and_what_moves_near_them_but_not_the_room_or_a_bystander():
+    rig, centre = humaneva_like_rig(), np.array([0.3, -0.2])
+    trunk = _box_masks(rig, centre, size=(0.4, 0.3, 1.8))  # still, in both frames: in no motion mask
+    arm = _box_masks(rig, centre + [0.45, 0.0], size=(0.1, 0.1, 0.6))  # out sideways, in frame 1 only
+    bystander = _box_masks(rig, centre + [-2.0, 0.0])
+    moving = [np.stack([b, a | b]) for a, b in zip(arm, bystander)]
+    priors = plate.core_exclusions(moving, np.stack([centre, centre]), list(rig))
+    for cam, prior, person, reach, other in zip(rig, priors, trunk, arm, bystander):
+        cylinder = plate.cylinder_prior(centre, cam, person.shape)
+        assert prior.shape == (2, *person.shape)
+        assert prior[0][person].all() and prior[1][person].all()  # the trunk, though it never moves
+        assert prior[1][reach].all()  # the arm where it moves
+        assert prior[0].sum() < 0.6 * cylinder.sum()  # far less of the room than the whole cylinder
+        assert not prior[:, other & ~cylinder].any()  # a bystander's motion is theirs, not the subject's
+
+
 @pytest.mark.slow
 def test_a_recordings_hull_prior_covers_the_subject_tighter_than_the_cylinder(tiny_recording):
     from mmocap.datasets.synthetic import read_true_masks
 
     recording = open_recording(tiny_recording, keypoints=False)
     numbers, _ = plate.sample_frames(recording, 0, 6)
-    _, loose, _ = plate.background_frames(recording, 0, BackgroundConfig(background_frames=6))
+    _, loose, _ = plate.background_frames(recording, 0, BackgroundConfig(background_frames=6, core_prior=False))
     _, exclude, _ = plate.background_frames(recording, 0, BackgroundConfig(background_frames=6, hull_prior=True))
     video_frames, truth = read_true_masks(tiny_recording / "ground_truth" / "silhouettes" / f"{CAMERAS[0]}.npz")
     silhouettes = truth[[list(video_frames).index(n) for n in numbers]]
     assert exclude[silhouettes].mean() > 0.9 and exclude.mean() < loose.mean()
+
+
+@pytest.mark.slow
+def test_a_recordings_core_prior_covers_the_subject_with_less_of_the_room_than_the_cylinder(tiny_recording):
+    from mmocap.datasets.synthetic import read_true_masks
+
+    recording = open_recording(tiny_recording, keypoints=False)
+    numbers, _ = plate.sample_frames(recording, 0, 6)
+    _, cylinder, _ = plate.background_frames(recording, 0, BackgroundConfig(background_frames=6, core_prior=False))
+    _, core, _ = plate.background_frames(recording, 0, BackgroundConfig(background_frames=6))
+    video_frames, truth = read_true_masks(tiny_recording / "ground_truth" / "silhouettes" / f"{CAMERAS[0]}.npz")
+    silhouettes = truth[[list(video_frames).index(n) for n in numbers]]
+    assert core[silhouettes].mean() > 0.95 and core.sum() < 0.8 * cylinder.sum()
 
 
 @pytest.mark.slow
@@ -180,7 +209,7 @@ def test_a_tracked_body_prior_is_tighter_than_the_cylinder_and_marks_where_the_p
 
     settings = BackgroundConfig(background_frames=6)
     recording = open_recording(tiny_recording, keypoints=False)
-    _, loose, _ = plate.background_frames(recording, 0, settings)
+    _, loose, _ = plate.background_frames(recording, 0, settings.model_copy(update={"core_prior": False}))
     recording.tracked_body = _true_tracked_body(recording, recording.frames[:12])
     numbers, _ = plate.sample_frames(recording, 0, 6, among=recording.tracked_body.frames)
     assert numbers.max() <= 12  # the background is sampled where the pass tracked

@@ -329,6 +329,7 @@ RECORDS_BEFORE = {
     "refine_passes": (["sequence.keypoints=false"], 0, "auto", ("0", "auto")),  # refined only on request
     "hidden_noise": ([], 4.0, "auto", ("4.0", "auto", "measured", "2.5")),  # the fill's fixed tolerance
     "floor_transfer": ([], False, True, ("false", "true")),  # the hidden floor filled in too
+    "core_prior": (["sequence.keypoints=false"], False, True, ("false", "true")),  # the whole cylinder left out
 }
 
 
