@@ -156,6 +156,18 @@ def test_the_key_follows_the_settings_and_the_videos(root, tmp_path):
         assert plain == mask_cache.camera_key(sequence, 0, _config(root, tmp_path, f"background.hidden_noise={value}").background)
 
 
+def test_the_core_prior_keys_only_a_keypoint_free_plate_free_recordings_masks(tiny_recording):
+    from mmocap.config import BackgroundConfig
+    from mmocap.datasets.recording import open_recording
+
+    on, off = BackgroundConfig(), BackgroundConfig(core_prior=False)
+    silhouettes = open_recording(tiny_recording, keypoints=False)
+    assert mask_cache.camera_key(silhouettes, 0, on) != mask_cache.camera_key(silhouettes, 0, off)
+    # With keypoints the prior is their skeletons: the caches made before the key stay valid.
+    keypoints = open_recording(tiny_recording, keypoints=True)
+    assert mask_cache.camera_key(keypoints, 0, on) == mask_cache.camera_key(keypoints, 0, off)
+
+
 def test_an_unwritable_cache_folder_leaves_the_masks_right_with_one_note(root, tmp_path):
     sequence, blocker = _sequence(root), tmp_path / "file"
     blocker.write_text("not a folder")
