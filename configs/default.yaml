@@ -31,7 +31,7 @@ background:
   refine_passes: auto      # plate-free: fit the background again on the tracked body and track again, N times; auto = once without keypoints
   hull_prior: false        # plate-free without keypoints: narrow the cylinder to the visual hull of its masks
   floor_transfer: true     # plate-free: a never-uncovered pixel that sees the floor takes its background from the other cameras
-  core_prior: true         # plate-free, no keypoints: leave out a narrow standing core and what moves, not the whole cylinder
+  core_prior: true         # plate-free, no keypoints: leave out a narrow core, what moves and the hull, not the whole cylinder
   hidden_noise: auto       # plate-free: noise of never-uncovered pixels, from each camera's fill error, at most 4.0 x the others'
 tracker:
   strategy: threads-simd   # a tracker strategy of `mmocap bench --help`; threads-simd is the fastest CPU one

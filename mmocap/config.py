@@ -172,7 +172,8 @@ class BackgroundConfig(_Strict):
         "of its masks, as each camera sees it (docs/recordings.md)")
     core_prior: bool = Field(
         True, description="plate-free backgrounds without keypoints: leave out of the background a narrow standing core "
-        "at the subject's place and what moves around it, instead of the whole standing cylinder (docs/recordings.md)")
+        "at the subject's place, what moves around it and the visual hull of the cylinder's masks, instead of the whole "
+        "standing cylinder (docs/recordings.md)")
     floor_transfer: bool = Field(
         True, description="plate-free backgrounds: where a pixel no sampled frame uncovers sees the floor, take its "
         "background from the other cameras that see that floor point alike, instead of filling it in from around it "

@@ -20,16 +20,17 @@ their surroundings. The prior:
   cylinder there (:data:`CYLINDER_RADIUS`, up to :data:`CYLINDER_HEIGHT`), seen by each camera,
   is the prior of a Horprasert fit, whose foreground places the person again; :data:`HULL_PASSES`
   such rounds. With ``background.core_prior`` (the default), the prior fitted at last keeps of the
-  cylinder a narrow standing core and what moves in each frame (:func:`core_exclusions`): a
-  person who stays holds their trunk and legs in the core, and the room between it and the
-  cylinder's wall is seen, not guessed. With ``background.hull_prior``, instead, a last round
-  narrows the cylinder to the visual hull of its masks (:func:`hull_exclusions`: the points inside
-  the cylinder that all cameras but a third see as foreground, as each camera sees them, dilated
-  by :data:`TRACKED_MARGIN` of their height). A frame whose hull is empty takes the place of the
-  nearest frame that has one; a recording where the person never moves at all leaves no cue, and
-  is then fitted as if the person were background. The places of
-  the last round also bound the subject (:func:`subject_floor_region`): foreground outside a
-  wider standing cylinder there is not the subject's;
+  cylinder a narrow standing core and what moves in each frame (:func:`core_exclusions`), and what
+  the cylinder round's masks hold in all cameras but a third (:func:`hull_exclusions`: an arm held
+  out in most frames, which does not move): a person who stays holds their trunk and legs in the
+  core, and the room between it and the cylinder's wall is seen, not guessed. With
+  ``background.hull_prior``, instead, a last round narrows the cylinder to the visual hull of its
+  masks (:func:`hull_exclusions`: the points inside the cylinder that all cameras but a third see
+  as foreground, as each camera sees them, dilated by :data:`TRACKED_MARGIN` of their height). A
+  frame whose hull is empty takes the place of the nearest frame that has one; a recording where
+  the person never moves at all leaves no cue, and is then fitted as if the person were
+  background. The places of the last round also bound the subject (:func:`subject_floor_region`):
+  foreground outside a wider standing cylinder there is not the subject's;
 - a first pass's tracked body (:class:`TrackedBody`, ``background.refine_passes``): the body's
   silhouette in each sampled frame, dilated by :data:`TRACKED_MARGIN` of its height, as
   tight as the person. Its pixels that no sampled frame uncovers (:func:`certain_foreground`,
@@ -399,8 +400,6 @@ def subject_floor_region(sequence, camera: int, frame_number: int) -> np.ndarray
 def _all_cylinder_exclusions(sequence, settings) -> tuple[list[np.ndarray], tuple[np.ndarray, np.ndarray] | None]:
     """Every camera's keypoint-free prior, and the subject's place on the floor ``(numbers (N,),
     centres (N, 2))`` in the sampled frames (None when no frame placed the subject)."""
-    from mmocap.background import HorprasertModel
-
     cameras = list(sequence.rig)
     picked = [sample_frames(sequence, c, settings.background_frames) for c in range(len(cameras))]
     numbers, samples = picked[0][0], [images for _, images in picked]
@@ -410,19 +409,31 @@ def _all_cylinder_exclusions(sequence, settings) -> tuple[list[np.ndarray], tupl
         centres = person_locations(np.array(masks).transpose(1, 0, 2, 3), cameras)
         if centres is None:
             break
-        excludes = [np.stack([cylinder_prior(centre, cam, frames.shape[1:3]) for centre in centres])
-                    for cam, frames in zip(cameras, samples)]
-        masks = []
-        for frames, exclude in zip(samples, excludes):
-            model = HorprasertModel.fit(frames, settings.detection_rate, exclude=exclude, hidden_noise=settings.hidden_noise)
-            masks.append(np.stack([_opened(model.classify(frame)) for frame in frames]))
+        excludes, masks = _cylinder_round(samples, centres, cameras, settings)
     if centres is not None:
         centres = person_locations(np.array(masks).transpose(1, 0, 2, 3), cameras)  # placed by the last round's masks
     if settings.hull_prior and centres is not None:
         excludes = hull_exclusions(masks, centres, cameras)
     elif settings.core_prior and centres is not None:
-        excludes = core_exclusions(moving, centres, cameras)
+        # What the whole cylinder's masks at the last places hold in all cameras but a third (an
+        # arm held out in most frames, which the motion misses) is the person's too.
+        hulls = hull_exclusions(_cylinder_round(samples, centres, cameras, settings)[1], centres, cameras)
+        excludes = [core | hull for core, hull in zip(core_exclusions(moving, centres, cameras), hulls)]
     return excludes, None if centres is None else (numbers, centres)
+
+
+def _cylinder_round(samples: list[np.ndarray], centres: np.ndarray, cameras, settings) -> tuple[list, list]:
+    """One round of the keypoint-free prior: each camera's ``(N, H, W) bool`` standing cylinders at
+    ``centres (N, 2)`` and the masks of a Horprasert fit that leaves them out, of its ``samples``."""
+    from mmocap.background import HorprasertModel
+
+    excludes, masks = [], []
+    for cam, frames in zip(cameras, samples):
+        exclude = np.stack([cylinder_prior(centre, cam, frames.shape[1:3]) for centre in centres])
+        model = HorprasertModel.fit(frames, settings.detection_rate, exclude=exclude, hidden_noise=settings.hidden_noise)
+        excludes.append(exclude)
+        masks.append(np.stack([_opened(model.classify(frame)) for frame in frames]))
+    return excludes, masks
 
 
 #: :func:`core_exclusions`: the radius (metres) of the standing core that holds the trunk, head and
@@ -441,7 +452,9 @@ def core_exclusions(moving: list[np.ndarray], centres: np.ndarray, cameras) -> l
     hides is room that no sampled frame uncovers and the fill guesses (a dark curtain behind the
     subject filled in with the wall beside it is false foreground in every frame). A person who
     stays keeps their trunk and legs inside the core; what leaves it (an arm) moves, and the frames
-    where it is elsewhere show its background."""
+    where it is elsewhere show its background. An arm held out in most of the frames does not
+    move; the keypoint-free prior adds the visual hull of the cylinder round's masks for it
+    (:func:`_all_cylinder_exclusions`)."""
     priors = []
     for moves, cam in zip(moving, cameras):
         shape = moves.shape[1:]
