@@ -484,7 +484,8 @@ def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_s
     choice = json.loads((tmp_path / "whole" / "run.json").read_text())["start_choice"]
     assert choice["hypotheses"] == 8 and choice["frames"] == 6 and 0 <= choice["heading_gap_deg"] <= 180
     assert choice["fitness_gap"] >= 0 and choice["chosen"]["mean_fitness"] <= choice["runner_up"]["mean_fitness"]
-    assert abs((choice["chosen"]["heading_deg"] - whole["Root_Rz"].iloc[5] * 180 / np.pi) % 360) < 1e-6
+    apart = (choice["chosen"]["heading_deg"] - whole["Root_Rz"].iloc[5] * 180 / np.pi) % 360  # either side of 0
+    assert min(apart, 360 - apart) < 1e-6
     # Killed after the heading was chosen (6 frames): the resumed run writes what the whole one did.
     shutil.copytree(tmp_path / "whole", tmp_path / "cut")
     for name in ("poses.csv", "errors.csv", "quality.csv"):
