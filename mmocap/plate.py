@@ -21,8 +21,8 @@ their surroundings. The prior:
   is the prior of a Horprasert fit, whose foreground places the person again; :data:`HULL_PASSES`
   such rounds. With ``background.core_prior`` (the default), the prior fitted at last keeps of the
   cylinder a narrow standing core and what moves in each frame (:func:`core_exclusions`), and what
-  the cylinder round's masks hold in all cameras but a third (:func:`hull_exclusions`: an arm held
-  out in most frames, which does not move): a person who stays holds their trunk and legs in the
+  the cylinder round's masks hold in every camera that sees it (:func:`hull_exclusions`: an arm
+  held out in most frames, which does not move): a person who stays holds their trunk and legs in the
   core, and the room between it and the cylinder's wall is seen, not guessed. With
   ``background.hull_prior``, instead, a last round narrows the cylinder to the visual hull of its
   masks (:func:`hull_exclusions`: the points inside the cylinder that all cameras but a third see
@@ -415,9 +415,14 @@ def _all_cylinder_exclusions(sequence, settings) -> tuple[list[np.ndarray], tupl
     if settings.hull_prior and centres is not None:
         excludes = hull_exclusions(masks, centres, cameras)
     elif settings.core_prior and centres is not None:
-        # What the whole cylinder's masks at the last places hold in all cameras but a third (an
-        # arm held out in most frames, which the motion misses) is the person's too.
-        hulls = hull_exclusions(_cylinder_round(samples, centres, cameras, settings)[1], centres, cameras)
+        # What the whole cylinder's masks at the last places hold in every camera that sees it (an
+        # arm held out in most frames, which the motion misses) is the person's too. Every camera:
+        # the fill's false foreground in the room behind the subject lies on different rays in
+        # each, and a hull of all cameras but a third kept enough of it out of the background to
+        # leave the masks' precision at 0.60 against 0.72 (docs/recordings.md, "The hull of every
+        # camera").
+        hulls = hull_exclusions(_cylinder_round(samples, centres, cameras, settings)[1], centres, cameras,
+                                every_camera=True)
         excludes = [core | hull for core, hull in zip(core_exclusions(moving, centres, cameras), hulls)]
     return excludes, None if centres is None else (numbers, centres)
 
@@ -471,11 +476,13 @@ def core_exclusions(moving: list[np.ndarray], centres: np.ndarray, cameras) -> l
 HULL_PRIOR_STEP, HULL_PRIOR_MISSING = 0.04, 1 / 3
 
 
-def hull_exclusions(masks: list[np.ndarray], centres: np.ndarray, cameras) -> list[np.ndarray]:
+def hull_exclusions(masks: list[np.ndarray], centres: np.ndarray, cameras, every_camera: bool = False) -> list[np.ndarray]:
     """Each camera's ``(N, H, W) bool`` person prior from the visual hull of ``masks``, each
-    camera's ``(N, H, W) bool`` (raw images): in each of the N frames, the grid points within the cylinder at ``centres (N,
-    2)`` that the masks of all cameras but :data:`HULL_PRIOR_MISSING` of them hold, as each camera
-    sees them (their gaps closed), dilated by :data:`TRACKED_MARGIN` of the prior's height."""
+    camera's ``(N, H, W) bool`` (raw images): in each of the N frames, the grid points within the
+    cylinder at ``centres (N, 2)`` that the masks of all cameras but :data:`HULL_PRIOR_MISSING` of
+    them hold (``every_camera``: of every camera whose image holds the point, two at least), as
+    each camera sees them (their gaps closed), dilated by :data:`TRACKED_MARGIN` of the prior's
+    height."""
     needed = len(cameras) - max(1, int(len(cameras) * HULL_PRIOR_MISSING))
     across = np.arange(-CYLINDER_RADIUS, CYLINDER_RADIUS + 1e-9, HULL_PRIOR_STEP)
     up = np.arange(0.0, CYLINDER_HEIGHT + 1e-9, HULL_PRIOR_STEP)
@@ -483,7 +490,7 @@ def hull_exclusions(masks: list[np.ndarray], centres: np.ndarray, cameras) -> li
     priors = [np.zeros(m.shape, dtype=bool) for m in masks]
     for n, centre in enumerate(centres):
         grid = offsets + [centre[0], centre[1], 0.0]
-        pixels, inside = [], np.zeros(len(grid), dtype=np.int64)
+        pixels, inside, seeing = [], np.zeros(len(grid), dtype=np.int64), np.zeros(len(grid), dtype=np.int64)
         for c, cam in enumerate(cameras):
             uv = np.floor(cam.project(grid) + 0.5)
             with np.errstate(invalid="ignore"):
@@ -491,8 +498,9 @@ def hull_exclusions(masks: list[np.ndarray], centres: np.ndarray, cameras) -> li
             hit = np.zeros(len(grid), dtype=bool)
             hit[seen] = masks[c][n][uv[seen, 1].astype(np.int64), uv[seen, 0].astype(np.int64)]
             inside += hit
+            seeing += seen
             pixels.append((uv, seen))
-        kept = inside >= needed
+        kept = (inside == seeing) & (seeing >= 2) if every_camera else inside >= needed
         for c, cam in enumerate(cameras):
             uv, seen = pixels[c]
             points = np.zeros((cam.height, cam.width), np.uint8)

@@ -167,6 +167,29 @@ def keypoint_weight(config: TrackConfig, sequence) -> float:
 HYPOTHESIS_FRAMES = 6
 #: Hypotheses kept after the first frame.
 HYPOTHESES_KEPT = 2
+#: After the first frame the best hypothesis is kept with the best of those facing more than this
+#: many degrees away from it, where any do: front and back look alike in silhouettes, so the
+#: choice between them is made over all :data:`HYPOTHESIS_FRAMES` frames, not in the first.
+OTHER_WAY_DEG = 90.0
+
+
+def heading_gap_deg(a: float, b: float) -> float:
+    """How far apart two headings ``a`` and ``b`` (degrees) are on the circle, 0-180."""
+    gap = abs(a - b) % 360.0
+    return min(gap, 360.0 - gap)
+
+
+def kept_hypotheses(hypotheses: list[dict], count: int = HYPOTHESES_KEPT) -> list[dict]:
+    """The ``count`` hypotheses tracked on after the first frame, of ``hypotheses`` sorted best
+    first, each with its ``history`` of poses: the best, then the best of those facing more than
+    :data:`OTHER_WAY_DEG` away from it (the heading is the root's rotation about Z, ``pose[5]``),
+    then the next best; fewer when fewer were tried."""
+    best, *others = hypotheses
+    heading = np.degrees(best["history"][-1][5])
+    away = [heading_gap_deg(np.degrees(h["history"][-1][5]), heading) > OTHER_WAY_DEG for h in others]
+    if any(away):
+        others.insert(0, others.pop(away.index(True)))
+    return [best, *others][:count]
 
 
 def run_track(
@@ -285,8 +308,7 @@ def start_choice(hypotheses: list[dict], count: int) -> dict:
     record = {"hypotheses": count, "frames": frames, "chosen": chosen, "runner_up": runner_up,
               "heading_gap_deg": None, "fitness_gap": None}
     if runner_up is not None:
-        gap = abs(chosen["heading_deg"] - runner_up["heading_deg"]) % 360.0
-        record.update(heading_gap_deg=float(min(gap, 360.0 - gap)),
+        record.update(heading_gap_deg=float(heading_gap_deg(chosen["heading_deg"], runner_up["heading_deg"])),
                       fitness_gap=float(runner_up["mean_fitness"] - chosen["mean_fitness"]))
     return record
 
@@ -421,7 +443,8 @@ class _Loop:
                         hypothesis["rows"].append((frame_number, result, self._errors(frame_number, result.pose),
                                                    self._quality(frame_number, result.pose)))
                     hypotheses.sort(key=lambda h: h["fitness"])
-                    del hypotheses[HYPOTHESES_KEPT if step == 0 else len(hypotheses):]
+                    if step == 0:
+                        hypotheses = kept_hypotheses(hypotheses)
                     frame_seconds = time.perf_counter() - t0
                     timings.append((masks_seconds, fitness_s, optimizer_s, frame_seconds))
                     if step + 1 == HYPOTHESIS_FRAMES or step + 1 == len(todo):

@@ -3,6 +3,7 @@
 Usage::
 
     python scripts/start_choice.py RECORDING [RECORDING ...] --out results/recordings/start_choice.md
+    python scripts/start_choice.py --read RUN [RUN ...] --out FILE
 
 Each recording is tracked without keypoints over its first :data:`mmocap.track.HYPOTHESIS_FRAMES`
 frames (the built-in default config with ``--set`` options of ``--set``, 27,393 vertices as the
@@ -39,9 +40,24 @@ def choice_row(recording: Path, runs: Path, sets: list[str]) -> dict:
                                       "body.vertices=27393", f"sequence.last_frame={HYPOTHESIS_FRAMES}",
                                       f"output.folder={folder}", *sets])
     run_track(config, progress=False)
-    choice = read_run_json(folder)["start_choice"]
+    return scored(name, read_run_json(folder)["start_choice"], recording)
+
+
+def read_row(run: Path) -> dict:
+    """The start choice of a run folder already tracked, against its recording's ground truth."""
+    record = read_run_json(run)
+    if record is None or not record.get("start_choice"):
+        raise SystemExit(f"error: {run}: no run.json with a start_choice (a run tracked without keypoints)")
+    parts = run.resolve().parts
+    name = f"{parts[-2]}/{parts[-1]}" if parts[-1] == "previous-pass" else parts[-1]
+    return scored(name, record["start_choice"], Path(record["config"]["sequence"]["root"]))
+
+
+def scored(name: str, choice: dict, recording: Path) -> dict:
+    """``choice`` with the chosen heading's error against the subject's hip line at the last frame
+    compared, where ``recording`` has ground truth."""
     sequence = open_recording(recording, keypoints=False)
-    truth = sequence.joints[HYPOTHESIS_FRAMES - 1]
+    truth = sequence.joints[choice["frames"] - 1]
     error = None
     if np.isfinite(truth).all():
         true_heading = np.degrees(hip_heading(truth, MARKER_NAMES)) % 360.0
@@ -64,7 +80,8 @@ def markdown(rows: list[dict]) -> str:
 
 def main(argv: list[str] | None = None) -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    parser.add_argument("recordings", nargs="+", type=Path, help="recording folders")
+    parser.add_argument("recordings", nargs="+", type=Path, help="recording folders (run folders with --read)")
+    parser.add_argument("--read", action="store_true", help="read the start choice of run folders already tracked")
     parser.add_argument("--runs", type=Path, default=Path("results/recordings/start-choice-runs"),
                         help="where the short runs go")
     parser.add_argument("--set", dest="sets", action="append", default=[], help="a config override, KEY=VALUE")
@@ -72,7 +89,7 @@ def main(argv: list[str] | None = None) -> None:
     args = parser.parse_args(argv)
     rows = []
     for recording in args.recordings:
-        rows.append(choice_row(recording, args.runs, args.sets))
+        rows.append(read_row(recording) if args.read else choice_row(recording, args.runs, args.sets))
         print(rows[-1]["recording"], rows[-1]["choice"]["fitness_gap"], rows[-1]["heading_error_deg"], flush=True)
     table = markdown(rows)
     print(table, end="")

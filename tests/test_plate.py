@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 from helpers.recordings import CAMERAS
@@ -113,6 +115,31 @@ def test_the_hull_prior_is_as_tight_as_the_person_and_drops_what_one_camera_alon
         assert prior[0][person].mean() > 0.95  # the person is left out of the statistics
         assert prior[0].sum() < 0.8 * cylinder.sum()  # far less of the background than by the cylinder
     assert not priors[0][:, 10:60, 10:60].any()  # the light is background there: no other camera sees it
+
+
+def test_the_core_priors_hull_keeps_only_what_every_camera_that_sees_it_holds():
+    rig, centre = humaneva_like_rig(), np.array([0.3, -0.2])
+    truth = _box_masks(rig, centre)
+    # A dark cabinet filled in as foreground behind the subject, on the rays of all but one camera.
+    cabinet = _box_masks(rig, centre + [0.0, 0.4], size=(0.15, 0.15, 1.0))
+    masks = [np.stack([person | (cab if c else False)]) for c, (person, cab) in enumerate(zip(truth, cabinet))]
+    centres = np.stack([centre])
+    lenient = plate.hull_exclusions(masks, centres, list(rig))
+    strict = plate.hull_exclusions(masks, centres, list(rig), every_camera=True)
+    alone = [cab & ~plate.dilated(person, 6) for person, cab in zip(truth, cabinet)]
+    assert all(prior[0][person].mean() > 0.95 for prior, person in zip(strict, truth))  # the person stays out
+    seen = [c for c in range(1, len(rig)) if alone[c].sum() > 20]  # where the person does not hide it
+    assert len(seen) >= 4
+    assert all(lenient[c][0][alone[c]].mean() > 0.5 for c in seen)  # all cameras but a third keep it
+    assert all(strict[c][0][alone[c]].mean() < 0.1 for c in seen)  # every camera does not
+    # A camera that does not see a point has no say on it: the person cut off in camera 0's image.
+    cropped = [np.stack([person]) for person in truth]
+    rows = np.flatnonzero(truth[0].any(axis=1))
+    top = rows[0] + (rows[-1] - rows[0]) // 2  # camera 0 sees only the person's upper half
+    shifted = [dataclasses.replace(rig[0], height=int(top))] + list(rig[1:])
+    cropped[0] = cropped[0][:, :top]
+    kept = plate.hull_exclusions(cropped, centres, shifted, every_camera=True)
+    assert kept[1][0][truth[1]].mean() > 0.95
 
 
 def test_the_core_prior_holds_a_person_who_stays_and_what_moves_near_them_but_not_the_room_or_a_bystander():

@@ -13,7 +13,7 @@ from mmocap.datasets.motion import skin_points
 from mmocap.datasets.synthetic import generate_sequence
 from mmocap.errors import MmocapError
 from mmocap.skeleton import PARAM_NAMES
-from mmocap.track import SkinMarkers, marker_errors_mm, predicted_start, run_track, skin_markers_of
+from mmocap.track import SkinMarkers, kept_hypotheses, marker_errors_mm, predicted_start, run_track, skin_markers_of
 
 
 @pytest.fixture(scope="module")
@@ -468,6 +468,20 @@ def test_a_recording_with_keypoints_is_tracked_and_its_quality_written(tiny_reco
     assert record["config"]["tracker"]["init"] == "auto" and record["subject"]["from"] == "the sequence"
     assert record["subject"]["measurements"]["height"] == 1.78 and set(record["calibration_check_px"]) == {"C1", "C2", "C3",
                                                                                                            "BW1"}
+
+
+def test_the_start_keeps_the_best_heading_facing_the_other_way_beside_the_best():
+    def facing(*degrees):  # hypotheses sorted best first, each ended at its heading
+        return [{"history": [np.r_[np.zeros(5), np.radians(d)]], "fitness": i} for i, d in enumerate(degrees)]
+
+    def headings(kept):
+        return [round(float(np.degrees(h["history"][-1][5]))) for h in kept]
+
+    # Front and back look alike: a back-facing hypothesis third in the first frame is still compared.
+    assert headings(kept_hypotheses(facing(10, 30, 200, 50))) == [10, 200]
+    assert headings(kept_hypotheses(facing(350, 20, 160))) == [350, 160]  # across 0 degrees
+    assert headings(kept_hypotheses(facing(10, 30, 60))) == [10, 30]  # none faces away: the next best
+    assert headings(kept_hypotheses(facing(10))) == [10]
 
 
 @pytest.mark.slow
