@@ -27,7 +27,15 @@ from mmocap.body import MAX_VERTICES, MIN_VERTICES, VERTEX_PRESETS, Measurements
 from mmocap.config_input import check_path_name, load_yaml_text, magnitude_problem, plain_value_problem, read_yaml
 from mmocap.datasets import BUILTIN_SEQUENCES
 from mmocap.errors import MmocapError
-from mmocap.plan import ACTIVE_DOF, BUILTIN_HIERARCHIES, default_population, hierarchy_capped, make_plan
+from mmocap.plan import (
+    ACTIVE_DOF,
+    BUILTIN_HIERARCHIES,
+    LOCAL_GENERATIONS,
+    default_population,
+    hierarchy_capped,
+    make_plan,
+    restart_evaluations,
+)
 
 DEFAULT_CONFIG = Path(__file__).resolve().parent.parent / "configs" / "default.yaml"
 """The tracked degrees of freedom (39)."""
@@ -351,6 +359,12 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
         tracker.pop("prediction")
     if tracker.get("keypoint_weight") is None:  # the key came after runs without keypoints
         tracker.pop("keypoint_weight", None)
+    # The key came after the published runs, which restarted no limb; auto restarts only the limbs of
+    # a recording tracked without keypoints (one without keypoint files: inputs.RunInputs.digest).
+    restarts = tracker.get("limb_restarts")
+    sequence = data.get("sequence") or {}
+    if not restarts or (restarts == "auto" and (sequence.get("source") != "recording" or sequence.get("keypoints", True))):
+        tracker.pop("limb_restarts", None)
     # The hierarchy's cap changes a run only where it splits the budget of a hierarchical search;
     # elsewhere the runs are those from before the cap (an absent key meaning its default).
     if "hierarchy_evaluations" in tracker:
@@ -412,6 +426,12 @@ class TrackerConfig(_Strict):
     prediction: float = Field(
         1.0, ge=0, le=1, description="share of the root's last move (Tx, Ty, Tz from the frame before the previous to "
         "the previous) added to the next frame's start; 0: start at the previous pose (docs/tracking.md)"
+    )
+    limb_restarts: int | Literal["auto"] = Field(
+        "auto", description="draws per limb of the limb restarts after each frame's search (each limb's shoulder and "
+        "elbow, hip and knee drawn within their joint limits, the best searched locally, kept where it fits better), "
+        "their 8 x this many evaluations taken from tracker.evaluations; 0: none; auto: 16 for a recording tracked "
+        "without keypoints when the budget is at least 4 times theirs, else none (docs/recordings.md)"
     )
     sigma_translation: float = Field(0.02, gt=0, description="initial step size of Tx, Ty, Tz (metres)")
     sigma_rotation: float = Field(0.06, gt=0, description="initial step size of the rotations (radians)")
@@ -477,6 +497,13 @@ class TrackerConfig(_Strict):
             population = self.stage_population or 2
         if self.evaluations < population:
             raise ValueError(f"evaluations: must be at least the population ({population}), got {self.evaluations}")
+        samples = 0 if self.limb_restarts == "auto" else self.limb_restarts  # auto fits any budget it is used with
+        restarts = restart_evaluations(samples)
+        if restarts and self.evaluations - restarts < population:
+            raise ValueError(f"limb_restarts: {samples} draws per limb spend {restarts} of the "
+                             f"{self.evaluations} evaluations, leaving the search fewer than its population ({population})")
+        if samples and samples < LOCAL_GENERATIONS:
+            raise ValueError(f"limb_restarts: give at least {LOCAL_GENERATIONS} draws per limb, 0 or auto, got {samples}")
         if self.search == "hierarchical" and self.optimizer == "cmaes" and self.cmaes.active:
             # Its negative update can drive a variance below zero in a small stage whose
             # candidates tie (a 3-D neck stage), and pycma then stops the run with an error.

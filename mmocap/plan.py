@@ -50,6 +50,21 @@ BUILTIN_HIERARCHIES: dict[str, tuple[tuple[str, ...], ...]] = {
 }
 
 
+#: The joints each limb restart (``tracker.limb_restarts``, :mod:`mmocap.search.restarts`) draws
+#: and searches: the wrist and the ankle stay as tracked (a hand or a foot moves little of a
+#: silhouette, and drawn at random would only add noise).
+RESTARTED_LIMBS: tuple[tuple[str, ...], ...] = (
+    ("LShoulder", "LElbow"), ("RShoulder", "RElbow"), ("LHip", "LKnee"), ("RHip", "RKnee"),
+)
+#: Generations of a limb restart's local search: its population is its budget over this.
+LOCAL_GENERATIONS = 4
+
+
+def restart_evaluations(samples: int, limbs: int = len(RESTARTED_LIMBS)) -> int:
+    """The evaluations a frame's limb restarts spend: ``samples`` draws and as many local ones per limb."""
+    return 2 * samples * limbs
+
+
 @dataclass(frozen=True)
 class PlannedStage:
     """A stage ready to run: joint indices, searched parameters (51,) bool, budget, population, step factor."""

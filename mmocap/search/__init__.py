@@ -31,10 +31,19 @@ def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.
     sigma = np.full(len(lower), tracker.sigma_rotation)
     sigma[:3] = tracker.sigma_translation
     optimizer = make_optimizer(tracker)
+    samples = 0 if tracker.limb_restarts == "auto" else tracker.limb_restarts  # auto: resolved by the run (inputs.limb_restarts)
+    if samples:
+        from mmocap.search.restarts import LimbRestarts, restart_evaluations
+
+        tracker = tracker.model_copy(update={"evaluations": tracker.evaluations - restart_evaluations(samples)})
     if tracker.search == "flat":
-        return FlatSearch(evaluator.evaluate, lower, upper, dof_mask, sigma, tracker.evaluations,
-                          tracker.flat_population(int(np.count_nonzero(dof_mask))), optimizer)
-    return HierarchicalSearch(evaluator, lower, upper, sigma, make_plan(tracker, dof_mask), optimizer)
+        search = FlatSearch(evaluator.evaluate, lower, upper, dof_mask, sigma, tracker.evaluations,
+                            tracker.flat_population(int(np.count_nonzero(dof_mask))), optimizer)
+    else:
+        search = HierarchicalSearch(evaluator, lower, upper, sigma, make_plan(tracker, dof_mask), optimizer)
+    if not samples:
+        return search
+    return LimbRestarts(search, evaluator.evaluate, lower, upper, sigma, dof_mask, samples, optimizer)
 
 
 def make_optimizer(tracker: TrackerConfig) -> StageOptimizer:
