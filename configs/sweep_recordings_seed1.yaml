@@ -14,8 +14,6 @@ base:
     refine_passes: 0         # no refinement but in the refined arm, the default when these runs were made (auto since)
     floor_transfer: false    # the hidden floor filled in from around it, as when these runs were made (transferred since)
     core_prior: false        # the whole standing cylinder left out of a keypoint-free background, as then
-  tracker:
-    limb_restarts: 0         # no limb restarts, as when these runs were made (auto since)
 arms:
   keypoints: {sequence.keypoints: true}
   silhouettes: {sequence.keypoints: false}

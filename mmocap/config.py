@@ -359,11 +359,7 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
         tracker.pop("prediction")
     if tracker.get("keypoint_weight") is None:  # the key came after runs without keypoints
         tracker.pop("keypoint_weight", None)
-    # The key came after the published runs, which restarted no limb; auto restarts only the limbs of
-    # a recording tracked without keypoints (one without keypoint files: inputs.RunInputs.digest).
-    restarts = tracker.get("limb_restarts")
-    sequence = data.get("sequence") or {}
-    if not restarts or (restarts == "auto" and (sequence.get("source") != "recording" or sequence.get("keypoints", True))):
+    if not tracker.get("limb_restarts"):  # the key came after the published runs, which restarted no limb
         tracker.pop("limb_restarts", None)
     # The hierarchy's cap changes a run only where it splits the budget of a hierarchical search;
     # elsewhere the runs are those from before the cap (an absent key meaning its default).
@@ -427,11 +423,10 @@ class TrackerConfig(_Strict):
         1.0, ge=0, le=1, description="share of the root's last move (Tx, Ty, Tz from the frame before the previous to "
         "the previous) added to the next frame's start; 0: start at the previous pose (docs/tracking.md)"
     )
-    limb_restarts: int | Literal["auto"] = Field(
-        "auto", description="draws per limb of the limb restarts after each frame's search (each limb's shoulder and "
-        "elbow, hip and knee drawn within their joint limits, the best searched locally, kept where it fits better), "
-        "their 8 x this many evaluations taken from tracker.evaluations; 0: none; auto: 16 for a recording tracked "
-        "without keypoints when the budget is at least 4 times theirs, else none (docs/recordings.md)"
+    limb_restarts: int = Field(
+        0, ge=0, le=200, description="draws per limb of the limb restarts after each frame's search (each limb's shoulder "
+        "and elbow, hip and knee drawn within their joint limits, the best searched locally, kept where it fits better), "
+        "their 8 x this many evaluations taken from tracker.evaluations; 0: none (docs/recordings.md)"
     )
     sigma_translation: float = Field(0.02, gt=0, description="initial step size of Tx, Ty, Tz (metres)")
     sigma_rotation: float = Field(0.06, gt=0, description="initial step size of the rotations (radians)")
@@ -497,13 +492,13 @@ class TrackerConfig(_Strict):
             population = self.stage_population or 2
         if self.evaluations < population:
             raise ValueError(f"evaluations: must be at least the population ({population}), got {self.evaluations}")
-        samples = 0 if self.limb_restarts == "auto" else self.limb_restarts  # auto fits any budget it is used with
+        samples = self.limb_restarts
         restarts = restart_evaluations(samples)
         if restarts and self.evaluations - restarts < population:
             raise ValueError(f"limb_restarts: {samples} draws per limb spend {restarts} of the "
                              f"{self.evaluations} evaluations, leaving the search fewer than its population ({population})")
         if samples and samples < LOCAL_GENERATIONS:
-            raise ValueError(f"limb_restarts: give at least {LOCAL_GENERATIONS} draws per limb, 0 or auto, got {samples}")
+            raise ValueError(f"limb_restarts: give at least {LOCAL_GENERATIONS} draws per limb, or 0, got {samples}")
         if self.search == "hierarchical" and self.optimizer == "cmaes" and self.cmaes.active:
             # Its negative update can drive a variance below zero in a small stage whose
             # candidates tie (a 3-D neck stage), and pycma then stops the run with an error.

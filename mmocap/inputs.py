@@ -22,7 +22,6 @@ import numpy as np
 
 from mmocap.config import TrackConfig
 from mmocap.errors import MmocapError
-from mmocap.plan import restart_evaluations
 
 
 def note_to_stderr(message: str) -> None:
@@ -77,10 +76,6 @@ class RunInputs:
             "truth": hashlib.sha256(np.ascontiguousarray(np.nan_to_num(sequence.joints, nan=-1e9)).tobytes()).hexdigest(),
             "subject": sequence.subject,
         }
-        # The config's digest sees auto's restarts only where it says no keypoints; a recording
-        # that has none to use gets them too, and so a digest unlike a run's from before them.
-        if self.config.sequence.keypoints and limb_restarts(self.config, sequence):
-            record["limb_restarts"] = limb_restarts(self.config, sequence)
         return hashlib.sha256(json.dumps(record, sort_keys=True, default=str).encode()).hexdigest()[:16]
 
     def first_poses(self, evaluator=None) -> np.ndarray:
@@ -161,22 +156,6 @@ def refine_passes(config: TrackConfig, sequence) -> int:
         raise MmocapError("every camera of the sequence has an empty-scene plate: there is no plate-free background "
                           "to refine; leave it at 0", source="background.refine_passes")
     return passes
-
-
-#: ``tracker.limb_restarts: auto``'s draws per limb, where it restarts limbs.
-AUTO_LIMB_RESTARTS = 16
-
-
-def limb_restarts(config: TrackConfig, sequence) -> int:
-    """The draws per limb of a run's limb restarts (``tracker.limb_restarts``, :mod:`mmocap.search.restarts`);
-    ``auto``: :data:`AUTO_LIMB_RESTARTS` for a recording tracked without keypoints (nothing else
-    holds a lost limb to where it is) whose budget is at least four times theirs, else 0."""
-    samples = config.tracker.limb_restarts
-    if samples != "auto":
-        return int(samples)
-    budget = 4 * restart_evaluations(AUTO_LIMB_RESTARTS)
-    unanchored = config.sequence.source == "recording" and getattr(sequence, "keypoints", None) is None
-    return AUTO_LIMB_RESTARTS if unanchored and config.tracker.evaluations >= budget else 0
 
 
 def previous_pass_config(config: TrackConfig, passes: int) -> TrackConfig:

@@ -221,7 +221,6 @@ def run_track(
     from mmocap.inputs import (
         PREVIOUS_PASS,
         body_subject,
-        limb_restarts,
         measurements_note,
         note_to_stderr,
         open_inputs,
@@ -248,9 +247,7 @@ def run_track(
         from mmocap.keypoint_fitness import KeypointFitness
 
         evaluator = KeypointFitness(evaluator, body, sequence.cameras, sequence.keypoints.model, weight)
-    restarts = limb_restarts(config, sequence)
-    tracker = config.tracker.model_copy(update={"limb_restarts": restarts})
-    optimizer = make_search(tracker, evaluator, inputs.limits.lower, inputs.limits.upper, DEFAULT_DOF_MASK)
+    optimizer = make_search(config.tracker, evaluator, inputs.limits.lower, inputs.limits.upper, DEFAULT_DOF_MASK)
     skin = skin_markers_of(sequence, body, body_subject(config, sequence))
     told = measurements_note(body_subject(config, sequence))
     if told is not None and config.run_folder.name != PREVIOUS_PASS:  # once per run, not again for its previous pass
@@ -290,7 +287,6 @@ def run_track(
         record["calibration_check_px"] = checked
         record["images"] = {cam.name: [cam.width, cam.height] for cam in sequence.rig}  # the working resolution
         record["background_refinements"] = passes
-        record["limb_restarts"] = restarts
         record["start_choice"] = loop.start_choice or earlier
         run_folder.write_json(files.run_json, record)
     return summary

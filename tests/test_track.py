@@ -408,29 +408,6 @@ def test_refine_passes_auto_refines_a_recording_only_without_keypoints(sequence_
     assert plated.background.refine_passes == "auto" and refine_passes(plated, open_sequence(plated)) == 0
 
 
-@pytest.mark.slow
-def test_limb_restarts_auto_restarts_the_limbs_of_a_recording_only_without_keypoints(sequence_root, tiny_recording):
-    from mmocap.inputs import AUTO_LIMB_RESTARTS, limb_restarts, open_sequence
-    from mmocap.run_folder import config_digest
-
-    for extra, expected in ((("sequence.keypoints=false", "tracker.evaluations=600"), AUTO_LIMB_RESTARTS),
-                            (("sequence.keypoints=true", "tracker.evaluations=600"), 0),
-                            (("sequence.keypoints=false", "tracker.evaluations=500"), 0),  # too small a budget
-                            (("sequence.keypoints=false", "tracker.limb_restarts=8"), 8)):
-        config = _recording_config(tiny_recording, "unused", *extra)
-        assert limb_restarts(config, open_sequence(config)) == expected, extra
-    plated = _config(sequence_root, "unused")  # not a recording: the start and the plate hold the limbs
-    assert plated.tracker.limb_restarts == "auto" and limb_restarts(plated, open_sequence(plated)) == 0
-    # The runs from before the key keep their digests where auto restarts nothing, and only there.
-    assert config_digest(plated) == config_digest(_config(sequence_root, "unused", "tracker.limb_restarts=0"))
-    with_keypoints = _recording_config(tiny_recording, "unused", "sequence.keypoints=true")
-    assert config_digest(with_keypoints) == config_digest(
-        _recording_config(tiny_recording, "unused", "sequence.keypoints=true", "tracker.limb_restarts=0"))
-    without = _recording_config(tiny_recording, "unused", "sequence.keypoints=false")
-    assert config_digest(without) != config_digest(
-        _recording_config(tiny_recording, "unused", "sequence.keypoints=false", "tracker.limb_restarts=0"))
-
-
 def test_the_predicted_start_moves_only_the_root_translation_on():
     before, previous = np.zeros(len(PARAM_NAMES)), np.full(len(PARAM_NAMES), 0.1)
     previous[:3] = [1.0, 0.5, 0.9]
@@ -509,7 +486,7 @@ def test_the_start_keeps_the_best_heading_facing_the_other_way_beside_the_best()
 
 @pytest.mark.slow
 def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_same_poses(tiny_recording, tmp_path):
-    # With its limbs restarted each frame (the auto default asks for a larger budget than this one).
+    # With its limbs restarted each frame (tracker.limb_restarts).
     config = _recording_config(tiny_recording, tmp_path / "whole", "sequence.keypoints=false", "background.refine_passes=0",
                                "tracker.limb_restarts=4")
     notes = []
@@ -523,7 +500,6 @@ def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_s
     choice = json.loads((tmp_path / "whole" / "run.json").read_text())["start_choice"]
     assert choice["hypotheses"] == 8 and choice["frames"] == 6 and 0 <= choice["heading_gap_deg"] <= 180
     assert choice["fitness_gap"] >= 0 and choice["chosen"]["mean_fitness"] <= choice["runner_up"]["mean_fitness"]
-    assert json.loads((tmp_path / "whole" / "run.json").read_text())["limb_restarts"] == 4
     assert set(pd.read_csv(tmp_path / "whole" / "poses.csv")["evaluations"]) == {80}  # restarts spent within the budget
     apart = (choice["chosen"]["heading_deg"] - whole["Root_Rz"].iloc[5] * 180 / np.pi) % 360  # either side of 0
     assert min(apart, 360 - apart) < 1e-6

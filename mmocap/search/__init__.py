@@ -31,7 +31,7 @@ def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.
     sigma = np.full(len(lower), tracker.sigma_rotation)
     sigma[:3] = tracker.sigma_translation
     optimizer = make_optimizer(tracker)
-    samples = 0 if tracker.limb_restarts == "auto" else tracker.limb_restarts  # auto: resolved by the run (inputs.limb_restarts)
+    samples = tracker.limb_restarts
     if samples:
         from mmocap.search.restarts import LimbRestarts, restart_evaluations
 
