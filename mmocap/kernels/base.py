@@ -196,8 +196,8 @@ def projection_parameters(poses, scene: Scene, joints: np.ndarray | None = None)
     return ProjectionParameters(chi, cam_local, patch)
 
 
-def fitness_from_counts(model: np.ndarray, overlap: np.ndarray, foreground: np.ndarray) -> np.ndarray:
-    """Eqs. 6-7 from the three integers per (pose, camera).
+def camera_fitness(model: np.ndarray, overlap: np.ndarray, foreground: np.ndarray) -> np.ndarray:
+    """Eq. 6 per (pose, camera) from the three integers.
 
     Parameters
     ----------
@@ -208,9 +208,9 @@ def fitness_from_counts(model: np.ndarray, overlap: np.ndarray, foreground: np.n
 
     Returns
     -------
-    (P,) float64
-        Mean over cameras of ``(|M| - |M∩F|) / 2|M| + (|F| - |M∩F|) / 2|F|``; an empty
-        denominator makes its term 0.5, its worst value, so the fitness stays in [0, 1].
+    (P, C) float64
+        ``(|M| - |M∩F|) / 2|M| + (|F| - |M∩F|) / 2|F|``; an empty denominator makes its term
+        0.5, its worst value, so each stays in [0, 1].
     """
     model = np.asarray(model, dtype=np.float64)
     overlap = np.asarray(overlap, dtype=np.float64)
@@ -218,7 +218,12 @@ def fitness_from_counts(model: np.ndarray, overlap: np.ndarray, foreground: np.n
     with np.errstate(invalid="ignore", divide="ignore"):
         model_term = np.where(model > 0, (model - overlap) / (2 * model), 0.5)
         mask_term = np.where(foreground > 0, (foreground - overlap) / (2 * foreground), 0.5)
-    return (model_term + mask_term).mean(axis=1)
+    return model_term + mask_term
+
+
+def fitness_from_counts(model: np.ndarray, overlap: np.ndarray, foreground: np.ndarray) -> np.ndarray:
+    """Eq. 7, ``(P,) float64``: the mean over cameras of :func:`camera_fitness` (same arguments)."""
+    return camera_fitness(model, overlap, foreground).mean(axis=1)
 
 
 def row_words(width: int, word_bits: int = 64) -> int:

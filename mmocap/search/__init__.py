@@ -43,7 +43,7 @@ def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.
         search = HierarchicalSearch(evaluator, lower, upper, sigma, make_plan(tracker, dof_mask), optimizer)
     if not samples:
         return search
-    return LimbRestarts(search, evaluator.evaluate, lower, upper, sigma, dof_mask, samples, optimizer)
+    return LimbRestarts(search, evaluator, lower, upper, sigma, dof_mask, samples, optimizer)
 
 
 def make_optimizer(tracker: TrackerConfig) -> StageOptimizer:

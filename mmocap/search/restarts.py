@@ -7,9 +7,12 @@ the frame's search (:class:`LimbRestarts` wraps either), for each limb in turn, 
 joints (shoulder and elbow, hip and knee) are drawn ``samples`` times uniformly within their
 joint limits with the rest of the body held at the best pose so far; the best draw is searched
 locally for ``samples`` more evaluations over the same parameters, and the outcome replaces the
-limb only where its fitness is lower than the pose's. A tracked limb is seldom beaten by a draw,
-so the restarts cost what they spend (``4 * 2 * samples`` evaluations, taken from the search's
-budget) and change little where nothing was lost.
+limb only where its fitness is lower than the pose's and, with an evaluator that counts pixels
+per camera, where most of the cameras whose term it changes (Eq. 6) find it better. A limb found
+again explains the person in every camera that sees it; a plate-free background's false
+foreground lies on other rays in each camera, and a limb sent into it fits better in one or two
+cameras and worse in the rest. The restarts spend ``4 * 2 * samples`` evaluations, taken from
+the search's budget (and two pixel counts per limb that passed the fitness test).
 """
 
 from __future__ import annotations
@@ -18,6 +21,7 @@ import time
 
 import numpy as np
 
+from mmocap.kernels.base import camera_fitness
 from mmocap.plan import LOCAL_GENERATIONS, RESTARTED_LIMBS, joint_parameters, restart_evaluations
 from mmocap.search.base import FrameResult, StageOptimizer, StageProblem
 from mmocap.search.stage import run_stage
@@ -34,9 +38,10 @@ class LimbRestarts:
     Parameters
     ----------
     search : FlatSearch or HierarchicalSearch
-        The frame's search, built with the budget less :func:`restart_evaluations`.
-    fitness : callable
-        ``(P, 51) float64 -> (P,) float64``, the search's.
+        The frame's search, built with the budget less :func:`mmocap.plan.restart_evaluations`.
+    evaluator : FitnessEvaluator or object with ``evaluate``
+        ``evaluate(poses (P, 51)) -> (P,)``, the search's fitness; where it also has ``counts``
+        and ``foreground`` (:class:`mmocap.kernels.base.FitnessEvaluator`), the cameras vote.
     lower, upper : (51,) float64
         Bounds (the joint limits the draws are made within).
     sigma : (51,) float64
@@ -49,8 +54,9 @@ class LimbRestarts:
         The local search's population method (``tracker.optimizer``).
     """
 
-    def __init__(self, search, fitness, lower, upper, sigma, dof_mask, samples: int, optimizer: StageOptimizer):
-        self.search, self.fitness, self.optimizer = search, fitness, optimizer
+    def __init__(self, search, evaluator, lower, upper, sigma, dof_mask, samples: int, optimizer: StageOptimizer):
+        self.search, self.fitness, self.optimizer = search, evaluator.evaluate, optimizer
+        self.evaluator = evaluator if hasattr(evaluator, "counts") else None
         self.lower = np.asarray(lower, dtype=np.float64)
         self.upper = np.asarray(upper, dtype=np.float64)
         self.sigma = np.asarray(sigma, dtype=np.float64) * LOCAL_SIGMA_SCALE
@@ -83,6 +89,15 @@ class LimbRestarts:
             optimizer_seconds += outcome.optimizer_seconds
             spent += self.samples + outcome.evaluations
             found, found_f = (outcome.pose, outcome.fitness) if outcome.fitness <= values.min() else (drawn, values.min())
-            if found_f < best_f:
+            if found_f < best_f and self._cameras_agree(best, found):
                 best, best_f = found, float(found_f)
         return FrameResult(best, best_f, spent, fitness_seconds, optimizer_seconds)
+
+    def _cameras_agree(self, pose: np.ndarray, other: np.ndarray) -> bool:
+        """Whether most of the cameras whose Eq. 6 term ``other`` (51,) changes from ``pose``'s find it
+        lower (True without pixel counts)."""
+        if self.evaluator is None:
+            return True
+        terms = camera_fitness(*self.evaluator.counts(np.stack([pose, other])), self.evaluator.foreground)
+        changed = np.abs(terms[1] - terms[0]) > 1e-12
+        return 2 * int(np.count_nonzero(changed & (terms[1] < terms[0]))) > int(np.count_nonzero(changed))
