@@ -12,7 +12,9 @@ per camera, where most of the cameras whose term it changes (Eq. 6) find it bett
 again explains the person in every camera that sees it; a plate-free background's false
 foreground lies on other rays in each camera, and a limb sent into it fits better in one or two
 cameras and worse in the rest. The restarts spend ``4 * 2 * samples`` evaluations, taken from
-the search's budget (and two pixel counts per limb that passed the fitness test).
+the search's budget (and two pixel counts per limb that passed the fitness test). Off by default:
+on the synthetic recordings they find lost arms and send sound ones astray about as often
+(docs/recordings.md, "Limb restarts").
 """
 
 from __future__ import annotations
