@@ -33,9 +33,10 @@ def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.
     optimizer = make_optimizer(tracker)
     samples = tracker.limb_restarts
     if samples:
-        from mmocap.search.restarts import LimbRestarts, restart_evaluations
+        from mmocap.search.restarts import LimbRestarts, limb_masks, restart_evaluations
 
-        tracker = tracker.model_copy(update={"evaluations": tracker.evaluations - restart_evaluations(samples)})
+        limbs = limb_masks(dof_mask)
+        tracker = tracker.model_copy(update={"evaluations": tracker.evaluations - restart_evaluations(samples, len(limbs))})
     if tracker.search == "flat":
         search = FlatSearch(evaluator.evaluate, lower, upper, dof_mask, sigma, tracker.evaluations,
                             tracker.flat_population(int(np.count_nonzero(dof_mask))), optimizer)
@@ -43,7 +44,7 @@ def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.
         search = HierarchicalSearch(evaluator, lower, upper, sigma, make_plan(tracker, dof_mask), optimizer)
     if not samples:
         return search
-    return LimbRestarts(search, evaluator, lower, upper, sigma, dof_mask, samples, optimizer)
+    return LimbRestarts(search, evaluator, lower, upper, sigma, limbs, samples, optimizer)
 
 
 def make_optimizer(tracker: TrackerConfig) -> StageOptimizer:

@@ -34,13 +34,22 @@ from mmocap.skeleton import JOINTS
 LOCAL_SIGMA_SCALE = 2.0
 
 
+def limb_masks(dof_mask: np.ndarray) -> list[np.ndarray]:
+    """The parameters each restarted limb draws and searches, ``(51,) bool`` each: those of
+    :data:`mmocap.plan.RESTARTED_LIMBS` that ``dof_mask`` frees, limbs with none left out."""
+    masks = [joint_parameters([JOINTS.index(name) for name in limb]) & np.asarray(dof_mask, dtype=bool)
+             for limb in RESTARTED_LIMBS]
+    return [mask for mask in masks if mask.any()]
+
+
 class LimbRestarts:
     """A frame's search followed by a restart of each limb (see the module).
 
     Parameters
     ----------
     search : FlatSearch or HierarchicalSearch
-        The frame's search, built with the budget less :func:`mmocap.plan.restart_evaluations`.
+        The frame's search, built with the budget less :func:`mmocap.plan.restart_evaluations` of
+        ``samples`` and the limbs.
     evaluator : FitnessEvaluator or object with ``evaluate``
         ``evaluate(poses (P, 51)) -> (P,)``, the search's fitness; where it also has ``counts``
         and ``foreground`` (:class:`mmocap.kernels.base.FitnessEvaluator`), the cameras vote.
@@ -48,15 +57,15 @@ class LimbRestarts:
         Bounds (the joint limits the draws are made within).
     sigma : (51,) float64
         The tracker's step sizes.
-    dof_mask : (51,) bool
-        The free parameters; a limb's others are neither drawn nor searched.
+    limbs : list of (51,) bool
+        Each limb's parameters (:func:`limb_masks`).
     samples : int
         Draws per limb, and the local search's budget after them (at least 4).
     optimizer : StageOptimizer
         The local search's population method (``tracker.optimizer``).
     """
 
-    def __init__(self, search, evaluator, lower, upper, sigma, dof_mask, samples: int, optimizer: StageOptimizer):
+    def __init__(self, search, evaluator, lower, upper, sigma, limbs, samples: int, optimizer: StageOptimizer):
         self.search, self.fitness, self.optimizer = search, evaluator.evaluate, optimizer
         self.evaluator = evaluator if hasattr(evaluator, "counts") else None
         self.lower = np.asarray(lower, dtype=np.float64)
@@ -64,9 +73,7 @@ class LimbRestarts:
         self.sigma = np.asarray(sigma, dtype=np.float64) * LOCAL_SIGMA_SCALE
         self.samples = int(samples)
         self.population = max(2, self.samples // LOCAL_GENERATIONS)
-        self.limbs = [joint_parameters([JOINTS.index(name) for name in limb]) & np.asarray(dof_mask, dtype=bool)
-                      for limb in RESTARTED_LIMBS]
-        self.limbs = [mask for mask in self.limbs if mask.any()]
+        self.limbs = list(limbs)
         self.evaluations = search.evaluations + restart_evaluations(self.samples, len(self.limbs))
 
     def optimize(self, start: np.ndarray, seed: int) -> FrameResult:
