@@ -22,6 +22,7 @@ body:
   vertices: 13695          # or 27k / 20k / 13k
   measurements: null       # null = the sequence's subject.yaml; e.g. {height: 1.75, thigh: 0.44}
   seed: 0
+  arm_lengths: silhouettes  # refined keypoint-free runs: arms measured from the first pass's silhouettes; height = the template's
 background:
   detection_rate: 0.999
   per_camera: {}           # threshold overrides, e.g. {BW1: {diff: 9.0}, C1: {cd: 12.0}}

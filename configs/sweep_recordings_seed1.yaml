@@ -7,6 +7,7 @@ base_config: default.yaml
 base:
   body:
     vertices: 27393          # the study's body (the default is 13,695 since)
+    arm_lengths: height      # the template's arms at the height, as when these runs were made (measured since)
   sequence:
     source: recording
   background:

@@ -156,6 +156,10 @@ class BodyConfig(_Strict):
         None, description="subject measurements in metres (height, thigh, ...); default: the sequence's, if it has them"
     )
     seed: int = Field(0, ge=0, description="seed of the surface resampling")
+    arm_lengths: Literal["silhouettes", "height"] = Field(
+        "silhouettes", description="a refined run (background.refine_passes) whose subject's upper arms and forearms "
+        "nothing gives (keypoints, a static trial, body.measurements): silhouettes (the default) measures them from "
+        "the previous pass's silhouettes; height keeps the template's, scaled to the height (docs/recordings.md)")
 
     @field_validator("vertices", mode="before")
     @classmethod
@@ -307,13 +311,13 @@ class CmaesConfig(_Strict):
 OPTIMIZER_OPTIONS = {"cmaes": CmaesConfig, "pso": PsoConfig, "de": DeConfig, "apf": ApfConfig}
 """The optimisers with options, each under ``tracker.<name>``."""
 
-ABSENT_MEANT = {"tracker": {"prediction": 0.0},
+ABSENT_MEANT = {"body": {"arm_lengths": "height"}, "tracker": {"prediction": 0.0},
                 "background": {"hidden_noise": HIDDEN_NOISE, "refine_passes": 0, "floor_transfer": False,
                                "core_prior": False}}
 """Keys added to the config whose absence from a record written before them means another value
 than their default: every run then started at the previous frame's pose, filled a plate-free
 background's hidden pixels from around them with a fixed tolerance, left the whole standing
-cylinder out of a keypoint-free one and refined no background."""
+cylinder out of a keypoint-free one, refined no background and measured no arm."""
 
 
 def record_config(data: dict[str, Any]) -> dict[str, Any]:
@@ -383,7 +387,12 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     # the key was made with the fixed one.
     if background.get("hidden_noise") == HIDDEN_NOISE or not recording:
         background.pop("hidden_noise", None)
-    return dict(data, tracker=tracker, background=background,
+    body = dict(data.get("body") or {})
+    # Arms are measured only between a recording's passes: elsewhere, or kept at the height's, the
+    # runs are those from before the key.
+    if body.get("arm_lengths") == "height" or not recording or background.get("refine_passes", 0) == 0:
+        body.pop("arm_lengths", None)
+    return dict(data, body=body, tracker=tracker, background=background,
                 sequence=sequence_relevant(dict(data.get("sequence") or {})))
 
 

@@ -111,8 +111,28 @@ def select_frames(sequence, first: int | None, last: int | None) -> np.ndarray:
 
 def body_subject(config: TrackConfig, sequence) -> dict | None:
     """The measurements the run's body is built for: ``body.measurements``, or when null the
-    sequence's subject (None: the mesh as built). The tracker's skin markers sit on this body too."""
-    return config.body.measurements or sequence.subject
+    sequence's subject (None: the mesh as built), with the arm lengths a refined run measured
+    from its previous pass (:func:`measured_arm_names`). The tracker's skin markers sit on this
+    body too."""
+    subject = config.body.measurements or sequence.subject
+    if not measured_arm_names(config, sequence):
+        return subject
+    from mmocap.arm_lengths import read_arm_lengths
+
+    previous = previous_pass_config(config, refine_passes(config, sequence)).run_folder
+    return {**(subject or {}), **read_arm_lengths(previous)}
+
+
+def measured_arm_names(config: TrackConfig, sequence) -> tuple[str, ...]:
+    """The arm lengths (:data:`mmocap.arm_lengths.MEASURED`) the run measures from its previous
+    pass's silhouettes: with ``body.arm_lengths: silhouettes``, in a refined run, those that
+    neither ``body.measurements`` nor the sequence (keypoints, a static trial) gives."""
+    from mmocap.arm_lengths import MEASURED
+
+    if config.body.arm_lengths != "silhouettes" or not refine_passes(config, sequence):
+        return ()
+    known = config.body.measurements or sequence.subject or {}
+    return tuple(name for name in MEASURED if known.get(name) is None)
 
 
 def measurements_note(subject: dict | None) -> str | None:
@@ -289,8 +309,9 @@ def open_inputs(config: TrackConfig, *, progress: bool = True, generate: bool = 
     indices = select_frames(sequence, config.sequence.first_frame, config.sequence.last_frame)
     body = build_body(config, sequence)
     passes = refine_passes(config, sequence)
-    if passes and masks:
-        sequence.tracked_body = _tracked_body(config, sequence, body, passes)
+    if passes and masks:  # drawn with the body the previous pass fitted (its arms may be measured anew here)
+        previous_body = build_body(previous_pass_config(config, passes), sequence)
+        sequence.tracked_body = _tracked_body(config, sequence, previous_body, passes)
     mask_source = open_masks(config, sequence, undistort=undistort, note=note) if masks else None
     return RunInputs(config, sequence, indices, body, sequence.rig.pinhole().on_canvas(), mask_source, load_joint_limits())
 

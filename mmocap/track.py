@@ -218,9 +218,11 @@ def run_track(
     -------
     TrackSummary
     """
+    from mmocap.arm_lengths import measure_arm_lengths
     from mmocap.inputs import (
         PREVIOUS_PASS,
         body_subject,
+        measured_arm_names,
         measurements_note,
         note_to_stderr,
         open_inputs,
@@ -234,11 +236,15 @@ def run_track(
 
     note = note or note_to_stderr
     folder = config.run_folder
-    passes = refine_passes(config, open_sequence(config, progress=progress))
+    opened = open_sequence(config, progress=progress)
+    passes = refine_passes(config, opened)
     if passes:  # the pass before, in a run folder of its own inside this one (it resumes, too)
         previous = run_track(previous_pass_config(config, passes), overwrite=overwrite, progress=progress, note=note)
         note(f"background: fitted again with the previous pass's tracked body as the person prior "
              f"(that pass: mean IoU {previous.iou_mean:.3f}); tracking again")
+        arms = measured_arm_names(config, opened)
+        if arms:  # before the body is built from them; told once per run, not for its previous passes
+            measure_arm_lengths(config, arms, note if config.run_folder.name != PREVIOUS_PASS else None)
     inputs = open_inputs(config, progress=progress, note=note)  # checks background.per_camera against the cameras too
     sequence, indices, body = inputs.sequence, inputs.indices, inputs.body
     evaluator = make_evaluator(config.tracker.strategy, body, list(inputs.rig))

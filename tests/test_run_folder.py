@@ -326,31 +326,33 @@ def test_complete_means_the_skin_markers_mean_is_errors_csvs_too(tmp_path):
 # A recording's run made before a key existed, and run.json had none for it: what its absence meant
 # then; the key's values that a sequence with a plate cannot tell apart.
 RECORDS_BEFORE = {
-    "refine_passes": (["sequence.keypoints=false"], 0, "auto", ("0", "auto")),  # refined only on request
-    "hidden_noise": ([], 4.0, "auto", ("4.0", "auto", "measured", "2.5")),  # the fill's fixed tolerance
-    "floor_transfer": ([], False, True, ("false", "true")),  # the hidden floor filled in too
-    "core_prior": (["sequence.keypoints=false"], False, True, ("false", "true")),  # the whole cylinder left out
+    "background.refine_passes": (["sequence.keypoints=false"], 0, "auto", ("0", "auto")),  # refined only on request
+    "background.hidden_noise": ([], 4.0, "auto", ("4.0", "auto", "measured", "2.5")),  # the fill's fixed tolerance
+    "background.floor_transfer": ([], False, True, ("false", "true")),  # the hidden floor filled in too
+    "background.core_prior": (["sequence.keypoints=false"], False, True, ("false", "true")),  # the whole cylinder left out
+    "body.arm_lengths": (["sequence.keypoints=false"], "height", "silhouettes", ("height", "silhouettes")),  # the template's arms
 }
 
 
 @pytest.mark.parametrize("key", list(RECORDS_BEFORE))
-def test_a_record_from_before_a_background_key_reads_back_at_what_its_absence_meant(tmp_path, key):
+def test_a_record_from_before_a_key_reads_back_at_what_its_absence_meant(tmp_path, key):
     from mmocap.config import config_to_dict, load_track_config
 
     extra, then, default, plated_values = RECORDS_BEFORE[key]
+    section, name = key.split(".")
     recording = ["sequence.source=recording", "sequence.root=rec", *extra]
-    old = load_track_config(None, [*recording, f"background.{key}={then}"])
+    old = load_track_config(None, [*recording, f"{key}={then}"])
     data = config_to_dict(old)
-    del data["background"][key]
+    del data[section][name]
     folder = tmp_path / "run"
     folder.mkdir()
     (folder / "run.json").write_text(json.dumps({"config": data, "config_digest": run_folder.config_digest(old)}))
-    assert getattr(run_folder.read_run_config(folder).background, key) == then  # not today's default
+    assert getattr(getattr(run_folder.read_run_config(folder), section), name) == then  # not today's default
     # Today's default is another run of a recording; of a sequence with a plate it changes nothing.
     today = load_track_config(None, recording)
-    assert getattr(today.background, key) == default
+    assert getattr(getattr(today, section), name) == default
     assert run_folder.config_digest(today) != run_folder.config_digest(old)
-    plated = [load_track_config(None, [f"background.{key}={value}"]) for value in plated_values]
+    plated = [load_track_config(None, [f"{key}={value}"]) for value in plated_values]
     assert len({run_folder.config_digest(config) for config in plated}) == 1
 
 

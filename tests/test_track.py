@@ -529,9 +529,24 @@ def test_a_recording_without_keypoints_is_tracked_again_on_a_background_refined_
     assert any("fitted again with the previous pass's tracked body" in line for line in notes)
     # The refined background finds more of the person: the tracked body agrees better with the masks.
     assert summary.iou_mean > plain["summary"]["iou_mean"]
-    # A second call finds both passes finished and tracks nothing.
+    # Only the height is known: the arms were measured from the first pass, and the second tracked with them.
+    measured = json.loads((first / "arm_lengths.json").read_text())
+    assert set(measured["measured"]) == {"upper_arm", "forearm"}
+    for name, length in measured["measured"].items():
+        lengths = measured["trials"][name]["lengths_m"]
+        assert lengths[0] <= length <= lengths[-1]
+        assert refined["subject"]["measurements"][name] == length and name not in plain["subject"]["measurements"]
+    assert any(line.startswith("body: the arms measured from the previous pass's silhouettes: upper arm ")
+               for line in notes)
+    from mmocap.body import skeleton_measurements
+    from mmocap.inputs import open_run
+
+    assert skeleton_measurements(open_run(tmp_path / "run").body)["upper_arm"] == pytest.approx(
+        measured["measured"]["upper_arm"], abs=1e-6)  # render and export rebuild the body it tracked
+    # A second call finds both passes finished and the arms measured, and tracks nothing.
     again = run_track(config, progress=False)
     assert again.resumed_from == summary.frames
+    assert json.loads((first / "arm_lengths.json").read_text()) == measured
     # What the run cost, in a sweep's runs.csv: both passes tracked every frame.
     from mmocap.sweep import finished_row
 
