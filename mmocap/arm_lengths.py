@@ -121,19 +121,28 @@ def read_arm_lengths(previous_folder: Path) -> dict[str, float]:
     return measured
 
 
-def measure_arm_lengths(config, names: tuple[str, ...], note=None) -> dict[str, float]:
+def measure_arm_lengths(config, inputs, previous: Path, names: tuple[str, ...], note=None) -> dict[str, float]:
     """Measure ``names`` (of :data:`MEASURED`) for the refined run ``config`` from its finished
-    previous pass, write them to that pass's :data:`ARM_LENGTHS_JSON` and return them; a
-    measurement already there from the same poses is returned as it is."""
-    from mmocap.inputs import open_inputs, previous_pass_config, refine_passes
+    previous pass in ``previous``, write them to that pass's :data:`ARM_LENGTHS_JSON` and return
+    them; a measurement already there from the same poses is returned as it is.
 
-    passes_config = config.model_copy(update={"body": config.body.model_copy(update={"arm_lengths": "height"})})
-    inputs = open_inputs(passes_config, progress=False)
-    previous = previous_pass_config(config, refine_passes(config, inputs.sequence)).run_folder
+    Parameters
+    ----------
+    config : TrackConfig
+        The refined run's.
+    inputs : RunInputs
+        Its inputs opened with ``body.arm_lengths: height`` (the template's arms, its refined masks).
+    previous : Path
+        Its previous pass's run folder.
+    names : tuple of str
+        The lengths to measure (:func:`mmocap.inputs.measured_arm_names`).
+    note : callable, optional
+        Takes the one-line notes for the user (what is measured, and what it gave).
+    """
     try:
         measured = read_arm_lengths(previous)
     except MmocapError:
-        measured = _measure(config, passes_config, inputs, previous, names, note)
+        measured = _measure(config, inputs, previous, names, note)
     if note is not None:
         record = json.loads((previous / ARM_LENGTHS_JSON).read_text())
         told = ", ".join(f"{name.replace('_', ' ')} {measured[name]:.3f} m" for name in measured)
@@ -143,10 +152,9 @@ def measure_arm_lengths(config, names: tuple[str, ...], note=None) -> dict[str, 
     return measured
 
 
-def _measure(config, passes_config, inputs, previous: Path, names: tuple[str, ...], note) -> dict[str, float]:
+def _measure(config, inputs, previous: Path, names: tuple[str, ...], note) -> dict[str, float]:
     """:func:`measure_arm_lengths`'s measurement itself, written to :data:`ARM_LENGTHS_JSON`."""
     from mmocap.body import load_body, skeleton_measurements
-    from mmocap.inputs import body_subject
     from mmocap.kernels import make_evaluator
     from mmocap.run_folder import read_poses, write_json
     from mmocap.search import make_optimizer
@@ -162,7 +170,7 @@ def _measure(config, passes_config, inputs, previous: Path, names: tuple[str, ..
     starts = tracked.poses[[wanted[frame] for frame in wanted]]
     sigma = np.full(len(inputs.limits.lower), config.tracker.sigma_rotation)
     optimizer = make_optimizer(config.tracker)
-    subject = dict(body_subject(passes_config, inputs.sequence) or {})
+    subject = dict(config.body.measurements or inputs.sequence.subject or {})
     template = skeleton_measurements(inputs.body)
     measured, trials = {}, {}
     for name in names:

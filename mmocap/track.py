@@ -244,7 +244,10 @@ def run_track(
              f"(that pass: mean IoU {previous.iou_mean:.3f}); tracking again")
         arms = measured_arm_names(config, opened)
         if arms:  # before the body is built from them; told once per run, not for its previous passes
-            measure_arm_lengths(config, arms, note if config.run_folder.name != PREVIOUS_PASS else None)
+            template = config.model_copy(update={"body": config.body.model_copy(update={"arm_lengths": "height"})})
+            measure_arm_lengths(config, open_inputs(template, progress=False),
+                                previous_pass_config(config, passes).run_folder, arms,
+                                note if config.run_folder.name != PREVIOUS_PASS else None)
     inputs = open_inputs(config, progress=progress, note=note)  # checks background.per_camera against the cameras too
     sequence, indices, body = inputs.sequence, inputs.indices, inputs.body
     evaluator = make_evaluator(config.tracker.strategy, body, list(inputs.rig))
