@@ -8,37 +8,47 @@ trunk's silhouette instead (docs/recordings.md, "Arm lengths from the silhouette
 
 A refined run (``background.refine_passes``) has, before its pass, the previous pass's tracked
 poses and its own refined masks. :func:`measure_arm_lengths` takes :data:`FRAMES` of those frames,
-spread evenly, and for each candidate length builds the body with it and searches both arms'
-shoulders and elbows locally from the tracked pose (:data:`EVALUATIONS` per frame, the rest of the
-body held), on every candidate from the same starts and seeds. The length whose searched fitness,
-summed over the frames, is least is kept, refined by a parabola through it and its neighbours:
-first the upper arm (the forearm at the template's), then the forearm. Each candidate is a
-:data:`SCALES` multiple of the template's length at the subject's height. The pass then tracks
-with the measured arms; the measurement goes to ``arm_lengths.json`` in the previous pass's folder
-(keyed by that pass's poses, so a pass tracked again is measured again) and to run.json.
+spread evenly, and for each candidate arm (upper arm and forearm both :data:`SCALES` times the
+template's at the subject's height) builds the body and searches both arms' shoulders and elbows
+from the tracked pose, the rest of the body held (:func:`arm_search_fitness`), every candidate
+from the same starts and draws. The scale whose searched fitness, summed over the frames, is
+least is kept, refined by a parabola through it and its neighbours. One scale for both segments:
+a silhouette shows the whole arm's reach far better than where along it the elbow bends. The
+pass then tracks with the measured arms; the measurement goes to ``arm_lengths.json`` in the
+previous pass's folder (keyed by that pass's poses, so a pass tracked again is measured again) and
+to run.json.
 """
 
 from __future__ import annotations
 
 import hashlib
 import json
+import time
 from pathlib import Path
 
 import numpy as np
 
 from mmocap.errors import MmocapError
 
-#: The measured lengths (:class:`mmocap.body.Subject` names), in the order they are measured.
+#: The measured lengths (:class:`mmocap.body.Subject` names), scaled together.
 MEASURED = ("upper_arm", "forearm")
-#: Candidate lengths, times the template's at the subject's height.
-SCALES = (0.9, 1.0, 1.1, 1.2, 1.3)
+#: Candidate arms: both lengths times these, of the template's at the subject's height. None is
+#: shorter: the template's arms are short for its height (the Pose2Sim demo's keypoints measure
+#: its subject's upper arm at 1.19 times the template's, the forearm at 1.10), and where a pass
+#: lost an arm inside the trunk's silhouette, shorter arms fit that pass better than the subject's.
+SCALES = (1.0, 1.075, 1.15, 1.225, 1.3)
 #: Frames the candidates are compared on, spread evenly over the previous pass's.
 FRAMES = 20
-#: Fitness evaluations of each frame's local search of the arms, per candidate.
-EVALUATIONS = 300
+#: The arms searched (shoulder and elbow of each).
+ARMS = (("LShoulder", "LElbow"), ("RShoulder", "RElbow"))
+#: Each frame's search, per candidate body: both arms locally from the tracked pose, then each arm
+#: drawn within its limits and the best draw searched locally (:func:`arm_search_fitness`).
+LOCAL_EVALUATIONS = 150
+DRAWS = 50
+ARM_EVALUATIONS = 100
 #: The file, in the previous pass's folder, that holds the measurement.
 ARM_LENGTHS_JSON = "arm_lengths.json"
-_FORMAT = 1
+_FORMAT = 3
 
 
 def parabola_minimum(x: np.ndarray, f: np.ndarray) -> float:
@@ -57,8 +67,15 @@ def parabola_minimum(x: np.ndarray, f: np.ndarray) -> float:
 
 
 def arm_search_fitness(evaluator, masks: list[np.ndarray], starts: np.ndarray, lower: np.ndarray,
-                       upper: np.ndarray, sigma: np.ndarray, optimizer, evaluations: int = EVALUATIONS) -> float:
-    """The fitness of one body summed over frames, each after a local search of both arms.
+                       upper: np.ndarray, sigma: np.ndarray, optimizer) -> float:
+    """The fitness of one body summed over frames, each after a search of both arms.
+
+    Each frame's arms are searched locally from the tracked pose (:data:`LOCAL_EVALUATIONS`), then
+    each arm is drawn :data:`DRAWS` times within its joint limits and the best draw searched
+    locally (:data:`ARM_EVALUATIONS`), kept where it fits better: a pass that lost an arm left it
+    inside the trunk's silhouette, where a longer arm fits worse than a shorter one, and only a
+    search from elsewhere finds the arm the silhouettes hold. Seeded by the frame's index alone, so
+    every candidate body gets the same draws.
 
     Parameters
     ----------
@@ -71,26 +88,38 @@ def arm_search_fitness(evaluator, masks: list[np.ndarray], starts: np.ndarray, l
     lower, upper, sigma : (51,) float64
         Joint limits and the search's step sizes.
     optimizer : StageOptimizer
-    evaluations : int
-        Each frame's search budget.
 
     Returns
     -------
     float
-        The sum of each frame's best fitness (the start's where the search found no better).
+        The sum of each frame's best fitness.
     """
     from mmocap.plan import joint_parameters
     from mmocap.search import StageProblem, run_stage
     from mmocap.skeleton import JOINTS
 
-    arms = joint_parameters([JOINTS.index(name) for name in ("LShoulder", "LElbow", "RShoulder", "RElbow")])
+    arms = [joint_parameters([JOINTS.index(name) for name in limb]) for limb in ARMS]
+    both = arms[0] | arms[1]
     total = 0.0
     for index, (frame_masks, pose) in enumerate(zip(masks, starts, strict=True)):
         evaluator.set_masks(frame_masks)
-        start = np.clip(pose, lower, upper)
-        problem = StageProblem(evaluator.evaluate, start, arms, lower, upper, sigma, evaluations, 20)
-        outcome = run_stage(optimizer, problem, np.random.default_rng([index, 7]))
-        total += min(float(evaluator.evaluate(start[None])[0]), float(outcome.fitness))
+        rng = np.random.default_rng([index, 7])
+        best = np.clip(pose, lower, upper)
+        best_f = float(evaluator.evaluate(best[None])[0])
+        outcome = run_stage(optimizer, StageProblem(evaluator.evaluate, best, both, lower, upper, sigma,
+                                                    LOCAL_EVALUATIONS, 20), rng)
+        if outcome.fitness < best_f:
+            best, best_f = outcome.pose, float(outcome.fitness)
+        for arm in arms:
+            draws = np.tile(best, (DRAWS, 1))
+            draws[:, arm] = rng.uniform(lower[arm], upper[arm], (DRAWS, int(arm.sum())))
+            values = evaluator.evaluate(draws)
+            drawn = draws[int(np.argmin(values))]
+            outcome = run_stage(optimizer, StageProblem(evaluator.evaluate, drawn, arm, lower, upper, 2 * sigma,
+                                                        ARM_EVALUATIONS, 10), rng)
+            if outcome.fitness < best_f:
+                best, best_f = outcome.pose, float(outcome.fitness)
+        total += best_f
     return total
 
 
@@ -160,8 +189,9 @@ def _measure(config, inputs, previous: Path, names: tuple[str, ...], note) -> di
     from mmocap.search import make_optimizer
 
     if note is not None:
-        note(f"body: measuring the arms from the previous pass's silhouettes ({len(SCALES) * len(names)} candidate "
-             f"bodies on {FRAMES} frames)")
+        note(f"body: measuring the arms from the previous pass's silhouettes ({len(SCALES)} candidate bodies on "
+             f"{FRAMES} frames)")
+    began = time.perf_counter()
     tracked = read_poses(previous)
     picks = np.unique(np.linspace(0, len(tracked.frames) - 1, min(FRAMES, len(tracked.frames))).round().astype(int))
     wanted = {int(tracked.frames[i]): i for i in picks}
@@ -172,20 +202,19 @@ def _measure(config, inputs, previous: Path, names: tuple[str, ...], note) -> di
     optimizer = make_optimizer(config.tracker)
     subject = dict(config.body.measurements or inputs.sequence.subject or {})
     template = skeleton_measurements(inputs.body)
-    measured, trials = {}, {}
-    for name in names:
-        lengths = np.array([round(template[name] * scale, 4) for scale in SCALES])
-        fitness = []
-        for length in lengths:
-            body = load_body(config.body.vertices, subject={**subject, **measured, name: float(length)},
-                             seed=config.body.seed)
-            evaluator = make_evaluator(config.tracker.strategy, body, list(inputs.rig))
-            fitness.append(arm_search_fitness(evaluator, masks, starts, inputs.limits.lower, inputs.limits.upper,
-                                              sigma, optimizer) / len(masks))
-        measured[name] = round(parabola_minimum(lengths, np.asarray(fitness)), 4)
-        trials[name] = {"lengths_m": lengths.tolist(), "mean_fitness": fitness}
+    scales = np.asarray(SCALES)
+    fitness = []
+    for scale in scales:
+        body = load_body(config.body.vertices, seed=config.body.seed,
+                         subject={**subject, **{name: round(template[name] * scale, 4) for name in names}})
+        evaluator = make_evaluator(config.tracker.strategy, body, list(inputs.rig))
+        fitness.append(arm_search_fitness(evaluator, masks, starts, inputs.limits.lower, inputs.limits.upper,
+                                          sigma, optimizer) / len(masks))
+    scale = parabola_minimum(scales, np.asarray(fitness))
+    measured = {name: round(template[name] * scale, 4) for name in names}
     write_json(previous / ARM_LENGTHS_JSON, {"format": _FORMAT, "poses": poses_digest(previous),
                                              "frames": [int(f) for f in wanted], "measured": measured,
                                              "template_m": {name: template[name] for name in names},
-                                             "trials": trials})
+                                             "scale": scale, "trials": {"scales": scales.tolist(), "mean_fitness": fitness},
+                                             "seconds": round(time.perf_counter() - began, 1)})
     return measured
