@@ -58,14 +58,15 @@ def run_row(folder: Path) -> dict:
 def table(rows: list[dict]) -> str:
     """The markdown table of ``rows``, with the mean error of those with ground truth."""
 
-    def cell(value):
+    def cell(column, value):
         if value is None:
             return ""
-        return f"{value:.3f}" if isinstance(value, float) and abs(value) < 10 else (
-            f"{value:.1f}" if isinstance(value, float) else str(value))
+        if isinstance(value, str):
+            return value
+        return f"{value:.1f}" if column.endswith(" mm") else f"{value:.3f}"  # millimetres, else metres or a scale
 
     lines = ["| " + " | ".join(COLUMNS) + " |", "| " + " | ".join(["---"] + ["---:"] * (len(COLUMNS) - 1)) + " |"]
-    lines += ["| " + " | ".join(cell(row[c]) for c in COLUMNS) + " |" for row in rows]
+    lines += ["| " + " | ".join(cell(c, row[c]) for c in COLUMNS) + " |" for row in rows]
     scored = [row for row in rows if row["measured error mm"] is not None]
     if scored:
         mean = {c: float(np.mean([row[c] for row in scored])) for c in ("measured error mm", "template error mm")}
