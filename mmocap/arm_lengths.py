@@ -150,7 +150,8 @@ def read_arm_lengths(previous_folder: Path) -> dict[str, float]:
     return measured
 
 
-def measure_arm_lengths(config, inputs, previous: Path, names: tuple[str, ...], note=None) -> dict[str, float]:
+def measure_arm_lengths(config, inputs, previous: Path, names: tuple[str, ...], note=None,
+                        progress: bool = False) -> dict[str, float]:
     """Measure ``names`` (of :data:`MEASURED`) for the refined run ``config`` from its finished
     previous pass in ``previous``, write them to that pass's :data:`ARM_LENGTHS_JSON` and return
     them; a measurement already there from the same poses is returned as it is.
@@ -167,11 +168,13 @@ def measure_arm_lengths(config, inputs, previous: Path, names: tuple[str, ...], 
         The lengths to measure (:func:`mmocap.inputs.measured_arm_names`).
     note : callable, optional
         Takes the one-line notes for the user (what is measured, and what it gave).
+    progress : bool
+        A progress bar over the candidate bodies.
     """
     try:
         measured = read_arm_lengths(previous)
     except MmocapError:
-        measured = _measure(config, inputs, previous, names, note)
+        measured = _measure(config, inputs, previous, names, note, progress)
     if note is not None:
         record = json.loads((previous / ARM_LENGTHS_JSON).read_text())
         told = ", ".join(f"{name.replace('_', ' ')} {measured[name]:.3f} m" for name in measured)
@@ -181,21 +184,21 @@ def measure_arm_lengths(config, inputs, previous: Path, names: tuple[str, ...], 
     return measured
 
 
-def _measure(config, inputs, previous: Path, names: tuple[str, ...], note) -> dict[str, float]:
+def _measure(config, inputs, previous: Path, names: tuple[str, ...], note, progress: bool) -> dict[str, float]:
     """:func:`measure_arm_lengths`'s measurement itself, written to :data:`ARM_LENGTHS_JSON`."""
     from mmocap.body import load_body, skeleton_measurements
     from mmocap.kernels import make_evaluator
     from mmocap.run_folder import read_poses, write_json
     from mmocap.search import make_optimizer
 
-    if note is not None:
-        note(f"body: measuring the arms from the previous pass's silhouettes ({len(SCALES)} candidate bodies on "
-             f"{FRAMES} frames)")
     began = time.perf_counter()
     tracked = read_poses(previous)
     picks = np.unique(np.linspace(0, len(tracked.frames) - 1, min(FRAMES, len(tracked.frames))).round().astype(int))
+    if note is not None:
+        note(f"body: measuring the arms from the previous pass's silhouettes ({len(SCALES)} candidate bodies on "
+             f"{len(picks)} frames)")
     wanted = {int(tracked.frames[i]): i for i in picks}
-    inputs.masks.fill(np.array(sorted(wanted)))  # the pass reads them from the cache next
+    inputs.masks.fill(np.array(sorted(wanted)), progress=progress)  # the pass reads them from the cache next
     masks = [next(inputs.masks.iter_masks(frame, frame))[1] for frame in wanted]
     starts = tracked.poses[[wanted[frame] for frame in wanted]]
     sigma = np.full(len(inputs.limits.lower), config.tracker.sigma_rotation)
@@ -204,12 +207,21 @@ def _measure(config, inputs, previous: Path, names: tuple[str, ...], note) -> di
     template = skeleton_measurements(inputs.body)
     scales = np.asarray(SCALES)
     fitness = []
+    bar = None
+    if progress:
+        from tqdm import tqdm
+
+        bar = tqdm(total=len(scales), unit="body", desc="arm lengths", dynamic_ncols=True)
     for scale in scales:
         body = load_body(config.body.vertices, seed=config.body.seed,
                          subject={**subject, **{name: round(template[name] * scale, 4) for name in names}})
         evaluator = make_evaluator(config.tracker.strategy, body, list(inputs.rig))
         fitness.append(arm_search_fitness(evaluator, masks, starts, inputs.limits.lower, inputs.limits.upper,
                                           sigma, optimizer) / len(masks))
+        if bar is not None:
+            bar.update(1)
+    if bar is not None:
+        bar.close()
     scale = parabola_minimum(scales, np.asarray(fitness))
     measured = {name: round(template[name] * scale, 4) for name in names}
     write_json(previous / ARM_LENGTHS_JSON, {"format": _FORMAT, "poses": poses_digest(previous),

@@ -245,9 +245,10 @@ def run_track(
         arms = measured_arm_names(config, opened)
         if arms:  # before the body is built from them; told once per run, not for its previous passes
             template = config.model_copy(update={"body": config.body.model_copy(update={"arm_lengths": "height"})})
+            final = config.run_folder.name != PREVIOUS_PASS
             measure_arm_lengths(config, open_inputs(template, progress=False),
                                 previous_pass_config(config, passes).run_folder, arms,
-                                note if config.run_folder.name != PREVIOUS_PASS else None)
+                                note if final else None, progress=progress and final)
     inputs = open_inputs(config, progress=progress, note=note)  # checks background.per_camera against the cameras too
     sequence, indices, body = inputs.sequence, inputs.indices, inputs.body
     evaluator = make_evaluator(config.tracker.strategy, body, list(inputs.rig))
