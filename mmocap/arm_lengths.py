@@ -136,21 +136,26 @@ def read_arm_lengths(previous_folder: Path) -> dict[str, float]:
     MmocapError
         Not measured yet, or measured from poses the pass no longer holds.
     """
-    path = Path(previous_folder) / ARM_LENGTHS_JSON
+    return {name: float(length) for name, length in _record(Path(previous_folder))["measured"].items()}
+
+
+def _record(previous_folder: Path) -> dict:
+    """The pass's :data:`ARM_LENGTHS_JSON`, checked fresh (see :func:`read_arm_lengths`)."""
+    path = previous_folder / ARM_LENGTHS_JSON
     try:
         record = json.loads(path.read_text())
-        measured = {name: float(record["measured"][name]) for name in record["measured"]}
-        fresh = record.get("format") == _FORMAT and record.get("poses") == poses_digest(previous_folder)
-    except (OSError, ValueError, KeyError, TypeError):
+    except (OSError, ValueError):
+        record = None
+    if not (isinstance(record, dict) and all(isinstance(record.get(key), dict) for key in ("measured", "template_m"))):
         raise MmocapError("the arm lengths of this refined run are not measured yet (mmocap track measures them "
-                          "from its previous pass)", source=path) from None
-    if not fresh:
+                          "from its previous pass)", source=path)
+    if record.get("format") != _FORMAT or record.get("poses") != poses_digest(previous_folder):
         raise MmocapError("measured from another previous pass than the one there now; track the run again "
                           "with --overwrite", source=path)
-    return measured
+    return record
 
 
-def measure_arm_lengths(config, inputs, previous: Path, names: tuple[str, ...], note=None,
+def measure_arm_lengths(config, open_template_inputs, previous: Path, names: tuple[str, ...], note=None,
                         progress: bool = False) -> dict[str, float]:
     """Measure ``names`` (of :data:`MEASURED`) for the refined run ``config`` from its finished
     previous pass in ``previous``, write them to that pass's :data:`ARM_LENGTHS_JSON` and return
@@ -160,8 +165,9 @@ def measure_arm_lengths(config, inputs, previous: Path, names: tuple[str, ...], 
     ----------
     config : TrackConfig
         The refined run's.
-    inputs : RunInputs
-        Its inputs opened with ``body.arm_lengths: height`` (the template's arms, its refined masks).
+    open_template_inputs : callable
+        ``() -> RunInputs``: its inputs opened with ``body.arm_lengths: height`` (the template's
+        arms, its refined masks); called only when there is something to measure.
     previous : Path
         Its previous pass's run folder.
     names : tuple of str
@@ -172,11 +178,11 @@ def measure_arm_lengths(config, inputs, previous: Path, names: tuple[str, ...], 
         A progress bar over the candidate bodies.
     """
     try:
-        measured = read_arm_lengths(previous)
+        record = _record(previous)
     except MmocapError:
-        measured = _measure(config, inputs, previous, names, note, progress)
+        record = _measure(config, open_template_inputs(), previous, names, note, progress)
+    measured = {name: float(length) for name, length in record["measured"].items()}
     if note is not None:
-        record = json.loads((previous / ARM_LENGTHS_JSON).read_text())
         told = ", ".join(f"{name.replace('_', ' ')} {measured[name]:.3f} m" for name in measured)
         template = ", ".join(f"{record['template_m'][name]:.3f}" for name in measured)
         note(f"body: the arms measured from the previous pass's silhouettes: {told} (the template's at the "
@@ -184,8 +190,8 @@ def measure_arm_lengths(config, inputs, previous: Path, names: tuple[str, ...], 
     return measured
 
 
-def _measure(config, inputs, previous: Path, names: tuple[str, ...], note, progress: bool) -> dict[str, float]:
-    """:func:`measure_arm_lengths`'s measurement itself, written to :data:`ARM_LENGTHS_JSON`."""
+def _measure(config, inputs, previous: Path, names: tuple[str, ...], note, progress: bool) -> dict:
+    """:func:`measure_arm_lengths`'s measurement itself: the record it writes to :data:`ARM_LENGTHS_JSON`."""
     from mmocap.body import load_body, skeleton_measurements
     from mmocap.kernels import make_evaluator
     from mmocap.run_folder import read_poses, write_json
@@ -223,10 +229,10 @@ def _measure(config, inputs, previous: Path, names: tuple[str, ...], note, progr
     if bar is not None:
         bar.close()
     scale = parabola_minimum(scales, np.asarray(fitness))
-    measured = {name: round(template[name] * scale, 4) for name in names}
-    write_json(previous / ARM_LENGTHS_JSON, {"format": _FORMAT, "poses": poses_digest(previous),
-                                             "frames": [int(f) for f in wanted], "measured": measured,
-                                             "template_m": {name: template[name] for name in names},
-                                             "scale": scale, "trials": {"scales": scales.tolist(), "mean_fitness": fitness},
-                                             "seconds": round(time.perf_counter() - began, 1)})
-    return measured
+    record = {"format": _FORMAT, "poses": poses_digest(previous), "frames": [int(f) for f in wanted],
+              "measured": {name: round(template[name] * scale, 4) for name in names},
+              "template_m": {name: template[name] for name in names}, "scale": scale,
+              "trials": {"scales": scales.tolist(), "mean_fitness": fitness},
+              "seconds": round(time.perf_counter() - began, 1)}
+    write_json(previous / ARM_LENGTHS_JSON, record)
+    return record

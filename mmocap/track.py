@@ -246,7 +246,7 @@ def run_track(
         if arms:  # before the body is built from them; told once per run, not for its previous passes
             template = config.model_copy(update={"body": config.body.model_copy(update={"arm_lengths": "height"})})
             final = config.run_folder.name != PREVIOUS_PASS
-            measure_arm_lengths(config, open_inputs(template, progress=False),
+            measure_arm_lengths(config, lambda: open_inputs(template, progress=False),
                                 previous_pass_config(config, passes).run_folder, arms,
                                 note if final else None, progress=progress and final)
     inputs = open_inputs(config, progress=progress, note=note)  # checks background.per_camera against the cameras too

@@ -65,3 +65,21 @@ def test_masks_of_long_arms_are_explained_best_by_arms_of_their_length(seed):
     measured = parabola_minimum(lengths, np.asarray(fitness))
     assert abs(measured - true_upper_arm) < 0.02, (lengths, fitness)
     assert abs(measured - true_upper_arm) < abs(template - true_upper_arm) / 3
+
+
+def test_a_measurement_is_read_only_from_the_poses_it_was_made_from(tmp_path):
+    import json
+
+    from mmocap.arm_lengths import ARM_LENGTHS_JSON, poses_digest, read_arm_lengths
+    from mmocap.errors import MmocapError
+
+    (tmp_path / "poses.csv").write_text("frame,fitness\n1,0.1\n")
+    with pytest.raises(MmocapError, match="arm_lengths.json: the arm lengths of this refined run are not measured yet"):
+        read_arm_lengths(tmp_path)
+    record = {"format": 3, "poses": poses_digest(tmp_path), "measured": {"upper_arm": 0.27},
+              "template_m": {"upper_arm": 0.243}}
+    (tmp_path / ARM_LENGTHS_JSON).write_text(json.dumps(record))
+    assert read_arm_lengths(tmp_path) == {"upper_arm": 0.27}
+    (tmp_path / "poses.csv").write_text("frame,fitness\n1,0.2\n")  # the pass tracked again
+    with pytest.raises(MmocapError, match="measured from another previous pass"):
+        read_arm_lengths(tmp_path)
