@@ -53,6 +53,9 @@ ARM_EVALUATIONS = 100
 #: The file, in the previous pass's folder, that holds the measurement.
 ARM_LENGTHS_JSON = "arm_lengths.json"
 _FORMAT = 4
+#: Formats still read: 3 measured one scale for both segments (before 2026-12-25); a run tracked
+#: with such a measurement keeps it (its body is the one it tracked with).
+_READ_FORMATS = (3, _FORMAT)
 
 
 def parabola_minimum(x: np.ndarray, f: np.ndarray) -> float:
@@ -164,7 +167,7 @@ def _record(previous_folder: Path) -> dict:
     if not (isinstance(record, dict) and all(isinstance(record.get(key), dict) for key in ("measured", "template_m"))):
         raise MmocapError("the arm lengths of this refined run are not measured yet (mmocap track measures them "
                           "from its previous pass)", source=path)
-    if record.get("format") != _FORMAT or record.get("poses") != poses_digest(previous_folder):
+    if record.get("format") not in _READ_FORMATS or record.get("poses") != poses_digest(previous_folder):
         raise MmocapError("measured from another previous pass than the one there now; track the run again "
                           "with --overwrite", source=path)
     return record

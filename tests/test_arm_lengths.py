@@ -93,6 +93,10 @@ def test_a_measurement_is_read_only_from_the_poses_it_was_made_from(tmp_path):
               "template_m": {"upper_arm": 0.243}}
     (tmp_path / ARM_LENGTHS_JSON).write_text(json.dumps(record))
     assert read_arm_lengths(tmp_path) == {"upper_arm": 0.27}
+    # One made before the segments were measured apart still holds for the run tracked with it.
+    (tmp_path / ARM_LENGTHS_JSON).write_text(json.dumps({**record, "format": 3}))
+    assert read_arm_lengths(tmp_path) == {"upper_arm": 0.27}
+    (tmp_path / ARM_LENGTHS_JSON).write_text(json.dumps(record))
     (tmp_path / "poses.csv").write_text("frame,fitness\n1,0.2\n")  # the pass tracked again
     with pytest.raises(MmocapError, match="measured from another previous pass"):
         read_arm_lengths(tmp_path)
