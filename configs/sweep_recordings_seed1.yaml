@@ -8,6 +8,8 @@ base:
   body:
     vertices: 27393          # the study's body (the default is 13,695 since)
     arm_lengths: height      # the template's arms at the height, as when these runs were made (measured since)
+  tracker:
+    previous_pass: false     # a refined pass's search alone, as when these runs were made (the previous pass's pose tried since)
   sequence:
     source: recording
   background:

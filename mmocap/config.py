@@ -311,13 +311,14 @@ class CmaesConfig(_Strict):
 OPTIMIZER_OPTIONS = {"cmaes": CmaesConfig, "pso": PsoConfig, "de": DeConfig, "apf": ApfConfig}
 """The optimisers with options, each under ``tracker.<name>``."""
 
-ABSENT_MEANT = {"body": {"arm_lengths": "height"}, "tracker": {"prediction": 0.0},
+ABSENT_MEANT = {"body": {"arm_lengths": "height"}, "tracker": {"prediction": 0.0, "previous_pass": False},
                 "background": {"hidden_noise": HIDDEN_NOISE, "refine_passes": 0, "floor_transfer": False,
                                "core_prior": False}}
 """Keys added to the config whose absence from a record written before them means another value
 than their default: every run then started at the previous frame's pose, filled a plate-free
 background's hidden pixels from around them with a fixed tolerance, left the whole standing
-cylinder out of a keypoint-free one, refined no background and measured no arm."""
+cylinder out of a keypoint-free one, refined no background, measured no arm and tried no previous
+pass's pose."""
 
 
 def record_config(data: dict[str, Any]) -> dict[str, Any]:
@@ -338,6 +339,7 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     CMA-ES, ``tracker.cmaes`` when it asks for what the search does without it (its
     ``implementation`` always: both send the same candidates),
     ``tracker.hierarchy_evaluations`` where it splits no budget, ``tracker.prediction`` at 0,
+    ``tracker.previous_pass`` off or outside a refined recording,
     ``background.refine_passes`` at 0 or at ``auto`` outside a recording,
     ``background.floor_transfer`` and ``background.core_prior`` off or outside a recording, and
     ``background.hidden_noise`` at the fixed tolerance or outside a recording, so that the digests
@@ -392,6 +394,10 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     # runs are those from before the key.
     if body.get("arm_lengths") == "height" or not recording or background.get("refine_passes", 0) == 0:
         body.pop("arm_lengths", None)
+    # The previous pass's pose is tried only in a refined pass: elsewhere, or off, the runs are
+    # those from before the key.
+    if not tracker.get("previous_pass") or not recording or background.get("refine_passes", 0) == 0:
+        tracker.pop("previous_pass", None)
     return dict(data, body=body, tracker=tracker, background=background,
                 sequence=sequence_relevant(dict(data.get("sequence") or {})))
 
@@ -436,6 +442,11 @@ class TrackerConfig(_Strict):
         0, ge=0, le=200, description="draws per limb of the limb restarts after each frame's search (each limb's shoulder "
         "and elbow, hip and knee drawn within their joint limits, the best searched locally, kept where it fits better), "
         "their 8 x this many evaluations taken from tracker.evaluations; 0: none (docs/recordings.md)"
+    )
+    previous_pass: bool = Field(
+        True, description="in a refined pass (background.refine_passes), after each frame's search, try the previous "
+        "pass's pose of the frame, whole and limb by limb, and keep what fits better (5 evaluations a frame, taken "
+        "from tracker.evaluations); false: the search alone (docs/recordings.md)"
     )
     sigma_translation: float = Field(0.02, gt=0, description="initial step size of Tx, Ty, Tz (metres)")
     sigma_rotation: float = Field(0.06, gt=0, description="initial step size of the rotations (radians)")

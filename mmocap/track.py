@@ -257,7 +257,8 @@ def run_track(
         from mmocap.keypoint_fitness import KeypointFitness
 
         evaluator = KeypointFitness(evaluator, body, sequence.cameras, sequence.keypoints.model, weight)
-    optimizer = make_search(config.tracker, evaluator, inputs.limits.lower, inputs.limits.upper, DEFAULT_DOF_MASK)
+    optimizer = make_search(config.tracker, evaluator, inputs.limits.lower, inputs.limits.upper, DEFAULT_DOF_MASK,
+                            previous_pass=bool(passes) and config.tracker.previous_pass)
     skin = skin_markers_of(sequence, body, body_subject(config, sequence))
     told = measurements_note(body_subject(config, sequence))
     if told is not None and config.run_folder.name != PREVIOUS_PASS:  # once per run, not again for its previous pass
@@ -350,6 +351,8 @@ class _Loop:
             self.evaluator.set_masks(masks)
         if hasattr(self.evaluator, "set_keypoints"):
             self.evaluator.set_keypoints(self.observed[self.frame_index[frame_number]])
+        if hasattr(self.optimizer, "set_prior"):  # a refined pass that tries the previous pass's pose too
+            self.optimizer.set_prior(self.sequence.tracked_body.pose(frame_number))
 
     def _quality(self, frame_number: int, pose: np.ndarray) -> list[str]:
         from mmocap.quality import is_lost, keypoint_distance

@@ -331,6 +331,7 @@ RECORDS_BEFORE = {
     "background.floor_transfer": ([], False, True, ("false", "true")),  # the hidden floor filled in too
     "background.core_prior": (["sequence.keypoints=false"], False, True, ("false", "true")),  # the whole cylinder left out
     "body.arm_lengths": (["sequence.keypoints=false"], "height", "silhouettes", ("height", "silhouettes")),  # the template's arms
+    "tracker.previous_pass": (["sequence.keypoints=false"], False, True, ("false", "true")),  # the search alone
 }
 
 

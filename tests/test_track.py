@@ -39,6 +39,10 @@ def _poses(folder):
     return pd.read_csv(folder / "poses.csv")[["frame", "fitness", *PARAM_NAMES]]
 
 
+def _poses_evaluations(folder):
+    return pd.read_csv(folder / "poses.csv")["evaluations"]
+
+
 @pytest.fixture(scope="module")
 def whole_run(sequence_root, tmp_path_factory):
     """An uninterrupted run of the five frames: (its folder, its summary)."""
@@ -540,6 +544,18 @@ def test_a_recording_without_keypoints_is_tracked_again_on_a_background_refined_
         assert refined["subject"]["measurements"][name] == length and name not in plain["subject"]["measurements"]
     assert any(line.startswith("body: the arms measured from the previous pass's silhouettes: upper arm ")
                for line in notes)
+    # Each frame also tried the previous pass's pose, within the budget: no frame ends on a pose that
+    # fits the refined masks worse than the previous pass's own.
+    from mmocap.inputs import open_inputs
+    from mmocap.kernels import make_evaluator
+
+    assert (_poses_evaluations(tmp_path / "run") == config.tracker.evaluations).all()
+    inputs = open_inputs(config, progress=False)
+    evaluator = make_evaluator(config.tracker.strategy, inputs.body, list(inputs.rig))
+    before, after = _poses(first).set_index("frame"), _poses(tmp_path / "run").set_index("frame")
+    for frame, masks in inputs.masks.iter_masks(1, 8):
+        evaluator.set_masks(masks)
+        assert after.loc[frame, "fitness"] <= evaluator.evaluate(before.loc[[frame], list(PARAM_NAMES)].to_numpy())[0] + 1e-12
     from mmocap.body import skeleton_measurements
     from mmocap.inputs import open_run
 

@@ -26,8 +26,16 @@ __all__ = ["OPTIMIZERS", "SEARCHES", "AskTell", "FlatSearch", "FrameResult", "Hi
            "StageOutcome", "StageProblem", "Subspace", "cmaes_optimizer", "make_optimizer", "make_search", "run_stage"]
 
 
-def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.ndarray, dof_mask: np.ndarray):
-    """The search ``tracker`` asks for, over ``evaluator``'s fitness."""
+def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.ndarray, dof_mask: np.ndarray,
+                previous_pass: bool = False):
+    """The search ``tracker`` asks for, over ``evaluator``'s fitness; with ``previous_pass`` (a
+    refined pass, ``tracker.previous_pass``) followed by the previous pass's pose
+    (:class:`mmocap.search.previous_pass.PreviousPassPose`, its evaluations taken from the budget)."""
+    if previous_pass:
+        from mmocap.search.previous_pass import EVALUATIONS, PreviousPassPose
+
+        within = tracker.model_copy(update={"evaluations": tracker.evaluations - EVALUATIONS})
+        return PreviousPassPose(make_search(within, evaluator, lower, upper, dof_mask), evaluator)
     sigma = np.full(len(lower), tracker.sigma_rotation)
     sigma[:3] = tracker.sigma_translation
     optimizer = make_optimizer(tracker)
