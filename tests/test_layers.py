@@ -21,7 +21,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
      "keypoints", "datasets.detections", "background", "floor_transfer", "datasets.mocap", "datasets.video", "datasets.motion",
      "datasets.raster", "datasets.realism",
      "keypoint_fitness", "quality", "body_image", "search.cmaes", "search.sep_cmaes", "search.flat", "search.hierarchy",
-     "search.restarts"),
+     "search.restarts", "search.previous_pass"),
     ("config", "plate", "silhouette", "datasets.synthetic", "datasets.humaneva", "datasets.recording", "datasets.listing",
      "search.pso", "search.de", "search.apf", "search"),
     ("run_folder", "arm_lengths", "sources", "mask_cache", "first_pose", "plots", "report.runs", "report.statistics",
