@@ -8,17 +8,15 @@ trunk's silhouette instead (docs/recordings.md, "Arm lengths from the silhouette
 
 A refined run (``background.refine_passes``) has, before its pass, the previous pass's tracked
 poses and its own refined masks. :func:`measure_arm_lengths` takes :data:`FRAMES` of those frames,
-spread evenly, and for each candidate arm (a grid of the upper arm's :data:`SCALES` times the
-template's at the subject's height by the forearm's) builds the body and searches both arms'
-shoulders and elbows from the tracked pose, the rest of the body held (:func:`arm_search_fitness`),
-every candidate from the same starts and draws. The candidate whose searched fitness, summed over
-the frames, is least is kept, each segment refined by a parabola through it and its neighbours
-along that segment (:func:`grid_minimum`). The two apart, not one scale for both: the subjects'
-arms are not the template's in proportion (one with a long upper arm and a forearm a little short
-of the template's is measured short in the upper arm and long in the forearm by a common scale),
-and where the elbow is matters to the tracking (docs/recordings.md). The pass then tracks with
-the measured arms; the measurement goes to ``arm_lengths.json`` in the previous pass's folder
-(keyed by that pass's poses, so a pass tracked again is measured again) and to run.json.
+spread evenly, and for each candidate arm (upper arm and forearm both :data:`SCALES` times the
+template's at the subject's height) builds the body and searches both arms' shoulders and elbows
+from the tracked pose, the rest of the body held (:func:`arm_search_fitness`), every candidate
+from the same starts and draws. The scale whose searched fitness, summed over the frames, is
+least is kept, refined by a parabola through it and its neighbours. One scale for both segments:
+a silhouette shows the whole arm's reach far better than where along it the elbow bends. The
+pass then tracks with the measured arms; the measurement goes to ``arm_lengths.json`` in the
+previous pass's folder (keyed by that pass's poses, so a pass tracked again is measured again) and
+to run.json.
 """
 
 from __future__ import annotations
@@ -32,15 +30,13 @@ import numpy as np
 
 from mmocap.errors import MmocapError
 
-#: The measured lengths (:class:`mmocap.body.Subject` names), each over its own candidates.
+#: The measured lengths (:class:`mmocap.body.Subject` names), scaled together.
 MEASURED = ("upper_arm", "forearm")
-#: Candidate lengths, times the template's at the subject's height. No upper arm is shorter than
-#: the template's: its arms are short for its height (the Pose2Sim demo's keypoints measure its
-#: subject's upper arm at 1.19 times the template's, the forearm at 1.10), and where a pass lost an
-#: arm inside the trunk's silhouette, shorter arms fit that pass better than the subject's. The
-#: forearm may be a little shorter (a long upper arm often comes with a forearm of the template's
-#: or less).
-SCALES = {"upper_arm": (1.0, 1.1, 1.2, 1.3), "forearm": (0.9, 1.0, 1.1, 1.2)}
+#: Candidate arms: both lengths times these, of the template's at the subject's height. None is
+#: shorter: the template's arms are short for its height (the Pose2Sim demo's keypoints measure
+#: its subject's upper arm at 1.19 times the template's, the forearm at 1.10), and where a pass
+#: lost an arm inside the trunk's silhouette, shorter arms fit that pass better than the subject's.
+SCALES = (1.0, 1.075, 1.15, 1.225, 1.3)
 #: Frames the candidates are compared on, spread evenly over the previous pass's.
 FRAMES = 20
 #: The arms searched (shoulder and elbow of each).
@@ -52,10 +48,7 @@ DRAWS = 50
 ARM_EVALUATIONS = 100
 #: The file, in the previous pass's folder, that holds the measurement.
 ARM_LENGTHS_JSON = "arm_lengths.json"
-_FORMAT = 4
-#: Formats still read: 3 measured one scale for both segments (before 2026-12-25); a run tracked
-#: with such a measurement keeps it (its body is the one it tracked with).
-_READ_FORMATS = (3, _FORMAT)
+_FORMAT = 3
 
 
 def parabola_minimum(x: np.ndarray, f: np.ndarray) -> float:
@@ -71,17 +64,6 @@ def parabola_minimum(x: np.ndarray, f: np.ndarray) -> float:
         return float(x1)
     vertex = x1 - 0.5 * ((x1 - x0) ** 2 * (f1 - f2) - (x1 - x2) ** 2 * (f1 - f0)) / denominator
     return float(np.clip(vertex, x0, x2))
-
-
-def grid_minimum(axes: list[np.ndarray], f: np.ndarray) -> list[float]:
-    """Where ``f`` (one axis per entry of ``axes``, each increasing) is least, refined along each
-    axis by :func:`parabola_minimum` through the least cell and its neighbours on that axis."""
-    best = np.unravel_index(int(np.argmin(f)), f.shape)
-    minimum = []
-    for axis, x in enumerate(axes):
-        line = tuple(slice(None) if k == axis else best[k] for k in range(f.ndim))
-        minimum.append(parabola_minimum(np.asarray(x), f[line]))
-    return minimum
 
 
 def arm_search_fitness(evaluator, masks: list[np.ndarray], starts: np.ndarray, lower: np.ndarray,
@@ -167,7 +149,7 @@ def _record(previous_folder: Path) -> dict:
     if not (isinstance(record, dict) and all(isinstance(record.get(key), dict) for key in ("measured", "template_m"))):
         raise MmocapError("the arm lengths of this refined run are not measured yet (mmocap track measures them "
                           "from its previous pass)", source=path)
-    if record.get("format") not in _READ_FORMATS or record.get("poses") != poses_digest(previous_folder):
+    if record.get("format") != _FORMAT or record.get("poses") != poses_digest(previous_folder):
         raise MmocapError("measured from another previous pass than the one there now; track the run again "
                           "with --overwrite", source=path)
     return record
@@ -219,8 +201,7 @@ def _measure(config, inputs, previous: Path, names: tuple[str, ...], note, progr
     tracked = read_poses(previous)
     picks = np.unique(np.linspace(0, len(tracked.frames) - 1, min(FRAMES, len(tracked.frames))).round().astype(int))
     if note is not None:
-        candidates = int(np.prod([len(SCALES[name]) for name in names]))
-        note(f"body: measuring the arms from the previous pass's silhouettes ({candidates} candidate bodies on "
+        note(f"body: measuring the arms from the previous pass's silhouettes ({len(SCALES)} candidate bodies on "
              f"{len(picks)} frames)")
     wanted = {int(tracked.frames[i]): i for i in picks}
     inputs.masks.fill(np.array(sorted(wanted)), progress=progress)  # the pass reads them from the cache next
@@ -230,29 +211,28 @@ def _measure(config, inputs, previous: Path, names: tuple[str, ...], note, progr
     optimizer = make_optimizer(config.tracker)
     subject = dict(config.body.measurements or inputs.sequence.subject or {})
     template = skeleton_measurements(inputs.body)
-    axes = [np.asarray(SCALES[name]) for name in names]
-    fitness = np.zeros([len(x) for x in axes])
+    scales = np.asarray(SCALES)
+    fitness = []
     bar = None
     if progress:
         from tqdm import tqdm
 
-        bar = tqdm(total=fitness.size, unit="body", desc="arm lengths", dynamic_ncols=True)
-    for cell in np.ndindex(fitness.shape):
-        lengths = {name: round(template[name] * float(x[k]), 4) for name, x, k in zip(names, axes, cell, strict=True)}
-        body = load_body(config.body.vertices, seed=config.body.seed, subject={**subject, **lengths})
+        bar = tqdm(total=len(scales), unit="body", desc="arm lengths", dynamic_ncols=True)
+    for scale in scales:
+        body = load_body(config.body.vertices, seed=config.body.seed,
+                         subject={**subject, **{name: round(template[name] * scale, 4) for name in names}})
         evaluator = make_evaluator(config.tracker.strategy, body, list(inputs.rig))
-        fitness[cell] = arm_search_fitness(evaluator, masks, starts, inputs.limits.lower, inputs.limits.upper,
-                                           sigma, optimizer) / len(masks)
+        fitness.append(arm_search_fitness(evaluator, masks, starts, inputs.limits.lower, inputs.limits.upper,
+                                          sigma, optimizer) / len(masks))
         if bar is not None:
             bar.update(1)
     if bar is not None:
         bar.close()
-    scale = dict(zip(names, grid_minimum(axes, fitness), strict=True))
+    scale = parabola_minimum(scales, np.asarray(fitness))
     record = {"format": _FORMAT, "poses": poses_digest(previous), "frames": [int(f) for f in wanted],
-              "measured": {name: round(template[name] * scale[name], 4) for name in names},
+              "measured": {name: round(template[name] * scale, 4) for name in names},
               "template_m": {name: template[name] for name in names}, "scale": scale,
-              "trials": {"scales": {name: x.tolist() for name, x in zip(names, axes, strict=True)},
-                         "mean_fitness": fitness.tolist()},
+              "trials": {"scales": scales.tolist(), "mean_fitness": fitness},
               "seconds": round(time.perf_counter() - began, 1)}
     write_json(previous / ARM_LENGTHS_JSON, record)
     return record

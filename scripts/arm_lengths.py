@@ -21,8 +21,7 @@ from mmocap import atomic
 from mmocap.arm_lengths import ARM_LENGTHS_JSON, MEASURED
 from mmocap.errors import MmocapError
 
-COLUMNS = ("run", *(f"{name} scale" for name in MEASURED),
-           *(f"{name} {kind} m" for name in MEASURED for kind in ("measured", "template", "truth")),
+COLUMNS = ("run", "scale", *(f"{name} {kind} m" for name in MEASURED for kind in ("measured", "template", "truth")),
            "measured error mm", "template error mm")
 
 
@@ -42,12 +41,9 @@ def run_row(folder: Path) -> dict:
         raise MmocapError("no run.json naming the recording it tracked", source=folder / "run.json")
     joints = open_recording(Path(root), keypoints=False).joints
     truth = segment_lengths(joints) if np.isfinite(joints).any() else {}
-    scale = record["scale"]  # one for both segments in a measurement from before 2026-12-25 (format 3)
-    row = {"run": folder.name, **{f"{name} scale": scale.get(name) if isinstance(scale, dict) else scale
-                                  for name in MEASURED if name in record["measured"]}}
+    row = {"run": folder.name, "scale": record["scale"]}
     measured_error, template_error = [], []
     for name in MEASURED:
-        row.setdefault(f"{name} scale", None)
         row[f"{name} measured m"] = record["measured"].get(name)
         row[f"{name} template m"] = record["template_m"].get(name)
         row[f"{name} truth m"] = truth.get(name)

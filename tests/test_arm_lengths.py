@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from scenes import small_rig
 
-from mmocap.arm_lengths import arm_search_fitness, grid_minimum, parabola_minimum
+from mmocap.arm_lengths import arm_search_fitness, parabola_minimum
 from mmocap.body import load_body, skeleton_measurements
 from mmocap.config import TrackerConfig
 from mmocap.kernels import make_evaluator
@@ -26,13 +26,6 @@ def test_the_parabola_finds_a_minimum_between_candidates_and_stops_at_the_ends()
     assert parabola_minimum(x, (x - 0.40) ** 2) == pytest.approx(0.32)  # beyond the candidates: the last
 
 
-def test_the_grid_minimum_is_refined_along_each_axis_and_stays_within_the_candidates():
-    x, y = np.array([1.0, 1.1, 1.2, 1.3]), np.array([0.9, 1.0, 1.1, 1.2])
-    f = (x[:, None] - 1.17) ** 2 + 2 * (y[None, :] - 0.96) ** 2
-    assert grid_minimum([x, y], f) == pytest.approx([1.17, 0.96])
-    assert grid_minimum([x, y], (x[:, None] - 0.8) ** 2 + (y[None, :] - 1.5) ** 2) == pytest.approx([1.0, 1.2])
-
-
 def _raised_arm_poses(body, rng, frames: int) -> np.ndarray:
     poses = np.zeros((frames, 51))
     poses[:, :3] = body.rest_pivots[0]
@@ -43,27 +36,21 @@ def _raised_arm_poses(body, rng, frames: int) -> np.ndarray:
     return np.clip(poses, limits.lower, limits.upper)
 
 
-def _masks_of(truth, rng):
-    """Masks of 10 poses of ``truth`` with its arms anywhere, in 4 small cameras, and the search's
-    starts: where a pass with the template's arms left them, near, not at, the poses."""
+@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
+def test_masks_of_long_arms_are_explained_best_by_arms_of_their_length(seed):
+    rng = np.random.default_rng(seed)
+    height, true_upper_arm = 1.78, 0.30  # the template's at 1.78 m is 0.243
+    truth = load_body(VERTICES, subject={"height": height, "upper_arm": true_upper_arm}, seed=seed)
     cameras = small_rig(120, 90, 4)
     poses = _raised_arm_poses(truth, rng, 10)
     scene = Scene.from_body(truth, cameras)
     params = projection_parameters(poses, scene)
     masks = [np.stack([render_silhouette(params, scene, p, c) for c in range(len(cameras))]).astype(bool)
              for p in range(len(poses))]
+    # The search starts where a pass with the template's arms left them: near, not at, the pose.
     arms = joint_parameters([JOINTS.index(name) for name in ("LShoulder", "LElbow", "RShoulder", "RElbow")])
     starts = poses.copy()
     starts[:, arms] += rng.normal(scale=0.05, size=(len(poses), int(arms.sum())))
-    return masks, starts, cameras
-
-
-@pytest.mark.parametrize("seed", [0, 1, 2, 3, 4])
-def test_masks_of_long_arms_are_explained_best_by_arms_of_their_length(seed):
-    rng = np.random.default_rng(seed)
-    height, true_upper_arm = 1.78, 0.30  # the template's at 1.78 m is 0.243
-    truth = load_body(VERTICES, subject={"height": height, "upper_arm": true_upper_arm}, seed=seed)
-    masks, starts, cameras = _masks_of(truth, rng)
     limits = load_joint_limits()
     tracker = TrackerConfig()
     sigma = np.full(51, tracker.sigma_rotation)
@@ -89,32 +76,10 @@ def test_a_measurement_is_read_only_from_the_poses_it_was_made_from(tmp_path):
     (tmp_path / "poses.csv").write_text("frame,fitness\n1,0.1\n")
     with pytest.raises(MmocapError, match="arm_lengths.json: the arm lengths of this refined run are not measured yet"):
         read_arm_lengths(tmp_path)
-    record = {"format": 4, "poses": poses_digest(tmp_path), "measured": {"upper_arm": 0.27},
+    record = {"format": 3, "poses": poses_digest(tmp_path), "measured": {"upper_arm": 0.27},
               "template_m": {"upper_arm": 0.243}}
     (tmp_path / ARM_LENGTHS_JSON).write_text(json.dumps(record))
     assert read_arm_lengths(tmp_path) == {"upper_arm": 0.27}
-    # One made before the segments were measured apart still holds for the run tracked with it.
-    (tmp_path / ARM_LENGTHS_JSON).write_text(json.dumps({**record, "format": 3}))
-    assert read_arm_lengths(tmp_path) == {"upper_arm": 0.27}
-    (tmp_path / ARM_LENGTHS_JSON).write_text(json.dumps(record))
     (tmp_path / "poses.csv").write_text("frame,fitness\n1,0.2\n")  # the pass tracked again
     with pytest.raises(MmocapError, match="measured from another previous pass"):
         read_arm_lengths(tmp_path)
-
-
-def test_a_long_upper_arm_and_a_short_forearm_are_measured_apart():
-    rng = np.random.default_rng(5)
-    height, truth_lengths = 1.78, {"upper_arm": 0.30, "forearm": 0.22}  # the template's: 0.243 and 0.242
-    masks, starts, cameras = _masks_of(load_body(VERTICES, subject={"height": height, **truth_lengths}, seed=5), rng)
-    template = skeleton_measurements(load_body(VERTICES, subject={"height": height}, seed=5))
-    axes = [np.array([1.0, 1.1, 1.2, 1.3]), np.array([0.8, 0.9, 1.0, 1.1])]
-    fitness = np.zeros((4, 4))
-    limits, tracker = load_joint_limits(), TrackerConfig()
-    for u, f in np.ndindex(fitness.shape):
-        lengths = {"upper_arm": round(template["upper_arm"] * axes[0][u], 4),
-                   "forearm": round(template["forearm"] * axes[1][f], 4)}
-        body = load_body(VERTICES, subject={"height": height, **lengths}, seed=5)
-        fitness[u, f] = arm_search_fitness(make_evaluator("simd", body, cameras), masks, starts, limits.lower,
-                                           limits.upper, np.full(51, tracker.sigma_rotation), make_optimizer(tracker))
-    upper, forearm = grid_minimum(axes, fitness)
-    assert abs(upper * template["upper_arm"] - 0.30) < 0.025 and abs(forearm * template["forearm"] - 0.22) < 0.025

@@ -536,11 +536,10 @@ def test_a_recording_without_keypoints_is_tracked_again_on_a_background_refined_
     # Only the height is known: the arms were measured from the first pass, and the second tracked with them.
     measured = json.loads((first / "arm_lengths.json").read_text())
     assert set(measured["measured"]) == {"upper_arm", "forearm"}
-    scales = measured["trials"]["scales"]  # each segment over its own candidates, every pair tried
-    assert np.shape(measured["trials"]["mean_fitness"]) == (len(scales["upper_arm"]), len(scales["forearm"]))
-    for name, length in measured["measured"].items():
-        assert scales[name][0] <= measured["scale"][name] <= scales[name][-1]
-        assert length == pytest.approx(measured["template_m"][name] * measured["scale"][name], abs=1e-4)
+    scales = measured["trials"]["scales"]
+    assert scales[0] <= measured["scale"] <= scales[-1] and len(measured["trials"]["mean_fitness"]) == len(scales)
+    for name, length in measured["measured"].items():  # both segments scaled alike from the template's
+        assert length == pytest.approx(measured["template_m"][name] * measured["scale"], abs=1e-4)
         assert refined["subject"]["measurements"][name] == length and name not in plain["subject"]["measurements"]
     assert any(line.startswith("body: the arms measured from the previous pass's silhouettes: upper arm ")
                for line in notes)
