@@ -8,6 +8,13 @@ Every run folder in ``NEW_FOLDER`` that has a namesake in ``OLD_FOLDER`` (both f
 truth) gives one Markdown row: the two mean errors and their difference, and where the runs are
 refined (a ``previous-pass`` folder) their first passes' too. Then the mean, median and worst run
 of each set and the sign test over the pairs (ties left out).
+
+With ``--fitness``, also each run's mean fitness (poses.csv) and what a run that tracked both ways
+and kept the one of lower mean fitness would give, with how often that is the better of the two.
+The fitnesses compare only where both runs fit the same masks with the same body (two ways of
+searching one refined pass, say).
+
+    python scripts/paired_runs.py NEW_FOLDER OLD_FOLDER --fitness
 """
 
 from __future__ import annotations
@@ -33,6 +40,10 @@ def _error(folder: Path) -> float:
     return _summary(folder)["summary"]["mean_error_mm"]
 
 
+def _fitness(folder: Path) -> float:
+    return float(pd.read_csv(folder / "poses.csv", usecols=["fitness"])["fitness"].mean())
+
+
 def pair_rows(new: Path, old: Path) -> list[dict]:
     """One row per run folder of ``new`` with a namesake in ``old``."""
     rows = []
@@ -43,7 +54,8 @@ def pair_rows(new: Path, old: Path) -> list[dict]:
         if any(json.loads((f / "run.json").read_text(encoding="utf-8")).get("status") != "complete" for f in (folder, other)):
             print(f"{folder.name}: not finished in both sets; left out", file=sys.stderr)
             continue
-        row = {"run": folder.name, "new_mm": _error(folder), "old_mm": _error(other)}
+        row = {"run": folder.name, "new_mm": _error(folder), "old_mm": _error(other),
+               "new_fitness": _fitness(folder), "old_fitness": _fitness(other)}
         if (folder / PREVIOUS_PASS / "run.json").is_file() and (other / PREVIOUS_PASS / "run.json").is_file():
             row.update(new_first_mm=_error(folder / PREVIOUS_PASS), old_first_mm=_error(other / PREVIOUS_PASS))
         rows.append(row)
@@ -52,20 +64,31 @@ def pair_rows(new: Path, old: Path) -> list[dict]:
     return rows
 
 
-def markdown(rows: list[dict], names: tuple[str, str]) -> str:
+def markdown(rows: list[dict], names: tuple[str, str], fitness: bool = False) -> str:
     table = pd.DataFrame(rows)
     first = "new_first_mm" in table
     new, old = names
     head = f"| run | {old} mm | {new} mm | difference mm |" + (f" {old}, first pass mm | {new}, first pass mm |" if first else "")
-    lines = [head, "| --- |" + " ---: |" * (5 if first else 3)]
+    if fitness:
+        head += f" {old} fitness | {new} fitness | lower fitness mm |"
+        table["picked_mm"] = np.where(table.new_fitness < table.old_fitness, table.new_mm, table.old_mm)
+    columns = 3 + 2 * first + 3 * fitness
+    lines = [head, "| --- |" + " ---: |" * columns]
     for row in table.itertuples():
         line = f"| {row.run} | {row.old_mm:.1f} | {row.new_mm:.1f} | {row.new_mm - row.old_mm:+.1f} |"
         if first:
             line += "".join(f" {v:.1f} |" if np.isfinite(v) else " |" for v in (row.old_first_mm, row.new_first_mm))
+        if fitness:
+            line += f" {row.old_fitness:.5f} | {row.new_fitness:.5f} | {row.picked_mm:.1f} |"
         lines.append(line)
     for label, reduce in (("**mean**", np.mean), ("median", np.median), ("worst run", np.max)):
-        lines.append(f"| {label} | {reduce(table.old_mm):.1f} | {reduce(table.new_mm):.1f} | |" + (" | |" if first else ""))
-    return "\n".join(lines) + "\n\n" + sign_test(table.new_mm - table.old_mm, new, old) + "\n"
+        line = f"| {label} | {reduce(table.old_mm):.1f} | {reduce(table.new_mm):.1f} | |" + (" | |" if first else "")
+        lines.append(line + (f" | | {reduce(table.picked_mm):.1f} |" if fitness else ""))
+    text = "\n".join(lines) + "\n\n" + sign_test(table.new_mm - table.old_mm, new, old) + "\n"
+    if fitness:
+        better = int((table.picked_mm == np.minimum(table.new_mm, table.old_mm)).sum())
+        text += f"\nThe run of lower mean fitness is the one of lower error in {better} of {len(table)} pairs\n"
+    return text
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -74,9 +97,11 @@ def main(argv: list[str] | None = None) -> None:
     parser.add_argument("old", type=Path, help="the folder of the same runs made the old way")
     parser.add_argument("--names", nargs=2, default=("new", "old"), metavar=("NEW", "OLD"),
                         help="what to call the two sets in the table")
+    parser.add_argument("--fitness", action="store_true",
+                        help="add each run's mean fitness and the error of the run of lower mean fitness")
     parser.add_argument("--out", type=Path, help="write the table here instead of printing it")
     args = parser.parse_args(argv)
-    text = markdown(pair_rows(args.new, args.old), tuple(args.names))
+    text = markdown(pair_rows(args.new, args.old), tuple(args.names), args.fitness)
     if args.out is None:
         print(text)
     else:

@@ -10,9 +10,10 @@ from script_modules import load_script
 paired_runs = load_script("paired_runs")
 
 
-def _run(folder, error_mm: float, first_mm: float | None = None, status: str = "complete"):
+def _run(folder, error_mm: float, first_mm: float | None = None, status: str = "complete", fitness: float = 0.1):
     folder.mkdir(parents=True)
     (folder / "run.json").write_text(json.dumps({"status": status, "summary": {"mean_error_mm": error_mm}}))
+    (folder / "poses.csv").write_text(f"frame,fitness\n1,{fitness - 0.01}\n2,{fitness + 0.01}\n")
     if first_mm is not None:
         _run(folder / "previous-pass", first_mm)
 
@@ -42,3 +43,20 @@ def test_sets_without_a_pair_are_refused(tmp_path):
     (tmp_path / "old").mkdir()
     with pytest.raises(SystemExit, match="no run folder of .* has a finished namesake"):
         paired_runs.main([str(tmp_path / "new"), str(tmp_path / "old")])
+
+
+def test_the_run_of_lower_mean_fitness_is_what_tracking_both_ways_would_keep(tmp_path):
+    new, old = tmp_path / "new", tmp_path / "old"
+    _run(new / "a", 20.0, fitness=0.07)  # the new way fits better and is better
+    _run(old / "a", 30.0, fitness=0.08)
+    _run(new / "b", 75.0, fitness=0.092)  # the old way fits better and is better
+    _run(old / "b", 51.0, fitness=0.086)
+    _run(new / "c", 40.0, fitness=0.09)  # the new way fits better but is worse
+    _run(old / "c", 35.0, fitness=0.10)
+    paired_runs.main([str(new), str(old), "--fitness", "--out", str(tmp_path / "t.md")])
+    lines = (tmp_path / "t.md").read_text().splitlines()
+    assert lines[0].endswith("| old fitness | new fitness | lower fitness mm |")
+    assert lines[2] == "| a | 30.0 | 20.0 | -10.0 | 0.08000 | 0.07000 | 20.0 |"
+    assert lines[3].endswith("| 51.0 |") and lines[4].endswith("| 40.0 |")
+    assert lines[5] == "| **mean** | 38.7 | 45.0 | | | | 37.0 |"
+    assert lines[-1] == "The run of lower mean fitness is the one of lower error in 2 of 3 pairs"
