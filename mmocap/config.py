@@ -445,8 +445,9 @@ class TrackerConfig(_Strict):
     )
     previous_pass: bool = Field(
         True, description="in a refined pass (background.refine_passes), after each frame's search, try the previous "
-        "pass's pose of the frame, whole and limb by limb, and keep what fits better (5 evaluations a frame, taken "
-        "from tracker.evaluations); false: the search alone (docs/recordings.md)"
+        "pass's pose of the frame, whole and limb by limb, and keep what fits better both the refined masks and that "
+        "pass's own (11 evaluations a frame, taken from tracker.evaluations); false: the search alone "
+        "(docs/recordings.md)"
     )
     sigma_translation: float = Field(0.02, gt=0, description="initial step size of Tx, Ty, Tz (metres)")
     sigma_rotation: float = Field(0.06, gt=0, description="initial step size of the rotations (radians)")

@@ -257,8 +257,12 @@ def run_track(
         from mmocap.keypoint_fitness import KeypointFitness
 
         evaluator = KeypointFitness(evaluator, body, sequence.cameras, sequence.keypoints.model, weight)
+    previous_masks = check = None
+    if passes and config.tracker.previous_pass:  # its masks fresh: a sequence with a tracked body draws others
+        previous_masks = open_inputs(previous_pass_config(config, passes), progress=False, note=note).masks
+        check = make_evaluator(config.tracker.strategy, body, list(inputs.rig))
     optimizer = make_search(config.tracker, evaluator, inputs.limits.lower, inputs.limits.upper, DEFAULT_DOF_MASK,
-                            previous_pass=bool(passes) and config.tracker.previous_pass)
+                            previous_pass_check=check)
     skin = skin_markers_of(sequence, body, body_subject(config, sequence))
     told = measurements_note(body_subject(config, sequence))
     if told is not None and config.run_folder.name != PREVIOUS_PASS:  # once per run, not again for its previous pass
@@ -284,7 +288,8 @@ def run_track(
             note(line)
         # A run resumed from before the skin columns goes on without them (files.error_columns).
         skin = skin if run_folder.MARKER_ERROR_COLUMN in files.error_columns else None
-        loop = _Loop(config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows, skin)
+        loop = _Loop(config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows, skin,
+                     previous_masks)
         loop.measure_kept(progress)
         timings = loop.track(indices[done:], starts, progress, on_frame)
         from mmocap.plots import track_figures
@@ -327,8 +332,11 @@ def start_choice(hypotheses: list[dict], count: int) -> dict:
 class _Loop:
     """One run's frame loop: the search per frame, and each frame's rows in the three CSVs."""
 
-    def __init__(self, config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows, skin=None):
+    def __init__(self, config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows, skin=None,
+                 previous_masks=None):
         self.config, self.inputs, self.evaluator, self.optimizer, self.files = config, inputs, evaluator, optimizer, files
+        # A refined pass's previous pass's masks, read frame by frame beside its own (the optimiser's set_prior).
+        self.previous_masks, self.previous_frames = previous_masks, iter(())
         self.pose_rows, self.error_rows, self.quality_rows = pose_rows, error_rows, quality_rows
         self.sequence, self.body = inputs.sequence, inputs.body
         self.start_choice = None  # set when this loop chooses among the first frame's hypotheses
@@ -351,8 +359,10 @@ class _Loop:
             self.evaluator.set_masks(masks)
         if hasattr(self.evaluator, "set_keypoints"):
             self.evaluator.set_keypoints(self.observed[self.frame_index[frame_number]])
-        if hasattr(self.optimizer, "set_prior"):  # a refined pass that tries the previous pass's pose too
-            self.optimizer.set_prior(self.sequence.tracked_body.pose(frame_number))
+        if self.previous_masks is not None:  # a refined pass that tries the previous pass's pose too
+            number, previous = next(self.previous_frames)
+            assert number == frame_number, (number, frame_number)
+            self.optimizer.set_prior(self.sequence.tracked_body.pose(frame_number), previous)
 
     def _quality(self, frame_number: int, pose: np.ndarray) -> list[str]:
         from mmocap.quality import is_lost, keypoint_distance
@@ -438,6 +448,9 @@ class _Loop:
             if len(todo):
                 span = int(sequence.frames[todo[0]]), int(sequence.frames[todo[-1]])
                 frames = masks_source.iter_packed(*span) if packed else masks_source.iter_masks(*span)
+                if self.previous_masks is not None:
+                    self.previous_masks.fill(sequence.frames[todo], progress=progress)
+                    self.previous_frames = self.previous_masks.iter_masks(*span)
             outputs = (poses_out, errors_out, quality_out)
             # A frame's time runs from the end of the previous frame, so it includes its masks.
             t0 = time.perf_counter()

@@ -544,17 +544,22 @@ def test_a_recording_without_keypoints_is_tracked_again_on_a_background_refined_
     assert any(line.startswith("body: the arms measured from the previous pass's silhouettes: upper arm ")
                for line in notes)
     # Each frame also tried the previous pass's pose, within the budget: no frame ends on a pose that
-    # fits the refined masks worse than the previous pass's own.
-    from mmocap.inputs import open_inputs
+    # the previous pass's pose of the frame beats on both the refined masks and that pass's own.
+    from mmocap.inputs import open_inputs, previous_pass_config
     from mmocap.kernels import make_evaluator
 
     assert (_poses_evaluations(tmp_path / "run") == config.tracker.evaluations).all()
     inputs = open_inputs(config, progress=False)
+    own = open_inputs(previous_pass_config(config, 1), progress=False).masks
     evaluator = make_evaluator(config.tracker.strategy, inputs.body, list(inputs.rig))
     before, after = _poses(first).set_index("frame"), _poses(tmp_path / "run").set_index("frame")
-    for frame, masks in inputs.masks.iter_masks(1, 8):
+    for (frame, masks), (_, previous_masks) in zip(inputs.masks.iter_masks(1, 8), own.iter_masks(1, 8), strict=True):
+        poses = np.stack([after.loc[frame, list(PARAM_NAMES)].to_numpy(), before.loc[frame, list(PARAM_NAMES)].to_numpy()])
         evaluator.set_masks(masks)
-        assert after.loc[frame, "fitness"] <= evaluator.evaluate(before.loc[[frame], list(PARAM_NAMES)].to_numpy())[0] + 1e-12
+        on_refined = evaluator.evaluate(poses)
+        evaluator.set_masks(previous_masks)
+        on_own = evaluator.evaluate(poses)
+        assert not (on_refined[1] < on_refined[0] - 1e-12 and on_own[1] < on_own[0] - 1e-12)
     from mmocap.body import skeleton_measurements
     from mmocap.inputs import open_run
 

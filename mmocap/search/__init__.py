@@ -27,15 +27,16 @@ __all__ = ["OPTIMIZERS", "SEARCHES", "AskTell", "FlatSearch", "FrameResult", "Hi
 
 
 def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.ndarray, dof_mask: np.ndarray,
-                previous_pass: bool = False):
-    """The search ``tracker`` asks for, over ``evaluator``'s fitness; with ``previous_pass`` (a
-    refined pass, ``tracker.previous_pass``) followed by the previous pass's pose
+                previous_pass_check=None):
+    """The search ``tracker`` asks for, over ``evaluator``'s fitness. With ``previous_pass_check``
+    (in a refined pass with ``tracker.previous_pass``: the same fitness, to be set on the previous
+    pass's masks) it is followed by the previous pass's pose
     (:class:`mmocap.search.previous_pass.PreviousPassPose`, its evaluations taken from the budget)."""
-    if previous_pass:
+    if previous_pass_check is not None:
         from mmocap.search.previous_pass import EVALUATIONS, PreviousPassPose
 
         within = tracker.model_copy(update={"evaluations": tracker.evaluations - EVALUATIONS})
-        return PreviousPassPose(make_search(within, evaluator, lower, upper, dof_mask), evaluator)
+        return PreviousPassPose(make_search(within, evaluator, lower, upper, dof_mask), evaluator, previous_pass_check)
     sigma = np.full(len(lower), tracker.sigma_rotation)
     sigma[:3] = tracker.sigma_translation
     optimizer = make_optimizer(tracker)

@@ -6,9 +6,13 @@ silhouette on a frame where the masks are poor), a search that starts from the l
 does not find the limb again: on seed-1 S1_Gestures, from frame 200 on, the previous pass's
 poses fit the refined masks better than the refined pass's own, whose left wrist is 400 mm off.
 So after each frame's search (:class:`PreviousPassPose` wraps it) the previous pass's pose of the
-frame is evaluated, then each limb of it in turn (shoulder to wrist, hip to ankle) in the best
-pose so far; whichever fits better is kept. It costs :data:`EVALUATIONS` evaluations a frame,
-taken from the search's budget.
+frame is tried, then each limb of it in turn (shoulder to wrist, hip to ankle) in the best pose
+so far, and kept where it fits better both the refined masks and the previous pass's own. Both:
+the refined masks were fitted around the previous pass's body and favour it, a lost arm
+included, and a refined pass that takes the previous pass's pose wherever the refined masks
+alone prefer it follows that pass into its mistakes (seed-2 S3_Gestures, whose first pass lost
+the right arm: 75.2 mm against 50.9 with the search alone; with both masks asked, 49.6). It costs
+:data:`EVALUATIONS` evaluations a frame, taken from the search's budget.
 """
 
 from __future__ import annotations
@@ -25,8 +29,9 @@ from mmocap.skeleton import JOINTS
 #: lost is off from its shoulder or hip down.
 LIMBS = (("LShoulder", "LElbow", "LWrist"), ("RShoulder", "RElbow", "RWrist"),
          ("LHip", "LKnee", "LAnkle"), ("RHip", "RKnee", "RAnkle"))
-#: Evaluations a frame: the whole pose, then each limb.
-EVALUATIONS = 1 + len(LIMBS)
+#: Evaluations a frame: the whole pose, then each limb, on both masks, and the search's best on the
+#: previous pass's masks.
+EVALUATIONS = 2 * (1 + len(LIMBS)) + 1
 
 
 class PreviousPassPose:
@@ -37,18 +42,23 @@ class PreviousPassPose:
     search : FlatSearch, HierarchicalSearch or LimbRestarts
         The frame's search, built with the budget less :data:`EVALUATIONS`.
     evaluator : object with ``evaluate``
-        ``evaluate(poses (P, 51)) -> (P,)``, the search's fitness.
+        ``evaluate(poses (P, 51)) -> (P,)``, the search's fitness on the refined masks.
+    check : object with ``evaluate``
+        The same fitness on the previous pass's masks (:meth:`set_prior` gives it each frame's).
     """
 
-    def __init__(self, search, evaluator):
-        self.search, self.fitness = search, evaluator.evaluate
+    def __init__(self, search, evaluator, check):
+        self.search, self.fitness, self.check = search, evaluator.evaluate, check
         self.evaluations = search.evaluations + EVALUATIONS
         self.limbs = [joint_parameters([JOINTS.index(name) for name in limb]) for limb in LIMBS]
         self.prior: np.ndarray | None = None
 
-    def set_prior(self, pose: np.ndarray | None) -> None:
-        """The previous pass's pose (51,) of the frame the next :meth:`optimize` searches; None where it has none."""
-        self.prior = None if pose is None else np.asarray(pose, dtype=np.float64)
+    def set_prior(self, pose: np.ndarray | None, masks=None) -> None:
+        """The previous pass's pose (51,) of the frame the next :meth:`optimize` searches, and its
+        masks of the frame (``(C, H, W) bool``, for ``check``); None where it has none."""
+        self.prior = None if pose is None or masks is None else np.asarray(pose, dtype=np.float64)
+        if self.prior is not None:
+            self.check.set_masks(masks)
 
     def optimize(self, start: np.ndarray, seed: int) -> FrameResult:
         """The search from ``start`` (51,) seeded by ``seed``, then the prior's pose and limbs; see :class:`FrameResult`."""
@@ -57,13 +67,11 @@ class PreviousPassPose:
             return result
         t0 = time.perf_counter()
         best, best_f = result.pose, float(result.fitness)
-        value = float(self.fitness(self.prior[None])[0])
-        if value < best_f:
-            best, best_f = self.prior.copy(), value
-        for mask in self.limbs:
-            candidate = np.where(mask, self.prior, best)
-            value = float(self.fitness(candidate[None])[0])
-            if value < best_f:
-                best, best_f = candidate, value
+        best_check = float(self.check.evaluate(best[None])[0])
+        for mask in [None, *self.limbs]:  # the whole pose, then each limb of it in the best pose so far
+            candidate = self.prior if mask is None else np.where(mask, self.prior, best)
+            value, checked = float(self.fitness(candidate[None])[0]), float(self.check.evaluate(candidate[None])[0])
+            if value < best_f and checked < best_check:
+                best, best_f, best_check = candidate.copy(), value, checked
         return FrameResult(best, best_f, result.evaluations + EVALUATIONS,
                            result.fitness_seconds + time.perf_counter() - t0, result.optimizer_seconds)
