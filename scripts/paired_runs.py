@@ -44,8 +44,8 @@ def _fitness(folder: Path) -> float:
     return float(pd.read_csv(folder / "poses.csv", usecols=["fitness"])["fitness"].mean())
 
 
-def pair_rows(new: Path, old: Path) -> list[dict]:
-    """One row per run folder of ``new`` with a namesake in ``old``."""
+def pair_rows(new: Path, old: Path, fitness: bool = False) -> list[dict]:
+    """One row per run folder of ``new`` with a namesake in ``old`` (with ``fitness``, their mean fitnesses)."""
     rows = []
     for folder in sorted(p for p in new.iterdir() if (p / "run.json").is_file()):
         other = old / folder.name
@@ -54,8 +54,9 @@ def pair_rows(new: Path, old: Path) -> list[dict]:
         if any(json.loads((f / "run.json").read_text(encoding="utf-8")).get("status") != "complete" for f in (folder, other)):
             print(f"{folder.name}: not finished in both sets; left out", file=sys.stderr)
             continue
-        row = {"run": folder.name, "new_mm": _error(folder), "old_mm": _error(other),
-               "new_fitness": _fitness(folder), "old_fitness": _fitness(other)}
+        row = {"run": folder.name, "new_mm": _error(folder), "old_mm": _error(other)}
+        if fitness:
+            row.update(new_fitness=_fitness(folder), old_fitness=_fitness(other))
         if (folder / PREVIOUS_PASS / "run.json").is_file() and (other / PREVIOUS_PASS / "run.json").is_file():
             row.update(new_first_mm=_error(folder / PREVIOUS_PASS), old_first_mm=_error(other / PREVIOUS_PASS))
         rows.append(row)
@@ -101,7 +102,7 @@ def main(argv: list[str] | None = None) -> None:
                         help="add each run's mean fitness and the error of the run of lower mean fitness")
     parser.add_argument("--out", type=Path, help="write the table here instead of printing it")
     args = parser.parse_args(argv)
-    text = markdown(pair_rows(args.new, args.old), tuple(args.names), args.fitness)
+    text = markdown(pair_rows(args.new, args.old, args.fitness), tuple(args.names), args.fitness)
     if args.out is None:
         print(text)
     else:

@@ -10,10 +10,11 @@ from script_modules import load_script
 paired_runs = load_script("paired_runs")
 
 
-def _run(folder, error_mm: float, first_mm: float | None = None, status: str = "complete", fitness: float = 0.1):
+def _run(folder, error_mm: float, first_mm: float | None = None, status: str = "complete", fitness: float | None = None):
     folder.mkdir(parents=True)
     (folder / "run.json").write_text(json.dumps({"status": status, "summary": {"mean_error_mm": error_mm}}))
-    (folder / "poses.csv").write_text(f"frame,fitness\n1,{fitness - 0.01}\n2,{fitness + 0.01}\n")
+    if fitness is not None:
+        (folder / "poses.csv").write_text(f"frame,fitness\n1,{fitness - 0.01}\n2,{fitness + 0.01}\n")
     if first_mm is not None:
         _run(folder / "previous-pass", first_mm)
 

@@ -32,23 +32,19 @@ class _LostArm:
         return rest + np.minimum(near_start, near_truth)
 
 
-class _Masks:
-    """A fitness that ``set_masks`` switches between two, as the check on the previous pass's masks."""
-
-    def __init__(self, fitness):
-        self.fitness, self.masks = fitness, None
+class _Check:
+    """The check fitness on the previous pass's masks: ``set_masks`` takes the fitness those masks give."""
 
     def set_masks(self, masks):
-        self.masks = masks
+        self.fitness = masks
 
     def evaluate(self, poses):
-        return self.masks(np.atleast_2d(poses)) if callable(self.masks) else self.fitness.evaluate(poses)
+        return self.fitness(np.atleast_2d(poses))
 
 
-def _search(evaluator, previous_pass: bool, evaluations: int = 400, check=None):
-    check = (check or _Masks(evaluator)) if previous_pass else None
+def _search(evaluator, previous_pass: bool, evaluations: int = 400):
     return make_search(TrackerConfig(evaluations=evaluations), evaluator, LIMITS.lower, LIMITS.upper, MASK,
-                       previous_pass_check=check)
+                       previous_pass_check=_Check() if previous_pass else None)
 
 
 def test_an_arm_the_search_lost_is_taken_from_the_previous_pass_within_the_budget():
@@ -56,21 +52,21 @@ def test_an_arm_the_search_lost_is_taken_from_the_previous_pass_within_the_budge
     fitness = _LostArm(start)
     alone = _search(fitness, False).optimize(start, seed=0)
     assert alone.fitness >= 0.5  # the search stays in the shallow bowl at its start
-    check = _Masks(fitness)
-    search = _search(fitness, True, check=check)
+    search = _search(fitness, True)
     prior = start.copy()  # the previous pass found the arm but not the rest of the body
     prior[LEFT_ARM] = fitness.truth[LEFT_ARM]
     prior[~LEFT_ARM & MASK] += 0.3
-    search.set_prior(prior, masks="the previous pass's")  # its masks agree with the refined ones
+    agreeing = _LostArm(start)  # the previous pass's masks agree with the refined ones
+    search.set_prior(prior, agreeing.evaluate)
     fitness.evaluated = 0
     result = search.optimize(start, seed=0)
-    assert result.evaluations == fitness.evaluated == 400
+    assert result.evaluations == fitness.evaluated + agreeing.evaluated == 400
     np.testing.assert_allclose(result.pose[LEFT_ARM], fitness.truth[LEFT_ARM])  # the arm is the prior's
     assert result.fitness < 0.1  # and the rest the search's, better than the prior's
     assert result.fitness == pytest.approx(fitness.evaluate(result.pose)[0])
     # Where the previous pass's own masks prefer the search's arm (the refined masks favour what that
     # pass fitted, a lost arm too), its arm is not taken.
-    search.set_prior(prior, masks=lambda poses: -_LostArm(start).evaluate(poses))
+    search.set_prior(prior, lambda poses: -_LostArm(start).evaluate(poses))
     assert search.optimize(start, seed=0).fitness >= 0.5
 
 
@@ -80,9 +76,9 @@ def test_a_worse_previous_pass_changes_nothing():
     alone = make_search(TrackerConfig(evaluations=400 - EVALUATIONS), fitness, LIMITS.lower, LIMITS.upper,
                         MASK).optimize(start, seed=3)
     search = _search(fitness, True)
-    search.set_prior(start + 0.5 * MASK, masks="the previous pass's")
+    search.set_prior(start + 0.5 * MASK, _LostArm(start).evaluate)
     result = search.optimize(start, seed=3)
     np.testing.assert_array_equal(result.pose, alone.pose)  # the same search, with EVALUATIONS fewer
     assert result.evaluations == 400
-    search.set_prior(None, masks="the previous pass's")  # a frame the previous pass did not track: the search alone
+    search.set_prior(None, None)  # a frame the previous pass did not track: the search alone
     assert search.optimize(start, seed=3).evaluations == 400 - EVALUATIONS

@@ -39,10 +39,6 @@ def _poses(folder):
     return pd.read_csv(folder / "poses.csv")[["frame", "fitness", *PARAM_NAMES]]
 
 
-def _poses_evaluations(folder):
-    return pd.read_csv(folder / "poses.csv")["evaluations"]
-
-
 @pytest.fixture(scope="module")
 def whole_run(sequence_root, tmp_path_factory):
     """An uninterrupted run of the five frames: (its folder, its summary)."""
@@ -548,7 +544,7 @@ def test_a_recording_without_keypoints_is_tracked_again_on_a_background_refined_
     from mmocap.inputs import open_inputs, previous_pass_config
     from mmocap.kernels import make_evaluator
 
-    assert (_poses_evaluations(tmp_path / "run") == config.tracker.evaluations).all()
+    assert (pd.read_csv(tmp_path / "run" / "poses.csv")["evaluations"] == config.tracker.evaluations).all()
     inputs = open_inputs(config, progress=False)
     own = open_inputs(previous_pass_config(config, 1), progress=False).masks
     evaluator = make_evaluator(config.tracker.strategy, inputs.body, list(inputs.rig))

@@ -53,10 +53,10 @@ class PreviousPassPose:
         self.limbs = [joint_parameters([JOINTS.index(name) for name in limb]) for limb in LIMBS]
         self.prior: np.ndarray | None = None
 
-    def set_prior(self, pose: np.ndarray | None, masks=None) -> None:
-        """The previous pass's pose (51,) of the frame the next :meth:`optimize` searches, and its
-        masks of the frame (``(C, H, W) bool``, for ``check``); None where it has none."""
-        self.prior = None if pose is None or masks is None else np.asarray(pose, dtype=np.float64)
+    def set_prior(self, pose: np.ndarray | None, masks) -> None:
+        """The previous pass's pose (51,) of the frame the next :meth:`optimize` searches (None where
+        it has none) and its masks of the frame (``(C, H, W) bool``, for ``check``)."""
+        self.prior = None if pose is None else np.asarray(pose, dtype=np.float64)
         if self.prior is not None:
             self.check.set_masks(masks)
 
