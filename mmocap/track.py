@@ -165,11 +165,15 @@ def keypoint_weight(config: TrackConfig, sequence) -> float:
 
 #: Frames over which the keypoint-free start keeps its heading hypotheses before it chooses one.
 HYPOTHESIS_FRAMES = 6
-#: Hypotheses kept after the first frame.
-HYPOTHESES_KEPT = 2
+#: Hypotheses kept after the first frame. Four, not two: the rest pose's limbs fit no frame, so the
+#: first frame often ranks a hypothesis 20-30 degrees off above the one nearest the subject's
+#: heading, which wins over the 6 frames once it is kept (docs/recordings.md, "Four hypotheses
+#: kept"); each one more costs 5 searches of a run's hundreds.
+HYPOTHESES_KEPT = 4
 #: After the first frame the best hypothesis is kept with the best of those facing more than this
-#: many degrees away from it, where any do: front and back look alike in silhouettes, so the
-#: choice between them is made over all :data:`HYPOTHESIS_FRAMES` frames, not in the first.
+#: many degrees away from it, where any do, then the next best: front and back look alike in
+#: silhouettes, so the choice between them is made over all :data:`HYPOTHESIS_FRAMES` frames, not
+#: in the first.
 OTHER_WAY_DEG = 90.0
 
 

@@ -478,10 +478,13 @@ def test_the_start_keeps_the_best_heading_facing_the_other_way_beside_the_best()
         return [round(float(np.degrees(h["history"][-1][5]))) for h in kept]
 
     # Front and back look alike: a back-facing hypothesis third in the first frame is still compared.
-    assert headings(kept_hypotheses(facing(10, 30, 200, 50))) == [10, 200]
-    assert headings(kept_hypotheses(facing(350, 20, 160))) == [350, 160]  # across 0 degrees
-    assert headings(kept_hypotheses(facing(10, 30, 60))) == [10, 30]  # none faces away: the next best
+    assert headings(kept_hypotheses(facing(10, 30, 200, 50), count=2)) == [10, 200]
+    assert headings(kept_hypotheses(facing(350, 20, 160), count=2)) == [350, 160]  # across 0 degrees
+    assert headings(kept_hypotheses(facing(10, 30, 60), count=2)) == [10, 30]  # none faces away: the next best
     assert headings(kept_hypotheses(facing(10))) == [10]
+    # By default four go on: the runner-up of the first frame too, although it faces nearly the
+    # best's way (the rest pose fits no first frame well, so which of the two is nearer is not yet known).
+    assert headings(kept_hypotheses(facing(270, 225, 45, 90, 135, 0))) == [270, 45, 225, 90]
 
 
 @pytest.mark.slow
@@ -496,7 +499,7 @@ def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_s
                for line in notes)
     whole = _poses(tmp_path / "whole")
     assert list(whole["frame"]) == list(range(1, 9))
-    # run.json says how the heading was chosen: 8 hypotheses, the best 2 over 6 frames.
+    # run.json says how the heading was chosen: 8 hypotheses, 4 of them over 6 frames.
     choice = json.loads((tmp_path / "whole" / "run.json").read_text())["start_choice"]
     assert choice["hypotheses"] == 8 and choice["frames"] == 6 and 0 <= choice["heading_gap_deg"] <= 180
     assert choice["fitness_gap"] >= 0 and choice["chosen"]["mean_fitness"] <= choice["runner_up"]["mean_fitness"]
