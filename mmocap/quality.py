@@ -5,8 +5,8 @@ Per frame and camera, the fitted body's silhouette ``M`` and the mask ``F`` (the
 kernels' own counts) give the IoU ``|M∩F| / |M∪F|``, the precision ``|M∩F| / |M|`` (how much of
 the body lies on foreground) and the recall ``|M∩F| / |F|`` (how much of the foreground the body
 explains). Where the recording has keypoints, the 12 limb joints of the fitted body, projected
-through each camera's lens, are compared with the subject's detected keypoints (pixels of the
-calibrated image). A frame is **lost** when its mean IoU falls below :data:`LOST_IOU`, or its
+through each camera's lens, are compared with the subject's detected keypoints that the
+triangulation kept (pixels of the calibrated image). A frame is **lost** when its mean IoU falls below :data:`LOST_IOU`, or its
 keypoint distance above :data:`LOST_KEYPOINT_SHARE` of the subject's size in the image.
 
 A body can also be wrong without being lost: on the masks of a subject who stays in place, a body
@@ -48,20 +48,21 @@ def limb_keypoints(observed: np.ndarray, model: str) -> np.ndarray:
     return observed[:, [names.index(k) for k in LIMB_JOINTS.values()]]
 
 
-def keypoint_distance(body, cameras, pose: np.ndarray, observed: np.ndarray, model: str,
-                      scales: np.ndarray) -> tuple[float, float]:
-    """Mean distance of the pose's 12 limb joints, projected through the lenses of ``cameras`` (the
+def keypoint_distance(limbs: np.ndarray, cameras, observed: np.ndarray, model: str, scales: np.ndarray,
+                      used: np.ndarray | None = None) -> tuple[float, float]:
+    """Mean distance of the fitted body's 12 limb joints ``limbs (12, 3)`` (world metres, in
+    ``mmocap.keypoints.LIMB_JOINTS`` order), projected through the lenses of ``cameras`` (the
     working images), to the detected keypoints ``observed (C, K, 3)``, and the subject's mean
     height in the images; both in pixels of the calibrated images (``scales (C,)``: calibrated
-    pixels per working pixel); NaN where nothing was detected."""
-    from mmocap.keypoints import LIMB_JOINTS
-
-    markers = body.markers(pose[None])[0]
-    limbs = markers[[body.marker_names.index(name) for name in LIMB_JOINTS]]
+    pixels per working pixel); NaN where nothing was detected. With ``used (C, K) bool`` (the
+    detections the triangulation kept: :func:`mmocap.keypoints.robust_triangulate`), only those
+    count: a detection the other cameras disagree with (a bystander's arm, a swapped knee) says
+    nothing about the fit, and one of them 300 px off would make a good frame look lost."""
     detected = limb_keypoints(observed, model)
+    kept = np.ones(detected.shape[:2], dtype=bool) if used is None else limb_keypoints(used, model)
     distances, heights = [], []
-    for cam, points, scale in zip(cameras, detected, scales):
-        seen = np.isfinite(points[:, 0])
+    for cam, points, scale, agreed in zip(cameras, detected, scales, kept):
+        seen = np.isfinite(points[:, 0]) & agreed
         if seen.sum() < 3:
             continue
         distances.append(scale * np.linalg.norm(cam.project(limbs[seen]) - points[seen, :2], axis=1))

@@ -338,6 +338,8 @@ class _Loop:
 
     def __init__(self, config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows, skin=None,
                  previous_masks=None):
+        from mmocap.keypoints import LIMB_JOINTS
+
         self.config, self.inputs, self.evaluator, self.optimizer, self.files = config, inputs, evaluator, optimizer, files
         # A refined pass's previous pass's masks, read frame by frame beside its own (the optimiser's set_prior).
         self.previous_masks, self.previous_frames = previous_masks, iter(())
@@ -351,6 +353,8 @@ class _Loop:
             self.skin_truth = skin.truth(self.sequence)
         triangulated = self.sequence.triangulated() if hasattr(self.sequence, "triangulated") else None
         self.observed = None if triangulated is None else triangulated[1]
+        self.used = None if triangulated is None else triangulated[2]
+        self.limb_markers = [self.body.marker_names.index(name) for name in LIMB_JOINTS]
         sizes = getattr(self.sequence, "calibrated_sizes", None) or [(cam.width, cam.height) for cam in self.sequence.rig]
         self.scales = np.array([size[0] / cam.width for size, cam in zip(sizes, self.sequence.rig)])
 
@@ -374,9 +378,10 @@ class _Loop:
         model, overlap = self.evaluator.counts(pose[None])
         keypoint_px = subject_px = float("nan")
         if self.observed is not None:
-            observed = self.observed[self.frame_index[frame_number]]
-            keypoint_px, subject_px = keypoint_distance(self.body, self.sequence.cameras, pose, observed,
-                                                        self.sequence.keypoints.model, self.scales)
+            index = self.frame_index[frame_number]
+            limbs = self.body.markers(pose[None])[0][self.limb_markers]
+            keypoint_px, subject_px = keypoint_distance(limbs, self.sequence.cameras, self.observed[index],
+                                                        self.sequence.keypoints.model, self.scales, self.used[index])
         foreground = self.evaluator.foreground
         union = model[0] + foreground - overlap[0]
         iou = float(np.mean(np.where(union > 0, overlap[0] / np.maximum(union, 1), 0.0)))

@@ -11,6 +11,7 @@ from helpers.recordings import editable_copy
 from mmocap import quality
 from mmocap.datasets.recording import open_recording
 from mmocap.errors import MmocapError
+from mmocap.keypoints import LIMB_JOINTS, max_error_px, robust_triangulate
 from mmocap.run_folder import quality_columns, quality_row
 
 
@@ -54,6 +55,28 @@ def test_the_summary_of_a_run():
     assert summary["keypoint_px_mean"] == pytest.approx(3.0) and summary["lost_frames"] == 1
     with pytest.raises(MmocapError, match="no quality rows"):
         quality.summarise([])
+
+
+@pytest.mark.slow
+def test_the_keypoint_distance_leaves_out_a_detection_the_other_cameras_disagree_with(tiny_recording):
+    recording = open_recording(tiny_recording)
+    points, observed, used = recording.triangulated()
+    limbs = points[0][[recording.keypoints.names.index(name) for name in LIMB_JOINTS.values()]]
+    scales = np.ones(len(recording.rig))
+    clean, height = quality.keypoint_distance(limbs, recording.cameras, observed[0], recording.keypoints.model, scales)
+    assert clean < 5 and height > 10  # the triangulated joints themselves: the detections' noise of 2 px
+    # One camera's left wrist 300 px off (a bystander's hand): the triangulation leaves it out,
+    # and so does the distance given what it used; counted, it would move the frame's distance.
+    stray = observed[0].copy()
+    wrist = recording.keypoints.names.index("LWrist")
+    camera = int(np.flatnonzero(np.isfinite(stray[:, wrist, 0]))[0])
+    stray[camera, wrist, 0] += 300.0
+    _, stray_used = robust_triangulate(stray, recording.cameras, max_error_px(recording.rig))
+    assert not stray_used[camera, wrist] and used[0][camera, wrist]
+    everything, _ = quality.keypoint_distance(limbs, recording.cameras, stray, recording.keypoints.model, scales)
+    agreed, _ = quality.keypoint_distance(limbs, recording.cameras, stray, recording.keypoints.model, scales, stray_used)
+    assert everything > 3 * clean  # one of 48 detections
+    assert agreed == pytest.approx(clean, abs=1.0)
 
 
 @pytest.mark.slow
