@@ -567,6 +567,12 @@ def test_a_recording_without_keypoints_is_tracked_again_on_a_background_refined_
 
     assert skeleton_measurements(open_run(tmp_path / "run").body)["upper_arm"] == pytest.approx(
         measured["measured"]["upper_arm"], abs=1e-6)  # render and export rebuild the body it tracked
+    # Also from a copy of the run without the measurement file (results committed without it):
+    # the lengths its run.json records build the same body.
+    tracked = open_run(tmp_path / "run").body
+    (first / "arm_lengths.json").rename(tmp_path / "aside.json")
+    np.testing.assert_array_equal(open_run(tmp_path / "run").body.vx, tracked.vx)
+    (tmp_path / "aside.json").rename(first / "arm_lengths.json")
     # A second call finds both passes finished and the arms measured, and tracks nothing.
     again = run_track(config, progress=False)
     assert again.resumed_from == summary.frames
