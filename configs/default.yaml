@@ -51,7 +51,6 @@ tracker:
   hierarchy_evaluations: 1500  # hierarchical: most evaluations of the stages; a larger budget's rest refines the whole body
   prediction: 1.0          # share of the root's last move added to the next frame's start; 0 = the previous pose
   limb_restarts: 0         # draws per limb of the limb restarts after each frame's search (8 x this many evaluations); 0 = none
-  start_limb_restarts: 0   # draws per limb of the limb restarts after a pass's first frame's search alone (8 x this many more evaluations, once); 0 = none
   previous_pass: true      # a refined pass also tries the previous pass's pose of each frame, whole and limb by limb (11 evaluations)
   sigma_translation: 0.02  # metres
   sigma_rotation: 0.06     # radians

@@ -339,7 +339,6 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
     CMA-ES, ``tracker.cmaes`` when it asks for what the search does without it (its
     ``implementation`` always: both send the same candidates),
     ``tracker.hierarchy_evaluations`` where it splits no budget, ``tracker.prediction`` at 0,
-    ``tracker.limb_restarts`` and ``tracker.start_limb_restarts`` at 0,
     ``tracker.previous_pass`` off or outside a refined recording,
     ``background.refine_passes`` at 0 or at ``auto`` outside a recording,
     ``background.floor_transfer`` and ``background.core_prior`` off or outside a recording, and
@@ -368,8 +367,6 @@ def pose_relevant(data: dict[str, Any]) -> dict[str, Any]:
         tracker.pop("keypoint_weight", None)
     if not tracker.get("limb_restarts"):  # the key came after the published runs, which restarted no limb
         tracker.pop("limb_restarts", None)
-    if not tracker.get("start_limb_restarts"):  # the key came after the published runs, which restarted no limb
-        tracker.pop("start_limb_restarts", None)
     # The hierarchy's cap changes a run only where it splits the budget of a hierarchical search;
     # elsewhere the runs are those from before the cap (an absent key meaning its default).
     if "hierarchy_evaluations" in tracker:
@@ -445,11 +442,6 @@ class TrackerConfig(_Strict):
         0, ge=0, le=200, description="draws per limb of the limb restarts after each frame's search (each limb's shoulder "
         "and elbow, hip and knee drawn within their joint limits, the best searched locally, kept where it fits better), "
         "their 8 x this many evaluations taken from tracker.evaluations; 0: none (docs/recordings.md)"
-    )
-    start_limb_restarts: int = Field(
-        0, ge=0, le=1000, description="draws per limb of the limb restarts after a pass's first frame's search alone "
-        "(each start hypothesis's), on top of tracker.evaluations: 8 x this many evaluations once per hypothesis; "
-        "0: none (docs/recordings.md)"
     )
     previous_pass: bool = Field(
         True, description="in a refined pass (background.refine_passes), after each frame's search, try the previous "
@@ -528,9 +520,6 @@ class TrackerConfig(_Strict):
                              f"{self.evaluations} evaluations, leaving the search fewer than its population ({population})")
         if samples and samples < LOCAL_GENERATIONS:
             raise ValueError(f"limb_restarts: give at least {LOCAL_GENERATIONS} draws per limb, or 0, got {samples}")
-        first = self.start_limb_restarts
-        if first and first < LOCAL_GENERATIONS:
-            raise ValueError(f"start_limb_restarts: give at least {LOCAL_GENERATIONS} draws per limb, or 0, got {first}")
         if self.search == "hierarchical" and self.optimizer == "cmaes" and self.cmaes.active:
             # Its negative update can drive a variance below zero in a small stage whose
             # candidates tie (a 3-D neck stage), and pycma then stops the run with an error.

@@ -236,7 +236,7 @@ def run_track(
     )
     from mmocap.kernels import make_evaluator
     from mmocap.quality import calibration_check, calibration_warnings
-    from mmocap.search import make_search, make_start_restarts
+    from mmocap.search import make_search
 
     note = note or note_to_stderr
     folder = config.run_folder
@@ -267,8 +267,6 @@ def run_track(
         check = make_evaluator(config.tracker.strategy, body, list(inputs.rig))
     optimizer = make_search(config.tracker, evaluator, inputs.limits.lower, inputs.limits.upper, DEFAULT_DOF_MASK,
                             previous_pass_check=check)
-    start_restarts = make_start_restarts(config.tracker, evaluator, inputs.limits.lower, inputs.limits.upper,
-                                         DEFAULT_DOF_MASK)
     skin = skin_markers_of(sequence, body, body_subject(config, sequence))
     told = measurements_note(body_subject(config, sequence))
     if told is not None and config.run_folder.name != PREVIOUS_PASS:  # once per run, not again for its previous pass
@@ -295,7 +293,7 @@ def run_track(
         # A run resumed from before the skin columns goes on without them (files.error_columns).
         skin = skin if run_folder.MARKER_ERROR_COLUMN in files.error_columns else None
         loop = _Loop(config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows, skin,
-                     previous_masks, start_restarts)
+                     previous_masks)
         loop.measure_kept(progress)
         timings = loop.track(indices[done:], starts, progress, on_frame)
         from mmocap.plots import track_figures
@@ -339,11 +337,10 @@ class _Loop:
     """One run's frame loop: the search per frame, and each frame's rows in the three CSVs."""
 
     def __init__(self, config, inputs, evaluator, optimizer, files, pose_rows, error_rows, quality_rows, skin=None,
-                 previous_masks=None, start_restarts=None):
+                 previous_masks=None):
         from mmocap.keypoints import LIMB_JOINTS
 
         self.config, self.inputs, self.evaluator, self.optimizer, self.files = config, inputs, evaluator, optimizer, files
-        self.start_restarts = start_restarts  # LimbRestarts after the first frame's search, or None
         # A refined pass's previous pass's masks, read frame by frame beside its own (the optimiser's set_prior).
         self.previous_masks, self.previous_frames = previous_masks, iter(())
         self.pose_rows, self.error_rows, self.quality_rows = pose_rows, error_rows, quality_rows
@@ -409,11 +406,7 @@ class _Loop:
         previous = history[-1] if history else start
         before = history[-2] if len(history) >= 2 else (start if history and fitted else None)
         frame_start = predicted_start(previous, before, self.config.tracker.prediction)
-        seed = frame_seed(self.config.tracker.seed, frame_number)
-        result = self.optimizer.optimize(frame_start, seed=seed)
-        if not history and self.start_restarts is not None:  # a pass's first frame, searched from its start
-            result = self.start_restarts.restart(result, seed)
-        return result
+        return self.optimizer.optimize(frame_start, seed=frame_seed(self.config.tracker.seed, frame_number))
 
     # -- the run --------------------------------------------------------------------------------
 

@@ -4,10 +4,9 @@ import numpy as np
 import pytest
 from helpers.search import LIMITS, MASK, rest_start
 
-from mmocap.config import TrackConfig, TrackerConfig
+from mmocap.config import TrackerConfig
 from mmocap.plan import joint_parameters, restart_evaluations
-from mmocap.run_folder import config_digest
-from mmocap.search import make_search, make_start_restarts
+from mmocap.search import make_search
 from mmocap.skeleton import JOINTS
 
 LEFT_ARM = joint_parameters([JOINTS.index("LShoulder"), JOINTS.index("LElbow")]) & MASK
@@ -104,25 +103,3 @@ def test_the_budget_names_the_key_when_restarts_leave_the_search_too_little():
     with pytest.raises(ValueError, match="limb_restarts: give at least 4"):
         TrackerConfig(limb_restarts=2)
     assert TrackerConfig(limb_restarts=0).limb_restarts == 0
-
-
-def test_the_first_frames_restarts_find_a_lost_arm_on_top_of_the_frames_budget():
-    start = rest_start()
-    evaluator = _TwoBasins(start)
-    assert make_start_restarts(TrackerConfig(), evaluator, LIMITS.lower, LIMITS.upper, MASK) is None  # off by default
-    restarts = make_start_restarts(TrackerConfig(start_limb_restarts=32), evaluator, LIMITS.lower, LIMITS.upper, MASK)
-    for seed in range(5):
-        searched = _search(evaluator, 0).optimize(start, seed=seed)
-        evaluator.evaluated = 0
-        result = restarts.restart(searched, seed)
-        assert result.evaluations == 800 + restart_evaluations(32) and evaluator.evaluated == restart_evaluations(32)
-        assert result.fitness < 0.45 < searched.fitness  # the arm in its true basin
-        np.testing.assert_allclose(result.pose[~LEFT_ARM], searched.pose[~LEFT_ARM])  # nothing else moved
-
-
-def test_the_first_frames_restarts_name_their_key_and_leave_the_runs_without_them_as_they_were():
-    with pytest.raises(ValueError, match="start_limb_restarts: give at least 4"):
-        TrackerConfig(start_limb_restarts=2)
-    off = TrackConfig.model_validate({"tracker": {"start_limb_restarts": 0}})
-    assert config_digest(off) == config_digest(TrackConfig())
-    assert config_digest(TrackConfig.model_validate({"tracker": {"start_limb_restarts": 16}})) != config_digest(off)

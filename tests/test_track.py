@@ -489,11 +489,9 @@ def test_the_start_keeps_the_best_heading_facing_the_other_way_beside_the_best()
 
 @pytest.mark.slow
 def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_same_poses(tiny_recording, tmp_path):
-    # With its limbs restarted each frame (tracker.limb_restarts), and once more after the first
-    # frame's search (tracker.start_limb_restarts).
-    restarts = ("tracker.limb_restarts=4", "tracker.start_limb_restarts=4")
+    # With its limbs restarted each frame (tracker.limb_restarts).
     config = _recording_config(tiny_recording, tmp_path / "whole", "sequence.keypoints=false", "background.refine_passes=0",
-                               *restarts)
+                               "tracker.limb_restarts=4")
     notes = []
     run_track(config, progress=False, note=notes.append)
     # Without keypoints only the height is known: the user is told what that costs and what to do.
@@ -505,8 +503,7 @@ def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_s
     choice = json.loads((tmp_path / "whole" / "run.json").read_text())["start_choice"]
     assert choice["hypotheses"] == 8 and choice["frames"] == 6 and 0 <= choice["heading_gap_deg"] <= 180
     assert choice["fitness_gap"] >= 0 and choice["chosen"]["mean_fitness"] <= choice["runner_up"]["mean_fitness"]
-    # Each frame's restarts are spent within its budget, the first frame's own on top of it.
-    assert list(pd.read_csv(tmp_path / "whole" / "poses.csv")["evaluations"]) == [80 + 32] + [80] * 7
+    assert set(pd.read_csv(tmp_path / "whole" / "poses.csv")["evaluations"]) == {80}  # restarts spent within the budget
     apart = (choice["chosen"]["heading_deg"] - whole["Root_Rz"].iloc[5] * 180 / np.pi) % 360  # either side of 0
     assert min(apart, 360 - apart) < 1e-6
     # Killed after the heading was chosen (6 frames): the resumed run writes what the whole one did.
@@ -517,7 +514,7 @@ def test_a_recording_without_keypoints_chooses_its_heading_then_resumes_to_the_s
     record = json.loads((tmp_path / "cut" / "run.json").read_text())
     (tmp_path / "cut" / "run.json").write_text(json.dumps({**record, "status": "running", "summary": None}))
     summary = run_track(_recording_config(tiny_recording, tmp_path / "cut", "sequence.keypoints=false",
-                                          "background.refine_passes=0", *restarts), progress=False)
+                                          "background.refine_passes=0", "tracker.limb_restarts=4"), progress=False)
     assert summary.resumed_from == 7
     pd.testing.assert_frame_equal(_poses(tmp_path / "cut"), whole)
     assert json.loads((tmp_path / "cut" / "run.json").read_text())["start_choice"] == choice  # kept by the resume

@@ -23,8 +23,7 @@ SEARCHES: tuple[str, ...] = get_args(TrackerConfig.model_fields["search"].annota
 OPTIMIZERS: tuple[str, ...] = get_args(TrackerConfig.model_fields["optimizer"].annotation)
 
 __all__ = ["OPTIMIZERS", "SEARCHES", "AskTell", "FlatSearch", "FrameResult", "HierarchicalSearch", "StageOptimizer",
-           "StageOutcome", "StageProblem", "Subspace", "cmaes_optimizer", "make_optimizer", "make_search",
-           "make_start_restarts", "run_stage", "step_sizes"]
+           "StageOutcome", "StageProblem", "Subspace", "cmaes_optimizer", "make_optimizer", "make_search", "run_stage"]
 
 
 def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.ndarray, dof_mask: np.ndarray,
@@ -38,7 +37,8 @@ def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.
 
         within = tracker.model_copy(update={"evaluations": tracker.evaluations - EVALUATIONS})
         return PreviousPassPose(make_search(within, evaluator, lower, upper, dof_mask), evaluator, previous_pass_check)
-    sigma = step_sizes(tracker, len(lower))
+    sigma = np.full(len(lower), tracker.sigma_rotation)
+    sigma[:3] = tracker.sigma_translation
     optimizer = make_optimizer(tracker)
     samples = tracker.limb_restarts
     if samples:
@@ -54,27 +54,6 @@ def make_search(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.
     if not samples:
         return search
     return LimbRestarts(search, evaluator, lower, upper, sigma, limbs, samples, optimizer)
-
-
-def step_sizes(tracker: TrackerConfig, size: int) -> np.ndarray:
-    """The search's initial step sizes, ``(size,) float64``: ``tracker.sigma_translation`` for
-    Tx, Ty, Tz, ``tracker.sigma_rotation`` for the rest."""
-    sigma = np.full(size, tracker.sigma_rotation)
-    sigma[:3] = tracker.sigma_translation
-    return sigma
-
-
-def make_start_restarts(tracker: TrackerConfig, evaluator, lower: np.ndarray, upper: np.ndarray,
-                        dof_mask: np.ndarray):
-    """The limb restarts of a pass's first frame (``tracker.start_limb_restarts`` draws per limb),
-    a :class:`mmocap.search.restarts.LimbRestarts` whose ``restart`` follows that frame's search,
-    on top of its budget; None when ``tracker.start_limb_restarts`` is 0."""
-    if not tracker.start_limb_restarts:
-        return None
-    from mmocap.search.restarts import LimbRestarts, limb_masks
-
-    return LimbRestarts(None, evaluator, lower, upper, step_sizes(tracker, len(lower)), limb_masks(dof_mask),
-                        tracker.start_limb_restarts, make_optimizer(tracker))
 
 
 def make_optimizer(tracker: TrackerConfig) -> StageOptimizer:

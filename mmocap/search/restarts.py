@@ -15,10 +15,6 @@ cameras and worse in the rest. The restarts spend ``4 * 2 * samples`` evaluation
 the search's budget (and two pixel counts per limb that passed the fitness test). Off by default:
 on the synthetic recordings they find lost arms and send sound ones astray about as often
 (docs/recordings.md, "Limb restarts").
-
-``tracker.start_limb_restarts`` restarts the limbs in a pass's first frame alone, after that
-frame's search (every start hypothesis's), on top of its budget: the start's rest-pose limbs fit
-no first frame, and a few thousand evaluations once per pass cost next to nothing.
 """
 
 from __future__ import annotations
@@ -51,10 +47,9 @@ class LimbRestarts:
 
     Parameters
     ----------
-    search : FlatSearch, HierarchicalSearch or None
+    search : FlatSearch or HierarchicalSearch
         The frame's search, built with the budget less :func:`mmocap.plan.restart_evaluations` of
-        ``samples`` and the limbs; None where only :meth:`restart` is called (the first frame's
-        restarts, ``tracker.start_limb_restarts``, on top of that frame's search).
+        ``samples`` and the limbs.
     evaluator : FitnessEvaluator or object with ``evaluate``
         ``evaluate(poses (P, 51)) -> (P,)``, the search's fitness; where it also has ``counts``
         and ``foreground`` (:class:`mmocap.kernels.base.FitnessEvaluator`), the cameras vote.
@@ -79,16 +74,11 @@ class LimbRestarts:
         self.samples = int(samples)
         self.population = max(2, self.samples // LOCAL_GENERATIONS)
         self.limbs = list(limbs)
-        searched = 0 if search is None else search.evaluations
-        self.evaluations = searched + restart_evaluations(self.samples, len(self.limbs))
+        self.evaluations = search.evaluations + restart_evaluations(self.samples, len(self.limbs))
 
     def optimize(self, start: np.ndarray, seed: int) -> FrameResult:
         """The search from ``start`` (51,), then the restarts, all seeded by ``seed``; see :class:`FrameResult`."""
-        return self.restart(self.search.optimize(start, seed), seed)
-
-    def restart(self, result: FrameResult, seed: int) -> FrameResult:
-        """The restarts of each limb of ``result``'s pose, seeded by ``seed``: ``result`` with the
-        limbs found again, its evaluations and seconds the restarts' added."""
+        result = self.search.optimize(start, seed)
         rng = np.random.default_rng([seed, 1])  # a stream apart from the search's own
         best, best_f = result.pose, result.fitness
         fitness_seconds, optimizer_seconds, spent = result.fitness_seconds, result.optimizer_seconds, result.evaluations
