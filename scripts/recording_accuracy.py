@@ -10,7 +10,9 @@ time per frame (over every pass of a refined run); one Markdown table row per ru
     python scripts/recording_accuracy.py results/recordings/pose2sim-demo-* results/recordings/*/previous-pass
 
 A refined run's previous pass (``background.refine_passes``) is a run folder of its own, named
-``<run>/previous-pass`` in the table. ``--reference FOLDER`` scores against another recording's
+``<run>/previous-pass`` in the table. ``--joint lwrist`` prints instead one joint's distance
+frame by frame (every ``--every`` frames), a column per run: where a limb is lost, and whether
+it is found again. ``--reference FOLDER`` scores against another recording's
 keypoints: a recording laid out again as anipose or FreeMoCap lay it out
 (``scripts/relayout_recording.py``) against the original's, in the same world.
 """
@@ -53,11 +55,44 @@ def limb_distances(folder: Path, reference: Path | None = None) -> tuple[np.ndar
     return np.linalg.norm(markers - truth, axis=2) * 1000.0, record, every_pass
 
 
+#: The joints' names for ``--joint``, in the order of the distances' columns.
+JOINT_NAMES = tuple(LIMB_JOINTS)
+
+
+def joint_table(runs: dict[str, np.ndarray], frames: np.ndarray, joint: str, every: int) -> str:
+    """A markdown table of one joint's distance (mm) at ``frames[::every]`` (the frames of
+    ``(F, 12)`` distances, ``(F,) int``), a column per run of ``runs`` (name -> distances); an
+    empty cell where the joint has no keypoint. ``joint`` is one of :data:`JOINT_NAMES`."""
+    column = JOINT_NAMES.index(joint)
+    lines = ["| frame | " + " | ".join(runs) + " |", "| ---: |" + " ---: |" * len(runs)]
+    for row in range(0, len(frames), every):
+        cells = ["" if np.isnan(d[row, column]) else f"{d[row, column]:.0f}" for d in runs.values()]
+        lines.append(f"| {int(frames[row])} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
+def _run_name(folder: Path) -> str:
+    return f"{folder.parent.name}/{folder.name}" if folder.name == PREVIOUS_PASS else folder.name
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("runs", nargs="+", type=Path, help="run folders of recordings with keypoints")
     parser.add_argument("--reference", type=Path, help="score against this recording's keypoints instead")
+    parser.add_argument("--joint", choices=JOINT_NAMES, help="print this joint's distance frame by frame instead")
+    parser.add_argument("--every", type=int, default=5, help="with --joint: every this many frames (default 5)")
     args = parser.parse_args()
+    if args.every < 1:
+        parser.error(f"--every: must be at least 1, got {args.every}")
+    if args.joint is not None:
+        runs, frames = {}, None
+        for folder in args.runs:
+            runs[_run_name(folder)] = limb_distances(folder, args.reference)[0]
+            frames = pd.read_csv(folder / "poses.csv")["frame"].to_numpy() if frames is None else frames
+        if len({len(d) for d in runs.values()}) > 1:
+            parser.error("--joint: the runs track different frames")
+        print(joint_table(runs, frames, args.joint, args.every))
+        return
     print("| run | working image | keypoints in the fitness | limb joints, mean mm | worst frame mm | per joint mm "
           "(lsho lelb lwri rsho relb rwri lhip lkne lank rhip rkne rank) | IoU | keypoint px | lost | ms / frame |")
     print("| --- | ---: | --- | ---: | ---: | --- | ---: | ---: | ---: | ---: |")
@@ -70,7 +105,7 @@ def main() -> None:
         used = "no" if not keypoints else "start only" if config["tracker"].get("keypoint_weight") == 0 else "yes"
         kp = summary.get("keypoint_px_mean")
         size = "x".join(map(str, next(iter(record["images"].values()))))
-        name = f"{folder.parent.name}/{folder.name}" if folder.name == PREVIOUS_PASS else folder.name
+        name = _run_name(folder)
         print(f"| {name} | {size} | {used} | {np.nanmean(distances):.1f} | {np.nanmax(per_frame):.1f} | {joints} "
               f"| {summary['iou_mean']:.3f} | {'' if kp is None else f'{kp:.1f}'} | {summary['lost_frames']} "
               f"| {'' if every_pass is None else f'{every_pass:.0f}'} |")
