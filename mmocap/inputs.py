@@ -326,7 +326,7 @@ def open_run(folder: str | Path, progress: bool = False) -> RunInputs:
     from mmocap.run_folder import RUN_JSON, read_run_config, read_run_json
 
     record = read_run_json(folder) or {}
-    config = _with_recorded_arms(read_run_config(folder), record, Path(folder))
+    config = _with_recorded_arms(read_run_config(folder), record)
     inputs = open_inputs(config, progress=progress, generate=False, masks=False)
     known = record.get("inputs_digest")
     if known is not None and known != inputs.digest():
@@ -335,15 +335,14 @@ def open_run(folder: str | Path, progress: bool = False) -> RunInputs:
     return inputs
 
 
-def _with_recorded_arms(config: TrackConfig, record: dict, folder: Path) -> TrackConfig:
-    """``config`` of the run in ``folder``, its body built for the measurements ``record`` (its
-    run.json) says it was tracked with, where the run measured arm lengths and its previous pass's
-    measurement file is not there (a copy of the run without it): those are the lengths it gave."""
-    from mmocap.arm_lengths import ARM_LENGTHS_JSON, MEASURED
+def _with_recorded_arms(config: TrackConfig, record: dict) -> TrackConfig:
+    """``config`` of a run that measured its arm lengths, its body built for the measurements its
+    run.json (``record``) says it was tracked with: those are the lengths it tracked with, also
+    in a copy of the run without its previous pass's measurement file."""
+    from mmocap.arm_lengths import MEASURED
 
     recorded = (record.get("subject") or {}).get("measurements") or {}
-    if (config.body.arm_lengths != "silhouettes" or record.get("status") != "complete"
-            or any(name not in recorded for name in MEASURED) or (folder / PREVIOUS_PASS / ARM_LENGTHS_JSON).is_file()):
+    if config.body.arm_lengths != "silhouettes" or any(name not in recorded for name in MEASURED):
         return config
     return config.model_copy(update={"body": config.body.model_copy(update={"measurements": dict(recorded)})})
 
